@@ -1,0 +1,58 @@
+"""The ``wmpc`` command line. Each sub-command lives in its own module and registers itself here.
+
+A sub-command module defines ``register(subparsers)`` that adds its parser and sets ``func`` to a
+callable ``func(args) -> int``. Modules are imported lazily by name so a missing optional part
+(say, a solver that is not built yet) never breaks the other commands.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import logging
+import sys
+
+from ..errors import WmpcError
+
+# sub-command name -> module under wmpc_fmi.cli
+COMMANDS = {
+    "track": "track",
+    "lap": "lap",
+    "fmu": "fmu",
+    "export": "export",
+    "mobo": "mobo",
+    "catalog": "catalog",
+    "rl": "rl",
+    "sil": "sil",
+}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="wmpc", description=__doc__.splitlines()[0])
+    parser.add_argument("-v", "--verbose", action="store_true", help="log at DEBUG level")
+    sub = parser.add_subparsers(dest="command", required=True)
+    for name, module in COMMANDS.items():
+        try:
+            mod = importlib.import_module(f"{__name__}.{module}")
+        except ModuleNotFoundError as exc:
+            if exc.name == f"{__name__}.{module}":
+                continue  # this part is not part of the installed tree
+            raise
+        mod.register(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO,
+                        format="%(levelname)s %(name)s: %(message)s")
+    try:
+        return int(args.func(args) or 0)
+    except WmpcError as exc:
+        print(f"wmpc {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

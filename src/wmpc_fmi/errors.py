@@ -1,0 +1,49 @@
+"""Exception hierarchy of wmpc-fmi.
+
+Every error the package raises on purpose derives from :class:`WmpcError` and, where one fits,
+from the matching built-in, so ``except ValueError`` keeps working for callers that do not know us.
+"""
+
+from __future__ import annotations
+
+
+class WmpcError(Exception):
+    """Root of all wmpc-fmi errors."""
+
+
+class ConfigError(WmpcError, ValueError):
+    """A configuration file or option is invalid (unknown key, bad range, wrong type)."""
+
+
+class TrackFormatError(WmpcError, ValueError):
+    """A track or reference file is malformed. The message names file, field and value."""
+
+
+class ParameterError(WmpcError, ValueError):
+    """A parameter vector (e.g. NMPC weights θ) has the wrong shape or is out of bounds."""
+
+
+class BuildError(WmpcError, RuntimeError):
+    """Generating or compiling C code failed."""
+
+
+class SolverError(WmpcError, RuntimeError):
+    """A solver failed in a way that cannot be handled by the runtime fallback.
+
+    Attributes:
+        status: the solver status code.
+        iterate: the last iterate, if any.
+    """
+
+    def __init__(self, message: str, status: int | None = None, iterate=None):
+        super().__init__(message)
+        self.status = status
+        self.iterate = iterate
+
+
+class FmuError(WmpcError, RuntimeError):
+    """An FMU is broken, missing a variable, or returned an error status."""
+
+
+class CanError(WmpcError, RuntimeError):
+    """A CAN frame or DBC is invalid."""

@@ -1,0 +1,220 @@
+"""Vehicle parameters: one frozen dataclass tree loaded from one YAML file.
+
+The default file ``wmpc_fmi/data/vehicle_edgar.yaml`` is the single source of vehicle facts; the NMPC
+prediction model, the plant, the plant C code and the FMU are all generated from the object built here.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from ..errors import ConfigError
+
+DEFAULT_VEHICLE_FILE = "vehicle_edgar.yaml"
+
+
+def _check_positive(owner: str, **values: float) -> None:
+    bad = [f"{owner}.{k}={v!r}" for k, v in values.items() if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0)]
+    if bad:
+        raise ConfigError(f"vehicle parameters must be finite and > 0: {', '.join(bad)}")
+
+
+@dataclass(frozen=True)
+class Chassis:
+    m: float
+    I_z: float
+    l_f: float
+    l_r: float
+    rho: float
+    S: float
+    c_d: float
+    c_roll: float
+    g: float = 9.81
+    width: float = 1.941
+    length: float = 4.973
+
+    def __post_init__(self):
+        _check_positive("chassis", m=self.m, I_z=self.I_z, l_f=self.l_f, l_r=self.l_r, rho=self.rho, S=self.S, g=self.g)
+        if self.c_d < 0 or self.c_roll < 0:
+            raise ConfigError(f"chassis.c_d and chassis.c_roll must be >= 0, got {self.c_d}, {self.c_roll}")
+
+    @property
+    def wheelbase(self) -> float:
+        return self.l_f + self.l_r
+
+    @property
+    def F_zf(self) -> float:
+        """Static front axle load [N]."""
+        return self.m * self.g * self.l_r / self.wheelbase
+
+    @property
+    def F_zr(self) -> float:
+        """Static rear axle load [N]."""
+        return self.m * self.g * self.l_f / self.wheelbase
+
+
+@dataclass(frozen=True)
+class Tyre:
+    B_f: float
+    C_f: float
+    mu_f: float
+    E_f: float
+    B_r: float
+    C_r: float
+    mu_r: float
+    E_r: float
+    v_slip_min: float = 1.0
+
+    def __post_init__(self):
+        _check_positive("tyre", B_f=self.B_f, C_f=self.C_f, mu_f=self.mu_f, B_r=self.B_r, C_r=self.C_r,
+                        mu_r=self.mu_r, v_slip_min=self.v_slip_min)
+
+
+@dataclass(frozen=True)
+class Limits:
+    delta_max: float
+    delta_dot_max: float
+    jerk_min: float
+    jerk_max: float
+    a_min: float
+    a_max: float
+    v_max: float
+
+    def __post_init__(self):
+        _check_positive("limits", delta_max=self.delta_max, delta_dot_max=self.delta_dot_max,
+                        jerk_max=self.jerk_max, a_max=self.a_max, v_max=self.v_max)
+        if not (self.jerk_min < 0 and self.a_min < 0):
+            raise ConfigError(f"limits.jerk_min and limits.a_min must be < 0, got {self.jerk_min}, {self.a_min}")
+
+
+@dataclass(frozen=True)
+class GGV:
+    """g-g-v limits, linear in speed between rows.
+
+    Attributes:
+        v: ``(n,)`` speeds [m/s], strictly increasing.
+        ax_max: ``(n,)`` longitudinal acceleration limits [m/s^2] (> 0).
+        ax_min: ``(n,)`` longitudinal deceleration limits [m/s^2] (< 0).
+        ay_max: ``(n,)`` lateral acceleration limits [m/s^2] (> 0).
+    """
+
+    v: tuple
+    ax_max: tuple
+    ax_min: tuple
+    ay_max: tuple
+
+    def __post_init__(self):
+        v = np.asarray(self.v, float)
+        if v.ndim != 1 or len(v) < 2 or np.any(np.diff(v) <= 0):
+            raise ConfigError(f"ggv: speeds must be >= 2 strictly increasing values, got {list(self.v)}")
+        for name in ("ax_max", "ax_min", "ay_max"):
+            arr = np.asarray(getattr(self, name), float)
+            if arr.shape != v.shape or not np.all(np.isfinite(arr)):
+                raise ConfigError(f"ggv: column {name} must have {len(v)} finite values, got {list(arr)}")
+        if np.any(np.asarray(self.ax_max) <= 0) or np.any(np.asarray(self.ay_max) <= 0) or np.any(np.asarray(self.ax_min) >= 0):
+            raise ConfigError("ggv: need ax_max > 0, ay_max > 0 and ax_min < 0 in every row")
+
+    @classmethod
+    def from_rows(cls, rows) -> GGV:
+        arr = np.asarray(rows, float)
+        if arr.ndim != 2 or arr.shape[1] != 4:
+            raise ConfigError(f"ggv: expected rows of (v, ax_max, ax_min, ay_max), got shape {arr.shape}")
+        return cls(*(tuple(arr[:, i]) for i in range(4)))
+
+    @classmethod
+    def from_csv(cls, path: str | Path) -> GGV:
+        """Read a g-g-v CSV with header ``vel_max_mps,ax_max_mps2,ax_min_mps2,ay_max_mps2``."""
+        try:
+            arr = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+        except (OSError, ValueError) as exc:
+            raise ConfigError(f"{path}: cannot read g-g-v table: {exc}") from exc
+        return cls.from_rows(arr)
+
+    def _interp(self, name: str, v):
+        return np.interp(v, self.v, getattr(self, name))
+
+    def ax_max_at(self, v):
+        return self._interp("ax_max", v)
+
+    def ax_min_at(self, v):
+        return self._interp("ax_min", v)
+
+    def ay_max_at(self, v):
+        return self._interp("ay_max", v)
+
+
+@dataclass(frozen=True)
+class VehicleParams:
+    """All vehicle facts. Build with :func:`load_vehicle_params`."""
+
+    name: str
+    chassis: Chassis
+    tyre: Tyre
+    limits: Limits
+    ggv: GGV = field(repr=False)
+
+    def replace(self, **chassis_or_tyre) -> VehicleParams:
+        """Copy with some chassis or tyre fields changed, e.g. ``p.replace(m=2700.0)``."""
+        ch = {k: v for k, v in chassis_or_tyre.items() if k in Chassis.__dataclass_fields__}
+        ty = {k: v for k, v in chassis_or_tyre.items() if k in Tyre.__dataclass_fields__}
+        unknown = set(chassis_or_tyre) - set(ch) - set(ty)
+        if unknown:
+            raise ConfigError(f"unknown vehicle parameter(s) {sorted(unknown)}; valid: "
+                              f"{sorted(Chassis.__dataclass_fields__) + sorted(Tyre.__dataclass_fields__)}")
+        return dataclasses.replace(self, chassis=dataclasses.replace(self.chassis, **ch),
+                                   tyre=dataclasses.replace(self.tyre, **ty))
+
+    def to_dict(self) -> dict:
+        d = dataclasses.asdict(self)
+        d["ggv"] = [list(r) for r in zip(self.ggv.v, self.ggv.ax_max, self.ggv.ax_min, self.ggv.ay_max)]
+        return d
+
+
+def _section(raw: dict, key: str, cls, path) -> object:
+    sec = raw.get(key)
+    if not isinstance(sec, dict):
+        raise ConfigError(f"{path}: missing section '{key}'")
+    valid = {f.name for f in dataclasses.fields(cls)}
+    unknown = set(sec) - valid
+    if unknown:
+        raise ConfigError(f"{path}: unknown key(s) {sorted(unknown)} in '{key}'; valid: {sorted(valid)}")
+    try:
+        return cls(**{k: float(v) for k, v in sec.items()})
+    except TypeError as exc:
+        raise ConfigError(f"{path}: section '{key}': {exc}") from exc
+
+
+def load_vehicle_params(path: str | Path | None = None) -> VehicleParams:
+    """Load vehicle parameters from YAML (default: the packaged research car).
+
+    Raises:
+        ConfigError: a section or key is missing, unknown, or out of range.
+    """
+    if path is None:
+        text = resources.files("wmpc_fmi.data").joinpath(DEFAULT_VEHICLE_FILE).read_text()
+        path = f"<package>/{DEFAULT_VEHICLE_FILE}"
+    else:
+        try:
+            text = Path(path).read_text()
+        except OSError as exc:
+            raise ConfigError(f"{path}: cannot read vehicle file: {exc}") from exc
+    raw = yaml.safe_load(text)
+    if not isinstance(raw, dict):
+        raise ConfigError(f"{path}: expected a mapping at top level")
+    unknown = set(raw) - {"name", "chassis", "tyre", "limits", "ggv"}
+    if unknown:
+        raise ConfigError(f"{path}: unknown top-level key(s) {sorted(unknown)}")
+    return VehicleParams(
+        name=str(raw.get("name", Path(str(path)).stem)),
+        chassis=_section(raw, "chassis", Chassis, path),
+        tyre=_section(raw, "tyre", Tyre, path),
+        limits=_section(raw, "limits", Limits, path),
+        ggv=GGV.from_rows(raw.get("ggv", [])),
+    )
