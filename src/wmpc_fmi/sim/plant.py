@@ -1,0 +1,71 @@
+"""Plants the closed loop can drive. All offer ``reset(x0)`` / ``step(u)`` / ``close()``.
+
+Backends are named in :data:`PLANT_BACKENDS` and imported only when asked for, so the in-process
+plant works without FMI tooling.
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import Protocol
+
+import numpy as np
+
+from ..errors import ConfigError
+from ..vehicle import VehicleParams, load_vehicle_params, param_vector, plant_step_function
+
+
+class Plant(Protocol):
+    """A fixed-step plant: state ``(7,)`` = [x, y, psi, v_lon, v_lat, r, delta], input ``(2,)`` = [a, delta_dot]."""
+
+    dt: float
+
+    def reset(self, x0: np.ndarray) -> None: ...
+
+    def step(self, u: np.ndarray) -> np.ndarray: ...
+
+    def close(self) -> None: ...
+
+
+class CasadiPlant:
+    """The vehicle model's plant step (RK4, 4 sub-steps over 0.02 s), evaluated in process by CasADi."""
+
+    def __init__(self, vehicle: VehicleParams | None = None, dt: float = 0.02, substeps: int = 4):
+        self.vehicle = vehicle or load_vehicle_params()
+        self.dt = dt
+        self._f = plant_step_function(dt, substeps)
+        self._P = param_vector(self.vehicle)
+        self.x = np.zeros(7)
+        self.derived = np.zeros(6)
+
+    def reset(self, x0) -> None:
+        self.x = np.asarray(x0, float).reshape(7).copy()
+
+    def step(self, u) -> np.ndarray:
+        xn, d = self._f(self.x, u, self._P)
+        self.x = np.asarray(xn).ravel()
+        self.derived = np.asarray(d).ravel()
+        return self.x
+
+    def close(self) -> None:
+        pass
+
+
+# name -> (module, class); the FMU backend lives with the FMU code.
+PLANT_BACKENDS = {
+    "casadi": ("wmpc_fmi.sim.plant", "CasadiPlant"),
+    "fmu": ("wmpc_fmi.sim.fmu_plant", "FmuPlant"),
+}
+
+
+def make_plant(name: str = "casadi", **kwargs) -> Plant:
+    """Build a plant backend by name (``casadi`` or ``fmu``).
+
+    Raises:
+        ConfigError: unknown backend name.
+    """
+    try:
+        module, cls = PLANT_BACKENDS[name]
+    except KeyError:
+        raise ConfigError(f"unknown plant '{name}'; valid: {sorted(PLANT_BACKENDS)}") from None
+    return getattr(importlib.import_module(module), cls)(**kwargs)
