@@ -1,0 +1,192 @@
+"""Split a lap into a curve group and a straight group by curvature (the segment groups of MOBO).
+
+The paper optimises one weight set per segment group; each segment is simulated on its own. A segment
+is a run of consecutive points of one group. On a closed lap a run that crosses the start/finish line
+is stored as it lies, as two segments (one ending at the last point, one starting at point 0) of the
+same group; the minimum-length rule treats the two as one run.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import TrackFormatError
+
+STRAIGHT = 0
+CURVE = 1
+GROUP_NAMES = {STRAIGHT: "straight", CURVE: "curve"}
+
+#: Default thresholds, tuned so Monteblanco and Modena give several segments of each group.
+KAPPA_ON = 1.0 / 150.0   # [1/m] enter a curve above this smoothed |kappa| (radius 150 m)
+KAPPA_OFF = 1.0 / 300.0  # [1/m] leave a curve below this (radius 300 m)
+MIN_LENGTH = 40.0        # [m] shorter runs are merged into their neighbours
+SMOOTH_WINDOW = 20.0     # [m] width of the moving average on |kappa|
+
+
+@dataclass(frozen=True)
+class Segment:
+    """One run of points of one group.
+
+    Attributes:
+        group: ``"curve"`` or ``"straight"``.
+        i_start: first point index.
+        i_end: one past the last point index (``i_start < i_end <= n``; no wrap).
+        s_start: arc length of the first point [m].
+        s_end: arc length where the segment ends [m]: ``s[i_end]``, or the lap length for a segment
+            that ends at the last point of a closed lap (``s[-1]`` for an open path).
+    """
+
+    group: str
+    i_start: int
+    i_end: int
+    s_start: float
+    s_end: float
+
+    def __post_init__(self):
+        if self.group not in ("curve", "straight"):
+            raise ValueError(f"Segment.group must be 'curve' or 'straight', got {self.group!r}")
+        if not 0 <= self.i_start < self.i_end:
+            raise ValueError(f"Segment needs 0 <= i_start < i_end, got {self.i_start}, {self.i_end}")
+
+    @property
+    def length(self) -> float:
+        """Segment length [m]."""
+        return self.s_end - self.s_start
+
+
+def _moving_average(values: np.ndarray, ds: np.ndarray, width: float, closed: bool) -> np.ndarray:
+    h = float(np.median(ds))
+    half = int(round(0.5 * width / h))
+    if half < 1:
+        return values
+    k = np.ones(2 * half + 1) / (2 * half + 1)
+    if closed:
+        padded = np.concatenate((values[-half:], values, values[:half]))
+    else:
+        padded = np.concatenate((np.full(half, values[0]), values, np.full(half, values[-1])))
+    return np.convolve(padded, k, mode="valid")
+
+
+def _hysteresis(k: np.ndarray, on: float, off: float, closed: bool) -> np.ndarray:
+    state = bool(k[0] > on)
+    out = np.empty(len(k), dtype=np.int8)
+    laps = 2 if closed else 1  # a second lap makes the state at point 0 consistent with the lap's end
+    for _ in range(laps):
+        for i, val in enumerate(k.tolist()):
+            if state and val < off:
+                state = False
+            elif not state and val > on:
+                state = True
+            out[i] = state
+    return out
+
+
+def _runs(group: np.ndarray) -> list[list[int]]:
+    """Runs ``[value, i_start, i_end]`` of equal values."""
+    change = np.flatnonzero(np.diff(group)) + 1
+    starts = np.concatenate(([0], change))
+    ends = np.concatenate((change, [len(group)]))
+    return [[int(group[a]), int(a), int(b)] for a, b in zip(starts, ends)]
+
+
+def segment_lap(s: np.ndarray, kappa: np.ndarray, *, closed: bool, kappa_on: float = KAPPA_ON,
+                kappa_off: float = KAPPA_OFF, min_length: float = MIN_LENGTH, smooth_window: float = SMOOTH_WINDOW,
+                length: float | None = None) -> tuple[np.ndarray, tuple[Segment, ...]]:
+    """Curve/straight split of a path with hysteresis and a minimum segment length.
+
+    Steps: (1) ``|kappa|`` is smoothed by a moving average of ``smooth_window`` metres (periodic on a
+    closed lap); (2) a point enters the curve group when the smoothed value rises above ``kappa_on`` and
+    leaves it when it falls below ``kappa_off``; (3) the shortest run shorter than ``min_length`` is
+    given to its neighbours, repeatedly, until every run is long enough (or one run is left).
+
+    Args:
+        s: ``(n,)`` arc length [m], strictly increasing.
+        kappa: ``(n,)`` curvature [1/m].
+        closed: the path is a lap (runs wrap round the start/finish line).
+        kappa_on: curve entry threshold [1/m].
+        kappa_off: curve exit threshold [1/m], ``<= kappa_on``.
+        min_length: minimum run length [m].
+        smooth_window: moving-average width [m].
+        length: lap length [m] of a closed lap (default ``s[-1]`` plus the mean spacing).
+
+    Returns:
+        ``(group, segments)``: ``(n,)`` int8 group per point (0 straight, 1 curve) and the segments in
+        order along ``s``.
+
+    Raises:
+        TrackFormatError: bad shapes or thresholds.
+    """
+    s = np.asarray(s, float)
+    kappa = np.asarray(kappa, float)
+    n = len(s)
+    if s.ndim != 1 or kappa.shape != s.shape or n < 2:
+        raise TrackFormatError(f"segment_lap: s and kappa must be 1-D of equal length >= 2, got {s.shape}, {kappa.shape}")
+    if not (0 < kappa_off <= kappa_on):
+        raise TrackFormatError(f"segment_lap: need 0 < kappa_off <= kappa_on, got kappa_off={kappa_off}, kappa_on={kappa_on}")
+    if length is None:
+        length = s[-1] + (s[-1] - s[0]) / (n - 1) if closed else s[-1]
+    s_ext = np.append(s, length)
+    ds = np.diff(s_ext)
+    # 1.-2. smoothed |kappa| and hysteresis
+    group = _hysteresis(_moving_average(np.abs(kappa), ds, smooth_window, closed), kappa_on, kappa_off, closed)
+    # 3. merge short runs; on a closed lap the first and last run are one run when they share a group
+    runs = _runs(group)
+    wrap = closed and len(runs) > 1 and runs[0][0] == runs[-1][0]
+
+    def run_len(r: list[int]) -> float:
+        return s_ext[r[2]] - s_ext[r[1]]
+
+    while len(runs) > 1:
+        lens = [run_len(r) for r in runs]
+        if wrap:
+            lens[0] = lens[-1] = lens[0] + lens[-1]
+        j = int(np.argmin(lens))
+        if lens[j] >= min_length:
+            break
+        runs[j][0] = 1 - runs[j][0]
+        if wrap and j in (0, len(runs) - 1):
+            runs[len(runs) - 1 - j][0] = runs[j][0]
+        merged = [runs[0]]
+        for r in runs[1:]:
+            if r[0] == merged[-1][0]:
+                merged[-1][2] = r[2]
+            else:
+                merged.append(r)
+        runs = merged
+        if closed and len(runs) > 1:
+            wrap = runs[0][0] == runs[-1][0]
+            if wrap and len(runs) == 2:
+                runs = [[runs[0][0], 0, n]]
+                wrap = False
+        else:
+            wrap = False
+    out = np.empty(n, dtype=np.int8)
+    segments = []
+    for g, a, b in runs:
+        out[a:b] = g
+        segments.append(Segment(GROUP_NAMES[g], a, b, float(s_ext[a]), float(s_ext[b])))
+    return out, tuple(segments)
+
+
+def merge_wrap(segments: tuple[Segment, ...], n: int, length: float) -> tuple[Segment, ...]:
+    """Join the two halves of a closed lap's run that crosses the start/finish line.
+
+    :func:`segment_lap` stores such a run as it lies, as the last and the first segment (same group).
+    This returns the logical runs instead: the joined run comes last, with ``i_end = n + j`` and
+    ``s_end = length + s_j`` (indices and arc length past the lap; take them modulo ``n`` and ``length``).
+
+    Args:
+        segments: segments of a closed lap, in order along ``s``.
+        n: number of points of the lap.
+        length: lap length [m].
+
+    Returns:
+        The segments with the wrapped run joined (unchanged if no run crosses the line).
+    """
+    if len(segments) < 2 or segments[0].group != segments[-1].group or segments[-1].i_end != n:
+        return tuple(segments)
+    first, last = segments[0], segments[-1]
+    joined = Segment(last.group, last.i_start, n + first.i_end, last.s_start, length + first.s_end)
+    return (*segments[1:-1], joined)
