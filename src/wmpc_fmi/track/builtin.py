@@ -47,7 +47,7 @@ class Design:
 
 
 DESIGNS = {
-    "tech": Design("tech", "technical circuit, ~2.4 km: two hairpins, chicanes, slow and medium corners", (
+    "tech": Design("tech", "technical circuit, ~2.4 km: a hairpin, an S-bend, a chicane, slow 90-degree and medium corners", (
         Straight(400.0, solve=True),
         Corner(90, 30, 18),
         Straight(290),
