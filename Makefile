@@ -30,3 +30,6 @@ bench: $(STAMP)
 
 clean:
 	rm -rf out build .pytest_cache
+
+fmu: $(STAMP)
+	$(BIN)/wmpc fmu build -o build/fmu

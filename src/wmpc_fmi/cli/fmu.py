@@ -1,0 +1,70 @@
+"""``wmpc fmu``: build the vehicle plant FMU (FMI 2.0 co-simulation) and check FMUs.
+
+    wmpc fmu build [-o DIR] [--dt 0.02] [--substeps 4] [--name VehiclePlant] [--variant si kmh_deg]
+    wmpc fmu check FILE.fmu [--plant-map MAP.yaml]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from ..errors import ConfigError
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser("fmu", help="build the vehicle plant FMU (FMI 2.0 co-simulation)",
+                              description=__doc__.splitlines()[0])
+    sub = p.add_subparsers(dest="fmu_command", required=True)
+
+    b = sub.add_parser("build", help="generate, compile and zip VehiclePlant.fmu")
+    b.add_argument("-o", "--out", type=Path, default=Path("build/fmu"), help="output folder (default build/fmu)")
+    b.add_argument("--dt", type=float, default=0.02, help="fixed communication step [s] (default 0.02)")
+    b.add_argument("--substeps", type=int, default=4, help="RK4 sub-steps per step (default 4)")
+    b.add_argument("--name", default=None, help="modelName/modelIdentifier (one variant only; default from variant)")
+    b.add_argument("--variant", nargs="+", default=["si"], metavar="VARIANT",
+                   help="'si' (SI units), a name under fmus/variants/ (e.g. kmh_deg) or a variant YAML; several allowed")
+    b.add_argument("--vehicle", type=Path, default=None, help="vehicle YAML for the parameter start values")
+    b.set_defaults(func=_build)
+
+    c = sub.add_parser("check", help="validate an FMU with fmpy (and a plant mapping against it)")
+    c.add_argument("fmu", type=Path)
+    c.add_argument("--plant-map", type=Path, default=None, help="mapping YAML to check against the FMU")
+    c.set_defaults(func=_check)
+
+
+def _build(args: argparse.Namespace) -> int:
+    from ..export.fmu import FmuBuildOptions, build_fmu
+    from ..vehicle import load_vehicle_params
+
+    if args.name and len(args.variant) > 1:
+        raise ConfigError(f"--name needs a single --variant, got {args.variant}")
+    vehicle = load_vehicle_params(args.vehicle)
+    built = []
+    for v in args.variant:
+        opts = FmuBuildOptions(dt=args.dt, substeps=args.substeps, model_name=args.name,
+                               variant=None if v == "si" else v)
+        built.append(str(build_fmu(args.out, opts, vehicle)))
+    print(json.dumps({"fmus": built}, indent=2))
+    return 0
+
+
+def _check(args: argparse.Namespace) -> int:
+    from fmpy import read_model_description
+    from fmpy.validation import validate_fmu
+
+    from ..sim.fmu_plant import PlantMapping
+
+    if not args.fmu.is_file():
+        raise ConfigError(f"{args.fmu}: no such FMU")
+    problems = validate_fmu(str(args.fmu))
+    if args.plant_map is not None:
+        try:
+            PlantMapping.load(args.plant_map).validate(read_model_description(str(args.fmu)), args.fmu.name)
+        except ConfigError as exc:
+            problems.append(str(exc))
+    for p in problems:
+        print(f"{args.fmu}: {p}")
+    print(f"{args.fmu}: {'OK' if not problems else f'{len(problems)} problem(s)'}")
+    return 1 if problems else 0
