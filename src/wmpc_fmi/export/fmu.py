@@ -287,15 +287,18 @@ def render_fmu_config(spec: FmuSpec, guid: str, dt: float) -> str:
 def render_model_description(spec: FmuSpec, guid: str, dt: float, source_files: list[str]) -> str:
     """Text of ``modelDescription.xml`` (FMI 2.0, co-simulation)."""
     var_t, unit_t = _template("scalar_variable.xml.in"), _template("unit.xml.in")
-    used = sorted({v.unit for v in spec.variables})
+    used = sorted({v.unit for v in spec.variables if v.group != "time"})
     unit_xml = []
     for name in used:
         u = spec.units[name] or {}
         attrs = "".join(f' {k}="{int(u[k])}"' for k in _BASE_UNITS if k in u)
         attrs += "".join(f' {k}="{_num(u[k])}"' for k in ("factor", "offset") if k in u)
         unit_xml.append(unit_t.substitute(name=escape(name, {'"': "&quot;"}), base_attrs=attrs).rstrip("\n"))
+    # time (vr 0) is not declared: FMI 2.0 makes the independent variable optional, and FMI Library
+    # (libcosim, FMU-Check) wrongly asks it for a start value
+    declared = [v for v in spec.variables if v.group != "time"]
     var_xml = []
-    for i, v in enumerate(spec.variables, start=1):
+    for i, v in enumerate(declared, start=1):
         real = f" unit={quoteattr(v.unit)}"
         initial = ""
         if v.causality == "parameter":
@@ -307,7 +310,7 @@ def render_model_description(spec: FmuSpec, guid: str, dt: float, source_files: 
         var_xml.append(var_t.substitute(index=i, name=escape(v.name), vr=v.vr, description=escape(v.description, {'"': "&quot;"}),
                                         causality=v.causality, variability=v.variability, initial=initial,
                                         real_attrs=real).rstrip("\n"))
-    outputs = [i for i, v in enumerate(spec.variables, start=1) if v.causality == "output"]
+    outputs = [i for i, v in enumerate(declared, start=1) if v.causality == "output"]
     return _template("modelDescription.xml.in").substitute(
         variant=spec.variant, model_name=spec.model_name, guid=guid, description=escape(spec.description),
         version=__version__, casadi_version=ca.__version__, dt=_num(dt),

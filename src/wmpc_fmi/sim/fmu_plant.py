@@ -431,6 +431,10 @@ class FmuPlant:
         self._k, self.time = k, k * self.dt
         self.x, self.derived = x.copy(), d.copy()
 
+    def free_state(self, state) -> None:
+        """Release a state taken with :meth:`get_state` (``fmi2FreeFMUstate``)."""
+        self._slave.freeFMUstate(state[0])
+
     def close(self) -> None:
         """Terminate, free the instance and delete the extracted files (idempotent)."""
         if getattr(self, "_slave", None) is None:
