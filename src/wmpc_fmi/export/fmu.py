@@ -34,6 +34,7 @@ import numpy as np
 import yaml
 
 from .. import __version__
+from ..common.build import cache_dir, compile_shared_library, source_hash
 from ..errors import ConfigError, FmuError
 from ..vehicle import (
     DERIVED_NAMES,
@@ -46,7 +47,7 @@ from ..vehicle import (
     load_vehicle_params,
     param_vector,
 )
-from ..vehicle.codegen import cache_dir, compile_shared_library, generate_plant_c, source_hash
+from ..vehicle.codegen import generate_plant_c
 
 logger = logging.getLogger(__name__)
 

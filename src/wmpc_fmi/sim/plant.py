@@ -12,7 +12,7 @@ from typing import Protocol
 import numpy as np
 
 from ..errors import ConfigError
-from ..vehicle import VehicleParams, load_vehicle_params, param_vector, plant_step_function
+from ..vehicle import SIM_DT, SIM_SUBSTEPS, VehicleParams, load_vehicle_params, param_vector, plant_step_function
 
 
 class Plant(Protocol):
@@ -28,12 +28,24 @@ class Plant(Protocol):
 
 
 class CasadiPlant:
-    """The vehicle model's plant step (RK4, 4 sub-steps over 0.02 s), evaluated in process by CasADi."""
+    """The vehicle model's plant step (RK4, 4 sub-steps over 0.02 s), run in process.
 
-    def __init__(self, vehicle: VehicleParams | None = None, dt: float = 0.02, substeps: int = 4):
+    By default the step is the CasADi-generated C that the FMU wraps too (compiled once, cached),
+    called through ctypes: about 10 µs a step. ``compiled=False`` evaluates the CasADi function
+    instead (no compiler needed, about 170 µs a step).
+    """
+
+    def __init__(self, vehicle: VehicleParams | None = None, dt: float = SIM_DT, substeps: int = SIM_SUBSTEPS,
+                 compiled: bool = True):
         self.vehicle = vehicle or load_vehicle_params()
         self.dt = dt
-        self._f = plant_step_function(dt, substeps)
+        if compiled:
+            from ..vehicle.codegen import CompiledPlantStep, build_plant_library
+
+            self._f = CompiledPlantStep.load(build_plant_library(dt=dt, substeps=substeps))
+        else:
+            f = plant_step_function(dt, substeps)
+            self._f = lambda x, u, P: tuple(np.asarray(v).ravel() for v in f(x, u, P))
         self._P = param_vector(self.vehicle)
         self.x = np.zeros(7)
         self.derived = np.zeros(6)
@@ -43,8 +55,8 @@ class CasadiPlant:
 
     def step(self, u) -> np.ndarray:
         xn, d = self._f(self.x, u, self._P)
-        self.x = np.asarray(xn).ravel()
-        self.derived = np.asarray(d).ravel()
+        self.x = np.array(xn, dtype=float)
+        self.derived = np.array(d, dtype=float)
         return self.x
 
     def close(self) -> None:

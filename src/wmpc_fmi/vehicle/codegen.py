@@ -19,19 +19,16 @@ Example:
 from __future__ import annotations
 
 import ctypes
-import hashlib
 import logging
 import os
-import shutil
-import subprocess
 import tempfile
-from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import casadi as ca
 import numpy as np
 
+from ..common.build import DEFAULT_CFLAGS, cache_dir, compile_shared_library, source_hash
 from ..errors import BuildError, ConfigError
 from .model import (
     DERIVED_NAMES,
@@ -45,19 +42,6 @@ from .model import (
 )
 
 logger = logging.getLogger(__name__)
-
-CACHE_ENV = "WMPC_CACHE_DIR"
-DEFAULT_CFLAGS = ("-O2", "-fPIC", "-ffp-contract=off", "-std=c99")
-"""Flags for numerics that match CasADi's in-process evaluation (no FMA contraction, no fast-math)."""
-
-
-def cache_dir(path: str | Path | None = None) -> Path:
-    """The build cache: ``path``, else ``$WMPC_CACHE_DIR``, else ``~/.cache/wmpc_fmi``."""
-    if path is not None:
-        return Path(path)
-    env = os.environ.get(CACHE_ENV)
-    return Path(env) if env else Path.home() / ".cache" / "wmpc_fmi"
-
 
 def plant_derived_function(name: str = "plant_step_derived") -> ca.Function:
     """``D(x7, u, P) -> derived``: the derived signals at a given state (the FMU's outputs at t0)."""
@@ -105,49 +89,6 @@ def generate_plant_c(out_dir: str | Path, *, dt: float = SIM_DT, substeps: int =
     cg.generate(str(out) + os.sep)
     logger.debug("generated %s (dt=%g, substeps=%d)", out / f"{name}.c", dt, substeps)
     return out / f"{name}.c"
-
-
-def compile_shared_library(sources: Sequence[str | Path], output: str | Path, *,
-                           include_dirs: Sequence[str | Path] = (), defines: Sequence[str] = (),
-                           cflags: Sequence[str] = DEFAULT_CFLAGS, cc: str | None = None) -> Path:
-    """Compile C sources into one shared library with the system C compiler.
-
-    Args:
-        sources: ``.c`` files.
-        output: path of the library to write.
-        include_dirs: extra ``-I`` folders.
-        defines: extra ``-D`` macros (``NAME`` or ``NAME=VALUE``).
-        cflags: compiler flags (default :data:`DEFAULT_CFLAGS`).
-        cc: compiler (default ``$CC`` or ``cc``).
-
-    Returns:
-        ``output``.
-
-    Raises:
-        BuildError: no compiler, or the compiler failed (the message holds its output).
-    """
-    cc = cc or os.environ.get("CC", "cc")
-    if shutil.which(cc) is None:
-        raise BuildError(f"C compiler '{cc}' not found; install gcc/clang or set $CC")
-    output = Path(output)
-    output.parent.mkdir(parents=True, exist_ok=True)
-    cmd = [cc, *cflags, "-shared", *(f"-I{d}" for d in include_dirs), *(f"-D{d}" for d in defines),
-           *(str(s) for s in sources), "-o", str(output), "-lm"]
-    logger.debug("compile: %s", " ".join(cmd))
-    proc = subprocess.run(cmd, capture_output=True, text=True)
-    if proc.returncode != 0:
-        raise BuildError(f"compiling {output.name} failed ({' '.join(cmd)}):\n{proc.stderr.strip()}")
-    return output
-
-
-def source_hash(*files: str | Path, extra: str = "") -> str:
-    """Hex SHA-256 over the bytes of ``files`` and an ``extra`` string (flags, compiler)."""
-    h = hashlib.sha256()
-    for f in files:
-        h.update(Path(f).read_bytes())
-        h.update(b"\0")
-    h.update(extra.encode())
-    return h.hexdigest()
 
 
 def build_plant_library(*, dt: float = SIM_DT, substeps: int = SIM_SUBSTEPS, name: str = "plant_step",

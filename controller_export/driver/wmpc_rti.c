@@ -1,0 +1,640 @@
+/*
+ * wmpc_rti.c - real-time iteration driver of the weights-varying NMPC (see wmpc_rti.h).
+ *
+ * Hand-written because no maintained library offers an RTI loop over HPIPM that CasADi's generated
+ * linearisation can feed without acados: CasADi's own `hpipm` conic in HPIPM's fastest mode gave
+ * wrong solutions here, and its whole-solver exports take 4-9 ms a step (DESIGN.md).
+ *
+ * Per step:
+ *   1. reference window from the nearest point, resampled in time over the horizon;
+ *   2. shift the previous plan by one controller period (linear interpolation between nodes);
+ *   3. linearise dynamics (RK4 + Jacobians) and the g-g constraint at the plan;
+ *   4. Hessian = W (exact: y is linear in x, u) + 2 mu J_phi' J_phi (generalised Gauss-Newton
+ *      curvature of the squared terms of the g-g ratio, weighted by its last multiplier mu);
+ *   5. solve the OCP-QP with HPIPM in absolute variables; the solution is the new plan.
+ */
+#include "wmpc_rti.h"
+#include "wmpc_model.h"
+
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+
+#include "hpipm_d_ocp_qp.h"
+#include "hpipm_d_ocp_qp_dim.h"
+#include "hpipm_d_ocp_qp_ipm.h"
+#include "hpipm_d_ocp_qp_sol.h"
+#include "hpipm_d_part_cond.h"
+
+#ifndef WMPC_QP_MU0
+#define WMPC_QP_MU0 1e2
+#endif
+#ifndef WMPC_QP_COND_N2
+#define WMPC_QP_COND_N2 0 /* 0: solve the sparse OCP-QP; > 0: partial condensing to this many stages */
+#endif
+
+#define N WMPC_N
+#define NX WMPC_NX
+#define NU WMPC_NU
+#define NY 4 /* reference entries per node: x, y, psi, v */
+#define TWO_PI 6.283185307179586
+
+struct wmpc_ctx {
+    /* HPIPM */
+    struct d_ocp_qp_dim dim;
+    struct d_ocp_qp qp;
+    struct d_ocp_qp_sol sol;
+    struct d_ocp_qp_ipm_arg arg;
+    struct d_ocp_qp_ipm_ws ws;
+    void *mem_dim, *mem_qp, *mem_sol, *mem_arg, *mem_ws;
+    /* partial condensing (WMPC_QP_COND_N2 > 0): the IPM runs on qp2 */
+    int cond;
+    int block_size[N + 1];
+    struct d_ocp_qp_dim dim2;
+    struct d_ocp_qp qp2;
+    struct d_ocp_qp_sol sol2;
+    struct d_part_cond_qp_arg cond_arg;
+    struct d_part_cond_qp_ws cond_ws;
+    void *mem_dim2, *mem_qp2, *mem_sol2, *mem_cond_arg, *mem_cond_ws;
+    /* plan */
+    double xbar[(N + 1) * NX];
+    double ubar[N * NU];
+    double mu[N + 1];
+    int have_plan;
+    int fallback_steps;
+    double a_prev;
+    /* weights */
+    double theta[WMPC_NTHETA];
+    /* reference path */
+    int n_ref;
+    double *rs, *rx, *ry, *rpsi, *rv, *rt; /* rt: cumulative time, n_ref + 1 entries */
+    double ref_length, lap_time, psi_lap;
+    int closed;
+    long last_idx;
+    double yref[(N + 1) * NY];
+    int use_ext_window;
+    /* CasADi work */
+    const casadi_real **arg_cs;
+    casadi_real **res_cs;
+    casadi_int *iw_cs;
+    casadi_real *w_cs;
+    /* scratch for stage data */
+    double A[NX * NX], B[NX * NU], b[NX], Q[NX * NX], R[NU * NU], S[NU * NX], q[NX], r[NU];
+    double C[NX], D[NU], h, Jh[NX], Jphi[2 * NX];
+};
+
+static double now_ms(void) {
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return 1e3 * (double)ts.tv_sec + 1e-6 * (double)ts.tv_nsec;
+}
+
+static int all_finite(const double *v, int n) {
+    for (int i = 0; i < n; i++)
+        if (!isfinite(v[i])) return 0;
+    return 1;
+}
+
+static double clampd(double v, double lo, double hi) { return v < lo ? lo : (v > hi ? hi : v); }
+
+/* ---------------------------------------------------------------- creation */
+
+static void set_dims(struct d_ocp_qp_dim *dim) {
+    for (int k = 0; k <= N; k++) {
+        d_ocp_qp_dim_set_nx(k, NX, dim);
+        d_ocp_qp_dim_set_nu(k, k < N ? NU : 0, dim);
+        if (k == 0) {
+            d_ocp_qp_dim_set_nbx(k, NX, dim);
+            d_ocp_qp_dim_set_nbxe(k, NX, dim); /* x0 as equality bounds */
+            d_ocp_qp_dim_set_nbu(k, NU, dim);
+            d_ocp_qp_dim_set_ng(k, 0, dim);
+            d_ocp_qp_dim_set_ns(k, 1, dim); /* delta_dot */
+        } else if (k < N) {
+            d_ocp_qp_dim_set_nbx(k, 2, dim); /* delta (soft), a */
+            d_ocp_qp_dim_set_nbu(k, NU, dim);
+            d_ocp_qp_dim_set_ng(k, 1, dim); /* g-g circle (soft) */
+            d_ocp_qp_dim_set_ns(k, 3, dim);
+        } else {
+            d_ocp_qp_dim_set_nbx(k, 2, dim);
+            d_ocp_qp_dim_set_nbu(k, 0, dim);
+            d_ocp_qp_dim_set_ng(k, 1, dim);
+            d_ocp_qp_dim_set_ns(k, 2, dim);
+        }
+    }
+}
+
+/* constant parts of the QP: bound indices, slack indices, masks */
+static void set_static_qp(wmpc_ctx *c) {
+    int idxbx0[NX] = {0, 1, 2, 3, 4, 5, 6, 7};
+    int idxbu[NU] = {0, 1};
+    int idxbx[2] = {6, 7};
+    double lbu[NU] = {WMPC_JERK_MIN, -WMPC_DELTA_DOT_MAX};
+    double ubu[NU] = {WMPC_JERK_MAX, WMPC_DELTA_DOT_MAX};
+    double lbx[2] = {-WMPC_DELTA_MAX, WMPC_A_MIN};
+    double ubx[2] = {WMPC_DELTA_MAX, WMPC_A_MAX};
+    double zero_mask[1] = {0.0};
+    for (int k = 0; k <= N; k++) {
+        if (k < N) {
+            d_ocp_qp_set_idxbu(k, idxbu, &c->qp);
+            d_ocp_qp_set_lbu(k, lbu, &c->qp);
+            d_ocp_qp_set_ubu(k, ubu, &c->qp);
+        }
+        if (k == 0) {
+            int idxs[1] = {1};
+            d_ocp_qp_set_idxbx(k, idxbx0, &c->qp);
+            d_ocp_qp_set_idxbxe(k, idxbx0, &c->qp);
+            d_ocp_qp_set_idxs(k, idxs, &c->qp);
+        } else {
+            d_ocp_qp_set_idxbx(k, idxbx, &c->qp);
+            d_ocp_qp_set_lbx(k, lbx, &c->qp);
+            d_ocp_qp_set_ubx(k, ubx, &c->qp);
+            d_ocp_qp_set_lg_mask(k, zero_mask, &c->qp);
+            if (k < N) {
+                int idxs[3] = {1, 2, 4};
+                d_ocp_qp_set_idxs(k, idxs, &c->qp);
+            } else {
+                int idxs[2] = {0, 2};
+                d_ocp_qp_set_idxs(k, idxs, &c->qp);
+            }
+        }
+    }
+}
+
+wmpc_ctx *wmpc_create(void) {
+    wmpc_ctx *c = (wmpc_ctx *)calloc(1, sizeof(wmpc_ctx));
+    if (!c) return NULL;
+    c->mem_dim = malloc(d_ocp_qp_dim_memsize(N));
+    d_ocp_qp_dim_create(N, &c->dim, c->mem_dim);
+    set_dims(&c->dim);
+    c->mem_qp = malloc(d_ocp_qp_memsize(&c->dim));
+    d_ocp_qp_create(&c->dim, &c->qp, c->mem_qp);
+    c->mem_sol = malloc(d_ocp_qp_sol_memsize(&c->dim));
+    d_ocp_qp_sol_create(&c->dim, &c->sol, c->mem_sol);
+    struct d_ocp_qp_dim *sdim = &c->dim;
+    c->cond = WMPC_QP_COND_N2 > 0 && WMPC_QP_COND_N2 < N;
+    if (c->cond) {
+        int N2 = WMPC_QP_COND_N2;
+        c->mem_dim2 = malloc(d_ocp_qp_dim_memsize(N2));
+        d_ocp_qp_dim_create(N2, &c->dim2, c->mem_dim2);
+        d_part_cond_qp_compute_block_size(N, N2, c->block_size);
+        d_part_cond_qp_compute_dim(&c->dim, c->block_size, &c->dim2);
+        c->mem_qp2 = malloc(d_ocp_qp_memsize(&c->dim2));
+        d_ocp_qp_create(&c->dim2, &c->qp2, c->mem_qp2);
+        c->mem_sol2 = malloc(d_ocp_qp_sol_memsize(&c->dim2));
+        d_ocp_qp_sol_create(&c->dim2, &c->sol2, c->mem_sol2);
+        c->mem_cond_arg = malloc(d_part_cond_qp_arg_memsize(N2));
+        d_part_cond_qp_arg_create(N2, &c->cond_arg, c->mem_cond_arg);
+        d_part_cond_qp_arg_set_default(&c->cond_arg);
+        d_part_cond_qp_arg_set_comp_dual_sol_ineq(1, &c->cond_arg);
+        c->mem_cond_ws = malloc(d_part_cond_qp_ws_memsize(&c->dim, c->block_size, &c->dim2, &c->cond_arg));
+        d_part_cond_qp_ws_create(&c->dim, c->block_size, &c->dim2, &c->cond_arg, &c->cond_ws, c->mem_cond_ws);
+        sdim = &c->dim2;
+    }
+    c->mem_arg = malloc(d_ocp_qp_ipm_arg_memsize(sdim));
+    d_ocp_qp_ipm_arg_create(sdim, &c->arg, c->mem_arg);
+    d_ocp_qp_ipm_arg_set_default(WMPC_QP_MODE, &c->arg);
+    {
+        int iter_max = WMPC_QP_ITER_MAX;
+        double tol = WMPC_QP_TOL, mu0 = WMPC_QP_MU0;
+        int pred_corr = 1, warm = WMPC_QP_WARM_START;
+        d_ocp_qp_ipm_arg_set_warm_start(&warm, &c->arg);
+#ifdef WMPC_QP_RIC_ALG
+        { int ra = WMPC_QP_RIC_ALG; d_ocp_qp_ipm_arg_set_ric_alg(&ra, &c->arg); }
+#endif
+        d_ocp_qp_ipm_arg_set_iter_max(&iter_max, &c->arg);
+        d_ocp_qp_ipm_arg_set_tol_stat(&tol, &c->arg);
+        d_ocp_qp_ipm_arg_set_tol_eq(&tol, &c->arg);
+        d_ocp_qp_ipm_arg_set_tol_ineq(&tol, &c->arg);
+        d_ocp_qp_ipm_arg_set_tol_comp(&tol, &c->arg);
+        d_ocp_qp_ipm_arg_set_mu0(&mu0, &c->arg);
+        d_ocp_qp_ipm_arg_set_pred_corr(&pred_corr, &c->arg);
+    }
+    c->mem_ws = malloc(d_ocp_qp_ipm_ws_memsize(sdim, &c->arg));
+    d_ocp_qp_ipm_ws_create(sdim, &c->arg, &c->ws, c->mem_ws);
+    set_static_qp(c);
+    {
+        casadi_int sz_arg = 0, sz_res = 0, sz_iw = 0, sz_w = 0, a, r, i, w;
+        wmpc_disc_work(&a, &r, &i, &w);
+        sz_arg = a; sz_res = r; sz_iw = i; sz_w = w;
+        wmpc_gg_work(&a, &r, &i, &w);
+        if (a > sz_arg) sz_arg = a;
+        if (r > sz_res) sz_res = r;
+        if (i > sz_iw) sz_iw = i;
+        if (w > sz_w) sz_w = w;
+        c->arg_cs = (const casadi_real **)calloc((size_t)sz_arg + 1, sizeof(casadi_real *));
+        c->res_cs = (casadi_real **)calloc((size_t)sz_res + 1, sizeof(casadi_real *));
+        c->iw_cs = (casadi_int *)calloc((size_t)sz_iw + 1, sizeof(casadi_int));
+        c->w_cs = (casadi_real *)calloc((size_t)sz_w + 1, sizeof(casadi_real));
+    }
+    if (!c->mem_dim || !c->mem_qp || !c->mem_sol || !c->mem_arg || !c->mem_ws || !c->arg_cs || !c->res_cs ||
+        !c->iw_cs || !c->w_cs) {
+        wmpc_free(c);
+        return NULL;
+    }
+    {
+        double th[WMPC_NTHETA] = WMPC_THETA_DEFAULT;
+        memcpy(c->theta, th, sizeof(th));
+    }
+    c->last_idx = -1;
+    return c;
+}
+
+static void free_reference(wmpc_ctx *c) {
+    free(c->rs); free(c->rx); free(c->ry); free(c->rpsi); free(c->rv); free(c->rt);
+    c->rs = c->rx = c->ry = c->rpsi = c->rv = c->rt = NULL;
+    c->n_ref = 0;
+}
+
+void wmpc_free(wmpc_ctx *c) {
+    if (!c) return;
+    free(c->mem_dim); free(c->mem_qp); free(c->mem_sol); free(c->mem_arg); free(c->mem_ws);
+    free(c->mem_dim2); free(c->mem_qp2); free(c->mem_sol2); free(c->mem_cond_arg); free(c->mem_cond_ws);
+    free((void *)c->arg_cs); free(c->res_cs); free(c->iw_cs); free(c->w_cs);
+    free_reference(c);
+    free(c);
+}
+
+/* ---------------------------------------------------------------- settings */
+
+int wmpc_set_theta(wmpc_ctx *c, const double theta[WMPC_NTHETA]) {
+    if (!c || !theta || !all_finite(theta, WMPC_NTHETA)) return WMPC_BAD_ARGUMENT;
+    for (int i = 0; i < WMPC_NTHETA; i++)
+        if (theta[i] < 0.0) return WMPC_BAD_ARGUMENT;
+    memcpy(c->theta, theta, sizeof(c->theta));
+    return WMPC_OK;
+}
+
+void wmpc_get_theta(const wmpc_ctx *c, double theta[WMPC_NTHETA]) { memcpy(theta, c->theta, sizeof(c->theta)); }
+
+int wmpc_set_reference(wmpc_ctx *c, int n, const double *s, const double *x, const double *y, const double *psi,
+                       const double *v, double length, int closed) {
+    if (!c || n < 2 || !s || !x || !y || !psi || !v) return WMPC_BAD_ARGUMENT;
+    if (!all_finite(s, n) || !all_finite(x, n) || !all_finite(y, n) || !all_finite(psi, n) || !all_finite(v, n))
+        return WMPC_BAD_ARGUMENT;
+    for (int i = 1; i < n; i++)
+        if (!(s[i] > s[i - 1])) return WMPC_BAD_ARGUMENT;
+    if (closed && !(length > s[n - 1])) return WMPC_BAD_ARGUMENT;
+    free_reference(c);
+    size_t sz = (size_t)n * sizeof(double);
+    c->rs = malloc(sz); c->rx = malloc(sz); c->ry = malloc(sz); c->rpsi = malloc(sz); c->rv = malloc(sz);
+    c->rt = malloc(sz + sizeof(double));
+    if (!c->rs || !c->rx || !c->ry || !c->rpsi || !c->rv || !c->rt) {
+        free_reference(c);
+        return WMPC_BAD_ARGUMENT;
+    }
+    memcpy(c->rs, s, sz); memcpy(c->rx, x, sz); memcpy(c->ry, y, sz); memcpy(c->rpsi, psi, sz);
+    memcpy(c->rv, v, sz);
+    c->n_ref = n;
+    c->closed = closed ? 1 : 0;
+    c->ref_length = closed ? length : s[n - 1];
+    /* cumulative time along the path with the reference speed (guarded against standstill) */
+    c->rt[0] = 0.0;
+    for (int i = 1; i < n; i++) {
+        double vm = 0.5 * (fmax(v[i - 1], 0.5) + fmax(v[i], 0.5));
+        c->rt[i] = c->rt[i - 1] + (s[i] - s[i - 1]) / vm;
+    }
+    if (closed) {
+        double vm = 0.5 * (fmax(v[n - 1], 0.5) + fmax(v[0], 0.5));
+        c->rt[n] = c->rt[n - 1] + (length - s[n - 1]) / vm;
+        c->lap_time = c->rt[n];
+        c->psi_lap = TWO_PI * round((psi[n - 1] - psi[0]) / TWO_PI);
+    } else {
+        c->rt[n] = c->rt[n - 1];
+        c->lap_time = c->rt[n - 1];
+        c->psi_lap = 0.0;
+    }
+    c->last_idx = -1;
+    c->use_ext_window = 0;
+    return WMPC_OK;
+}
+
+int wmpc_set_window(wmpc_ctx *c, const double *yref) {
+    if (!c || !yref || !all_finite(yref, (N + 1) * NY)) return WMPC_BAD_ARGUMENT;
+    memcpy(c->yref, yref, sizeof(c->yref));
+    c->use_ext_window = 1;
+    return WMPC_OK;
+}
+
+void wmpc_reset(wmpc_ctx *c) {
+    c->have_plan = 0;
+    c->fallback_steps = 0;
+    c->last_idx = -1;
+    memset(c->mu, 0, sizeof(c->mu));
+}
+
+/* ---------------------------------------------------------------- reference window */
+
+/* point i of the path (i may be n for a closed path: the first point one lap on) */
+static void ref_point(const wmpc_ctx *c, long i, double *x, double *y, double *psi, double *v, double *s) {
+    if (i >= c->n_ref) {
+        *x = c->rx[0]; *y = c->ry[0]; *psi = c->rpsi[0] + c->psi_lap; *v = c->rv[0]; *s = c->ref_length;
+    } else {
+        *x = c->rx[i]; *y = c->ry[i]; *psi = c->rpsi[i]; *v = c->rv[i]; *s = c->rs[i];
+    }
+}
+
+/* squared distance from (px, py) to segment i -> i+1; returns the segment parameter in t */
+static double seg_dist2(const wmpc_ctx *c, long i, double px, double py, double *t) {
+    double x0, y0, p0, v0, s0, x1, y1, p1, v1, s1;
+    ref_point(c, i, &x0, &y0, &p0, &v0, &s0);
+    ref_point(c, i + 1, &x1, &y1, &p1, &v1, &s1);
+    double dx = x1 - x0, dy = y1 - y0, l2 = dx * dx + dy * dy;
+    double tt = l2 > 0 ? ((px - x0) * dx + (py - y0) * dy) / l2 : 0.0;
+    tt = clampd(tt, 0.0, 1.0);
+    double ex = x0 + tt * dx - px, ey = y0 + tt * dy - py;
+    *t = tt;
+    return ex * ex + ey * ey;
+}
+
+static long n_segments(const wmpc_ctx *c) { return c->closed ? c->n_ref : c->n_ref - 1; }
+
+static long wrap_seg(const wmpc_ctx *c, long i) {
+    long ns = n_segments(c);
+    if (c->closed) {
+        i %= ns;
+        if (i < 0) i += ns;
+        return i;
+    }
+    return i < 0 ? 0 : (i >= ns ? ns - 1 : i);
+}
+
+int wmpc_reference_window(wmpc_ctx *c, const double x0[WMPC_NX], double *yref, wmpc_info *info) {
+    if (!c || c->n_ref < 2) return WMPC_NO_REFERENCE;
+    double px = x0[0], py = x0[1], t = 0.0, best = INFINITY, tt;
+    long ibest = 0, ns = n_segments(c);
+    /* 1. nearest segment: global search after a reset, local search (+-60 segments) afterwards */
+    if (c->last_idx < 0) {
+        for (long i = 0; i < ns; i++) {
+            double d = seg_dist2(c, i, px, py, &tt);
+            if (d < best) { best = d; ibest = i; t = tt; }
+        }
+    } else {
+        for (long j = -20; j <= 60; j++) {
+            long i = wrap_seg(c, c->last_idx + j);
+            double d = seg_dist2(c, i, px, py, &tt);
+            if (d < best) { best = d; ibest = i; t = tt; }
+        }
+    }
+    c->last_idx = ibest;
+    double xa, ya, pa, va, sa, xb, yb, pb, vb, sb;
+    ref_point(c, ibest, &xa, &ya, &pa, &va, &sa);
+    ref_point(c, ibest + 1, &xb, &yb, &pb, &vb, &sb);
+    double dx = xb - xa, dy = yb - ya, l = sqrt(dx * dx + dy * dy);
+    double qx = xa + t * dx, qy = ya + t * dy;
+    double lat = l > 0 ? (dx * (py - qy) - dy * (px - qx)) / l : 0.0;
+    double vref0 = va + t * (vb - va);
+    double t0 = c->rt[ibest] + t * (c->rt[ibest + 1] - c->rt[ibest]);
+    if (info) {
+        info->s = sa + t * (sb - sa);
+        info->lat_dev = lat;
+        info->v_ref = vref0;
+        info->vel_dev = x0[3] - vref0;
+        info->ref_index = ibest;
+        info->ref_end = 0;
+    }
+    /* 2. resample in time: node k at t0 + k Ts along the reference speed profile */
+    long j = ibest;
+    int laps = 0; /* completed laps inside the window (closed paths) */
+    for (int k = 0; k <= N; k++) {
+        double tk = t0 + k * WMPC_TS;
+        if (c->closed) {
+            tk -= laps * c->lap_time;
+            while (tk >= c->rt[j + 1]) {
+                j++;
+                if (j >= ns) { j = 0; laps++; tk -= c->lap_time; }
+            }
+        } else {
+            if (tk >= c->rt[c->n_ref - 1]) {
+                tk = c->rt[c->n_ref - 1];
+                if (info) info->ref_end = 1;
+            }
+            while (j < ns - 1 && tk > c->rt[j + 1]) j++;
+        }
+        double x1, y1, p1, v1, s1, x2, y2, p2, v2, s2;
+        ref_point(c, j, &x1, &y1, &p1, &v1, &s1);
+        ref_point(c, j + 1, &x2, &y2, &p2, &v2, &s2);
+        double dt = c->rt[j + 1] - c->rt[j];
+        double f = dt > 0 ? clampd((tk - c->rt[j]) / dt, 0.0, 1.0) : 0.0;
+        double *yr = yref + k * NY;
+        yr[0] = x1 + f * (x2 - x1);
+        yr[1] = y1 + f * (y2 - y1);
+        yr[2] = p1 + f * (p2 - p1) + laps * c->psi_lap;
+        yr[3] = v1 + f * (v2 - v1);
+    }
+    /* 3. align the reference heading with the car's (unwrapped) yaw */
+    double shift = TWO_PI * round((x0[2] - yref[2]) / TWO_PI);
+    for (int k = 0; k <= N; k++) yref[k * NY + 2] += shift;
+    return WMPC_OK;
+}
+
+/* ---------------------------------------------------------------- plan handling */
+
+/* shift the plan forward in time by frac of a node (0 < frac <= 1), extrapolating the last node */
+static void shift_plan(wmpc_ctx *c, double frac) {
+    for (int k = 0; k < N; k++) {
+        for (int i = 0; i < NX; i++)
+            c->xbar[k * NX + i] += frac * (c->xbar[(k + 1) * NX + i] - c->xbar[k * NX + i]);
+        if (k < N - 1)
+            for (int i = 0; i < NU; i++)
+                c->ubar[k * NU + i] += frac * (c->ubar[(k + 1) * NU + i] - c->ubar[k * NU + i]);
+        c->mu[k] += frac * (c->mu[k + 1] - c->mu[k]);
+    }
+    /* last node: roll the model with the last input held */
+    {
+        const casadi_real *xin = c->xbar + (N - 1) * NX;
+        double xn[NX];
+        c->arg_cs[0] = xin;
+        c->arg_cs[1] = c->ubar + (N - 1) * NU;
+        c->res_cs[0] = xn; c->res_cs[1] = c->A; c->res_cs[2] = c->B;
+        wmpc_disc(c->arg_cs, c->res_cs, c->iw_cs, c->w_cs, 0);
+        if (all_finite(xn, NX)) memcpy(c->xbar + N * NX, xn, sizeof(xn));
+    }
+}
+
+static void cold_plan(wmpc_ctx *c, const double x0[NX]) {
+    for (int k = 0; k <= N; k++) {
+        double *xk = c->xbar + k * NX;
+        memcpy(xk, x0, NX * sizeof(double));
+        xk[0] = c->yref[k * NY + 0];
+        xk[1] = c->yref[k * NY + 1];
+        xk[2] = c->yref[k * NY + 2];
+        xk[3] = c->yref[k * NY + 3];
+        xk[4] = 0.0; xk[5] = 0.0;
+    }
+    memcpy(c->xbar, x0, NX * sizeof(double));
+    memset(c->ubar, 0, sizeof(c->ubar));
+    memset(c->mu, 0, sizeof(c->mu));
+}
+
+/* ---------------------------------------------------------------- QP */
+
+static void build_qp(wmpc_ctx *c, const double x0[NX]) {
+    const double *th = c->theta;
+    double wx[4] = {th[0], th[0], th[1], th[2]};
+    double wu[2] = {th[3], th[4]};
+    const double reg = 1e-8;
+    for (int k = 0; k <= N; k++) {
+        const double sc = (k < N) ? WMPC_STAGE_SCALE : 1.0;
+        double *xk = c->xbar + k * NX;
+        const double *yr = c->yref + k * NY;
+        /* cost: Q = diag(sc W_x) + GGN curvature; q = -Q_W yref - H_c xbar */
+        memset(c->Q, 0, sizeof(c->Q));
+        memset(c->q, 0, sizeof(c->q));
+        for (int i = 0; i < NX; i++) c->Q[i * NX + i] = reg;
+        for (int i = 0; i < 4; i++) {
+            c->Q[i * NX + i] += sc * wx[i];
+            c->q[i] = -sc * wx[i] * yr[i];
+        }
+        if (k >= 1) {
+            c->arg_cs[0] = xk;
+            c->res_cs[0] = &c->h; c->res_cs[1] = c->Jh; c->res_cs[2] = c->Jphi;
+            wmpc_gg(c->arg_cs, c->res_cs, c->iw_cs, c->w_cs, 0);
+            double m = c->mu[k] > 0 ? c->mu[k] : 0.0;
+            if (m > 0) {
+                /* Jphi is 2 x NX column-major: Jphi[j*2 + r] */
+                for (int a = 0; a < NX; a++)
+                    for (int b2 = 0; b2 < NX; b2++) {
+                        double hc = 2.0 * m * (c->Jphi[a * 2] * c->Jphi[b2 * 2] + c->Jphi[a * 2 + 1] * c->Jphi[b2 * 2 + 1]);
+                        c->Q[b2 * NX + a] += hc;
+                        c->q[a] -= hc * xk[b2];
+                    }
+            }
+            /* linearised g-g constraint: Jh x <= 1 - h + Jh xbar (soft) */
+            double ug = 1.0 - c->h;
+            for (int i = 0; i < NX; i++) ug += c->Jh[i] * xk[i];
+            memset(c->D, 0, sizeof(c->D));
+            d_ocp_qp_set_C(k, c->Jh, &c->qp); /* 1 x NX, same layout either way */
+            if (k < N) d_ocp_qp_set_D(k, c->D, &c->qp);
+            d_ocp_qp_set_ug(k, &ug, &c->qp);
+            double lg = -1e9;
+            d_ocp_qp_set_lg(k, &lg, &c->qp);
+        }
+        d_ocp_qp_set_Q(k, c->Q, &c->qp);
+        d_ocp_qp_set_q(k, c->q, &c->qp);
+        /* slack penalties */
+        {
+            int ns = (k == 0) ? 1 : (k < N ? 3 : 2);
+            double Z[3], z[3];
+            for (int i = 0; i < ns; i++) { Z[i] = sc * th[6]; z[i] = sc * th[5]; }
+            d_ocp_qp_set_Zl(k, Z, &c->qp); d_ocp_qp_set_Zu(k, Z, &c->qp);
+            d_ocp_qp_set_zl(k, z, &c->qp); d_ocp_qp_set_zu(k, z, &c->qp);
+        }
+        if (k < N) {
+            memset(c->R, 0, sizeof(c->R));
+            memset(c->S, 0, sizeof(c->S));
+            c->R[0] = sc * wu[0] + reg;
+            c->R[3] = sc * wu[1] + reg;
+            c->r[0] = 0.0; c->r[1] = 0.0;
+            d_ocp_qp_set_R(k, c->R, &c->qp);
+            d_ocp_qp_set_S(k, c->S, &c->qp);
+            d_ocp_qp_set_r(k, c->r, &c->qp);
+            /* dynamics: x+ = A x + B u + (f - A xbar - B ubar) */
+            double xn[NX];
+            c->arg_cs[0] = xk;
+            c->arg_cs[1] = c->ubar + k * NU;
+            c->res_cs[0] = xn; c->res_cs[1] = c->A; c->res_cs[2] = c->B;
+            wmpc_disc(c->arg_cs, c->res_cs, c->iw_cs, c->w_cs, 0);
+            for (int i = 0; i < NX; i++) {
+                double v = xn[i];
+                for (int j = 0; j < NX; j++) v -= c->A[j * NX + i] * xk[j];
+                for (int j = 0; j < NU; j++) v -= c->B[j * NX + i] * c->ubar[k * NU + j];
+                c->b[i] = v;
+            }
+            d_ocp_qp_set_A(k, c->A, &c->qp);
+            d_ocp_qp_set_B(k, c->B, &c->qp);
+            d_ocp_qp_set_b(k, c->b, &c->qp);
+        }
+    }
+    d_ocp_qp_set_lbx(0, (double *)x0, &c->qp);
+    d_ocp_qp_set_ubx(0, (double *)x0, &c->qp);
+}
+
+/* one SQP iteration; returns 0 on a usable solution */
+static int sqp_iteration(wmpc_ctx *c, const double x0[NX], wmpc_info *info) {
+    memcpy(c->xbar, x0, NX * sizeof(double));
+    build_qp(c, x0);
+    double t = now_ms();
+    if (c->cond) {
+        d_part_cond_qp_cond(&c->qp, &c->qp2, &c->cond_arg, &c->cond_ws);
+        d_ocp_qp_ipm_solve(&c->qp2, &c->sol2, &c->arg, &c->ws);
+        d_part_cond_qp_expand_sol(&c->qp, &c->sol2, &c->sol, &c->cond_arg, &c->cond_ws);
+    } else {
+        d_ocp_qp_ipm_solve(&c->qp, &c->sol, &c->arg, &c->ws);
+    }
+    info->qp_ms += now_ms() - t;
+    int st = 0, it = 0;
+    d_ocp_qp_ipm_get_status(&c->ws, &st);
+    d_ocp_qp_ipm_get_iter(&c->ws, &it);
+    info->qp_status = st;
+    info->qp_iter += it;
+    if (st != 0 && st != 1) return WMPC_QP_FAILED; /* 0 success, 1 max iter */
+    double xs[(N + 1) * NX], us[N * NU], mus[N + 1];
+    for (int k = 0; k <= N; k++) {
+        d_ocp_qp_sol_get_x(k, &c->sol, xs + k * NX);
+        if (k < N) d_ocp_qp_sol_get_u(k, &c->sol, us + k * NU);
+        mus[k] = 0.0;
+        if (k >= 1) d_ocp_qp_sol_get_lam_ug(k, &c->sol, mus + k);
+    }
+    if (!all_finite(xs, (N + 1) * NX) || !all_finite(us, N * NU) || !all_finite(mus, N + 1))
+        return WMPC_NAN_SOLUTION;
+    memcpy(c->xbar, xs, sizeof(xs));
+    memcpy(c->ubar, us, sizeof(us));
+    memcpy(c->mu, mus, sizeof(mus));
+    return st == 1 ? WMPC_MAX_ITER : WMPC_OK;
+}
+
+int wmpc_step(wmpc_ctx *c, const double x0[WMPC_NX], double cmd[2], wmpc_info *info_out) {
+    wmpc_info info;
+    double t_start = now_ms();
+    memset(&info, 0, sizeof(info));
+    int status = WMPC_OK;
+    if (!c) return WMPC_BAD_ARGUMENT;
+    if (!x0 || !all_finite(x0, NX)) {
+        status = WMPC_NAN_STATE;
+    } else if (!c->use_ext_window && wmpc_reference_window(c, x0, c->yref, &info) != WMPC_OK) {
+        status = WMPC_NO_REFERENCE;
+    }
+    if (status == WMPC_OK) {
+        int iters = 1;
+        if (!c->have_plan) {
+            cold_plan(c, x0);
+            iters = WMPC_N_ITER_COLD;
+        } else {
+            shift_plan(c, WMPC_SIM_DT / WMPC_TS);
+        }
+        for (int i = 0; i < iters && status <= WMPC_MAX_ITER; i++) status = sqp_iteration(c, x0, &info);
+        if (status <= WMPC_MAX_ITER) c->have_plan = 1;
+    } else if (c->have_plan) {
+        shift_plan(c, WMPC_SIM_DT / WMPC_TS);
+    }
+    c->use_ext_window = 0;
+    double a0 = (x0 && all_finite(x0, NX)) ? x0[7] : c->a_prev;
+    if (status <= WMPC_MAX_ITER) {
+        c->fallback_steps = 0;
+    } else {
+        /* fallback: keep following the last valid plan (already shifted) for a while, then stop */
+        c->fallback_steps++;
+        if (!c->have_plan || c->fallback_steps > WMPC_MAX_FALLBACK) {
+            if (c->fallback_steps > WMPC_MAX_FALLBACK) status = WMPC_SAFE_STOP;
+            double a = fmax(a0 + WMPC_JERK_MIN * WMPC_SIM_DT, WMPC_A_SAFE_STOP);
+            cmd[0] = fmin(a, fmax(a0, WMPC_A_SAFE_STOP));
+            cmd[1] = 0.0;
+            goto done;
+        }
+    }
+    cmd[0] = clampd(a0 + WMPC_SIM_DT * c->ubar[0], WMPC_A_MIN, WMPC_A_MAX);
+    cmd[1] = clampd(c->ubar[1], -WMPC_DELTA_DOT_MAX, WMPC_DELTA_DOT_MAX);
+done:
+    c->a_prev = cmd[0];
+    info.status = status;
+    info.fallback_steps = c->fallback_steps;
+    info.solve_ms = now_ms() - t_start;
+    if (info_out) *info_out = info;
+    return status;
+}
+
+void wmpc_get_plan(const wmpc_ctx *c, double *x, double *u) {
+    if (x) memcpy(x, c->xbar, sizeof(c->xbar));
+    if (u) memcpy(u, c->ubar, sizeof(c->ubar));
+}

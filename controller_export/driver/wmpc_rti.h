@@ -1,0 +1,85 @@
+/*
+ * wmpc_rti.h - weights-varying NMPC, real-time iteration on HPIPM.
+ *
+ * One SQP step per call (RTI) with a generalised Gauss-Newton Hessian that keeps the curvature of the
+ * combined-acceleration constraint; linearisation from CasADi-generated C (wmpc_model.h), the QP solved
+ * by HPIPM's OCP-QP interior point method. All memory is allocated in wmpc_create(); wmpc_step()
+ * allocates nothing.
+ *
+ * State  x = [x, y, psi, v_lon, v_lat, r, delta, a]   (SI, ENU, yaw unwrapped)
+ * Input  u = [jerk, delta_dot]
+ * Command  = [a, delta_dot] for the plant (a integrated over one controller period).
+ * Weights theta = [q_xy, q_psi, q_v, r_j, r_w, L1, L2]
+ */
+#ifndef WMPC_RTI_H
+#define WMPC_RTI_H
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+#include "wmpc_dims.h"
+
+/* Status of a step (also returned by wmpc_step). Values are part of the CAN interface: keep them. */
+enum wmpc_status {
+    WMPC_OK = 0,            /* QP solved */
+    WMPC_MAX_ITER = 1,      /* QP hit the iteration limit; its iterate was used */
+    WMPC_QP_FAILED = 2,     /* QP failed: fallback command from the last valid plan */
+    WMPC_NAN_STATE = 3,     /* measured state not finite: fallback command, plan untouched */
+    WMPC_NAN_SOLUTION = 4,  /* QP returned non-finite numbers: fallback command */
+    WMPC_NO_REFERENCE = 5,  /* no reference set */
+    WMPC_SAFE_STOP = 6,     /* no valid plan for too long: braking with wheels straight */
+    WMPC_BAD_ARGUMENT = 7   /* invalid argument to an API call (nothing changed) */
+};
+
+/* Per-step information. */
+typedef struct {
+    int status;          /* enum wmpc_status */
+    int qp_status;       /* HPIPM status of the last QP */
+    int qp_iter;         /* HPIPM iterations */
+    int fallback_steps;  /* consecutive steps served from the fallback */
+    double solve_ms;     /* wall time of the whole step [ms] */
+    double qp_ms;        /* wall time of the QP solve [ms] */
+    double s;            /* arc length of the projection on the reference [m] */
+    double lat_dev;      /* signed lateral deviation, left positive [m] */
+    double vel_dev;      /* v_lon - v_ref at the projection [m/s] */
+    double v_ref;        /* reference speed at the projection [m/s] */
+    long ref_index;      /* index of the reference point before the projection */
+    int ref_end;         /* 1 if the window ran past the end of an open reference */
+} wmpc_info;
+
+typedef struct wmpc_ctx wmpc_ctx;
+
+wmpc_ctx *wmpc_create(void);
+void wmpc_free(wmpc_ctx *ctx);
+
+/* Weights; values are checked for finiteness and sign (bounds are the caller's policy). */
+int wmpc_set_theta(wmpc_ctx *ctx, const double theta[WMPC_NTHETA]);
+void wmpc_get_theta(const wmpc_ctx *ctx, double theta[WMPC_NTHETA]);
+
+/* Reference path: n points of (s, x, y, psi unwrapped, v). closed != 0: lap of length `length`.
+ * Copies the data (allocates: call before the loop, not per step). */
+int wmpc_set_reference(wmpc_ctx *ctx, int n, const double *s, const double *x, const double *y,
+                       const double *psi, const double *v, double length, int closed);
+
+/* Reference window for the horizon from state x0: yref (N+1) x 4 rows of [x, y, psi, v], psi aligned
+ * with x0's yaw. Fills info's s/lat_dev/vel_dev/v_ref/ref_index. Used by wmpc_step and reference solvers. */
+int wmpc_reference_window(wmpc_ctx *ctx, const double x0[WMPC_NX], double *yref, wmpc_info *info);
+
+/* Use an external window instead of the stored path for the next step (yref as above). */
+int wmpc_set_window(wmpc_ctx *ctx, const double *yref);
+
+/* Forget the plan; the next step starts cold from x0 along the reference. */
+void wmpc_reset(wmpc_ctx *ctx);
+
+/* One controller period: from measured state x0 to command [a, delta_dot]. Never fails hard: on a
+ * failed QP or non-finite data the command comes from the fallback (see enum wmpc_status). */
+int wmpc_step(wmpc_ctx *ctx, const double x0[WMPC_NX], double cmd[2], wmpc_info *info);
+
+/* Predicted plan of the last step: x (N+1) x NX, u N x NU (row-major). */
+void wmpc_get_plan(const wmpc_ctx *ctx, double *x, double *u);
+
+#ifdef __cplusplus
+}
+#endif
+#endif

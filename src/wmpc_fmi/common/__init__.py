@@ -1,0 +1,1 @@
+"""Helpers shared by several layers (paths, build cache, C compilation)."""

@@ -1,0 +1,101 @@
+"""What every controller offers: ``set_reference`` / ``set_theta`` / ``reset`` / ``step`` / ``close``.
+
+``Controller.step`` validates the state and keeps the books (timing, counters); backends override the
+private hook ``_step``. The fallback on a failed solve is the backend's (documented in
+:class:`StepStatus`); ``step`` never raises for a bad state or a failed QP.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from enum import IntEnum
+
+import numpy as np
+
+from .ocp import THETA_EXPERT, validate_theta
+
+
+class StepStatus(IntEnum):
+    """Status of one controller step (same values as ``enum wmpc_status`` in ``wmpc_rti.h``).
+
+    On QP_FAILED, NAN_STATE and NAN_SOLUTION the command follows the last valid plan, shifted in
+    time, for up to half the horizon; after that (or with no plan) it is SAFE_STOP: deceleration ramps
+    at the jerk limit to -3 m/s^2 and the steering rate is zero.
+    """
+
+    OK = 0
+    MAX_ITER = 1
+    QP_FAILED = 2
+    NAN_STATE = 3
+    NAN_SOLUTION = 4
+    NO_REFERENCE = 5
+    SAFE_STOP = 6
+    BAD_ARGUMENT = 7
+
+    @property
+    def ok(self) -> bool:
+        return self <= StepStatus.MAX_ITER
+
+
+@dataclass(frozen=True)
+class StepRecord:
+    """Result of one step. ``cmd`` = [a, delta_dot] for the plant; deviations at the projection."""
+
+    cmd: np.ndarray
+    status: StepStatus
+    qp_iter: int
+    solve_ms: float
+    s: float
+    lat_dev: float
+    vel_dev: float
+    v_ref: float
+    ref_end: bool = False
+
+
+class Controller:
+    """Base class; see the module docstring."""
+
+    def __init__(self, theta=THETA_EXPERT):
+        self._theta = validate_theta(theta)
+        self.n_steps = 0
+        self.n_failed = 0
+
+    @property
+    def theta(self) -> np.ndarray:
+        return self._theta.copy()
+
+    def set_theta(self, theta) -> None:
+        """Switch the weight set (any step, no rebuild). Raises ParameterError when out of bounds."""
+        self._theta = validate_theta(theta)
+        self._set_theta(self._theta)
+
+    def step(self, x: np.ndarray) -> StepRecord:
+        """One controller period from the measured NMPC state ``(8,)`` to a command."""
+        rec = self._step(np.asarray(x, dtype=float).reshape(8))
+        self.n_steps += 1
+        if not rec.status.ok:
+            self.n_failed += 1
+        return rec
+
+    def reset(self) -> None:
+        self.n_steps = self.n_failed = 0
+        self._reset()
+
+    def close(self) -> None:
+        pass
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    # hooks
+    def _set_theta(self, theta: np.ndarray) -> None:
+        raise NotImplementedError
+
+    def _step(self, x: np.ndarray) -> StepRecord:
+        raise NotImplementedError
+
+    def _reset(self) -> None:
+        raise NotImplementedError

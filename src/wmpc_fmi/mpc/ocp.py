@@ -1,0 +1,132 @@
+"""The NMPC's optimal control problem (Problem 1 of the paper) — one definition for every solver.
+
+Stage cost ``Ts/2 ||y - y_ref||_W^2`` on ``y = [x, y, psi, v_lon, jerk, delta_dot]`` with
+``W = diag(q_xy, q_xy, q_psi, q_v, r_j, r_w)``; terminal cost ``1/2 ||y_e - y_e,ref||_We^2`` on
+``[x, y, psi, v_lon]``. Soft constraints with slack penalties ``L1 s + L2/2 s^2`` (scaled like the stage
+cost): the combined-acceleration circle ``(a/a_x,max(v))^2 + (v r/a_y,max(v))^2 <= 1``, ``|delta| <=
+delta_max`` and ``|delta_dot| <= delta_dot_max``. Hard bounds: jerk and acceleration limits.
+
+θ = [q_xy, q_psi, q_v, r_j, r_w, L1, L2] is a runtime parameter (the weights-varying hook).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import asdict, dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from ..errors import ParameterError
+from ..vehicle import VehicleParams, gg_ratio_expr, load_vehicle_params, prediction_ode
+from ..vehicle.model import rk4
+
+THETA_NAMES = ("q_xy", "q_psi", "q_v", "r_j", "r_w", "L1", "L2")
+#: MOBO search bounds of θ (DESIGN.md, the paper's section IV).
+THETA_BOUNDS = np.array([[1, 30], [0, 5], [1, 30], [0, 6], [20, 400], [500, 2000], [500, 2000]], float)
+#: a hand-tuned expert set inside the bounds (used as default and in the RL evaluation).
+THETA_EXPERT = np.array([5.0, 1.0, 15.0, 4.0, 300.0, 1000.0, 1000.0])
+
+NX, NU = 8, 2
+
+
+def validate_theta(theta, *, bounds: np.ndarray = THETA_BOUNDS, where: str = "theta") -> np.ndarray:
+    """Check a weight vector θ and return it as a float array ``(7,)``.
+
+    Raises:
+        ParameterError: wrong length, NaN/inf, or a value outside ``bounds`` (message lists each).
+    """
+    try:
+        th = np.asarray(theta, dtype=float).reshape(-1)
+    except (TypeError, ValueError) as exc:
+        raise ParameterError(f"{where}: cannot read {theta!r} as 7 numbers {THETA_NAMES}") from exc
+    if th.shape != (7,):
+        raise ParameterError(f"{where}: expected 7 values {THETA_NAMES}, got {th.size}")
+    problems = []
+    for name, value, (lo, hi) in zip(THETA_NAMES, th, bounds):
+        if not np.isfinite(value):
+            problems.append(f"{name}={value} is not finite")
+        elif value < lo - 1e-9 or value > hi + 1e-9:
+            problems.append(f"{name}={value:g} outside [{lo:g}, {hi:g}]")
+    if problems:
+        raise ParameterError(f"{where}: " + "; ".join(problems))
+    return th
+
+
+def parse_theta(text: str) -> np.ndarray:
+    """Parse ``"q_xy,q_psi,q_v,r_j,r_w,L1,L2"`` into a validated θ."""
+    try:
+        values = [float(t) for t in text.replace(" ", "").split(",") if t]
+    except ValueError as exc:
+        raise ParameterError(f"--theta {text!r}: {exc}; expected 7 comma-separated numbers {THETA_NAMES}") from exc
+    return validate_theta(values, where=f"--theta {text!r}")
+
+
+@dataclass(frozen=True)
+class OcpSpec:
+    """Options of the OCP, shared by the fast RTI solver and the reference solver.
+
+    Attributes:
+        N: shooting intervals. Ts: interval [s] (Tp = N Ts). substeps: RK4 steps per interval.
+        sim_dt: how often the controller is called [s]; the warm start is shifted by this.
+        cost_scaling: ``"integral"`` multiplies stage cost and slack penalties by Ts (the integral of
+            Problem 1, as acados does); ``"none"`` applies W per node.
+    """
+
+    N: int = 38
+    Ts: float = 0.08
+    substeps: int = 2
+    sim_dt: float = 0.02
+    cost_scaling: str = "integral"
+    qp_iter_max: int = 50
+    qp_tol: float = 1e-4
+    qp_mode: str = "SPEED_ABS"
+    qp_warm_start: int = 1
+    qp_cond_n2: int = 10
+    qp_mu0: float = 100.0
+    vehicle: VehicleParams = field(default_factory=load_vehicle_params, compare=False, repr=False)
+
+    def __post_init__(self):
+        if self.N < 2 or self.Ts <= 0 or self.substeps < 1 or self.sim_dt <= 0:
+            raise ParameterError(f"OcpSpec: need N >= 2, Ts > 0, substeps >= 1, sim_dt > 0; got {self}")
+        if self.cost_scaling not in ("integral", "none"):
+            raise ParameterError(f"OcpSpec.cost_scaling={self.cost_scaling!r}; valid: 'integral', 'none'")
+
+    @property
+    def stage_scale(self) -> float:
+        return self.Ts if self.cost_scaling == "integral" else 1.0
+
+    def digest(self) -> str:
+        """Hash of everything that changes the generated code."""
+        d = {k: v for k, v in asdict(self).items() if k != "vehicle"}
+        d["vehicle"] = self.vehicle.to_dict()
+        return hashlib.sha256(json.dumps(d, sort_keys=True, default=float).encode()).hexdigest()[:16]
+
+
+def discrete_dynamics(spec: OcpSpec) -> ca.Function:
+    """``disc(x, u) -> (x_next, A, B)``: RK4 over Ts with the Jacobians (the RTI linearisation)."""
+    f = prediction_ode(spec.vehicle)
+    x = ca.SX.sym("x", NX)
+    u = ca.SX.sym("u", NU)
+    xn = rk4(lambda x_, u_, _p: f(x_, u_), x, u, None, spec.Ts, spec.substeps)
+    return ca.Function("wmpc_disc", [x, u], [xn, ca.jacobian(xn, x), ca.jacobian(xn, u)],
+                       ["x", "u"], ["x_next", "A", "B"])
+
+
+def gg_terms(spec: OcpSpec, x) -> tuple:
+    """The two terms whose squares sum to the combined-acceleration ratio: ``(a/ax, v r/ay)``."""
+    from ..vehicle.model import piecewise_linear
+
+    p = spec.vehicle
+    v, r, a = x[3], x[5], x[7]
+    return (a / piecewise_linear(v, p.ggv.v, p.ggv.ax_max), v * r / piecewise_linear(v, p.ggv.v, p.ggv.ay_max))
+
+
+def gg_constraint(spec: OcpSpec) -> ca.Function:
+    """``gg(x) -> (h, Jh, Jphi)``: ratio, its gradient ``(1, 8)`` and the Jacobian ``(2, 8)`` of its
+    two square roots, from which the generalised Gauss–Newton curvature ``2 Jphi' Jphi`` is built."""
+    x = ca.SX.sym("x", NX)
+    phi = ca.vertcat(*gg_terms(spec, x))
+    h = gg_ratio_expr(spec.vehicle, x[3], x[5], x[7])  # == sumsqr(phi); the expression the metrics use
+    return ca.Function("wmpc_gg", [x], [h, ca.jacobian(h, x), ca.jacobian(phi, x)], ["x"], ["h", "Jh", "Jphi"])

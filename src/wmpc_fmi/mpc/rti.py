@@ -1,0 +1,130 @@
+"""The fast NMPC: the RTI driver in C (``controller_export/driver``) loaded through ctypes.
+
+Two layers: :class:`RtiLibrary` mirrors the C symbols of ``wmpc_rti.h`` one to one (see that header
+for their documentation); :class:`RtiController` is the Pythonic controller on top.
+"""
+
+from __future__ import annotations
+
+import ctypes as C
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import ParameterError, SolverError
+from .codegen import build
+from .controller import Controller, StepRecord, StepStatus
+from .ocp import NU, NX, THETA_EXPERT, OcpSpec
+
+_dp = C.POINTER(C.c_double)
+
+
+class WmpcInfo(C.Structure):
+    _fields_ = [("status", C.c_int), ("qp_status", C.c_int), ("qp_iter", C.c_int), ("fallback_steps", C.c_int),
+                ("solve_ms", C.c_double), ("qp_ms", C.c_double), ("s", C.c_double), ("lat_dev", C.c_double),
+                ("vel_dev", C.c_double), ("v_ref", C.c_double), ("ref_index", C.c_long), ("ref_end", C.c_int)]
+
+
+class RtiLibrary:
+    """Bottom layer: the C API of ``wmpc_rti.h`` with argument types declared."""
+
+    def __init__(self, path: str | Path):
+        self.path = Path(path)
+        lib = C.CDLL(str(self.path))
+        sig = {
+            "wmpc_create": (C.c_void_p, []),
+            "wmpc_free": (None, [C.c_void_p]),
+            "wmpc_set_theta": (C.c_int, [C.c_void_p, _dp]),
+            "wmpc_get_theta": (None, [C.c_void_p, _dp]),
+            "wmpc_set_reference": (C.c_int, [C.c_void_p, C.c_int, _dp, _dp, _dp, _dp, _dp, C.c_double, C.c_int]),
+            "wmpc_reference_window": (C.c_int, [C.c_void_p, _dp, _dp, C.POINTER(WmpcInfo)]),
+            "wmpc_set_window": (C.c_int, [C.c_void_p, _dp]),
+            "wmpc_reset": (None, [C.c_void_p]),
+            "wmpc_step": (C.c_int, [C.c_void_p, _dp, _dp, C.POINTER(WmpcInfo)]),
+            "wmpc_get_plan": (None, [C.c_void_p, _dp, _dp]),
+        }
+        for name, (res, args) in sig.items():
+            fn = getattr(lib, name)
+            fn.restype, fn.argtypes = res, args
+            setattr(self, name, fn)
+        self._lib = lib
+
+
+def _ptr(a: np.ndarray):
+    return a.ctypes.data_as(_dp)
+
+
+class RtiController(Controller):
+    """Real-time-iteration NMPC (generated C + HPIPM). Use :class:`~wmpc_fmi.mpc.reference.ReferenceController`
+    (Ipopt, fully converged) to check it, not to drive laps fast.
+
+    Args:
+        spec: OCP options; the library is built (or reused from the cache) for them.
+        theta: initial weight set ``(7,)``.
+        library: an already built ``libwmpc_rti.so`` (e.g. from an exported package) instead of building.
+    """
+
+    def __init__(self, spec: OcpSpec | None = None, theta=THETA_EXPERT, library: str | Path | None = None):
+        super().__init__(theta)
+        self.spec = spec or OcpSpec()
+        self.lib = RtiLibrary(library or build(self.spec))
+        self._ctx = self.lib.wmpc_create()
+        if not self._ctx:
+            raise SolverError("wmpc_create returned NULL (out of memory)")
+        self._x = np.zeros(NX)
+        self._cmd = np.zeros(2)
+        self._info = WmpcInfo()
+        self._xp, self._cp, self._ip = _ptr(self._x), _ptr(self._cmd), C.byref(self._info)
+        self._reference = None
+        self._set_theta(self._theta)
+
+    # -- settings
+    def set_reference(self, ref) -> None:
+        """Give the path to follow (a :class:`wmpc_fmi.track.Reference`)."""
+        arrays = [np.ascontiguousarray(a, dtype=float) for a in (ref.s, ref.x, ref.y, ref.psi, ref.v)]
+        rc = self.lib.wmpc_set_reference(self._ctx, len(arrays[0]), *map(_ptr, arrays), float(ref.length),
+                                         int(ref.closed))
+        if rc != 0:
+            raise ParameterError(f"reference '{ref.name}' rejected by the solver (non-finite values or s not increasing)")
+        self._reference = ref
+        self._ref_arrays = arrays  # keep alive
+
+    def _set_theta(self, theta):
+        th = np.ascontiguousarray(theta, dtype=float)
+        if self.lib.wmpc_set_theta(self._ctx, _ptr(th)) != 0:
+            raise ParameterError(f"theta {th} rejected by the solver")
+
+    def _reset(self):
+        self.lib.wmpc_reset(self._ctx)
+
+    # -- hot path
+    def _step(self, x):
+        self._x[:] = x
+        st = self.lib.wmpc_step(self._ctx, self._xp, self._cp, self._ip)
+        i = self._info
+        return StepRecord(self._cmd.copy(), StepStatus(st), i.qp_iter, i.solve_ms, i.s, i.lat_dev, i.vel_dev,
+                          i.v_ref, bool(i.ref_end))
+
+    def reference_window(self, x) -> np.ndarray:
+        """The ``(N+1, 4)`` window [x, y, psi, v] the solver would track from state ``x``."""
+        yref = np.zeros((self.spec.N + 1, 4))
+        xx = np.ascontiguousarray(x, dtype=float)
+        self.lib.wmpc_reference_window(self._ctx, _ptr(xx), _ptr(yref), C.byref(WmpcInfo()))
+        return yref
+
+    def plan(self) -> tuple[np.ndarray, np.ndarray]:
+        """Last plan: states ``(N+1, 8)`` and inputs ``(N, 2)``."""
+        xs, us = np.zeros((self.spec.N + 1, NX)), np.zeros((self.spec.N, NU))
+        self.lib.wmpc_get_plan(self._ctx, _ptr(xs), _ptr(us))
+        return xs, us
+
+    def close(self):
+        if self._ctx:
+            self.lib.wmpc_free(self._ctx)
+            self._ctx = None
+
+    def __del__(self):
+        try:
+            self.close()
+        except Exception:  # noqa: BLE001 - interpreter shutdown
+            pass
