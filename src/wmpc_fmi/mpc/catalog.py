@@ -1,0 +1,176 @@
+"""The catalog A of safe weight sets: the artefact MOBO produces and the RL policy, the exported C
+controller and the CAN interface index into.
+
+Files: the project's catalog JSON (``save``/``load``) or a headerless 7-column CSV of θ rows like the
+authors' ``paper_catalog_F.csv``. The content hash covers the θ table only (rounded to 1e-9), so the
+same sets always give the same hash, whatever the metadata; it is what the CAN weight-set frame and
+the exported ``wmpc_catalog.h`` carry.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import ParameterError
+from .ocp import THETA_BOUNDS, THETA_EXPERT, THETA_NAMES
+
+FORMAT = "wmpc-catalog/1"
+
+
+def theta_table_hash(theta: np.ndarray) -> str:
+    """SHA-256 (hex) of the θ table, rows in order, each value printed with 9 decimals."""
+    text = "\n".join(",".join(f"{v:.9f}" for v in row) for row in np.asarray(theta, float))
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+@dataclass(frozen=True)
+class Catalog:
+    """A table of weight sets θ ``(n, 7)`` with per-set metadata.
+
+    Attributes:
+        theta: ``(n, 7)`` weight sets in :data:`THETA_NAMES` order.
+        default: index of the best-trade-off set, the fallback of the controller.
+        origin: per set, the segment group it was found for ("curve", "straight", "expert", ...).
+        objectives: per set, a dict of objective values (free-form, e.g. J0/J1 per group).
+        provenance: where it came from (config, trial file hash, command).
+        certified: per set, True/False/None (None: not certified yet).
+    """
+
+    theta: np.ndarray
+    default: int = 0
+    origin: tuple = ()
+    objectives: tuple = ()
+    provenance: dict = field(default_factory=dict)
+    certified: tuple = ()
+    source: str = ""
+
+    def __post_init__(self):
+        th = np.asarray(self.theta, dtype=float)
+        where = self.source or "catalog"
+        if th.ndim != 2 or th.shape[1] != 7:
+            raise ParameterError(f"{where}: θ table must have 7 columns {THETA_NAMES}, got shape {th.shape}")
+        if len(th) == 0:
+            raise ParameterError(f"{where}: catalog has no sets")
+        problems = []
+        for i, row in enumerate(th):
+            for name, v, (lo, hi) in zip(THETA_NAMES, row, THETA_BOUNDS):
+                if not np.isfinite(v):
+                    problems.append(f"set {i}: {name}={v} is not finite")
+                elif v < lo - 1e-9 or v > hi + 1e-9:
+                    problems.append(f"set {i}: {name}={v:g} outside [{lo:g}, {hi:g}]")
+        if problems:
+            raise ParameterError(f"{where}: " + "; ".join(problems[:20]) + (" ..." if len(problems) > 20 else ""))
+        if not 0 <= int(self.default) < len(th):
+            raise ParameterError(f"{where}: default set {self.default} not in [0, {len(th) - 1}]")
+        th.setflags(write=False)
+        object.__setattr__(self, "theta", th)
+        n = len(th)
+        for name in ("origin", "objectives", "certified"):
+            val = tuple(getattr(self, name))
+            if val and len(val) != n:
+                raise ParameterError(f"{where}: '{name}' has {len(val)} entries for {n} sets")
+            empty = ("",) * n if name == "origin" else (None,) * n
+            object.__setattr__(self, name, val or empty)
+
+    def __len__(self) -> int:
+        return len(self.theta)
+
+    def __getitem__(self, k: int) -> np.ndarray:
+        if not isinstance(k, (int, np.integer)) or not 0 <= int(k) < len(self):
+            raise ParameterError(f"catalog set {k!r} out of range: valid 0..{len(self) - 1}")
+        return self.theta[int(k)].copy()
+
+    @property
+    def content_hash(self) -> str:
+        return theta_table_hash(self.theta)
+
+    @property
+    def hash32(self) -> int:
+        """First 32 bits of the content hash (the CAN frame and the C header carry it)."""
+        return int(self.content_hash[:8], 16)
+
+    def subset(self, keep) -> Catalog:
+        """Catalog of the sets in ``keep`` (indices); the default moves with its set or becomes 0."""
+        keep = [int(i) for i in keep]
+        default = keep.index(self.default) if self.default in keep else 0
+        return Catalog(self.theta[keep], default, tuple(self.origin[i] for i in keep),
+                       tuple(self.objectives[i] for i in keep), dict(self.provenance),
+                       tuple(self.certified[i] for i in keep), self.source)
+
+    # -- files
+    def to_dict(self) -> dict:
+        return {
+            "format": FORMAT,
+            "theta_names": list(THETA_NAMES),
+            "theta_bounds": THETA_BOUNDS.tolist(),
+            "default": int(self.default),
+            "content_hash": self.content_hash,
+            "sets": [{"theta": [float(v) for v in row], "origin": self.origin[i], "objectives": self.objectives[i],
+                      "certified": self.certified[i]} for i, row in enumerate(self.theta)],
+            "provenance": self.provenance,
+        }
+
+    def save(self, path: str | Path) -> Path:
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps(self.to_dict(), indent=1))
+        return path
+
+    @classmethod
+    def load(cls, path: str | Path) -> Catalog:
+        """Read a catalog JSON or a headerless 7-column CSV.
+
+        Raises:
+            ParameterError: unreadable file, wrong columns, NaN, θ out of bounds, bad default, or a
+                JSON whose stored hash does not match its sets.
+        """
+        path = Path(path)
+        try:
+            text = path.read_text()
+        except OSError as exc:
+            raise ParameterError(f"{path}: cannot read catalog: {exc}") from exc
+        if path.suffix.lower() == ".json":
+            try:
+                raw = json.loads(text)
+            except json.JSONDecodeError as exc:
+                raise ParameterError(f"{path}: not valid JSON: {exc}") from exc
+            if not isinstance(raw, dict) or "sets" not in raw:
+                raise ParameterError(f"{path}: missing field 'sets' (format {FORMAT})")
+            if raw.get("theta_names", list(THETA_NAMES)) != list(THETA_NAMES):
+                raise ParameterError(f"{path}: theta_names {raw.get('theta_names')} differ from {list(THETA_NAMES)}")
+            sets = raw["sets"]
+            try:
+                theta = np.array([s["theta"] for s in sets], dtype=float)
+            except (KeyError, TypeError, ValueError) as exc:
+                raise ParameterError(f"{path}: field 'sets[].theta' unreadable: {exc}") from exc
+            cat = cls(theta, int(raw.get("default", 0)), tuple(s.get("origin", "") for s in sets),
+                      tuple(s.get("objectives") for s in sets), raw.get("provenance", {}),
+                      tuple(s.get("certified") for s in sets), str(path))
+            stored = raw.get("content_hash")
+            if stored and stored != cat.content_hash:
+                raise ParameterError(f"{path}: content_hash {stored[:12]}… does not match its sets "
+                                     f"({cat.content_hash[:12]}…): the file was edited by hand")
+            return cat
+        rows = []
+        for lineno, line in enumerate(text.splitlines(), 1):
+            if not line.strip() or line.lstrip().startswith("#"):
+                continue
+            cells = line.split(",")
+            if len(cells) != 7:
+                raise ParameterError(f"{path}:{lineno}: expected 7 columns {THETA_NAMES}, got {len(cells)}")
+            try:
+                rows.append([float(c) for c in cells])
+            except ValueError as exc:
+                raise ParameterError(f"{path}:{lineno}: {exc}") from exc
+        return cls(np.array(rows, dtype=float).reshape(-1, 7), 0, source=str(path),
+                   provenance={"imported_from": str(path)})
+
+
+def expert_catalog() -> Catalog:
+    """A one-set catalog with the hand-tuned expert θ (a fallback where no catalog is given)."""
+    return Catalog(THETA_EXPERT[None, :], 0, ("expert",), provenance={"origin": "wmpc_fmi.mpc.ocp.THETA_EXPERT"})
