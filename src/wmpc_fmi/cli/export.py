@@ -1,0 +1,51 @@
+"""``wmpc export``: export deployable artefacts.
+
+    wmpc export controller --catalog FILE -o DIR [--track TRACK] [--demo-seconds 10] [--build]
+
+``controller`` writes the NMPC as a C package with the catalog compiled in (see
+``docs/controller_export.md``); ``--track`` adds a demo reference and a short closed-loop run to
+replay with ``make demo``; ``--build`` also compiles the package's shared library for Python.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser("export", help="export deployable artefacts (the NMPC as a C package)",
+                              description=__doc__.splitlines()[0])
+    sub = p.add_subparsers(dest="export_command", required=True)
+    c = sub.add_parser("controller", help="the NMPC as a C package with the catalog as a lookup table")
+    c.add_argument("--catalog", type=Path, required=True,
+                   help="catalog JSON or headerless 7-column CSV of θ rows")
+    c.add_argument("-o", "--out", type=Path, required=True, help="package folder to write")
+    c.add_argument("--track", default=None,
+                   help="track for demo/ (built-in name, file or shared-data name); omitted: no demo")
+    c.add_argument("--demo-seconds", type=float, default=10.0, help="length of the demo run [s] (default 10)")
+    c.add_argument("--build", action="store_true", help="also compile the shared library for Python")
+    c.set_defaults(func=_controller)
+
+
+def _controller(args: argparse.Namespace) -> int:
+    from ..errors import ConfigError
+    from ..export.controller import build_package, demo_run, export_controller
+    from ..mpc.catalog import Catalog
+
+    if args.demo_seconds <= 0:
+        raise ConfigError(f"--demo-seconds {args.demo_seconds}: must be > 0")
+    catalog = Catalog.load(args.catalog)
+    demo = None
+    if args.track:
+        from ..track import load_track
+
+        demo = demo_run(load_track(args.track), catalog, duration=args.demo_seconds)
+    pkg = export_controller(catalog, args.out, demo=demo)
+    result = {"package": str(pkg), "sets": len(catalog), "catalog_hash": catalog.content_hash,
+              "demo": bool(demo)}
+    if args.build:
+        result["library"] = str(build_package(pkg))
+    print(json.dumps(result, indent=2))
+    return 0

@@ -1,0 +1,462 @@
+"""Export the NMPC as a self-contained C package with the catalog compiled in as a lookup table.
+
+The package is made of (1) the sources :func:`wmpc_fmi.mpc.codegen.generate` writes for the in-process
+solver - the CasADi-generated model and the RTI driver ``controller_export/driver/wmpc_rti.c``, the very
+same file - and (2) the files under ``controller_export/templates/``: the catalog header rendered from
+``wmpc_catalog.h.in``, the public API ``wmpc_controller.h/.c``, the replay program ``main.c``, an
+allocation check and the ``Makefile``/``CMakeLists.txt``/``README.md`` templates. See
+``docs/controller_export.md``.
+
+Two layers load a built package from Python: :class:`ControllerLibrary` mirrors the C symbols of
+``wmpc_controller.h`` one to one (see that header), and :class:`ExportedController` is a
+:class:`~wmpc_fmi.mpc.controller.Controller` that selects catalog sets by index.
+
+Example:
+    >>> pkg = export_controller(Catalog.load("catalog.json"), "build/controller")   # doctest: +SKIP
+    >>> ctrl = ExportedController.load(build_package(pkg))                         # doctest: +SKIP
+    >>> ctrl.select(3)                                                             # doctest: +SKIP
+"""
+
+from __future__ import annotations
+
+import ctypes as C
+import json
+import logging
+import re
+import shutil
+from dataclasses import asdict
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from .. import __version__
+from ..common.build import CASADI_DIR, CONTROLLER_EXPORT_DIR, compile_shared_library, source_hash
+from ..errors import BuildError, ConfigError, ParameterError, SolverError
+from ..mpc.catalog import Catalog
+from ..mpc.codegen import RTI_CFLAGS, generate
+from ..mpc.controller import Controller, StepRecord, StepStatus
+from ..mpc.ocp import NU, NX, THETA_BOUNDS, THETA_NAMES, OcpSpec
+from ..mpc.rti import WmpcInfo
+
+log = logging.getLogger(__name__)
+
+TEMPLATE_DIR = CONTROLLER_EXPORT_DIR / "templates"
+#: rendered templates: template file -> file in the package
+RENDERED = {"wmpc_catalog.h.in": "wmpc_catalog.h", "Makefile.in": "Makefile",
+            "CMakeLists.txt.in": "CMakeLists.txt", "README.md.in": "README.md"}
+#: files copied as they are
+COPIED = ("wmpc_controller.h", "wmpc_controller.c", "main.c", "alloc_check.c")
+#: sources of the package library, in link order
+LIB_SOURCES = ("wmpc_model.c", "wmpc_rti.c", "wmpc_controller.c")
+LIB_NAME = "libwmpc_controller_py.so"
+"""The library :func:`build_package` compiles for Python (the Makefile's ``libwmpc_controller.so`` is the
+same code; a separate name keeps ``make clean`` and the Python build out of each other's way)."""
+MANIFEST = "manifest.json"
+#: flags of the Python build: those of the in-process solver (identical numerics) plus -Werror;
+#: CasADi's generated model leaves work-array parameters unused, hence -Wno-unused-parameter
+PY_CFLAGS = (*RTI_CFLAGS, "-ffp-contract=off", "-Werror", "-Wno-unused-parameter")
+BOUND_TOL = 1e-9
+"""Tolerance of the catalog's bound check (:class:`~wmpc_fmi.mpc.catalog.Catalog`), kept in the C re-check."""
+_PLACEHOLDER = re.compile(r"@([a-z_0-9]+)@")
+
+
+def render_template(name: str, values: dict[str, object]) -> str:
+    """Fill the ``@key@`` placeholders of ``controller_export/templates/<name>``.
+
+    Raises:
+        BuildError: the template is missing or uses a key not in ``values`` (a template out of step
+            with the exporter).
+    """
+    path = TEMPLATE_DIR / name
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise BuildError(f"template {path} not readable: {exc}") from exc
+    used = set(_PLACEHOLDER.findall(text))
+    missing = sorted(used - values.keys())
+    if missing:
+        raise BuildError(f"template {path}: no value for {missing}; known: {sorted(values)}")
+    return _PLACEHOLDER.sub(lambda m: str(values[m.group(1)]), text)
+
+
+def _c_rows(table: np.ndarray) -> str:
+    # repr() of a float round-trips exactly, so the C table holds the same doubles as the catalog
+    return ",\n".join("    {" + ", ".join(repr(float(v)) for v in row) + "}" for row in np.asarray(table, float))
+
+
+def template_values(catalog: Catalog, spec: OcpSpec) -> dict[str, object]:
+    """Values of the template placeholders for ``catalog`` and ``spec``."""
+    return {
+        "version": __version__,
+        "catalog_source": (catalog.source or "an in-memory catalog").replace("*/", "*_/"),
+        "n_sets": len(catalog),
+        "default_set": int(catalog.default),
+        "catalog_hash": catalog.content_hash,
+        "catalog_hash32": catalog.hash32,
+        "catalog_hash32_hex": f"0x{catalog.hash32:08x}",
+        "n_theta": len(THETA_NAMES),
+        "theta_rows": _c_rows(catalog.theta),
+        "bounds_rows": _c_rows(THETA_BOUNDS + np.array([-BOUND_TOL, BOUND_TOL])),
+        "hpipm_dir": CASADI_DIR,
+        "blasfeo_dir": CASADI_DIR,
+        "N": spec.N,
+        "Ts": spec.Ts,
+        "sim_dt": spec.sim_dt,
+        "qp_mode": spec.qp_mode,
+        "qp_cond_n2": spec.qp_cond_n2,
+        "ocp_digest": spec.digest(),
+        "casadi_version": ca.__version__,
+    }
+
+
+def export_controller(catalog: Catalog | str | Path, out_dir: str | Path, spec: OcpSpec | None = None, *,
+                      demo=None) -> Path:
+    """Write the C package of the NMPC with ``catalog`` compiled in.
+
+    Args:
+        catalog: a :class:`~wmpc_fmi.mpc.catalog.Catalog` or the path of a catalog file (JSON or
+            headerless 7-column CSV; validated on load).
+        out_dir: package folder (created; files of an earlier export are overwritten).
+        spec: OCP options (default :class:`~wmpc_fmi.mpc.ocp.OcpSpec`).
+        demo: optional ``(reference, states, commands)`` for ``demo/``: a
+            :class:`wmpc_fmi.track.Reference`, states ``(n, 8)`` [SI] and the commands ``(n, 2)``
+            [m/s^2, rad/s] they produced (see :func:`demo_run`).
+
+    Returns:
+        ``out_dir``.
+
+    Raises:
+        ParameterError: the catalog file is unreadable or invalid (θ out of bounds, wrong column count,
+            NaN); the message names the file, set and value.
+        BuildError: a template is missing or out of step with the exporter.
+    """
+    if not isinstance(catalog, Catalog):
+        catalog = Catalog.load(catalog)
+    spec = spec or OcpSpec()
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    # 1. the same sources as the in-process solver
+    generate(spec, out)
+    # 2. templates
+    values = template_values(catalog, spec)
+    for src, dst in RENDERED.items():
+        (out / dst).write_text(render_template(src, values))
+    for name in COPIED:
+        shutil.copyfile(TEMPLATE_DIR / name, out / name)
+    # 3. the catalog and what the package is made of
+    catalog.save(out / "catalog.json")
+    if demo is not None:
+        write_demo(out / "demo", *demo)
+    manifest = {
+        "format": "wmpc-controller-package/1",
+        "wmpc_fmi_version": __version__,
+        "casadi_version": ca.__version__,
+        "catalog_source": catalog.source,
+        "catalog_hash": catalog.content_hash,
+        "catalog_hash32": catalog.hash32,
+        "n_sets": len(catalog),
+        "default_set": int(catalog.default),
+        "ocp": {k: v for k, v in asdict(spec).items() if k != "vehicle"},
+        "ocp_digest": spec.digest(),
+        "hpipm_dir": str(CASADI_DIR),
+        "sources": {p.name: source_hash(p) for p in sorted(out.iterdir()) if p.suffix in (".c", ".h")},
+    }
+    (out / MANIFEST).write_text(json.dumps(manifest, indent=1, default=float))
+    log.info("exported the controller (%d sets, catalog %s) to %s", len(catalog), catalog.content_hash[:12], out)
+    return out
+
+
+def build_package(package_dir: str | Path, *, force: bool = False) -> Path:
+    """Compile the package's sources into a shared library for Python (reused while the sources match).
+
+    Use the package's ``Makefile`` or ``CMakeLists.txt`` for the car; this build exists so that tests and
+    the SIL can drive the exported code through :class:`ExportedController`.
+
+    Returns:
+        Path of the library (``package_dir/libwmpc_controller_py.so``).
+
+    Raises:
+        BuildError: sources missing or the compiler failed.
+    """
+    pkg = Path(package_dir)
+    sources = [pkg / n for n in LIB_SOURCES]
+    headers = sorted(pkg.glob("*.h"))
+    missing = [str(p) for p in sources if not p.is_file()]
+    if missing:
+        raise BuildError(f"{pkg}: not an exported controller package, missing {missing}")
+    lib = pkg / LIB_NAME
+    stamp = pkg / (LIB_NAME + ".sha256")
+    digest = source_hash(*sources, *headers, extra=" ".join(PY_CFLAGS))
+    if lib.exists() and not force and stamp.exists() and stamp.read_text() == digest:
+        return lib
+    log.info("building %s", lib)
+    compile_shared_library(sources, lib, include_dirs=[pkg, CASADI_DIR / "include"], libs=["hpipm", "blasfeo"],
+                           lib_dirs=[CASADI_DIR], cflags=PY_CFLAGS)
+    stamp.write_text(digest)
+    return lib
+
+
+# ---------------------------------------------------------------- demo / replay files
+
+
+def write_reference_csv(path: str | Path, ref) -> Path:
+    """Write a reference as ``s,x,y,psi,v`` rows with the ``# closed=... length=...`` line ``wmpc_replay`` reads."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    table = np.column_stack([ref.s, ref.x, ref.y, ref.psi, ref.v])
+    header = f"# reference {ref.name}: closed={int(ref.closed)} length={float(ref.length)!r}\ns,x,y,psi,v"
+    np.savetxt(path, table, delimiter=",", fmt="%.17g", header=header, comments="")
+    return path
+
+
+def write_states_csv(path: str | Path, states: np.ndarray, sets: np.ndarray | None = None) -> Path:
+    """Write ``(n, 8)`` NMPC states [SI] (and optionally a per-row catalog set index) for ``wmpc_replay``."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    states = np.asarray(states, float).reshape(-1, NX)
+    cols = "x,y,psi,v_lon,v_lat,r,delta,a"
+    if sets is not None:
+        states = np.column_stack([states, np.asarray(sets, float)])
+        cols += ",set"
+    fmt = ["%.17g"] * NX + (["%d"] if sets is not None else [])
+    np.savetxt(path, states, delimiter=",", fmt=fmt, header=cols, comments="")
+    return path
+
+
+def read_commands_csv(path: str | Path) -> dict[str, np.ndarray]:
+    """Read the ``a,delta_dot,status,qp_iter,solve_ms,active_set`` file ``wmpc_replay`` writes."""
+    path = Path(path)
+    try:
+        data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    except (OSError, ValueError) as exc:
+        raise ConfigError(f"{path}: not a commands CSV: {exc}") from exc
+    names = ("a", "delta_dot", "status", "qp_iter", "solve_ms", "active_set")
+    return {n: data[:, i] for i, n in enumerate(names)}
+
+
+def demo_run(ref, catalog: Catalog, spec: OcpSpec | None = None, *, duration: float = 10.0):
+    """Drive ``duration`` seconds with the in-process controller and return ``(ref, states, commands)``.
+
+    States are the ``(n, 8)`` NMPC inputs, commands the ``(n, 2)`` outputs; the default set drives.
+    """
+    from ..mpc.rti import RtiController
+    from ..sim import CasadiPlant, run_lap
+
+    with RtiController(spec, theta=catalog[catalog.default]) as ctrl:
+        lap = run_lap(ref, ctrl, CasadiPlant(), duration=duration)
+    a_prev = np.concatenate([[0.0], lap.cmd[:-1, 0]])
+    return ref, np.column_stack([lap.x, a_prev]), lap.cmd
+
+
+def write_demo(folder: str | Path, ref, states: np.ndarray, commands: np.ndarray) -> Path:
+    """Write ``reference.csv``, ``states.csv`` and ``commands_expected.csv`` into ``folder``."""
+    folder = Path(folder)
+    write_reference_csv(folder / "reference.csv", ref)
+    write_states_csv(folder / "states.csv", states)
+    np.savetxt(folder / "commands_expected.csv", np.asarray(commands, float).reshape(-1, 2), delimiter=",",
+               fmt="%.17g", header="a,delta_dot", comments="")
+    return folder
+
+
+# ---------------------------------------------------------------- loading a built package
+
+_dp = C.POINTER(C.c_double)
+
+
+class WmpcTiming(C.Structure):
+    _fields_ = [("n_steps", C.c_long), ("last_ms", C.c_double), ("max_ms", C.c_double),
+                ("total_ms", C.c_double), ("last_qp_ms", C.c_double)]
+
+
+class ControllerLibrary:
+    """Bottom layer: the C API of ``wmpc_controller.h`` with argument types declared."""
+
+    SIGNATURES = {
+        "wmpc_catalog_n_sets": (C.c_int, []),
+        "wmpc_catalog_default_set": (C.c_int, []),
+        "wmpc_catalog_hash": (C.c_char_p, []),
+        "wmpc_catalog_hash32": (C.c_uint32, []),
+        "wmpc_catalog_theta": (C.c_int, [C.c_int, _dp]),
+        "wmpc_controller_create": (C.c_void_p, []),
+        "wmpc_controller_free": (None, [C.c_void_p]),
+        "wmpc_controller_reset": (None, [C.c_void_p]),
+        "wmpc_controller_set_reference": (C.c_int, [C.c_void_p, C.c_int, _dp, _dp, _dp, _dp, _dp, C.c_double,
+                                                    C.c_int]),
+        "wmpc_controller_set_window": (C.c_int, [C.c_void_p, _dp]),
+        "wmpc_controller_select": (C.c_int, [C.c_void_p, C.c_int]),
+        "wmpc_controller_step": (C.c_int, [C.c_void_p, _dp, _dp]),
+        "wmpc_controller_active_set": (C.c_int, [C.c_void_p]),
+        "wmpc_controller_get_info": (None, [C.c_void_p, C.POINTER(WmpcInfo)]),
+        "wmpc_controller_get_timing": (None, [C.c_void_p, C.POINTER(WmpcTiming)]),
+        "wmpc_controller_rti": (C.c_void_p, [C.c_void_p]),
+        "wmpc_get_plan": (None, [C.c_void_p, _dp, _dp]),
+    }
+
+    def __init__(self, path: str | Path):
+        self.path = Path(path)
+        try:
+            lib = C.CDLL(str(self.path))
+        except OSError as exc:
+            raise BuildError(f"{self.path}: cannot load the controller library: {exc}") from exc
+        for name, (res, args) in self.SIGNATURES.items():
+            try:
+                fn = getattr(lib, name)
+            except AttributeError as exc:
+                raise BuildError(f"{self.path}: symbol {name} missing; not an exported controller library") from exc
+            fn.restype, fn.argtypes = res, args
+            setattr(self, name, fn)
+        self._lib = lib
+
+
+def _ptr(a: np.ndarray):
+    return a.ctypes.data_as(_dp)
+
+
+class ExportedController(Controller):
+    """The exported C package driven from Python (tests, SIL). It runs catalog sets only.
+
+    Build the library with :func:`build_package` and load it with :meth:`load`. Use
+    :class:`~wmpc_fmi.mpc.rti.RtiController` for arbitrary θ (MOBO); this class is for checking what
+    goes on the car.
+
+    Args:
+        library: a loaded :class:`ControllerLibrary`.
+        spec: the OCP the package was generated for (horizon of :meth:`plan`); default from the
+            package's ``manifest.json`` next to the library, else :class:`~wmpc_fmi.mpc.ocp.OcpSpec`.
+
+    Raises:
+        SolverError: ``wmpc_controller_create`` returned NULL.
+    """
+
+    def __init__(self, library: ControllerLibrary, spec: OcpSpec | None = None):
+        self.lib = library
+        n = library.wmpc_catalog_n_sets()
+        self.table = np.zeros((n, len(THETA_NAMES)))
+        for k in range(n):
+            library.wmpc_catalog_theta(k, _ptr(self.table[k]))
+        self.table.setflags(write=False)
+        super().__init__(self.table[library.wmpc_catalog_default_set()])
+        self.spec = spec or _spec_from_manifest(library.path.parent / MANIFEST)
+        self._ctx = library.wmpc_controller_create()
+        if not self._ctx:
+            raise SolverError("wmpc_controller_create returned NULL (out of memory)")
+        self._x = np.zeros(NX)
+        self._cmd = np.zeros(2)
+        self._info = WmpcInfo()
+        self._xp, self._cp, self._ip = _ptr(self._x), _ptr(self._cmd), C.byref(self._info)
+
+    @classmethod
+    def load(cls, path: str | Path, spec: OcpSpec | None = None) -> ExportedController:
+        """Load a built package: its folder (library built by :func:`build_package`) or a library path.
+
+        Raises:
+            BuildError: no built library there, or it is not an exported controller.
+        """
+        path = Path(path)
+        lib = path / LIB_NAME if path.is_dir() else path
+        if not lib.is_file():
+            raise BuildError(f"{lib}: no built controller library; call build_package({str(path)!r}) first")
+        return cls(ControllerLibrary(lib), spec)
+
+    # -- catalog
+    @property
+    def n_sets(self) -> int:
+        return len(self.table)
+
+    @property
+    def catalog_hash(self) -> str:
+        return self.lib.wmpc_catalog_hash().decode()
+
+    @property
+    def hash32(self) -> int:
+        return int(self.lib.wmpc_catalog_hash32())
+
+    @property
+    def default_set(self) -> int:
+        return int(self.lib.wmpc_catalog_default_set())
+
+    @property
+    def active_set(self) -> int:
+        return int(self.lib.wmpc_controller_active_set(self._ctx))
+
+    def select(self, index: int) -> None:
+        """Make catalog set ``index`` active from the next step on.
+
+        Raises:
+            ParameterError: ``index`` is not in the table; the active set stays as it was.
+        """
+        rc = self.lib.wmpc_controller_select(self._ctx, int(index))
+        if rc != 0:
+            raise ParameterError(f"select({index}): no such set (status {StepStatus(rc).name}); valid "
+                                 f"0..{self.n_sets - 1}; set {self.active_set} stays active")
+        self._theta = self.table[int(index)].copy()
+
+    def _set_theta(self, theta: np.ndarray) -> None:
+        hits = np.flatnonzero(np.all(self.table == theta, axis=1))
+        if not len(hits):
+            self._theta = self.table[self.active_set].copy()  # the base class stored theta already
+            raise ParameterError(f"set_theta({theta.tolist()}): not a set of the compiled-in catalog "
+                                 f"({self.n_sets} sets); the exported controller runs catalog sets only, use select()")
+        self.select(int(hits[0]))
+
+    # -- inputs
+    def set_reference(self, ref) -> None:
+        """Give the path to follow (a :class:`wmpc_fmi.track.Reference`).
+
+        Raises:
+            ParameterError: the C side rejected the reference.
+        """
+        arrays = [np.ascontiguousarray(a, dtype=float) for a in (ref.s, ref.x, ref.y, ref.psi, ref.v)]
+        rc = self.lib.wmpc_controller_set_reference(self._ctx, len(arrays[0]), *map(_ptr, arrays),
+                                                    float(ref.length), int(ref.closed))
+        if rc != 0:
+            raise ParameterError(f"reference '{ref.name}' rejected (non-finite values or s not increasing)")
+
+    def _reset(self) -> None:
+        self.lib.wmpc_controller_reset(self._ctx)
+
+    # -- hot path
+    def _step(self, x):
+        self._x[:] = x
+        st = self.lib.wmpc_controller_step(self._ctx, self._xp, self._cp)
+        self.lib.wmpc_controller_get_info(self._ctx, self._ip)
+        i = self._info
+        return StepRecord(self._cmd.copy(), StepStatus(st), i.qp_iter, i.solve_ms, i.s, i.lat_dev, i.vel_dev,
+                          i.v_ref, bool(i.ref_end))
+
+    # -- outputs
+    def timing(self) -> dict[str, float]:
+        """Step-time statistics of the C side since create/reset: n_steps, last/max/mean/last_qp [ms]."""
+        t = WmpcTiming()
+        self.lib.wmpc_controller_get_timing(self._ctx, C.byref(t))
+        return {"n_steps": t.n_steps, "last_ms": t.last_ms, "max_ms": t.max_ms,
+                "mean_ms": t.total_ms / t.n_steps if t.n_steps else 0.0, "last_qp_ms": t.last_qp_ms}
+
+    def plan(self) -> tuple[np.ndarray, np.ndarray]:
+        """Last plan: states ``(N+1, 8)`` and inputs ``(N, 2)``."""
+        xs, us = np.zeros((self.spec.N + 1, NX)), np.zeros((self.spec.N, NU))
+        self.lib.wmpc_get_plan(self.lib.wmpc_controller_rti(self._ctx), _ptr(xs), _ptr(us))
+        return xs, us
+
+    def close(self) -> None:
+        if self._ctx:
+            self.lib.wmpc_controller_free(self._ctx)
+            self._ctx = None
+
+    def __del__(self):
+        try:
+            self.close()
+        except Exception:  # noqa: BLE001 - interpreter shutdown
+            pass
+
+
+def _spec_from_manifest(path: Path) -> OcpSpec:
+    if not path.is_file():
+        return OcpSpec()
+    try:
+        ocp = json.loads(path.read_text()).get("ocp", {})
+        spec = OcpSpec(**ocp)
+    except (OSError, ValueError, TypeError) as exc:
+        raise ConfigError(f"{path}: field 'ocp' unreadable: {exc}") from exc
+    return spec
