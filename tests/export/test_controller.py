@@ -1,0 +1,189 @@
+"""The exported C controller package: catalog header, loader, selection, equivalence, bad input."""
+
+import json
+import re
+
+import numpy as np
+import pytest
+
+from wmpc_fmi.cli import main
+from wmpc_fmi.errors import ParameterError, WmpcError
+from wmpc_fmi.export.controller import ExportedController, build_package, export_controller
+from wmpc_fmi.mpc.catalog import Catalog
+from wmpc_fmi.mpc.controller import Controller
+from wmpc_fmi.mpc.ocp import THETA_EXPERT
+from wmpc_fmi.mpc.rti import RtiController
+from wmpc_fmi.sim import CasadiPlant, ClosedLoop
+from wmpc_fmi.track import load_track
+
+SETS = np.array([THETA_EXPERT,
+                 [4.7, 1.2, 11.9, 5.9, 276.6, 630.2, 1555.4],
+                 [5.8, 3.2, 23.1, 5.5, 350.2, 1295.4, 1984.0]])
+
+
+class Lockstep(Controller):
+    """Steps controller ``a`` (which drives the plant) and ``b`` on the same state and records how far
+    their commands are apart. Set changes go to ``a`` as θ and to ``b`` as a catalog index."""
+
+    def __init__(self, a, b):
+        super().__init__(a.theta)
+        self.a, self.b, self.spec = a, b, a.spec
+        self.max_diff, self.n_compared, self.status, self.loop = 0.0, 0, [], None
+
+    def set_reference(self, ref):
+        self.a.set_reference(ref)
+        self.b.set_reference(ref)
+
+    def _set_theta(self, theta):
+        self.a.set_theta(theta)
+        self.b.select(int(np.flatnonzero(np.all(self.b.table == theta, axis=1))[0]))
+
+    def _reset(self):
+        self.a.reset()
+        self.b.reset()
+
+    def _step(self, x):
+        ra, rb = self.a.step(x), self.b.step(x)
+        self.max_diff = max(self.max_diff, float(np.max(np.abs(ra.cmd - rb.cmd))))
+        self.n_compared += 1
+        self.status.append(int(ra.status))
+        assert ra.status == rb.status
+        return ra
+
+
+def lockstep_loop(ref, a, b, plant):
+    both = Lockstep(a, b)
+    both.loop = ClosedLoop(ref, both, plant)
+    both.loop.reset(0)
+    return both
+
+
+def write_csv(path, rows):
+    path.write_text("\n".join(",".join(str(v) for v in row) for row in rows) + "\n")
+    return path
+
+
+@pytest.fixture(scope="module")
+def package(tmp_path_factory):
+    d = tmp_path_factory.mktemp("controller")
+    cat_file = write_csv(d / "catalog.csv", SETS)
+    pkg = export_controller(cat_file, d / "pkg")
+    build_package(pkg)
+    return pkg, Catalog.load(cat_file)
+
+
+@pytest.fixture
+def controller(package):
+    with ExportedController.load(package[0]) as c:
+        yield c
+
+
+def header_hash(pkg):
+    text = (pkg / "wmpc_catalog.h").read_text()
+    h = re.search(r'#define WMPC_CATALOG_HASH "([0-9a-f]{64})"', text).group(1)
+    h32 = int(re.search(r"#define WMPC_CATALOG_HASH32 (\d+)UL", text).group(1))
+    return h, h32
+
+
+def test_header_hash_is_the_catalog_content_hash(package, tmp_path):
+    pkg, cat = package
+    h, h32 = header_hash(pkg)
+    assert h == Catalog.load(pkg / "catalog.json").content_hash == cat.content_hash
+    assert h32 == cat.hash32
+    assert json.loads((pkg / "manifest.json").read_text())["catalog_hash"] == h
+    changed = SETS.copy()
+    changed[1, 2] += 0.001
+    other = export_controller(write_csv(tmp_path / "changed.csv", changed), tmp_path / "pkg")
+    h2, h2_32 = header_hash(other)
+    assert h2 == Catalog.load(tmp_path / "changed.csv").content_hash
+    assert h2 != h and h2_32 != h32
+
+
+def test_loader_reads_the_compiled_table(package, controller):
+    _, cat = package
+    assert controller.n_sets == len(cat) == 3
+    assert np.array_equal(controller.table, cat.theta)  # the same doubles, not just close
+    assert controller.catalog_hash == cat.content_hash and controller.hash32 == cat.hash32
+    assert controller.active_set == controller.default_set == cat.default
+    assert controller.spec.N == 38
+
+
+def test_select_out_of_range_keeps_the_active_set(controller):
+    controller.select(2)
+    for bad in (3, -1, 1000):
+        assert controller.lib.wmpc_controller_select(controller._ctx, bad) == 7  # WMPC_BAD_ARGUMENT
+        with pytest.raises(ParameterError, match=r"select\(.*\): no such set.*valid 0\.\.2; set 2 stays"):
+            controller.select(bad)
+        assert controller.active_set == 2
+    assert np.array_equal(controller.theta, SETS[2])
+    with pytest.raises(ParameterError, match="catalog sets only"):
+        controller.set_theta([10, 1, 10, 1, 100, 1000, 1000])
+    assert controller.active_set == 2 and np.array_equal(controller.theta, SETS[2])
+    controller.set_theta(SETS[1])  # a catalog row selects its index
+    assert controller.active_set == 1
+
+
+def test_same_commands_as_in_process_on_oval(package):
+    """~12 s on the oval with a set switch every 1.6 s: the exported code gives the in-process commands."""
+    pkg, cat = package
+    with RtiController(theta=cat[cat.default]) as a, ExportedController.load(pkg) as b:
+        both = lockstep_loop(load_track("oval"), a, b, CasadiPlant())
+        for k in range(8):
+            both.loop.run(80, theta=cat[k % len(cat)])
+        assert both.n_compared >= 640
+        assert both.max_diff == 0.0, f"commands differ by {both.max_diff}"
+        assert b.timing()["n_steps"] == both.n_compared
+        assert all(s <= 1 for s in both.status)
+
+
+@pytest.mark.parametrize("rows, match", [
+    ([[40.0, 1, 10, 1, 100, 1000, 1000]], r"set 0: q_xy=40 outside \[1, 30\]"),
+    ([[5.0, 1, 10, 1, 100, 1000]], r"expected 7 columns"),
+    ([[5.0, 1, 10, 1, 100, 1000, 1000], [5.0, "nan", 10, 1, 100, 1000, 1000]], r"set 1: q_psi=nan is not finite"),
+])
+def test_exporter_refuses_bad_catalog(tmp_path, capsys, rows, match):
+    bad = write_csv(tmp_path / "bad.csv", rows)
+    out = tmp_path / "pkg"
+    assert main(["export", "controller", "--catalog", str(bad), "-o", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("wmpc export: error: ") and str(bad) in err and re.search(match, err), err
+    assert "Traceback" not in err and not out.exists()
+
+
+def test_cli_missing_catalog(tmp_path, capsys):
+    assert main(["export", "controller", "--catalog", str(tmp_path / "none.json"), "-o", str(tmp_path)]) == 2
+    assert "cannot read catalog" in capsys.readouterr().err
+
+
+@pytest.fixture(scope="module")
+def paper_catalog():
+    from wmpc_fmi.track import shared_data_dir
+
+    data = shared_data_dir()
+    path = data / "reference" / "paper_catalog_F.csv" if data else None
+    if path is None or not path.is_file():
+        pytest.skip("shared data (paper_catalog_F.csv) not available")
+    return path
+
+
+def test_same_commands_as_in_process_full_monteblanco_lap(paper_catalog, tmp_path):
+    """A full Monteblanco lap with the authors' 26 sets, switching every 1.6 s (the RL switching time).
+
+    About 15 s (two controllers and the plant for ~5000 steps), so it stays in the default suite."""
+    try:
+        ref = load_track("monteblanco")
+    except WmpcError as exc:
+        pytest.skip(f"monteblanco not available: {exc}")
+    cat = Catalog.load(paper_catalog)
+    pkg = export_controller(cat, tmp_path / "pkg")
+    build_package(pkg)
+    n_lap = int(np.ceil(ref.length / np.mean(ref.v) / 0.02)) + 200
+    with RtiController(theta=cat[cat.default]) as a, ExportedController.load(pkg) as b:
+        both = lockstep_loop(ref, a, b, CasadiPlant())
+        k, distance = 0, 0.0
+        while both.n_compared < n_lap:
+            distance += both.loop.run(80, theta=cat[(7 * k) % len(cat)]).distance
+            k += 1
+        assert distance > ref.length  # a full lap, every set driven
+        assert both.max_diff == 0.0, f"commands differ by {both.max_diff}"
+        assert sum(1 for s in both.status if s > 1) == 0

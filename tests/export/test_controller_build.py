@@ -1,0 +1,93 @@
+"""The exported package builds on its own (Makefile and CMake, strict C99) and its replay program works."""
+
+import shutil
+import subprocess
+
+import numpy as np
+import pytest
+
+from wmpc_fmi.export.controller import (
+    ExportedController,
+    build_package,
+    demo_run,
+    export_controller,
+    read_commands_csv,
+    write_states_csv,
+)
+from wmpc_fmi.mpc.catalog import Catalog
+from wmpc_fmi.mpc.ocp import THETA_EXPERT
+from wmpc_fmi.track import load_track
+
+pytestmark = pytest.mark.skipif(shutil.which("make") is None or shutil.which("cc") is None,
+                                reason="needs make and a C compiler")
+
+SETS = np.array([THETA_EXPERT, [4.7, 1.2, 11.9, 5.9, 276.6, 630.2, 1555.4]])
+
+
+def run(cmd, cwd):
+    proc = subprocess.run(cmd, cwd=cwd, capture_output=True, text=True)
+    assert proc.returncode == 0, f"{' '.join(map(str, cmd))} failed:\n{proc.stdout[-3000:]}\n{proc.stderr[-3000:]}"
+    return proc
+
+
+@pytest.fixture(scope="module")
+def package(tmp_path_factory):
+    d = tmp_path_factory.mktemp("controller_build")
+    cat = Catalog(SETS, default=1, source="two sets")
+    demo = demo_run(load_track("oval"), cat, duration=3.0)
+    return export_controller(cat, d / "pkg", demo=demo), demo
+
+
+def test_makefile_builds_strict_and_replays_the_demo(package):
+    pkg, (_, states, expected) = package
+    run(["make", "-s"], pkg)  # -std=c99 -Wall -Wextra -Werror
+    for f in ("libwmpc_controller.a", "libwmpc_controller.so", "wmpc_replay"):
+        assert (pkg / f).is_file()
+    proc = run(["make", "-s", "demo"], pkg)
+    assert f"{len(states)} steps" in proc.stderr
+    out = read_commands_csv(pkg / "demo" / "commands.csv")
+    assert np.array_equal(np.column_stack([out["a"], out["delta_dot"]]), expected)  # the in-process commands
+    assert np.all(out["status"] <= 1) and np.all(out["active_set"] == 1)
+    assert "0 during" in run(["make", "-s", "check"], pkg).stdout  # no allocation in the control period
+
+
+def test_replay_with_set_switches_matches_the_python_loader(package):
+    pkg, (ref, states, _) = package
+    run(["make", "-s", "wmpc_replay"], pkg)
+    sets = (np.arange(len(states)) // 40) % 2
+    sets[60] = 5  # no such set: kept, with a warning
+    write_states_csv(pkg / "switch.csv", states, sets)
+    proc = run(["./wmpc_replay", "demo/reference.csv", "switch.csv", "switch_out.csv"], pkg)
+    assert "no set 5, keeping set 1" in proc.stderr
+    out = read_commands_csv(pkg / "switch_out.csv")
+    with ExportedController.load(build_package(pkg)) as c:
+        c.set_reference(ref)
+        cmds, active = [], []
+        for x, k in zip(states, sets):
+            if k != c.active_set and k < c.n_sets:
+                c.select(int(k))
+            cmds.append(c.step(x).cmd)
+            active.append(c.active_set)
+    assert np.array_equal(np.column_stack([out["a"], out["delta_dot"]]), np.array(cmds))
+    assert np.array_equal(out["active_set"], active)
+
+
+def test_replay_rejects_bad_states(package, tmp_path):
+    pkg, _ = package
+    run(["make", "-s", "wmpc_replay"], pkg)
+    (tmp_path / "bad.csv").write_text("1,2,3\n")
+    proc = subprocess.run([str(pkg / "wmpc_replay"), str(pkg / "demo" / "reference.csv"), str(tmp_path / "bad.csv"),
+                           str(tmp_path / "o.csv")], capture_output=True, text=True)
+    assert proc.returncode == 1 and "need rows of 8 state values" in proc.stderr
+
+
+@pytest.mark.skipif(shutil.which("cmake") is None, reason="needs cmake")
+def test_cmake_builds_and_replays(package, tmp_path):
+    pkg, (_, _, expected) = package
+    build = tmp_path / "build-cmake"
+    run(["cmake", "-S", str(pkg), "-B", str(build)], tmp_path)
+    run(["cmake", "--build", str(build)], tmp_path)
+    run(["ctest", "--output-on-failure"], build)  # alloc_check
+    run([str(build / "wmpc_replay"), "demo/reference.csv", "demo/states.csv", str(tmp_path / "c.csv")], pkg)
+    out = read_commands_csv(tmp_path / "c.csv")
+    assert np.array_equal(np.column_stack([out["a"], out["delta_dot"]]), expected)
