@@ -155,6 +155,11 @@ def test_cli_missing_catalog(tmp_path, capsys):
     assert "cannot read catalog" in capsys.readouterr().err
 
 
+def _progress(s, length):
+    ds = np.diff(s)
+    return float(np.sum(np.where(ds < -length / 2, ds + length, ds)))
+
+
 @pytest.fixture(scope="module")
 def paper_catalog():
     from wmpc_fmi.track import shared_data_dir
@@ -169,7 +174,7 @@ def paper_catalog():
 def test_same_commands_as_in_process_full_monteblanco_lap(paper_catalog, tmp_path):
     """A full Monteblanco lap with the authors' 26 sets, switching every 1.6 s (the RL switching time).
 
-    About 15 s (two controllers and the plant for ~5000 steps), so it stays in the default suite."""
+    About 16 s (two controllers and the plant for ~5000 steps), so it stays in the default suite."""
     try:
         ref = load_track("monteblanco")
     except WmpcError as exc:
@@ -177,13 +182,12 @@ def test_same_commands_as_in_process_full_monteblanco_lap(paper_catalog, tmp_pat
     cat = Catalog.load(paper_catalog)
     pkg = export_controller(cat, tmp_path / "pkg")
     build_package(pkg)
-    n_lap = int(np.ceil(ref.length / np.mean(ref.v) / 0.02)) + 200
     with RtiController(theta=cat[cat.default]) as a, ExportedController.load(pkg) as b:
         both = lockstep_loop(ref, a, b, CasadiPlant())
-        k, distance = 0, 0.0
-        while both.n_compared < n_lap:
-            distance += both.loop.run(80, theta=cat[(7 * k) % len(cat)]).distance
+        k, s = 0, [0.0]
+        while (progress := _progress(s, ref.length)) < ref.length and k < 150:
+            s.extend(both.loop.run(80, theta=cat[(7 * k) % len(cat)]).s)
             k += 1
-        assert distance > ref.length  # a full lap, every set driven
+        assert progress >= ref.length  # a full lap, every set driven
         assert both.max_diff == 0.0, f"commands differ by {both.max_diff}"
-        assert sum(1 for s in both.status if s > 1) == 0
+        assert all(st <= 1 for st in both.status)  # no fallback steps either
