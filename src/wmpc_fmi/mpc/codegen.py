@@ -9,11 +9,19 @@ from __future__ import annotations
 
 import logging
 import shutil
+import tempfile
 from pathlib import Path
 
 import casadi as ca
 
-from ..common.build import CASADI_DIR, CASADI_INCLUDE, CONTROLLER_EXPORT_DIR, cache_dir, compile_shared_library, digest
+from ..common.build import (
+    CASADI_DIR,
+    CASADI_INCLUDE,
+    CONTROLLER_EXPORT_DIR,
+    cache_dir,
+    compile_shared_library,
+    source_hash,
+)
 from .ocp import NU, NX, THETA_EXPERT, OcpSpec, discrete_dynamics, gg_constraint
 
 log = logging.getLogger(__name__)
@@ -81,29 +89,28 @@ def generate(spec: OcpSpec, out_dir: Path) -> list[Path]:
     return [out_dir / "wmpc_model.c", out_dir / "wmpc_rti.c"]
 
 
-def source_digest(spec: OcpSpec) -> str:
-    driver = b"".join((DRIVER_DIR / n).read_bytes() for n in DRIVER_SOURCES)
-    return digest(spec.digest(), dims_header(spec), driver, ca.__version__)
-
-
 def build(spec: OcpSpec, *, force: bool = False) -> Path:
-    """Generate and compile the RTI library for ``spec``, reusing a cached build with the same hash.
+    """Generate and compile the RTI library for ``spec``, reusing a cached build of identical sources.
+
+    The cache key is the hash of every generated and copied source plus the compiler flags, so a
+    change of the model, the limits or the driver always rebuilds.
 
     Returns:
         Path of ``libwmpc_rti.so``.
     Raises:
         BuildError: compilation failed.
     """
-    folder = cache_dir() / f"rti_{source_digest(spec)}"
-    lib = folder / LIB_NAME
-    if lib.exists() and not force:
-        return lib
-    tmp = folder.with_suffix(".tmp")
-    shutil.rmtree(tmp, ignore_errors=True)
-    sources = generate(spec, tmp)
-    log.info("building the RTI solver in %s", folder)
-    compile_shared_library(sources, tmp / LIB_NAME, include_dirs=[tmp, CASADI_INCLUDE], libs=["hpipm", "blasfeo"],
-                           lib_dirs=[CASADI_DIR], cflags=RTI_CFLAGS)
-    shutil.rmtree(folder, ignore_errors=True)
-    tmp.rename(folder)
+    root = cache_dir()
+    with tempfile.TemporaryDirectory(dir=root) as tmp:
+        sources = generate(spec, Path(tmp))
+        key = source_hash(*sorted(Path(tmp).iterdir()), extra=" ".join(RTI_CFLAGS) + ca.__version__)[:16]
+        folder = root / f"rti_{key}"
+        lib = folder / LIB_NAME
+        if lib.exists() and not force:
+            return lib
+        log.info("building the RTI solver in %s", folder)
+        compile_shared_library(sources, Path(tmp) / LIB_NAME, include_dirs=[tmp, CASADI_INCLUDE],
+                               libs=["hpipm", "blasfeo"], lib_dirs=[CASADI_DIR], cflags=RTI_CFLAGS)
+        shutil.rmtree(folder, ignore_errors=True)
+        shutil.copytree(tmp, folder)
     return lib

@@ -115,12 +115,14 @@ def discrete_dynamics(spec: OcpSpec) -> ca.Function:
 
 
 def gg_terms(spec: OcpSpec, x) -> tuple:
-    """The two terms whose squares sum to the combined-acceleration ratio: ``(a/ax, v r/ay)``."""
+    """The two terms whose squares sum to the combined-acceleration ratio: ``(a/a_x,lim, v r/a_y)``
+    (see :func:`wmpc_fmi.vehicle.model.gg_ratio_expr`)."""
     from ..vehicle.model import piecewise_linear
 
     p = spec.vehicle
     v, r, a = x[3], x[5], x[7]
-    return (a / piecewise_linear(v, p.ggv.v, p.ggv.ax_max), v * r / piecewise_linear(v, p.ggv.v, p.ggv.ay_max))
+    ax = ca.if_else(a >= 0, piecewise_linear(v, p.ggv.v, p.ggv.ax_max), -piecewise_linear(v, p.ggv.v, p.ggv.ax_min))
+    return (a / ax, v * r / piecewise_linear(v, p.ggv.v, p.ggv.ay_max))
 
 
 def gg_constraint(spec: OcpSpec) -> ca.Function:

@@ -154,13 +154,21 @@ def piecewise_linear(v, xs, ys):
 
 
 def gg_ratio_expr(p: VehicleParams, v_lon, r, a):
-    """Combined-acceleration ratio ``(a/a_x,max(v))^2 + (v r / a_y,max(v))^2`` (DESIGN.md); ≤ 1 is allowed."""
-    ax = piecewise_linear(v_lon, p.ggv.v, p.ggv.ax_max)
+    """Combined-acceleration ratio ``(a/a_x,lim(v))^2 + (v r / a_y,max(v))^2`` (DESIGN.md); ≤ 1 is allowed.
+
+    ``a_x,lim`` is the g-g-v table's ``a_x,max(v)`` when accelerating and ``|a_x,min(v)|`` when braking,
+    the same limits the reference velocity profile uses (with ``a_x,max`` on both sides the NMPC could
+    not brake as hard as its reference asks and overshot corners). The ratio stays C1 at ``a = 0``.
+    """
+    ax_acc = piecewise_linear(v_lon, p.ggv.v, p.ggv.ax_max)
+    ax_brk = -piecewise_linear(v_lon, p.ggv.v, p.ggv.ax_min)
     ay = piecewise_linear(v_lon, p.ggv.v, p.ggv.ay_max)
-    return (a / ax) ** 2 + (v_lon * r / ay) ** 2
+    return (a / ca.if_else(a >= 0, ax_acc, ax_brk)) ** 2 + (v_lon * r / ay) ** 2
 
 
 def gg_ratio(p: VehicleParams, v_lon, r, a):
     """Numeric combined-acceleration ratio for arrays (same formula as :func:`gg_ratio_expr`)."""
     v_lon = np.asarray(v_lon, float)
-    return (np.asarray(a) / p.ggv.ax_max_at(v_lon)) ** 2 + (v_lon * np.asarray(r) / p.ggv.ay_max_at(v_lon)) ** 2
+    a = np.asarray(a, float)
+    ax = np.where(a >= 0, p.ggv.ax_max_at(v_lon), -p.ggv.ax_min_at(v_lon))
+    return (a / ax) ** 2 + (v_lon * np.asarray(r) / p.ggv.ay_max_at(v_lon)) ** 2

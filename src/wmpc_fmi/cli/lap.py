@@ -1,0 +1,84 @@
+"""``wmpc lap``: one closed-loop lap of the NMPC with a fixed weight set."""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+from ..errors import ConfigError
+
+
+def register(sub) -> None:
+    p = sub.add_parser("lap", help="drive a closed-loop lap with a fixed weight set θ")
+    p.add_argument("--track", required=True, help="built-in track name or file (see `wmpc track list`)")
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--theta", help='weights "q_xy,q_psi,q_v,r_j,r_w,L1,L2"')
+    g.add_argument("--catalog", help="catalog JSON or headerless 7-column CSV")
+    p.add_argument("--set", type=int, default=None, help="set index in --catalog (default: its default set)")
+    p.add_argument("--duration", type=float, default=110.0, help="simulated seconds [s]")
+    p.add_argument("--start-index", type=int, default=0, help="reference point to start from")
+    p.add_argument("--solver", choices=("rti", "reference"), default="rti")
+    p.add_argument("--plant", choices=("casadi", "fmu"), default="casadi",
+                   help="in-process plant or the project's plant FMU stepped by fmpy")
+    p.add_argument("--plant-fmu", help="your own FMI 2.0 co-simulation plant FMU (needs --plant-map)")
+    p.add_argument("--plant-map", help="YAML mapping your FMU's variables to the controller's signals")
+    p.add_argument("--out", default="out/lap", help="output folder")
+    p.add_argument("--plot", action="store_true", help="write lap.png")
+    p.set_defaults(func=run)
+
+
+def _theta(args):
+    from ..mpc.catalog import Catalog
+    from ..mpc.ocp import THETA_EXPERT, parse_theta
+
+    if args.theta:
+        return parse_theta(args.theta), {"theta": args.theta}
+    if args.catalog:
+        cat = Catalog.load(args.catalog)
+        k = cat.default if args.set is None else args.set
+        return cat[k], {"catalog": str(args.catalog), "set": k, "catalog_hash": cat.content_hash}
+    if args.set is not None:
+        raise ConfigError("--set needs --catalog")
+    return THETA_EXPERT, {"theta": "expert"}
+
+
+def run(args) -> int:
+    from ..mpc.ocp import OcpSpec
+    from ..sim import make_plant, run_lap
+    from ..sim.plot import plot_lap
+    from ..track import load_track
+
+    ref = load_track(args.track)
+    theta, origin = _theta(args)
+    spec = OcpSpec()
+    if args.solver == "rti":
+        from ..mpc.rti import RtiController as Ctrl
+    else:
+        from ..mpc.reference import ReferenceController as Ctrl
+    if args.plant_fmu or args.plant_map:
+        if not (args.plant_fmu and args.plant_map):
+            raise ConfigError("--plant-fmu and --plant-map go together")
+        plant = make_plant("fmu", fmu_path=args.plant_fmu, mapping=args.plant_map)
+        plant_name = f"fmu:{args.plant_fmu}"
+    else:
+        plant = make_plant(args.plant)
+        plant_name = args.plant
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    with Ctrl(spec, theta=theta) as ctrl:
+        log = run_lap(ref, ctrl, plant, duration=args.duration, start_index=args.start_index)
+    plant.close()
+    summary = log.summary()
+    summary.update({"track": ref.name, "solver": args.solver, "plant": plant_name, "theta": [float(v) for v in theta],
+                    "duration_s": args.duration, "total_wall_s": time.perf_counter() - t0, **origin})
+    (out / "summary.json").write_text(json.dumps(summary, indent=1))
+    log.to_npz(out / "log.npz")
+    if args.plot:
+        plot_lap(log, ref, out / "lap.png", title=f"{ref.name} — {args.solver}, θ={origin}")
+    print(f"{ref.name}: rms_lat {summary['rms_lat_m']:.3f} m, max |lat| {summary['max_abs_lat_m']:.3f} m, "
+          f"rms_vel {summary['rms_vel_mps']:.3f} m/s, max gg {summary['max_gg_ratio']:.3f}, "
+          f"feasible {summary['feasible']}, solve median {summary['solve_ms']['median']:.3f} ms "
+          f"(p99 {summary['solve_ms']['p99']:.3f}), wall {summary['wall_s']:.2f} s -> {out / 'summary.json'}")
+    return 0
