@@ -1,0 +1,131 @@
+"""The fast RTI NMPC: tracking, weights switching, status and fallbacks, and the reference solver."""
+
+import numpy as np
+import pytest
+
+from wmpc_fmi.errors import ParameterError
+from wmpc_fmi.mpc.controller import StepStatus
+from wmpc_fmi.mpc.ocp import THETA_EXPERT, OcpSpec
+from wmpc_fmi.mpc.rti import RtiController
+from wmpc_fmi.sim import CasadiPlant, ClosedLoop, StopRule, run_lap
+from wmpc_fmi.track import load_track
+
+
+@pytest.fixture(scope="module")
+def oval():
+    return load_track("oval")
+
+
+@pytest.fixture(scope="module")
+def ctrl():
+    c = RtiController()
+    yield c
+    c.close()
+
+
+def test_tracks_the_oval(oval, ctrl):
+    ctrl.set_theta(THETA_EXPERT)
+    log = run_lap(oval, ctrl, CasadiPlant(), duration=30.0)
+    s = log.summary()
+    assert s["steps"] == 1500
+    assert s["solver_failures"] == 0
+    assert s["max_abs_lat_m"] < 2.0
+    assert s["rms_vel_mps"] < 1.5
+    assert s["max_gg_ratio"] < 1.05
+    assert s["distance_m"] > 0.9 * np.sum(oval.v[:1] * 30.0) * 0.5  # it drives, not stands
+
+
+def test_weights_change_behaviour_without_rebuild(oval, ctrl):
+    loop = ClosedLoop(oval, ctrl, CasadiPlant())
+    res = {}
+    for name, theta in {"tight": [30, 1, 1, 2, 100, 1000, 1000], "loose": [1, 1, 30, 2, 100, 1000, 1000]}.items():
+        loop.reset(100)
+        res[name] = loop.run(750, theta=theta).summary()
+    # more position weight -> smaller lateral error; more velocity weight -> smaller velocity error
+    assert res["tight"]["rms_lat_m"] < res["loose"]["rms_lat_m"]
+    assert res["loose"]["rms_vel_mps"] < res["tight"]["rms_vel_mps"]
+
+
+def test_out_of_bounds_theta_rejected_and_kept(ctrl):
+    before = ctrl.theta
+    with pytest.raises(ParameterError, match="r_w=1000"):
+        ctrl.set_theta([5, 1, 15, 4, 1000, 1000, 1000])
+    np.testing.assert_allclose(ctrl.theta, before)
+
+
+def test_nan_state_gives_fallback_not_crash(oval, ctrl):
+    loop = ClosedLoop(oval, ctrl, CasadiPlant())
+    loop.reset(0)
+    loop.run(50)
+    x = np.r_[loop.plant.x, loop.a]
+    good = ctrl.step(x)
+    assert good.status.ok
+    bad = x.copy()
+    bad[3] = np.nan
+    rec = ctrl.step(bad)
+    assert rec.status == StepStatus.NAN_STATE
+    assert np.all(np.isfinite(rec.cmd))
+    # the fallback follows the last plan: close to the last good command
+    assert abs(rec.cmd[1] - good.cmd[1]) < 0.05
+    # and the controller recovers at the next good state
+    assert ctrl.step(x).status.ok
+
+
+def test_safe_stop_after_long_outage(oval, ctrl):
+    loop = ClosedLoop(oval, ctrl, CasadiPlant())
+    loop.reset(0)
+    loop.run(20)
+    bad = np.full(8, np.nan)
+    statuses = [ctrl.step(bad) for _ in range(200)]
+    assert statuses[0].status == StepStatus.NAN_STATE
+    last = statuses[-1]
+    assert last.status == StepStatus.SAFE_STOP
+    assert last.cmd[0] == pytest.approx(-3.0) and last.cmd[1] == 0.0
+
+
+def test_no_reference_status():
+    c = RtiController()
+    rec = c.step(np.array([0, 0, 0, 10, 0, 0, 0, 0.0]))
+    assert rec.status == StepStatus.NO_REFERENCE
+    assert np.all(np.isfinite(rec.cmd))
+    c.close()
+
+
+def test_open_reference_end_is_flagged():
+    from wmpc_fmi.track import reference_from_path
+
+    s = np.linspace(0, 300, 301)
+    ref = reference_from_path(s, np.zeros_like(s), name="line", closed=False)
+    c = RtiController()
+    loop = ClosedLoop(ref, c, CasadiPlant())
+    loop.reset(0)
+    log = loop.run(5000)
+    # the run stops once the horizon (v Tp ahead) passes the end of the reference
+    assert log.t[-1] < 100
+    assert log.s[-1] > 300 - 37.5 * 3.04 - 10
+    c.close()
+
+
+def test_window_is_time_resampled(oval, ctrl):
+    ctrl.set_reference(oval)
+    ctrl.reset()
+    x = np.r_[oval.x[0], oval.y[0], oval.psi[0], oval.v[0], 0, 0, 0, 0]
+    w = ctrl.reference_window(x)
+    assert w.shape == (39, 4)
+    step = np.hypot(np.diff(w[:, 0]), np.diff(w[:, 1]))
+    # consecutive nodes are Ts apart in time: distance = v * Ts
+    np.testing.assert_allclose(step, 0.5 * (w[:-1, 3] + w[1:, 3]) * 0.08, rtol=0.05)
+
+
+def test_reference_solver_agrees_with_rti(oval):
+    from wmpc_fmi.mpc.reference import ReferenceController
+
+    results = {}
+    for cls in (RtiController, ReferenceController):
+        with cls(OcpSpec(), theta=THETA_EXPERT) as c:
+            loop = ClosedLoop(oval, c, CasadiPlant())
+            loop.reset(50, x0=None)
+            results[cls.__name__] = loop.run(100, stop=StopRule(max_lat_dev=2.0))
+    a, b = results["RtiController"], results["ReferenceController"]
+    assert np.max(np.abs(a.lat_dev - b.lat_dev)) < 0.02
+    assert np.max(np.abs(a.vel_dev - b.vel_dev)) < 0.05
