@@ -1,27 +1,85 @@
-"""``make demo``: the project's main job, end to end on what exists."""
+"""``make demo``: the project's main job on a fresh machine, end to end on the built-in tracks.
+
+Steps (each prints one line and writes into ``--out``): plot the built-in tracks, build the plant FMU,
+export the NMPC with the shipped catalog as a C package, drive a lap with the exported controller on
+the FMU plant, and (when the SIL part is present) the software-in-the-loop run over CAN.
+"""
 
 from __future__ import annotations
 
 import argparse
+import json
+import logging
+import time
 from pathlib import Path
 
-import numpy as np
 
-from .vehicle import SIM_DT, load_vehicle_params, param_vector, plant_step_function
+def _catalog():
+    from importlib import resources
+
+    from .mpc.catalog import Catalog, expert_catalog
+
+    f = resources.files("wmpc_fmi.data").joinpath("catalog_default.json")
+    return Catalog.load(str(f)) if f.is_file() else expert_catalog()
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__)
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=Path("out/demo"))
+    ap.add_argument("--track", default="tech")
+    ap.add_argument("--duration", type=float, default=60.0)
     args = ap.parse_args(argv)
-    args.out.mkdir(parents=True, exist_ok=True)
-    p = load_vehicle_params()
-    step = plant_step_function()
-    x = np.array([0, 0, 0, 20.0, 0, 0, 0.02])
-    for _ in range(250):
-        x = np.asarray(step(x, [0.0, 0.0], param_vector(p))[0]).ravel()
-    print(f"vehicle {p.name}: 5 s at 20 m/s with delta=0.02 rad -> x={x[0]:.1f} m y={x[1]:.1f} m, "
-          f"yaw rate {x[5]:.3f} rad/s (dt {SIM_DT} s)")
+    logging.basicConfig(level=logging.WARNING)
+    out = args.out
+    out.mkdir(parents=True, exist_ok=True)
+    rows = []
+    t0 = time.perf_counter()
+
+    from .track import list_builtin, load_track
+    from .track.plot import plot_reference
+
+    for name in list_builtin():
+        plot_reference(load_track(name), out / f"track_{name}.png")
+    rows.append(("tracks", f"{len(list_builtin())} built-in tracks plotted", out))
+
+    from .export.fmu import build_fmu
+
+    fmu = build_fmu(out / "fmu")
+    rows.append(("plant FMU", "FMI 2.0 co-simulation", fmu))
+
+    from .export.controller import ExportedController, build_package, export_controller
+
+    cat = _catalog()
+    pkg = export_controller(cat, out / "controller")
+    build_package(pkg)
+    rows.append(("controller", f"C package, {len(cat)} weight sets, hash {cat.content_hash[:12]}", pkg))
+
+    from .sim import make_plant, run_lap
+    from .sim.plot import plot_lap
+
+    ref = load_track(args.track)
+    plant = make_plant("fmu", fmu_path=fmu)
+    with ExportedController.load(pkg) as ctrl:
+        log = run_lap(ref, ctrl, plant, duration=args.duration)
+    plant.close()
+    s = log.summary()
+    (out / "lap_summary.json").write_text(json.dumps(s, indent=1))
+    plot_lap(log, ref, out / "lap.png", title=f"{ref.name}: exported NMPC on the plant FMU")
+    rows.append(("lap", f"{ref.name} {args.duration:.0f} s: rms lat {s['rms_lat_m']:.3f} m, rms vel "
+                 f"{s['rms_vel_mps']:.3f} m/s, max gg {s['max_gg_ratio']:.3f}, solve median "
+                 f"{s['solve_ms']['median']:.2f} ms", out / "lap.png"))
+
+    try:
+        from .can import demo as sil_demo
+    except ImportError:
+        sil_demo = None
+    if sil_demo is not None:
+        rows.extend(sil_demo.run(out / "sil", fmu=fmu, package=pkg, track=args.track))
+
+    w = max(len(r[0]) for r in rows)
+    print(f"\nwmpc-fmi demo ({time.perf_counter() - t0:.0f} s)")
+    for name, what, where in rows:
+        print(f"  {name:<{w}}  {what}\n  {'':<{w}}  -> {where}")
     return 0
 
 

@@ -1,0 +1,54 @@
+"""``make bench``: every benchmark of the project, each in its own process, output kept in ``--out``.
+
+Each benchmark compares against its baseline inside the same run (the machines are noisy), so read
+ratios rather than absolute numbers. The figures quoted in ``docs/`` come from these commands.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+#: name -> (module, arguments); a module that is not part of the tree is skipped.
+BENCHMARKS = {
+    "nmpc": ("wmpc_fmi.mpc.bench", ["all"]),
+    "fmu_plant": ("wmpc_fmi.export.fmu_bench", []),
+    "controller_export": ("wmpc_fmi.export.controller_bench", []),
+    "rl_env": ("wmpc_fmi.rl.bench", []),
+    "mobo": ("wmpc_fmi.mobo.bench", []),
+}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", type=Path, default=Path("docs/bench"))
+    ap.add_argument("only", nargs="*", help=f"subset of {sorted(BENCHMARKS)}")
+    args = ap.parse_args(argv)
+    args.out.mkdir(parents=True, exist_ok=True)
+    failed = []
+    for name, (module, extra) in BENCHMARKS.items():
+        if args.only and name not in args.only:
+            continue
+        if importlib.util.find_spec(module) is None:
+            print(f"[bench] {name}: {module} not present, skipped")
+            continue
+        cmd = [sys.executable, "-m", module, *extra]
+        if name == "nmpc":
+            cmd += ["--out", str(args.out)]
+        print(f"[bench] {name}: {' '.join(cmd)}", flush=True)
+        t0 = time.perf_counter()
+        res = subprocess.run(cmd, capture_output=True, text=True)
+        (args.out / f"{name}.txt").write_text(f"$ {' '.join(cmd)}\n{res.stdout}\n{res.stderr[-5000:]}")
+        print(res.stdout.strip()[-2000:])
+        print(f"[bench] {name}: exit {res.returncode} in {time.perf_counter() - t0:.0f} s")
+        if res.returncode:
+            failed.append(name)
+    return 1 if failed else 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
