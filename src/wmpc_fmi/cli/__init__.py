@@ -52,6 +52,13 @@ def main(argv: list[str] | None = None) -> int:
     except WmpcError as exc:
         print(f"wmpc {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print(f"wmpc {args.command}: interrupted", file=sys.stderr)
+        return 130
+    except BrokenPipeError:
+        # `wmpc track info ... | head`: the reader left; not an error of ours
+        sys.stderr.close()
+        return 0
 
 
 if __name__ == "__main__":

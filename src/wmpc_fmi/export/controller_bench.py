@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..mpc.catalog import Catalog
+from ..mpc.catalog import Catalog, expert_catalog
 from ..mpc.controller import Controller
 from ..mpc.rti import RtiController
 from ..sim import CasadiPlant, ClosedLoop
@@ -89,7 +89,7 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     data = shared_data_dir()
     cat_path = args.catalog or (data / "reference" / "paper_catalog_F.csv" if data else None)
-    catalog = Catalog.load(cat_path) if cat_path else Catalog(np.array([[5.0, 1.0, 15.0, 4.0, 300.0, 1000.0, 1000.0]]))
+    catalog = Catalog.load(cat_path) if cat_path else expert_catalog()
     ref = load_track(args.track)
     seconds = args.seconds or ref.length / float(np.mean(ref.v))
     n = int(round(seconds / 0.02))
