@@ -121,9 +121,12 @@ class EnvOptions:
         max_lat_dev: |lateral deviation| [m] that ends an episode (terminated).
         random_start: start at a random reference point (else point ``start_index``).
         start_index: start point when ``random_start`` is False.
-        usage_lon: fraction of the longitudinal g-g-v limits for computed speed profiles (built-in and
-            racetrack-database tracks). 0.7 keeps braking within the NMPC's g-g circle (2.5 m/s^2 above
-            11 m/s); the full profile brakes at 3.5 m/s^2, which no weight set can follow (docs/rl.md).
+        usage_lat, usage_lon: fractions of the lateral and longitudinal g-g-v limits for computed speed
+            profiles (built-in and racetrack-database tracks; files with a speed keep theirs). 0.85 is
+            what MOBO optimises the catalog on (``training/mobo_*.yaml`` ``track_options``). The full
+            profile (1.0) sits on the g-g limit by construction: the expert set then reaches a g-g
+            ratio of 1.02 on ``tech`` and 1.01 on ``flow`` in a 110 s lap, against 0.999 at 0.85
+            (docs/rl.md).
         observation: observation layout and bounds.
         reward: reward options.
     """
@@ -134,7 +137,8 @@ class EnvOptions:
     max_lat_dev: float = 2.0
     random_start: bool = True
     start_index: int = 0
-    usage_lon: float = 0.7
+    usage_lat: float = 0.85
+    usage_lon: float = 0.85
     observation: ObservationOptions = field(default_factory=ObservationOptions)
     reward: RewardOptions = field(default_factory=RewardOptions)
 
@@ -151,8 +155,9 @@ class EnvOptions:
             problems.append(f"episode_length={self.episode_length!r} must be an integer >= 1")
         if not self.max_lat_dev > 0:
             problems.append(f"max_lat_dev={self.max_lat_dev} must be > 0")
-        if not 0 < self.usage_lon <= 1:
-            problems.append(f"usage_lon={self.usage_lon} must be in (0, 1]")
+        for name in ("usage_lat", "usage_lon"):
+            if not 0 < getattr(self, name) <= 1:
+                problems.append(f"{name}={getattr(self, name)} must be in (0, 1]")
         if problems:
             raise ConfigError("env: " + "; ".join(problems))
 
@@ -249,7 +254,7 @@ class TrainConfig:
         if not (isinstance(self.eval_every, int) and self.eval_every >= 0):
             problems.append(f"eval_every={self.eval_every!r} must be an integer >= 0")
         if problems:
-            raise ConfigError(f"{self.source or 'config'}: " + "; ".join(problems))
+            raise ConfigError("; ".join(problems))
 
     def to_dict(self) -> dict:
         d = dataclasses.asdict(self)
@@ -316,7 +321,10 @@ def _coerce(cls, raw: dict, where: str, problems: list):
     try:
         return cls(**kw)
     except ConfigError as exc:
-        problems.append(f"{where}: {exc}")
+        msg = str(exc)
+        own = where.rsplit(".", 1)[-1] + ": "
+        msg = msg[len(own):] if msg.startswith(own) else msg
+        problems.append(msg if where == "run" else f"{where}: {msg}")
     except TypeError as exc:
         problems.append(f"{where}: {exc}")
     return None
@@ -344,21 +352,20 @@ def config_from_dict(raw: dict, *, source: str = "config", smoke: bool | None = 
         if not isinstance(smoke_section, dict):
             raise ConfigError(f"{source}: 'smoke' must be a mapping")
         raw = _merge(raw, smoke_section)
-    top = _check_keys(TrainConfig, raw, source, problems)
-    env_raw = _check_keys(EnvOptions, top.pop("env", {}) or {}, f"{source}: env", problems)
+    top = _check_keys(TrainConfig, raw, "top level", problems)
+    env_raw = _check_keys(EnvOptions, top.pop("env", {}) or {}, "env", problems)
     sub = {}
     for key, cls in _ENV_NESTED.items():
-        part = _check_keys(cls, env_raw.pop(key, {}) or {}, f"{source}: env.{key}", problems)
+        part = _check_keys(cls, env_raw.pop(key, {}) or {}, f"env.{key}", problems)
         sub[key] = _coerce(cls, part, f"env.{key}", problems)
     env = _coerce(EnvOptions, {**env_raw, **{k: v for k, v in sub.items() if v is not None}}, "env", problems)
-    ppo_raw = _check_keys(PpoOptions, top.pop("ppo", {}) or {}, f"{source}: ppo", problems)
+    ppo_raw = _check_keys(PpoOptions, top.pop("ppo", {}) or {}, "ppo", problems)
     ppo = _coerce(PpoOptions, ppo_raw, "ppo", problems)
     for k in ("name", "out_dir", "catalog"):
         if k in top and top[k] is not None and not isinstance(top[k], str):
-            problems.append(f"{source}: {k}: expected a string, got {top[k]!r}")
-    if problems:
-        raise ConfigError(f"{source}: " + "; ".join(problems))
-    cfg = _coerce(TrainConfig, {**top, "env": env, "ppo": ppo}, "run", problems)
+            problems.append(f"{k}: expected a string, got {top[k]!r}")
+    # the top-level fields are checked even when a section failed, so one message lists everything
+    cfg = _coerce(TrainConfig, {**top, "env": env or EnvOptions(), "ppo": ppo or PpoOptions()}, "run", problems)
     if problems or cfg is None:
         raise ConfigError(f"{source}: " + "; ".join(problems))
     return dataclasses.replace(cfg, source=source)

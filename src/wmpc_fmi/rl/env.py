@@ -119,7 +119,7 @@ class WmpcEnv(gym.Env):
             refs = []
             for name in self.options.tracks:
                 try:
-                    refs.append(load_track(name, usage_lon=self.options.usage_lon))
+                    refs.append(load_track(name, usage_lat=self.options.usage_lat, usage_lon=self.options.usage_lon))
                 except (ValueError, OSError) as exc:
                     raise ConfigError(f"env.tracks: cannot load track {name!r}: {exc}") from exc
             references = refs

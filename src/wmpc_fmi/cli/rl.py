@@ -1,0 +1,128 @@
+"""``wmpc rl``: train a PPO weight-set policy, evaluate it the paper's way, export it to ONNX, and
+benchmark the environment."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+
+def _train(args: argparse.Namespace) -> int:
+    import dataclasses
+
+    from ..rl.config import load_config
+    from ..rl.train import train
+
+    cfg = load_config(args.config)
+    if args.steps:
+        cfg = dataclasses.replace(cfg, total_timesteps=int(args.steps))
+    if args.n_envs:
+        cfg = dataclasses.replace(cfg, n_envs=int(args.n_envs))
+    if args.catalog:
+        cfg = dataclasses.replace(cfg, catalog=args.catalog)
+    res = train(cfg, args.out, resume=args.resume, tracks=args.tracks, progress_bar=not args.no_progress)
+    print(f"trained {res.steps_this_run} steps ({res.num_timesteps} in all) in {res.wall_s:.0f} s: "
+          f"{res.env_steps_per_s:.1f} env steps/s, {res.sim_steps_per_s:.0f} sim steps/s over {res.n_envs} env(s)")
+    print(f"model: {res.model_path}")
+    return 0
+
+
+def _evaluate(args: argparse.Namespace) -> int:
+    from ..rl.config import EnvOptions, load_config
+    from ..rl.evaluate import evaluate
+
+    opts = load_config(args.config).env if args.config else EnvOptions()
+    out = args.out or str(Path("out") / "rl" / "eval" / Path(args.track).stem)
+    s = evaluate(args.policy, catalog=args.catalog, track=args.track, out_dir=out, duration=args.duration,
+                 start_index=args.start_index, seed=args.seed, env_options=opts, figure_prefix=args.prefix)
+    print(f"{s['track']}: nominal front {s['front']}, reference point {s['ref_point']}, HV {s['hv_front']:.5f}")
+    for name, p in s["policies"].items():
+        print(f"  {name:10s} rms_lat {p['rms_lat_m']:.4f} m  rms_vel {p['rms_vel_mps']:.4f} m/s  "
+              f"completed {p['completed']}  dominated {p['dominated']}  exclusive HV {p['exclusive_hv_pct']:+.3f}%")
+    print(f"wrote {out}/results.csv")
+    return 0
+
+
+def _export(args: argparse.Namespace) -> int:
+    from ..mpc.catalog import Catalog
+    from ..rl.onnx_export import export_onnx
+
+    cat = Catalog.load(args.catalog) if args.catalog else None
+    path = export_onnx(args.policy, args.output, catalog=cat, opset=args.opset)
+    print(f"wrote {path}")
+    return 0
+
+
+def _bench(args: argparse.Namespace) -> int:
+    """Env throughput in this process (one core): env steps/s and closed-loop sim steps/s."""
+    import numpy as np
+
+    from ..rl.config import EnvOptions
+    from ..rl.env import WmpcEnv
+
+    env = WmpcEnv(EnvOptions(tracks=tuple(args.tracks)), args.catalog)
+    rng = np.random.default_rng(0)
+    env.reset(seed=0)
+    env.step(0)  # build and warm up
+    n_env = n_sim = 0
+    t0 = time.perf_counter()
+    sim_s = 0.0
+    while n_env < args.steps:
+        _, _, term, trunc, _ = env.step(int(rng.integers(env.action_space.n)))
+        n_env += 1
+        n_sim += len(env.last_log.s)
+        sim_s += env.last_log.wall_s
+        if term or trunc:
+            env.reset()
+    wall = time.perf_counter() - t0
+    env.close()
+    res = {"env_steps": n_env, "sim_steps": n_sim, "wall_s": wall, "env_steps_per_s": n_env / wall,
+           "sim_steps_per_s": n_sim / wall, "closed_loop_only_sim_steps_per_s": n_sim / sim_s,
+           "ms_per_env_step": 1e3 * wall / n_env, "tracks": list(args.tracks)}
+    print(json.dumps(res, indent=1))
+    return 0
+
+
+def register(subparsers) -> None:
+    """Add the ``rl`` command and its sub-commands to the ``wmpc`` parser."""
+    p = subparsers.add_parser("rl", help="RL weight-set policy: train, evaluate, export-onnx, bench",
+                              description=__doc__.splitlines()[0])
+    sub = p.add_subparsers(dest="rl_command", required=True)
+
+    t = sub.add_parser("train", help="train a PPO policy (SMOKE_TEST=1 for a tiny budget)")
+    t.add_argument("--config", required=True, help="training/rl_*.yaml")
+    t.add_argument("--out", help="output folder (default: the config's out_dir or out/rl/<name>)")
+    t.add_argument("--resume", action="store_true", help="continue from the latest checkpoint in --out")
+    t.add_argument("--tracks", nargs="+", help="replace the training tracks (e.g. fine-tuning on another track)")
+    t.add_argument("--steps", type=int, help="total env steps to reach (replaces total_timesteps)")
+    t.add_argument("--n-envs", type=int, help="parallel environments (replaces n_envs)")
+    t.add_argument("--catalog", help="catalog file (default: the config's, else the shipped one)")
+    t.add_argument("--no-progress", action="store_true", help="no progress bar")
+    t.set_defaults(func=_train)
+
+    e = sub.add_parser("evaluate", help="110 s laps: trained, untrained, every catalog set, expert; figures")
+    e.add_argument("--policy", required=True, help="policy .zip (or .onnx: no untrained run)")
+    e.add_argument("--catalog", help="catalog file (default: the shipped one)")
+    e.add_argument("--track", required=True, help="built-in name, file or shared-data name")
+    e.add_argument("--out", help="output folder (default out/rl/eval/<track>)")
+    e.add_argument("--duration", type=float, default=110.0, help="lap duration [s] (default 110)")
+    e.add_argument("--start-index", type=int, default=0, help="reference point to start on")
+    e.add_argument("--seed", type=int, default=0, help="seed of the untrained policy")
+    e.add_argument("--config", help="training config whose env options to use (speed profile, limits)")
+    e.add_argument("--prefix", default="rl_", help="figure file prefix (default rl_)")
+    e.set_defaults(func=_evaluate)
+
+    x = sub.add_parser("export-onnx", help="export a PPO .zip to ONNX (action int64 + logits, opset >= 17)")
+    x.add_argument("policy", help="PPO .zip")
+    x.add_argument("-o", "--output", required=True, help="the .onnx file")
+    x.add_argument("--catalog", help="check the action count against this catalog and store its hash")
+    x.add_argument("--opset", type=int, default=17)
+    x.set_defaults(func=_export)
+
+    b = sub.add_parser("bench", help="env throughput on one core (env steps/s, closed-loop sim steps/s)")
+    b.add_argument("--steps", type=int, default=100, help="env steps to time (default 100)")
+    b.add_argument("--tracks", nargs="+", default=["tech", "flow"])
+    b.add_argument("--catalog", help="catalog file (default: the shipped one)")
+    b.set_defaults(func=_bench)

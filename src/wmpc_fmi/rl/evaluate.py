@@ -1,0 +1,211 @@
+"""The paper's evaluation (section VI): 110 s laps for the trained policy, an untrained policy (random
+initial network, fixed seed), every catalog set as a nominal NMPC and the expert set, on one track.
+
+All runs drive the same environment from the same start point (a nominal NMPC is a policy that
+always picks one set), so they differ only in the weights chosen. A run that leaves the 2 m corridor
+stops there and is marked ``completed = False``; it is left out of the nominal front. The front's
+hypervolume uses the reference point ``1.2 x`` each metric's worst value over the completed nominal
+runs, and each policy's *exclusive* hypervolume is what its point adds to that front.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+import logging
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..mpc.catalog import Catalog
+from ..mpc.ocp import THETA_EXPERT
+from ..sim.metrics import deviation_metrics
+from ..track import load_track
+from ..vehicle import SIM_DT
+from .config import EnvOptions
+from .env import WmpcEnv, resolve_catalog
+from .pareto import dominated_by, exclusive_hypervolume, hypervolume_2d, pareto_mask
+from .policy import ConstantPolicy, SB3Policy, check_action_count, load_policy
+from .reward import mog_reward
+
+logger = logging.getLogger(__name__)
+
+REF_POINT_FACTOR = 1.2
+
+
+@dataclass
+class RunTrace:
+    """Per-step arrays of one evaluation run (``n`` closed-loop steps) and its per-interval actions."""
+
+    name: str
+    kind: str  # trained | untrained | nominal | expert
+    s: np.ndarray
+    x: np.ndarray  # (n, 7) plant states
+    cmd: np.ndarray  # (n, 2)
+    lat_dev: np.ndarray
+    vel_dev: np.ndarray
+    v_ref: np.ndarray
+    gg_ratio: np.ndarray
+    status: np.ndarray
+    action: np.ndarray  # (n,) set index applied at each step
+    rewards: np.ndarray  # (intervals,)
+    completed: bool
+    distance: float
+
+
+def drive(env: WmpcEnv, policy, *, name: str, kind: str, duration: float, start_index: int = 0) -> RunTrace:
+    """Run ``policy`` on ``env``'s first track for ``duration`` seconds from ``start_index``."""
+    n_target = int(round(duration / SIM_DT))
+    obs, _ = env.reset(options={"track": 0, "start_index": start_index})
+    policy.reset()
+    parts, actions, rewards = [], [], []
+    n = 0
+    terminated = False
+    while n < n_target:
+        a = int(policy.step(obs))
+        obs, r, terminated, truncated, info = env.step(a)
+        log = env.last_log
+        parts.append(log)
+        actions.append(np.full(len(log.s), a, dtype=np.int16))
+        rewards.append(r)
+        n += len(log.s)
+        if terminated or truncated:
+            break
+    cat = {k: np.concatenate([getattr(p, k) for p in parts])[:n_target] for k in
+           ("s", "x", "cmd", "lat_dev", "vel_dev", "v_ref", "gg_ratio", "status")}
+    act = np.concatenate(actions)[:n_target]
+    xy = cat["x"][:, :2]
+    dist = float(np.sum(np.hypot(*np.diff(xy, axis=0).T))) if len(xy) > 1 else 0.0
+    return RunTrace(name, kind, cat["s"], cat["x"], cat["cmd"], cat["lat_dev"], cat["vel_dev"], cat["v_ref"],
+                    cat["gg_ratio"], cat["status"], act, np.asarray(rewards), (not terminated) and n >= n_target, dist)
+
+
+def summarize_run(tr: RunTrace, reward_options=None) -> dict:
+    """One row of ``results.csv``."""
+    d = {"name": tr.name, "kind": tr.kind}
+    m = deviation_metrics(tr.lat_dev, tr.vel_dev, tr.gg_ratio)
+    d.update({k: m[k] for k in ("rms_lat_m", "rms_vel_mps", "max_abs_lat_m", "max_abs_vel_mps", "max_gg_ratio")})
+    switches = int(np.sum(np.diff(tr.action) != 0)) if len(tr.action) > 1 else 0
+    d.update({"completed": bool(tr.completed), "duration_s": len(tr.s) * SIM_DT, "distance_m": tr.distance,
+              "solver_failures": int(np.sum(tr.status > 1)), "switches": switches,
+              "sets_used": int(len(np.unique(tr.action))), "mean_interval_reward": float(np.mean(tr.rewards)),
+              "lap_reward_mog": mog_reward(m["rms_lat_m"], m["rms_vel_mps"], reward_options)})
+    return d
+
+
+def untrained_policy(trained: SB3Policy, env: WmpcEnv, seed: int = 0) -> SB3Policy:
+    """A PPO policy with the trained one's architecture and a random initial network (``seed``)."""
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    kwargs = dict(trained.model.policy_kwargs or {})
+    model = PPO("MlpPolicy", DummyVecEnv([lambda: env]), policy_kwargs=kwargs, seed=seed, device="cpu", n_steps=8,
+                batch_size=8)
+    return SB3Policy(model, env.catalog)
+
+
+def evaluate(policy_path: str | Path, *, catalog: Catalog | str | Path | None = None, track: str = "tech",
+             out_dir: str | Path, duration: float = 110.0, start_index: int = 0, seed: int = 0,
+             env_options: EnvOptions | None = None, figures: bool = True, figure_prefix: str = "rl_") -> dict:
+    """Run the paper's comparison on one track and write ``results.csv``, ``summary.json`` and figures.
+
+    Args:
+        policy_path: trained policy (``.zip`` from training or ``.onnx``).
+        catalog: the catalog the policy indexes (``None``: :func:`~wmpc_fmi.rl.env.default_catalog`).
+        track: evaluation track (built-in name, file or shared-data name).
+        out_dir: output folder.
+        duration: lap duration [s] (paper: 110 s = 5500 steps).
+        start_index: reference point the car starts on.
+        seed: seed of the untrained policy's random network.
+        env_options: environment options (the track list is replaced by ``track``; the deviation
+            limit and speed-profile settings are used).
+        figures: draw the figures.
+        figure_prefix: prefix of the figure file names.
+
+    Returns:
+        The summary dict (also in ``summary.json``).
+
+    Raises:
+        PolicyError: the policy's action count differs from the catalog.
+        ConfigError: the track cannot be loaded.
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    cat = resolve_catalog(catalog)
+    pol = load_policy(policy_path, cat)
+    check_action_count(pol.n_actions, cat, where=str(policy_path))
+    base = env_options or EnvOptions()
+    opts = dataclasses.replace(base, tracks=(track,), random_start=False, start_index=start_index,
+                               episode_length=int(math.ceil(duration / base.switching_time)) + 1)
+    ref = load_track(track, usage_lat=opts.usage_lat, usage_lon=opts.usage_lon)
+    # nominal runs use the catalog plus the expert set as one more (never chosen by a policy)
+    ext = Catalog(np.vstack([cat.theta, THETA_EXPERT[None, :]]), cat.default)
+    env = WmpcEnv(opts, ext, references=[ref])
+    runs: list[RunTrace] = []
+    try:
+        runs.append(drive(env, pol, name="trained", kind="trained", duration=duration, start_index=start_index))
+        if isinstance(pol, SB3Policy):
+            base_pol = pol
+        else:
+            base_pol = None
+        if base_pol is not None:
+            env_small = WmpcEnv(opts, cat, references=[ref])
+            runs.append(drive(env, untrained_policy(base_pol, env_small, seed), name="untrained", kind="untrained",
+                              duration=duration, start_index=start_index))
+        for k in range(len(cat)):
+            runs.append(drive(env, ConstantPolicy(k), name=f"set_{k:02d}", kind="nominal", duration=duration,
+                              start_index=start_index))
+        runs.append(drive(env, ConstantPolicy(len(cat)), name="expert", kind="expert", duration=duration,
+                          start_index=start_index))
+    finally:
+        env.close()
+    rows = [summarize_run(r, opts.reward) for r in runs]
+    summary = _front_analysis(rows)
+    summary.update({"track": ref.name, "duration_s": duration, "start_index": start_index, "policy": str(policy_path),
+                    "catalog_hash": cat.content_hash, "catalog_size": len(cat), "usage_lat": opts.usage_lat, "usage_lon": opts.usage_lon})
+    for r in rows:
+        r["exclusive_hv"] = summary["policies"].get(r["name"], {}).get("exclusive_hv", "")
+        r["exclusive_hv_pct"] = summary["policies"].get(r["name"], {}).get("exclusive_hv_pct", "")
+        r["dominated_by"] = summary["policies"].get(r["name"], {}).get("dominated_by", "")
+        r["on_front"] = r["name"] in summary["front"]
+    with (out / "results.csv").open("w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in r.items()})
+    (out / "summary.json").write_text(json.dumps(summary, indent=1))
+    np.savez_compressed(out / "traces.npz", **{f"{r.name}__{k}": getattr(r, k) for r in runs
+                                               for k in ("s", "lat_dev", "vel_dev", "action")})
+    if figures:
+        from .plots import evaluation_figures
+
+        summary["figures"] = [str(p) for p in evaluation_figures(runs, rows, summary, ref, out, prefix=figure_prefix)]
+        (out / "summary.json").write_text(json.dumps(summary, indent=1))
+    return summary
+
+
+def _front_analysis(rows: list[dict]) -> dict:
+    """Nominal front, reference point, hypervolumes and each non-nominal run's exclusive share."""
+    nominal = [r for r in rows if r["kind"] == "nominal" and r["completed"]]
+    if not nominal:
+        return {"front": [], "ref_point": None, "hv_front": 0.0, "policies": {},
+                "note": "no nominal run completed the lap"}
+    Y = np.array([[r["rms_lat_m"], r["rms_vel_mps"]] for r in nominal])
+    ref_point = REF_POINT_FACTOR * Y.max(axis=0)
+    hv = hypervolume_2d(Y, ref_point)
+    front = [nominal[i]["name"] for i in np.flatnonzero(pareto_mask(Y))]
+    pols = {}
+    for r in rows:
+        if r["kind"] == "nominal":
+            continue
+        y = np.array([r["rms_lat_m"], r["rms_vel_mps"]])
+        ex = exclusive_hypervolume(y, Y, ref_point) if r["completed"] else 0.0
+        dom = [nominal[i]["name"] for i in dominated_by(y, Y)]
+        pols[r["name"]] = {"rms_lat_m": r["rms_lat_m"], "rms_vel_mps": r["rms_vel_mps"], "completed": r["completed"],
+                           "exclusive_hv": ex, "exclusive_hv_pct": 100.0 * ex / hv if hv > 0 else 0.0,
+                           "dominated": bool(dom), "dominated_by": " ".join(dom),
+                           "within_spread": bool(np.all(y <= Y.max(axis=0)))}
+    return {"front": front, "ref_point": ref_point.tolist(), "hv_front": hv, "policies": pols}
