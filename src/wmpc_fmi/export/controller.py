@@ -32,6 +32,9 @@ import numpy as np
 
 from .. import __version__
 from ..common.build import CASADI_DIR, CONTROLLER_EXPORT_DIR, compile_shared_library, source_hash
+from ..common.clib import DoublePtr as _dp
+from ..common.clib import as_ptr as _ptr
+from ..common.clib import bind_library
 from ..errors import BuildError, ConfigError, ParameterError, SolverError
 from ..mpc.catalog import Catalog
 from ..mpc.codegen import RTI_CFLAGS, generate
@@ -261,9 +264,6 @@ def write_demo(folder: str | Path, ref, states: np.ndarray, commands: np.ndarray
 
 # ---------------------------------------------------------------- loading a built package
 
-_dp = C.POINTER(C.c_double)
-
-
 class WmpcTiming(C.Structure):
     _fields_ = [("n_steps", C.c_long), ("last_ms", C.c_double), ("max_ms", C.c_double),
                 ("total_ms", C.c_double), ("last_qp_ms", C.c_double)]
@@ -295,22 +295,7 @@ class ControllerLibrary:
 
     def __init__(self, path: str | Path):
         self.path = Path(path)
-        try:
-            lib = C.CDLL(str(self.path))
-        except OSError as exc:
-            raise BuildError(f"{self.path}: cannot load the controller library: {exc}") from exc
-        for name, (res, args) in self.SIGNATURES.items():
-            try:
-                fn = getattr(lib, name)
-            except AttributeError as exc:
-                raise BuildError(f"{self.path}: symbol {name} missing; not an exported controller library") from exc
-            fn.restype, fn.argtypes = res, args
-            setattr(self, name, fn)
-        self._lib = lib
-
-
-def _ptr(a: np.ndarray):
-    return a.ctypes.data_as(_dp)
+        self._lib = bind_library(self, self.path, self.SIGNATURES, "exported controller")
 
 
 class ExportedController(Controller):

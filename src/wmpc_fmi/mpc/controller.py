@@ -66,8 +66,9 @@ class Controller:
 
     def set_theta(self, theta) -> None:
         """Switch the weight set (any step, no rebuild). Raises ParameterError when out of bounds."""
-        self._theta = validate_theta(theta)
-        self._set_theta(self._theta)
+        theta = validate_theta(theta)
+        self._set_theta(theta)  # the backend may refuse it: keep the active set until it has accepted
+        self._theta = theta
 
     def step(self, x: np.ndarray) -> StepRecord:
         """One controller period from the measured NMPC state ``(8,)`` to a command."""

@@ -11,12 +11,13 @@ from pathlib import Path
 
 import numpy as np
 
+from ..common.clib import DoublePtr as _dp
+from ..common.clib import as_ptr as _ptr
+from ..common.clib import bind_library
 from ..errors import ParameterError, SolverError
 from .codegen import build
 from .controller import Controller, StepRecord, StepStatus
 from .ocp import NU, NX, THETA_EXPERT, OcpSpec
-
-_dp = C.POINTER(C.c_double)
 
 
 class WmpcInfo(C.Structure):
@@ -28,30 +29,22 @@ class WmpcInfo(C.Structure):
 class RtiLibrary:
     """Bottom layer: the C API of ``wmpc_rti.h`` with argument types declared."""
 
+    SIGNATURES = {
+        "wmpc_create": (C.c_void_p, []),
+        "wmpc_free": (None, [C.c_void_p]),
+        "wmpc_set_theta": (C.c_int, [C.c_void_p, _dp]),
+        "wmpc_get_theta": (None, [C.c_void_p, _dp]),
+        "wmpc_set_reference": (C.c_int, [C.c_void_p, C.c_int, _dp, _dp, _dp, _dp, _dp, C.c_double, C.c_int]),
+        "wmpc_reference_window": (C.c_int, [C.c_void_p, _dp, _dp, C.POINTER(WmpcInfo)]),
+        "wmpc_set_window": (C.c_int, [C.c_void_p, _dp]),
+        "wmpc_reset": (None, [C.c_void_p]),
+        "wmpc_step": (C.c_int, [C.c_void_p, _dp, _dp, C.POINTER(WmpcInfo)]),
+        "wmpc_get_plan": (None, [C.c_void_p, _dp, _dp]),
+    }
+
     def __init__(self, path: str | Path):
         self.path = Path(path)
-        lib = C.CDLL(str(self.path))
-        sig = {
-            "wmpc_create": (C.c_void_p, []),
-            "wmpc_free": (None, [C.c_void_p]),
-            "wmpc_set_theta": (C.c_int, [C.c_void_p, _dp]),
-            "wmpc_get_theta": (None, [C.c_void_p, _dp]),
-            "wmpc_set_reference": (C.c_int, [C.c_void_p, C.c_int, _dp, _dp, _dp, _dp, _dp, C.c_double, C.c_int]),
-            "wmpc_reference_window": (C.c_int, [C.c_void_p, _dp, _dp, C.POINTER(WmpcInfo)]),
-            "wmpc_set_window": (C.c_int, [C.c_void_p, _dp]),
-            "wmpc_reset": (None, [C.c_void_p]),
-            "wmpc_step": (C.c_int, [C.c_void_p, _dp, _dp, C.POINTER(WmpcInfo)]),
-            "wmpc_get_plan": (None, [C.c_void_p, _dp, _dp]),
-        }
-        for name, (res, args) in sig.items():
-            fn = getattr(lib, name)
-            fn.restype, fn.argtypes = res, args
-            setattr(self, name, fn)
-        self._lib = lib
-
-
-def _ptr(a: np.ndarray):
-    return a.ctypes.data_as(_dp)
+        self._lib = bind_library(self, self.path, self.SIGNATURES, "RTI solver")
 
 
 class RtiController(Controller):
