@@ -45,4 +45,19 @@ def tiny_model(small_catalog, tmp_path_factory):
 def tiny_onnx(tiny_model, small_catalog, tmp_path_factory):
     from wmpc_fmi.rl.onnx_export import export_onnx
 
-    return export_onnx(tiny_model, tmp_path_factory.mktemp("onnx") / "tiny.onnx", catalog=small_catalog)
+    return export_onnx(tiny_model, tmp_path_factory.mktemp("onnx") / "tiny.onnx", catalog=small_catalog,
+                       env_options=EnvOptions(tracks=("oval",), episode_length=6))
+
+
+@pytest.fixture(scope="session")
+def random_raw_observations():
+    """``f(n, n_preview=10, seed=0)``: random SI observations (see :func:`_random_raw_observations`)."""
+    return _random_raw_observations
+
+
+def _random_raw_observations(n: int, n_preview: int = 10, seed: int = 0) -> np.ndarray:
+    """``(n, 3 + 2 n_preview)`` SI observations that also run past every normalisation bound."""
+    rng = np.random.default_rng(seed)
+    cols = [rng.uniform(-2, 45, n), rng.uniform(0, 0.6, n), rng.uniform(0, 1.5, n)]
+    cols += [rng.uniform(-2, 45, n) for _ in range(n_preview)] + [rng.uniform(-1.3, 1.3, n) for _ in range(n_preview)]
+    return np.stack(cols, axis=1).astype(np.float32)

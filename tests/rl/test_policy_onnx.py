@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -9,7 +10,8 @@ import onnx
 import pytest
 
 from wmpc_fmi.mpc.catalog import Catalog
-from wmpc_fmi.rl import EnvOptions, ObservationError, PolicyError, WmpcEnv
+from wmpc_fmi.rl import EnvOptions, ObservationError, ObservationOptions, PolicyError, RewardOptions, WmpcEnv
+from wmpc_fmi.rl.observation import Normalisation
 from wmpc_fmi.rl.onnx_policy import OnnxPolicy
 from wmpc_fmi.rl.policy import SB3Policy, load_policy
 
@@ -25,34 +27,91 @@ def test_graph_is_valid(tiny_onnx, small_catalog):
     meta = {p.key: p.value for p in model.metadata_props}
     assert meta["wmpc.n_actions"] == str(len(small_catalog))
     assert meta["wmpc.catalog_hash"] == small_catalog.content_hash
+    norm = Normalisation.from_options(ObservationOptions(), RewardOptions())
+    np.testing.assert_allclose(json.loads(meta["wmpc.obs_scale"]), norm.scale, rtol=1e-6)
+    assert json.loads(meta["wmpc.obs_names"])[:3] == ["v [m/s]", "rms_lat [m]", "rms_vel [m/s]"]
 
 
-def test_same_actions_on_10000_random_observations(tiny_model, tiny_onnx, small_catalog):
+def test_same_actions_on_10000_random_observations(tiny_model, tiny_onnx, small_catalog, random_raw_observations):
+    """The graph normalises SI observations exactly as the environment does before SB3 sees them."""
     sb3 = SB3Policy.load(tiny_model, small_catalog)
     ort = OnnxPolicy(tiny_onnx, small_catalog)
-    rng = np.random.default_rng(0)
-    space = sb3.model.observation_space
-    obs = rng.uniform(space.low, space.high, size=(10_000, space.shape[0])).astype(np.float32)
-    a_ort, logits = ort.run(obs)
-    a_sb3 = sb3.actions(obs)
+    raw = random_raw_observations(10_000)
+    norm = Normalisation.from_options(ObservationOptions(), RewardOptions())
+    a_ort, logits = ort.run(raw)
+    a_sb3 = sb3.actions(norm(raw))
     assert a_ort.dtype == np.int64 and a_ort.shape == (10_000,)
     np.testing.assert_array_equal(a_ort, a_sb3)
-    np.testing.assert_allclose(logits, sb3.logits(obs), rtol=1e-4, atol=1e-5)
+    np.testing.assert_allclose(logits, sb3.logits(norm(raw)), rtol=1e-4, atol=1e-5)
     assert len(np.unique(a_sb3)) > 1  # a random network does not answer with one set only
+
+
+def test_normalisation_is_inside_the_graph(tiny_onnx, random_raw_observations):
+    ort = OnnxPolicy(tiny_onnx)
+    raw = random_raw_observations(200, seed=3)
+    _, logits = ort.run(raw)
+    # speeds past v_max (40 m/s) clip to 1: the logits do not change
+    fast = raw.copy()
+    fast[:, 0] = 40.0
+    faster = raw.copy()
+    faster[:, 0] = 80.0
+    np.testing.assert_allclose(ort.run(fast)[1], ort.run(faster)[1], rtol=1e-6)
+    # a raw (unscaled) speed of 20 m/s is not the same input as a normalised 0.5 fed raw
+    half = raw.copy()
+    half[:, 0] = 0.5
+    mid = raw.copy()
+    mid[:, 0] = 20.0
+    assert not np.allclose(ort.run(half)[1], ort.run(mid)[1])
+    assert np.all(np.isfinite(logits))
+
+
+def test_env_observation_is_the_normalised_raw_one(oval_env):
+    obs, info = oval_env.reset(seed=0)
+    np.testing.assert_array_equal(obs, oval_env.normalisation(info["raw_observation"]))
+    obs, _, _, _, info = oval_env.step(1)
+    raw = info["raw_observation"]
+    np.testing.assert_array_equal(obs, oval_env.normalisation(raw))
+    assert raw[0] == pytest.approx(oval_env._plant.x[3], rel=1e-6)
+    assert raw[1] == pytest.approx(info["interval"].rms_lat, rel=1e-6)
 
 
 def test_same_actions_along_a_lap(tiny_model, tiny_onnx, small_catalog):
     sb3 = SB3Policy.load(tiny_model, small_catalog)
     ort = OnnxPolicy(tiny_onnx, small_catalog)
     env = WmpcEnv(EnvOptions(tracks=("oval",), episode_length=30, random_start=False), small_catalog)
-    obs, _ = env.reset(seed=0)
+    obs, info = env.reset(seed=0)
     for _ in range(30):
-        a = ort.step(obs)
+        a = ort.step(info["raw_observation"])
         assert a == sb3.step(obs)
-        obs, _, term, trunc, _ = env.step(a)
+        obs, _, term, trunc, info = env.step(a)
         if term or trunc:
             break
     env.close()
+
+
+def test_export_reads_the_run_config(tiny_model, small_catalog, tmp_path):
+    """A policy next to a training config.yaml exports with that run's options and catalog hash."""
+    import shutil
+
+    import yaml
+
+    from wmpc_fmi.rl.config import TrainConfig
+    from wmpc_fmi.rl.onnx_export import export_onnx
+
+    run = tmp_path / "run"
+    (run / "best").mkdir(parents=True)
+    shutil.copy(tiny_model, run / "best" / "best_model.zip")
+    cfg = TrainConfig(env=EnvOptions(tracks=("oval",), reward=RewardOptions(lat_bounds=(0.0, 0.8))))
+    (run / "config.yaml").write_text(yaml.safe_dump({**cfg.to_dict(), "catalog_hash": small_catalog.content_hash}))
+    path = export_onnx(run / "best" / "best_model.zip", tmp_path / "p.onnx")
+    meta = OnnxPolicy(path, small_catalog).metadata
+    assert meta["wmpc.catalog_hash"] == small_catalog.content_hash
+    assert json.loads(meta["wmpc.obs_scale"])[1] == pytest.approx(1 / 0.8)
+    with pytest.raises(PolicyError, match="trained on catalog"):
+        export_onnx(run / "best" / "best_model.zip", tmp_path / "q.onnx", catalog=Catalog(small_catalog.theta[::-1].copy(), 0))
+    with pytest.raises(PolicyError, match="takes 23 observations"):
+        export_onnx(tiny_model, tmp_path / "r.onnx",
+                    env_options=EnvOptions(observation=ObservationOptions(n_preview=5)))
 
 
 def test_wrong_observation_shape(tiny_model, tiny_onnx):
@@ -85,26 +144,27 @@ def test_unknown_policy_file(tmp_path):
 
 @pytest.mark.skipif(not (DATA / "policy.onnx").is_file() or not (DATA / "policy.zip").is_file(),
                     reason="no shipped policy")
-def test_shipped_policy_matches_its_sb3_model():
+def test_shipped_policy_matches_its_sb3_model(random_raw_observations):
     from wmpc_fmi.rl.env import default_catalog
 
     ort = OnnxPolicy(DATA / "policy.onnx")
     sb3 = SB3Policy.load(DATA / "policy.zip")
     assert ort.n_actions == sb3.n_actions
-    rng = np.random.default_rng(1)
-    space = sb3.model.observation_space
-    obs = rng.uniform(space.low, space.high, size=(10_000, space.shape[0])).astype(np.float32)
-    np.testing.assert_array_equal(ort.run(obs)[0], sb3.actions(obs))
+    n_preview = int(ort.metadata["wmpc.n_preview"])
+    raw = random_raw_observations(10_000, n_preview, seed=1)
+    norm = Normalisation(*(np.asarray(json.loads(ort.metadata[f"wmpc.obs_{k}"]), np.float32)
+                           for k in ("scale", "offset", "low", "high")), tuple(json.loads(ort.metadata["wmpc.obs_names"])))
+    np.testing.assert_array_equal(ort.run(raw)[0], sb3.actions(norm(raw)))
     # a short lap on a training track: the two agree at every switching instant
     cat = default_catalog()
     if len(cat) != ort.n_actions:
         pytest.skip(f"default catalog has {len(cat)} sets, the shipped policy {ort.n_actions}")
     env = WmpcEnv(EnvOptions(tracks=("tech",), episode_length=20, random_start=False), cat)
-    obs, _ = env.reset(seed=0)
+    obs, info = env.reset(seed=0)
     for _ in range(20):
-        a = ort.step(obs)
+        a = ort.step(info["raw_observation"])
         assert a == sb3.step(obs)
-        obs, _, term, trunc, _ = env.step(a)
+        obs, _, term, trunc, info = env.step(a)
         if term or trunc:
             break
     env.close()

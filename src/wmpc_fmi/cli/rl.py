@@ -47,10 +47,12 @@ def _evaluate(args: argparse.Namespace) -> int:
 
 def _export(args: argparse.Namespace) -> int:
     from ..mpc.catalog import Catalog
+    from ..rl.config import load_config
     from ..rl.onnx_export import export_onnx
 
     cat = Catalog.load(args.catalog) if args.catalog else None
-    path = export_onnx(args.policy, args.output, catalog=cat, opset=args.opset)
+    opts = load_config(args.config, smoke=False).env if args.config else None
+    path = export_onnx(args.policy, args.output, catalog=cat, env_options=opts, opset=args.opset)
     print(f"wrote {path}")
     return 0
 
@@ -114,10 +116,13 @@ def register(subparsers) -> None:
     e.add_argument("--prefix", default="rl_", help="figure file prefix (default rl_)")
     e.set_defaults(func=_evaluate)
 
-    x = sub.add_parser("export-onnx", help="export a PPO .zip to ONNX (action int64 + logits, opset >= 17)")
+    x = sub.add_parser("export-onnx", help="export a PPO .zip to ONNX (SI observation in, normalised inside; "
+                       "action int64 + logits out; opset >= 17)")
     x.add_argument("policy", help="PPO .zip")
     x.add_argument("-o", "--output", required=True, help="the .onnx file")
     x.add_argument("--catalog", help="check the action count against this catalog and store its hash")
+    x.add_argument("--config", help="training config whose observation options to use "
+                   "(default: the run's config.yaml next to the policy)")
     x.add_argument("--opset", type=int, default=17)
     x.set_defaults(func=_export)
 

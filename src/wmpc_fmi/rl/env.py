@@ -26,7 +26,7 @@ from ..errors import ConfigError
 from ..mpc.catalog import Catalog, expert_catalog
 from ..track import load_track
 from .config import EnvOptions
-from .observation import PolicyError, ReferencePreview, build_observation, observation_bounds, project
+from .observation import Normalisation, PolicyError, ReferencePreview, observation_bounds, project, raw_observation
 from .reward import mog_reward
 
 logger = logging.getLogger(__name__)
@@ -128,6 +128,7 @@ class WmpcEnv(gym.Env):
         self.action_space = spaces.Discrete(len(self.catalog))
         low, high = observation_bounds(self.options.observation)
         self.observation_space = spaces.Box(low, high, dtype=np.float32)
+        self.normalisation = Normalisation.from_options(self.options.observation, self.options.reward)
         self.render_mode = render_mode
         self._controller = self._plant = None
         self._loop = None
@@ -178,7 +179,8 @@ class WmpcEnv(gym.Env):
             options: ``{"track": name or index, "start_index": int}`` to fix the start (both optional).
 
         Returns:
-            ``(observation, info)``; the observation's deviation entries are 0.
+            ``(observation, info)``; the observation's deviation entries are 0. ``info`` has
+            ``track``, ``start_index`` and ``raw_observation`` (the observation in SI units).
         """
         super().reset(seed=seed)
         opts = options or {}
@@ -197,11 +199,15 @@ class WmpcEnv(gym.Env):
         self._s = float(ref.s[start])
         self._steps = 0
         self.last_log = None
-        obs = self._observe(float(x0[3]), 0.0, 0.0)
-        return obs, {"track": ref.name, "start_index": start}
+        obs, raw = self._observe(float(x0[3]), 0.0, 0.0)
+        return obs, {"track": ref.name, "start_index": start, "raw_observation": raw}
 
     def step(self, action):
         """Drive one switching interval with ``catalog[action]``.
+
+        Returns:
+            ``(observation, reward, terminated, truncated, info)``; ``info["interval"]`` is the
+            :class:`Interval` and ``info["raw_observation"]`` the observation in SI units.
 
         Raises:
             PolicyError: ``action`` is not an integer in ``[0, len(catalog))``.
@@ -225,11 +231,11 @@ class WmpcEnv(gym.Env):
         if finite and len(log.s):
             self._s = project(ref, float(x[0]), float(x[1]), float(log.s[-1]))
         reward = mog_reward(rms_lat, rms_vel, o.reward)
-        obs = self._observe(float(x[3]) if finite else 0.0, rms_lat, rms_vel)
+        obs, raw = self._observe(float(x[3]) if finite else 0.0, rms_lat, rms_vel)
         interval = Interval(ref.name, a, s_start, self._s, rms_lat, rms_vel,
                             float(np.max(np.abs(log.lat_dev))) if len(log.lat_dev) else 0.0, reward,
                             len(log.s), terminated)
-        return obs, reward, terminated, truncated, {"interval": interval}
+        return obs, reward, terminated, truncated, {"interval": interval, "raw_observation": raw}
 
     def close(self):
         if self._controller is not None:
@@ -251,9 +257,11 @@ class WmpcEnv(gym.Env):
                               f"(valid 0..{self.action_space.n - 1})")
         return a
 
-    def _observe(self, v: float, rms_lat: float, rms_vel: float) -> np.ndarray:
+    def _observe(self, v: float, rms_lat: float, rms_vel: float) -> tuple[np.ndarray, np.ndarray]:
+        """``(normalised, raw)`` observation; the raw one [SI] is what an exported ONNX policy takes."""
         v_prev, r_prev = self._previews[self._track].sample(self._s)
-        return build_observation(v, rms_lat, rms_vel, v_prev, r_prev, self.options.observation, self.options.reward)
+        raw = raw_observation(v, rms_lat, rms_vel, v_prev, r_prev, self.options.reward)
+        return self.normalisation(raw), raw
 
     @property
     def reference(self):

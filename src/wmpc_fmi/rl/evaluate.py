@@ -57,15 +57,19 @@ class RunTrace:
 
 
 def drive(env: WmpcEnv, policy, *, name: str, kind: str, duration: float, start_index: int = 0) -> RunTrace:
-    """Run ``policy`` on ``env``'s first track for ``duration`` seconds from ``start_index``."""
+    """Run ``policy`` on ``env``'s first track for ``duration`` seconds from ``start_index``.
+
+    A policy with ``raw_input = True`` (ONNX) gets the SI observation, the others the normalised one.
+    """
     n_target = int(round(duration / SIM_DT))
-    obs, _ = env.reset(options={"track": 0, "start_index": start_index})
+    obs, info = env.reset(options={"track": 0, "start_index": start_index})
+    raw_input = bool(getattr(policy, "raw_input", False))
     policy.reset()
     parts, actions, rewards = [], [], []
     n = 0
     terminated = False
     while n < n_target:
-        a = int(policy.step(obs))
+        a = int(policy.step(info["raw_observation"] if raw_input else obs))
         obs, r, terminated, truncated, info = env.step(a)
         log = env.last_log
         parts.append(log)

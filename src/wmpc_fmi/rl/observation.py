@@ -6,11 +6,12 @@ Layout and bounds are documented in :class:`~wmpc_fmi.rl.config.ObservationOptio
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from ..errors import WmpcError
 from .config import ObservationOptions, RewardOptions
-from .reward import normalise
 
 
 class ObservationError(WmpcError, ValueError):
@@ -115,14 +116,72 @@ def project(ref, x: float, y: float, s_hint: float, window: float = 60.0) -> flo
     return best_s
 
 
+@dataclass(frozen=True)
+class Normalisation:
+    """The affine map and clip from the raw observation (SI units) to the policy's input.
+
+    ``normalised = min(max(raw * scale + offset, low), high)`` entry by entry, in float32. The same
+    map runs in :func:`build_observation` (the environment) and inside the exported ONNX graph, so a
+    deployed policy is fed SI values.
+
+    Attributes:
+        scale, offset, low, high: ``(3 + 2 n,)`` float32.
+        names: ``(3 + 2 n,)`` entry names with units, e.g. ``"v [m/s]"``.
+    """
+
+    scale: np.ndarray
+    offset: np.ndarray
+    low: np.ndarray
+    high: np.ndarray
+    names: tuple
+
+    @classmethod
+    def from_options(cls, options: ObservationOptions, reward: RewardOptions) -> Normalisation:
+        """The map of :class:`~wmpc_fmi.rl.config.ObservationOptions` (layout and bounds there)."""
+        n = options.n_preview
+        (la, ha), (lv, hv) = reward.lat_bounds, reward.vel_bounds
+        scale = [1.0 / options.v_max, 1.0 / (ha - la), 1.0 / (hv - lv)] + [1.0 / options.v_max] * n \
+            + [1.0 / options.yaw_rate_max] * n
+        offset = [0.0, -la / (ha - la), -lv / (hv - lv)] + [0.0] * 2 * n
+        low, high = observation_bounds(options)
+        names = ("v [m/s]", "rms_lat [m]", "rms_vel [m/s]", *(f"v_ref[{i}] [m/s]" for i in range(n)),
+                 *(f"yaw_rate_ref[{i}] [rad/s]" for i in range(n)))
+        f32 = np.float32
+        return cls(np.asarray(scale, f32), np.asarray(offset, f32), low, high, names)
+
+    @property
+    def size(self) -> int:
+        return len(self.scale)
+
+    def __call__(self, raw) -> np.ndarray:
+        """Normalise ``raw`` ``(size,)`` or ``(batch, size)`` [SI] (float32 arithmetic)."""
+        a = np.asarray(raw, dtype=np.float32)
+        return np.minimum(np.maximum(a * self.scale + self.offset, self.low), self.high)
+
+    def metadata(self) -> dict:
+        """The map as strings for the ONNX file's metadata."""
+        import json
+
+        return {"wmpc.obs_names": json.dumps(list(self.names)),
+                "wmpc.obs_scale": json.dumps(self.scale.astype(float).tolist()),
+                "wmpc.obs_offset": json.dumps(self.offset.astype(float).tolist()),
+                "wmpc.obs_low": json.dumps(self.low.astype(float).tolist()),
+                "wmpc.obs_high": json.dumps(self.high.astype(float).tolist())}
+
+
+def raw_observation(v: float, rms_lat: float, rms_vel: float, v_preview, r_preview, reward: RewardOptions) -> np.ndarray:
+    """The observation in SI units ``(3 + 2 n,)`` float32: ``[v, rms_lat, rms_vel, v_ref..., r_ref...]``.
+
+    A non-finite deviation (a diverged interval) is reported as its normalisation bound's upper end.
+    """
+    rms_lat = float(rms_lat) if np.isfinite(rms_lat) else reward.lat_bounds[1]
+    rms_vel = float(rms_vel) if np.isfinite(rms_vel) else reward.vel_bounds[1]
+    return np.concatenate([[float(v), rms_lat, rms_vel], np.asarray(v_preview, float),
+                           np.asarray(r_preview, float)]).astype(np.float32)
+
+
 def build_observation(v: float, rms_lat: float, rms_vel: float, v_preview: np.ndarray, r_preview: np.ndarray,
                       options: ObservationOptions, reward: RewardOptions) -> np.ndarray:
     """Normalise the raw quantities into the observation vector ``(3 + 2 n,)`` float32."""
-    out = np.empty(options.size, dtype=np.float32)
-    n = options.n_preview
-    out[0] = normalise(float(v), (0.0, options.v_max))
-    out[1] = normalise(float(rms_lat), reward.lat_bounds)
-    out[2] = normalise(float(rms_vel), reward.vel_bounds)
-    out[3:3 + n] = np.clip(np.asarray(v_preview) / options.v_max, 0.0, 1.0)
-    out[3 + n:] = np.clip(np.asarray(r_preview) / options.yaw_rate_max, -1.0, 1.0)
-    return out
+    return Normalisation.from_options(options, reward)(
+        raw_observation(v, rms_lat, rms_vel, v_preview, r_preview, reward))

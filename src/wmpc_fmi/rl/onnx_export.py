@@ -1,22 +1,24 @@
-"""Export a trained PPO policy to ONNX: observation ``(batch, obs_dim)`` float32 in, deterministic
-action ``(batch,)`` int64 and logits ``(batch, n_actions)`` float32 out (opset 17).
+"""Export a trained PPO policy to ONNX: the observation in SI units ``(batch, obs_dim)`` float32 in,
+deterministic action ``(batch,)`` int64 and logits ``(batch, n_actions)`` float32 out (opset >= 17).
 
-The environment normalises its observations itself (no ``VecNormalize``), so the graph has no
-normalisation layer; the observation bounds, the action count and the catalog hash are stored as
-metadata so a deployment can check that policy, observation and catalog belong together.
+The observation normalisation (:class:`~wmpc_fmi.rl.observation.Normalisation`, an affine map and a
+clip) is the first layer of the graph, so a deployment feeds ``[v, rms_lat, rms_vel, v_ref(n),
+yaw_rate_ref(n)]`` in m/s, m, m/s, m/s and rad/s. The map, the entry names, the action count, the
+preview and switching times and the catalog hash are stored as metadata (``wmpc.*`` keys) so a
+deployment can check that policy, observation and catalog belong together.
 """
 
 from __future__ import annotations
 
-import json
 import logging
 import warnings
 from pathlib import Path
 
-import numpy as np
+import yaml
 
 from ..mpc.catalog import Catalog
-from .observation import PolicyError
+from .config import EnvOptions, config_from_dict
+from .observation import Normalisation, PolicyError
 from .policy import SB3Policy, check_action_count, policy_logits
 
 logger = logging.getLogger(__name__)
@@ -26,21 +28,46 @@ INPUT_NAME = "observation"
 OUTPUT_NAMES = ("action", "logits")
 
 
+def run_config(policy_path: str | Path) -> tuple[EnvOptions | None, str | None]:
+    """``(env options, catalog hash)`` of the training run a policy file belongs to.
+
+    Looks for the ``config.yaml`` that :func:`~wmpc_fmi.rl.train.train` writes, next to the policy and
+    one folder up (``best/``, ``checkpoints/``); ``(None, None)`` if there is none.
+
+    Raises:
+        ConfigError: the ``config.yaml`` found is not a valid run configuration.
+    """
+    p = Path(policy_path).resolve()
+    for folder in (p.parent, p.parent.parent):
+        f = folder / "config.yaml"
+        if f.is_file():
+            raw = yaml.safe_load(f.read_text()) or {}
+            cat_hash = raw.pop("catalog_hash", None)
+            raw.pop("catalog_source", None)
+            return config_from_dict(raw, source=str(f), smoke=False).env, cat_hash
+    return None, None
+
+
 def export_onnx(policy: str | Path | SB3Policy, out: str | Path, *, catalog: Catalog | None = None,
-                opset: int = OPSET) -> Path:
-    """Write ``policy`` as an ONNX graph and check it with ``onnx.checker``.
+                env_options: EnvOptions | None = None, opset: int = OPSET) -> Path:
+    """Write ``policy`` as an ONNX graph (normalisation, actor, argmax) and check it with ``onnx.checker``.
 
     Args:
         policy: an :class:`SB3Policy` or the path of a PPO ``.zip``.
         out: the ``.onnx`` file to write.
-        catalog: if given, its size must match the action count and its hash goes into the metadata.
+        catalog: if given, its size must match the action count (and its hash the training run's, where
+            the run's ``config.yaml`` is found); its hash goes into the metadata.
+        env_options: the observation and reward options the policy was trained with; default: the
+            training run's ``config.yaml`` next to a policy file, else :class:`EnvOptions` defaults.
         opset: ONNX opset (>= 17).
 
     Returns:
         The written path.
 
     Raises:
-        PolicyError: action count differs from the catalog, or opset < 17.
+        PolicyError: action count or catalog hash differs from the catalog, the observation size differs
+            from the options', or opset < 17.
+        ConfigError: the training run's ``config.yaml`` is invalid.
         onnx.checker.ValidationError: the written graph is invalid.
     """
     import onnx
@@ -50,15 +77,33 @@ def export_onnx(policy: str | Path | SB3Policy, out: str | Path, *, catalog: Cat
         raise PolicyError(f"export_onnx: opset {opset} < 17")
     pol = policy if isinstance(policy, SB3Policy) else SB3Policy.load(policy)
     check_action_count(pol.n_actions, catalog, where="export_onnx")
+    run_hash = None
+    if not isinstance(policy, SB3Policy):
+        run_env, run_hash = run_config(policy)
+        env_options = env_options or run_env
+    if catalog is not None and run_hash and run_hash != catalog.content_hash:
+        raise PolicyError(f"export_onnx: {policy} was trained on catalog {run_hash[:12]}…, "
+                          f"given {catalog.content_hash[:12]}… ({catalog.source})")
+    if env_options is None:
+        logger.warning("export_onnx: no training config.yaml found; using the default observation options")
+        env_options = EnvOptions()
+    norm = Normalisation.from_options(env_options.observation, env_options.reward)
+    if norm.size != pol.obs_dim:
+        raise PolicyError(f"export_onnx: the policy takes {pol.obs_dim} observations, the options give "
+                          f"{norm.size} (n_preview={env_options.observation.n_preview})")
     torch_policy = pol.model.policy.to("cpu").eval()
 
     class _Graph(torch.nn.Module):
         def __init__(self, p):
             super().__init__()
             self.p = p
+            for name in ("scale", "offset", "low", "high"):
+                self.register_buffer(name, torch.as_tensor(getattr(norm, name)))
 
         def forward(self, obs):
-            logits = policy_logits(self.p, obs)
+            # 1. normalise (same float32 arithmetic as Normalisation.__call__), 2. actor, 3. argmax
+            x = torch.maximum(torch.minimum(obs * self.scale + self.offset, self.high), self.low)
+            logits = policy_logits(self.p, x)
             return torch.argmax(logits, dim=1), logits
 
     out = Path(out)
@@ -71,13 +116,14 @@ def export_onnx(policy: str | Path | SB3Policy, out: str | Path, *, catalog: Cat
                           output_names=list(OUTPUT_NAMES), opset_version=opset, dynamo=False,
                           dynamic_axes={INPUT_NAME: {0: "batch"}, "action": {0: "batch"}, "logits": {0: "batch"}})
     model = onnx.load(str(out))
-    space = pol.model.observation_space
-    meta = {"wmpc.n_actions": str(pol.n_actions), "wmpc.obs_dim": str(pol.obs_dim),
-            "wmpc.obs_low": json.dumps(np.asarray(space.low, float).round(6).tolist()),
-            "wmpc.obs_high": json.dumps(np.asarray(space.high, float).round(6).tolist()),
-            "wmpc.format": "wmpc-policy/1"}
-    if catalog is not None:
-        meta["wmpc.catalog_hash"] = catalog.content_hash
+    o = env_options
+    meta = {"wmpc.format": "wmpc-policy/2", "wmpc.n_actions": str(pol.n_actions), "wmpc.obs_dim": str(pol.obs_dim),
+            "wmpc.obs_units": "SI (normalised inside the graph)", **norm.metadata(),
+            "wmpc.n_preview": str(o.observation.n_preview), "wmpc.lookahead_s": repr(o.observation.lookahead),
+            "wmpc.switching_time_s": repr(o.switching_time)}
+    cat_hash = catalog.content_hash if catalog is not None else run_hash
+    if cat_hash:
+        meta["wmpc.catalog_hash"] = cat_hash
     for k, v in meta.items():
         entry = model.metadata_props.add()
         entry.key, entry.value = k, v
@@ -85,3 +131,4 @@ def export_onnx(policy: str | Path | SB3Policy, out: str | Path, *, catalog: Cat
     onnx.save(model, str(out))
     logger.info("wrote %s (%d actions, %d observations, opset %d)", out, pol.n_actions, pol.obs_dim, opset)
     return out
+

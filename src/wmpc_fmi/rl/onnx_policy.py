@@ -1,5 +1,8 @@
 """The deployed policy: an ONNX graph run by onnxruntime, with the same ``reset``/``step``/``close``
-as the other policies (see :mod:`wmpc_fmi.rl.onnx_export` for the graph's inputs and outputs)."""
+as the other policies (see :mod:`wmpc_fmi.rl.onnx_export` for the graph's inputs and outputs).
+
+Unlike :class:`~wmpc_fmi.rl.policy.SB3Policy` it takes the observation in SI units (the environment's
+``info["raw_observation"]``): the normalisation is part of the graph (:attr:`OnnxPolicy.raw_input`)."""
 
 from __future__ import annotations
 
@@ -24,6 +27,9 @@ class OnnxPolicy:
     Raises:
         PolicyError: missing/unreadable file, wrong graph signature, or a catalog that does not fit.
     """
+
+    #: ``step`` takes the raw (SI) observation, not the normalised one.
+    raw_input = True
 
     def __init__(self, path: str | Path, catalog: Catalog | None = None, *, threads: int = 1):
         import onnxruntime as ort
@@ -61,13 +67,13 @@ class OnnxPolicy:
         """Nothing to reset (the policy has no memory)."""
 
     def run(self, obs) -> tuple[np.ndarray, np.ndarray]:
-        """``(actions (batch,) int64, logits (batch, n_actions))`` for observations ``(batch, obs_dim)``."""
+        """``(actions (batch,) int64, logits (batch, n_actions))`` for SI observations ``(batch, obs_dim)``."""
         a = check_observation(obs, self.obs_dim, where="OnnxPolicy")
         action, logits = self._session.run(None, {self._input: np.atleast_2d(a).astype(np.float32, copy=False)})
         return action.astype(np.int64), logits
 
     def step(self, obs) -> int:
-        """Catalog index for one observation ``(obs_dim,)``.
+        """Catalog index for one SI observation ``(obs_dim,)``.
 
         Raises:
             ObservationError: wrong shape or non-finite values.

@@ -40,6 +40,9 @@ class SB3Policy:
         PolicyError: the action count differs from the catalog's size.
     """
 
+    #: ``step`` takes the normalised observation (the environment's observation).
+    raw_input = False
+
     def __init__(self, model, catalog: Catalog | None = None):
         self.model = model
         self.n_actions = int(model.action_space.n)
@@ -90,6 +93,8 @@ class SB3Policy:
 
 class ConstantPolicy:
     """Always the same catalog index: the nominal NMPC with one weight set."""
+
+    raw_input = False
 
     def __init__(self, index: int):
         self.index = int(index)

@@ -1,0 +1,84 @@
+"""The paper's evaluation on a short lap: runs, results.csv, front analysis, figures, bad input."""
+
+from __future__ import annotations
+
+import csv
+import json
+
+import numpy as np
+import pytest
+
+from wmpc_fmi.cli import main
+from wmpc_fmi.rl import EnvOptions, PolicyError
+from wmpc_fmi.rl.evaluate import REF_POINT_FACTOR, evaluate
+from wmpc_fmi.rl.pareto import exclusive_hypervolume, hypervolume_2d
+
+FIGURES = ("scatter", "boxplots", "heatmap", "over_distance", "gg")
+
+
+@pytest.fixture(scope="module")
+def short_eval(tiny_model, small_catalog, tmp_path_factory):
+    out = tmp_path_factory.mktemp("eval")
+    summary = evaluate(tiny_model, catalog=small_catalog, track="oval", out_dir=out, duration=6.4,
+                       env_options=EnvOptions(tracks=("oval",)), start_index=50)
+    return out, summary
+
+
+def test_every_run_is_in_results(short_eval, small_catalog):
+    out, summary = short_eval
+    with (out / "results.csv").open() as fh:
+        rows = list(csv.DictReader(fh))
+    names = [r["name"] for r in rows]
+    assert names == ["trained", "untrained", *(f"set_{k:02d}" for k in range(len(small_catalog))), "expert"]
+    for r in rows:
+        assert float(r["duration_s"]) == pytest.approx(6.4)
+        assert r["completed"] == "True"
+    # a nominal run never switches, and uses one set
+    nom = [r for r in rows if r["kind"] == "nominal"]
+    assert all(r["switches"] == "0" and r["sets_used"] == "1" for r in nom)
+    assert json.loads((out / "summary.json").read_text())["catalog_hash"] == small_catalog.content_hash
+
+
+def test_front_analysis_matches_the_points(short_eval):
+    out, summary = short_eval
+    with (out / "results.csv").open() as fh:
+        rows = list(csv.DictReader(fh))
+    Y = np.array([[float(r["rms_lat_m"]), float(r["rms_vel_mps"])] for r in rows if r["kind"] == "nominal"])
+    ref = REF_POINT_FACTOR * Y.max(axis=0)
+    np.testing.assert_allclose(summary["ref_point"], ref, rtol=1e-5)
+    assert summary["hv_front"] == pytest.approx(hypervolume_2d(Y, ref), rel=1e-4)
+    for name in ("trained", "untrained", "expert"):
+        p = summary["policies"][name]
+        ex = exclusive_hypervolume([p["rms_lat_m"], p["rms_vel_mps"]], Y, ref)
+        assert p["exclusive_hv"] == pytest.approx(ex, rel=1e-3, abs=1e-9)
+        assert p["dominated"] == bool(p["dominated_by"])
+        # a dominated point adds nothing
+        if p["dominated"]:
+            assert p["exclusive_hv"] == 0.0
+
+
+def test_figures_written(short_eval):
+    out, summary = short_eval
+    for name in FIGURES:
+        f = out / f"rl_{name}.png"
+        assert f.is_file() and f.stat().st_size > 10_000, name
+    assert len(summary["figures"]) == len(FIGURES)
+
+
+def test_onnx_policy_evaluates_like_its_zip(tiny_model, tiny_onnx, small_catalog, tmp_path, short_eval):
+    """The ONNX policy (fed SI observations) drives the same lap as the SB3 zip."""
+    _, zip_summary = short_eval
+    s = evaluate(tiny_onnx, catalog=small_catalog, track="oval", out_dir=tmp_path, duration=6.4,
+                 env_options=EnvOptions(tracks=("oval",)), start_index=50, figures=False)
+    assert "untrained" not in s["policies"]
+    a, b = s["policies"]["trained"], zip_summary["policies"]["trained"]
+    assert a["rms_lat_m"] == pytest.approx(b["rms_lat_m"], rel=1e-9)
+    assert a["rms_vel_mps"] == pytest.approx(b["rms_vel_mps"], rel=1e-9)
+
+
+def test_catalog_mismatch(tiny_model, small_catalog, tmp_path):
+    with pytest.raises(PolicyError, match="4 actions but the catalog"):
+        evaluate(tiny_model, catalog=small_catalog.subset([0, 1]), track="oval", out_dir=tmp_path, duration=1.6)
+    cat = small_catalog.subset([0, 1, 2]).save(tmp_path / "c3.json")
+    assert main(["rl", "evaluate", "--policy", str(tiny_model), "--catalog", str(cat), "--track", "oval",
+                 "--out", str(tmp_path / "e"), "--duration", "1.6"]) == 2
