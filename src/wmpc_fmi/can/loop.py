@@ -1,0 +1,315 @@
+"""The SIL loop: plant, controller and policy nodes on one CAN bus, cycle by cycle.
+
+Each 20 ms cycle ``k`` (simulated time ``t = k dt``), in lock-step order:
+
+0. frames a ``delay`` fault held back and that are due now go on the bus;
+1. the plant node sends the vehicle state (``VehPosition``, ``VehMotion``, ``VehDynamics``);
+2. the policy node reads the bus and, every switching time (1.6 s), sends ``WeightSelect``;
+3. the controller node reads the bus, steps the NMPC and sends ``ActuatorCmd``, ``NmpcStatus``, ``NmpcDiag``;
+4. the plant node applies the newest valid command and steps the FMU;
+5. the recorder writes every frame of the cycle to the logs.
+
+Lock-step runs are deterministic (no wall clock enters); ``realtime: true`` paces the same cycle to
+the wall clock (and reports overruns). The nodes talk only over the bus: a fault filter
+(:mod:`wmpc_fmi.can.faults`) sits between each sender and the bus.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+import uuid
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import ConfigError
+from ..vehicle import SIM_DT, gg_ratio
+from .bus import BusConfig, bus_load
+from .codec import Codec
+from .faults import Fault, FaultFilter
+from .nodes import ControllerNode, ControllerOptions, Planner, PlantNode, PolicyNode
+from .recorder import Recorder
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class SilConfig:
+    """One SIL run.
+
+    Attributes:
+        name: run name (summary, figure titles).
+        track: built-in track name or track file.
+        duration: simulated time [s]; ``None`` drives ``laps`` laps at the reference's lap time.
+        laps: laps to drive where ``duration`` is ``None``.
+        start_index: reference point the car starts on.
+        policy: policy spec (see :mod:`wmpc_fmi.can.policy`).
+        realtime: pace the cycles to the wall clock.
+        bus: python-can settings.
+        controller: fault handling of the controller node.
+        faults: faults to inject.
+        logs: log formats to write (``blf``, ``asc``).
+        abort_lat_m: stop the run when the lateral deviation exceeds this [m].
+        switching_time: policy period [s] (paper: 1.6 s).
+    """
+
+    name: str = "sil"
+    track: str = "oval"
+    duration: float | None = 10.0
+    laps: float = 1.0
+    start_index: int = 0
+    policy: str = "auto"
+    realtime: bool = False
+    bus: BusConfig = field(default_factory=BusConfig)
+    controller: ControllerOptions = field(default_factory=ControllerOptions)
+    faults: tuple[Fault, ...] = ()
+    logs: tuple[str, ...] = ("blf", "asc")
+    abort_lat_m: float = 10.0
+    switching_time: float = 1.6
+
+    def __post_init__(self):
+        problems = []
+        if self.duration is not None and not (isinstance(self.duration, (int, float)) and self.duration > 0):
+            problems.append(f"duration={self.duration!r} must be a number > 0 (or null for laps)")
+        if not (isinstance(self.laps, (int, float)) and self.laps > 0):
+            problems.append(f"laps={self.laps!r} must be > 0")
+        bad = [f for f in self.logs if f not in ("blf", "asc", "csv", "log")]
+        if bad:
+            problems.append(f"logs {bad}: valid formats are blf, asc, csv, log")
+        n = self.switching_time / SIM_DT
+        if not (self.switching_time > 0 and abs(n - round(n)) < 1e-9):
+            problems.append(f"switching_time={self.switching_time} must be a positive multiple of {SIM_DT} s")
+        if problems:
+            raise ConfigError(f"sil '{self.name}': " + "; ".join(problems))
+
+
+@dataclass
+class SilResult:
+    """What a SIL run produced.
+
+    Attributes:
+        log: the run as a :class:`~wmpc_fmi.sim.lap.LapLog` (plant states and applied commands; the
+            deviations the controller computed at its projection, as in ``wmpc lap``).
+        summary: the ``wmpc lap`` keys plus bus, fault and node statistics (``summary.json``).
+        trace: per-cycle node arrays (active set, node and selection state, rejected frames, ...).
+        logs: paths of the written CAN logs.
+        messages: every frame the recorder saw (when kept).
+        reference: the track's reference.
+    """
+
+    log: object
+    summary: dict
+    trace: dict
+    logs: list
+    messages: list
+    reference: object
+
+
+def lap_log_from_arrays(ref, t, X, U, rec, status, vehicle, *, stopped: bool, wall: float):
+    """A :class:`~wmpc_fmi.sim.lap.LapLog` from per-step arrays (``rec`` columns: s, lat, vel, v_ref, solve_ms,
+    qp_iter), with g-g ratio, segment group and distance derived as :class:`~wmpc_fmi.sim.lap.ClosedLoop` does."""
+    from ..sim.lap import LapLog
+
+    k = len(t)
+    gg = gg_ratio(vehicle, X[:, 3], X[:, 5], U[:, 0]) if k else np.zeros(0)
+    idx = np.clip(np.searchsorted(ref.s, rec[:, 0], side="right") - 1, 0, ref.n_points - 1)
+    dist = float(np.sum(np.hypot(np.diff(X[:, 0]), np.diff(X[:, 1])))) if k > 1 else 0.0
+    return LapLog(t=t, x=X, cmd=U, s=rec[:, 0], lat_dev=rec[:, 1], vel_dev=rec[:, 2], v_ref=rec[:, 3],
+                  gg_ratio=np.asarray(gg, float), solve_ms=rec[:, 4], qp_iter=rec[:, 5].astype(int), status=status,
+                  group=ref.group[idx], stopped_early=stopped, distance=dist, wall_s=wall)
+
+
+def load_reference(track):
+    """The reference of ``track`` (a built-in name, a file, or a Reference already).
+
+    Raises:
+        ConfigError: the track cannot be loaded.
+    """
+    if hasattr(track, "s") and hasattr(track, "n_points"):
+        return track
+    from ..track import load_track
+
+    try:
+        return load_track(str(track))
+    except (ValueError, OSError) as exc:
+        raise ConfigError(f"track {track!r}: {exc}") from exc
+
+
+def run_sil(config: SilConfig, *, fmu, package, out: str | Path | None = None, keep_messages: bool = False,
+            policy=None) -> SilResult:
+    """Run one SIL scenario.
+
+    Args:
+        config: the run.
+        fmu: the plant FMU file.
+        package: the built controller package (folder).
+        out: folder for the CAN logs and the untrained policy (``None``: no logs).
+        keep_messages: keep every frame in :attr:`SilResult.messages`.
+        policy: a :class:`~wmpc_fmi.can.policy.ResolvedPolicy` to use instead of ``config.policy``.
+
+    Raises:
+        ConfigError: bad track or policy spec. CanError: the bus cannot be opened. BuildError: no built
+        controller. FmuError: the FMU cannot be loaded. PolicyError: the policy does not fit the catalog.
+    """
+    from ..export.controller import ExportedController
+    from ..sim.fmu_plant import FmuPlant
+    from ..sim.lap import state_on_reference
+    from ..vehicle import load_vehicle_params
+    from .policy import resolve_policy
+
+    ref = load_reference(config.track)
+    out = Path(out) if out is not None else None
+    if out is not None:
+        out.mkdir(parents=True, exist_ok=True)
+    dt = SIM_DT
+    duration = config.duration if config.duration is not None else config.laps * ref.lap_time
+    n = int(round(duration / dt))
+    codec = Codec()
+    bus_cfg = config.bus
+    if bus_cfg.interface == "virtual":  # a channel of its own, so concurrent runs never share frames
+        bus_cfg = BusConfig(bus_cfg.interface, f"{bus_cfg.channel}-{uuid.uuid4().hex[:8]}", bus_cfg.bitrate,
+                            bus_cfg.settle_s, bus_cfg.options)
+    ctrl = ExportedController.load(package)
+    plant = FmuPlant(fmu)
+    opened = []
+    rec = None
+    try:
+        pol = policy or resolve_policy(config.policy, ctrl, ref, out)
+        planner = Planner(ref)
+        for _ in range(4):
+            opened.append(bus_cfg.open())
+        pnode = PlantNode(opened[0], codec, plant)
+        cnode = ControllerNode(opened[1], codec, ctrl, planner, config.controller, dt)
+        qnode = PolicyNode(opened[2], codec, pol.policy, planner, pol.hash32,
+                           switch_cycles=int(round(config.switching_time / dt)), default_only=pol.default_only)
+        paths = [out / f"{config.name}.{ext}" for ext in config.logs] if out is not None else []
+        base = math.floor(time.time()) if not config.realtime else 0.0
+        rec = Recorder(opened[3], paths, codec=codec, base_time=base, keep=keep_messages)
+        filt = FaultFilter(config.faults, codec)
+        clock = {"k": 0, "t": 0.0}
+        for node in (pnode, cnode, qnode):
+            node.transmit = (lambda m, b=node.bus: filt.process(m, b, clock["k"], clock["t"]))
+        veh = load_vehicle_params()
+        x0 = state_on_reference(ref, config.start_index)
+        pnode.reset(x0)
+        cnode.reset()
+        qnode.reset()
+        settle = bus_cfg.settle
+
+        X = np.empty((n, 7))
+        U = np.empty((n, 2))
+        R = np.zeros((n, 6))
+        status = np.zeros(n, dtype=np.int8)
+        tr = {k: np.zeros(n, dtype=np.int32) for k in ("active_set", "node_state", "select_state", "cmd_mode",
+                                                       "rejected", "stale_cycles")}
+        overruns = 0
+        stopped = False
+        t0 = time.perf_counter()
+        k = 0
+        for k in range(n):
+            t = k * dt
+            clock["k"], clock["t"] = k, t
+            for node in (pnode, cnode, qnode):
+                node.t = (base + t) if not config.realtime else time.time()
+            filt.release(k)
+            pnode.send_state(k)
+            if settle:
+                time.sleep(settle)
+            qnode.step(k)
+            if settle:
+                time.sleep(settle)
+            cnode.step(k)
+            if settle:
+                time.sleep(settle)
+            X[k] = pnode.x
+            U[k] = pnode.step(k)
+            r = cnode.record
+            if r is not None:
+                R[k] = (r.s, r.lat_dev, r.vel_dev, r.v_ref, r.solve_ms, r.qp_iter)
+                status[k] = int(r.status)
+            else:
+                R[k] = (R[k - 1, 0] if k else 0.0, 0.0, 0.0, 0.0, 0.0, 0)
+                status[k] = 3  # NAN_STATE: no state to step on
+            if cnode.safe_stop:
+                status[k] = 6
+            tr["active_set"][k] = cnode.ctrl.active_set
+            tr["node_state"][k] = int(cnode.node_state)
+            tr["select_state"][k] = int(cnode.select_state)
+            tr["cmd_mode"][k] = int(cnode.cmd_mode)
+            tr["rejected"][k] = sum(cnode.rejected.values())
+            tr["stale_cycles"][k] = min(cnode.stale_cycles, 255)
+            rec.collect(t if not config.realtime else None)
+            if config.realtime:
+                lag = time.perf_counter() - (t0 + (k + 1) * dt)
+                if lag < 0:
+                    time.sleep(-lag)
+                else:
+                    overruns += 1
+            if not np.all(np.isfinite(pnode.x)) or abs(R[k, 1]) > config.abort_lat_m or (r is not None and r.ref_end):
+                stopped = not (r is not None and r.ref_end)
+                k += 1
+                break
+        else:
+            k = n
+        wall = time.perf_counter() - t0
+        rec.collect(None if config.realtime else k * dt)
+        lap = lap_log_from_arrays(ref, dt * np.arange(k), X[:k], U[:k], R[:k], status[:k], veh, stopped=stopped,
+                                  wall=wall)
+        trace = {key: v[:k] for key, v in tr.items()}
+        trace["t"] = lap.t
+        timing = ctrl.timing()
+    finally:
+        for b in opened[:3]:
+            b.shutdown()
+        if rec is not None:
+            rec.close()
+        elif len(opened) > 3:
+            opened[3].shutdown()
+        plant.close()
+        ctrl.close()
+
+    sim_s = k * dt
+    summary = lap.summary()
+    nominal = {m.name: 1000.0 / m.cycle_time for m in codec.dbc.db.messages if m.cycle_time}
+    measured = {name: cnt / sim_s for name, cnt in sorted(rec.frames.items())} if sim_s else {}
+    summary.update({
+        "scenario": config.name,
+        "track": ref.name,
+        "sim_s": sim_s,
+        "cycles": int(k),
+        "step_rate_hz": k / wall if wall > 0 else float("nan"),
+        "realtime": bool(config.realtime),
+        "realtime_overruns": overruns,
+        "bus": {**bus_cfg.to_dict(), "frames": dict(sorted(rec.frames.items())), "frames_total": rec.n,
+                "load": bus_load(measured, bus_cfg.bitrate), "load_nominal": bus_load(nominal, bus_cfg.bitrate)},
+        "rejected": dict(sorted(cnode.rejected.items())),
+        "rejected_total": int(sum(cnode.rejected.values())),
+        "fallbacks": int(cnode.fallbacks),
+        "selections": int(cnode.selections),
+        "safe_stop": bool(cnode.safe_stop),
+        "safe_stop_t": cnode.safe_stop_cycle * dt if cnode.safe_stop_cycle is not None else None,
+        "extrapolated_cycles": int(cnode.extrapolated),
+        "max_stale_cycles": int(np.max(trace["stale_cycles"])) if k else 0,
+        "set_changes": int(np.count_nonzero(np.diff(trace["active_set"]))) if k > 1 else 0,
+        "policy": {**pol.info(), "decisions": len(qnode.decisions), "rejected": dict(qnode.rejected)},
+        "plant": {"cmd_missing": int(pnode.cmd_missing), "rejected": dict(pnode.rejected)},
+        "faults": filt.report(),
+        "catalog_hash": ctrl_hash(package),
+        "saturated_signals": int(codec.saturated),
+        "controller_timing": timing,
+        "logs": [str(p) for p in paths],
+    })
+    return SilResult(lap, summary, trace, paths, rec.messages, ref)
+
+
+def ctrl_hash(package) -> str | None:
+    import json
+
+    p = Path(package) / "manifest.json"
+    try:
+        return json.loads(p.read_text()).get("catalog_hash")
+    except (OSError, ValueError):
+        return None

@@ -1,0 +1,487 @@
+"""The SIL nodes. Each owns a ``can.Bus`` and knows only what arrives on it, decoded with the DBC.
+
+- :class:`PlantNode` (``PLANT``): the plant FMU stepped by fmpy; sends the vehicle state every cycle
+  and applies the last valid actuator command.
+- :class:`ControllerNode` (``NMPC_ECU``): the exported C NMPC (catalog table compiled in) fed with the
+  state it decodes; the reference comes from the :class:`Planner`. It checks every frame (E2E CRC and
+  counter, catalog hash, set index), holds the last valid weight set up to a timeout and then falls back
+  to the catalog's default set, extrapolates a stale state up to a bound and then commands a safe stop.
+- :class:`PolicyNode` (``POLICY_ECU``): the policy (``policy.onnx`` in onnxruntime) picks a set every
+  switching time from an observation built from the bus (speed, position, the controller's reported
+  deviations) and the planner's reference, with :mod:`wmpc_fmi.rl.observation`.
+
+A node never calls another node; the loop (:mod:`wmpc_fmi.can.loop`) only tells each node when its
+turn in the cycle has come.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections import Counter
+from dataclasses import dataclass
+from enum import IntEnum
+
+import numpy as np
+
+from ..errors import ConfigError, ParameterError
+from ..mpc.controller import StepRecord, StepStatus
+from ..vehicle import SIM_DT, load_vehicle_params
+from .bus import drain
+from .codec import REASON, Codec, E2eReceiver
+from .dbc import STATE_MESSAGES
+
+log = logging.getLogger(__name__)
+
+
+class NodeState(IntEnum):
+    """``NmpcDiag.NodeState``."""
+
+    NORMAL = 0
+    EXTRAPOLATING = 1
+    SAFE_STOP = 2
+    NO_STATE = 3
+
+
+class SelectState(IntEnum):
+    """``NmpcDiag.SelectState``."""
+
+    DEFAULT = 0  # no valid selection received yet: the default set drives
+    VALID = 1
+    HOLD = 2  # the selection is overdue; the last valid set stays
+    FALLBACK = 3  # no valid selection within the timeout: back on the default set
+
+
+class CmdMode(IntEnum):
+    """``ActuatorCmd.CmdMode``."""
+
+    NMPC = 0
+    FALLBACK_PLAN = 1
+    SAFE_STOP = 2
+
+
+@dataclass(frozen=True)
+class ControllerOptions:
+    """Fault handling of the controller node.
+
+    Attributes:
+        select_timeout_s: without a valid ``WeightSelect`` for this long the node falls back to the
+            catalog's default set (held until then; default: two switching times and 0.2 s).
+        select_overdue_s: a selection older than this is reported as HOLD (default: one switching
+            time and 0.1 s).
+        stale_max_s: a state whose newest fresh frame is older than this ends extrapolation: the node
+            latches a safe stop (0.2 s = 10 cycles).
+        safe_stop_decel: deceleration of the safe stop [m/s^2], reached at the vehicle's jerk limit.
+    """
+
+    select_timeout_s: float = 3.4
+    select_overdue_s: float = 1.7
+    stale_max_s: float = 0.2
+    safe_stop_decel: float = 3.0
+
+    def __post_init__(self):
+        problems = [f"{k}={getattr(self, k)!r} must be a number > 0" for k in
+                    ("select_timeout_s", "select_overdue_s", "stale_max_s", "safe_stop_decel")
+                    if not (isinstance(getattr(self, k), (int, float)) and getattr(self, k) > 0)]
+        if not problems and self.select_overdue_s > self.select_timeout_s:
+            problems.append(f"select_overdue_s={self.select_overdue_s} must be <= select_timeout_s="
+                            f"{self.select_timeout_s}")
+        if problems:
+            raise ConfigError("controller: " + "; ".join(problems))
+
+
+def wrap_angle(a: float) -> float:
+    """``a`` wrapped to [-pi, pi)."""
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def extrapolate(x: np.ndarray, a: float, delta_dot: float, dt: float, delta_max: float) -> np.ndarray:
+    """Plant state ``(7,)`` one step ``dt`` ahead on the kinematics of the single-track model.
+
+    Position follows the body velocities and the heading the yaw rate; ``v_lon`` integrates the last
+    acceleration command and ``delta`` the last steering-rate command; ``v_lat`` and ``r`` are held.
+    """
+    px, py, psi, v, vy, r, d = x
+    c, s = math.cos(psi), math.sin(psi)
+    return np.array([px + (v * c - vy * s) * dt, py + (v * s + vy * c) * dt, psi + r * dt,
+                     max(v + a * dt, 0.0), vy, r, min(max(d + delta_dot * dt, -delta_max), delta_max)])
+
+
+def _rms(values) -> float:
+    return float(np.sqrt(np.mean(np.square(values)))) if len(values) else 0.0
+
+
+class Planner:
+    """The planner emulator: holds the reference trajectory the controller tracks and the policy previews.
+
+    On a car the trajectory comes from the planning stack over a higher-bandwidth link, not over this
+    CAN bus; here both ECUs read it from this object.
+    """
+
+    def __init__(self, ref):
+        self.reference = ref
+
+
+class Node:
+    """Base of the nodes: a bus, the codec and per-message transmit counters."""
+
+    name = "NODE"
+
+    def __init__(self, bus, codec: Codec):
+        self.bus, self.codec = bus, codec
+        self._counter = Counter()
+        self.tx = Counter()
+        self.transmit = bus.send  # the loop may put a fault filter in between
+        self.t = 0.0
+
+    def send(self, message: str, signals: dict) -> None:
+        c = self._counter[message]
+        self._counter[message] = (c + 1) & 0xF
+        self.transmit(self.codec.encode(message, signals, c, timestamp=self.t))
+        self.tx[message] += 1
+
+    def close(self) -> None:
+        self.bus.shutdown()
+
+
+class PlantNode(Node):
+    """The vehicle: the plant FMU behind the bus.
+
+    Sends ``VehPosition``, ``VehMotion`` and ``VehDynamics`` (one counter value per cycle) and steps the
+    plant with the newest valid ``ActuatorCmd``; without one in a cycle it holds the last command
+    (counted in :attr:`cmd_missing`).
+
+    Args:
+        bus: this node's bus.
+        codec: the DBC codec.
+        plant: an :class:`~wmpc_fmi.sim.fmu_plant.FmuPlant` (or any plant with reset/step).
+    """
+
+    name = "PLANT"
+
+    def __init__(self, bus, codec: Codec, plant):
+        super().__init__(bus, codec)
+        self.plant = plant
+        self.rx = E2eReceiver(codec, "ActuatorCmd")
+        self.cmd = np.zeros(2)
+        self.cmd_missing = 0
+        self.rejected = Counter()
+        self.x = np.zeros(7)
+
+    def reset(self, x0) -> None:
+        self.plant.reset(np.asarray(x0, float))
+        self.x = np.asarray(self.plant.x, float).copy()
+        self.cmd[:] = 0.0
+        self.rx.reset()
+
+    def send_state(self, k: int) -> None:
+        x = self.x
+        derived = getattr(self.plant, "derived", None)
+        a_lat = float(derived[1]) if derived is not None and np.isfinite(derived[1]) else float(x[3] * x[5])
+        self.send("VehPosition", {"PosX": x[0], "PosY": x[1]})
+        self.send("VehMotion", {"Yaw": wrap_angle(float(x[2])), "VLon": x[3], "VLat": x[4]})
+        self.send("VehDynamics", {"YawRate": x[5], "SteerAngle": x[6], "AccLat": a_lat})
+
+    def step(self, k: int) -> np.ndarray:
+        """Apply the newest valid command received and advance the plant one step; returns the applied command."""
+        got = False
+        for msg in drain(self.bus):
+            if self.codec.name_of(msg.arbitration_id) != "ActuatorCmd":
+                continue
+            fr = self.rx.check(msg, k)
+            if not fr.status.ok:
+                self.rejected[REASON[fr.status]] += 1
+                continue
+            self.cmd[:] = (fr.signals["AccelReq"], fr.signals["SteerRateReq"])
+            got = True
+        if not got:
+            self.cmd_missing += 1
+        applied = self.cmd.copy()
+        self.x = np.asarray(self.plant.step(applied), float).copy()
+        return applied
+
+
+class ControllerNode(Node):
+    """The motion-control ECU: the exported NMPC behind the bus (see the module docstring).
+
+    Args:
+        bus: this node's bus.
+        codec: the DBC codec.
+        controller: an :class:`~wmpc_fmi.export.controller.ExportedController` (catalog compiled in).
+        planner: holds the reference.
+        options: fault handling.
+        dt: cycle time [s].
+
+    Attributes:
+        rejected: rejected frames by reason (``crc``, ``counter``, ``length``, ``hash``, ``range``).
+        fallbacks: times the node fell back to the default set.
+        safe_stop: the safe stop is latched.
+        extrapolated: cycles driven on an extrapolated (partly stale) state.
+        selections: valid selections applied.
+    """
+
+    name = "NMPC_ECU"
+
+    def __init__(self, bus, codec: Codec, controller, planner: Planner, options: ControllerOptions | None = None,
+                 dt: float = SIM_DT):
+        super().__init__(bus, codec)
+        self.ctrl = controller
+        self.planner = planner
+        self.options = options or ControllerOptions()
+        self.dt = float(dt)
+        veh = getattr(controller, "spec", None)
+        veh = getattr(veh, "vehicle", None) or load_vehicle_params()
+        self.delta_max = float(veh.limits.delta_max)
+        self.jerk_min = float(veh.limits.jerk_min)
+        self.rx = {m: E2eReceiver(codec, m) for m in STATE_MESSAGES}
+        self.rx["WeightSelect"] = E2eReceiver(codec, "WeightSelect", cyclic=False, resync_cycles=10 ** 9)
+        self.stale_max = max(1, int(round(self.options.stale_max_s / self.dt)))
+        self.timeout = int(round(self.options.select_timeout_s / self.dt))
+        self.overdue = int(round(self.options.select_overdue_s / self.dt))
+        controller.set_reference(planner.reference)
+        self.reset()
+
+    def reset(self) -> None:
+        self.ctrl.reset()
+        self.ctrl.select(self.ctrl.default_set)
+        for r in self.rx.values():
+            r.reset()
+        self.xhat: np.ndarray | None = None
+        self.seen = set()
+        self.age = dict.fromkeys(STATE_MESSAGES, 0)
+        self.a = 0.0
+        self.cmd = np.zeros(2)
+        self.rejected = Counter()
+        self.fallbacks = 0
+        self.selections = 0
+        self.safe_stop = False
+        self.safe_stop_cycle: int | None = None
+        self.extrapolated = 0
+        self.select_state = SelectState.DEFAULT
+        self.last_select: int | None = None
+        self.node_state = NodeState.NO_STATE
+        self.record: StepRecord | None = None
+        self.cmd_mode = CmdMode.NMPC
+
+    @property
+    def stale_cycles(self) -> int:
+        return max(self.age.values()) if self.xhat is not None else 255
+
+    # -- 1. inputs
+    def _receive(self, k: int) -> dict:
+        fresh = {}
+        for msg in drain(self.bus):
+            name = self.codec.name_of(msg.arbitration_id)
+            if name not in self.rx:
+                continue
+            fr = self.rx[name].check(msg, k)
+            if not fr.status.ok:
+                self.rejected[REASON[fr.status]] += 1
+                continue
+            if name == "WeightSelect":
+                self._on_select(fr.signals, k)
+            else:
+                fresh[name] = fr.signals
+        return fresh
+
+    def _on_select(self, sig: dict, k: int) -> None:
+        if int(sig["CatalogHash"]) != self.ctrl.hash32:
+            self.rejected["hash"] += 1
+            log.debug("WeightSelect: catalog hash 0x%08x, controller has 0x%08x", int(sig["CatalogHash"]),
+                      self.ctrl.hash32)
+            return
+        idx = int(sig["SetIndex"])
+        if not 0 <= idx < self.ctrl.n_sets:
+            self.rejected["range"] += 1
+            return
+        try:
+            self.ctrl.select(idx)
+        except ParameterError:
+            self.rejected["range"] += 1
+            return
+        self.selections += 1
+        self.last_select = k
+        self.select_state = SelectState.VALID
+
+    def _update_selection(self, k: int) -> None:
+        if self.last_select is None or self.select_state == SelectState.FALLBACK:
+            return
+        age = k - self.last_select
+        if age > self.timeout:
+            self.ctrl.select(self.ctrl.default_set)
+            self.select_state = SelectState.FALLBACK
+            self.fallbacks += 1
+            log.info("cycle %d: no valid weight selection for %.2f s; default set %d", k, age * self.dt,
+                     self.ctrl.default_set)
+        elif age > self.overdue:
+            self.select_state = SelectState.HOLD
+
+    def _update_state(self, fresh: dict) -> None:
+        if self.xhat is None:
+            self.seen.update(fresh)
+            self._parts = {**getattr(self, "_parts", {}), **fresh}
+            if len(self.seen) < len(STATE_MESSAGES):
+                return
+            p = self._parts
+            x = np.array([p["VehPosition"]["PosX"], p["VehPosition"]["PosY"], p["VehMotion"]["Yaw"],
+                          p["VehMotion"]["VLon"], p["VehMotion"]["VLat"], p["VehDynamics"]["YawRate"],
+                          p["VehDynamics"]["SteerAngle"]])
+            self.xhat = x
+            self.age = dict.fromkeys(STATE_MESSAGES, 0)
+            return
+        x = extrapolate(self.xhat, self.a, float(self.cmd[1]), self.dt, self.delta_max)
+        for name in STATE_MESSAGES:
+            s = fresh.get(name)
+            if s is None:
+                self.age[name] += 1
+                continue
+            self.age[name] = 0
+            if name == "VehPosition":
+                x[0], x[1] = s["PosX"], s["PosY"]
+            elif name == "VehMotion":
+                x[2] = self.xhat[2] + wrap_angle(s["Yaw"] - self.xhat[2])  # unwrap against the last heading
+                x[3], x[4] = s["VLon"], s["VLat"]
+            else:
+                x[5], x[6] = s["YawRate"], s["SteerAngle"]
+        self.xhat = x
+
+    # -- 2. one cycle
+    def step(self, k: int) -> None:
+        """Receive, update state and selection, step the NMPC and send command, status and diagnostics."""
+        fresh = self._receive(k)
+        self._update_selection(k)
+        self._update_state(fresh)
+        if self.xhat is None:
+            self.node_state = NodeState.NO_STATE
+            self.cmd[:] = 0.0
+            self.record = None
+            self.cmd_mode = CmdMode.SAFE_STOP
+        else:
+            if self.stale_cycles > self.stale_max and not self.safe_stop:
+                self.safe_stop, self.safe_stop_cycle = True, k
+                log.warning("cycle %d: vehicle state stale for %d cycles (bound %d); safe stop", k,
+                            self.stale_cycles, self.stale_max)
+            if self.stale_cycles > 0:
+                self.extrapolated += 1
+            x8 = np.append(self.xhat, self.a)
+            rec = self.ctrl.step(x8)
+            self.record = rec
+            if self.safe_stop:
+                self.node_state = NodeState.SAFE_STOP
+                self.cmd_mode = CmdMode.SAFE_STOP
+                a = max(self.a + self.jerk_min * self.dt, -self.options.safe_stop_decel)
+                if self.xhat[3] <= 0.1:
+                    a = 0.0  # standing: hold
+                self.cmd[:] = (a, 0.0)
+            else:
+                self.node_state = NodeState.EXTRAPOLATING if self.stale_cycles > 0 else NodeState.NORMAL
+                self.cmd_mode = CmdMode.NMPC if rec.status.ok else (
+                    CmdMode.SAFE_STOP if rec.status == StepStatus.SAFE_STOP else CmdMode.FALLBACK_PLAN)
+                self.cmd[:] = rec.cmd
+        self.a = float(self.cmd[0])
+        self._send_outputs()
+
+    def _send_outputs(self) -> None:
+        rec = self.record
+        st = StepStatus.SAFE_STOP if self.safe_stop else (rec.status if rec is not None else StepStatus.NAN_STATE)
+        self.send("ActuatorCmd", {"CmdMode": int(self.cmd_mode), "AccelReq": self.cmd[0],
+                                  "SteerRateReq": self.cmd[1]})
+        self.send("NmpcStatus", {"StepStatus": int(st), "ActiveSet": self.ctrl.active_set,
+                                 "SolveTime": rec.solve_ms if rec else 0.0, "LatDev": rec.lat_dev if rec else 0.0,
+                                 "VelDev": rec.vel_dev if rec else 0.0})
+        self.send("NmpcDiag", {"SelectState": int(self.select_state), "NodeState": int(self.node_state),
+                               "RejectedFrames": min(sum(self.rejected.values()), 65535),
+                               "Fallbacks": min(self.fallbacks, 255), "StaleCycles": min(self.stale_cycles, 255),
+                               "PathS": rec.s if rec else 0.0})
+
+
+class PolicyNode(Node):
+    """The weight-selection ECU: a policy behind the bus.
+
+    Every ``switch_cycles`` cycles it builds the observation of :mod:`wmpc_fmi.rl.observation` from the
+    newest ``VehMotion``/``VehPosition`` frames, the RMS of the ``NmpcStatus`` deviations received since
+    its last decision, and the planner's reference preview at the projection of the car (searched near
+    the controller's ``NmpcDiag.PathS``), and sends ``WeightSelect`` with the catalog hash it was
+    trained for.
+
+    Args:
+        bus: this node's bus.
+        codec: the DBC codec.
+        policy: anything with ``step(obs) -> int`` (:class:`~wmpc_fmi.rl.onnx_policy.OnnxPolicy`,
+            :class:`~wmpc_fmi.rl.policy.ConstantPolicy`).
+        planner: holds the reference.
+        catalog_hash32: the hash the frames carry (the policy's catalog).
+        switch_cycles: cycles per switching time (80 = 1.6 s).
+        env_options: observation and reward options (their bounds normalise the observation).
+        default_only: the policy is the default set, not a trained policy (``PolicyState`` 1).
+    """
+
+    name = "POLICY_ECU"
+
+    def __init__(self, bus, codec: Codec, policy, planner: Planner, catalog_hash32: int, *, switch_cycles: int = 80,
+                 env_options=None, default_only: bool = False):
+        super().__init__(bus, codec)
+        from ..rl.config import EnvOptions
+        from ..rl.observation import ReferencePreview
+
+        self.policy = policy
+        self.planner = planner
+        self.hash32 = int(catalog_hash32)
+        self.switch_cycles = int(switch_cycles)
+        self.env_options = env_options or EnvOptions(tracks=(planner.reference.name,))
+        self.preview = ReferencePreview(planner.reference, self.env_options.observation)
+        self.default_only = default_only
+        self.rx = {m: E2eReceiver(codec, m) for m in ("VehPosition", "VehMotion", "NmpcStatus", "NmpcDiag")}
+        self.reset()
+
+    def reset(self) -> None:
+        for r in self.rx.values():
+            r.reset()
+        self.last = {}
+        self.lat, self.vel = [], []
+        self.rejected = Counter()
+        self.decisions: list[tuple[float, int]] = []
+        if hasattr(self.policy, "reset"):
+            self.policy.reset()
+
+    def observe(self):
+        """The observation ``(3 + 2 n,)`` from what was received, or ``None`` before the first state frames."""
+        from ..rl.observation import build_observation, project
+
+        if "VehMotion" not in self.last or "VehPosition" not in self.last:
+            return None
+        ref = self.planner.reference
+        p = self.last["VehPosition"]
+        hint = self.last.get("NmpcDiag", {}).get("PathS")
+        if hint is None:
+            s = project(ref, p["PosX"], p["PosY"], 0.0, window=float(ref.length))
+        else:
+            s = project(ref, p["PosX"], p["PosY"], float(hint))
+        v_prev, r_prev = self.preview.sample(s)
+        o = self.env_options
+        return build_observation(self.last["VehMotion"]["VLon"], _rms(self.lat), _rms(self.vel), v_prev, r_prev,
+                                 o.observation, o.reward)
+
+    def step(self, k: int) -> None:
+        for msg in drain(self.bus):
+            name = self.codec.name_of(msg.arbitration_id)
+            if name not in self.rx:
+                continue
+            fr = self.rx[name].check(msg, k)
+            if not fr.status.ok:
+                self.rejected[REASON[fr.status]] += 1
+                continue
+            self.last[name] = fr.signals
+            if name == "NmpcStatus":
+                self.lat.append(fr.signals["LatDev"])
+                self.vel.append(fr.signals["VelDev"])
+        if k % self.switch_cycles:
+            return
+        obs = self.observe()
+        if obs is None:
+            return
+        idx = int(self.policy.step(obs))
+        self.lat, self.vel = [], []
+        self.decisions.append((self.t, idx))
+        self.send("WeightSelect", {"PolicyState": int(self.default_only), "SetIndex": idx,
+                                   "CatalogHash": self.hash32})

@@ -1,0 +1,122 @@
+"""Which policy the policy ECU runs: the shipped ``policy.onnx``, an untrained one, or the default set.
+
+Specs (``policy:`` in a scenario file):
+
+- ``auto`` (default): the shipped ``wmpc_fmi/data/policy.onnx`` if it exists, else an untrained policy
+  (a freshly initialised PPO network exported to ONNX, clearly labelled as such);
+- ``shipped``: the shipped policy (an error where there is none);
+- ``untrained``: an untrained PPO network (seed 0) exported to ONNX for the controller's catalog;
+- ``default``: no policy, the catalog's default set every switching time;
+- ``constant:K``: catalog set ``K`` every switching time;
+- a path to an ``.onnx`` file.
+
+Every ONNX policy is run by :class:`~wmpc_fmi.rl.onnx_policy.OnnxPolicy`, which checks its action
+count and stored catalog hash against the controller's catalog.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+
+from ..errors import ConfigError
+from ..mpc.catalog import Catalog
+
+log = logging.getLogger(__name__)
+
+SHIPPED_POLICY = Path(str(resources.files("wmpc_fmi.data").joinpath("policy.onnx")))
+
+
+@dataclass
+class ResolvedPolicy:
+    """A policy ready for the policy node.
+
+    Attributes:
+        policy: has ``step(obs) -> int``. label: what it is, for summaries and tables. kind: ``shipped``,
+        ``untrained``, ``onnx``, ``default`` or ``constant``. path: its ONNX file, if any. hash32: the
+        catalog hash its frames carry. default_only: no trained policy behind it.
+    """
+
+    policy: object
+    label: str
+    kind: str
+    path: Path | None
+    hash32: int
+    default_only: bool = False
+
+    def info(self) -> dict:
+        return {"label": self.label, "kind": self.kind, "path": str(self.path) if self.path else None,
+                "catalog_hash32": f"0x{self.hash32:08x}"}
+
+
+def catalog_of(controller) -> Catalog:
+    """The catalog compiled into an exported controller (same content hash as the one exported)."""
+    return Catalog(controller.table.copy(), controller.default_set, source=str(controller.lib.path))
+
+
+def untrained_onnx(catalog: Catalog, ref, out: str | Path, *, seed: int = 0) -> Path:
+    """Export an untrained PPO policy (random initial network, fixed seed) for ``catalog`` to ``out``.
+
+    Used where no trained policy is shipped, and by the tests (about 3 s, most of it importing torch).
+    """
+    from stable_baselines3 import PPO
+
+    from ..rl.config import EnvOptions
+    from ..rl.env import WmpcEnv
+    from ..rl.onnx_export import export_onnx
+    from ..rl.policy import SB3Policy
+
+    env = WmpcEnv(EnvOptions(tracks=(ref.name,)), catalog, references=[ref])
+    model = PPO("MlpPolicy", env, seed=seed, device="cpu", n_steps=64, batch_size=64)
+    path = export_onnx(SB3Policy(model, catalog), out, catalog=catalog)
+    env.close()
+    return path
+
+
+def resolve_policy(spec: str | Path | None, controller, ref, out_dir: str | Path | None = None) -> ResolvedPolicy:
+    """Build the policy named by ``spec`` (see the module docstring) for ``controller``'s catalog.
+
+    Raises:
+        ConfigError: unknown spec, ``shipped`` without a shipped policy, or a bad ``constant:K``.
+        PolicyError: the ONNX policy does not fit the catalog (action count or catalog hash).
+    """
+    from ..rl.onnx_policy import OnnxPolicy
+    from ..rl.policy import ConstantPolicy
+
+    spec = "auto" if spec is None else str(spec)
+    catalog = catalog_of(controller)
+    if spec == "default":
+        return ResolvedPolicy(ConstantPolicy(controller.default_set), f"default set {controller.default_set} "
+                              "(no policy)", "default", None, controller.hash32, default_only=True)
+    if spec.startswith("constant:"):
+        try:
+            k = int(spec.split(":", 1)[1])
+        except ValueError:
+            raise ConfigError(f"policy: {spec!r}: expected constant:K with an integer K") from None
+        if not 0 <= k < controller.n_sets:
+            raise ConfigError(f"policy: {spec!r}: K must be in 0..{controller.n_sets - 1}")
+        return ResolvedPolicy(ConstantPolicy(k), f"constant set {k}", "constant", None, controller.hash32)
+    if spec == "auto":
+        spec = "shipped" if SHIPPED_POLICY.is_file() else "untrained"
+        if spec == "untrained":
+            log.warning("no shipped policy at %s: the policy ECU runs an UNTRAINED policy", SHIPPED_POLICY)
+    if spec == "shipped":
+        if not SHIPPED_POLICY.is_file():
+            raise ConfigError(f"policy: 'shipped' but there is no {SHIPPED_POLICY}; use 'auto', 'untrained', "
+                              "'default' or a path")
+        path, kind, label = SHIPPED_POLICY, "shipped", "shipped policy.onnx"
+    elif spec == "untrained":
+        out = Path(out_dir) if out_dir is not None else Path.cwd()
+        path = untrained_onnx(catalog, ref, out / "policy_untrained.onnx")
+        kind, label = "untrained", "UNTRAINED policy (random initial network, seed 0; no trained policy shipped)"
+    elif spec.endswith(".onnx"):
+        path, kind, label = Path(spec), "onnx", f"policy {Path(spec).name}"
+    else:
+        raise ConfigError(f"policy: {spec!r} is not a policy; valid: auto, shipped, untrained, default, "
+                          "constant:K or a path to an .onnx file")
+    pol = OnnxPolicy(path, catalog=catalog)
+    stored = pol.metadata.get("wmpc.catalog_hash")
+    hash32 = int(stored[:8], 16) if stored else controller.hash32
+    return ResolvedPolicy(pol, label, kind, path, hash32)
