@@ -183,8 +183,13 @@ def run_sil(config: SilConfig, *, fmu, package, out: str | Path | None = None, k
             opened.append(bus_cfg.open())
         pnode = PlantNode(opened[0], codec, plant)
         cnode = ControllerNode(opened[1], codec, ctrl, planner, config.controller, dt)
+        switching = pol.env_options.switching_time if pol.env_options is not None else config.switching_time
+        if abs(switching - config.switching_time) > 1e-9:
+            log.warning("%s: the policy was trained for a switching time of %g s; the scenario says %g s, "
+                        "the policy's is used", config.name, switching, config.switching_time)
         qnode = PolicyNode(opened[2], codec, pol.policy, planner, pol.hash32,
-                           switch_cycles=int(round(config.switching_time / dt)), default_only=pol.default_only)
+                           switch_cycles=int(round(switching / dt)), env_options=pol.env_options,
+                           default_only=pol.default_only)
         paths = [out / f"{config.name}.{ext}" for ext in config.logs] if out is not None else []
         base = math.floor(time.time()) if not config.realtime else 0.0
         rec = Recorder(opened[3], paths, codec=codec, base_time=base, keep=keep_messages)

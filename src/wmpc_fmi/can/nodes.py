@@ -445,8 +445,9 @@ class PolicyNode(Node):
             self.policy.reset()
 
     def observe(self):
-        """The observation ``(3 + 2 n,)`` from what was received, or ``None`` before the first state frames."""
-        from ..rl.observation import build_observation, project
+        """The observation from what was received (SI units for a policy with ``raw_input``, else normalised),
+        or ``None`` before the first state frames."""
+        from ..rl.observation import Normalisation, project, raw_observation
 
         if "VehMotion" not in self.last or "VehPosition" not in self.last:
             return None
@@ -459,8 +460,10 @@ class PolicyNode(Node):
             s = project(ref, p["PosX"], p["PosY"], float(hint))
         v_prev, r_prev = self.preview.sample(s)
         o = self.env_options
-        return build_observation(self.last["VehMotion"]["VLon"], _rms(self.lat), _rms(self.vel), v_prev, r_prev,
-                                 o.observation, o.reward)
+        raw = raw_observation(self.last["VehMotion"]["VLon"], _rms(self.lat), _rms(self.vel), v_prev, r_prev, o.reward)
+        if getattr(self.policy, "raw_input", False):
+            return raw
+        return Normalisation.from_options(o.observation, o.reward)(raw)
 
     def step(self, k: int) -> None:
         for msg in drain(self.bus):

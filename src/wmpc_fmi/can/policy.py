@@ -45,6 +45,7 @@ class ResolvedPolicy:
     path: Path | None
     hash32: int
     default_only: bool = False
+    env_options: object = None
 
     def info(self) -> dict:
         return {"label": self.label, "kind": self.kind, "path": str(self.path) if self.path else None,
@@ -68,9 +69,10 @@ def untrained_onnx(catalog: Catalog, ref, out: str | Path, *, seed: int = 0) -> 
     from ..rl.onnx_export import export_onnx
     from ..rl.policy import SB3Policy
 
-    env = WmpcEnv(EnvOptions(tracks=(ref.name,)), catalog, references=[ref])
+    options = EnvOptions(tracks=(ref.name,))
+    env = WmpcEnv(options, catalog, references=[ref])
     model = PPO("MlpPolicy", env, seed=seed, device="cpu", n_steps=64, batch_size=64)
-    path = export_onnx(SB3Policy(model, catalog), out, catalog=catalog)
+    path = export_onnx(SB3Policy(model, catalog), out, catalog=catalog, env_options=options)
     env.close()
     return path
 
@@ -119,4 +121,19 @@ def resolve_policy(spec: str | Path | None, controller, ref, out_dir: str | Path
     pol = OnnxPolicy(path, catalog=catalog)
     stored = pol.metadata.get("wmpc.catalog_hash")
     hash32 = int(stored[:8], 16) if stored else controller.hash32
-    return ResolvedPolicy(pol, label, kind, path, hash32)
+    return ResolvedPolicy(pol, label, kind, path, hash32, env_options=policy_env_options(pol, ref))
+
+
+def policy_env_options(policy, ref):
+    """The environment options an ONNX policy was exported with (preview count, look-ahead and switching
+    time from its metadata; defaults where a key is missing)."""
+    from ..rl.config import EnvOptions, ObservationOptions
+
+    meta = getattr(policy, "metadata", {}) or {}
+    obs = {}
+    if "wmpc.n_preview" in meta:
+        obs["n_preview"] = int(meta["wmpc.n_preview"])
+    if "wmpc.lookahead_s" in meta:
+        obs["lookahead"] = float(meta["wmpc.lookahead_s"])
+    kw = {"switching_time": float(meta["wmpc.switching_time_s"])} if "wmpc.switching_time_s" in meta else {}
+    return EnvOptions(tracks=(ref.name,), random_start=False, observation=ObservationOptions(**obs), **kw)

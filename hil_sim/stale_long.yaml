@@ -1,0 +1,11 @@
+name: stale_long
+description: At 10 s the plant's state frames freeze for good; past the 0.2 s extrapolation bound the controller commands its safe stop (latched).
+track: oval
+duration: 20.0
+policy: auto
+faults:
+  - {type: stale, messages: [VehPosition, VehMotion, VehDynamics], start: 10.0}
+criteria:
+  safe_stop: {equals: true}
+  safe_stop_t: {max: 10.25}
+  max_stale_cycles: {min: 11}

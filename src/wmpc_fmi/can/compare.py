@@ -1,0 +1,50 @@
+"""The in-process evaluation a SIL run is checked against: the same policy, catalog, track and start,
+driven by :func:`wmpc_fmi.rl.evaluate.drive` in the RL environment (in-process NMPC and plant step, no bus).
+
+The issue's acceptance check is that a SIL lap's metrics lie within 5% of these.
+"""
+
+from __future__ import annotations
+
+from ..vehicle import SIM_DT
+
+#: the metrics compared (keys of both ``summary.json`` and :func:`wmpc_fmi.rl.evaluate.summarize_run`)
+COMPARED = ("rms_lat_m", "max_abs_lat_m", "rms_vel_mps", "max_abs_vel_mps")
+
+
+def in_process_metrics(ref, catalog, policy, *, duration: float, start_index: int = 0, env_options=None) -> dict:
+    """Metrics of the in-process run (:func:`~wmpc_fmi.rl.evaluate.summarize_run` keys).
+
+    Args:
+        ref: the reference. catalog: the controller's :class:`~wmpc_fmi.mpc.catalog.Catalog`.
+        policy: the policy object the SIL's policy node ran (``step(obs)``; ``raw_input`` honoured).
+        duration: simulated time [s]. start_index: start point.
+        env_options: the policy's :class:`~wmpc_fmi.rl.config.EnvOptions` (observation, switching time).
+    """
+    from dataclasses import replace
+
+    from ..rl.config import EnvOptions
+    from ..rl.env import WmpcEnv
+    from ..rl.evaluate import drive, summarize_run
+
+    o = env_options or EnvOptions(tracks=(ref.name,))
+    n_int = int(duration / o.switching_time) + 2
+    o = replace(o, tracks=(ref.name,), random_start=False, start_index=int(start_index), episode_length=n_int)
+    env = WmpcEnv(o, catalog, references=[ref])
+    try:
+        tr = drive(env, policy, name="in_process", kind="in_process", duration=duration, start_index=start_index)
+    finally:
+        env.close()
+    d = summarize_run(tr, o.reward)
+    d["steps"] = len(tr.s)
+    d["sim_s"] = len(tr.s) * SIM_DT
+    return d
+
+
+def compare(sil: dict, ref_metrics: dict, keys=COMPARED) -> dict:
+    """Relative differences ``(sil - in_process) / in_process`` of ``keys``."""
+    out = {}
+    for k in keys:
+        a, b = float(sil[k]), float(ref_metrics[k])
+        out[k] = {"sil": a, "in_process": b, "rel_diff": (a - b) / b if b else float("nan")}
+    return out

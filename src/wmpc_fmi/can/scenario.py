@@ -1,0 +1,396 @@
+"""SIL scenarios as tests: a YAML file names the run (track, duration, policy, bus, faults) and its pass
+criteria; :func:`run_scenario` drives it and checks them, :func:`junit_xml` reports a folder of them.
+
+A scenario file (see ``hil_sim/*.yaml``)::
+
+    name: frame_loss                 # default: the file name
+    description: 10 % of the state frames lost
+    track: oval                      # built-in name or track file
+    duration: 20.0                   # simulated seconds (or `laps: 1`)
+    policy: auto                     # auto | shipped | untrained | default | constant:K | file.onnx
+    bus: {interface: virtual, channel: wmpc_sil, bitrate: 500000}
+    controller: {select_timeout_s: 3.4, stale_max_s: 0.2}
+    compare_in_process: false        # also drive the in-process evaluation and report the differences
+    faults:
+      - {type: loss, messages: [VehPosition, VehMotion, VehDynamics], rate: 0.1, start: 2.0, seed: 1}
+    criteria:
+      max_abs_lat_m: {max: 2.0}      # any summary.json key, dotted for nested ones
+      safe_stop: {equals: false}
+      extrapolated_cycles: {min: 1}
+      in_process.rms_lat_m.rel_diff: {abs_max: 0.05}
+
+Every problem of a file is reported at once with the file and field (:class:`~wmpc_fmi.errors.ConfigError`).
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import time
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import yaml
+
+from ..errors import ConfigError
+from .bus import BusConfig
+from .dbc import REQUIRED
+from .faults import Fault
+from .loop import SilConfig, SilResult, load_reference, run_sil
+from .nodes import ControllerOptions
+
+log = logging.getLogger(__name__)
+
+#: top-level keys of a scenario file
+SCENARIO_KEYS = {"name", "description", "track", "duration", "laps", "start_index", "policy", "realtime", "bus",
+                 "controller", "faults", "criteria", "logs", "compare_in_process", "abort_lat_m", "switching_time"}
+#: summary keys a criterion may name (the first part of a dotted key)
+METRIC_ROOTS = {"rms_lat_m", "max_abs_lat_m", "rms_vel_mps", "max_abs_vel_mps", "max_gg_ratio", "steps",
+                "solver_failures", "feasible", "stopped_early", "distance_m", "solve_ms", "qp_iter", "groups",
+                "sim_s", "cycles", "step_rate_hz", "realtime_overruns", "bus", "rejected", "rejected_total",
+                "fallbacks", "selections", "safe_stop", "safe_stop_t", "extrapolated_cycles", "max_stale_cycles",
+                "set_changes", "policy", "plant", "saturated_signals", "in_process"}
+OPS = ("max", "min", "equals", "abs_max")
+
+
+@dataclass(frozen=True)
+class Criterion:
+    """One pass criterion: summary value at ``metric`` (dotted path) compared with ``limit`` by ``op``."""
+
+    metric: str
+    op: str
+    limit: object
+
+    def check(self, summary: dict) -> CriterionResult:
+        value = _lookup(summary, self.metric)
+        if value is None:
+            return CriterionResult(self, None, False, f"{self.metric}: not in the summary")
+        if self.op == "equals":
+            ok = value == self.limit
+            text = f"{self.metric} = {value!r}, expected {self.limit!r}"
+        else:
+            v = float(value)
+            lim = float(self.limit)
+            if self.op == "max":
+                ok = v <= lim
+                text = f"{self.metric} = {v:.6g} {'<=' if ok else '>'} max {lim:g}"
+            elif self.op == "min":
+                ok = v >= lim
+                text = f"{self.metric} = {v:.6g} {'>=' if ok else '<'} min {lim:g}"
+            else:
+                ok = abs(v) <= lim
+                text = f"|{self.metric}| = {abs(v):.6g} {'<=' if ok else '>'} {lim:g}"
+            ok = ok and math.isfinite(v)
+        return CriterionResult(self, value, bool(ok), text)
+
+
+@dataclass(frozen=True)
+class CriterionResult:
+    criterion: Criterion
+    value: object
+    passed: bool
+    text: str
+
+
+def _lookup(d: dict, path: str):
+    cur = d
+    parts = path.split(".")
+    for i, p in enumerate(parts):
+        if isinstance(cur, dict) and p in cur:
+            cur = cur[p]
+        elif isinstance(cur, dict) and i == len(parts) - 1 and parts[0] in ("rejected", "plant", "bus"):
+            return 0  # a counter that never counted
+        else:
+            return None
+    return cur
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A loaded scenario: the run, its criteria and where it came from."""
+
+    config: SilConfig
+    criteria: tuple[Criterion, ...] = ()
+    description: str = ""
+    source: str = ""
+    compare_in_process: bool = False
+    raw: dict = field(default_factory=dict)
+
+    @property
+    def name(self) -> str:
+        return self.config.name
+
+
+def load_scenario(path: str | Path, **overrides) -> Scenario:
+    """Read a scenario YAML file; ``overrides`` replace top-level keys (e.g. ``duration=5``).
+
+    Raises:
+        ConfigError: unreadable YAML, an unknown key, a bad value, fault or criterion (all listed, with the
+            file and field).
+    """
+    path = Path(path)
+    try:
+        raw = yaml.safe_load(path.read_text())
+    except FileNotFoundError:
+        raise ConfigError(f"{path}: no such scenario file") from None
+    except (OSError, yaml.YAMLError) as exc:
+        raise ConfigError(f"{path}: not a readable YAML file: {exc}") from exc
+    if not isinstance(raw, dict):
+        raise ConfigError(f"{path}: a scenario is a mapping of {sorted(SCENARIO_KEYS)}, got {type(raw).__name__}")
+    raw = {**raw, **{k: v for k, v in overrides.items() if v is not None}}
+    raw.setdefault("name", path.stem)
+    return scenario_from_dict(raw, source=str(path))
+
+
+def scenario_from_dict(raw: dict, source: str = "<scenario>") -> Scenario:
+    """Build a :class:`Scenario` from a mapping (the contents of a scenario file).
+
+    Raises:
+        ConfigError: as :func:`load_scenario`.
+    """
+    problems = []
+    unknown = set(raw) - SCENARIO_KEYS
+    if unknown:
+        problems.append(f"unknown keys {sorted(unknown)}; valid: {sorted(SCENARIO_KEYS)}")
+    names = set(REQUIRED)
+    faults = []
+    fl = raw.get("faults") or []
+    if not isinstance(fl, list):
+        problems.append(f"faults: expected a list, got {fl!r}")
+        fl = []
+    for i, f in enumerate(fl):
+        try:
+            faults.append(Fault.from_dict(f, f"faults[{i}]", names))
+        except ConfigError as exc:
+            problems.append(str(exc))
+    criteria = []
+    cr = raw.get("criteria") or {}
+    if not isinstance(cr, dict):
+        problems.append(f"criteria: expected a mapping of metric -> {{max|min|equals|abs_max: value}}, got {cr!r}")
+        cr = {}
+    for metric, spec in cr.items():
+        where = f"criteria.{metric}"
+        root = str(metric).split(".")[0]
+        if root not in METRIC_ROOTS:
+            problems.append(f"{where}: unknown metric {root!r}; valid: {sorted(METRIC_ROOTS)}")
+            continue
+        if not isinstance(spec, dict) or not spec:
+            problems.append(f"{where}: expected {{max|min|equals|abs_max: value}}, got {spec!r}")
+            continue
+        for op, lim in spec.items():
+            if op not in OPS:
+                problems.append(f"{where}: unknown comparison {op!r}; valid: {list(OPS)}")
+            elif op != "equals" and (isinstance(lim, bool) or not isinstance(lim, (int, float))):
+                problems.append(f"{where}.{op}: {lim!r} must be a number")
+            else:
+                criteria.append(Criterion(str(metric), op, lim))
+    if root_in := [c.metric for c in criteria if c.metric.startswith("in_process")]:
+        if not raw.get("compare_in_process"):
+            problems.append(f"criteria {root_in} need compare_in_process: true")
+    kw = {}
+    for key in ("name", "track", "policy"):
+        if key in raw:
+            if not isinstance(raw[key], str) or not raw[key]:
+                problems.append(f"{key}: {raw[key]!r} must be a non-empty string")
+            else:
+                kw[key] = raw[key]
+    for key in ("duration", "laps", "abort_lat_m", "switching_time"):
+        if key in raw:
+            v = raw[key]
+            if v is None and key == "duration":
+                kw[key] = None
+            elif isinstance(v, bool) or not isinstance(v, (int, float)) or not v > 0:
+                problems.append(f"{key}: {v!r} must be a number > 0")
+            else:
+                kw[key] = float(v)
+    if "laps" in raw and "duration" not in raw:
+        kw["duration"] = None
+    if "start_index" in raw:
+        if not isinstance(raw["start_index"], int) or isinstance(raw["start_index"], bool) or raw["start_index"] < 0:
+            problems.append(f"start_index: {raw['start_index']!r} must be an integer >= 0")
+        else:
+            kw["start_index"] = raw["start_index"]
+    for key in ("realtime", "compare_in_process"):
+        if key in raw and not isinstance(raw[key], bool):
+            problems.append(f"{key}: {raw[key]!r} must be true or false")
+    if "realtime" in raw and isinstance(raw["realtime"], bool):
+        kw["realtime"] = raw["realtime"]
+    if "logs" in raw:
+        lg = raw["logs"]
+        if not isinstance(lg, list) or not all(isinstance(x, str) for x in lg):
+            problems.append(f"logs: {lg!r} must be a list of formats (blf, asc)")
+        else:
+            kw["logs"] = tuple(lg)
+    try:
+        kw["bus"] = BusConfig.from_dict(raw.get("bus"))
+    except ConfigError as exc:
+        problems.append(str(exc))
+    ctl = raw.get("controller") or {}
+    if not isinstance(ctl, dict):
+        problems.append(f"controller: expected a mapping, got {ctl!r}")
+    else:
+        valid = set(ControllerOptions.__dataclass_fields__)
+        bad = set(ctl) - valid
+        if bad:
+            problems.append(f"controller: unknown keys {sorted(bad)}; valid: {sorted(valid)}")
+        else:
+            try:
+                kw["controller"] = ControllerOptions(**ctl)
+            except ConfigError as exc:
+                problems.append(str(exc))
+    if not problems:
+        try:
+            cfg = SilConfig(faults=tuple(faults), **kw)
+        except ConfigError as exc:
+            problems.append(str(exc))
+    if problems:
+        raise ConfigError(f"{source}: invalid scenario:\n  " + "\n  ".join(problems))
+    return Scenario(cfg, tuple(criteria), str(raw.get("description", "")), source,
+                    bool(raw.get("compare_in_process", False)), dict(raw))
+
+
+@dataclass
+class ScenarioResult:
+    """Outcome of one scenario: its summary, each criterion's result, and the files written."""
+
+    scenario: Scenario
+    result: SilResult | None
+    summary: dict
+    checks: list
+    files: dict
+    error: str | None = None
+
+    @property
+    def passed(self) -> bool:
+        return self.error is None and all(c.passed for c in self.checks)
+
+    @property
+    def failures(self) -> list[str]:
+        out = [c.text for c in self.checks if not c.passed]
+        return ([self.error] if self.error else []) + out
+
+
+def run_scenario(scenario: Scenario, *, fmu, package, out: str | Path | None = None, keep_messages: bool = False,
+                 plot: bool = True, policy=None) -> ScenarioResult:
+    """Run ``scenario``, check its criteria and write ``summary.json``, the logs and the figures into ``out``.
+
+    Raises:
+        WmpcError: the run could not start (bus, FMU, controller, policy); criteria failing do not raise.
+    """
+    from ..export.controller import ExportedController
+    from .policy import catalog_of, resolve_policy
+
+    out = Path(out) if out is not None else None
+    cfg = scenario.config
+    if policy is None:
+        ref = load_reference(cfg.track)
+        with ExportedController.load(package) as ctrl:
+            policy = resolve_policy(cfg.policy, ctrl, ref, out)
+            catalog = catalog_of(ctrl)
+    else:
+        catalog = None
+    res = run_sil(cfg, fmu=fmu, package=package, out=out, keep_messages=keep_messages, policy=policy)
+    summary = res.summary
+    summary["description"] = scenario.description
+    if scenario.compare_in_process:
+        from .compare import compare, in_process_metrics
+
+        if catalog is None:
+            with ExportedController.load(package) as ctrl:
+                catalog = catalog_of(ctrl)
+        m = in_process_metrics(res.reference, catalog, policy.policy, duration=summary["sim_s"],
+                               start_index=cfg.start_index, env_options=policy.env_options)
+        summary["in_process"] = compare(summary, m)
+    checks = [c.check(summary) for c in scenario.criteria]
+    summary["criteria"] = [{"metric": c.criterion.metric, "op": c.criterion.op, "limit": c.criterion.limit,
+                            "value": c.value, "passed": c.passed, "text": c.text} for c in checks]
+    summary["passed"] = all(c.passed for c in checks)
+    files = {"logs": [str(p) for p in res.logs]}
+    if out is not None:
+        (out / "summary.json").write_text(json.dumps(summary, indent=1, default=_json_default))
+        files["summary"] = str(out / "summary.json")
+        if plot:
+            from .plot import plot_sil
+
+            files["figures"] = [str(p) for p in plot_sil(res, out, title=f"SIL {cfg.name}: {summary['track']}",
+                                                          faults=cfg.faults)]
+    return ScenarioResult(scenario, res, summary, checks, files)
+
+
+def _json_default(o):
+    import numpy as np
+
+    if isinstance(o, (np.integer,)):
+        return int(o)
+    if isinstance(o, (np.floating,)):
+        return float(o)
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    return str(o)
+
+
+def scenario_files(folder: str | Path) -> list[Path]:
+    """The ``*.yaml``/``*.yml`` scenario files of ``folder``, sorted.
+
+    Raises:
+        ConfigError: no such folder, or no scenario in it.
+    """
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise ConfigError(f"{folder}: no such scenario folder")
+    files = sorted([*folder.glob("*.yaml"), *folder.glob("*.yml")])
+    if not files:
+        raise ConfigError(f"{folder}: no *.yaml scenario files")
+    return files
+
+
+def run_folder(folder: str | Path, *, fmu, package, out: str | Path, overrides: dict | None = None,
+               plot: bool = False) -> list[ScenarioResult]:
+    """Run every scenario of ``folder`` (each into ``out/<name>``); a scenario that cannot run is a failed result."""
+    from ..errors import WmpcError
+
+    results = []
+    for f in scenario_files(folder):
+        t0 = time.perf_counter()
+        try:
+            scn = load_scenario(f, **(overrides or {}))
+        except ConfigError as exc:
+            dummy = Scenario(replace(SilConfig(), name=f.stem), source=str(f))
+            results.append(ScenarioResult(dummy, None, {"wall_s": 0.0}, [], {}, error=str(exc)))
+            continue
+        try:
+            r = run_scenario(scn, fmu=fmu, package=package, out=Path(out) / scn.name, plot=plot)
+        except WmpcError as exc:
+            r = ScenarioResult(scn, None, {}, [], {}, error=f"{type(exc).__name__}: {exc}")
+        r.summary.setdefault("wall_s_total", time.perf_counter() - t0)
+        r.summary["wall_s_total"] = time.perf_counter() - t0
+        log.info("%s: %s", scn.name, "passed" if r.passed else "FAILED: " + "; ".join(r.failures))
+        results.append(r)
+    return results
+
+
+def junit_xml(results: list[ScenarioResult], path: str | Path, *, suite: str = "wmpc_sil") -> Path:
+    """Write a JUnit XML report (one ``testcase`` per scenario; failed criteria in its ``failure``)."""
+    root = ET.Element("testsuites")
+    fails = sum(1 for r in results if not r.passed and r.error is None)
+    errors = sum(1 for r in results if r.error is not None)
+    total = sum(r.summary.get("wall_s_total", 0.0) for r in results)
+    ts = ET.SubElement(root, "testsuite", name=suite, tests=str(len(results)), failures=str(fails),
+                       errors=str(errors), time=f"{total:.3f}")
+    for r in results:
+        tc = ET.SubElement(ts, "testcase", classname=suite, name=r.scenario.name,
+                           file=r.scenario.source, time=f"{r.summary.get('wall_s_total', 0.0):.3f}")
+        if r.error is not None:
+            e = ET.SubElement(tc, "error", message=r.error.splitlines()[0][:200])
+            e.text = r.error
+        elif not r.passed:
+            f = ET.SubElement(tc, "failure", message="; ".join(r.failures)[:500])
+            f.text = "\n".join(r.failures)
+        out = ET.SubElement(tc, "system-out")
+        out.text = "\n".join(c.text for c in r.checks)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    ET.ElementTree(root).write(path, encoding="utf-8", xml_declaration=True)
+    return path

@@ -1,0 +1,119 @@
+"""``wmpc sil``: software-in-the-loop runs over CAN (see ``docs/sil.md``).
+
+- ``wmpc sil run --scenario FILE [--out DIR]``: one scenario; exits 1 naming each failed criterion.
+- ``wmpc sil test DIR [--junit FILE]``: every scenario of a folder, with a JUnit XML report; exits 1 if any fails.
+- ``wmpc sil replay LOG [--out PNG]``: decode a ``.blf``/``.asc`` log with the DBC and plot it.
+- ``wmpc sil dbc``: the DBC's messages and signals.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+
+def register(sub) -> None:
+    p = sub.add_parser("sil", help="software-in-the-loop over CAN: run scenarios, test folders, replay logs")
+    s = p.add_subparsers(dest="sil_command", required=True)
+
+    def common(q):
+        q.add_argument("--fmu", help="plant FMU (default: the project's, built once and cached)")
+        q.add_argument("--controller", help="built controller package (default: export --catalog into OUT/controller)")
+        q.add_argument("--catalog", help="catalog for the exported controller (default: the shipped one)")
+        q.add_argument("--duration", type=float, help="override the scenarios' simulated time [s]")
+        q.add_argument("--policy", help="override the scenarios' policy (auto, shipped, untrained, default, "
+                                        "constant:K, FILE.onnx)")
+
+    r = s.add_parser("run", help="run one scenario file and check its criteria")
+    r.add_argument("--scenario", required=True, help="scenario YAML (see hil_sim/)")
+    r.add_argument("--out", help="output folder (default: out/sil/<scenario name>)")
+    r.add_argument("--no-plot", action="store_true", help="skip the figures")
+    common(r)
+    r.set_defaults(func=run)
+
+    t = s.add_parser("test", help="run every scenario of a folder and write a JUnit XML report")
+    t.add_argument("folder", help="folder of scenario YAML files (e.g. hil_sim)")
+    t.add_argument("--out", default="out/sil_test", help="output folder (one subfolder per scenario)")
+    t.add_argument("--junit", help="JUnit XML file (default: OUT/junit.xml)")
+    t.add_argument("--plot", action="store_true", help="write the figures of each scenario")
+    common(t)
+    t.set_defaults(func=test)
+
+    y = s.add_parser("replay", help="decode a .blf/.asc log with the DBC and plot it")
+    y.add_argument("log", help="CAN log (.blf, .asc)")
+    y.add_argument("--out", help="figure (default: LOG with suffix _replay.png)")
+    y.set_defaults(func=replay)
+
+    d = s.add_parser("dbc", help="list the DBC's messages and signals")
+    d.add_argument("--dbc", help="DBC file (default: the shipped wmpc_vehicle.dbc)")
+    d.set_defaults(func=dbc)
+
+
+def _overrides(args) -> dict:
+    return {"duration": args.duration, "policy": args.policy}
+
+
+def run(args) -> int:
+    from ..can.artifacts import prepare
+    from ..can.scenario import load_scenario, run_scenario
+
+    scn = load_scenario(args.scenario, **_overrides(args))
+    out = Path(args.out) if args.out else Path("out/sil") / scn.name
+    fmu, pkg = prepare(out, fmu=args.fmu, package=args.controller, catalog=args.catalog)
+    res = run_scenario(scn, fmu=fmu, package=pkg, out=out, plot=not args.no_plot)
+    s = res.summary
+    print(f"{scn.name}: {s['track']} {s['sim_s']:.1f} s, policy: {s['policy']['label']}")
+    print(f"  rms lat {s['rms_lat_m']:.3f} m, max lat {s['max_abs_lat_m']:.3f} m, rms vel {s['rms_vel_mps']:.3f} m/s, "
+          f"step rate {s['step_rate_hz']:.0f} Hz, bus load {100 * s['bus']['load']['total']:.1f} %")
+    print(f"  rejected {s['rejected'] or 0}, fallbacks {s['fallbacks']}, safe stop {s['safe_stop']}, "
+          f"extrapolated cycles {s['extrapolated_cycles']}")
+    if "in_process" in s:
+        print("  vs in-process: " + ", ".join(f"{k} {100 * v['rel_diff']:+.2f} %" for k, v in s["in_process"].items()))
+    for c in res.checks:
+        print(f"  [{'PASS' if c.passed else 'FAIL'}] {c.text}")
+    print(f"  -> {out / 'summary.json'}")
+    if not res.passed:
+        print(f"wmpc sil run: {scn.name}: {len(res.failures)} criteria failed: " + "; ".join(res.failures))
+        return 1
+    return 0
+
+
+def test(args) -> int:
+    from ..can.artifacts import prepare
+    from ..can.scenario import junit_xml, run_folder
+
+    out = Path(args.out)
+    fmu, pkg = prepare(out, fmu=args.fmu, package=args.controller, catalog=args.catalog)
+    results = run_folder(args.folder, fmu=fmu, package=pkg, out=out, overrides=_overrides(args), plot=args.plot)
+    path = junit_xml(results, args.junit or out / "junit.xml")
+    n_fail = sum(not r.passed for r in results)
+    for r in results:
+        print(f"  [{'PASS' if r.passed else 'FAIL'}] {r.scenario.name}" + ("" if r.passed else ": " + "; ".join(r.failures)))
+    print(f"{len(results) - n_fail}/{len(results)} scenarios passed -> {path}")
+    return 1 if n_fail else 0
+
+
+def replay(args) -> int:
+    from ..can.plot import plot_replay
+    from ..can.replay import read_log
+
+    d = read_log(args.log)
+    out = Path(args.out) if args.out else Path(args.log).with_name(Path(args.log).stem + "_replay.png")
+    plot_replay(d, out, title=f"replay of {Path(args.log).name}")
+    print(json.dumps({"frames": d["frames"], "crc_errors": d["crc_errors"], "unknown": d["unknown"],
+                      "duration_s": round(d["duration_s"], 3)}, indent=1))
+    print(f"-> {out}")
+    return 0
+
+
+def dbc(args) -> int:
+    from ..can.dbc import load_dbc
+
+    v = load_dbc(args.dbc)
+    for m in v.db.messages:
+        print(f"0x{m.frame_id:03x} {m.name} ({m.length} B, {m.cycle_time} ms, {m.senders[0]} -> "
+              f"{', '.join(sorted({r for s in m.signals for r in s.receivers}))})")
+        for s in m.signals:
+            print(f"    {s.name:<15} {s.start:>2}|{s.length:<2} {'signed' if s.is_signed else 'unsigned':<8} "
+                  f"x{s.scale:g} [{s.minimum:g}, {s.maximum:g}] {s.unit or ''}")
+    return 0
