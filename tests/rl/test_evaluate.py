@@ -17,9 +17,10 @@ FIGURES = ("scatter", "boxplots", "heatmap", "over_distance", "gg")
 
 
 @pytest.fixture(scope="module")
-def short_eval(tiny_model, small_catalog, tmp_path_factory):
+def short_eval(tiny_model, tiny_onnx, small_catalog, tmp_path_factory):
+    """The zip and its ONNX export against one set of nominal runs."""
     out = tmp_path_factory.mktemp("eval")
-    summary = evaluate(tiny_model, catalog=small_catalog, track="oval", out_dir=out, duration=6.4,
+    summary = evaluate({"trained": tiny_model, "onnx": tiny_onnx}, catalog=small_catalog, track="oval", out_dir=out, duration=6.4,
                        env_options=EnvOptions(tracks=("oval",)), start_index=50)
     return out, summary
 
@@ -29,7 +30,7 @@ def test_every_run_is_in_results(short_eval, small_catalog):
     with (out / "results.csv").open() as fh:
         rows = list(csv.DictReader(fh))
     names = [r["name"] for r in rows]
-    assert names == ["trained", "untrained", *(f"set_{k:02d}" for k in range(len(small_catalog))), "expert"]
+    assert names == ["trained", "onnx", "untrained", *(f"set_{k:02d}" for k in range(len(small_catalog))), "expert"]
     for r in rows:
         assert float(r["duration_s"]) == pytest.approx(6.4)
         assert r["completed"] == "True"
@@ -47,7 +48,7 @@ def test_front_analysis_matches_the_points(short_eval):
     ref = REF_POINT_FACTOR * Y.max(axis=0)
     np.testing.assert_allclose(summary["ref_point"], ref, rtol=1e-5)
     assert summary["hv_front"] == pytest.approx(hypervolume_2d(Y, ref), rel=1e-4)
-    for name in ("trained", "untrained", "expert"):
+    for name in ("trained", "onnx", "untrained", "expert"):
         p = summary["policies"][name]
         ex = exclusive_hypervolume([p["rms_lat_m"], p["rms_vel_mps"]], Y, ref)
         assert p["exclusive_hv"] == pytest.approx(ex, rel=1e-3, abs=1e-9)
@@ -65,15 +66,14 @@ def test_figures_written(short_eval):
     assert len(summary["figures"]) == len(FIGURES)
 
 
-def test_onnx_policy_evaluates_like_its_zip(tiny_model, tiny_onnx, small_catalog, tmp_path, short_eval):
+def test_onnx_policy_drives_like_its_zip(short_eval):
     """The ONNX policy (fed SI observations) drives the same lap as the SB3 zip."""
-    _, zip_summary = short_eval
-    s = evaluate(tiny_onnx, catalog=small_catalog, track="oval", out_dir=tmp_path, duration=6.4,
-                 env_options=EnvOptions(tracks=("oval",)), start_index=50, figures=False)
-    assert "untrained" not in s["policies"]
-    a, b = s["policies"]["trained"], zip_summary["policies"]["trained"]
+    out, summary = short_eval
+    a, b = summary["policies"]["onnx"], summary["policies"]["trained"]
     assert a["rms_lat_m"] == pytest.approx(b["rms_lat_m"], rel=1e-9)
     assert a["rms_vel_mps"] == pytest.approx(b["rms_vel_mps"], rel=1e-9)
+    traces = np.load(out / "traces.npz")
+    np.testing.assert_array_equal(traces["onnx__action"], traces["trained__action"])
 
 
 def test_catalog_mismatch(tiny_model, small_catalog, tmp_path):
@@ -82,3 +82,5 @@ def test_catalog_mismatch(tiny_model, small_catalog, tmp_path):
     cat = small_catalog.subset([0, 1, 2]).save(tmp_path / "c3.json")
     assert main(["rl", "evaluate", "--policy", str(tiny_model), "--catalog", str(cat), "--track", "oval",
                  "--out", str(tmp_path / "e"), "--duration", "1.6"]) == 2
+    with pytest.raises(PolicyError, match="reserved"):
+        evaluate({"expert": tiny_model}, catalog=small_catalog, track="oval", out_dir=tmp_path, duration=1.6)

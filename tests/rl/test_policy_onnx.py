@@ -76,17 +76,23 @@ def test_env_observation_is_the_normalised_raw_one(oval_env):
 
 
 def test_same_actions_along_a_lap(tiny_model, tiny_onnx, small_catalog):
+    """One full lap of the oval: the ONNX policy (SI input) and SB3 (normalised input) agree at every switch."""
     sb3 = SB3Policy.load(tiny_model, small_catalog)
     ort = OnnxPolicy(tiny_onnx, small_catalog)
-    env = WmpcEnv(EnvOptions(tracks=("oval",), episode_length=30, random_start=False), small_catalog)
+    env = WmpcEnv(EnvOptions(tracks=("oval",), episode_length=60, random_start=False), small_catalog)
     obs, info = env.reset(seed=0)
-    for _ in range(30):
+    lap = env.reference.length
+    driven, actions = 0.0, []
+    while driven < lap:
         a = ort.step(info["raw_observation"])
         assert a == sb3.step(obs)
+        actions.append(a)
         obs, _, term, trunc, info = env.step(a)
-        if term or trunc:
-            break
+        xy = env.last_log.x[:, :2]
+        driven += float(np.sum(np.hypot(*np.diff(xy, axis=0).T)))
+        assert not term and not trunc
     env.close()
+    assert len(actions) >= 25  # about 46 s of the oval
 
 
 def test_export_reads_the_run_config(tiny_model, small_catalog, tmp_path):

@@ -32,10 +32,19 @@ def _train(args: argparse.Namespace) -> int:
 def _evaluate(args: argparse.Namespace) -> int:
     from ..rl.config import EnvOptions, load_config
     from ..rl.evaluate import evaluate
+    from ..rl.observation import PolicyError
 
     opts = load_config(args.config).env if args.config else EnvOptions()
     out = args.out or str(Path("out") / "rl" / "eval" / Path(args.track).stem)
-    s = evaluate(args.policy, catalog=args.catalog, track=args.track, out_dir=out, duration=args.duration,
+    policies = {}
+    for item in args.policy:
+        name, sep, path = item.partition("=")
+        if not sep:
+            name, path = ("trained" if len(args.policy) == 1 else Path(item).stem), item
+        if name in policies:
+            raise PolicyError(f"--policy: name {name!r} given twice; use NAME=PATH")
+        policies[name] = path
+    s = evaluate(policies, catalog=args.catalog, track=args.track, out_dir=out, duration=args.duration,
                  start_index=args.start_index, seed=args.seed, env_options=opts, figure_prefix=args.prefix)
     print(f"{s['track']}: nominal front {s['front']}, reference point {s['ref_point']}, HV {s['hv_front']:.5f}")
     for name, p in s["policies"].items():
@@ -105,7 +114,9 @@ def register(subparsers) -> None:
     t.set_defaults(func=_train)
 
     e = sub.add_parser("evaluate", help="110 s laps: trained, untrained, every catalog set, expert; figures")
-    e.add_argument("--policy", required=True, help="policy .zip (or .onnx: no untrained run)")
+    e.add_argument("--policy", required=True, nargs="+", metavar="[NAME=]PATH",
+                   help="policy .zip or .onnx; several (NAME=PATH) share one set of nominal runs; the "
+                        "untrained run copies the first .zip's architecture")
     e.add_argument("--catalog", help="catalog file (default: the shipped one)")
     e.add_argument("--track", required=True, help="built-in name, file or shared-data name")
     e.add_argument("--out", help="output folder (default out/rl/eval/<track>)")

@@ -15,6 +15,7 @@ import dataclasses
 import json
 import logging
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -25,8 +26,9 @@ from ..mpc.ocp import THETA_EXPERT
 from ..sim.metrics import deviation_metrics
 from ..track import load_track
 from ..vehicle import SIM_DT
-from .config import EnvOptions
+from .config import EnvOptions, _plain
 from .env import WmpcEnv, resolve_catalog
+from .observation import PolicyError
 from .pareto import dominated_by, exclusive_hypervolume, hypervolume_2d, pareto_mask
 from .policy import ConstantPolicy, SB3Policy, check_action_count, load_policy
 from .reward import mog_reward
@@ -111,14 +113,29 @@ def untrained_policy(trained: SB3Policy, env: WmpcEnv, seed: int = 0) -> SB3Poli
     return SB3Policy(model, env.catalog)
 
 
-def evaluate(policy_path: str | Path, *, catalog: Catalog | str | Path | None = None, track: str = "tech",
-             out_dir: str | Path, duration: float = 110.0, start_index: int = 0, seed: int = 0,
+def _policy_paths(policy) -> dict[str, Path]:
+    if isinstance(policy, Mapping):
+        paths = {str(k): Path(v) for k, v in policy.items()}
+    else:
+        paths = {"trained": Path(policy)}
+    if not paths:
+        raise PolicyError("evaluate: no policy given")
+    for name in paths:
+        if name in ("untrained", "expert") or name.startswith("set_"):
+            raise PolicyError(f"evaluate: policy name {name!r} is reserved (untrained, expert, set_*)")
+    return paths
+
+
+def evaluate(policy_path: str | Path | Mapping[str, str | Path], *, catalog: Catalog | str | Path | None = None,
+             track: str = "tech", out_dir: str | Path, duration: float = 110.0, start_index: int = 0, seed: int = 0,
              env_options: EnvOptions | None = None, figures: bool = True, figure_prefix: str = "rl_") -> dict:
     """Run the paper's comparison on one track and write ``results.csv``, ``summary.json`` and figures.
 
     Args:
-        policy_path: trained policy (``.zip`` from training or ``.onnx``).
-        catalog: the catalog the policy indexes (``None``: :func:`~wmpc_fmi.rl.env.default_catalog`).
+        policy_path: trained policy (``.zip`` from training or ``.onnx``), or ``{name: path}`` to compare
+            several trained policies against one set of nominal runs (the first one's network gives the
+            untrained policy's architecture).
+        catalog: the catalog the policies index (``None``: :func:`~wmpc_fmi.rl.env.default_catalog`).
         track: evaluation track (built-in name, file or shared-data name).
         out_dir: output folder.
         duration: lap duration [s] (paper: 110 s = 5500 steps).
@@ -133,14 +150,17 @@ def evaluate(policy_path: str | Path, *, catalog: Catalog | str | Path | None = 
         The summary dict (also in ``summary.json``).
 
     Raises:
-        PolicyError: the policy's action count differs from the catalog.
+        PolicyError: a policy's action count differs from the catalog, or a policy name is reserved.
         ConfigError: the track cannot be loaded.
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     cat = resolve_catalog(catalog)
-    pol = load_policy(policy_path, cat)
-    check_action_count(pol.n_actions, cat, where=str(policy_path))
+    paths = _policy_paths(policy_path)
+    pols = {}
+    for name, path in paths.items():
+        pols[name] = load_policy(path, cat)
+        check_action_count(pols[name].n_actions, cat, where=str(path))
     base = env_options or EnvOptions()
     opts = dataclasses.replace(base, tracks=(track,), random_start=False, start_index=start_index,
                                episode_length=int(math.ceil(duration / base.switching_time)) + 1)
@@ -150,15 +170,17 @@ def evaluate(policy_path: str | Path, *, catalog: Catalog | str | Path | None = 
     env = WmpcEnv(opts, ext, references=[ref])
     runs: list[RunTrace] = []
     try:
-        runs.append(drive(env, pol, name="trained", kind="trained", duration=duration, start_index=start_index))
-        if isinstance(pol, SB3Policy):
-            base_pol = pol
-        else:
-            base_pol = None
-        if base_pol is not None:
-            env_small = WmpcEnv(opts, cat, references=[ref])
-            runs.append(drive(env, untrained_policy(base_pol, env_small, seed), name="untrained", kind="untrained",
-                              duration=duration, start_index=start_index))
+        for name, pol in pols.items():
+            logger.info("evaluate %s on %s: policy %s", name, ref.name, paths[name])
+            runs.append(drive(env, pol, name=name, kind="trained", duration=duration, start_index=start_index))
+        sb3 = [p for p in pols.values() if isinstance(p, SB3Policy)]
+        if sb3:
+            spec_env = WmpcEnv(opts, cat, references=[ref])
+            try:
+                runs.append(drive(env, untrained_policy(sb3[0], spec_env, seed), name="untrained", kind="untrained",
+                                  duration=duration, start_index=start_index))
+            finally:
+                spec_env.close()
         for k in range(len(cat)):
             runs.append(drive(env, ConstantPolicy(k), name=f"set_{k:02d}", kind="nominal", duration=duration,
                               start_index=start_index))
@@ -168,8 +190,9 @@ def evaluate(policy_path: str | Path, *, catalog: Catalog | str | Path | None = 
         env.close()
     rows = [summarize_run(r, opts.reward) for r in runs]
     summary = _front_analysis(rows)
-    summary.update({"track": ref.name, "duration_s": duration, "start_index": start_index, "policy": str(policy_path),
-                    "catalog_hash": cat.content_hash, "catalog_size": len(cat), "usage_lat": opts.usage_lat, "usage_lon": opts.usage_lon})
+    summary.update({"track": ref.name, "duration_s": duration, "start_index": start_index, "policy": {k: str(v) for k, v in paths.items()},
+                    "catalog_hash": cat.content_hash, "catalog_size": len(cat), "catalog_source": cat.source,
+                    "env_options": _plain(dataclasses.asdict(opts))})
     for r in rows:
         r["exclusive_hv"] = summary["policies"].get(r["name"], {}).get("exclusive_hv", "")
         r["exclusive_hv_pct"] = summary["policies"].get(r["name"], {}).get("exclusive_hv_pct", "")

@@ -72,8 +72,11 @@ def evaluation_figures(runs, rows, summary, ref, out: Path, *, prefix: str = "rl
     paths = []
     by_name = {r.name: r for r in runs}
     row_by = {r["name"]: r for r in rows}
-    highlights = [n for n in ("trained", "untrained", "expert") if n in by_name]
-    style = {"trained": ("C3", "*", 220), "untrained": ("C2", "^", 90), "expert": ("k", "s", 70)}
+    trained = [r.name for r in runs if r.kind == "trained"]
+    highlights = trained + [n for n in ("untrained", "expert") if n in by_name]
+    marks = [("C3", "*", 220), ("C1", "P", 110), ("C4", "X", 110), ("C5", "D", 80), ("C6", "v", 90)]
+    style = {n: marks[i % len(marks)] for i, n in enumerate(trained)}
+    style.update({"untrained": ("C2", "^", 90), "expert": ("k", "s", 70)})
 
     # 1. RMSE scatter with the nominal front
     fig, ax = plt.subplots(figsize=(6.4, 5))
@@ -127,7 +130,7 @@ def evaluation_figures(runs, rows, summary, ref, out: Path, *, prefix: str = "rl
     plt.close(fig)
 
     # 3. heat map of the chosen set along the track
-    pol_names = [n for n in ("trained", "untrained") if n in by_name]
+    pol_names = trained + [n for n in ("untrained",) if n in by_name]
     fig, axes = plt.subplots(1, len(pol_names), figsize=(5.5 * len(pol_names), 5), squeeze=False)
     n_sets = summary.get("catalog_size", int(max(np.max(by_name[n].action) for n in pol_names) + 1))
     for ax, n in zip(axes[0], pol_names):
