@@ -84,3 +84,20 @@ def test_catalog_mismatch(tiny_model, small_catalog, tmp_path):
                  "--out", str(tmp_path / "e"), "--duration", "1.6"]) == 2
     with pytest.raises(PolicyError, match="reserved"):
         evaluate({"expert": tiny_model}, catalog=small_catalog, track="oval", out_dir=tmp_path, duration=1.6)
+
+
+def test_run_catalog_hash_is_checked(tiny_model, small_catalog, tmp_path):
+    """A zip next to its run's config.yaml is refused with a same-size catalog of other sets."""
+    import shutil
+
+    import yaml
+
+    from wmpc_fmi.mpc.catalog import Catalog
+    from wmpc_fmi.rl.config import TrainConfig
+
+    shutil.copy(tiny_model, tmp_path / "final_model.zip")
+    (tmp_path / "config.yaml").write_text(yaml.safe_dump({**TrainConfig().to_dict(),
+                                                          "catalog_hash": small_catalog.content_hash}))
+    other = Catalog(small_catalog.theta[::-1].copy(), 0)
+    with pytest.raises(PolicyError, match="trained on catalog"):
+        evaluate(tmp_path / "final_model.zip", catalog=other, track="oval", out_dir=tmp_path / "e", duration=1.6)

@@ -30,11 +30,11 @@ def _train(args: argparse.Namespace) -> int:
 
 
 def _evaluate(args: argparse.Namespace) -> int:
-    from ..rl.config import EnvOptions, load_config
+    from ..rl.config import load_config
     from ..rl.evaluate import evaluate
     from ..rl.observation import PolicyError
 
-    opts = load_config(args.config).env if args.config else EnvOptions()
+    opts = load_config(args.config, smoke=False).env if args.config else None
     out = args.out or str(Path("out") / "rl" / "eval" / Path(args.track).stem)
     policies = {}
     for item in args.policy:
@@ -123,7 +123,8 @@ def register(subparsers) -> None:
     e.add_argument("--duration", type=float, default=110.0, help="lap duration [s] (default 110)")
     e.add_argument("--start-index", type=int, default=0, help="reference point to start on")
     e.add_argument("--seed", type=int, default=0, help="seed of the untrained policy")
-    e.add_argument("--config", help="training config whose env options to use (speed profile, limits)")
+    e.add_argument("--config", help="training config whose env options to use (speed profile, limits); "
+                   "default: the run's config.yaml next to the first policy")
     e.add_argument("--prefix", default="rl_", help="figure file prefix (default rl_)")
     e.set_defaults(func=_evaluate)
 

@@ -399,3 +399,28 @@ def load_config(path: str | Path, *, smoke: bool | None = None, **overrides: Any
         except (TypeError, ConfigError) as exc:
             raise ConfigError(f"{path}: override {overrides}: {exc}") from exc
     return cfg
+
+
+def run_config(policy_path: str | Path) -> tuple[EnvOptions | None, str | None]:
+    """``(env options, catalog hash)`` of the training run a policy file belongs to.
+
+    Looks for the ``config.yaml`` that :func:`~wmpc_fmi.rl.train.train` writes, next to the policy and
+    one folder up (``best/``, ``checkpoints/``); ``(None, None)`` if there is none.
+
+    Raises:
+        ConfigError: the ``config.yaml`` found is not a valid run configuration.
+    """
+    p = Path(policy_path).resolve()
+    for folder in (p.parent, p.parent.parent):
+        f = folder / "config.yaml"
+        if f.is_file():
+            try:
+                raw = yaml.safe_load(f.read_text()) or {}
+            except yaml.YAMLError as exc:
+                raise ConfigError(f"{f}: not valid YAML: {exc}") from exc
+            if not isinstance(raw, dict):
+                raise ConfigError(f"{f}: expected a mapping at the top level")
+            cat_hash = raw.pop("catalog_hash", None)
+            raw.pop("catalog_source", None)
+            return config_from_dict(raw, source=str(f), smoke=False).env, cat_hash
+    return None, None

@@ -26,7 +26,7 @@ from ..mpc.ocp import THETA_EXPERT
 from ..sim.metrics import deviation_metrics
 from ..track import load_track
 from ..vehicle import SIM_DT
-from .config import EnvOptions, _plain
+from .config import EnvOptions, _plain, run_config
 from .env import WmpcEnv, resolve_catalog
 from .observation import PolicyError
 from .pareto import dominated_by, exclusive_hypervolume, hypervolume_2d, pareto_mask
@@ -142,7 +142,8 @@ def evaluate(policy_path: str | Path | Mapping[str, str | Path], *, catalog: Cat
         start_index: reference point the car starts on.
         seed: seed of the untrained policy's random network.
         env_options: environment options (the track list is replaced by ``track``; the deviation
-            limit and speed-profile settings are used).
+            limit, switching time and speed-profile settings are used); default: the training run's
+            ``config.yaml`` next to the first ``.zip`` policy, else :class:`EnvOptions` defaults.
         figures: draw the figures.
         figure_prefix: prefix of the figure file names.
 
@@ -158,10 +159,17 @@ def evaluate(policy_path: str | Path | Mapping[str, str | Path], *, catalog: Cat
     cat = resolve_catalog(catalog)
     paths = _policy_paths(policy_path)
     pols = {}
+    run_env = None
     for name, path in paths.items():
         pols[name] = load_policy(path, cat)
         check_action_count(pols[name].n_actions, cat, where=str(path))
-    base = env_options or EnvOptions()
+        if path.suffix == ".zip":
+            opts_k, hash_k = run_config(path)
+            if hash_k and hash_k != cat.content_hash:
+                raise PolicyError(f"{path}: trained on catalog {hash_k[:12]}…, given {cat.content_hash[:12]}… "
+                                  f"({cat.source})")
+            run_env = run_env or opts_k
+    base = env_options or run_env or EnvOptions()
     opts = dataclasses.replace(base, tracks=(track,), random_start=False, start_index=start_index,
                                episode_length=int(math.ceil(duration / base.switching_time)) + 1)
     ref = load_track(track, usage_lat=opts.usage_lat, usage_lon=opts.usage_lon)

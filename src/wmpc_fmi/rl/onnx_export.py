@@ -14,10 +14,8 @@ import logging
 import warnings
 from pathlib import Path
 
-import yaml
-
 from ..mpc.catalog import Catalog
-from .config import EnvOptions, config_from_dict
+from .config import EnvOptions, run_config
 from .observation import Normalisation, PolicyError
 from .policy import SB3Policy, check_action_count, policy_logits
 
@@ -26,26 +24,6 @@ logger = logging.getLogger(__name__)
 OPSET = 17
 INPUT_NAME = "observation"
 OUTPUT_NAMES = ("action", "logits")
-
-
-def run_config(policy_path: str | Path) -> tuple[EnvOptions | None, str | None]:
-    """``(env options, catalog hash)`` of the training run a policy file belongs to.
-
-    Looks for the ``config.yaml`` that :func:`~wmpc_fmi.rl.train.train` writes, next to the policy and
-    one folder up (``best/``, ``checkpoints/``); ``(None, None)`` if there is none.
-
-    Raises:
-        ConfigError: the ``config.yaml`` found is not a valid run configuration.
-    """
-    p = Path(policy_path).resolve()
-    for folder in (p.parent, p.parent.parent):
-        f = folder / "config.yaml"
-        if f.is_file():
-            raw = yaml.safe_load(f.read_text()) or {}
-            cat_hash = raw.pop("catalog_hash", None)
-            raw.pop("catalog_source", None)
-            return config_from_dict(raw, source=str(f), smoke=False).env, cat_hash
-    return None, None
 
 
 def export_onnx(policy: str | Path | SB3Policy, out: str | Path, *, catalog: Catalog | None = None,
