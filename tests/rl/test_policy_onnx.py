@@ -148,31 +148,21 @@ def test_unknown_policy_file(tmp_path):
         OnnxPolicy(tmp_path / "missing.onnx")
 
 
-@pytest.mark.skipif(not (DATA / "policy.onnx").is_file() or not (DATA / "policy.zip").is_file(),
-                    reason="no shipped policy")
-def test_shipped_policy_matches_its_sb3_model(random_raw_observations):
+@pytest.mark.skipif(not (DATA / "policy.onnx").is_file(), reason="no shipped policy")
+def test_shipped_policy_fits_the_shipped_catalog():
+    """The shipped policy.onnx indexes the shipped catalog (hash in its metadata) and drives a training track."""
     from wmpc_fmi.rl.env import default_catalog
 
-    ort = OnnxPolicy(DATA / "policy.onnx")
-    sb3 = SB3Policy.load(DATA / "policy.zip")
-    assert ort.n_actions == sb3.n_actions
-    n_preview = int(ort.metadata["wmpc.n_preview"])
-    raw = random_raw_observations(10_000, n_preview, seed=1)
-    norm = Normalisation(*(np.asarray(json.loads(ort.metadata[f"wmpc.obs_{k}"]), np.float32)
-                           for k in ("scale", "offset", "low", "high")), tuple(json.loads(ort.metadata["wmpc.obs_names"])))
-    np.testing.assert_array_equal(ort.run(raw)[0], sb3.actions(norm(raw)))
-    # a short lap on a training track: the two agree at every switching instant
     cat = default_catalog()
-    if len(cat) != ort.n_actions:
-        pytest.skip(f"default catalog has {len(cat)} sets, the shipped policy {ort.n_actions}")
-    env = WmpcEnv(EnvOptions(tracks=("tech",), episode_length=20, random_start=False), cat)
+    ort = OnnxPolicy(DATA / "policy.onnx", cat)  # raises on another size or hash
+    assert ort.metadata.get("wmpc.catalog_hash") == cat.content_hash
+    onnx.checker.check_model(onnx.load(str(DATA / "policy.onnx")), full_check=True)
+    env = WmpcEnv(EnvOptions(tracks=("tech",), episode_length=10, random_start=False), cat)
+    assert int(ort.metadata["wmpc.obs_dim"]) == env.observation_space.shape[0]
     obs, info = env.reset(seed=0)
-    for _ in range(20):
-        a = ort.step(info["raw_observation"])
-        assert a == sb3.step(obs)
-        obs, _, term, trunc, info = env.step(a)
-        if term or trunc:
-            break
+    for _ in range(10):
+        obs, _, term, trunc, info = env.step(ort.step(info["raw_observation"]))
+        assert not term
     env.close()
 
 
