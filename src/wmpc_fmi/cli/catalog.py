@@ -1,0 +1,85 @@
+"""``wmpc catalog``: reduce a MOBO run to a catalog, certify a catalog on full laps, show a catalog."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+
+def _reduce(args: argparse.Namespace) -> int:
+    from ..mobo.reduce import ReduceOptions, reduce_run
+
+    cat, info = reduce_run(args.run, ReduceOptions(per_group=args.per_group, seed=args.seed))
+    cat.save(args.output)
+    fronts = ", ".join(f"{g} front {len(v['front'])} -> {len(v['chosen'])}" for g, v in info.items())
+    print(f"wrote {args.output}: {len(cat)} sets ({fronts}), default {cat.default}, hash {cat.content_hash[:12]}")
+    return 0
+
+
+def _certify(args: argparse.Namespace) -> int:
+    from ..mobo.certify import CertifyOptions, certify_catalog
+    from ..mpc.catalog import Catalog
+
+    cat = Catalog.load(args.catalog)
+    topt = {k: v for k, v in (("usage_lat", args.usage_lat), ("usage_lon", args.usage_lon)) if v is not None}
+    opts = CertifyOptions(tracks=tuple(args.track), duration=args.duration, track_options=topt, workers=args.workers)
+    full, safe = certify_catalog(cat, opts)
+    safe.save(args.output)
+    if args.report:
+        full.save(args.report)
+    n_bad = sum(1 for c in full.certified if not c)
+    print(f"wrote {args.output}: {len(safe)} of {len(full)} sets certified on {', '.join(opts.tracks)} "
+          f"({n_bad} failed), default {safe.default}, hash {safe.content_hash[:12]}")
+    return 0
+
+
+def _show(args: argparse.Namespace) -> int:
+    from ..mpc.catalog import Catalog
+    from ..mpc.ocp import THETA_NAMES
+
+    cat = Catalog.load(args.catalog)
+    if args.json:
+        print(json.dumps(cat.to_dict(), indent=1))
+        return 0
+    print(f"{args.catalog}: {len(cat)} sets, default {cat.default}, hash {cat.content_hash[:16]}")
+    head = " ".join(f"{n:>7s}" for n in THETA_NAMES)
+    print(f"  #  {head}  origin            certified  J curve (max lat, rms vel)  J straight")
+    for i, row in enumerate(cat.theta):
+        obj = cat.objectives[i] or {}
+        jc = obj.get("curve", {})
+        js = obj.get("straight", {})
+
+        def fmt(d):
+            return f"{d.get('J0_max_lat_m', float('nan')):.3f}/{d.get('J1_rms_vel_mps', float('nan')):.3f}" if d else "-"
+
+        mark = "*" if i == cat.default else " "
+        vals = " ".join(f"{v:7.1f}" for v in row)
+        print(f"{mark}{i:2d}  {vals}  {cat.origin[i]:16s}  {str(cat.certified[i]):9s}  {fmt(jc):27s} {fmt(js)}")
+    return 0
+
+
+def register(subparsers) -> None:
+    """Add the ``catalog`` command and its sub-commands to the ``wmpc`` parser."""
+    p = subparsers.add_parser("catalog", help="reduce, certify and show weight-set catalogs",
+                              description="The catalog A of safe weight sets (paper, Algorithm 2).")
+    sub = p.add_subparsers(dest="catalog_command", required=True)
+    red = sub.add_parser("reduce", help="Pareto fronts of a MOBO run -> catalog (Algorithm 2)")
+    red.add_argument("run", help="MOBO run folder (with trials.jsonl)")
+    red.add_argument("--per-group", type=int, default=15, help="sets per segment group (default 15)")
+    red.add_argument("--seed", type=int, default=0, help="k-means seed")
+    red.add_argument("-o", "--output", required=True, help="catalog JSON to write")
+    red.set_defaults(func=_reduce)
+    cer = sub.add_parser("certify", help="drive every set for a lap on each track; keep the sets that pass")
+    cer.add_argument("catalog", help="catalog JSON or CSV")
+    cer.add_argument("--track", action="append", required=True, help="certification track (repeat)")
+    cer.add_argument("--duration", type=float, help="seconds per lap (default: one lap at reference speed + 2%%)")
+    cer.add_argument("--usage-lat", type=float, help="lateral g-g usage of computed speed profiles (0, 1]")
+    cer.add_argument("--usage-lon", type=float, help="longitudinal g-g usage of computed speed profiles (0, 1]")
+    cer.add_argument("--workers", type=int, default=1, help="processes (default 1)")
+    cer.add_argument("--report", help="also write the full catalog with every set's flags and metrics")
+    cer.add_argument("-o", "--output", required=True, help="safe catalog JSON to write")
+    cer.set_defaults(func=_certify)
+    show = sub.add_parser("show", help="print a catalog")
+    show.add_argument("catalog", help="catalog JSON or CSV")
+    show.add_argument("--json", action="store_true", help="print the JSON")
+    show.set_defaults(func=_show)

@@ -1,0 +1,185 @@
+"""Certification of a catalog and nominal laps: every set driven as a fixed-weight (nominal) NMPC for a lap.
+
+:func:`nominal_laps` drives weight sets for ``duration`` seconds from the start of a track and returns the
+lap metrics; :func:`certify_catalog` does it on every certification track and keeps only the sets that are
+feasible everywhere (the paper's label: lateral deviation within 2.0 m, combined-acceleration ratio within
+1.02, no solver failure, not stopped early).
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import ConfigError
+
+logger = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class CertifyOptions:
+    """Options of :func:`certify_catalog`.
+
+    Attributes:
+        tracks: certification tracks.
+        duration: lap time driven [s] (``None``: one lap of each track at reference speed, plus 2 %).
+        max_lat_dev: lateral deviation limit [m].
+        max_gg_ratio: combined-acceleration ratio limit.
+        track_options: keyword arguments of :func:`wmpc_fmi.track.load_track`.
+        workers: processes (1: in this process).
+    """
+
+    tracks: tuple = ("tech", "flow", "oval")
+    duration: float | None = None
+    max_lat_dev: float = 2.0
+    max_gg_ratio: float = 1.02
+    track_options: tuple = ()
+    workers: int = 1
+
+    def __post_init__(self):
+        if not self.tracks:
+            raise ConfigError("certify: at least one --track is needed")
+        object.__setattr__(self, "tracks", tuple(self.tracks))
+        object.__setattr__(self, "track_options", tuple(sorted(dict(self.track_options).items())))
+        if self.duration is not None and not self.duration > 0:
+            raise ConfigError(f"certify: --duration must be > 0 s, got {self.duration}")
+        if int(self.workers) < 1:
+            raise ConfigError(f"certify: --workers must be >= 1, got {self.workers}")
+
+
+_PLANT = {}
+
+
+def _lap_worker(track: str, track_options: tuple, duration, limits: tuple, rows: list) -> list[dict]:
+    """Drive each θ of ``rows`` for ``duration`` s from the start of ``track`` (one process's share).
+
+    Every set gets a new :class:`~wmpc_fmi.mpc.rti.RtiController` (``reset`` alone does not forget the
+    previous set, see :mod:`wmpc_fmi.mobo.evaluate`), so a set's result does not depend on the order."""
+    from ..mpc.rti import RtiController
+    from ..sim import CasadiPlant, StopRule, run_lap
+    from ..track import load_track
+    from ..vehicle import SIM_DT
+
+    ref = load_track(track, **dict(track_options))
+    if "plant" not in _PLANT:
+        _PLANT["plant"] = CasadiPlant()
+    T = float(duration) if duration is not None else 1.02 * ref.lap_time
+    out = []
+    for theta in rows:
+        ctrl = RtiController(theta=theta)
+        try:
+            log = run_lap(ref, ctrl, _PLANT["plant"], duration=T,
+                          stop=StopRule(max_lat_dev=limits[0], max_gg_ratio=limits[1]))
+        finally:
+            ctrl.close()
+        d = log.summary(max_lat_dev=limits[0], max_gg_ratio=limits[1])
+        out.append({"track": track, "duration_s": T, "rms_lat_m": d["rms_lat_m"], "max_abs_lat_m": d["max_abs_lat_m"],
+                    "rms_vel_mps": d["rms_vel_mps"], "max_gg_ratio": d["max_gg_ratio"],
+                    "solver_failures": d["solver_failures"], "stopped_early": d["stopped_early"],
+                    "feasible": bool(d["feasible"]), "driven_s": float(len(log.t) * SIM_DT),
+                    "solve_ms_median": d["solve_ms"]["median"]})
+    return out
+
+
+def nominal_laps(theta: np.ndarray, track: str, *, duration: float | None = 110.0, track_options: dict | None = None,
+                 max_lat_dev: float = 2.0, max_gg_ratio: float = 1.02, workers: int = 1) -> list[dict]:
+    """Drive each weight set of ``theta`` ``(n, 7)`` as a nominal NMPC from the start of ``track``.
+
+    Args:
+        theta: weight sets in natural units.
+        track: track name or path.
+        duration: seconds to drive (``None``: one lap at reference speed + 2 %).
+        track_options: keyword arguments of :func:`wmpc_fmi.track.load_track`.
+        max_lat_dev: stop and label infeasible above this lateral deviation [m].
+        max_gg_ratio: stop and label infeasible above this combined-acceleration ratio.
+        workers: processes.
+
+    Returns:
+        One metrics dict per set (rms_lat_m, max_abs_lat_m, rms_vel_mps, max_gg_ratio, feasible, ...).
+
+    Raises:
+        TrackFormatError: the track cannot be loaded. ParameterError: a θ out of bounds.
+    """
+    from ..mpc.ocp import validate_theta
+
+    rows = [validate_theta(t, where=f"set {i}") for i, t in enumerate(np.asarray(theta, float).reshape(-1, 7))]
+    topt = tuple(sorted((track_options or {}).items()))
+    limits = (float(max_lat_dev), float(max_gg_ratio))
+    workers = max(1, min(int(workers), len(rows)))
+    if workers == 1:
+        return _lap_worker(track, topt, duration, limits, rows)
+    chunks = [rows[i::workers] for i in range(workers)]
+    with ProcessPoolExecutor(workers) as pool:
+        parts = list(pool.map(_lap_worker, [track] * workers, [topt] * workers, [duration] * workers,
+                              [limits] * workers, chunks))
+    out = [None] * len(rows)
+    for w, part in enumerate(parts):
+        for j, rec in enumerate(part):
+            out[w + j * workers] = rec
+    return out
+
+
+def certify_catalog(catalog, opts: CertifyOptions):
+    """Drive every set on every track; flag failing sets and build the safe catalog without them.
+
+    Args:
+        catalog: the :class:`~wmpc_fmi.mpc.catalog.Catalog`.
+        opts: tracks, duration, limits.
+
+    Returns:
+        ``(full, safe)``: the catalog with ``certified`` flags and per-set certification metrics (in
+        ``objectives[i]["certification"]``), and the catalog of the certified sets only.
+
+    Raises:
+        ConfigError: no set passes on every track.
+    """
+    from ..mpc.catalog import Catalog
+
+    results = {t: nominal_laps(catalog.theta, t, duration=opts.duration, track_options=dict(opts.track_options),
+                               max_lat_dev=opts.max_lat_dev, max_gg_ratio=opts.max_gg_ratio, workers=opts.workers)
+               for t in opts.tracks}
+    ok = [all(results[t][i]["feasible"] for t in opts.tracks) for i in range(len(catalog))]
+    objectives = []
+    for i in range(len(catalog)):
+        base = dict(catalog.objectives[i] or {})
+        base["certification"] = {t: results[t][i] for t in opts.tracks}
+        objectives.append(base)
+    prov = {**catalog.provenance, "certification": {"tracks": list(opts.tracks), "duration_s": opts.duration,
+                                                    "max_lat_dev": opts.max_lat_dev, "max_gg_ratio": opts.max_gg_ratio,
+                                                    "track_options": dict(opts.track_options),
+                                                    "passed": int(sum(ok)), "failed": int(len(ok) - sum(ok))}}
+    full = Catalog(catalog.theta, catalog.default, catalog.origin, tuple(objectives), prov, tuple(ok), catalog.source)
+    keep = [i for i, good in enumerate(ok) if good]
+    if not keep:
+        raise ConfigError(f"certify: no set of the catalog passes on {list(opts.tracks)}")
+    for i, good in enumerate(ok):
+        if not good:
+            bad = [f"{t}: {_why(results[t][i])}" for t in opts.tracks if not results[t][i]["feasible"]]
+            logger.warning("set %d fails: %s", i, "; ".join(bad))
+    safe = full.subset(keep)
+    if catalog.default not in keep:
+        # the default failed: the best remaining trade-off on the certification laps
+        m = np.array([[results[t][i]["rms_lat_m"] / 0.4 + results[t][i]["rms_vel_mps"] / 1.0 for t in opts.tracks]
+                      for i in keep]).mean(1)
+        safe = Catalog(safe.theta, int(np.argmin(m)), safe.origin, safe.objectives, safe.provenance, safe.certified)
+        logger.warning("the default set %d failed certification; new default: set %d of the safe catalog",
+                       catalog.default, safe.default)
+    return full, safe
+
+
+def _why(r: dict) -> str:
+    if r["solver_failures"]:
+        return f"{r['solver_failures']} solver failures"
+    if r["max_abs_lat_m"] > 2.0:
+        return f"lateral deviation {r['max_abs_lat_m']:.2f} m"
+    if r["stopped_early"] or r["max_gg_ratio"] > 1.02:
+        return f"g-g ratio {r['max_gg_ratio']:.3f} (stopped after {r['driven_s']:.1f} s)"
+    return "infeasible"
+
+
+def default_workers() -> int:
+    return max(1, (os.cpu_count() or 1))

@@ -1,0 +1,271 @@
+"""MOBO run configuration: a YAML file checked into frozen option objects.
+
+Schema (every key optional except ``tracks``; unknown keys are errors)::
+
+    name: quick                 # run name (folder name under --out)
+    seed: 0
+    tracks: [tech, flow]        # training tracks
+    track_options: {usage_lat: 0.85, usage_lon: 0.85}   # speed profile of tracks without speed
+    bounds: {q_xy: [1, 30], ...}                          # search box, inside THETA_BOUNDS
+    evaluation: {max_lat_dev: 2.0, max_gg_ratio: 1.02, max_segments_per_group: null,
+                 max_segment_length: null, time_margin: 1.6, chunk_steps: 25, stop_on_infeasible: true}
+    budget: {n_initial: 50, n_iterations: 400, batch_size: 5}
+    strategy: mobo              # or sobol (random-search baseline of the same budget)
+    optimizer: {ref_point: {curve: [0.5, 0.75], straight: [0.4, 0.9]}, k: 1.0, epsilon: 0.8, ...}
+    workers: null               # default: CPU cores
+    smoke: {budget: {...}, evaluation: {...}}   # merged over the above when SMOKE_TEST=1
+
+The paper's BO settings are in ``../shared/data/reference/bo_config.yaml`` (reference points written there
+negated, for maximisation).
+"""
+
+from __future__ import annotations
+
+import copy
+import os
+from dataclasses import dataclass, field, fields
+from enum import Enum
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import ConfigError
+from ..mpc.ocp import THETA_BOUNDS, THETA_NAMES
+from .evaluate import EvalSettings
+from .optimizer import OptimizerSettings
+
+SMOKE_ENV = "SMOKE_TEST"
+
+
+class Strategy(str, Enum):
+    """How batches after the initial design are chosen."""
+
+    MOBO = "mobo"    #: constrained MOBO (Algorithm 1)
+    SOBOL = "sobol"  #: more Sobol points (random-search baseline)
+
+
+@dataclass(frozen=True)
+class Budget:
+    """Evaluation budget: ``n_initial`` Sobol points, then ``n_iterations`` batches of ``batch_size``."""
+
+    n_initial: int = 50
+    n_iterations: int = 400
+    batch_size: int = 5
+
+    def __post_init__(self):
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)):
+                raise ConfigError(f"budget.{f.name} must be an integer, got {v!r}")
+        if self.n_initial < 1:
+            raise ConfigError(f"budget.n_initial must be >= 1, got {self.n_initial}")
+        if self.n_iterations < 0:
+            raise ConfigError(f"budget.n_iterations must be >= 0, got {self.n_iterations}")
+        if self.batch_size < 1:
+            raise ConfigError(f"budget.batch_size must be >= 1, got {self.batch_size}")
+
+    @property
+    def total(self) -> int:
+        return self.n_initial + self.n_iterations * self.batch_size
+
+
+@dataclass(frozen=True)
+class MoboConfig:
+    """A whole run.
+
+    Attributes:
+        name: run name.
+        seed: seed of the Sobol design and every proposal.
+        evaluation: how θ is evaluated (tracks, limits, segment caps).
+        track_options: keyword arguments of :func:`wmpc_fmi.track.load_track` (``usage_lat``, ``usage_lon``).
+        bounds: ``(7, 2)`` search box in natural units.
+        budget: the evaluation budget.
+        strategy: MOBO or Sobol random search.
+        optimizer: model and acquisition settings.
+        workers: evaluation processes (``None``: CPU cores).
+        source: the file it was read from.
+        raw: the configuration as a plain dict (after the smoke merge), copied into the run folder.
+    """
+
+    name: str = "mobo"
+    seed: int = 0
+    evaluation: EvalSettings = field(default_factory=EvalSettings)
+    track_options: dict = field(default_factory=dict)
+    bounds: np.ndarray = field(default_factory=lambda: THETA_BOUNDS.copy())
+    budget: Budget = field(default_factory=Budget)
+    strategy: Strategy = Strategy.MOBO
+    optimizer: OptimizerSettings = field(default_factory=OptimizerSettings)
+    workers: int | None = None
+    source: str = ""
+    raw: dict = field(default_factory=dict, repr=False)
+
+    def __post_init__(self):
+        b = np.asarray(self.bounds, float)
+        if b.shape != (7, 2):
+            raise ConfigError(f"bounds: expected 7 [lo, hi] pairs {THETA_NAMES}, got shape {b.shape}")
+        b.setflags(write=False)
+        object.__setattr__(self, "bounds", b)
+        if self.workers is not None and int(self.workers) < 1:
+            raise ConfigError(f"workers must be >= 1, got {self.workers}")
+
+
+_TOP_KEYS = {"name", "seed", "tracks", "track_options", "bounds", "evaluation", "budget", "strategy", "optimizer",
+             "workers", "smoke"}
+_TRACK_OPTION_KEYS = {"usage_lat", "usage_lon", "regenerate_speed"}
+
+
+def _merge(base: dict, over: dict) -> dict:
+    out = copy.deepcopy(base)
+    for k, v in over.items():
+        if isinstance(v, dict) and isinstance(out.get(k), dict) and k != "bounds":
+            out[k] = _merge(out[k], v)
+        else:
+            out[k] = copy.deepcopy(v)
+    return out
+
+
+def _section(raw, name: str, cls, where: str, extra: dict | None = None):
+    if raw is None:
+        raw = {}
+    if not isinstance(raw, dict):
+        raise ConfigError(f"{where}: '{name}' must be a mapping, got {type(raw).__name__}")
+    valid = {f.name for f in fields(cls)} - set(extra or {})
+    unknown = sorted(set(raw) - valid)
+    if unknown:
+        raise ConfigError(f"{where}: unknown key(s) {', '.join(f'{name}.{k}' for k in unknown)}; "
+                          f"valid keys of '{name}': {sorted(valid)}")
+    try:
+        return cls(**raw, **(extra or {}))
+    except ConfigError as exc:
+        raise ConfigError(f"{where}: {exc}") from None
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"{where}: section '{name}': {exc}") from None
+
+
+def _bounds(raw, where: str) -> np.ndarray:
+    b = THETA_BOUNDS.copy()
+    if raw is None:
+        return b
+    if not isinstance(raw, dict):
+        raise ConfigError(f"{where}: 'bounds' must map θ names {list(THETA_NAMES)} to [lo, hi]")
+    problems = []
+    for name, val in raw.items():
+        if name not in THETA_NAMES:
+            problems.append(f"unknown key bounds.{name} (valid: {list(THETA_NAMES)})")
+            continue
+        i = THETA_NAMES.index(name)
+        try:
+            lo, hi = (float(v) for v in val)
+        except (TypeError, ValueError):
+            problems.append(f"bounds.{name}={val!r} is not [lo, hi]")
+            continue
+        if not lo < hi:
+            problems.append(f"bounds.{name}=[{lo:g}, {hi:g}] is inverted or empty (need lo < hi)")
+        elif lo < THETA_BOUNDS[i, 0] - 1e-12 or hi > THETA_BOUNDS[i, 1] + 1e-12:
+            problems.append(f"bounds.{name}=[{lo:g}, {hi:g}] leaves the NMPC's range "
+                            f"[{THETA_BOUNDS[i, 0]:g}, {THETA_BOUNDS[i, 1]:g}]")
+        else:
+            b[i] = (lo, hi)
+    if problems:
+        raise ConfigError(f"{where}: " + "; ".join(problems))
+    return b
+
+
+def config_from_dict(raw: dict, *, where: str = "config", smoke: bool | None = None) -> MoboConfig:
+    """Check a configuration mapping and build the :class:`MoboConfig`.
+
+    Args:
+        raw: the mapping (as read from YAML).
+        where: name of the source for messages (the file path).
+        smoke: merge the ``smoke`` section over the rest (default: environment ``SMOKE_TEST=1``).
+
+    Returns:
+        The configuration.
+
+    Raises:
+        ConfigError: unknown key, wrong type, bad value; the message names file, field and value. Every
+            problem of the top level is listed at once.
+    """
+    if not isinstance(raw, dict):
+        raise ConfigError(f"{where}: expected a mapping at the top level, got {type(raw).__name__}")
+    unknown = sorted(set(raw) - _TOP_KEYS)
+    if unknown:
+        raise ConfigError(f"{where}: unknown key(s) {unknown}; valid keys: {sorted(_TOP_KEYS)}")
+    if smoke is None:
+        smoke = os.environ.get(SMOKE_ENV, "") not in ("", "0", "false", "False")
+    over = raw.get("smoke") or {}
+    if not isinstance(over, dict):
+        raise ConfigError(f"{where}: 'smoke' must be a mapping of overrides")
+    if "smoke" in over:
+        raise ConfigError(f"{where}: 'smoke' cannot contain 'smoke'")
+    merged = _merge({k: v for k, v in raw.items() if k != "smoke"}, over) if smoke else \
+        {k: v for k, v in raw.items() if k != "smoke"}
+    if smoke:
+        bad = sorted(set(over) - _TOP_KEYS)
+        if bad:
+            raise ConfigError(f"{where}: unknown key(s) in 'smoke': {bad}")
+    tracks = merged.get("tracks")
+    if not tracks or not isinstance(tracks, (list, tuple)) or not all(isinstance(t, str) for t in tracks):
+        raise ConfigError(f"{where}: 'tracks' must be a non-empty list of track names or paths, got {tracks!r}")
+    ev = _section(merged.get("evaluation"), "evaluation", EvalSettings, where, {"tracks": tuple(tracks)})
+    topt = merged.get("track_options") or {}
+    if not isinstance(topt, dict) or set(topt) - _TRACK_OPTION_KEYS:
+        raise ConfigError(f"{where}: track_options {topt!r}: valid keys {sorted(_TRACK_OPTION_KEYS)}")
+    for k in ("usage_lat", "usage_lon"):
+        if k in topt and not (isinstance(topt[k], (int, float)) and 0 < float(topt[k]) <= 1):
+            raise ConfigError(f"{where}: track_options.{k}={topt[k]!r} must be in (0, 1]")
+    budget = _section(merged.get("budget"), "budget", Budget, where)
+    opt_raw = dict(merged.get("optimizer") or {})
+    if "ref_point" in opt_raw and isinstance(opt_raw["ref_point"], dict):
+        opt_raw["ref_point"] = {**OptimizerSettings().ref_point, **opt_raw["ref_point"]}
+    opt = _section(opt_raw, "optimizer", OptimizerSettings, where)
+    try:
+        strategy = Strategy(merged.get("strategy", "mobo"))
+    except ValueError:
+        raise ConfigError(f"{where}: strategy={merged.get('strategy')!r}; valid: {[s.value for s in Strategy]}") from None
+    seed = merged.get("seed", 0)
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ConfigError(f"{where}: seed={seed!r} must be a non-negative integer")
+    workers = merged.get("workers")
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
+        raise ConfigError(f"{where}: workers={workers!r} must be a positive integer or null")
+    name = str(merged.get("name", Path(where).stem if where != "config" else "mobo"))
+    return MoboConfig(name=name, seed=seed, evaluation=ev, track_options=dict(topt),
+                      bounds=_bounds(merged.get("bounds"), where), budget=budget, strategy=strategy, optimizer=opt,
+                      workers=workers, source=where, raw={**merged, "smoke_test": bool(smoke)})
+
+
+def with_strategy(cfg: MoboConfig, strategy: str) -> MoboConfig:
+    """The same run with another strategy and the name ``<name>_<strategy>`` (the Sobol baseline of a config).
+
+    Raises:
+        ConfigError: unknown strategy.
+    """
+    import dataclasses
+
+    try:
+        st = Strategy(strategy)
+    except ValueError:
+        raise ConfigError(f"strategy={strategy!r}; valid: {[s.value for s in Strategy]}") from None
+    if st is cfg.strategy:
+        return cfg
+    name = f"{cfg.name}_{st.value}"
+    return dataclasses.replace(cfg, strategy=st, name=name, raw={**cfg.raw, "strategy": st.value, "name": name})
+
+
+def load_config(path: str | Path, *, smoke: bool | None = None) -> MoboConfig:
+    """Read and check a MOBO configuration YAML (see the module docstring).
+
+    Raises:
+        ConfigError: unreadable file, invalid YAML, or an invalid configuration.
+    """
+    import yaml
+
+    path = Path(path)
+    try:
+        raw = yaml.safe_load(path.read_text())
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read the configuration: {exc}") from exc
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{path}: not valid YAML: {exc}") from exc
+    return config_from_dict(raw if raw is not None else {}, where=str(path), smoke=smoke)

@@ -1,0 +1,73 @@
+"""Catalog reduction and certification from the command line, on a synthetic run folder and short laps."""
+
+import json
+
+import numpy as np
+import pytest
+
+from wmpc_fmi.cli import main
+from wmpc_fmi.errors import ConfigError
+from wmpc_fmi.mobo.certify import CertifyOptions, certify_catalog, nominal_laps
+from wmpc_fmi.mpc.catalog import Catalog
+from wmpc_fmi.mpc.ocp import THETA_BOUNDS, THETA_EXPERT
+
+
+def _run_folder(tmp_path, n=30):
+    rng = np.random.default_rng(0)
+    run = tmp_path / "run"
+    run.mkdir()
+    lines = []
+    for i in range(n):
+        x = 0.25 + 0.5 * rng.random(7)
+        theta = THETA_BOUNDS[:, 0] + x * (THETA_BOUNDS[:, 1] - THETA_BOUNDS[:, 0])
+        a = rng.random()
+        rec = {"trial": i, "batch": 0, "x": x.tolist(), "theta": theta.tolist(), "feasible": i % 5 != 0,
+               "J": {"curve": [0.1 + 0.3 * a, 0.4 - 0.3 * a], "straight": [0.05 + 0.1 * a, 0.3 - 0.1 * a ** 2]}}
+        lines.append(json.dumps(rec))
+    (run / "trials.jsonl").write_text("\n".join(lines) + "\n")
+    (run / "config.yaml").write_text("name: synthetic\n")
+    return run
+
+
+def test_reduce_certify_show_cli(tmp_path, capsys):
+    run = _run_folder(tmp_path)
+    cat_path = tmp_path / "catalog.json"
+    assert main(["catalog", "reduce", str(run), "--per-group", "3", "-o", str(cat_path)]) == 0
+    cat = Catalog.load(cat_path)
+    assert 3 <= len(cat) <= 6
+    prov = cat.provenance
+    assert prov["trials_sha256"] and prov["config"] == {"name": "synthetic"} and prov["per_group"] == 3
+    safe_path, report = tmp_path / "safe.json", tmp_path / "report.json"
+    assert main(["catalog", "certify", str(cat_path), "--track", "oval", "--duration", "3",
+                 "--usage-lat", "0.85", "--usage-lon", "0.85", "-o", str(safe_path), "--report", str(report)]) == 0
+    full, safe = Catalog.load(report), Catalog.load(safe_path)
+    assert len(full) == len(cat) and all(c is not None for c in full.certified)
+    assert len(safe) == sum(full.certified) and all(safe.certified)
+    for o in full.objectives:
+        r = o["certification"]["oval"]
+        assert r["driven_s"] > 0 and np.isfinite(r["rms_lat_m"])
+    assert safe.provenance["certification"]["tracks"] == ["oval"]
+    assert main(["catalog", "show", str(safe_path)]) == 0
+    assert "certified" in capsys.readouterr().out
+
+
+def test_certify_flags_failing_sets():
+    cat = Catalog(np.stack([THETA_EXPERT, THETA_EXPERT]), 0, ("expert", "expert"))
+    # a lateral limit no closed loop meets: every set is flagged, none is left for the safe catalog
+    with pytest.raises(ConfigError, match="no set of the catalog passes"):
+        certify_catalog(cat, CertifyOptions(tracks=("oval",), duration=2.0, max_lat_dev=1e-12))
+    rows = nominal_laps(np.stack([THETA_EXPERT, THETA_EXPERT]), "oval", duration=2.0)
+    for r in rows:
+        r.pop("solve_ms_median")  # timing
+    assert rows[0] == rows[1], "a set's lap does not depend on the set before it"
+
+
+def test_certify_bad_input(tmp_path):
+    with pytest.raises(ConfigError, match="--duration must be > 0"):
+        CertifyOptions(duration=0)
+    with pytest.raises(ConfigError, match="at least one --track"):
+        CertifyOptions(tracks=())
+    with pytest.raises(ConfigError, match="not a MOBO run folder"):
+        from wmpc_fmi.mobo.reduce import reduce_run
+
+        reduce_run(tmp_path)

@@ -1,0 +1,60 @@
+"""Bad configuration input gets a clear ConfigError that names the file, field and value."""
+
+import pytest
+
+from wmpc_fmi.errors import ConfigError
+from wmpc_fmi.mobo.config import config_from_dict, load_config
+
+BASE = {"tracks": ["oval"], "budget": {"n_initial": 4, "n_iterations": 1, "batch_size": 2}}
+
+
+def test_quick_and_paper_configs_load(monkeypatch):
+    monkeypatch.delenv("SMOKE_TEST", raising=False)
+    cfg = load_config("training/mobo_quick.yaml")
+    assert cfg.evaluation.tracks == ("tech", "flow") and cfg.budget.batch_size == 5
+    paper = load_config("training/mobo_paper.yaml")
+    assert paper.budget.total == 50 + 400 * 5
+    assert paper.optimizer.ref_point == {"curve": (0.5, 0.75), "straight": (0.4, 0.9)}
+    monkeypatch.setenv("SMOKE_TEST", "1")
+    smoke = load_config("training/mobo_quick.yaml")
+    assert smoke.budget.total < cfg.budget.total and smoke.raw["smoke_test"]
+
+
+def test_unknown_key():
+    with pytest.raises(ConfigError, match=r"unknown key.*budgett"):
+        config_from_dict({**BASE, "budgett": {}}, where="x.yaml")
+    with pytest.raises(ConfigError, match=r"x.yaml.*budget.n_init"):
+        config_from_dict({**BASE, "budget": {"n_init": 3}}, where="x.yaml")
+    with pytest.raises(ConfigError, match=r"bounds.q_foo"):
+        config_from_dict({**BASE, "bounds": {"q_foo": [1, 2]}}, where="x.yaml")
+
+
+def test_inverted_bounds():
+    with pytest.raises(ConfigError, match=r"x.yaml.*bounds.q_xy=\[20, 5\] is inverted"):
+        config_from_dict({**BASE, "bounds": {"q_xy": [20, 5]}}, where="x.yaml")
+    with pytest.raises(ConfigError, match=r"leaves the NMPC's range"):
+        config_from_dict({**BASE, "bounds": {"r_w": [10, 500]}}, where="x.yaml")
+
+
+def test_batch_size_zero():
+    with pytest.raises(ConfigError, match=r"x.yaml.*budget.batch_size must be >= 1, got 0"):
+        config_from_dict({**BASE, "budget": {"batch_size": 0}}, where="x.yaml")
+    with pytest.raises(ConfigError, match=r"budget.n_initial must be an integer"):
+        config_from_dict({**BASE, "budget": {"n_initial": "ten"}}, where="x.yaml")
+
+
+def test_other_bad_values(tmp_path):
+    with pytest.raises(ConfigError, match="tracks"):
+        config_from_dict({"budget": {}}, where="x.yaml")
+    with pytest.raises(ConfigError, match="strategy"):
+        config_from_dict({**BASE, "strategy": "grid"}, where="x.yaml")
+    with pytest.raises(ConfigError, match="optimizer.ref_point: unknown group 'hairpin'"):
+        config_from_dict({**BASE, "optimizer": {"ref_point": {"hairpin": [1, 1]}}}, where="x.yaml")
+    with pytest.raises(ConfigError, match="max_lat_dev"):
+        config_from_dict({**BASE, "evaluation": {"max_lat_dev": -1}}, where="x.yaml")
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("tracks: [oval\n")
+    with pytest.raises(ConfigError, match="not valid YAML"):
+        load_config(bad)
+    with pytest.raises(ConfigError, match="cannot read"):
+        load_config(tmp_path / "missing.yaml")

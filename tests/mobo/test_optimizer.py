@@ -1,0 +1,71 @@
+"""The surrogate models and the batch acquisition on synthetic data (no closed loop)."""
+
+import numpy as np
+import pytest
+import torch
+
+from wmpc_fmi.errors import ConfigError
+from wmpc_fmi.mobo.optimizer import BatchMode, MoboOptimizer, OptimizerSettings, hypervolume
+
+TINY = dict(num_restarts=1, raw_samples=16, mc_samples=8, acq_maxiter=5, fit_maxiter=10, feasibility_samples=8)
+
+
+def _data(n=24, seed=0):
+    rng = np.random.default_rng(seed)
+    X = rng.random((n, 7))
+    J = np.stack([0.1 + 0.4 * X[:, 0] + 0.05 * X[:, 2], 0.1 + 0.4 * (1 - X[:, 0]) + 0.05 * X[:, 3]], 1)
+    feas = X[:, 1] < 0.7
+    J[~feas] = np.nan
+    return X, J, feas
+
+
+@pytest.mark.parametrize("mode", [BatchMode.BELIEVER, BatchMode.JOINT])
+def test_propose_batch(mode):
+    X, J, feas = _data()
+    opt = MoboOptimizer(OptimizerSettings(batch_mode=mode, **TINY))
+    p = opt.propose(X, J, feas, "curve", 3, seed=5)
+    assert p.method == "ehvi" and p.group == "curve" and p.X.shape == (3, 7)
+    assert bool(((p.X >= 0) & (p.X <= 1)).all())
+    assert len({tuple(np.round(r, 6)) for r in p.X.numpy()}) == 3, "the batch points differ"
+    assert set(p.timing) == {"fit_objectives", "fit_feasibility", "acquisition"} and all(
+        v > 0 for v in p.timing.values())
+    # same data, same seed, fresh optimiser: the same batch
+    q = MoboOptimizer(OptimizerSettings(batch_mode=mode, **TINY)).propose(X, J, feas, "curve", 3, seed=5)
+    torch.testing.assert_close(p.X, q.X)
+
+
+def test_feasibility_weight_follows_labels():
+    X, J, feas = _data(40, seed=1)
+    opt = MoboOptimizer(OptimizerSettings(**TINY))
+    clf = opt.fit_feasibility(torch.as_tensor(X), torch.as_tensor(feas))
+    from wmpc_fmi.mobo.optimizer import FeasibilityWeightedEHVI
+
+    acq = FeasibilityWeightedEHVI.__new__(FeasibilityWeightedEHVI)
+    torch.nn.Module.__init__(acq)
+    acq.classifier = clf
+    acq.register_buffer("base_samples", torch.randn(32, 2, 1, dtype=torch.double))
+    grid = torch.rand(200, 7, dtype=torch.double)
+    mu, sigma = acq.feasibility(grid)
+    lo, hi = mu[grid[:, 1] < 0.4].mean(), mu[grid[:, 1] > 0.9].mean()
+    assert lo > 0.6 and hi < 0.4 and bool((sigma >= 0).all())
+
+
+def test_too_few_feasible_falls_back_to_sobol():
+    X, J, feas = _data(8)
+    feas[:] = False
+    p = MoboOptimizer(OptimizerSettings(**TINY)).propose(X, J, feas, "straight", 4, seed=1)
+    assert p.method == "sobol" and p.X.shape == (4, 7)
+
+
+def test_bad_settings():
+    with pytest.raises(ConfigError, match="batch_mode='pairs'"):
+        OptimizerSettings(batch_mode="pairs")
+    with pytest.raises(ConfigError, match="threads must be >= 1"):
+        OptimizerSettings(threads=0)
+    with pytest.raises(ConfigError, match="group 'hairpin' unknown"):
+        MoboOptimizer(OptimizerSettings()).propose(*_data(), "hairpin", 2, seed=0)
+
+
+def test_hypervolume_two_points():
+    # two points (0.2, 0.6) and (0.6, 0.2) against (1, 1): 0.8*0.4 + 0.4*0.8 - 0.4*0.4
+    assert hypervolume([[0.2, 0.6], [0.6, 0.2], [np.nan, 0.1]], (1, 1)) == pytest.approx(0.48)

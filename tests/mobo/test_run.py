@@ -1,0 +1,133 @@
+"""A MOBO run killed mid-batch and resumed has every finished evaluation exactly once; same seed, same run."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from wmpc_fmi.errors import ConfigError
+from wmpc_fmi.mobo.config import load_config
+from wmpc_fmi.mobo.run import PROPOSALS, SUMMARY, TRIALS, load_trials, read_jsonl, run_mobo
+
+ROOT = Path(__file__).resolve().parents[2]
+QUICK = ROOT / "training" / "mobo_quick.yaml"
+
+
+@pytest.fixture(autouse=True)
+def smoke(monkeypatch):
+    monkeypatch.setenv("SMOKE_TEST", "1")
+
+
+def _ids(run_dir):
+    return [r["trial"] for r in read_jsonl(Path(run_dir) / TRIALS)]
+
+
+def test_resume_after_stop_mid_batch(tmp_path):
+    cfg = load_config(QUICK)
+    total = cfg.budget.total
+    # stop in the middle of batch 1 (the first BO batch): n_initial + 1 evaluations done
+    run_mobo(cfg, tmp_path / "a", workers=1, progress=False, stop_after=cfg.budget.n_initial + 1)
+    assert len(_ids(tmp_path / "a")) == cfg.budget.n_initial + 1
+    props = read_jsonl(tmp_path / "a" / PROPOSALS)
+    assert [p["batch"] for p in props] == [0, 1]
+    with pytest.raises(ConfigError, match="--resume"):
+        run_mobo(cfg, tmp_path / "a", workers=1, progress=False)
+    res = run_mobo(cfg, tmp_path / "a", resume=True, workers=1, progress=False)
+    ids = _ids(tmp_path / "a")
+    assert sorted(ids) == list(range(total)) and len(ids) == len(set(ids)) == total == res.n_trials
+    # the resumed batch 1 kept its proposal
+    props2 = read_jsonl(tmp_path / "a" / PROPOSALS)
+    assert props2[1] == props[1] and [p["batch"] for p in props2] == list(range(1 + cfg.budget.n_iterations))
+    summary = json.loads((tmp_path / "a" / SUMMARY).read_text())
+    assert summary["complete"] and set(summary["hypervolume"]) == {"curve", "straight"}
+    # an uninterrupted run with the same seed proposes the same θ
+    run_mobo(cfg, tmp_path / "b", workers=1, progress=False)
+    ta, tb = load_trials(tmp_path / "a"), load_trials(tmp_path / "b")
+    for a, b in zip(ta, tb):
+        assert a["x"] == pytest.approx(b["x"], abs=1e-9)
+        assert a["J"] == b["J"] and a["feasible"] == b["feasible"]
+    rec = ta[-1]
+    for key in ("theta", "x", "J", "feasible", "eval_s", "seed", "batch", "slot", "t_run", "group"):
+        assert key in rec
+    # resuming a finished run does nothing
+    run_mobo(cfg, tmp_path / "a", resume=True, workers=1, progress=False)
+    assert len(_ids(tmp_path / "a")) == total
+
+
+def test_killed_process_resumes(tmp_path):
+    """SIGKILL a real ``wmpc mobo run`` in the middle of a batch, then ``--resume`` it."""
+    cfg = load_config(QUICK)
+    out = tmp_path / "run"
+    cmd = [sys.executable, "-m", "wmpc_fmi", "mobo", "run", "--config", str(QUICK), "--out", str(out),
+           "--workers", "1", "--no-progress"]
+    env = dict(os.environ, SMOKE_TEST="1")
+    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    target = cfg.budget.n_initial + 1
+    t0 = time.time()
+    try:
+        while time.time() - t0 < 60 and proc.poll() is None:
+            if (out / TRIALS).exists() and len((out / TRIALS).read_text().splitlines()) >= target:
+                break
+            time.sleep(0.02)
+    finally:
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGKILL)
+        proc.wait()
+    n_before = len(_ids(out))
+    assert n_before >= 1
+    rc = subprocess.run(cmd + ["--resume"], env=env, capture_output=True, text=True, timeout=120)
+    assert rc.returncode == 0, rc.stderr
+    ids = _ids(out)
+    assert sorted(ids) == list(range(cfg.budget.total))
+
+
+def test_corrupt_trial_file(tmp_path):
+    cfg = load_config(QUICK)
+    run = tmp_path / "r"
+    run_mobo(cfg, run, workers=1, progress=False, stop_after=2)
+    lines = (run / TRIALS).read_text().splitlines()
+    # a torn last line (killed while writing) is dropped and re-evaluated
+    (run / TRIALS).write_text("\n".join(lines) + "\n" + lines[-1][: len(lines[-1]) // 2])
+    assert len(load_trials(run)) == 2
+    # a corrupt line in the middle is an error that names the file and the line
+    (run / TRIALS).write_text(lines[0] + "\n{not json\n" + lines[1] + "\n")
+    with pytest.raises(ConfigError, match=r"trials.jsonl:2: not valid JSON"):
+        run_mobo(cfg, run, resume=True, workers=1, progress=False)
+    bad = json.loads(lines[1])
+    del bad["J"]
+    (run / TRIALS).write_text(lines[0] + "\n" + json.dumps(bad) + "\n")
+    with pytest.raises(ConfigError, match=r"record 2: missing key\(s\) \['J'\]"):
+        load_trials(run)
+    (run / TRIALS).write_text(lines[0] + "\n" + lines[0] + "\n")
+    with pytest.raises(ConfigError, match="trial 0 repeats record 1"):
+        load_trials(run)
+
+
+@pytest.mark.slow  # a Ray instance takes 10-80 s to start on this 2-core machine
+def test_ray_executor_matches_local():
+    pytest.importorskip("ray")
+    from wmpc_fmi.mobo.executor import make_executor
+    from wmpc_fmi.mpc.ocp import THETA_BOUNDS, THETA_EXPERT
+
+    cfg = load_config(QUICK)
+    items = [(0, THETA_EXPERT), (1, THETA_BOUNDS.mean(1))]
+    local = make_executor("local", cfg.evaluation, cfg.track_options, workers=1)
+    try:
+        want = dict(local.map_unordered(items))
+    finally:
+        local.close()
+    ray_ex = make_executor("ray", cfg.evaluation, cfg.track_options, workers=1, address="local")
+    try:
+        got = dict(ray_ex.map_unordered(items))
+    finally:
+        ray_ex.close()
+    assert sorted(got) == [0, 1]
+    for k in got:
+        assert got[k]["J"] == want[k]["J"] and got[k]["feasible"] == want[k]["feasible"]
+    with pytest.raises(ConfigError, match="executor 'dask' unknown"):
+        make_executor("dask", cfg.evaluation, cfg.track_options)
