@@ -9,7 +9,8 @@ replays exactly.
 Kinds (``type`` in a scenario file):
 
 - ``loss``: drop a frame with probability ``rate``.
-- ``delay``: deliver each frame ``cycles`` cycles late (in order).
+- ``delay``: deliver each frame ``cycles`` cycles late; when the window ends, the frames still held go
+  out at once before the next one (a stream is never reordered).
 - ``corrupt``: flip one payload bit (``target: payload``) or the CRC byte (``target: checksum``) of a
   frame with probability ``rate`` (default 1).
 - ``wrong_hash``: ``WeightSelect`` carries catalog hash ``value`` (default: the right one XOR 0xFFFFFFFF).
@@ -205,14 +206,20 @@ class FaultFilter:
         if delay:
             self._order += 1
             self._held.append((k + delay, self._order, bus, msg))
-        else:
-            bus.send(msg)
+            return
+        if self._held:  # a frame never overtakes held frames of its own stream: they go out first (a burst)
+            mine = [h for h in self._held if h[2] is bus and h[3].arbitration_id == msg.arbitration_id]
+            if mine:
+                self._held = [h for h in self._held if not (h[2] is bus and h[3].arbitration_id == msg.arbitration_id)]
+                for h in sorted(mine, key=lambda h: h[:2]):
+                    bus.send(h[3])
+        bus.send(msg)
 
     def release(self, k: int) -> None:
         """Send the held frames due by cycle ``k`` (in the order they were sent)."""
         if not self._held:
             return
-        due = sorted(h for h in self._held if h[0] <= k)
+        due = sorted((h for h in self._held if h[0] <= k), key=lambda h: h[:2])
         if not due:
             return
         self._held = [h for h in self._held if h[0] > k]

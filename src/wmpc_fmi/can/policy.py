@@ -57,11 +57,25 @@ def catalog_of(controller) -> Catalog:
     return Catalog(controller.table.copy(), controller.default_set, source=str(controller.lib.path))
 
 
+_UNTRAINED: dict[tuple[str, int], Path] = {}
+
+
 def untrained_onnx(catalog: Catalog, ref, out: str | Path, *, seed: int = 0) -> Path:
     """Export an untrained PPO policy (random initial network, fixed seed) for ``catalog`` to ``out``.
 
     Used where no trained policy is shipped, and by the tests (about 3 s, most of it importing torch).
+    Within one process the first export for a catalog and seed is reused (it does not depend on the track).
     """
+    import shutil
+
+    key = (catalog.content_hash, int(seed))
+    done = _UNTRAINED.get(key)
+    if done is not None and done.is_file():
+        out = Path(out)
+        if done.resolve() != out.resolve():
+            out.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(done, out)
+        return out
     from stable_baselines3 import PPO
 
     from ..rl.config import EnvOptions
@@ -74,6 +88,7 @@ def untrained_onnx(catalog: Catalog, ref, out: str | Path, *, seed: int = 0) -> 
     model = PPO("MlpPolicy", env, seed=seed, device="cpu", n_steps=64, batch_size=64)
     path = export_onnx(SB3Policy(model, catalog), out, catalog=catalog, env_options=options)
     env.close()
+    _UNTRAINED[key] = Path(path)
     return path
 
 

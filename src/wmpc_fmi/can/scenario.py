@@ -348,7 +348,13 @@ def scenario_files(folder: str | Path) -> list[Path]:
 
 def run_folder(folder: str | Path, *, fmu, package, out: str | Path, overrides: dict | None = None,
                plot: bool = False) -> list[ScenarioResult]:
-    """Run every scenario of ``folder`` (each into ``out/<name>``); a scenario that cannot run is a failed result."""
+    """Run every scenario of ``folder`` (each into ``out/<name>``).
+
+    A scenario that cannot be loaded or run becomes a result with ``error`` set (a JUnit error), and the
+    next one runs, as a test runner does.
+    """
+    import traceback
+
     from ..errors import WmpcError
 
     results = []
@@ -364,6 +370,9 @@ def run_folder(folder: str | Path, *, fmu, package, out: str | Path, overrides: 
             r = run_scenario(scn, fmu=fmu, package=package, out=Path(out) / scn.name, plot=plot)
         except WmpcError as exc:
             r = ScenarioResult(scn, None, {}, [], {}, error=f"{type(exc).__name__}: {exc}")
+        except Exception as exc:  # noqa: BLE001 - a bug in a run is that test case's error, not the suite's end
+            log.exception("%s: the run raised", scn.name)
+            r = ScenarioResult(scn, None, {}, [], {}, error=f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}")
         r.summary.setdefault("wall_s_total", time.perf_counter() - t0)
         r.summary["wall_s_total"] = time.perf_counter() - t0
         log.info("%s: %s", scn.name, "passed" if r.passed else "FAILED: " + "; ".join(r.failures))

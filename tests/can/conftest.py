@@ -1,0 +1,1 @@
+pytest_plugins = ["wmpc_fmi.can.pytest_plugin"]

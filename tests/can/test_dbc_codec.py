@@ -1,0 +1,130 @@
+"""The vehicle DBC and the E2E-protected codec: loading, checks, round trips, CRC, counters, generated C."""
+
+import shutil
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from cantools.autosar import check_profile2_crc
+
+from wmpc_fmi.can import DBC_PATH, Codec, E2eReceiver, E2eStatus, load_dbc
+from wmpc_fmi.can.dbc import REQUIRED
+from wmpc_fmi.errors import CanError
+
+
+def crc8_h2f(data: bytes) -> int:
+    """Bitwise CRC-8/AUTOSAR (poly 0x2F, init 0xFF, xorout 0xFF), independent of crccheck."""
+    crc = 0xFF
+    for b in data:
+        crc ^= b
+        for _ in range(8):
+            crc = ((crc << 1) ^ 0x2F) & 0xFF if crc & 0x80 else (crc << 1) & 0xFF
+    return crc ^ 0xFF
+
+
+@pytest.fixture(scope="module")
+def codec():
+    return Codec()
+
+
+def test_dbc_loads_with_every_message_and_e2e():
+    v = load_dbc()
+    assert set(v.names) == set(REQUIRED)
+    assert v.bitrate == 500_000
+    for name in REQUIRED:
+        m = v.message(name)
+        assert m.length == 8 and not m.is_extended_frame
+        assert len(set(v.e2e[name].data_ids)) == 16
+    assert v.message("WeightSelect").cycle_time == 1600
+    assert all(v.message(n).cycle_time == 20 for n in REQUIRED if n != "WeightSelect")
+
+
+def test_bad_dbc_lists_every_problem(tmp_path):
+    text = DBC_PATH.read_text()
+    text = text.replace(" SG_ PosY : 40|24@1- (0.002,0) [-16777.216|16777.214] \"m\" NMPC_ECU,POLICY_ECU\n", "")
+    text = text.replace('BA_ "E2E_Profile" BO_ 258 "P02";', "")
+    bad = tmp_path / "bad.dbc"
+    bad.write_text(text)
+    with pytest.raises(CanError) as e:
+        load_dbc(bad)
+    msg = str(e.value)
+    assert "VehPosition: signal PosY missing" in msg and "VehMotion: attribute E2E_Profile" in msg
+    with pytest.raises(CanError, match="no such DBC"):
+        load_dbc(tmp_path / "missing.dbc")
+    (tmp_path / "junk.dbc").write_text("this is not a dbc\n")
+    with pytest.raises(CanError, match="junk.dbc"):
+        load_dbc(tmp_path / "junk.dbc")
+
+
+def test_roundtrip_within_resolution(codec):
+    rng = np.random.default_rng(0)
+    for _ in range(200):
+        x, y = rng.uniform(-5000, 5000, 2)
+        psi, v, vy = rng.uniform(-3.14, 3.14), rng.uniform(0, 40), rng.uniform(-3, 3)
+        c = int(rng.integers(16))
+        fr = codec.decode(codec.encode("VehPosition", {"PosX": x, "PosY": y}, c))
+        assert fr.counter == c
+        assert abs(fr.signals["PosX"] - x) <= 0.001 + 1e-9 and abs(fr.signals["PosY"] - y) <= 0.001 + 1e-9
+        fr = codec.decode(codec.encode("VehMotion", {"Yaw": psi, "VLon": v, "VLat": vy}, c))
+        assert abs(fr.signals["Yaw"] - psi) <= 5e-5 + 1e-9 and abs(fr.signals["VLon"] - v) <= 5e-4 + 1e-9
+
+
+def test_saturation_and_bad_values(codec):
+    n0 = codec.saturated
+    fr = codec.decode(codec.encode("ActuatorCmd", {"CmdMode": 0, "AccelReq": -50.0, "SteerRateReq": 1.0}, 0))
+    assert fr.signals["AccelReq"] == pytest.approx(-32.768) and fr.signals["SteerRateReq"] == pytest.approx(0.65534)
+    assert codec.saturated == n0 + 2
+    with pytest.raises(CanError, match="not finite"):
+        codec.encode("ActuatorCmd", {"CmdMode": 0, "AccelReq": float("nan"), "SteerRateReq": 0.0}, 0)
+    with pytest.raises(CanError, match="no message 'Nope'"):
+        codec.encode("Nope", {}, 0)
+    with pytest.raises(CanError, match="ActuatorCmd"):
+        codec.encode("ActuatorCmd", {"AccelReq": 1.0}, 0)  # signals missing
+
+
+def test_crc_is_autosar_profile2(codec):
+    for c in range(16):
+        m = codec.encode("WeightSelect", {"PolicyState": 0, "SetIndex": c, "CatalogHash": 0x12345678}, c)
+        data = bytes(m.data)
+        assert data[1] & 0xF == c
+        did = codec.dbc.e2e["WeightSelect"].data_ids[c]
+        assert data[0] == crc8_h2f(data[1:] + bytes([did]))
+        assert check_profile2_crc(data, did)
+        assert not check_profile2_crc(data, (did + 1) & 0xFF)
+
+
+def test_receiver_counter_and_crc_states(codec):
+    rx = E2eReceiver(codec, "VehPosition")
+
+    def frame(c):
+        return codec.encode("VehPosition", {"PosX": 1.0, "PosY": 2.0}, c)
+
+    assert rx.check(frame(3), 0).status == E2eStatus.INITIAL
+    assert rx.check(frame(4), 1).status == E2eStatus.OK
+    assert rx.check(frame(4), 2).status == E2eStatus.REPEATED
+    assert rx.check(frame(6), 3).status == E2eStatus.OK_SOME_LOST
+    assert rx.check(frame(5), 4).status == E2eStatus.WRONG_SEQUENCE  # an old frame
+    bad = frame(7)
+    bad.data[4] ^= 0x10
+    assert rx.check(bad, 4).status == E2eStatus.WRONG_CRC
+    assert rx.last_counter == 6  # rejected frames leave the state alone
+    assert rx.check(frame(7), 5).status == E2eStatus.OK
+    assert rx.check(frame(2), 40).status == E2eStatus.INITIAL  # resynchronised after a long gap
+    short = frame(3)
+    short.data = short.data[:6]
+    short.dlc = 6
+    assert rx.check(short, 41).status == E2eStatus.WRONG_LENGTH
+
+
+@pytest.mark.skipif(shutil.which("cc") is None, reason="no C compiler")
+def test_generated_c_source_compiles(tmp_path):
+    subprocess.run([sys.executable, "-m", "cantools", "generate_c_source", str(DBC_PATH), "-o", str(tmp_path)],
+                   check=True, capture_output=True)
+    c_files = list(tmp_path.glob("*.c"))
+    assert c_files
+    r = subprocess.run(["cc", "-std=c99", "-Wall", "-Wextra", "-Werror", "-c", str(c_files[0]), "-o",
+                        str(tmp_path / "dbc.o")], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    h = (tmp_path / c_files[0].with_suffix(".h").name).read_text()
+    assert "WEIGHT_SELECT_FRAME_ID (0x130u)" in h

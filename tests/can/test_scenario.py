@@ -1,0 +1,83 @@
+"""Scenario files: every shipped one loads, bad ones are reported with file and field, criteria logic."""
+
+from pathlib import Path
+
+import pytest
+
+from wmpc_fmi.can.scenario import Criterion, load_scenario, scenario_files, scenario_from_dict
+from wmpc_fmi.errors import ConfigError
+
+HIL_SIM = Path(__file__).resolve().parents[2] / "hil_sim"
+FAULT_TYPES = {"loss", "delay", "corrupt", "wrong_hash", "bad_index", "silence", "stale"}
+
+
+def test_every_shipped_scenario_loads_and_the_fault_kinds_are_covered():
+    files = scenario_files(HIL_SIM)
+    kinds = set()
+    for f in files:
+        s = load_scenario(f)
+        assert s.name == f.stem and s.criteria, f
+        kinds |= {fault.kind.value for fault in s.config.faults}
+        assert any(c.metric == "safe_stop" for c in s.criteria), f
+    assert kinds == FAULT_TYPES
+    targets = {fl.target for f in files for fl in load_scenario(f).config.faults if fl.kind.value == "corrupt"}
+    assert targets == {"payload", "checksum"}
+    nominal = load_scenario(HIL_SIM / "nominal.yaml")
+    assert nominal.compare_in_process and not nominal.config.faults
+    assert load_scenario(HIL_SIM / "nominal.yaml", duration=5.0).config.duration == 5.0
+
+
+def test_bad_scenario_reports_every_problem_with_file_and_field(tmp_path):
+    f = tmp_path / "bad.yaml"
+    f.write_text("""
+track: oval
+duraton: 5
+bus: {interface: nonsense}
+controller: {stale_max_s: -1}
+faults:
+  - {type: loss, messages: [Nope]}
+criteria:
+  max_lateral: {max: 2}
+  safe_stop: {below: 1}
+  max_abs_lat_m: {max: two}
+""")
+    with pytest.raises(ConfigError) as e:
+        load_scenario(f)
+    msg = str(e.value)
+    for part in (str(f), "unknown keys ['duraton']", "interface='nonsense'", "stale_max_s=-1",
+                 "faults[0]", "Nope", "criteria.max_lateral: unknown metric", "unknown comparison 'below'",
+                 "criteria.max_abs_lat_m.max: 'two' must be a number"):
+        assert part in msg, part
+    with pytest.raises(ConfigError, match="no such scenario"):
+        load_scenario(tmp_path / "none.yaml")
+    (tmp_path / "list.yaml").write_text("- 1\n- 2\n")
+    with pytest.raises(ConfigError, match="a scenario is a mapping"):
+        load_scenario(tmp_path / "list.yaml")
+    (tmp_path / "broken.yaml").write_text("a: [1, 2\n")
+    with pytest.raises(ConfigError, match="not a readable YAML"):
+        load_scenario(tmp_path / "broken.yaml")
+    with pytest.raises(ConfigError, match="need compare_in_process: true"):
+        scenario_from_dict({"criteria": {"in_process.rms_lat_m.rel_diff": {"abs_max": 0.05}}})
+    with pytest.raises(ConfigError, match="no such scenario folder"):
+        scenario_files(tmp_path / "nope")
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    with pytest.raises(ConfigError, match="no \\*.yaml scenario files"):
+        scenario_files(empty)
+
+
+def test_criteria():
+    summary = {"max_abs_lat_m": 0.5, "safe_stop": False, "rejected": {"crc": 3}, "in_process": {"rms_lat_m": {
+        "rel_diff": -0.07}}}
+    assert Criterion("max_abs_lat_m", "max", 2.0).check(summary).passed
+    r = Criterion("max_abs_lat_m", "max", 0.4).check(summary)
+    assert not r.passed and "max_abs_lat_m = 0.5 > max 0.4" in r.text
+    assert Criterion("safe_stop", "equals", False).check(summary).passed
+    assert not Criterion("safe_stop", "equals", True).check(summary).passed
+    assert Criterion("rejected.crc", "min", 3).check(summary).passed
+    assert Criterion("rejected.hash", "max", 0).check(summary).passed  # never counted = 0
+    assert not Criterion("rejected.hash", "min", 1).check(summary).passed
+    assert not Criterion("in_process.rms_lat_m.rel_diff", "abs_max", 0.05).check(summary).passed
+    r = Criterion("fallbacks", "max", 0).check(summary)
+    assert not r.passed and "not in the summary" in r.text
+    assert not Criterion("max_abs_lat_m", "max", 2.0).check({"max_abs_lat_m": float("nan")}).passed

@@ -1,0 +1,257 @@
+"""SIL runs over the virtual bus: nominal against the in-process evaluation, every fault kind with its
+expected counters and fallbacks, logs read back frame for frame, determinism, pacing, CLI, JUnit."""
+
+import math
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import can
+from wmpc_fmi.can.nodes import NodeState, SelectState
+from wmpc_fmi.can.pytest_plugin import SilRunner
+from wmpc_fmi.can.replay import read_log
+from wmpc_fmi.cli import main as wmpc
+
+HIL_SIM = Path(__file__).resolve().parents[2] / "hil_sim"
+STATE = ["VehPosition", "VehMotion", "VehDynamics"]
+BASE = {"track": "oval", "duration": 8.0, "policy": "default", "logs": []}
+
+
+@pytest.fixture(scope="module")
+def runner(sil_fmu, sil_package, tmp_path_factory):
+    return SilRunner(sil_fmu, sil_package, tmp_path_factory.mktemp("sil_runs"))
+
+
+@pytest.fixture(scope="module")
+def nominal(runner):
+    """A 10 s run with an untrained ONNX policy, all frames kept, BLF and ASC written."""
+    return runner.run({"name": "nominal", "track": "oval", "duration": 10.0, "policy": "untrained",
+                       "compare_in_process": True, "logs": ["blf", "asc"],
+                       "criteria": {"in_process.rms_lat_m.rel_diff": {"abs_max": 0.05},
+                                    "in_process.rms_vel_mps.rel_diff": {"abs_max": 0.05},
+                                    "in_process.max_abs_lat_m.rel_diff": {"abs_max": 0.05},
+                                    "max_abs_lat_m": {"max": 2.0}, "rejected_total": {"max": 0}}},
+                      keep_messages=True, plot=True)
+
+
+@pytest.fixture(scope="module")
+def other_set(sil_package):
+    """A catalog index other than the default (None for a one-set catalog)."""
+    from wmpc_fmi.export.controller import ExportedController
+
+    with ExportedController.load(sil_package) as c:
+        return None if c.n_sets == 1 else (c.default_set + 1) % c.n_sets, c.default_set
+
+
+def test_nominal_within_5_percent_of_in_process(nominal):
+    SilRunner.check(nominal)
+    s = nominal.summary
+    assert s["policy"]["kind"] == "untrained" and s["policy"]["decisions"] == 7
+    for k, v in s["in_process"].items():
+        assert abs(v["rel_diff"]) < 0.05, (k, v)
+    assert s["cycles"] == 500 and s["sim_s"] == pytest.approx(10.0)
+    assert not s["safe_stop"] and s["fallbacks"] == 0 and s["extrapolated_cycles"] == 0
+
+
+def test_frames_and_bus_load(nominal):
+    s = nominal.summary
+    frames = s["bus"]["frames"]
+    assert all(frames[m] == 500 for m in [*STATE, "ActuatorCmd", "NmpcStatus", "NmpcDiag"])
+    assert frames["WeightSelect"] == 7 and s["selections"] == 7  # t = 0, 1.6, ..., 9.6 s
+    load, nominal_load = s["bus"]["load"], s["bus"]["load_nominal"]
+    assert load["VehPosition"] == pytest.approx(50 * 135 / 500_000)
+    assert load["total"] == pytest.approx(nominal_load["total"], rel=0.01) and load["total"] < 0.5
+    assert Path(s["logs"][0]).suffix == ".blf" and all(Path(p).is_file() for p in s["logs"])
+    assert {Path(p).name for p in nominal.files["figures"]} == {"lap.png", "timeline.png"}
+
+
+@pytest.mark.parametrize("suffix", [".blf", ".asc"])
+def test_logs_read_back_frame_for_frame(nominal, suffix):
+    path = next(Path(p) for p in nominal.summary["logs"] if p.endswith(suffix))
+    kept = nominal.result.messages
+    with can.LogReader(str(path)) as reader:
+        back = list(reader)
+    assert len(back) == len(kept) == nominal.summary["bus"]["frames_total"]
+    t0a, t0b = kept[0].timestamp, back[0].timestamp  # ASC stores times relative to its start
+    for a, b in zip(kept, back):
+        assert (a.arbitration_id, bytes(a.data), a.dlc, a.is_extended_id) == \
+               (b.arbitration_id, bytes(b.data), b.dlc, b.is_extended_id)
+        assert b.timestamp - t0b == pytest.approx(a.timestamp - t0a, abs=2e-6)
+    t = np.array([m.timestamp for m in back])
+    assert np.all(np.diff(t) > 0) and t[-1] - t[0] == pytest.approx(10.0 - 0.02, abs=1e-3)
+
+
+def test_replay_decodes_and_plots(nominal, tmp_path, capsys):
+    blf = next(p for p in nominal.summary["logs"] if p.endswith(".blf"))
+    d = read_log(blf)
+    assert d["frames"] == nominal.summary["bus"]["frames"] and d["crc_errors"] == {}
+    lat = d["signals"]["NmpcStatus"]["LatDev"]
+    assert np.max(np.abs(lat - nominal.result.log.lat_dev)) <= 0.0005 + 1e-9  # 1 mm resolution
+    x = d["signals"]["VehPosition"]["PosX"]
+    assert np.max(np.abs(x - nominal.result.log.x[:, 0])) <= 0.001 + 1e-9
+    out = tmp_path / "replay.png"
+    assert wmpc(["sil", "replay", blf, "--out", str(out)]) == 0
+    assert out.stat().st_size > 10_000 and '"ActuatorCmd": 500' in capsys.readouterr().out
+    assert wmpc(["sil", "replay", str(tmp_path / "missing.blf")]) == 2
+
+
+def test_lock_step_is_deterministic(runner):
+    spec = {**BASE, "duration": 4.0, "faults": [{"type": "loss", "messages": STATE, "rate": 0.2, "start": 1.0}]}
+    a, b = runner.run(spec), runner.run(spec)
+    assert np.array_equal(a.result.log.x, b.result.log.x) and np.array_equal(a.result.log.cmd, b.result.log.cmd)
+    assert a.summary["extrapolated_cycles"] == b.summary["extrapolated_cycles"] > 0
+
+
+def _run(runner, faults, policy="default", **kw):
+    return runner.run({**BASE, "policy": policy, "faults": faults, **kw})
+
+
+def _safe(res):
+    s = res.summary
+    assert not s["safe_stop"] and s["max_abs_lat_m"] < 2.0 and not s["stopped_early"], s
+
+
+def test_frame_loss_extrapolates(runner):
+    res = _run(runner, [{"type": "loss", "messages": STATE, "rate": 0.2, "start": 2.0, "seed": 1},
+                        {"type": "loss", "messages": ["ActuatorCmd"], "rate": 0.2, "start": 2.0, "seed": 2}])
+    _safe(res)
+    s = res.summary
+    hits = [f["frames"] for f in s["faults"]]
+    assert s["extrapolated_cycles"] >= 0.2 * 300 and s["plant"]["cmd_missing"] == hits[1]
+    assert s["bus"]["frames"]["VehPosition"] + s["bus"]["frames"]["VehMotion"] + \
+        s["bus"]["frames"]["VehDynamics"] == 3 * 400 - hits[0]
+    assert s["rejected_total"] == 0  # lost frames are not rejected ones
+    assert NodeState.EXTRAPOLATING in res.result.trace["node_state"]
+
+
+def test_delay_keeps_sequence(runner):
+    res = _run(runner, [{"type": "delay", "messages": STATE, "cycles": 3, "start": 2.0, "end": 6.0}])
+    _safe(res)
+    s = res.summary
+    assert s["rejected_total"] == 0 and s["extrapolated_cycles"] == 3 and s["max_stale_cycles"] == 3
+
+
+def test_corrupt_payload_and_checksum_are_rejected(runner):
+    res = _run(runner, [{"type": "corrupt", "target": "payload", "messages": ["VehPosition"], "rate": 0.3,
+                         "start": 2.0, "seed": 3},
+                        {"type": "corrupt", "target": "checksum", "messages": ["ActuatorCmd"], "rate": 0.3,
+                         "start": 2.0, "seed": 4}])
+    _safe(res)
+    s = res.summary
+    hits = [f["frames"] for f in s["faults"]]
+    assert s["rejected"] == {"crc": hits[0]} and hits[0] > 30
+    assert s["plant"]["rejected"] == {"crc": hits[1]} and s["plant"]["cmd_missing"] == hits[1]
+    assert s["extrapolated_cycles"] == hits[0]
+
+
+@pytest.mark.parametrize("fault, reason", [({"type": "wrong_hash", "start": 2.0}, "hash"),
+                                           ({"type": "bad_index", "start": 2.0}, "range"),
+                                           ({"type": "silence", "messages": ["WeightSelect"], "start": 2.0}, None)])
+def test_bad_or_missing_selection_holds_then_falls_back(runner, other_set, fault, reason):
+    k, default = other_set
+    res = _run(runner, [fault], policy=f"constant:{k if k is not None else 0}")
+    _safe(res)
+    s, tr = res.summary, res.result.trace
+    # selections at 0.0 and 1.6 s are valid; 3.2, 4.8, 6.4 s are rejected (or never sent)
+    assert s["selections"] == 2 and s["rejected"] == ({reason: 3} if reason else {})
+    assert s["fallbacks"] == 1
+    t_fb = tr["t"][np.argmax(tr["select_state"] == SelectState.FALLBACK)]
+    assert t_fb == pytest.approx(1.6 + 3.4 + 0.02, abs=1e-9)  # the timeout after the last valid selection
+    hold = tr["select_state"][(tr["t"] > 1.6 + 1.7 + 0.03) & (tr["t"] < t_fb)]
+    assert len(hold) and np.all(hold == SelectState.HOLD)
+    if k is not None:
+        assert np.all(tr["active_set"][(tr["t"] > 0) & (tr["t"] < t_fb)] == k)  # the last valid set is held
+        assert np.all(tr["active_set"][tr["t"] >= t_fb] == default)
+
+
+def test_short_stale_state_is_extrapolated(runner):
+    res = _run(runner, [{"type": "stale", "messages": STATE, "start": 3.0, "end": 3.1}])
+    _safe(res)
+    s = res.summary
+    assert s["rejected"] == {"counter": 15} and s["max_stale_cycles"] == 5 and s["extrapolated_cycles"] == 5
+
+
+def test_long_stale_state_ends_in_the_safe_stop(runner):
+    res = _run(runner, [{"type": "stale", "messages": STATE, "start": 3.0}])
+    s, log, tr = res.summary, res.result.log, res.result.trace
+    assert s["safe_stop"] and s["safe_stop_t"] == pytest.approx(3.2)  # bound 0.2 s = 10 cycles
+    after = log.t >= 3.2
+    assert np.all(log.cmd[after, 1] == 0.0) and np.all(np.diff(log.cmd[after, 0]) <= 1e-12)
+    assert log.cmd[-1, 0] == pytest.approx(-3.0, abs=1e-3)  # ramped at the jerk limit to -3 m/s^2
+    assert log.x[-1, 3] < log.x[np.argmax(after), 3] - 10.0  # and it slows down
+    assert np.all(tr["node_state"][after] == NodeState.SAFE_STOP) and np.all(tr["cmd_mode"][after] == 2)
+
+
+def test_realtime_pacing(runner):
+    res = runner.run({**BASE, "duration": 1.0, "realtime": True})
+    s = res.summary
+    assert s["realtime"] and s["wall_s"] >= 0.98 and s["cycles"] == 50
+    assert s["step_rate_hz"] <= 51.0
+
+
+def test_policy_for_another_catalog_is_refused(sil_package, tmp_path):
+    from wmpc_fmi.can.loop import load_reference
+    from wmpc_fmi.can.policy import catalog_of, resolve_policy, untrained_onnx
+    from wmpc_fmi.export.controller import ExportedController
+    from wmpc_fmi.mpc.catalog import Catalog
+    from wmpc_fmi.rl.observation import PolicyError
+
+    ref = load_reference("oval")
+    with ExportedController.load(sil_package) as c:
+        cat = catalog_of(c)
+        theta = cat.theta.copy()
+        theta[:, 0] = np.clip(theta[:, 0] * 1.01, 1.0, 30.0)
+        theta[0, 0] = 2.0 if theta[0, 0] != 2.0 else 3.0
+        other = Catalog(theta, cat.default)
+        path = untrained_onnx(other, ref, tmp_path / "other.onnx")
+        with pytest.raises(PolicyError, match="trained for catalog"):
+            resolve_policy(str(path), c, ref)
+        with pytest.raises(Exception, match="not a policy"):
+            resolve_policy("bogus", c, ref)
+
+
+def test_cli_run_names_the_failed_criterion(sil_package, tmp_path, capsys):
+    f = tmp_path / "strict.yaml"
+    f.write_text("track: oval\nduration: 2.0\npolicy: default\nlogs: [blf]\n"
+                 "criteria:\n  max_abs_lat_m: {min: 1.0}\n  safe_stop: {equals: false}\n")
+    rc = wmpc(["sil", "run", "--scenario", str(f), "--out", str(tmp_path / "o"), "--controller", str(sil_package),
+               "--no-plot"])
+    out = capsys.readouterr().out
+    assert rc == 1 and "1 criteria failed: max_abs_lat_m" in out and "[PASS] safe_stop" in out
+    assert (tmp_path / "o" / "summary.json").is_file() and (tmp_path / "o" / "strict.blf").is_file()
+    f.write_text("track: oval\nduration: -2\n")
+    assert wmpc(["sil", "run", "--scenario", str(f), "--controller", str(sil_package)]) == 2
+    assert "duration: -2 must be a number > 0" in capsys.readouterr().err
+
+
+def test_cli_test_writes_junit(sil_package, tmp_path):
+    d = tmp_path / "scn"
+    d.mkdir()
+    (d / "a_ok.yaml").write_text("track: oval\nduration: 1.0\npolicy: default\nlogs: []\n"
+                                 "criteria: {max_abs_lat_m: {max: 2.0}}\n")
+    (d / "b_fail.yaml").write_text("track: oval\nduration: 1.0\npolicy: default\nlogs: []\n"
+                                   "criteria: {fallbacks: {min: 1}}\n")
+    (d / "c_bad.yaml").write_text("track: oval\nfaults: [{type: nope}]\n")
+    junit = tmp_path / "report.xml"
+    rc = wmpc(["sil", "test", str(d), "--out", str(tmp_path / "o"), "--junit", str(junit), "--controller",
+               str(sil_package)])
+    assert rc == 1
+    suite = ET.parse(junit).getroot().find("testsuite")
+    assert (suite.get("tests"), suite.get("failures"), suite.get("errors")) == ("3", "1", "1")
+    cases = {c.get("name"): c for c in suite.findall("testcase")}
+    assert cases["a_ok"].find("failure") is None and cases["a_ok"].find("error") is None
+    assert "fallbacks = 0 < min 1" in cases["b_fail"].find("failure").get("message")
+    assert "not a fault type" in cases["c_bad"].find("error").text
+    assert (tmp_path / "o" / "a_ok" / "summary.json").is_file()
+
+
+@pytest.mark.slow
+def test_every_hil_sim_scenario_passes(sil_fmu, sil_package, tmp_path):
+    from wmpc_fmi.can.scenario import run_folder
+
+    results = run_folder(HIL_SIM, fmu=sil_fmu, package=sil_package, out=tmp_path)
+    failed = {r.scenario.name: r.failures for r in results if not r.passed}
+    assert not failed, failed
+    assert not math.isnan(results[0].summary["rms_lat_m"])
