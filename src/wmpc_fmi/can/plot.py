@@ -25,11 +25,14 @@ def plot_timeline(trace: dict, lat_dev, path: str | Path, *, title: str = "", fa
     fig, ax = plt.subplots(4, 1, figsize=(11, 9), sharex=True)
     ax[0].plot(t, lat_dev, lw=1)
     ax[0].set_ylabel("lateral dev. [m]")
-    for f in faults:
+    top = ax[0].get_ylim()[1]
+    span = top - ax[0].get_ylim()[0]
+    for i, f in enumerate(faults):
         end = min(f.end, float(t[-1]) if len(t) else f.end) if not math.isinf(f.end) else (t[-1] if len(t) else 0)
         for a in ax:
-            a.axvspan(f.start, end, color="red", alpha=0.08)
-        ax[0].text(f.start, ax[0].get_ylim()[1], f" {f.kind.value}", va="top", fontsize=8, color="darkred")
+            a.axvspan(f.start, end, color="red", alpha=0.06)
+        ax[0].text(f.start, top - 0.09 * i * span, f" {f.kind.value} {'/'.join(f.messages)}", va="top", fontsize=7,
+                   color="darkred")
     ax[1].step(t, trace["active_set"], where="post")
     ax[1].set_ylabel("active set")
     ax[2].step(t, trace["node_state"], where="post", label="node (0 normal, 1 extrapolating, 2 safe stop)")
