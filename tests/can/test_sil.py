@@ -255,3 +255,28 @@ def test_every_hil_sim_scenario_passes(sil_fmu, sil_package, tmp_path):
     failed = {r.scenario.name: r.failures for r in results if not r.passed}
     assert not failed, failed
     assert not math.isnan(results[0].summary["rms_lat_m"])
+
+
+def test_users_write_sil_tests_with_the_plugin(sil_package, tmp_path):
+    """A user's project: the plugin in its top-level conftest.py, a SIL test with the ``sil`` fixture."""
+    import subprocess
+    import sys
+
+    (tmp_path / "conftest.py").write_text('pytest_plugins = ["wmpc_fmi.can.pytest_plugin"]\n')
+    (tmp_path / "test_user.py").write_text('''
+def test_loss(sil):
+    res = sil.run({"track": "oval", "duration": 3.0, "policy": "default", "logs": ["blf"],
+                   "faults": [{"type": "loss", "messages": ["VehPosition"], "rate": 0.3, "start": 1.0}],
+                   "criteria": {"max_abs_lat_m": {"max": 2.0}, "safe_stop": {"equals": False}}})
+    sil.check(res)
+    assert res.summary["extrapolated_cycles"] > 0
+
+
+def test_fails(sil):
+    sil.check(sil.run({"track": "oval", "duration": 1.0, "policy": "default", "logs": [],
+                       "criteria": {"fallbacks": {"min": 1}}}))
+''')
+    r = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", str(tmp_path),
+                        f"--sil-controller={sil_package}"], capture_output=True, text=True, cwd=tmp_path, timeout=300)
+    assert "1 failed, 1 passed" in r.stdout, r.stdout + r.stderr
+    assert "SIL scenario run0: fallbacks = 0 < min 1" in r.stdout

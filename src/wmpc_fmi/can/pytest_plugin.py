@@ -79,7 +79,7 @@ def sil_catalog(request):
     from ..mpc.catalog import Catalog
     from ..rl.env import default_catalog
 
-    path = request.config.getoption("--sil-catalog")
+    path = request.config.getoption("--sil-catalog", default=None)
     return Catalog.load(path) if path else default_catalog()
 
 
@@ -87,7 +87,7 @@ def sil_catalog(request):
 def sil_package(request, sil_catalog, tmp_path_factory):
     from ..export.controller import build_package, export_controller
 
-    given = request.config.getoption("--sil-controller")
+    given = request.config.getoption("--sil-controller", default=None)
     if given:
         return Path(given)
     pkg = export_controller(sil_catalog, tmp_path_factory.mktemp("sil") / "controller")
