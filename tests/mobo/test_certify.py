@@ -71,3 +71,17 @@ def test_certify_bad_input(tmp_path):
         from wmpc_fmi.mobo.reduce import reduce_run
 
         reduce_run(tmp_path)
+
+
+def test_compare_catalogs_cli(tmp_path, capsys):
+    a, b = tmp_path / "a.json", tmp_path / "b.csv"
+    Catalog(np.stack([THETA_EXPERT, THETA_BOUNDS.mean(1)]), 0, ("expert", "mid")).save(a)
+    np.savetxt(b, THETA_EXPERT[None], delimiter=",")
+    out = tmp_path / "cmp.json"
+    assert main(["catalog", "compare", f"ours={a}", f"paper={b}", "--track", "oval", "--duration", "3",
+                 "--json", str(out)]) == 0
+    doc = json.loads(out.read_text())
+    assert set(doc["catalogs"]) == {"ours", "paper"} and len(doc["catalogs"]["ours"]["laps"]) == 2
+    # a catalog that holds the other's only set cannot have less hypervolume
+    assert doc["catalogs"]["ours"]["hypervolume"] >= doc["catalogs"]["paper"]["hypervolume"] > 0
+    assert "hypervolume" in capsys.readouterr().out

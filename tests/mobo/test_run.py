@@ -57,6 +57,12 @@ def test_resume_after_stop_mid_batch(tmp_path):
     # resuming a finished run does nothing
     run_mobo(cfg, tmp_path / "a", resume=True, workers=1, progress=False)
     assert len(_ids(tmp_path / "a")) == total
+    # figures of the fronts and the hypervolume history (the second run as the "baseline")
+    from wmpc_fmi.mobo.plots import plot_run
+
+    paths = plot_run(tmp_path / "a", tmp_path / "fig" / "smoke", baseline=tmp_path / "b")
+    assert [p.name for p in paths] == ["smoke_fronts.png", "smoke_hypervolume.png"]
+    assert all(p.stat().st_size > 10_000 for p in paths)
 
 
 def test_killed_process_resumes(tmp_path):

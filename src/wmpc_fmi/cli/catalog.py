@@ -4,12 +4,29 @@ from __future__ import annotations
 
 import argparse
 import json
+import shlex
+
+
+def _command(args: argparse.Namespace) -> str:
+    """The command line (``wmpc catalog ...``) rebuilt from the parsed options, for the catalog's provenance."""
+    if args.catalog_command == "reduce":
+        parts = ["reduce", args.run, "--per-group", str(args.per_group), "--seed", str(args.seed)]
+    else:
+        parts = ["certify", args.catalog]
+        for t in args.track:
+            parts += ["--track", t]
+        for flag, v in (("--duration", args.duration), ("--usage-lat", args.usage_lat),
+                        ("--usage-lon", args.usage_lon), ("--workers", args.workers), ("--report", args.report)):
+            if v is not None:
+                parts += [flag, str(v)]
+    return "wmpc catalog " + " ".join(shlex.quote(p) for p in [*parts, "-o", str(args.output)])
 
 
 def _reduce(args: argparse.Namespace) -> int:
     from ..mobo.reduce import ReduceOptions, reduce_run
 
-    cat, info = reduce_run(args.run, ReduceOptions(per_group=args.per_group, seed=args.seed))
+    cat, info = reduce_run(args.run, ReduceOptions(per_group=args.per_group, seed=args.seed),
+                           provenance={"reduce_command": _command(args)})
     cat.save(args.output)
     fronts = ", ".join(f"{g} front {len(v['front'])} -> {len(v['chosen'])}" for g, v in info.items())
     print(f"wrote {args.output}: {len(cat)} sets ({fronts}), default {cat.default}, hash {cat.content_hash[:12]}")
@@ -23,13 +40,37 @@ def _certify(args: argparse.Namespace) -> int:
     cat = Catalog.load(args.catalog)
     topt = {k: v for k, v in (("usage_lat", args.usage_lat), ("usage_lon", args.usage_lon)) if v is not None}
     opts = CertifyOptions(tracks=tuple(args.track), duration=args.duration, track_options=topt, workers=args.workers)
-    full, safe = certify_catalog(cat, opts)
+    full, safe = certify_catalog(cat, opts, command=_command(args))
     safe.save(args.output)
     if args.report:
         full.save(args.report)
     n_bad = sum(1 for c in full.certified if not c)
     print(f"wrote {args.output}: {len(safe)} of {len(full)} sets certified on {', '.join(opts.tracks)} "
           f"({n_bad} failed), default {safe.default}, hash {safe.content_hash[:12]}")
+    return 0
+
+
+def _compare(args: argparse.Namespace) -> int:
+    from ..mobo.compare import compare_catalogs
+    from ..mpc.catalog import Catalog
+
+    cats = {}
+    for spec in args.catalogs:
+        name, _, path = spec.rpartition("=")
+        cats[name or path] = Catalog.load(path)
+    topt = {k: v for k, v in (("usage_lat", args.usage_lat), ("usage_lon", args.usage_lon)) if v is not None}
+    fronts, ref = compare_catalogs(cats, args.track, duration=args.duration, track_options=topt,
+                                   ref_point=args.ref_point, workers=args.workers)
+    print(f"{args.track}, {args.duration or 'one lap'} s per set, hypervolume of (RMS lat [m], RMS vel [m/s]) "
+          f"up to ({ref[0]:.4f}, {ref[1]:.4f}):")
+    for name, f in fronts.items():
+        print(f"  {name}: {len(f.points)} of {len(f.laps)} sets feasible, hypervolume {f.hypervolume:.5f}")
+    if args.json:
+        doc = {"track": args.track, "duration_s": args.duration, "ref_point": list(ref),
+               "catalogs": {n: {"hypervolume": f.hypervolume, "laps": list(f.laps)} for n, f in fronts.items()}}
+        with open(args.json, "w") as fh:
+            json.dump(doc, fh, indent=1)
+        print(f"wrote {args.json}")
     return 0
 
 
@@ -79,6 +120,17 @@ def register(subparsers) -> None:
     cer.add_argument("--report", help="also write the full catalog with every set's flags and metrics")
     cer.add_argument("-o", "--output", required=True, help="safe catalog JSON to write")
     cer.set_defaults(func=_certify)
+    cmp_ = sub.add_parser("compare", help="run each catalog's sets as nominal NMPCs; hypervolume of each front")
+    cmp_.add_argument("catalogs", nargs="+", help="catalogs as [NAME=]PATH (JSON or 7-column CSV)")
+    cmp_.add_argument("--track", required=True, help="track of the laps, e.g. monteblanco")
+    cmp_.add_argument("--duration", type=float, default=110.0, help="seconds per lap (default 110, the paper's)")
+    cmp_.add_argument("--usage-lat", type=float, help="lateral g-g usage of computed speed profiles (0, 1]")
+    cmp_.add_argument("--usage-lon", type=float, help="longitudinal g-g usage of computed speed profiles (0, 1]")
+    cmp_.add_argument("--ref-point", type=float, nargs=2, metavar=("LAT", "VEL"),
+                      help="hypervolume reference point (default 1.2 x the worst feasible set)")
+    cmp_.add_argument("--workers", type=int, default=1, help="processes (default 1)")
+    cmp_.add_argument("--json", help="write every lap's metrics and the hypervolumes to this file")
+    cmp_.set_defaults(func=_compare)
     show = sub.add_parser("show", help="print a catalog")
     show.add_argument("catalog", help="catalog JSON or CSV")
     show.add_argument("--json", action="store_true", help="print the JSON")

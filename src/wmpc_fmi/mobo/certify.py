@@ -123,12 +123,13 @@ def nominal_laps(theta: np.ndarray, track: str, *, duration: float | None = 110.
     return out
 
 
-def certify_catalog(catalog, opts: CertifyOptions):
+def certify_catalog(catalog, opts: CertifyOptions, *, command: str = ""):
     """Drive every set on every track; flag failing sets and build the safe catalog without them.
 
     Args:
         catalog: the :class:`~wmpc_fmi.mpc.catalog.Catalog`.
         opts: tracks, duration, limits.
+        command: the command line, kept in the provenance.
 
     Returns:
         ``(full, safe)``: the catalog with ``certified`` flags and per-set certification metrics (in
@@ -151,7 +152,8 @@ def certify_catalog(catalog, opts: CertifyOptions):
     prov = {**catalog.provenance, "certification": {"tracks": list(opts.tracks), "duration_s": opts.duration,
                                                     "max_lat_dev": opts.max_lat_dev, "max_gg_ratio": opts.max_gg_ratio,
                                                     "track_options": dict(opts.track_options),
-                                                    "passed": int(sum(ok)), "failed": int(len(ok) - sum(ok))}}
+                                                    "passed": int(sum(ok)), "failed": int(len(ok) - sum(ok)),
+                                                    "command": command}}
     full = Catalog(catalog.theta, catalog.default, catalog.origin, tuple(objectives), prov, tuple(ok), catalog.source)
     keep = [i for i, good in enumerate(ok) if good]
     if not keep:

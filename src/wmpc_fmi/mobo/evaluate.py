@@ -287,8 +287,9 @@ class SegmentEvaluator:
             elif np.any(status > 1):
                 reason = "solver failure"
         if reason == "limit crossed":
+            # the stop rule checks the state after each step; the logged ratio is the one before it
             reason = (f"lateral deviation {J0:.3f} m > {st.max_lat_dev:g} m" if J0 > st.max_lat_dev
-                      else f"g-g ratio {max_gg:.3f} > {st.max_gg_ratio:g}")
+                      else f"g-g ratio above {st.max_gg_ratio:g} after the last step (logged max {max_gg:.3f})")
         return SegmentResult(task, J0, J1, not reason, reason, int(len(lat)), max_gg)
 
     def evaluate(self, theta) -> Evaluation:

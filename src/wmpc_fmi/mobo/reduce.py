@@ -149,8 +149,9 @@ def reduce_trials(trials: list[dict], opts: ReduceOptions = ReduceOptions(), *, 
     return cat, info
 
 
-def reduce_run(run_dir: str | Path, opts: ReduceOptions = ReduceOptions()):
-    """:func:`reduce_trials` on a run folder, with the config and the trial file's SHA-256 in the provenance.
+def reduce_run(run_dir: str | Path, opts: ReduceOptions = ReduceOptions(), *, provenance: dict | None = None):
+    """:func:`reduce_trials` on a run folder, with the config and the trial file's SHA-256 in the provenance
+    (and ``provenance``, e.g. the command line).
 
     Raises:
         ConfigError: not a run folder, or no feasible trial.
@@ -163,5 +164,6 @@ def reduce_run(run_dir: str | Path, opts: ReduceOptions = ReduceOptions()):
     trials = load_trials(run_dir)
     cfg_path = run_dir / CONFIG
     config = yaml.safe_load(cfg_path.read_text()) if cfg_path.exists() else None
-    prov = {"run": str(run_dir), "trials_file": TRIALS, "trials_sha256": _sha256(run_dir / TRIALS), "config": config}
+    prov = {"run": str(run_dir), "trials_file": TRIALS, "trials_sha256": _sha256(run_dir / TRIALS), "config": config,
+            **(provenance or {})}
     return reduce_trials(trials, opts, provenance=prov)

@@ -1,0 +1,120 @@
+"""``python -m wmpc_fmi.mobo.bench``: cost of one θ evaluation and of one optimiser iteration, and the
+projected wall time of the paper's budget (50 + 400 × 5 evaluations on Monteblanco and Modena) here.
+
+Writes ``<out>/mobo_bench.json``. Evaluation cost: :class:`~wmpc_fmi.mobo.evaluate.SegmentEvaluator` on the
+quick config's segments and, where the shared data is there, on the paper config's (every segment of
+Monteblanco and Modena), for the expert θ and two Sobol θ. Optimiser cost: one batch of 5 proposed by
+:class:`~wmpc_fmi.mobo.optimizer.MoboOptimizer` with the default settings on synthetic 7-D data of ``n``
+trials (objectives smooth in θ, 10 % infeasible), cold (first proposal) and warm-started (second proposal),
+and once with the stock ``joint`` batch mode for comparison. The machine is shared, so the numbers carry the
+load average at the time (in the JSON).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+
+
+def _synthetic(n: int, seed: int = 0):
+    rng = np.random.default_rng(seed)
+    X = rng.random((n, 7))
+    a = X[:, 0] * 0.7 + 0.3 * X[:, 4]
+    J = np.stack([0.1 + 0.3 * a + 0.05 * np.sin(6 * X[:, 2]) + 0.01 * rng.standard_normal(n),
+                  0.15 + 0.3 * (1 - a) ** 2 + 0.05 * np.cos(5 * X[:, 3]) + 0.01 * rng.standard_normal(n)], 1)
+    feas = rng.random(n) > 0.1
+    J[~feas] = np.nan
+    return X, J, feas
+
+
+def optimiser_cost(n: int, mode: str = "believer", q: int = 5) -> dict:
+    """Seconds per phase of a cold and a warm-started proposal of ``q`` points on ``n`` synthetic trials."""
+    from .optimizer import MoboOptimizer, OptimizerSettings
+
+    X, J, feas = _synthetic(n)
+    opt = MoboOptimizer(OptimizerSettings(batch_mode=mode))
+    out = {}
+    for label, seed in (("cold", 1), ("warm", 2)):
+        t0 = time.perf_counter()
+        p = opt.propose(X, J, feas, "curve", q, seed)
+        out[label] = {**{k: round(v, 3) for k, v in p.timing.items()}, "total": round(time.perf_counter() - t0, 3)}
+    return out
+
+
+def evaluation_cost(config: str, n_theta: int = 3) -> dict:
+    """Wall seconds and steps of evaluating the expert θ and ``n_theta - 1`` Sobol θ under ``config``."""
+    from ..mpc.ocp import THETA_EXPERT
+    from .config import load_config
+    from .evaluate import SegmentEvaluator
+    from .executor import load_refs
+    from .optimizer import sobol_points
+    from .run import unnormalize
+
+    cfg = load_config(config, smoke=False)
+    t0 = time.perf_counter()
+    ev = SegmentEvaluator(cfg.evaluation, load_refs(cfg.evaluation, cfg.track_options))
+    setup = time.perf_counter() - t0
+    thetas = [THETA_EXPERT] + [unnormalize(x, cfg.bounds) for x in sobol_points(n_theta - 1, 7, 0).numpy()]
+    rows = []
+    for th in thetas:
+        e = ev.evaluate(th)
+        rows.append({"wall_s": round(e.wall_s, 3), "steps": e.steps, "ms_per_step": round(1e3 * e.wall_s / max(e.steps, 1), 3),
+                     "feasible": e.feasible})
+    ev.close()
+    full = [r for r in rows if r["feasible"]] or rows
+    return {"config": config, "tracks": list(cfg.evaluation.tracks), "segments": len(ev.tasks),
+            "setup_s": round(setup, 3), "per_theta": rows,
+            "mean_wall_s": round(float(np.mean([r["wall_s"] for r in full])), 3),
+            "ms_per_step": round(float(np.mean([r["ms_per_step"] for r in rows])), 3)}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", type=Path, default=Path("docs/bench"))
+    ap.add_argument("--sizes", type=int, nargs="*", default=[50, 250, 1000], help="trial counts of the optimiser cost")
+    ap.add_argument("--joint-size", type=int, default=50, help="trial count of the stock joint-batch comparison (0: skip)")
+    ap.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="evaluation workers of the projection")
+    args = ap.parse_args(argv)
+    import torch
+
+    torch.set_num_threads(1)
+    args.out.mkdir(parents=True, exist_ok=True)
+    res = {"load_average_start": os.getloadavg(), "cores": os.cpu_count(), "torch_threads": 1}
+    # 1. evaluation cost
+    res["evaluation"] = {"quick": evaluation_cost("training/mobo_quick.yaml")}
+    try:
+        res["evaluation"]["paper"] = evaluation_cost("training/mobo_paper.yaml", n_theta=2)
+    except Exception as exc:  # noqa: BLE001 - the shared data may be absent; the bench reports it and goes on
+        res["evaluation"]["paper"] = {"error": f"{type(exc).__name__}: {exc}"}
+    # 2. optimiser cost per batch of 5
+    res["optimizer"] = {"believer": {str(n): optimiser_cost(n) for n in args.sizes}}
+    if args.joint_size:
+        res["optimizer"]["joint"] = {str(args.joint_size): optimiser_cost(args.joint_size, "joint")}
+    # 3. paper budget: 2050 evaluations over the workers, 400 proposals at the mean trial count (about 1050)
+    paper = res["evaluation"].get("paper", {})
+    ev_s = paper.get("mean_wall_s") or res["evaluation"]["quick"]["mean_wall_s"]
+    sizes = sorted(args.sizes)
+    warm = [res["optimizer"]["believer"][str(n)]["warm"]["total"] for n in sizes]
+    it_s = float(np.interp(1050, sizes, warm)) if len(sizes) > 1 else warm[0]
+    eval_h = 2050 * ev_s / args.workers / 3600
+    opt_h = 400 * it_s / 3600
+    res["projection_paper_budget"] = {
+        "evaluation_s_per_theta": ev_s, "workers": args.workers, "evaluations_h": round(eval_h, 2),
+        "optimizer_s_per_iteration_at_1050_trials": round(it_s, 2), "optimizer_h": round(opt_h, 2),
+        "wall_h": round(eval_h + opt_h, 2), "optimizer_share": round(opt_h / (eval_h + opt_h), 3),
+        "note": "optimiser and evaluations run one after the other (a batch is proposed when the previous is done)"}
+    res["load_average_end"] = os.getloadavg()
+    path = args.out / "mobo_bench.json"
+    path.write_text(json.dumps(res, indent=1))
+    print(json.dumps(res["projection_paper_budget"], indent=1))
+    print(f"wrote {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
