@@ -59,6 +59,8 @@ def _lap_worker(track: str, track_options: tuple, duration, limits: tuple, rows:
 
     Every set gets a new :class:`~wmpc_fmi.mpc.rti.RtiController` (``reset`` alone does not forget the
     previous set, see :mod:`wmpc_fmi.mobo.evaluate`), so a set's result does not depend on the order."""
+    from ..mpc.codegen import build
+    from ..mpc.ocp import OcpSpec
     from ..mpc.rti import RtiController
     from ..sim import CasadiPlant, StopRule, run_lap
     from ..track import load_track
@@ -67,10 +69,11 @@ def _lap_worker(track: str, track_options: tuple, duration, limits: tuple, rows:
     ref = load_track(track, **dict(track_options))
     if "plant" not in _PLANT:
         _PLANT["plant"] = CasadiPlant()
+        _PLANT["library"] = build(OcpSpec())  # once per process, as in SegmentEvaluator
     T = float(duration) if duration is not None else 1.02 * ref.lap_time
     out = []
     for theta in rows:
-        ctrl = RtiController(theta=theta)
+        ctrl = RtiController(theta=theta, library=_PLANT["library"])
         try:
             log = run_lap(ref, ctrl, _PLANT["plant"], duration=T,
                           stop=StopRule(max_lat_dev=limits[0], max_gg_ratio=limits[1]))

@@ -202,6 +202,8 @@ class SegmentEvaluator:
     """
 
     def __init__(self, settings: EvalSettings, refs=None):
+        from ..mpc.codegen import build
+        from ..mpc.ocp import OcpSpec
         from ..mpc.rti import RtiController
         from ..sim import CasadiPlant, ClosedLoop
         from ..track import load_track
@@ -210,7 +212,10 @@ class SegmentEvaluator:
         self.refs = tuple(refs) if refs is not None else tuple(load_track(t) for t in settings.tracks)
         self.tasks = build_tasks(self.refs, settings)
         self._RtiController = RtiController
-        self.controller = RtiController()
+        # build (or take from the cache) once: every later controller of this evaluator loads this library,
+        # so a source edit in the tree during a run cannot change or break the run's NMPC halfway
+        self.library = build(OcpSpec())
+        self.controller = RtiController(library=self.library)
         self.plant = CasadiPlant()
         self._loops = [None] * len(self.refs)
         self._ClosedLoop = ClosedLoop
@@ -219,7 +224,7 @@ class SegmentEvaluator:
     def _fresh_controller(self) -> None:
         """A new NMPC (see the module docstring: ``reset`` alone does not forget the previous θ)."""
         self.controller.close()
-        self.controller = self._RtiController()
+        self.controller = self._RtiController(library=self.library)
         self._loops = [None] * len(self.refs)
         self._active = None
 
