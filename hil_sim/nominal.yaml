@@ -11,6 +11,8 @@ criteria:
   rejected_total: {max: 0}
   fallbacks: {max: 0}
   bus.load.total: {max: 0.5}
-  in_process.rms_lat_m.rel_diff: {abs_max: 0.05}
-  in_process.rms_vel_mps.rel_diff: {abs_max: 0.05}
-  in_process.max_abs_lat_m.rel_diff: {abs_max: 0.05}
+  in_process_completed: {equals: true}
+  in_process.rms_lat_m.ok: {equals: true}       # within 5 % (or the bus-resolution floor, docs/sil.md)
+  in_process.max_abs_lat_m.ok: {equals: true}
+  in_process.rms_vel_mps.ok: {equals: true}
+  in_process.max_abs_vel_mps.ok: {equals: true}

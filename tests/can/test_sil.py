@@ -29,9 +29,10 @@ def nominal(runner):
     """A 10 s run with an untrained ONNX policy, all frames kept, BLF and ASC written."""
     return runner.run({"name": "nominal", "track": "oval", "duration": 10.0, "policy": "untrained",
                        "compare_in_process": True, "logs": ["blf", "asc"],
-                       "criteria": {"in_process.rms_lat_m.rel_diff": {"abs_max": 0.05},
-                                    "in_process.rms_vel_mps.rel_diff": {"abs_max": 0.05},
-                                    "in_process.max_abs_lat_m.rel_diff": {"abs_max": 0.05},
+                       "criteria": {"in_process.rms_lat_m.ok": {"equals": True},
+                                    "in_process.rms_vel_mps.ok": {"equals": True},
+                                    "in_process.max_abs_lat_m.ok": {"equals": True},
+                                    "in_process_completed": {"equals": True},
                                     "max_abs_lat_m": {"max": 2.0}, "rejected_total": {"max": 0}}},
                       keep_messages=True, plot=True)
 
@@ -49,10 +50,24 @@ def test_nominal_within_5_percent_of_in_process(nominal):
     SilRunner.check(nominal)
     s = nominal.summary
     assert s["policy"]["kind"] == "untrained" and s["policy"]["decisions"] == 7
-    for k, v in s["in_process"].items():
-        assert abs(v["rel_diff"]) < 0.05, (k, v)
+    from wmpc_fmi.can.compare import FLOOR
+
+    for k, v in s["in_process"].items():  # within 5 %, or within the bus-resolution floor
+        assert abs(v["rel_diff"]) <= 0.05 or abs(v["sil"] - v["in_process"]) <= FLOOR[k], (k, v)
     assert s["cycles"] == 500 and s["sim_s"] == pytest.approx(10.0)
     assert not s["safe_stop"] and s["fallbacks"] == 0 and s["extrapolated_cycles"] == 0
+
+
+def test_compare_tolerance():
+    from wmpc_fmi.can.compare import compare
+
+    m = {"rms_lat_m": 0.2, "max_abs_lat_m": 1.0, "rms_vel_mps": 0.5, "max_abs_vel_mps": 2.0}
+    d = compare({**m, "rms_lat_m": 0.209, "max_abs_lat_m": 1.2}, m)
+    assert d["rms_lat_m"]["ok"] and d["rms_lat_m"]["rel_diff"] == pytest.approx(0.045)
+    assert not d["max_abs_lat_m"]["ok"] and d["rms_vel_mps"]["ok"]
+    small = compare({**m, "rms_lat_m": 0.025}, {**m, "rms_lat_m": 0.01})
+    assert small["rms_lat_m"]["rel_diff"] == pytest.approx(1.5) and small["rms_lat_m"]["ok"]  # 1.5 cm: the floor
+    assert not compare({**m, "rms_lat_m": 0.05}, {**m, "rms_lat_m": 0.01})["rms_lat_m"]["ok"]
 
 
 def test_frames_and_bus_load(nominal):

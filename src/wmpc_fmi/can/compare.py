@@ -10,6 +10,10 @@ from ..vehicle import SIM_DT
 
 #: the metrics compared (keys of both ``summary.json`` and :func:`wmpc_fmi.rl.evaluate.summarize_run`)
 COMPARED = ("rms_lat_m", "max_abs_lat_m", "rms_vel_mps", "max_abs_vel_mps")
+#: relative tolerance of the comparison
+REL_TOL = 0.05
+#: absolute tolerance [m, m/s] of each metric, the floor below which a difference is bus-resolution noise
+FLOOR = {"rms_lat_m": 0.03, "max_abs_lat_m": 0.10, "rms_vel_mps": 0.03, "max_abs_vel_mps": 0.10}
 
 
 def in_process_metrics(ref, catalog, policy, *, duration: float, start_index: int = 0, env_options=None) -> dict:
@@ -42,9 +46,12 @@ def in_process_metrics(ref, catalog, policy, *, duration: float, start_index: in
 
 
 def compare(sil: dict, ref_metrics: dict, keys=COMPARED) -> dict:
-    """Relative differences ``(sil - in_process) / in_process`` of ``keys``."""
+    """Per metric: both values, ``rel_diff = (sil - in_process) / in_process``, ``abs_diff`` and ``ok``
+    (``|rel_diff| <= REL_TOL`` or ``|abs_diff| <= FLOOR``)."""
     out = {}
     for k in keys:
         a, b = float(sil[k]), float(ref_metrics[k])
-        out[k] = {"sil": a, "in_process": b, "rel_diff": (a - b) / b if b else float("nan")}
+        rel = (a - b) / b if b else float("nan")
+        ok = bool(abs(rel) <= REL_TOL or abs(a - b) <= FLOOR.get(k, 0.0))
+        out[k] = {"sil": a, "in_process": b, "rel_diff": rel, "abs_diff": a - b, "ok": ok}
     return out

@@ -26,8 +26,8 @@ def scenarios(track: str) -> list[dict]:
         {"name": "nominal", "description": "no faults", "track": track, "duration": NOMINAL_S,
          "compare_in_process": True,
          "criteria": {"max_abs_lat_m": {"max": 2.0}, "safe_stop": {"equals": False}, "rejected_total": {"max": 0},
-                      "bus.load.total": {"max": 0.5}, "in_process.rms_lat_m.rel_diff": {"abs_max": 0.05},
-                      "in_process.rms_vel_mps.rel_diff": {"abs_max": 0.05}}},
+                      "bus.load.total": {"max": 0.5}, "in_process.rms_lat_m.ok": {"equals": True},
+                      "in_process.rms_vel_mps.ok": {"equals": True}, "in_process.max_abs_lat_m.ok": {"equals": True}}},
         {"name": "loss_and_crc", "description": "10 % of the state frames lost, 5 % with a corrupted CRC, from 5 s",
          "track": track, "duration": FAULT_S,
          "faults": [{"type": "loss", "messages": STATE, "rate": 0.1, "start": 5.0, "seed": 1},
@@ -48,7 +48,7 @@ def run(out: str | Path, *, fmu, package, track: str = "tech") -> list[tuple[str
         WmpcError: the bus, FMU, controller or policy cannot be set up.
     """
     from ..export.controller import ExportedController
-    from .loop import load_reference
+    from .loop import SilConfig, load_reference, track_options
     from .plot import plot_replay
     from .policy import resolve_policy
     from .replay import read_log
@@ -56,7 +56,7 @@ def run(out: str | Path, *, fmu, package, track: str = "tech") -> list[tuple[str
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    ref = load_reference(track)
+    ref = load_reference(track, track_options(SilConfig(), package))
     with ExportedController.load(package) as ctrl:
         policy = resolve_policy("auto", ctrl, ref, out)
     untrained = policy.kind == "untrained"
@@ -77,9 +77,10 @@ def run(out: str | Path, *, fmu, package, track: str = "tech") -> list[tuple[str
         if "in_process" in s:
             d = s["in_process"]
             table[scn.name]["in_process"] = d
-            what += (f"; vs in-process rms lat {100 * d['rms_lat_m']['rel_diff']:+.2f} %, rms vel "
-                     f"{100 * d['rms_vel_mps']['rel_diff']:+.2f} %; bus load {100 * s['bus']['load']['total']:.1f} % "
-                     f"of {s['bus']['bitrate'] // 1000} kbit/s, {s['step_rate_hz']:.0f} cycles/s")
+            what += (f"; in-process rms lat {d['rms_lat_m']['in_process']:.3f} m ({100 * d['rms_lat_m']['rel_diff']:+.1f} %),"
+                     f" rms vel {d['rms_vel_mps']['in_process']:.3f} m/s ({100 * d['rms_vel_mps']['rel_diff']:+.1f} %); "
+                     f"bus load {100 * s['bus']['load']['total']:.1f} % of {s['bus']['bitrate'] // 1000} kbit/s, "
+                     f"{s['step_rate_hz']:.0f} cycles/s")
         rows.append((f"SIL {scn.name}", what + tag, out / scn.name / "timeline.png"))
         if scn.name == "nominal":
             blf = next(p for p in s["logs"] if p.endswith(".blf"))

@@ -54,6 +54,8 @@ class SilConfig:
         logs: log formats to write (``blf``, ``asc``).
         abort_lat_m: stop the run when the lateral deviation exceeds this [m].
         switching_time: policy period [s] (paper: 1.6 s).
+        track_options: ``usage_lat``/``usage_lon`` of the track's speed profile, or ``"catalog"``: the track
+            options the controller's catalog was certified with (its provenance), else the defaults.
     """
 
     name: str = "sil"
@@ -69,9 +71,14 @@ class SilConfig:
     logs: tuple[str, ...] = ("blf", "asc")
     abort_lat_m: float = 10.0
     switching_time: float = 1.6
+    track_options: object = "catalog"
 
     def __post_init__(self):
         problems = []
+        to = self.track_options
+        if to != "catalog" and not (isinstance(to, dict) and set(to) <= {"usage_lat", "usage_lon"} and all(
+                isinstance(v, (int, float)) and not isinstance(v, bool) and 0 < v <= 1 for v in to.values())):
+            problems.append(f"track_options={to!r}: 'catalog' or a mapping of usage_lat/usage_lon in (0, 1]")
         if self.duration is not None and not (isinstance(self.duration, (int, float)) and self.duration > 0):
             problems.append(f"duration={self.duration!r} must be a number > 0 (or null for laps)")
         if not (isinstance(self.laps, (int, float)) and self.laps > 0):
@@ -122,8 +129,9 @@ def lap_log_from_arrays(ref, t, X, U, rec, status, vehicle, *, stopped: bool, wa
                   group=ref.group[idx], stopped_early=stopped, distance=dist, wall_s=wall)
 
 
-def load_reference(track):
-    """The reference of ``track`` (a built-in name, a file, or a Reference already).
+def load_reference(track, options: dict | None = None):
+    """The reference of ``track`` (a built-in name, a file, or a Reference already) with ``options``
+    (``usage_lat``, ``usage_lon``) for its speed profile.
 
     Raises:
         ConfigError: the track cannot be loaded.
@@ -133,9 +141,24 @@ def load_reference(track):
     from ..track import load_track
 
     try:
-        return load_track(str(track))
+        return load_track(str(track), **(options or {}))
     except (ValueError, OSError) as exc:
         raise ConfigError(f"track {track!r}: {exc}") from exc
+
+
+def track_options(config: SilConfig, package) -> dict:
+    """The track options of a run: the configured ones, or those the package's catalog was certified with."""
+    import json
+
+    if config.track_options != "catalog":
+        return dict(config.track_options)
+    try:
+        prov = json.loads((Path(package) / "catalog.json").read_text()).get("provenance") or {}
+    except (OSError, ValueError):
+        return {}
+    opts = (prov.get("certification") or {}).get("track_options") or (prov.get("config") or {}).get(
+        "track_options") or {}
+    return {k: float(v) for k, v in opts.items() if k in ("usage_lat", "usage_lon")}
 
 
 def run_sil(config: SilConfig, *, fmu, package, out: str | Path | None = None, keep_messages: bool = False,
@@ -160,7 +183,8 @@ def run_sil(config: SilConfig, *, fmu, package, out: str | Path | None = None, k
     from ..vehicle import load_vehicle_params
     from .policy import resolve_policy
 
-    ref = load_reference(config.track)
+    topts = track_options(config, package)
+    ref = load_reference(config.track, topts)
     out = Path(out) if out is not None else None
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
@@ -283,6 +307,7 @@ def run_sil(config: SilConfig, *, fmu, package, out: str | Path | None = None, k
     summary.update({
         "scenario": config.name,
         "track": ref.name,
+        "track_options": topts,
         "sim_s": sim_s,
         "cycles": int(k),
         "step_rate_hz": k / wall if wall > 0 else float("nan"),

@@ -6,6 +6,7 @@ A scenario file (see ``hil_sim/*.yaml``)::
     name: frame_loss                 # default: the file name
     description: 10 % of the state frames lost
     track: oval                      # built-in name or track file
+    track_options: catalog           # or {usage_lat: 0.85, usage_lon: 0.85}; catalog = as the catalog was certified
     duration: 20.0                   # simulated seconds (or `laps: 1`)
     policy: auto                     # auto | shipped | untrained | default | constant:K | file.onnx
     bus: {interface: virtual, channel: wmpc_sil, bitrate: 500000}
@@ -45,13 +46,15 @@ log = logging.getLogger(__name__)
 
 #: top-level keys of a scenario file
 SCENARIO_KEYS = {"name", "description", "track", "duration", "laps", "start_index", "policy", "realtime", "bus",
-                 "controller", "faults", "criteria", "logs", "compare_in_process", "abort_lat_m", "switching_time"}
+                 "controller", "faults", "criteria", "logs", "compare_in_process", "abort_lat_m", "switching_time",
+                 "track_options"}
 #: summary keys a criterion may name (the first part of a dotted key)
 METRIC_ROOTS = {"rms_lat_m", "max_abs_lat_m", "rms_vel_mps", "max_abs_vel_mps", "max_gg_ratio", "steps",
                 "solver_failures", "feasible", "stopped_early", "distance_m", "solve_ms", "qp_iter", "groups",
                 "sim_s", "cycles", "step_rate_hz", "realtime_overruns", "bus", "rejected", "rejected_total",
                 "fallbacks", "selections", "safe_stop", "safe_stop_t", "extrapolated_cycles", "max_stale_cycles",
-                "set_changes", "policy", "plant", "saturated_signals", "in_process"}
+                "set_changes", "policy", "plant", "saturated_signals", "in_process", "in_process_completed",
+                "track_options", "realtime"}
 OPS = ("max", "min", "equals", "abs_max")
 
 
@@ -217,6 +220,8 @@ def scenario_from_dict(raw: dict, source: str = "<scenario>") -> Scenario:
             problems.append(f"{key}: {raw[key]!r} must be true or false")
     if "realtime" in raw and isinstance(raw["realtime"], bool):
         kw["realtime"] = raw["realtime"]
+    if "track_options" in raw:
+        kw["track_options"] = raw["track_options"]
     if "logs" in raw:
         lg = raw["logs"]
         if not isinstance(lg, list) or not all(isinstance(x, str) for x in lg):
@@ -280,12 +285,13 @@ def run_scenario(scenario: Scenario, *, fmu, package, out: str | Path | None = N
         WmpcError: the run could not start (bus, FMU, controller, policy); criteria failing do not raise.
     """
     from ..export.controller import ExportedController
+    from .loop import track_options
     from .policy import catalog_of, resolve_policy
 
     out = Path(out) if out is not None else None
     cfg = scenario.config
     if policy is None:
-        ref = load_reference(cfg.track)
+        ref = load_reference(cfg.track, track_options(cfg, package))
         with ExportedController.load(package) as ctrl:
             policy = resolve_policy(cfg.policy, ctrl, ref, out)
             catalog = catalog_of(ctrl)
@@ -303,6 +309,7 @@ def run_scenario(scenario: Scenario, *, fmu, package, out: str | Path | None = N
         m = in_process_metrics(res.reference, catalog, policy.policy, duration=summary["sim_s"],
                                start_index=cfg.start_index, env_options=policy.env_options)
         summary["in_process"] = compare(summary, m)
+        summary["in_process_completed"] = bool(m["completed"])
     checks = [c.check(summary) for c in scenario.criteria]
     summary["criteria"] = [{"metric": c.criterion.metric, "op": c.criterion.op, "limit": c.criterion.limit,
                             "value": c.value, "passed": c.passed, "text": c.text} for c in checks]
