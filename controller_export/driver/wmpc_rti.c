@@ -197,7 +197,7 @@ wmpc_ctx *wmpc_create(void) {
     {
         int iter_max = WMPC_QP_ITER_MAX;
         double tol = WMPC_QP_TOL, mu0 = WMPC_QP_MU0;
-        int pred_corr = 1, warm = WMPC_QP_WARM_START;
+        int pred_corr = WMPC_QP_PRED_CORR, warm = WMPC_QP_WARM_START;
         d_ocp_qp_ipm_arg_set_warm_start(&warm, &c->arg);
 #ifdef WMPC_QP_RIC_ALG
         { int ra = WMPC_QP_RIC_ALG; d_ocp_qp_ipm_arg_set_ric_alg(&ra, &c->arg); }

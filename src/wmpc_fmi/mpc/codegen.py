@@ -68,6 +68,8 @@ def dims_header(spec: OcpSpec) -> str:
 #define WMPC_QP_WARM_START {int(spec.qp_warm_start)}
 #define WMPC_QP_COND_N2 {spec.qp_cond_n2}
 #define WMPC_QP_MU0 {spec.qp_mu0:.17g}
+#define WMPC_QP_PRED_CORR {int(spec.qp_pred_corr)}
+{f"#define WMPC_QP_RIC_ALG {spec.qp_ric_alg}" if spec.qp_ric_alg >= 0 else "/* WMPC_QP_RIC_ALG: HPIPM's default for the mode */"}
 #define WMPC_N_ITER_COLD {N_ITER_COLD}
 #define WMPC_MAX_FALLBACK {max_fallback} /* steps served from the last plan before the safe stop */
 #define WMPC_THETA_DEFAULT {{{theta}}}

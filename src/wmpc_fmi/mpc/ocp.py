@@ -72,6 +72,9 @@ class OcpSpec:
         sim_dt: how often the controller is called [s]; the warm start is shifted by this.
         cost_scaling: ``"integral"`` multiplies stage cost and slack penalties by Ts (the integral of
             Problem 1, as acados does); ``"none"`` applies W per node.
+        qp_*: HPIPM options of the fast solver (mode, iteration limit, tolerance, warm start, partial
+            condensing horizon N2, initial barrier mu0, Riccati algorithm (-1: the mode's default), Mehrotra
+            predictor-corrector). docs/nmpc.md lists what each measured.
     """
 
     N: int = 38
@@ -85,6 +88,8 @@ class OcpSpec:
     qp_warm_start: int = 1
     qp_cond_n2: int = 10
     qp_mu0: float = 100.0
+    qp_ric_alg: int = -1
+    qp_pred_corr: int = 1
     vehicle: VehicleParams = field(default_factory=load_vehicle_params, compare=False, repr=False)
 
     def __post_init__(self):
