@@ -111,10 +111,11 @@ def test_receiver_counter_and_crc_states(codec):
     assert rx.last_counter == 6  # rejected frames leave the state alone
     assert rx.check(frame(7), 5).status == E2eStatus.OK
     assert rx.check(frame(2), 40).status == E2eStatus.INITIAL  # resynchronised after a long gap
+    assert rx.check(frame(2), 80).status == E2eStatus.REPEATED  # but a frozen frame never is
     short = frame(3)
     short.data = short.data[:6]
     short.dlc = 6
-    assert rx.check(short, 41).status == E2eStatus.WRONG_LENGTH
+    assert rx.check(short, 81).status == E2eStatus.WRONG_LENGTH
 
 
 @pytest.mark.skipif(shutil.which("cc") is None, reason="no C compiler")

@@ -56,6 +56,10 @@ def test_nominal_within_5_percent_of_in_process(nominal):
         assert abs(v["rel_diff"]) <= 0.05 or abs(v["sil"] - v["in_process"]) <= FLOOR[k], (k, v)
     assert s["cycles"] == 500 and s["sim_s"] == pytest.approx(10.0)
     assert not s["safe_stop"] and s["fallbacks"] == 0 and s["extrapolated_cycles"] == 0
+    # the metrics are of the true state; the controller's view differs by the DBC's resolution only
+    tr, log = nominal.result.trace, nominal.result.log
+    assert np.max(np.abs(log.lat_dev - tr["lat_dev_ctrl"])) < 0.003
+    assert np.max(np.abs(log.vel_dev - tr["vel_dev_ctrl"])) < 0.002
 
 
 def test_compare_tolerance():
@@ -103,7 +107,7 @@ def test_replay_decodes_and_plots(nominal, tmp_path, capsys):
     d = read_log(blf)
     assert d["frames"] == nominal.summary["bus"]["frames"] and d["crc_errors"] == {}
     lat = d["signals"]["NmpcStatus"]["LatDev"]
-    assert np.max(np.abs(lat - nominal.result.log.lat_dev)) <= 0.0005 + 1e-9  # 1 mm resolution
+    assert np.max(np.abs(lat - nominal.result.trace["lat_dev_ctrl"])) <= 0.0005 + 1e-9  # 1 mm resolution
     x = d["signals"]["VehPosition"]["PosX"]
     assert np.max(np.abs(x - nominal.result.log.x[:, 0])) <= 0.001 + 1e-9
     out = tmp_path / "replay.png"
@@ -197,6 +201,8 @@ def test_long_stale_state_ends_in_the_safe_stop(runner):
     assert log.cmd[-1, 0] == pytest.approx(-3.0, abs=1e-3)  # ramped at the jerk limit to -3 m/s^2
     assert log.x[-1, 3] < log.x[np.argmax(after), 3] - 10.0  # and it slows down
     assert np.all(tr["node_state"][after] == NodeState.SAFE_STOP) and np.all(tr["cmd_mode"][after] == 2)
+    assert s["rejected"] == {"counter": 3 * 250}  # every frozen frame, to the end (no resynchronisation)
+    assert np.all(tr["stale_cycles"][log.t >= 3.0] == np.minimum(np.arange(1, 251), 255))
 
 
 def test_realtime_pacing(runner):

@@ -158,7 +158,8 @@ class E2eReceiver:
         codec: the codec (DBC, data IDs).
         name: the message this receiver checks.
         cyclic: the message is sent every cycle (a counter step up to the elapsed cycles is then fresh).
-        resync_cycles: after this many cycles without an accepted frame, any counter is accepted (INITIAL).
+        resync_cycles: after this many cycles without an accepted frame, any counter but the last accepted
+            one is accepted (INITIAL); the last one is always a repeated frame.
     """
 
     def __init__(self, codec: Codec, name: str, *, cyclic: bool = True, resync_cycles: int = 16):
@@ -180,7 +181,9 @@ class E2eReceiver:
         if self.codec.crc(self.name, data) != data[0]:
             return Frame(self.name, data[1] & 0xF, {}, E2eStatus.WRONG_CRC)
         c = data[1] & 0xF
-        if self.last_counter is None or cycle - self.last_cycle > self.resync_cycles:
+        if self.last_counter is not None and c == self.last_counter:
+            st = E2eStatus.REPEATED  # however long ago: a frozen sender repeats its last frame
+        elif self.last_counter is None or cycle - self.last_cycle > self.resync_cycles:
             st = E2eStatus.INITIAL
         else:
             d = (c - self.last_counter) % 16

@@ -98,8 +98,9 @@ class SilResult:
     """What a SIL run produced.
 
     Attributes:
-        log: the run as a :class:`~wmpc_fmi.sim.lap.LapLog` (plant states and applied commands; the
-            deviations the controller computed at its projection, as in ``wmpc lap``).
+        log: the run as a :class:`~wmpc_fmi.sim.lap.LapLog`: plant states, applied commands, and the
+            deviations of the true state (:func:`true_deviations`; the controller's own, computed on the
+            state it decoded, are ``trace["lat_dev_ctrl"]``/``trace["vel_dev_ctrl"]``).
         summary: the ``wmpc lap`` keys plus bus, fault and node statistics (``summary.json``).
         trace: per-cycle node arrays (active set, node and selection state, rejected frames, ...).
         logs: paths of the written CAN logs.
@@ -127,6 +128,44 @@ def lap_log_from_arrays(ref, t, X, U, rec, status, vehicle, *, stopped: bool, wa
     return LapLog(t=t, x=X, cmd=U, s=rec[:, 0], lat_dev=rec[:, 1], vel_dev=rec[:, 2], v_ref=rec[:, 3],
                   gg_ratio=np.asarray(gg, float), solve_ms=rec[:, 4], qp_iter=rec[:, 5].astype(int), status=status,
                   group=ref.group[idx], stopped_early=stopped, distance=dist, wall_s=wall)
+
+
+def true_deviations(ref, X: np.ndarray, s_ctrl: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Arc length, signed lateral and velocity deviation and reference speed of the plant's true states.
+
+    The car's position is projected on the reference polyline near the controller's arc length (same
+    definition as the C driver: signed distance to the nearest segment, left positive; the speed
+    interpolated along it), so a fault that misleads the controller's estimate does not hide the
+    vehicle's real deviation.
+
+    Args:
+        ref: the reference. X: ``(n, 7)`` plant states. s_ctrl: ``(n,)`` controller arc lengths (search hint).
+
+    Returns:
+        ``s, lat_dev, vel_dev, v_ref``, each ``(n,)``.
+    """
+    from ..rl.observation import project
+
+    n = len(X)
+    out = np.zeros((4, n))
+    N = ref.n_points
+    s_hint = float(s_ctrl[0]) if n else 0.0
+    for k in range(n):
+        px, py = float(X[k, 0]), float(X[k, 1])
+        s = project(ref, px, py, s_hint, window=60.0)
+        s_hint = s
+        sk = s % ref.length if ref.closed else s
+        i = int(np.clip(np.searchsorted(ref.s, sk, side="right") - 1, 0, N - 1))
+        j = (i + 1) % N if ref.closed else min(i + 1, N - 1)
+        seg = (ref.length - ref.s[i]) if j == 0 else (ref.s[j] - ref.s[i])
+        u = (sk - ref.s[i]) / seg if seg > 0 else 0.0
+        dx, dy = ref.x[j] - ref.x[i], ref.y[j] - ref.y[i]
+        length = float(np.hypot(dx, dy))
+        qx, qy = ref.x[i] + u * dx, ref.y[i] + u * dy
+        lat = (dx * (py - qy) - dy * (px - qx)) / length if length > 0 else 0.0
+        v_ref = ref.v[i] + u * (ref.v[j] - ref.v[i])
+        out[:, k] = (s, lat, X[k, 3] - v_ref, v_ref)
+    return out[0], out[1], out[2], out[3]
 
 
 def load_reference(track, options: dict | None = None):
@@ -285,9 +324,12 @@ def run_sil(config: SilConfig, *, fmu, package, out: str | Path | None = None, k
             k = n
         wall = time.perf_counter() - t0
         rec.collect(None if config.realtime else k * dt)
-        lap = lap_log_from_arrays(ref, dt * np.arange(k), X[:k], U[:k], R[:k], status[:k], veh, stopped=stopped,
-                                  wall=wall)
+        R = R[:k]
         trace = {key: v[:k] for key, v in tr.items()}
+        trace["lat_dev_ctrl"], trace["vel_dev_ctrl"] = R[:, 1].copy(), R[:, 2].copy()
+        R[:, 0], R[:, 1], R[:, 2], R[:, 3] = true_deviations(ref, X[:k], R[:, 0])
+        lap = lap_log_from_arrays(ref, dt * np.arange(k), X[:k], U[:k], R, status[:k], veh, stopped=stopped,
+                                  wall=wall)
         trace["t"] = lap.t
         timing = ctrl.timing()
     finally:
