@@ -84,9 +84,59 @@ def bench_quality(duration: float = 110.0) -> dict:
     }
 
 
+#: functions whose inclusive instruction counts make the profile (callgrind symbol -> label)
+PROFILE_PARTS = {"ffi_call": "step (all)", "d_ocp_qp_ipm_solve": "QP interior point (HPIPM)",
+                 "d_part_cond_qp_cond": "partial condensing",
+                 "wmpc_disc": "model + Jacobians (CasADi C)"}
+
+
+def bench_profile(seconds: float = 3.0, options: dict | None = None) -> dict:
+    """Instructions per NMPC step, split by part, counted by valgrind's callgrind.
+
+    Instruction counts do not depend on what else the machine is doing, so this is the figure to compare
+    solver options by on a loaded machine (time follows roughly, but SIMD and cache effects are not seen).
+    """
+    import re
+    import shutil
+    import subprocess
+    import sys
+    import tempfile
+
+    if not (shutil.which("valgrind") and shutil.which("callgrind_annotate")):
+        raise SystemExit("profile needs valgrind (Debian package valgrind)")
+    opts = options or {}
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "cg.out"
+        code = ("from wmpc_fmi.mpc.bench import _profile_target; "
+                f"_profile_target({seconds!r}, {opts!r})")
+        subprocess.run(["valgrind", "--tool=callgrind", f"--callgrind-out-file={out}", sys.executable, "-c", code],
+                       check=True, capture_output=True)
+        text = subprocess.run(["callgrind_annotate", "--inclusive=yes", str(out)], check=True, capture_output=True,
+                              text=True).stdout
+    steps = int(round(seconds / OcpSpec().sim_dt))
+    parts = {}
+    for line in text.splitlines():
+        m = re.match(r"\s*([\d,]+)\s.*?:(\w+)(?:\.\w+)?\s", line)
+        if m and m.group(2) in PROFILE_PARTS and PROFILE_PARTS[m.group(2)] not in parts:
+            parts[PROFILE_PARTS[m.group(2)]] = int(m.group(1).replace(",", "")) / steps
+    total = parts.get("step (all)", float("nan"))
+    return {"steps": steps, "options": opts, "instructions_per_step": parts,
+            "share": {k: v / total for k, v in parts.items()}}
+
+
+def _profile_target(seconds: float, options: dict) -> None:
+    import dataclasses
+
+    ref = load_track("monteblanco")
+    with RtiController(dataclasses.replace(OcpSpec(), **options)) as c:
+        run_lap(ref, c, CasadiPlant(), duration=seconds)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("what", nargs="?", default="all", choices=("speed", "quality", "all"))
+    ap.add_argument("what", nargs="?", default="all", choices=("speed", "quality", "profile", "all"))
+    ap.add_argument("--option", action="append", default=[], metavar="NAME=VALUE",
+                    help="OcpSpec option for 'profile', e.g. qp_cond_n2=19 (repeatable)")
     ap.add_argument("--out", type=Path, default=Path("docs/bench"))
     ap.add_argument("--duration", type=float, default=110.0)
     ap.add_argument("--reference-duration", type=float, default=None,
@@ -99,6 +149,16 @@ def main(argv=None) -> int:
         print(f"RTI: median {r['rti']['solve_ms']['median']:.3f} ms, p99 {r['rti']['solve_ms']['p99']:.3f} ms, "
               f"lap wall {r['rti']['lap_wall_s']:.2f} s; reference median {r['reference']['solve_ms']['median']:.1f} ms "
               f"-> {r['speedup_median']:.0f}x")
+    if args.what == "profile":
+        opts = {}
+        for kv in args.option:
+            k, _, v = kv.partition("=")
+            opts[k] = type(getattr(OcpSpec(), k))(v)
+        p = bench_profile(options=opts)
+        tag = "_".join(f"{k}-{v}" for k, v in opts.items())
+        (args.out / f"nmpc_profile{'_' + tag if tag else ''}.json").write_text(json.dumps(p, indent=1))
+        for k, v in p["instructions_per_step"].items():
+            print(f"{k:<40} {v / 1e6:7.3f} M instructions/step  {100 * p['share'][k]:5.1f} %")
     if args.what in ("quality", "all"):
         q = bench_quality(args.duration)
         (args.out / "nmpc_quality.json").write_text(json.dumps(q, indent=1))
