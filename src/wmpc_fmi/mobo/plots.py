@@ -32,7 +32,7 @@ def plot_run(run_dir, prefix, *, catalog=None, baseline=None) -> list[Path]:
 
     from ..mpc.catalog import Catalog
     from .reduce import pareto_indices
-    from .run import SUMMARY, load_trials
+    from .run import SUMMARY, hypervolume_history, load_trials
 
     run_dir, prefix = Path(run_dir), Path(prefix)
     prefix.parent.mkdir(parents=True, exist_ok=True)
@@ -84,9 +84,12 @@ def plot_run(run_dir, prefix, *, catalog=None, baseline=None) -> list[Path]:
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
     for label, rd in runs:
         h = json.loads((rd / SUMMARY).read_text())["history"]
+        # against wall time the trials count in the order they finished (parallel workers finish out of order)
+        rs = json.loads((rd / SUMMARY).read_text())["ref_point"]
+        ht = hypervolume_history(sorted(load_trials(rd), key=lambda t: t.get("t_run", 0.0)), rs)
         for g, ls in zip(GROUPS, ("-", "--")):
             axes[0].plot(h["evaluations"], h[g], ls, label=f"{label} {g}")
-            axes[1].plot(np.array(h["t_run_s"]) / 60.0, h[g], ls, label=f"{label} {g}")
+            axes[1].plot(np.array(ht["t_run_s"]) / 60.0, ht[g], ls, label=f"{label} {g}")
     axes[0].set_xlabel("evaluations")
     axes[1].set_xlabel("wall time [min]")
     for ax in axes:
