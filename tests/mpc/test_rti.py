@@ -71,6 +71,24 @@ def test_nan_state_gives_fallback_not_crash(oval, ctrl):
     assert ctrl.step(x).status.ok
 
 
+def test_infeasible_qp_gives_fallback_not_crash(oval, ctrl):
+    """A measured acceleration far above the hard limit cannot be brought back within the jerk bound by
+    the first interval: the QP is infeasible. The step must report it and follow the last plan."""
+    loop = ClosedLoop(oval, ctrl, CasadiPlant())
+    loop.reset(0)
+    loop.run(50)
+    x = np.r_[loop.plant.x, loop.a]
+    good = ctrl.step(x)
+    assert good.status.ok
+    bad = x.copy()
+    bad[7] = 30.0  # a [m/s^2], limit +2.5, jerk >= -8 m/s^3
+    rec = ctrl.step(bad)
+    assert rec.status == StepStatus.QP_FAILED
+    assert np.all(np.isfinite(rec.cmd))
+    assert abs(rec.cmd[0] - good.cmd[0]) < 0.5 and abs(rec.cmd[1] - good.cmd[1]) < 0.05
+    assert ctrl.step(x).status.ok
+
+
 def test_safe_stop_after_long_outage(oval, ctrl):
     loop = ClosedLoop(oval, ctrl, CasadiPlant())
     loop.reset(0)

@@ -76,7 +76,9 @@ def run(args) -> int:
     (out / "summary.json").write_text(json.dumps(summary, indent=1))
     log.to_npz(out / "log.npz")
     if args.plot:
-        plot_lap(log, ref, out / "lap.png", title=f"{ref.name} — {args.solver}, θ={origin}")
+        where = (f"set {origin['set']} of {Path(origin['catalog']).name}" if "catalog" in origin
+                 else "θ = " + ", ".join(f"{v:g}" for v in theta))
+        plot_lap(log, ref, out / "lap.png", title=f"{ref.name}: {args.solver} NMPC, {where}")
     print(f"{ref.name}: rms_lat {summary['rms_lat_m']:.3f} m, max |lat| {summary['max_abs_lat_m']:.3f} m, "
           f"rms_vel {summary['rms_vel_mps']:.3f} m/s, max gg {summary['max_gg_ratio']:.3f}, "
           f"feasible {summary['feasible']}, solve median {summary['solve_ms']['median']:.3f} ms "
