@@ -15,6 +15,9 @@ def test_quick_and_paper_configs_load(monkeypatch):
     paper = load_config("training/mobo_paper.yaml")
     assert paper.budget.total == 50 + 400 * 5
     assert paper.optimizer.ref_point == {"curve": (0.5, 0.75), "straight": (0.4, 0.9)}
+    short = load_config("training/mobo_paper_short.yaml")
+    assert short.evaluation.tracks == paper.evaluation.tracks and (short.bounds == paper.bounds).all()
+    assert short.budget.total == 40
     monkeypatch.setenv("SMOKE_TEST", "1")
     smoke = load_config("training/mobo_quick.yaml")
     assert smoke.budget.total < cfg.budget.total and smoke.raw["smoke_test"]
