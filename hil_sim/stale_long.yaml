@@ -1,7 +1,8 @@
 name: stale_long
-description: At 10 s the plant's state frames freeze for good; past the 0.2 s extrapolation bound the controller commands its safe stop (latched).
+description: "At 10 s the plant's state frames freeze for good; past the 0.2 s extrapolation bound the controller commands its safe stop (latched) - -3 m/s^2 at the jerk limit, steering angle held, to standstill (the car leaves the lane: no state, no steering)."
 track: oval
 duration: 20.0
+abort_lat_m: 50.0
 policy: auto
 faults:
   - {type: stale, messages: [VehPosition, VehMotion, VehDynamics], start: 10.0}
@@ -9,3 +10,4 @@ criteria:
   safe_stop: {equals: true}
   safe_stop_t: {max: 10.25}
   max_stale_cycles: {min: 11}
+  stopped_early: {equals: false}

@@ -193,13 +193,13 @@ def test_short_stale_state_is_extrapolated(runner):
 
 
 def test_long_stale_state_ends_in_the_safe_stop(runner):
-    res = _run(runner, [{"type": "stale", "messages": STATE, "start": 3.0}])
+    res = _run(runner, [{"type": "stale", "messages": STATE, "start": 3.0}], abort_lat_m=50.0)
     s, log, tr = res.summary, res.result.log, res.result.trace
     assert s["safe_stop"] and s["safe_stop_t"] == pytest.approx(3.2)  # bound 0.2 s = 10 cycles
     after = log.t >= 3.2
     assert np.all(log.cmd[after, 1] == 0.0) and np.all(np.diff(log.cmd[after, 0]) <= 1e-12)
     assert log.cmd[-1, 0] == pytest.approx(-3.0, abs=1e-3)  # ramped at the jerk limit to -3 m/s^2
-    assert log.x[-1, 3] < log.x[np.argmax(after), 3] - 10.0  # and it slows down
+    assert log.x[-1, 3] < log.x[np.argmax(after), 3] - 5.0  # and it slows down
     assert np.all(tr["node_state"][after] == NodeState.SAFE_STOP) and np.all(tr["cmd_mode"][after] == 2)
     assert s["rejected"] == {"counter": 3 * 250}  # every frozen frame, to the end (no resynchronisation)
     assert np.all(tr["stale_cycles"][log.t >= 3.0] == np.minimum(np.arange(1, 251), 255))

@@ -99,7 +99,7 @@ class SilResult:
 
     Attributes:
         log: the run as a :class:`~wmpc_fmi.sim.lap.LapLog`: plant states, applied commands, and the
-            deviations of the true state (:func:`true_deviations`; the controller's own, computed on the
+            deviations of the true state (:func:`true_deviation`; the controller's own, computed on the
             state it decoded, are ``trace["lat_dev_ctrl"]``/``trace["vel_dev_ctrl"]``).
         summary: the ``wmpc lap`` keys plus bus, fault and node statistics (``summary.json``).
         trace: per-cycle node arrays (active set, node and selection state, rejected frames, ...).
@@ -130,42 +130,28 @@ def lap_log_from_arrays(ref, t, X, U, rec, status, vehicle, *, stopped: bool, wa
                   group=ref.group[idx], stopped_early=stopped, distance=dist, wall_s=wall)
 
 
-def true_deviations(ref, X: np.ndarray, s_ctrl: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Arc length, signed lateral and velocity deviation and reference speed of the plant's true states.
+def true_deviation(ref, px: float, py: float, v: float, s_hint: float) -> tuple[float, float, float, float]:
+    """Arc length, signed lateral and velocity deviation and reference speed of a true plant state.
 
-    The car's position is projected on the reference polyline near the controller's arc length (same
-    definition as the C driver: signed distance to the nearest segment, left positive; the speed
-    interpolated along it), so a fault that misleads the controller's estimate does not hide the
-    vehicle's real deviation.
-
-    Args:
-        ref: the reference. X: ``(n, 7)`` plant states. s_ctrl: ``(n,)`` controller arc lengths (search hint).
-
-    Returns:
-        ``s, lat_dev, vel_dev, v_ref``, each ``(n,)``.
+    The car's position is projected on the reference polyline near ``s_hint`` (same definition as the C
+    driver: signed distance to the nearest segment, left positive; the speed interpolated along it), so a
+    fault that misleads the controller's estimate does not hide the vehicle's real deviation.
     """
     from ..rl.observation import project
 
-    n = len(X)
-    out = np.zeros((4, n))
     N = ref.n_points
-    s_hint = float(s_ctrl[0]) if n else 0.0
-    for k in range(n):
-        px, py = float(X[k, 0]), float(X[k, 1])
-        s = project(ref, px, py, s_hint, window=60.0)
-        s_hint = s
-        sk = s % ref.length if ref.closed else s
-        i = int(np.clip(np.searchsorted(ref.s, sk, side="right") - 1, 0, N - 1))
-        j = (i + 1) % N if ref.closed else min(i + 1, N - 1)
-        seg = (ref.length - ref.s[i]) if j == 0 else (ref.s[j] - ref.s[i])
-        u = (sk - ref.s[i]) / seg if seg > 0 else 0.0
-        dx, dy = ref.x[j] - ref.x[i], ref.y[j] - ref.y[i]
-        length = float(np.hypot(dx, dy))
-        qx, qy = ref.x[i] + u * dx, ref.y[i] + u * dy
-        lat = (dx * (py - qy) - dy * (px - qx)) / length if length > 0 else 0.0
-        v_ref = ref.v[i] + u * (ref.v[j] - ref.v[i])
-        out[:, k] = (s, lat, X[k, 3] - v_ref, v_ref)
-    return out[0], out[1], out[2], out[3]
+    s = project(ref, px, py, s_hint, window=60.0)
+    sk = s % ref.length if ref.closed else s
+    i = int(np.clip(np.searchsorted(ref.s, sk, side="right") - 1, 0, N - 1))
+    j = (i + 1) % N if ref.closed else min(i + 1, N - 1)
+    seg = (ref.length - ref.s[i]) if j == 0 else (ref.s[j] - ref.s[i])
+    u = (sk - ref.s[i]) / seg if seg > 0 else 0.0
+    dx, dy = ref.x[j] - ref.x[i], ref.y[j] - ref.y[i]
+    length = math.hypot(dx, dy)
+    qx, qy = ref.x[i] + u * dx, ref.y[i] + u * dy
+    lat = (dx * (py - qy) - dy * (px - qx)) / length if length > 0 else 0.0
+    v_ref = float(ref.v[i] + u * (ref.v[j] - ref.v[i]))
+    return s, float(lat), float(v - v_ref), v_ref
 
 
 def load_reference(track, options: dict | None = None):
@@ -269,7 +255,9 @@ def run_sil(config: SilConfig, *, fmu, package, out: str | Path | None = None, k
 
         X = np.empty((n, 7))
         U = np.empty((n, 2))
-        R = np.zeros((n, 6))
+        R = np.zeros((n, 6))  # true s, lat, vel, v_ref; controller solve_ms, qp_iter
+        C = np.zeros((n, 2))  # the controller's lat, vel (of the state it decoded)
+        s_hint = float(ref.s[config.start_index % ref.n_points])
         status = np.zeros(n, dtype=np.int8)
         tr = {k: np.zeros(n, dtype=np.int32) for k in ("active_set", "node_state", "select_state", "cmd_mode",
                                                        "rejected", "stale_cycles")}
@@ -296,11 +284,14 @@ def run_sil(config: SilConfig, *, fmu, package, out: str | Path | None = None, k
             U[k] = pnode.step(k)
             r = cnode.record
             if r is not None:
-                R[k] = (r.s, r.lat_dev, r.vel_dev, r.v_ref, r.solve_ms, r.qp_iter)
+                C[k] = (r.lat_dev, r.vel_dev)
+                R[k, 4:] = (r.solve_ms, r.qp_iter)
                 status[k] = int(r.status)
             else:
-                R[k] = (R[k - 1, 0] if k else 0.0, 0.0, 0.0, 0.0, 0.0, 0)
                 status[k] = 3  # NAN_STATE: no state to step on
+            x = X[k]
+            R[k, :4] = true_deviation(ref, float(x[0]), float(x[1]), float(x[3]), s_hint)
+            s_hint = R[k, 0]
             if cnode.safe_stop:
                 status[k] = 6
             tr["active_set"][k] = cnode.ctrl.active_set
@@ -324,11 +315,9 @@ def run_sil(config: SilConfig, *, fmu, package, out: str | Path | None = None, k
             k = n
         wall = time.perf_counter() - t0
         rec.collect(None if config.realtime else k * dt)
-        R = R[:k]
         trace = {key: v[:k] for key, v in tr.items()}
-        trace["lat_dev_ctrl"], trace["vel_dev_ctrl"] = R[:, 1].copy(), R[:, 2].copy()
-        R[:, 0], R[:, 1], R[:, 2], R[:, 3] = true_deviations(ref, X[:k], R[:, 0])
-        lap = lap_log_from_arrays(ref, dt * np.arange(k), X[:k], U[:k], R, status[:k], veh, stopped=stopped,
+        trace["lat_dev_ctrl"], trace["vel_dev_ctrl"] = C[:k, 0].copy(), C[:k, 1].copy()
+        lap = lap_log_from_arrays(ref, dt * np.arange(k), X[:k], U[:k], R[:k], status[:k], veh, stopped=stopped,
                                   wall=wall)
         trace["t"] = lap.t
         timing = ctrl.timing()
