@@ -320,7 +320,21 @@ void wmpc_reset(wmpc_ctx *c) {
     c->have_plan = 0;
     c->fallback_steps = 0;
     c->last_idx = -1;
+    c->a_prev = 0.0;
     memset(c->mu, 0, sizeof(c->mu));
+    /* HPIPM keeps the last solution (the warm start) and its iterates in sol and ws: set them up again
+     * in the memory they already have (no allocation), so that a run after a reset is bit-identical to
+     * the same run on a fresh controller. */
+    memset(c->mem_sol, 0, d_ocp_qp_sol_memsize(&c->dim));
+    d_ocp_qp_sol_create(&c->dim, &c->sol, c->mem_sol);
+    struct d_ocp_qp_dim *sdim = &c->dim;
+    if (c->cond) {
+        memset(c->mem_sol2, 0, d_ocp_qp_sol_memsize(&c->dim2));
+        d_ocp_qp_sol_create(&c->dim2, &c->sol2, c->mem_sol2);
+        sdim = &c->dim2;
+    }
+    memset(c->mem_ws, 0, d_ocp_qp_ipm_ws_memsize(sdim, &c->arg));
+    d_ocp_qp_ipm_ws_create(sdim, &c->arg, &c->ws, c->mem_ws);
 }
 
 /* ---------------------------------------------------------------- reference window */

@@ -147,3 +147,16 @@ def test_reference_solver_agrees_with_rti(oval):
     a, b = results["RtiController"], results["ReferenceController"]
     assert np.max(np.abs(a.lat_dev - b.lat_dev)) < 0.02
     assert np.max(np.abs(a.vel_dev - b.vel_dev)) < 0.05
+
+
+def test_reset_forgets_the_previous_run(oval):
+    """After reset, a run is bit-identical to the same run on a fresh controller (HPIPM's warm start and
+    iterates included): MOBO evaluations and RL episodes must not depend on what ran before."""
+    th_a, th_b = [20, 3, 5, 1, 100, 600, 1800], list(THETA_EXPERT)
+    with RtiController(theta=th_b) as fresh:
+        want = run_lap(oval, fresh, CasadiPlant(), duration=8.0)
+    with RtiController(theta=th_a) as used:
+        run_lap(oval, used, CasadiPlant(), duration=8.0, start_index=200)
+        used.set_theta(th_b)
+        got = run_lap(oval, used, CasadiPlant(), duration=8.0)
+    np.testing.assert_array_equal(got.x, want.x)
