@@ -173,7 +173,7 @@ def evaluation_figures(runs, rows, summary, ref, out: Path, *, prefix: str = "rl
     fig.savefig(paths[-1], dpi=130)
     plt.close(fig)
 
-    # 5. g-g diagram (normalised by the speed-dependent limits, unit circle = limit)
+    # 5. g-g diagram (normalised by the speed-dependent limits, unit circle = the NMPC's g-g constraint)
     veh = load_vehicle_params()
     fig, ax = plt.subplots(figsize=(5.2, 5.2))
     th = np.linspace(0, 2 * np.pi, 200)
@@ -182,10 +182,12 @@ def evaluation_figures(runs, rows, summary, ref, out: Path, *, prefix: str = "rl
         tr = by_name[n]
         v = tr.x[:, 3]
         ay = v * tr.x[:, 5] / veh.ggv.ay_max_at(v)
-        ax_ = tr.cmd[:, 0] / veh.ggv.ax_max_at(v)
+        acc = tr.cmd[:, 0]
+        # the limit brakes against |a_x,min(v)| and accelerates against a_x,max(v) (vehicle.model.gg_ratio)
+        ax_ = acc / np.where(acc >= 0, veh.ggv.ax_max_at(v), -veh.ggv.ax_min_at(v))
         ax.scatter(ay, ax_, s=2, alpha=0.4, color=style[n][0], label=f"{n} (max ratio {row_by[n]['max_gg_ratio']:.2f})")
     ax.set_xlabel("a_y / a_y,max(v)")
-    ax.set_ylabel("a_x / a_x,max(v)")
+    ax.set_ylabel("a_x / a_x,lim(v)  (a_x,max accelerating, |a_x,min| braking)")
     ax.set_aspect("equal")
     ax.set_xlim(-1.3, 1.3)
     ax.set_ylim(-1.6, 1.3)
