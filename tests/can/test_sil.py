@@ -301,3 +301,11 @@ def test_fails(sil):
                         f"--sil-controller={sil_package}"], capture_output=True, text=True, cwd=tmp_path, timeout=300)
     assert "1 failed, 1 passed" in r.stdout, r.stdout + r.stderr
     assert "SIL scenario run0: fallbacks = 0 < min 1" in r.stdout
+
+
+def test_no_state_until_every_state_frame_has_arrived(runner):
+    res = _run(runner, [{"type": "silence", "messages": ["VehMotion"], "start": 0.0, "end": 0.1}], duration=2.0)
+    tr, log = res.result.trace, res.result.log
+    assert np.all(tr["node_state"][:5] == NodeState.NO_STATE) and np.all(log.cmd[:5] == 0.0)
+    assert tr["node_state"][5] == NodeState.NORMAL and not res.summary["safe_stop"]
+    assert np.all(tr["cmd_mode"][:5] == 2)  # the command frames say so

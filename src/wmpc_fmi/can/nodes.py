@@ -247,7 +247,7 @@ class ControllerNode(Node):
         for r in self.rx.values():
             r.reset()
         self.xhat: np.ndarray | None = None
-        self.seen = set()
+        self._parts: dict = {}
         self.age = dict.fromkeys(STATE_MESSAGES, 0)
         self.a = 0.0
         self.cmd = np.zeros(2)
@@ -317,10 +317,9 @@ class ControllerNode(Node):
             self.select_state = SelectState.HOLD
 
     def _update_state(self, fresh: dict) -> None:
-        if self.xhat is None:
-            self.seen.update(fresh)
-            self._parts = {**getattr(self, "_parts", {}), **fresh}
-            if len(self.seen) < len(STATE_MESSAGES):
+        if self.xhat is None:  # the first state needs each of the three frames once
+            self._parts.update(fresh)
+            if len(self._parts) < len(STATE_MESSAGES):
                 return
             p = self._parts
             x = np.array([p["VehPosition"]["PosX"], p["VehPosition"]["PosY"], p["VehMotion"]["Yaw"],
