@@ -82,6 +82,9 @@ def test_frames_and_bus_load(nominal):
     load, nominal_load = s["bus"]["load"], s["bus"]["load_nominal"]
     assert load["VehPosition"] == pytest.approx(50 * 135 / 500_000)
     assert load["total"] == pytest.approx(nominal_load["total"], rel=0.01) and load["total"] < 0.5
+    by = s["bus"]["load_by_sender"]
+    assert by["PLANT"] == pytest.approx(3 * load["VehPosition"]) and by["NMPC_ECU"] == pytest.approx(0.0405)
+    assert by["POLICY_ECU"] == pytest.approx(load["WeightSelect"]) and max(by.values()) < 0.5
     assert Path(s["logs"][0]).suffix == ".blf" and all(Path(p).is_file() for p in s["logs"])
     assert {Path(p).name for p in nominal.files["figures"]} == {"lap.png", "timeline.png"}
 

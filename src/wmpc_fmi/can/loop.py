@@ -345,7 +345,8 @@ def run_sil(config: SilConfig, *, fmu, package, out: str | Path | None = None, k
         "realtime": bool(config.realtime),
         "realtime_overruns": overruns,
         "bus": {**bus_cfg.to_dict(), "frames": dict(sorted(rec.frames.items())), "frames_total": rec.n,
-                "load": bus_load(measured, bus_cfg.bitrate), "load_nominal": bus_load(nominal, bus_cfg.bitrate)},
+                "load": bus_load(measured, bus_cfg.bitrate), "load_nominal": bus_load(nominal, bus_cfg.bitrate),
+                "load_by_sender": _by_sender(codec, bus_load(measured, bus_cfg.bitrate))},
         "rejected": dict(sorted(cnode.rejected.items())),
         "rejected_total": int(sum(cnode.rejected.values())),
         "fallbacks": int(cnode.fallbacks),
@@ -364,6 +365,15 @@ def run_sil(config: SilConfig, *, fmu, package, out: str | Path | None = None, k
         "logs": [str(p) for p in paths],
     })
     return SilResult(lap, summary, trace, paths, rec.messages, ref)
+
+
+def _by_sender(codec, load: dict) -> dict:
+    """Bus load of each node's message set (sum over the messages it sends)."""
+    out: dict = {}
+    for m in codec.dbc.db.messages:
+        if m.name in load:
+            out[m.senders[0]] = out.get(m.senders[0], 0.0) + load[m.name]
+    return out
 
 
 def ctrl_hash(package) -> str | None:
