@@ -1,6 +1,7 @@
 """SIL runs over the virtual bus: nominal against the in-process evaluation, every fault kind with its
 expected counters and fallbacks, logs read back frame for frame, determinism, pacing, CLI, JUnit."""
 
+import json
 import math
 import xml.etree.ElementTree as ET
 from pathlib import Path
@@ -215,7 +216,7 @@ def test_realtime_pacing(runner):
     assert s["step_rate_hz"] <= 51.0
 
 
-def test_policy_for_another_catalog_is_refused(sil_package, tmp_path):
+def test_policy_for_another_catalog_is_refused(sil_package, tmp_path, monkeypatch):
     from wmpc_fmi.can.loop import load_reference
     from wmpc_fmi.can.policy import catalog_of, resolve_policy, untrained_onnx
     from wmpc_fmi.export.controller import ExportedController
@@ -232,6 +233,14 @@ def test_policy_for_another_catalog_is_refused(sil_package, tmp_path):
         path = untrained_onnx(other, ref, tmp_path / "other.onnx")
         with pytest.raises(PolicyError, match="trained for catalog"):
             resolve_policy(str(path), c, ref)
+        import wmpc_fmi.can.policy as policy_module
+
+        monkeypatch.setattr(policy_module, "SHIPPED_POLICY", path)  # a shipped policy for another catalog
+        with pytest.raises(PolicyError, match="trained for catalog"):
+            resolve_policy("shipped", c, ref)
+        auto = resolve_policy("auto", c, ref, tmp_path)
+        assert auto.kind == "untrained" and "does not fit this controller's catalog" in auto.label
+        assert auto.hash32 == c.hash32
         with pytest.raises(Exception, match="not a policy"):
             resolve_policy("bogus", c, ref)
 
@@ -245,6 +254,12 @@ def test_cli_run_names_the_failed_criterion(sil_package, tmp_path, capsys):
     out = capsys.readouterr().out
     assert rc == 1 and "1 criteria failed: max_abs_lat_m" in out and "[PASS] safe_stop" in out
     assert (tmp_path / "o" / "summary.json").is_file() and (tmp_path / "o" / "strict.blf").is_file()
+    rc = wmpc(["sil", "run", "--scenario", str(f), "--out", str(tmp_path / "o2"), "--controller", str(sil_package),
+               "--no-plot", "--bus", "virtual:mychannel", "--duration", "1.0"])
+    assert rc == 1 and json.loads((tmp_path / "o2" / "summary.json").read_text())["bus"]["channel"].startswith(
+        "mychannel-")
+    assert wmpc(["sil", "run", "--scenario", str(f), "--controller", str(sil_package), "--bus", "nonsense"]) == 2
+    assert "interface='nonsense' is not a python-can interface" in capsys.readouterr().err
     f.write_text("track: oval\nduration: -2\n")
     assert wmpc(["sil", "run", "--scenario", str(f), "--controller", str(sil_package)]) == 2
     assert "duration: -2 must be a number > 0" in capsys.readouterr().err

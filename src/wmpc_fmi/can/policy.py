@@ -2,8 +2,9 @@
 
 Specs (``policy:`` in a scenario file):
 
-- ``auto`` (default): the shipped ``wmpc_fmi/data/policy.onnx`` if it exists, else an untrained policy
-  (a freshly initialised PPO network exported to ONNX, clearly labelled as such);
+- ``auto`` (default): the shipped ``wmpc_fmi/data/policy.onnx`` if it exists and fits the controller's
+  catalog, else an untrained policy (a freshly initialised PPO network exported to ONNX, clearly labelled
+  as such, with the reason);
 - ``shipped``: the shipped policy (an error where there is none);
 - ``untrained``: an untrained PPO network (seed 0) exported to ONNX for the controller's catalog;
 - ``default``: no policy, the catalog's default set every switching time;
@@ -115,10 +116,19 @@ def resolve_policy(spec: str | Path | None, controller, ref, out_dir: str | Path
         if not 0 <= k < controller.n_sets:
             raise ConfigError(f"policy: {spec!r}: K must be in 0..{controller.n_sets - 1}")
         return ResolvedPolicy(ConstantPolicy(k), f"constant set {k}", "constant", None, controller.hash32)
+    why = "no trained policy shipped"
     if spec == "auto":
-        spec = "shipped" if SHIPPED_POLICY.is_file() else "untrained"
-        if spec == "untrained":
+        if SHIPPED_POLICY.is_file():
+            from ..rl.observation import PolicyError
+
+            try:
+                return resolve_policy("shipped", controller, ref, out_dir)
+            except PolicyError as exc:
+                why = f"the shipped policy does not fit this controller's catalog: {exc}"
+                log.warning("%s; the policy ECU runs an UNTRAINED policy", why)
+        else:
             log.warning("no shipped policy at %s: the policy ECU runs an UNTRAINED policy", SHIPPED_POLICY)
+        spec = "untrained"
     if spec == "shipped":
         if not SHIPPED_POLICY.is_file():
             raise ConfigError(f"policy: 'shipped' but there is no {SHIPPED_POLICY}; use 'auto', 'untrained', "
@@ -127,7 +137,7 @@ def resolve_policy(spec: str | Path | None, controller, ref, out_dir: str | Path
     elif spec == "untrained":
         out = Path(out_dir) if out_dir is not None else Path.cwd()
         path = untrained_onnx(catalog, ref, out / "policy_untrained.onnx")
-        kind, label = "untrained", "UNTRAINED policy (random initial network, seed 0; no trained policy shipped)"
+        kind, label = "untrained", f"UNTRAINED policy (random initial network, seed 0; {why})"
     elif spec.endswith(".onnx"):
         path, kind, label = Path(spec), "onnx", f"policy {Path(spec).name}"
     else:

@@ -142,7 +142,10 @@ def load_scenario(path: str | Path, **overrides) -> Scenario:
         raise ConfigError(f"{path}: not a readable YAML file: {exc}") from exc
     if not isinstance(raw, dict):
         raise ConfigError(f"{path}: a scenario is a mapping of {sorted(SCENARIO_KEYS)}, got {type(raw).__name__}")
-    raw = {**raw, **{k: v for k, v in overrides.items() if v is not None}}
+    over = {k: v for k, v in overrides.items() if v is not None}
+    if isinstance(over.get("bus"), dict) and isinstance(raw.get("bus"), dict):
+        over["bus"] = {**raw["bus"], **over["bus"]}
+    raw = {**raw, **over}
     raw.setdefault("name", path.stem)
     return scenario_from_dict(raw, source=str(path))
 

@@ -23,6 +23,8 @@ def register(sub) -> None:
         q.add_argument("--duration", type=float, help="override the scenarios' simulated time [s]")
         q.add_argument("--policy", help="override the scenarios' policy (auto, shipped, untrained, default, "
                                         "constant:K, FILE.onnx)")
+        q.add_argument("--bus", metavar="INTERFACE[:CHANNEL]",
+                       help="override the scenarios' bus, e.g. socketcan:vcan0 (python-can interface names)")
 
     r = s.add_parser("run", help="run one scenario file and check its criteria")
     r.add_argument("--scenario", required=True, help="scenario YAML (see hil_sim/)")
@@ -50,7 +52,11 @@ def register(sub) -> None:
 
 
 def _overrides(args) -> dict:
-    return {"duration": args.duration, "policy": args.policy}
+    out = {"duration": args.duration, "policy": args.policy}
+    if args.bus:
+        interface, _, channel = args.bus.partition(":")
+        out["bus"] = {"interface": interface, **({"channel": channel} if channel else {})}
+    return out
 
 
 def run(args) -> int:
