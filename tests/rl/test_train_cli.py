@@ -87,3 +87,20 @@ def test_cli_export_and_bench(tiny_model, small_catalog, tmp_path, capsys):
 def test_cli_export_mismatch(tiny_model, small_catalog, tmp_path):
     cat = small_catalog.subset([0, 1]).save(tmp_path / "cat2.json")
     assert main(["rl", "export-onnx", str(tiny_model), "-o", str(tmp_path / "p.onnx"), "--catalog", str(cat)]) == 2
+
+
+def test_interrupt_saves_the_model(tmp_path, monkeypatch):
+    """Ctrl-C during training ends the run with the model so far saved and the summary marked."""
+    from wmpc_fmi.rl.train import train
+
+    monkeypatch.setenv("SMOKE_TEST", "1")
+    cfg = load_config(TRAINING / "rl_quick.yaml", eval_every=0)
+
+    def stop(step):
+        raise KeyboardInterrupt
+
+    res = train(cfg, tmp_path, progress_bar=False, listeners=[stop])
+    assert res.interrupted and res.num_timesteps == 24
+    assert (tmp_path / "final_model.zip").is_file()
+    s = json.loads((tmp_path / "summary.json").read_text())
+    assert s["interrupted"] is True and s["num_timesteps"] == 24

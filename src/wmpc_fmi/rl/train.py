@@ -86,6 +86,7 @@ class ProgressCallback(_base_callback()):
         self._bar = None
         self._t0 = self._t_roll = 0.0
         self._n_roll = 0
+        self._fh = None
 
     def _on_training_start(self) -> None:
         self._t0 = self._t_roll = time.perf_counter()
@@ -129,7 +130,10 @@ class ProgressCallback(_base_callback()):
     def _on_training_end(self) -> None:
         if self._bar is not None:
             self._bar.close()
-        self._fh.close()
+            self._bar = None
+        if self._fh is not None:
+            self._fh.close()
+            self._fh = None
 
 
 def make_vec_env(cfg: TrainConfig, catalog: Catalog, *, n_envs: int | None = None, seed: int | None = None):
@@ -171,7 +175,8 @@ def default_out_dir(cfg: TrainConfig) -> Path:
 
 @dataclass(frozen=True)
 class TrainResult:
-    """What :func:`train` returns (also written to ``summary.json``)."""
+    """What :func:`train` returns (also written to ``summary.json``); ``interrupted``: stopped by Ctrl-C
+    before ``total_timesteps`` (the model so far is saved as the final one)."""
 
     out_dir: Path
     model_path: Path
@@ -183,6 +188,7 @@ class TrainResult:
     n_envs: int
     resumed_from: str | None
     tracks: tuple
+    interrupted: bool = False
 
 
 def train(cfg: TrainConfig, out_dir: str | Path | None = None, *, resume: bool = False,
@@ -255,19 +261,30 @@ def train(cfg: TrainConfig, out_dir: str | Path | None = None, *, resume: bool =
                                           best_model_save_path=str(out / "best"), log_path=str(out / "eval"),
                                           deterministic=True, verbose=0))
         t0 = time.perf_counter()
-        model.learn(steps, callback=CallbackList(callbacks), reset_num_timesteps=False,
-                    tb_log_name="ppo", progress_bar=False)
+        interrupted = False
+        try:
+            model.learn(steps, callback=CallbackList(callbacks), reset_num_timesteps=False,
+                        tb_log_name="ppo", progress_bar=False)
+        except KeyboardInterrupt:
+            # Ctrl-C (SIGINT) ends the run cleanly: the model so far is saved like a finished one
+            interrupted = True
+            logger.warning("interrupted at %d steps; saving the model so far", model.num_timesteps)
+            progress._on_training_end()
         wall = time.perf_counter() - t0
         model_path = out / "final_model.zip"
         model.save(model_path)
         model.save(out / "checkpoints" / f"{CHECKPOINT_PREFIX}_{model.num_timesteps}_steps.zip")
     finally:
-        venv.close()
-        if eval_env is not None:
-            eval_env.close()
+        for v in (venv, eval_env):
+            try:
+                if v is not None:
+                    v.close()
+            except (EOFError, BrokenPipeError, ConnectionResetError) as exc:  # workers already gone (Ctrl-C)
+                logger.warning("closing the env processes: %s", exc)
     ran = int(model.num_timesteps) - done0
     res = TrainResult(out, model_path, int(model.num_timesteps), ran, wall, ran / wall,
-                      ran * cfg.env.steps_per_switch / wall, cfg.n_envs, str(ckpt) if ckpt else None, cfg.env.tracks)
+                      ran * cfg.env.steps_per_switch / wall, cfg.n_envs, str(ckpt) if ckpt else None, cfg.env.tracks,
+                      interrupted)
     summary = {k: (str(v) if isinstance(v, Path) else v) for k, v in dataclasses.asdict(res).items()}
     summary["tracks"] = list(res.tracks)
     summary["catalog_hash"] = catalog.content_hash
