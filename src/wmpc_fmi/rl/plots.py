@@ -96,7 +96,7 @@ def evaluation_figures(runs, rows, summary, ref, out: Path, *, prefix: str = "rl
         r = row_by[n]
         c, m, s = style[n]
         pol = summary["policies"].get(n, {})
-        lab = f"{n} (+{pol.get('exclusive_hv_pct', 0):.2f}% HV)" if n != "expert" else "expert set"
+        lab = f"{'expert set (not in the catalog)' if n == 'expert' else n} (+{pol.get('exclusive_hv_pct', 0):.2f}% HV)"
         if not r["completed"]:
             lab += " [left the corridor]"
         ax.scatter([r["rms_lat_m"]], [r["rms_vel_mps"]], c=c, marker=m, s=s, label=lab, zorder=5)
