@@ -25,6 +25,7 @@ optimizer:
   ref_point: {curve: [0.5, 0.75], straight: [0.4, 0.9]}   # R0, R1 (the config writes them negated)
   k: 1.0
   epsilon: 0.8                                            # paper text; its table says 0.9
+  refit_every: 5      # re-optimise GP hyper-parameters every 5th proposal of a group (docs/mobo.md, bench)
 smoke:
   budget: {n_initial: 6, n_iterations: 2, batch_size: 2}
   evaluation: {max_segments_per_group: 1, max_segment_length: 30.0}

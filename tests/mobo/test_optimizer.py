@@ -69,3 +69,18 @@ def test_bad_settings():
 def test_hypervolume_two_points():
     # two points (0.2, 0.6) and (0.6, 0.2) against (1, 1): 0.8*0.4 + 0.4*0.8 - 0.4*0.4
     assert hypervolume([[0.2, 0.6], [0.6, 0.2], [np.nan, 0.1]], (1, 1)) == pytest.approx(0.48)
+
+
+def test_refit_every_reuses_hyperparameters():
+    X, J, feas = _data(30, seed=2)
+    opt = MoboOptimizer(OptimizerSettings(refit_every=2, **TINY))
+    opt.propose(X[:24], J[:24], feas[:24], "curve", 2, seed=1)
+    first = {k: v.clone() for k, v in opt._obj_state[("curve", 0)].items()}
+    opt.propose(X, J, feas, "curve", 2, seed=2)  # second proposal of the group: no refit, more data
+    second = opt._obj_state[("curve", 0)]
+    for k, v in first.items():
+        if "lengthscale" in k or "noise" in k:
+            torch.testing.assert_close(second[k], v)
+    opt.propose(X, J, feas, "curve", 2, seed=3)  # third: refit
+    third = opt._obj_state[("curve", 0)]
+    assert any(not torch.equal(third[k], first[k]) for k in first if "lengthscale" in k)

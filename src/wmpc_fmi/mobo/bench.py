@@ -5,8 +5,9 @@ Writes ``<out>/mobo_bench.json``. Evaluation cost: :class:`~wmpc_fmi.mobo.evalua
 quick config's segments and, where the shared data is there, on the paper config's (every segment of
 Monteblanco and Modena), for the expert θ and two Sobol θ. Optimiser cost: one batch of 5 proposed by
 :class:`~wmpc_fmi.mobo.optimizer.MoboOptimizer` with the default settings on synthetic 7-D data of ``n``
-trials (objectives smooth in θ, 10 % infeasible), cold (first proposal) and warm-started (second proposal),
-and once with the stock ``joint`` batch mode for comparison. The machine is shared, so the numbers carry the
+trials (objectives smooth in θ, 10 % infeasible): cold (first proposal), with the previous hyper-parameters
+kept (``reuse``) and re-optimised from them (``warm``), and with the stock ``joint`` batch mode for
+comparison; the projection averages ``warm`` and ``reuse`` by the paper config's ``refit_every``. The machine is shared, so the numbers carry the
 load average at the time (in the JSON).
 """
 
@@ -33,13 +34,16 @@ def _synthetic(n: int, seed: int = 0):
 
 
 def optimiser_cost(n: int, mode: str = "believer", q: int = 5) -> dict:
-    """Seconds per phase of a cold and a warm-started proposal of ``q`` points on ``n`` synthetic trials."""
+    """Seconds per phase of proposals of ``q`` points on ``n`` synthetic trials: ``cold`` (first fit),
+    ``warm`` (hyper-parameters re-optimised from the previous fit) and ``reuse`` (the previous
+    hyper-parameters kept, as between refits with ``refit_every > 1``)."""
     from .optimizer import MoboOptimizer, OptimizerSettings
 
     X, J, feas = _synthetic(n)
-    opt = MoboOptimizer(OptimizerSettings(batch_mode=mode))
+    opt = MoboOptimizer(OptimizerSettings(batch_mode=mode, refit_every=2))
     out = {}
-    for label, seed in (("cold", 1), ("warm", 2)):
+    # refit_every=2: proposals 0 and 2 of the group refit, proposal 1 reuses
+    for label, seed in (("cold", 1), ("reuse", 2), ("warm", 3)):
         t0 = time.perf_counter()
         p = opt.propose(X, J, feas, "curve", q, seed)
         out[label] = {**{k: round(v, 3) for k, v in p.timing.items()}, "total": round(time.perf_counter() - t0, 3)}
@@ -98,14 +102,19 @@ def main(argv=None) -> int:
     # 3. paper budget: 2050 evaluations over the workers, 400 proposals at the mean trial count (about 1050)
     paper = res["evaluation"].get("paper", {})
     ev_s = paper.get("mean_wall_s") or res["evaluation"]["quick"]["mean_wall_s"]
+    from .config import load_config
+
+    refit = load_config("training/mobo_paper.yaml", smoke=False).optimizer.refit_every
     sizes = sorted(args.sizes)
-    warm = [res["optimizer"]["believer"][str(n)]["warm"]["total"] for n in sizes]
-    it_s = float(np.interp(1050, sizes, warm)) if len(sizes) > 1 else warm[0]
+    cost = [(res["optimizer"]["believer"][str(n)]["warm"]["total"]
+             + (refit - 1) * res["optimizer"]["believer"][str(n)]["reuse"]["total"]) / refit for n in sizes]
+    it_s = float(np.interp(1050, sizes, cost)) if len(sizes) > 1 else cost[0]
     eval_h = 2050 * ev_s / args.workers / 3600
     opt_h = 400 * it_s / 3600
     res["projection_paper_budget"] = {
         "evaluation_s_per_theta": ev_s, "workers": args.workers, "evaluations_h": round(eval_h, 2),
-        "optimizer_s_per_iteration_at_1050_trials": round(it_s, 2), "optimizer_h": round(opt_h, 2),
+        "refit_every": refit, "optimizer_s_per_iteration_at_1050_trials": round(it_s, 2),
+        "optimizer_h": round(opt_h, 2),
         "wall_h": round(eval_h + opt_h, 2), "optimizer_share": round(opt_h / (eval_h + opt_h), 3),
         "note": "optimiser and evaluations run one after the other (a batch is proposed when the previous is done)"}
     res["load_average_end"] = os.getloadavg()

@@ -193,15 +193,18 @@ def _dirichlet_classifier(X: torch.Tensor, labels: torch.Tensor, alpha_epsilon: 
     return model, likelihood
 
 
-def _warm_state(model: torch.nn.Module, state: dict | None) -> None:
+def _warm_state(model: torch.nn.Module, state: dict | None, keep_noise: bool = False) -> None:
     """Load the hyper-parameters of ``state`` into ``model`` (only entries of the same name and shape;
-    data-dependent buffers such as outcome-transform statistics and fixed noise are left as built)."""
+    data-dependent buffers such as outcome-transform statistics are left as built).
+
+    The likelihood's noise is carried only with ``keep_noise`` (a model reused without a refit); a refit
+    starts it from its default, as the first fit did."""
     if not state:
         return
     own = model.state_dict()
     keep = {k: v for k, v in state.items()
             if k in own and own[k].shape == v.shape and "outcome_transform" not in k
-            and not k.startswith("likelihood.noise_covar")}
+            and (keep_noise or not k.startswith("likelihood.noise_covar"))}
     model.load_state_dict(keep, strict=False)
 
 
@@ -340,8 +343,8 @@ class MoboOptimizer:
                              covar_module=RBFKernel(ard_num_dims=self.d),
                              outcome_transform=Standardize(m=1))
             key = (group, i)
-            if self.settings.warm_start:
-                _warm_state(m, self._obj_state.get(key))
+            if self.settings.warm_start or not refit:
+                _warm_state(m, self._obj_state.get(key), keep_noise=not refit)
             if refit or key not in self._obj_state:
                 _fit(ExactMarginalLogLikelihood(m.likelihood, m), self.settings.fit_maxiter)
             m.eval()
@@ -354,8 +357,8 @@ class MoboOptimizer:
         from gpytorch.mlls import ExactMarginalLogLikelihood
 
         model, likelihood = _dirichlet_classifier(X, feasible.long(), self.settings.alpha_epsilon)
-        if self.settings.warm_start:
-            _warm_state(model, self._clf_state)
+        if self.settings.warm_start or not refit:
+            _warm_state(model, self._clf_state, keep_noise=not refit)
         if refit or self._clf_state is None:
             _fit(ExactMarginalLogLikelihood(likelihood, model), self.settings.fit_maxiter)
         model.eval()
