@@ -104,3 +104,22 @@ def test_interrupt_saves_the_model(tmp_path, monkeypatch):
     assert (tmp_path / "final_model.zip").is_file()
     s = json.loads((tmp_path / "summary.json").read_text())
     assert s["interrupted"] is True and s["num_timesteps"] == 24
+
+
+def test_terminations_are_recorded(tmp_path, monkeypatch):
+    """Episodes that leave the corridor are counted and located in terminations.csv."""
+    import csv
+    import dataclasses
+
+    from wmpc_fmi.rl.train import train
+
+    monkeypatch.setenv("SMOKE_TEST", "1")
+    cfg = load_config(TRAINING / "rl_quick.yaml", eval_every=0)
+    cfg = dataclasses.replace(cfg, env=dataclasses.replace(cfg.env, max_lat_dev=0.002))
+    train(cfg, tmp_path, progress_bar=False)
+    with (tmp_path / "terminations.csv").open() as fh:
+        rows = list(csv.DictReader(fh))
+    assert rows and all(float(r["max_abs_lat"]) > 0.002 and r["track"] == "oval" for r in rows)
+    with (tmp_path / "progress.csv").open() as fh:
+        prog = list(csv.DictReader(fh))
+    assert int(prog[-1]["terminations"]) == len(rows)

@@ -2,7 +2,8 @@
 
 A run writes into one folder: ``config.yaml`` (what it ran with), ``checkpoints/`` (every
 ``checkpoint_every`` steps), ``best/best_model.zip`` (best mean evaluation return), ``final_model.zip``,
-``progress.csv`` (one :class:`TrainStep` per rollout), ``monitor.csv`` (episodes), ``tb/`` (TensorBoard,
+``progress.csv`` (one :class:`TrainStep` per rollout), ``terminations.csv`` (where episodes left the
+corridor), ``tb/`` (TensorBoard,
 when installed), ``reward_curve.png`` and ``summary.json``. :func:`train` with ``resume=True``
 continues from the latest checkpoint, also on another track list (generalisation fine-tuning).
 """
@@ -45,6 +46,8 @@ class TrainStep:
         mean_return: their mean return. mean_length: their mean length [env steps].
         learning_rate: the current learning rate. wall_s: seconds since this ``learn`` call began.
         steps_per_s: env steps per second over the last rollout.
+        terminations: episodes so far (this ``learn`` call) that ended by leaving the corridor or a
+            non-finite state rather than by the time limit (each is a row of ``terminations.csv``).
     """
 
     num_timesteps: int
@@ -55,6 +58,7 @@ class TrainStep:
     learning_rate: float
     wall_s: float
     steps_per_s: float
+    terminations: int = 0
 
 
 def _base_callback():
@@ -87,13 +91,18 @@ class ProgressCallback(_base_callback()):
         self._t0 = self._t_roll = 0.0
         self._n_roll = 0
         self._fh = None
+        self.terminations = 0
 
     def _on_training_start(self) -> None:
         self._t0 = self._t_roll = time.perf_counter()
         self._n_roll = self.num_timesteps
         new = not self.csv_path.exists()
+        fields = self.FIELDS
+        if not new:  # a resumed run appends in the file's own column order
+            with self.csv_path.open() as fh:
+                fields = next(csv.reader(fh), None) or self.FIELDS
         self._fh = self.csv_path.open("a", newline="")
-        self._writer = csv.DictWriter(self._fh, fieldnames=self.FIELDS)
+        self._writer = csv.DictWriter(self._fh, fieldnames=fields, extrasaction="ignore")
         if new:
             self._writer.writeheader()
         if self.progress_bar:
@@ -104,7 +113,26 @@ class ProgressCallback(_base_callback()):
     def _on_step(self) -> bool:
         if self._bar is not None:
             self._bar.update(self.num_timesteps - self._bar.n)
+        # SB3 hands a callback the rollout loop's locals; a done episode that was not truncated by the
+        # time limit was terminated (corridor left or non-finite state): keep where it happened
+        for done, info in zip(self.locals.get("dones", ()), self.locals.get("infos", ())):
+            if done and not info.get("TimeLimit.truncated", False):
+                self.terminations += 1
+                iv = info.get("interval")
+                if iv is not None:
+                    self._write_termination(iv)
         return True
+
+    def _write_termination(self, iv) -> None:
+        path = self.csv_path.with_name("terminations.csv")
+        new = not path.exists()
+        with path.open("a", newline="") as fh:
+            w = csv.writer(fh)
+            if new:
+                w.writerow(["num_timesteps", "track", "action", "s_start", "s_end", "max_abs_lat", "rms_lat",
+                            "rms_vel", "steps"])
+            w.writerow([self.num_timesteps, iv.track, iv.action, f"{iv.s_start:.1f}", f"{iv.s_end:.1f}",
+                        f"{iv.max_abs_lat:.4g}", f"{iv.rms_lat:.4g}", f"{iv.rms_vel:.4g}", iv.steps])
 
     def _on_rollout_end(self) -> None:
         now = time.perf_counter()
@@ -117,7 +145,8 @@ class ProgressCallback(_base_callback()):
             mean_return=float(np.mean(rets)) if len(buf) else float("nan"),
             mean_length=float(np.mean(lens)) if len(buf) else float("nan"),
             learning_rate=float(self.model.lr_schedule(self.model._current_progress_remaining)),
-            wall_s=now - self._t0, steps_per_s=(self.num_timesteps - self._n_roll) / max(now - self._t_roll, 1e-9))
+            wall_s=now - self._t0, steps_per_s=(self.num_timesteps - self._n_roll) / max(now - self._t_roll, 1e-9),
+            terminations=self.terminations)
         self._t_roll, self._n_roll = now, self.num_timesteps
         self.history.append(rec)
         self._writer.writerow(dataclasses.asdict(rec))
