@@ -327,3 +327,21 @@ def test_no_state_until_every_state_frame_has_arrived(runner):
     assert np.all(tr["node_state"][:5] == NodeState.NO_STATE) and np.all(log.cmd[:5] == 0.0)
     assert tr["node_state"][5] == NodeState.NORMAL and not res.summary["safe_stop"]
     assert np.all(tr["cmd_mode"][:5] == 2)  # the command frames say so
+
+
+def test_demo_hook_rows(sil_fmu, sil_package, tmp_path, monkeypatch):
+    """``make demo`` calls ``wmpc_fmi.can.demo.run``; here with short runs."""
+    from wmpc_fmi.can import demo
+
+    monkeypatch.setattr(demo, "NOMINAL_S", 3.0)
+    monkeypatch.setattr(demo, "FAULT_S", 6.0)
+    monkeypatch.setattr(demo, "SILENT_AT", 2.0)
+    rows = demo.run(tmp_path / "sil", fmu=sil_fmu, package=sil_package, track="oval")
+    names = [r[0] for r in rows]
+    assert names == ["SIL policy", "SIL nominal", "SIL replay", "SIL loss_and_crc", "SIL policy_silent"]
+    assert all("FAIL" not in r[1] for r in rows), rows
+    if rows[0][1].startswith("UNTRAINED"):
+        assert all("UNTRAINED" in r[1] for r in rows if r[0] not in ("SIL policy", "SIL replay"))
+    summary = json.loads((tmp_path / "sil" / "summary.json").read_text())
+    assert summary["runs"]["policy_silent"]["fallbacks"] == 1 and summary["runs"]["nominal"]["passed"]
+    assert all(Path(r[2]).is_file() for r in rows[1:])

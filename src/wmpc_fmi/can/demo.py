@@ -17,6 +17,7 @@ log = logging.getLogger(__name__)
 
 NOMINAL_S = 60.0
 FAULT_S = 30.0
+SILENT_AT = 10.0
 STATE = ["VehPosition", "VehMotion", "VehDynamics"]
 
 
@@ -30,13 +31,13 @@ def scenarios(track: str) -> list[dict]:
                       "in_process.rms_vel_mps.ok": {"equals": True}, "in_process.max_abs_lat_m.ok": {"equals": True}}},
         {"name": "loss_and_crc", "description": "10 % of the state frames lost, 5 % with a corrupted CRC, from 5 s",
          "track": track, "duration": FAULT_S,
-         "faults": [{"type": "loss", "messages": STATE, "rate": 0.1, "start": 5.0, "seed": 1},
-                    {"type": "corrupt", "target": "checksum", "messages": STATE, "rate": 0.05, "start": 5.0,
-                     "seed": 2}],
+         "faults": [{"type": "loss", "messages": STATE, "rate": 0.1, "start": min(5.0, FAULT_S / 2), "seed": 1},
+                    {"type": "corrupt", "target": "checksum", "messages": STATE, "rate": 0.05,
+                     "start": min(5.0, FAULT_S / 2), "seed": 2}],
          "criteria": {"max_abs_lat_m": {"max": 2.0}, "safe_stop": {"equals": False}, "rejected.crc": {"min": 1},
                       "extrapolated_cycles": {"min": 1}}},
-        {"name": "policy_silent", "description": "the policy ECU goes silent at 10 s", "track": track,
-         "duration": FAULT_S, "faults": [{"type": "silence", "messages": ["WeightSelect"], "start": 10.0}],
+        {"name": "policy_silent", "description": f"the policy ECU goes silent at {SILENT_AT:g} s", "track": track,
+         "duration": FAULT_S, "faults": [{"type": "silence", "messages": ["WeightSelect"], "start": SILENT_AT}],
          "criteria": {"max_abs_lat_m": {"max": 2.0}, "safe_stop": {"equals": False}, "fallbacks": {"equals": 1}}},
     ]
 
