@@ -11,10 +11,11 @@ A segment that crosses the start/finish line is simulated once (:func:`wmpc_fmi.
 
 Use :class:`SegmentEvaluator` once per worker process and call :meth:`SegmentEvaluator.evaluate` for each
 θ: it loads the references and the plant once and gives every θ a new
-:class:`~wmpc_fmi.mpc.rti.RtiController` (about 65 ms). ``RtiController.reset`` leaves some solver state
-behind (a θ driven after another differs from the same θ driven first by about 1e-9 m per step, which the
-closed loop grows to 1e-4 m), so a fresh controller is what makes an evaluation independent of the worker's
-history: the same θ gives the same objectives in any worker, in any order, before and after ``--resume``.
+:class:`~wmpc_fmi.mpc.rti.RtiController` (about 65 ms) loaded from one library built per evaluator. Until
+commit f0f4dcb ``RtiController.reset`` left solver state behind (a θ driven after another differed from the
+same θ driven first by about 1e-9 m per step, which the closed loop grew to 1e-4 m); the fresh controller
+keeps an evaluation independent of the worker's history whatever the reset does: the same θ gives the same
+objectives in any worker, in any order, before and after ``--resume``.
 """
 
 from __future__ import annotations
