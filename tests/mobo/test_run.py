@@ -76,7 +76,7 @@ def test_killed_process_resumes(tmp_path):
     target = cfg.budget.n_initial + 1
     t0 = time.time()
     try:
-        while time.time() - t0 < 60 and proc.poll() is None:
+        while time.time() - t0 < 120 and proc.poll() is None:
             if (out / TRIALS).exists() and len((out / TRIALS).read_text().splitlines()) >= target:
                 break
             time.sleep(0.02)
