@@ -31,10 +31,10 @@ from xml.sax.saxutils import escape, quoteattr
 
 import casadi as ca
 import numpy as np
-import yaml
 
 from .. import __version__
 from ..common.build import cache_dir, compile_shared_library, source_hash
+from ..common.files import read_yaml_mapping
 from ..errors import ConfigError, FmuError
 from ..vehicle import (
     DERIVED_NAMES,
@@ -164,16 +164,6 @@ class FmuSpec:
         return {v.key: v for v in self.variables if v.group == group}
 
 
-def _read_yaml(path: Path) -> dict:
-    try:
-        raw = yaml.safe_load(path.read_text())
-    except (OSError, yaml.YAMLError) as exc:
-        raise ConfigError(f"{path}: cannot read: {exc}") from exc
-    if not isinstance(raw, dict):
-        raise ConfigError(f"{path}: expected a mapping at top level")
-    return raw
-
-
 def _variant_path(variant: str | Path) -> Path:
     p = Path(variant)
     if p.suffix in (".yaml", ".yml"):
@@ -196,13 +186,13 @@ def fmu_spec(vehicle: VehicleParams | None = None, options: FmuBuildOptions = Fm
     """
     vehicle = vehicle or load_vehicle_params()
     table_path = fmus_dir() / "variables.yaml"
-    table = _read_yaml(table_path)
+    table = read_yaml_mapping(table_path, "FMU variable table")
     problems: list[str] = []
     units = table.get("units") or {}
     variant, vpath = {}, None
     if options.variant is not None:
         vpath = _variant_path(options.variant)
-        variant = _read_yaml(vpath)
+        variant = read_yaml_mapping(vpath, "FMU variant")
         for k in set(variant) - {"model_name", "description", *GROUPS}:
             problems.append(f"{vpath}: unknown key '{k}'; valid: model_name, description, {', '.join(GROUPS)}")
     P = dict(zip(PLANT_PARAM_NAMES, param_vector(vehicle)))

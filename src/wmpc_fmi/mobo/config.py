@@ -259,13 +259,6 @@ def load_config(path: str | Path, *, smoke: bool | None = None) -> MoboConfig:
     Raises:
         ConfigError: unreadable file, invalid YAML, or an invalid configuration.
     """
-    import yaml
+    from ..common.files import read_yaml_mapping
 
-    path = Path(path)
-    try:
-        raw = yaml.safe_load(path.read_text())
-    except OSError as exc:
-        raise ConfigError(f"{path}: cannot read the configuration: {exc}") from exc
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"{path}: not valid YAML: {exc}") from exc
-    return config_from_dict(raw if raw is not None else {}, where=str(path), smoke=smoke)
+    return config_from_dict(read_yaml_mapping(path, "MOBO configuration"), where=str(path), smoke=smoke)

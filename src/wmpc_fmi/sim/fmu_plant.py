@@ -36,8 +36,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import yaml
 
+from ..common.files import read_yaml_mapping
 from ..errors import ConfigError, FmuError
 from ..vehicle import (
     DERIVED_NAMES,
@@ -108,11 +108,7 @@ class PlantMapping:
             ConfigError: unreadable file, or every problem of its structure at once.
         """
         path = Path(path)
-        try:
-            raw = yaml.safe_load(path.read_text())
-        except (OSError, yaml.YAMLError) as exc:
-            raise ConfigError(f"{path}: cannot read plant mapping: {exc}") from exc
-        return cls.from_dict(raw, source=str(path), base=path.parent)
+        return cls.from_dict(read_yaml_mapping(path, "plant mapping"), source=str(path), base=path.parent)
 
     @classmethod
     def from_dict(cls, raw, source: str = "<mapping>", base: Path | None = None) -> PlantMapping:
