@@ -429,12 +429,6 @@ class ExportedController(Controller):
             self.lib.wmpc_controller_free(self._ctx)
             self._ctx = None
 
-    def __del__(self):
-        try:
-            self.close()
-        except Exception:  # noqa: BLE001 - interpreter shutdown
-            pass
-
 
 def _spec_from_manifest(path: Path) -> OcpSpec:
     if not path.is_file():

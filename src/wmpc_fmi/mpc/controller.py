@@ -83,7 +83,13 @@ class Controller:
         self._reset()
 
     def close(self) -> None:
-        pass
+        """Free what the backend holds; safe to call twice."""
+
+    def __del__(self):
+        try:
+            self.close()
+        except Exception:  # noqa: BLE001 - interpreter shutdown
+            pass
 
     def __enter__(self):
         return self

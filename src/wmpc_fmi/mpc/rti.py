@@ -115,9 +115,3 @@ class RtiController(Controller):
         if self._ctx:
             self.lib.wmpc_free(self._ctx)
             self._ctx = None
-
-    def __del__(self):
-        try:
-            self.close()
-        except Exception:  # noqa: BLE001 - interpreter shutdown
-            pass
