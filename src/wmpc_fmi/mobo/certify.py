@@ -57,8 +57,8 @@ _PLANT = {}
 def _lap_worker(track: str, track_options: tuple, duration, limits: tuple, rows: list) -> list[dict]:
     """Drive each θ of ``rows`` for ``duration`` s from the start of ``track`` (one process's share).
 
-    Every set gets a new :class:`~wmpc_fmi.mpc.rti.RtiController` (``reset`` alone does not forget the
-    previous set, see :mod:`wmpc_fmi.mobo.evaluate`), so a set's result does not depend on the order."""
+    Every set gets a new :class:`~wmpc_fmi.mpc.rti.RtiController` (belt and braces since f0f4dcb made
+    ``reset`` complete, see :mod:`wmpc_fmi.mobo.evaluate`), so a set's result does not depend on the order."""
     from ..mpc.codegen import build
     from ..mpc.ocp import OcpSpec
     from ..mpc.rti import RtiController

@@ -223,7 +223,7 @@ class SegmentEvaluator:
         self._active = None
 
     def _fresh_controller(self) -> None:
-        """A new NMPC (see the module docstring: ``reset`` alone does not forget the previous θ)."""
+        """A new NMPC (see the module docstring: independent of the worker's history by construction)."""
         self.controller.close()
         self.controller = self._RtiController(library=self.library)
         self._loops = [None] * len(self.refs)
