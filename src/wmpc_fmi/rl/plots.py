@@ -92,6 +92,14 @@ def evaluation_figures(runs, rows, summary, ref, out: Path, *, prefix: str = "rl
         F = np.array([[r["rms_lat_m"], r["rms_vel_mps"]] for r in ok if r["name"] in front])
         sx, sy = _staircase(F, summary["ref_point"])
         ax.plot(sx, sy, "-", color="C0", alpha=0.5, lw=1, label="nominal front")
+    # the view: the catalog, the policies and the reference point; a far-off expert set is named, not drawn
+    pts = [Y] + [np.array([[row_by[n]["rms_lat_m"], row_by[n]["rms_vel_mps"]]]) for n in highlights if n != "expert"]
+    if summary.get("ref_point"):
+        pts.append(np.array([summary["ref_point"]]))
+    P = np.vstack(pts)
+    lo, hi = P.min(axis=0), P.max(axis=0)
+    pad = 0.08 * np.maximum(hi - lo, 1e-6)
+    lo, hi = lo - pad, hi + pad
     for n in highlights:
         r = row_by[n]
         c, m, s = style[n]
@@ -99,12 +107,18 @@ def evaluation_figures(runs, rows, summary, ref, out: Path, *, prefix: str = "rl
         lab = f"{'expert set (not in the catalog)' if n == 'expert' else n} (+{pol.get('exclusive_hv_pct', 0):.2f}% HV)"
         if not r["completed"]:
             lab += " [left the corridor]"
-        ax.scatter([r["rms_lat_m"]], [r["rms_vel_mps"]], c=c, marker=m, s=s, label=lab, zorder=5)
+        y = np.array([r["rms_lat_m"], r["rms_vel_mps"]])
+        if n == "expert" and (np.any(y < lo) or np.any(y > hi)):
+            ax.scatter([], [], c=c, marker=m, s=s, label=f"{lab}: off the view at ({y[0]:.3g} m, {y[1]:.3g} m/s)")
+            continue
+        ax.scatter([y[0]], [y[1]], c=c, marker=m, s=s, label=lab, zorder=5)
+    ax.set_xlim(lo[0], hi[0])
+    ax.set_ylim(lo[1], hi[1])
     ax.set_xlabel("RMS lateral deviation [m]")
     ax.set_ylabel("RMS velocity deviation [m/s]")
     ax.set_title(f"{ref.name}: {summary['duration_s']:.0f} s lap")
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=7, loc="upper right")
+    ax.legend(fontsize=7, loc="best")
     fig.tight_layout()
     paths.append(out / f"{prefix}scatter.png")
     fig.savefig(paths[-1], dpi=130)
