@@ -57,7 +57,8 @@ def main(argv=None) -> int:
     from .sim import make_plant, run_lap
     from .sim.plot import plot_lap
 
-    ref = load_track(args.track)
+    # the catalog is safe where it was certified: its speed-profile usage (0.85 for the shipped one)
+    ref = load_track(args.track, **cat.track_options)
     plant = make_plant("fmu", fmu_path=fmu)
     with ExportedController.load(pkg) as ctrl:
         log = run_lap(ref, ctrl, plant, duration=args.duration)

@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import ConfigError
+from ..errors import ConfigError, WmpcError
 from ..vehicle import SIM_DT, gg_ratio
 from .bus import BusConfig, bus_load
 from .codec import Codec
@@ -173,17 +173,14 @@ def load_reference(track, options: dict | None = None):
 
 def track_options(config: SilConfig, package) -> dict:
     """The track options of a run: the configured ones, or those the package's catalog was certified with."""
-    import json
+    from ..mpc.catalog import Catalog
 
     if config.track_options != "catalog":
         return dict(config.track_options)
     try:
-        prov = json.loads((Path(package) / "catalog.json").read_text()).get("provenance") or {}
-    except (OSError, ValueError):
+        return Catalog.load(Path(package) / "catalog.json").track_options
+    except WmpcError:
         return {}
-    opts = (prov.get("certification") or {}).get("track_options") or (prov.get("config") or {}).get(
-        "track_options") or {}
-    return {k: float(v) for k, v in opts.items() if k in ("usage_lat", "usage_lon")}
 
 
 def run_sil(config: SilConfig, *, fmu, package, out: str | Path | None = None, keep_messages: bool = False,

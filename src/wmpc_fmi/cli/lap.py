@@ -23,6 +23,10 @@ def register(sub) -> None:
                    help="in-process plant or the project's plant FMU stepped by fmpy")
     p.add_argument("--plant-fmu", help="your own FMI 2.0 co-simulation plant FMU (needs --plant-map)")
     p.add_argument("--plant-map", help="YAML mapping your FMU's variables to the controller's signals")
+    p.add_argument("--usage-lat", type=float, default=None,
+                   help="lateral g-g-v usage of computed speed profiles (default: what --catalog was certified "
+                        "with, else 1.0; files with their own speed keep it)")
+    p.add_argument("--usage-lon", type=float, default=None, help="longitudinal usage, as --usage-lat")
     p.add_argument("--out", default="out/lap", help="output folder")
     p.add_argument("--plot", action="store_true", help="write lap.png")
     p.set_defaults(func=run)
@@ -33,14 +37,14 @@ def _theta(args):
     from ..mpc.ocp import THETA_EXPERT, parse_theta
 
     if args.theta:
-        return parse_theta(args.theta), {"theta": args.theta}
+        return parse_theta(args.theta), {"theta": args.theta}, {}
     if args.catalog:
         cat = Catalog.load(args.catalog)
         k = cat.default if args.set is None else args.set
-        return cat[k], {"catalog": str(args.catalog), "set": k, "catalog_hash": cat.content_hash}
+        return cat[k], {"catalog": str(args.catalog), "set": k, "catalog_hash": cat.content_hash}, cat.track_options
     if args.set is not None:
         raise ConfigError("--set needs --catalog")
-    return THETA_EXPERT, {"theta": "expert"}
+    return THETA_EXPERT, {"theta": "expert"}, {}
 
 
 def run(args) -> int:
@@ -49,8 +53,11 @@ def run(args) -> int:
     from ..sim.plot import plot_lap
     from ..track import load_track
 
-    ref = load_track(args.track)
-    theta, origin = _theta(args)
+    theta, origin, track_opts = _theta(args)
+    for key in ("usage_lat", "usage_lon"):
+        if getattr(args, key) is not None:
+            track_opts[key] = getattr(args, key)
+    ref = load_track(args.track, **track_opts)
     spec = OcpSpec()
     if args.solver == "rti":
         from ..mpc.rti import RtiController as Ctrl
@@ -72,7 +79,7 @@ def run(args) -> int:
     plant.close()
     summary = log.summary()
     summary.update({"track": ref.name, "solver": args.solver, "plant": plant_name, "theta": [float(v) for v in theta],
-                    "duration_s": args.duration, "total_wall_s": time.perf_counter() - t0, **origin})
+                    "duration_s": args.duration, "track_options": track_opts, "total_wall_s": time.perf_counter() - t0, **origin})
     (out / "summary.json").write_text(json.dumps(summary, indent=1))
     log.to_npz(out / "log.npz")
     if args.plot:

@@ -94,6 +94,19 @@ class Catalog:
         """First 32 bits of the content hash (the CAN frame and the C header carry it)."""
         return int(self.content_hash[:8], 16)
 
+    @property
+    def track_options(self) -> dict:
+        """Speed-profile usage factors (``usage_lat``, ``usage_lon``) the catalog was certified with.
+
+        A catalog is safe under the conditions it was certified in: the shipped one on the built-in tracks
+        at 85 % of the g-g-v limits. Laps, RL and SIL with it load computed speed profiles with these
+        factors. ``{}`` when the provenance records none (e.g. a CSV catalog).
+        """
+        prov = self.provenance or {}
+        opts = (prov.get("certification") or {}).get("track_options") or (prov.get("config") or {}).get(
+            "track_options") or {}
+        return {k: float(v) for k, v in opts.items() if k in ("usage_lat", "usage_lon")}
+
     def subset(self, keep) -> Catalog:
         """Catalog of the sets in ``keep`` (indices); the default moves with its set or becomes 0."""
         keep = [int(i) for i in keep]
