@@ -62,7 +62,25 @@ def test_certify_flags_failing_sets():
     assert rows[0] == rows[1], "a set's lap does not depend on the set before it"
 
 
+def test_certify_from_several_starts():
+    """--starts K: each set drives from K evenly spaced points; every start is a certification case."""
+    from wmpc_fmi.mobo.certify import start_index
+    from wmpc_fmi.track import load_track
+
+    ref = load_track("oval")
+    idx = [start_index(ref, k, 3) for k in range(3)]
+    assert idx[0] == 0 and idx == sorted(set(idx)) and idx[-1] < len(ref.s)
+    cat = Catalog(THETA_EXPERT[None], 0, ("expert",))
+    full, safe = certify_catalog(cat, CertifyOptions(tracks=("oval",), duration=2.0, starts=3))
+    cert = full.objectives[0]["certification"]
+    assert sorted(cert) == ["oval@0", "oval@1", "oval@2"]
+    assert [cert[f"oval@{k}"]["start_index"] for k in range(3)] == idx
+    assert safe.provenance["certification"]["starts"] == 3
+
+
 def test_certify_bad_input(tmp_path):
+    with pytest.raises(ConfigError, match="--starts must be >= 1"):
+        CertifyOptions(starts=0)
     with pytest.raises(ConfigError, match="--duration must be > 0"):
         CertifyOptions(duration=0)
     with pytest.raises(ConfigError, match="at least one --track"):

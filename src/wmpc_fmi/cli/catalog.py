@@ -16,7 +16,8 @@ def _command(args: argparse.Namespace) -> str:
         for t in args.track:
             parts += ["--track", t]
         for flag, v in (("--duration", args.duration), ("--usage-lat", args.usage_lat),
-                        ("--usage-lon", args.usage_lon), ("--workers", args.workers), ("--report", args.report)):
+                        ("--usage-lon", args.usage_lon), ("--starts", args.starts), ("--workers", args.workers),
+                        ("--report", args.report)):
             if v is not None:
                 parts += [flag, str(v)]
     return "wmpc catalog " + " ".join(shlex.quote(p) for p in [*parts, "-o", str(args.output)])
@@ -39,7 +40,8 @@ def _certify(args: argparse.Namespace) -> int:
 
     cat = Catalog.load(args.catalog)
     topt = {k: v for k, v in (("usage_lat", args.usage_lat), ("usage_lon", args.usage_lon)) if v is not None}
-    opts = CertifyOptions(tracks=tuple(args.track), duration=args.duration, track_options=topt, workers=args.workers)
+    opts = CertifyOptions(tracks=tuple(args.track), duration=args.duration, track_options=topt, workers=args.workers,
+                          starts=args.starts)
     full, safe = certify_catalog(cat, opts, command=_command(args))
     safe.save(args.output)
     if args.report:
@@ -116,6 +118,8 @@ def register(subparsers) -> None:
     cer.add_argument("--duration", type=float, help="seconds per lap (default: one lap at reference speed + 2%%)")
     cer.add_argument("--usage-lat", type=float, help="lateral g-g usage of computed speed profiles (0, 1]")
     cer.add_argument("--usage-lon", type=float, help="longitudinal g-g usage of computed speed profiles (0, 1]")
+    cer.add_argument("--starts", type=int, default=1,
+                     help="laps per track from this many evenly spaced points (default 1: the lap start)")
     cer.add_argument("--workers", type=int, default=1, help="processes (default 1)")
     cer.add_argument("--report", help="also write the full catalog with every set's flags and metrics")
     cer.add_argument("-o", "--output", required=True, help="safe catalog JSON to write")

@@ -31,6 +31,9 @@ class CertifyOptions:
         max_gg_ratio: combined-acceleration ratio limit.
         track_options: keyword arguments of :func:`wmpc_fmi.track.load_track`.
         workers: processes (1: in this process).
+        starts: laps per track, from this many evenly spaced reference points (1: the lap start only).
+            A set must pass from every start: RL episodes and a car joining the loop mid-lap start anywhere,
+            and a set can fail from a start at speed that a lap from the start line never meets.
     """
 
     tracks: tuple = ("tech", "flow", "oval")
@@ -39,6 +42,7 @@ class CertifyOptions:
     max_gg_ratio: float = 1.02
     track_options: tuple = ()
     workers: int = 1
+    starts: int = 1
 
     def __post_init__(self):
         if not self.tracks:
@@ -49,12 +53,23 @@ class CertifyOptions:
             raise ConfigError(f"certify: --duration must be > 0 s, got {self.duration}")
         if int(self.workers) < 1:
             raise ConfigError(f"certify: --workers must be >= 1, got {self.workers}")
+        if int(self.starts) < 1:
+            raise ConfigError(f"certify: --starts must be >= 1, got {self.starts}")
+
+    def cases(self) -> list[tuple[str, int]]:
+        """``(track, k)`` for each certification lap, ``k`` the start's number of ``starts``."""
+        return [(t, k) for t in self.tracks for k in range(int(self.starts))]
 
 
 _PLANT = {}
 
 
-def _lap_worker(track: str, track_options: tuple, duration, limits: tuple, rows: list) -> list[dict]:
+def start_index(ref, k: int, starts: int) -> int:
+    """Reference point of start ``k`` of ``starts`` evenly spaced along ``ref``."""
+    return int(k * len(ref.s) // max(1, int(starts)))
+
+
+def _lap_worker(track: str, track_options: tuple, duration, limits: tuple, rows: list, start: tuple = (0, 1)) -> list[dict]:
     """Drive each θ of ``rows`` for ``duration`` s from the start of ``track`` (one process's share).
 
     Every set gets a new :class:`~wmpc_fmi.mpc.rti.RtiController` (belt and braces since f0f4dcb made
@@ -75,12 +90,12 @@ def _lap_worker(track: str, track_options: tuple, duration, limits: tuple, rows:
     for theta in rows:
         ctrl = RtiController(theta=theta, library=_PLANT["library"])
         try:
-            log = run_lap(ref, ctrl, _PLANT["plant"], duration=T,
+            log = run_lap(ref, ctrl, _PLANT["plant"], duration=T, start_index=start_index(ref, *start),
                           stop=StopRule(max_lat_dev=limits[0], max_gg_ratio=limits[1]))
         finally:
             ctrl.close()
         d = log.summary(max_lat_dev=limits[0], max_gg_ratio=limits[1])
-        out.append({"track": track, "duration_s": T, "rms_lat_m": d["rms_lat_m"], "max_abs_lat_m": d["max_abs_lat_m"],
+        out.append({"track": track, "start_index": start_index(ref, *start), "duration_s": T, "rms_lat_m": d["rms_lat_m"], "max_abs_lat_m": d["max_abs_lat_m"],
                     "rms_vel_mps": d["rms_vel_mps"], "max_gg_ratio": d["max_gg_ratio"],
                     "solver_failures": d["solver_failures"], "stopped_early": d["stopped_early"],
                     "feasible": bool(d["feasible"]), "driven_s": float(len(log.t) * SIM_DT),
@@ -89,7 +104,8 @@ def _lap_worker(track: str, track_options: tuple, duration, limits: tuple, rows:
 
 
 def nominal_laps(theta: np.ndarray, track: str, *, duration: float | None = 110.0, track_options: dict | None = None,
-                 max_lat_dev: float = 2.0, max_gg_ratio: float = 1.02, workers: int = 1) -> list[dict]:
+                 max_lat_dev: float = 2.0, max_gg_ratio: float = 1.02, workers: int = 1,
+                 start: tuple[int, int] = (0, 1)) -> list[dict]:
     """Drive each weight set of ``theta`` ``(n, 7)`` as a nominal NMPC from the start of ``track``.
 
     Args:
@@ -100,6 +116,7 @@ def nominal_laps(theta: np.ndarray, track: str, *, duration: float | None = 110.
         max_lat_dev: stop and label infeasible above this lateral deviation [m].
         max_gg_ratio: stop and label infeasible above this combined-acceleration ratio.
         workers: processes.
+        start: ``(k, starts)``: drive from start ``k`` of ``starts`` evenly spaced points (default: point 0).
 
     Returns:
         One metrics dict per set (rms_lat_m, max_abs_lat_m, rms_vel_mps, max_gg_ratio, feasible, ...).
@@ -114,11 +131,11 @@ def nominal_laps(theta: np.ndarray, track: str, *, duration: float | None = 110.
     limits = (float(max_lat_dev), float(max_gg_ratio))
     workers = max(1, min(int(workers), len(rows)))
     if workers == 1:
-        return _lap_worker(track, topt, duration, limits, rows)
+        return _lap_worker(track, topt, duration, limits, rows, start)
     chunks = [rows[i::workers] for i in range(workers)]
     with ProcessPoolExecutor(workers) as pool:
         parts = list(pool.map(_lap_worker, [track] * workers, [topt] * workers, [duration] * workers,
-                              [limits] * workers, chunks))
+                              [limits] * workers, chunks, [start] * workers))
     out = [None] * len(rows)
     for w, part in enumerate(parts):
         for j, rec in enumerate(part):
@@ -143,18 +160,21 @@ def certify_catalog(catalog, opts: CertifyOptions, *, command: str = ""):
     """
     from ..mpc.catalog import Catalog
 
-    results = {t: nominal_laps(catalog.theta, t, duration=opts.duration, track_options=dict(opts.track_options),
-                               max_lat_dev=opts.max_lat_dev, max_gg_ratio=opts.max_gg_ratio, workers=opts.workers)
-               for t in opts.tracks}
-    ok = [all(results[t][i]["feasible"] for t in opts.tracks) for i in range(len(catalog))]
+    cases = {(t if opts.starts == 1 else f"{t}@{k}"): (t, k) for t, k in opts.cases()}
+    results = {name: nominal_laps(catalog.theta, t, duration=opts.duration, track_options=dict(opts.track_options),
+                                  max_lat_dev=opts.max_lat_dev, max_gg_ratio=opts.max_gg_ratio, workers=opts.workers,
+                                  start=(k, opts.starts))
+               for name, (t, k) in cases.items()}
+    ok = [all(results[c][i]["feasible"] for c in cases) for i in range(len(catalog))]
     objectives = []
     for i in range(len(catalog)):
         base = dict(catalog.objectives[i] or {})
-        base["certification"] = {t: results[t][i] for t in opts.tracks}
+        base["certification"] = {c: results[c][i] for c in cases}
         objectives.append(base)
     prov = {**catalog.provenance, "certification": {"tracks": list(opts.tracks), "duration_s": opts.duration,
                                                     "max_lat_dev": opts.max_lat_dev, "max_gg_ratio": opts.max_gg_ratio,
                                                     "track_options": dict(opts.track_options),
+                                                    "starts": int(opts.starts),
                                                     "passed": int(sum(ok)), "failed": int(len(ok) - sum(ok)),
                                                     "command": command}}
     full = Catalog(catalog.theta, catalog.default, catalog.origin, tuple(objectives), prov, tuple(ok), catalog.source)
@@ -163,12 +183,12 @@ def certify_catalog(catalog, opts: CertifyOptions, *, command: str = ""):
         raise ConfigError(f"certify: no set of the catalog passes on {list(opts.tracks)}")
     for i, good in enumerate(ok):
         if not good:
-            bad = [f"{t}: {_why(results[t][i])}" for t in opts.tracks if not results[t][i]["feasible"]]
+            bad = [f"{c}: {_why(results[c][i])}" for c in cases if not results[c][i]["feasible"]]
             logger.warning("set %d fails: %s", i, "; ".join(bad))
     safe = full.subset(keep)
     if catalog.default not in keep:
         # the default failed: the best remaining trade-off on the certification laps
-        m = np.array([[results[t][i]["rms_lat_m"] / 0.4 + results[t][i]["rms_vel_mps"] / 1.0 for t in opts.tracks]
+        m = np.array([[results[c][i]["rms_lat_m"] / 0.4 + results[c][i]["rms_vel_mps"] / 1.0 for c in cases]
                       for i in keep]).mean(1)
         safe = Catalog(safe.theta, int(np.argmin(m)), safe.origin, safe.objectives, safe.provenance, safe.certified)
         logger.warning("the default set %d failed certification; new default: set %d of the safe catalog",
