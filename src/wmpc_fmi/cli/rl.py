@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import time
 from pathlib import Path
 
 
@@ -68,31 +67,9 @@ def _export(args: argparse.Namespace) -> int:
 
 def _bench(args: argparse.Namespace) -> int:
     """Env throughput in this process (one core): env steps/s and closed-loop sim steps/s."""
-    import numpy as np
+    from ..rl.bench import env_throughput
 
-    from ..rl.config import EnvOptions
-    from ..rl.env import WmpcEnv
-
-    env = WmpcEnv(EnvOptions(tracks=tuple(args.tracks)), args.catalog)
-    rng = np.random.default_rng(0)
-    env.reset(seed=0)
-    env.step(0)  # build and warm up
-    n_env = n_sim = 0
-    t0 = time.perf_counter()
-    sim_s = 0.0
-    while n_env < args.steps:
-        _, _, term, trunc, _ = env.step(int(rng.integers(env.action_space.n)))
-        n_env += 1
-        n_sim += len(env.last_log.s)
-        sim_s += env.last_log.wall_s
-        if term or trunc:
-            env.reset()
-    wall = time.perf_counter() - t0
-    env.close()
-    res = {"env_steps": n_env, "sim_steps": n_sim, "wall_s": wall, "env_steps_per_s": n_env / wall,
-           "sim_steps_per_s": n_sim / wall, "closed_loop_only_sim_steps_per_s": n_sim / sim_s,
-           "ms_per_env_step": 1e3 * wall / n_env, "tracks": list(args.tracks)}
-    print(json.dumps(res, indent=1))
+    print(json.dumps(env_throughput(args.steps, tracks=tuple(args.tracks), catalog=args.catalog), indent=1))
     return 0
 
 
