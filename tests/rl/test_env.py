@@ -125,3 +125,16 @@ def test_bad_options(small_catalog):
     env = WmpcEnv(EnvOptions(tracks=("oval",)), small_catalog)
     with pytest.raises(ConfigError, match="not one of"):
         env.reset(options={"track": "tech"})
+
+
+def test_warns_when_the_profile_differs_from_the_catalogs_certification(small_catalog, caplog):
+    import dataclasses
+
+    cat = dataclasses.replace(small_catalog, provenance={"certification": {"track_options": {"usage_lat": 0.85,
+                                                                                            "usage_lon": 0.85}}})
+    with caplog.at_level("WARNING", logger="wmpc_fmi.rl.env"):
+        WmpcEnv(EnvOptions(tracks=("oval",)), cat)
+    assert not caplog.records
+    with caplog.at_level("WARNING", logger="wmpc_fmi.rl.env"):
+        WmpcEnv(EnvOptions(tracks=("oval",), usage_lat=1.0, usage_lon=1.0), cat)
+    assert "certified at" in caplog.text

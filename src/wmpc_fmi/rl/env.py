@@ -115,6 +115,11 @@ class WmpcEnv(gym.Env):
         super().__init__()
         self.options = options or EnvOptions()
         self.catalog = resolve_catalog(catalog)
+        certified = self.catalog.track_options
+        used = {"usage_lat": self.options.usage_lat, "usage_lon": self.options.usage_lon}
+        if certified and any(abs(certified[k] - used[k]) > 1e-9 for k in certified):
+            logger.warning("env: speed profiles at %s, but the catalog %s was certified at %s; its sets may "
+                           "leave the corridor (docs/rl.md)", used, self.catalog.source or "", certified)
         if references is None:
             refs = []
             for name in self.options.tracks:
