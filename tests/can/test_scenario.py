@@ -48,13 +48,13 @@ criteria:
                  "faults[0]", "Nope", "criteria.max_lateral: unknown metric", "unknown comparison 'below'",
                  "criteria.max_abs_lat_m.max: 'two' must be a number"):
         assert part in msg, part
-    with pytest.raises(ConfigError, match="no such scenario"):
+    with pytest.raises(ConfigError, match="scenario: no such file"):
         load_scenario(tmp_path / "none.yaml")
     (tmp_path / "list.yaml").write_text("- 1\n- 2\n")
     with pytest.raises(ConfigError, match="a scenario is a mapping"):
         load_scenario(tmp_path / "list.yaml")
     (tmp_path / "broken.yaml").write_text("a: [1, 2\n")
-    with pytest.raises(ConfigError, match="not a readable YAML"):
+    with pytest.raises(ConfigError, match="scenario is not valid YAML"):
         load_scenario(tmp_path / "broken.yaml")
     with pytest.raises(ConfigError, match="need compare_in_process: true"):
         scenario_from_dict({"criteria": {"in_process.rms_lat_m.rel_diff": {"abs_max": 0.05}}})

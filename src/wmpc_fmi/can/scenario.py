@@ -33,8 +33,7 @@ import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
-import yaml
-
+from ..common.files import read_yaml_mapping
 from ..errors import ConfigError
 from .bus import BusConfig
 from .dbc import REQUIRED
@@ -134,14 +133,7 @@ def load_scenario(path: str | Path, **overrides) -> Scenario:
             file and field).
     """
     path = Path(path)
-    try:
-        raw = yaml.safe_load(path.read_text())
-    except FileNotFoundError:
-        raise ConfigError(f"{path}: no such scenario file") from None
-    except (OSError, yaml.YAMLError) as exc:
-        raise ConfigError(f"{path}: not a readable YAML file: {exc}") from exc
-    if not isinstance(raw, dict):
-        raise ConfigError(f"{path}: a scenario is a mapping of {sorted(SCENARIO_KEYS)}, got {type(raw).__name__}")
+    raw = read_yaml_mapping(path, "scenario")
     over = {k: v for k, v in overrides.items() if v is not None}
     if isinstance(over.get("bus"), dict) and isinstance(raw.get("bus"), dict):
         over["bus"] = {**raw["bus"], **over["bus"]}

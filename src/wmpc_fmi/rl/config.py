@@ -15,8 +15,7 @@ from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
-import yaml
-
+from ..common.files import read_yaml_mapping
 from ..errors import ConfigError
 from ..vehicle import SIM_DT
 
@@ -386,13 +385,7 @@ def load_config(path: str | Path, *, smoke: bool | None = None, **overrides: Any
         ConfigError: unreadable file, bad YAML, unknown keys, wrong types or ranges.
     """
     path = Path(path)
-    try:
-        raw = yaml.safe_load(path.read_text())
-    except OSError as exc:
-        raise ConfigError(f"{path}: cannot read: {exc}") from exc
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"{path}: not valid YAML: {exc}") from exc
-    cfg = config_from_dict(raw or {}, source=str(path), smoke=smoke)
+    cfg = config_from_dict(read_yaml_mapping(path, "RL configuration"), source=str(path), smoke=smoke)
     if overrides:
         try:
             cfg = dataclasses.replace(cfg, **overrides)
@@ -414,12 +407,7 @@ def run_config(policy_path: str | Path) -> tuple[EnvOptions | None, str | None]:
     for folder in (p.parent, p.parent.parent):
         f = folder / "config.yaml"
         if f.is_file():
-            try:
-                raw = yaml.safe_load(f.read_text()) or {}
-            except yaml.YAMLError as exc:
-                raise ConfigError(f"{f}: not valid YAML: {exc}") from exc
-            if not isinstance(raw, dict):
-                raise ConfigError(f"{f}: expected a mapping at the top level")
+            raw = read_yaml_mapping(f, "RL run configuration")
             cat_hash = raw.pop("catalog_hash", None)
             raw.pop("catalog_source", None)
             return config_from_dict(raw, source=str(f), smoke=False).env, cat_hash
