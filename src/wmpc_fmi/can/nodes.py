@@ -140,6 +140,22 @@ class Node:
         self.transmit(self.codec.encode(message, signals, c, timestamp=self.t))
         self.tx[message] += 1
 
+    def valid_frames(self, k: int):
+        """The frames received since the last cycle that pass their E2E check, as ``(message, signals)``.
+
+        ``self.rx`` maps the message names this node listens to onto their receivers; other messages are
+        ignored, and frames that fail the check are counted in ``self.rejected`` by reason.
+        """
+        for msg in drain(self.bus):
+            name = self.codec.name_of(msg.arbitration_id)
+            if name not in self.rx:
+                continue
+            fr = self.rx[name].check(msg, k)
+            if not fr.status.ok:
+                self.rejected[REASON[fr.status]] += 1
+                continue
+            yield name, fr.signals
+
     def close(self) -> None:
         self.bus.shutdown()
 
@@ -270,18 +286,11 @@ class ControllerNode(Node):
     # -- 1. inputs
     def _receive(self, k: int) -> dict:
         fresh = {}
-        for msg in drain(self.bus):
-            name = self.codec.name_of(msg.arbitration_id)
-            if name not in self.rx:
-                continue
-            fr = self.rx[name].check(msg, k)
-            if not fr.status.ok:
-                self.rejected[REASON[fr.status]] += 1
-                continue
+        for name, signals in self.valid_frames(k):
             if name == "WeightSelect":
-                self._on_select(fr.signals, k)
+                self._on_select(signals, k)
             else:
-                fresh[name] = fr.signals
+                fresh[name] = signals
         return fresh
 
     def _on_select(self, sig: dict, k: int) -> None:
@@ -465,18 +474,11 @@ class PolicyNode(Node):
         return Normalisation.from_options(o.observation, o.reward)(raw)
 
     def step(self, k: int) -> None:
-        for msg in drain(self.bus):
-            name = self.codec.name_of(msg.arbitration_id)
-            if name not in self.rx:
-                continue
-            fr = self.rx[name].check(msg, k)
-            if not fr.status.ok:
-                self.rejected[REASON[fr.status]] += 1
-                continue
-            self.last[name] = fr.signals
+        for name, signals in self.valid_frames(k):
+            self.last[name] = signals
             if name == "NmpcStatus":
-                self.lat.append(fr.signals["LatDev"])
-                self.vel.append(fr.signals["VelDev"])
+                self.lat.append(signals["LatDev"])
+                self.vel.append(signals["VelDev"])
         if k % self.switch_cycles:
             return
         obs = self.observe()

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import ParameterError
-from .ocp import THETA_BOUNDS, THETA_EXPERT, THETA_NAMES
+from .ocp import THETA_BOUNDS, THETA_EXPERT, THETA_NAMES, theta_problems
 
 FORMAT = "wmpc-catalog/1"
 
@@ -56,13 +56,7 @@ class Catalog:
             raise ParameterError(f"{where}: θ table must have 7 columns {THETA_NAMES}, got shape {th.shape}")
         if len(th) == 0:
             raise ParameterError(f"{where}: catalog has no sets")
-        problems = []
-        for i, row in enumerate(th):
-            for name, v, (lo, hi) in zip(THETA_NAMES, row, THETA_BOUNDS):
-                if not np.isfinite(v):
-                    problems.append(f"set {i}: {name}={v} is not finite")
-                elif v < lo - 1e-9 or v > hi + 1e-9:
-                    problems.append(f"set {i}: {name}={v:g} outside [{lo:g}, {hi:g}]")
+        problems = [f"set {i}: {p}" for i, row in enumerate(th) for p in theta_problems(row)]
         if problems:
             raise ParameterError(f"{where}: " + "; ".join(problems[:20]) + (" ..." if len(problems) > 20 else ""))
         if not 0 <= int(self.default) < len(th):

@@ -43,15 +43,21 @@ def validate_theta(theta, *, bounds: np.ndarray = THETA_BOUNDS, where: str = "th
         raise ParameterError(f"{where}: cannot read {theta!r} as 7 numbers {THETA_NAMES}") from exc
     if th.shape != (7,):
         raise ParameterError(f"{where}: expected 7 values {THETA_NAMES}, got {th.size}")
+    problems = theta_problems(th, bounds)
+    if problems:
+        raise ParameterError(f"{where}: " + "; ".join(problems))
+    return th
+
+
+def theta_problems(theta: np.ndarray, bounds: np.ndarray = THETA_BOUNDS) -> list[str]:
+    """What is wrong with a weight vector ``(7,)``: one line per value that is not finite or out of bounds."""
     problems = []
-    for name, value, (lo, hi) in zip(THETA_NAMES, th, bounds):
+    for name, value, (lo, hi) in zip(THETA_NAMES, theta, bounds):
         if not np.isfinite(value):
             problems.append(f"{name}={value} is not finite")
         elif value < lo - 1e-9 or value > hi + 1e-9:
             problems.append(f"{name}={value:g} outside [{lo:g}, {hi:g}]")
-    if problems:
-        raise ParameterError(f"{where}: " + "; ".join(problems))
-    return th
+    return problems
 
 
 def parse_theta(text: str) -> np.ndarray:
