@@ -8,6 +8,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ..common.figures import save_figure
+
 
 def _plt():
     import matplotlib
@@ -44,13 +46,7 @@ def plot_timeline(trace: dict, lat_dev, path: str | Path, *, title: str = "", fa
     ax[3].plot(t, trace["stale_cycles"], label="stale cycles", alpha=0.8)
     ax[3].legend(loc="upper left", fontsize=8)
     ax[3].set_xlabel("t [s]")
-    fig.suptitle(title)
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path, title=title, dpi=100)
 
 
 def plot_sil(result, out: str | Path, *, title: str = "", faults=()) -> list[Path]:
@@ -106,10 +102,4 @@ def plot_replay(decoded: dict, path: str | Path, *, title: str = "") -> Path:
     ax[1, 2].set_title("NmpcDiag")
     for a in ax.flat[1:]:
         a.set_xlabel("t [s]")
-    fig.suptitle(title)
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path, title=title, dpi=100)

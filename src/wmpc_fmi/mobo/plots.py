@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..common.figures import save_figure
 from .evaluate import GROUPS
 
 
@@ -71,10 +72,7 @@ def plot_run(run_dir, prefix, *, catalog=None, baseline=None) -> list[Path]:
         ax.set_title(f"{g} segments ({summary.get('name', run_dir.name)})")
         ax.legend(fontsize=8)
         ax.grid(alpha=0.3)
-    fig.tight_layout()
-    p = prefix.with_name(prefix.name + "_fronts.png")
-    fig.savefig(p, dpi=120)
-    plt.close(fig)
+    p = save_figure(fig, prefix.with_name(prefix.name + "_fronts.png"), dpi=120)
     out.append(p)
 
     runs = [(summary.get("strategy", "run"), run_dir)]
@@ -96,9 +94,6 @@ def plot_run(run_dir, prefix, *, catalog=None, baseline=None) -> list[Path]:
         ax.set_ylabel("hypervolume")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
-    fig.tight_layout()
-    p = prefix.with_name(prefix.name + "_hypervolume.png")
-    fig.savefig(p, dpi=120)
-    plt.close(fig)
+    p = save_figure(fig, prefix.with_name(prefix.name + "_hypervolume.png"), dpi=120)
     out.append(p)
     return out

@@ -6,6 +6,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ..common.figures import save_figure
+
 
 def plot_lap(log, ref, path: str | Path, *, title: str = "") -> Path:
     """Write a 2 x 2 figure of a :class:`~wmpc_fmi.sim.lap.LapLog` on its reference to ``path``."""
@@ -55,10 +57,4 @@ def plot_lap(log, ref, path: str | Path, *, title: str = "") -> Path:
     a.set_xlabel("a_y / a_y,max")
     a.set_ylabel("a_x / a_x,max")
     a.set_title(f"g-g (max ratio {np.max(log.gg_ratio):.3f})")
-    fig.suptitle(title or ref.name)
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path, title=title or ref.name, dpi=110)
