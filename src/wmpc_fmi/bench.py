@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import importlib.util
+import shutil
 import subprocess
 import sys
 import time
@@ -16,6 +17,7 @@ from pathlib import Path
 #: name -> (module, arguments); a module that is not part of the tree is skipped.
 BENCHMARKS = {
     "nmpc": ("wmpc_fmi.mpc.bench", ["all"]),
+    "nmpc_profile": ("wmpc_fmi.mpc.bench", ["profile"]),  # instructions per step; needs valgrind
     "fmu_plant": ("wmpc_fmi.export.fmu_bench", []),
     "controller_export": ("wmpc_fmi.export.controller_bench", []),
     "rl_env": ("wmpc_fmi.rl.bench", []),
@@ -36,8 +38,11 @@ def main(argv=None) -> int:
         if importlib.util.find_spec(module) is None:
             print(f"[bench] {name}: {module} not present, skipped")
             continue
+        if name == "nmpc_profile" and shutil.which("valgrind") is None:
+            print(f"[bench] {name}: valgrind not installed, skipped")
+            continue
         cmd = [sys.executable, "-m", module, *extra]
-        if name == "nmpc":
+        if name.startswith("nmpc"):
             cmd += ["--out", str(args.out)]
         print(f"[bench] {name}: {' '.join(cmd)}", flush=True)
         t0 = time.perf_counter()
