@@ -53,13 +53,19 @@ def test_out_of_bounds_theta_rejected_and_kept(ctrl):
     np.testing.assert_allclose(ctrl.theta, before)
 
 
-def test_nan_state_gives_fallback_not_crash(oval, ctrl):
-    loop = ClosedLoop(oval, ctrl, CasadiPlant())
+def _running(ref, ctrl):
+    """The measured NMPC state after 50 closed-loop steps on ``ref`` and a good step from it."""
+    loop = ClosedLoop(ref, ctrl, CasadiPlant())
     loop.reset(0)
     loop.run(50)
     x = np.r_[loop.plant.x, loop.a]
     good = ctrl.step(x)
     assert good.status.ok
+    return x, good
+
+
+def test_nan_state_gives_fallback_not_crash(oval, ctrl):
+    x, good = _running(oval, ctrl)
     bad = x.copy()
     bad[3] = np.nan
     rec = ctrl.step(bad)
@@ -74,12 +80,7 @@ def test_nan_state_gives_fallback_not_crash(oval, ctrl):
 def test_infeasible_qp_gives_fallback_not_crash(oval, ctrl):
     """A measured acceleration far above the hard limit cannot be brought back within the jerk bound by
     the first interval: the QP is infeasible. The step must report it and follow the last plan."""
-    loop = ClosedLoop(oval, ctrl, CasadiPlant())
-    loop.reset(0)
-    loop.run(50)
-    x = np.r_[loop.plant.x, loop.a]
-    good = ctrl.step(x)
-    assert good.status.ok
+    x, good = _running(oval, ctrl)
     bad = x.copy()
     bad[7] = 30.0  # a [m/s^2], limit +2.5, jerk >= -8 m/s^3
     rec = ctrl.step(bad)
