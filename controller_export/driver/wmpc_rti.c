@@ -6,11 +6,14 @@
  * wrong solutions here, and its whole-solver exports take 4-9 ms a step (DESIGN.md).
  *
  * Per step:
- *   1. reference window from the nearest point, resampled in time over the horizon;
- *   2. shift the previous plan by one controller period (linear interpolation between nodes);
+ *   1. reference window: from the projection, resampled in time over the horizon (WMPC_WINDOW_TIME), or
+ *      the authors' planner emulator: nearest point, then points while their summed time <= Tp, N+1
+ *      nodes uniform in point index (WMPC_WINDOW_PLANNER);
+ *   2. shift the previous plan by one controller period (linear interpolation between nodes), or reuse it
+ *      as it is (options.shift = 0);
  *   3. linearise dynamics (RK4 + Jacobians) and the g-g constraint at the plan;
- *   4. Hessian = W (exact: y is linear in x, u) + 2 mu J_phi' J_phi (generalised Gauss-Newton
- *      curvature of the squared terms of the g-g ratio, weighted by its last multiplier mu);
+ *   4. Hessian = W (exact: y is linear in x, u), plus with WMPC_HESSIAN_GGN 2 mu J_phi' J_phi (generalised
+ *      Gauss-Newton curvature of the squared terms of the g-g ratio, weighted by its last multiplier mu);
  *   5. solve the OCP-QP with HPIPM in absolute variables; the solution is the new plan.
  */
 #include "wmpc_rti.h"
@@ -39,6 +42,7 @@
 #define NU WMPC_NU
 #define NY 4 /* reference entries per node: x, y, psi, v */
 #define TWO_PI 6.283185307179586
+#define NO_BOUND 1e6 /* value of a disabled bound */
 
 struct wmpc_ctx {
     /* HPIPM */
@@ -64,14 +68,18 @@ struct wmpc_ctx {
     int have_plan;
     int fallback_steps;
     double a_prev;
-    /* weights */
+    /* weights and closed-loop options */
     double theta[WMPC_NTHETA];
+    wmpc_options opt;
     /* reference path */
     int n_ref;
     double *rs, *rx, *ry, *rpsi, *rv, *rt; /* rt: cumulative time, n_ref + 1 entries */
     double ref_length, lap_time, psi_lap;
     int closed;
     long last_idx;
+    long *win;   /* planner window: point indices, win_cap entries */
+    double *wyaw; /* planner window: yaw of those points */
+    long win_cap;
     double yref[(N + 1) * NY];
     int use_ext_window;
     /* CasADi work */
@@ -124,15 +132,18 @@ static void set_dims(struct d_ocp_qp_dim *dim) {
     }
 }
 
-/* constant parts of the QP: bound indices, slack indices, masks */
+/* constant parts of the QP: bound indices, slack indices, masks (hard bounds per options) */
 static void set_static_qp(wmpc_ctx *c) {
     int idxbx0[NX] = {0, 1, 2, 3, 4, 5, 6, 7};
     int idxbu[NU] = {0, 1};
     int idxbx[2] = {6, 7};
-    double lbu[NU] = {WMPC_JERK_MIN, -WMPC_DELTA_DOT_MAX};
-    double ubu[NU] = {WMPC_JERK_MAX, WMPC_DELTA_DOT_MAX};
-    double lbx[2] = {-WMPC_DELTA_MAX, WMPC_A_MIN};
-    double ubx[2] = {WMPC_DELTA_MAX, WMPC_A_MAX};
+    const int hard = c->opt.hard_bounds;
+    /* a disabled hard bound is moved far away (NO_BOUND), not masked: with partial condensing, HPIPM's
+     * bound masks made the QPs of a whole Monteblanco lap fail (measured: set 7 of the authors' catalog) */
+    double lbu[NU] = {hard ? WMPC_JERK_MIN : -NO_BOUND, -WMPC_DELTA_DOT_MAX};
+    double ubu[NU] = {hard ? WMPC_JERK_MAX : NO_BOUND, WMPC_DELTA_DOT_MAX};
+    double lbx[2] = {-WMPC_DELTA_MAX, hard ? WMPC_A_MIN : -NO_BOUND};
+    double ubx[2] = {WMPC_DELTA_MAX, hard ? WMPC_A_MAX : NO_BOUND};
     double zero_mask[1] = {0.0};
     for (int k = 0; k <= N; k++) {
         if (k < N) {
@@ -160,6 +171,8 @@ static void set_static_qp(wmpc_ctx *c) {
         }
     }
 }
+
+const char *wmpc_ocp_digest(void) { return WMPC_OCP_DIGEST; }
 
 wmpc_ctx *wmpc_create(void) {
     wmpc_ctx *c = (wmpc_ctx *)calloc(1, sizeof(wmpc_ctx));
@@ -212,6 +225,12 @@ wmpc_ctx *wmpc_create(void) {
     }
     c->mem_ws = malloc(d_ocp_qp_ipm_ws_memsize(sdim, &c->arg));
     d_ocp_qp_ipm_ws_create(sdim, &c->arg, &c->ws, c->mem_ws);
+    c->opt.window = WMPC_OPT_WINDOW;
+    c->opt.command = WMPC_OPT_COMMAND;
+    c->opt.yaw_mod_2pi = WMPC_OPT_YAW_MOD_2PI;
+    c->opt.hessian = WMPC_OPT_HESSIAN;
+    c->opt.shift = WMPC_OPT_SHIFT;
+    c->opt.hard_bounds = WMPC_OPT_HARD_BOUNDS;
     set_static_qp(c);
     {
         casadi_int sz_arg = 0, sz_res = 0, sz_iw = 0, sz_w = 0, a, r, i, w;
@@ -241,9 +260,11 @@ wmpc_ctx *wmpc_create(void) {
 }
 
 static void free_reference(wmpc_ctx *c) {
-    free(c->rs); free(c->rx); free(c->ry); free(c->rpsi); free(c->rv); free(c->rt);
-    c->rs = c->rx = c->ry = c->rpsi = c->rv = c->rt = NULL;
+    free(c->rs); free(c->rx); free(c->ry); free(c->rpsi); free(c->rv); free(c->rt); free(c->win); free(c->wyaw);
+    c->rs = c->rx = c->ry = c->rpsi = c->rv = c->rt = c->wyaw = NULL;
+    c->win = NULL;
     c->n_ref = 0;
+    c->win_cap = 0;
 }
 
 void wmpc_free(wmpc_ctx *c) {
@@ -267,6 +288,22 @@ int wmpc_set_theta(wmpc_ctx *c, const double theta[WMPC_NTHETA]) {
 
 void wmpc_get_theta(const wmpc_ctx *c, double theta[WMPC_NTHETA]) { memcpy(theta, c->theta, sizeof(c->theta)); }
 
+int wmpc_set_options(wmpc_ctx *c, const wmpc_options *opt) {
+    if (!c || !opt) return WMPC_BAD_ARGUMENT;
+    if ((opt->window != WMPC_WINDOW_TIME && opt->window != WMPC_WINDOW_PLANNER) ||
+        (opt->command != WMPC_COMMAND_INTEGRATE && opt->command != WMPC_COMMAND_NODE1) ||
+        (opt->hessian != WMPC_HESSIAN_GGN && opt->hessian != WMPC_HESSIAN_GN) || (opt->yaw_mod_2pi & ~1) ||
+        (opt->shift & ~1) || (opt->hard_bounds & ~1))
+        return WMPC_BAD_ARGUMENT;
+    int bounds_changed = opt->hard_bounds != c->opt.hard_bounds;
+    c->opt = *opt;
+    if (bounds_changed) set_static_qp(c);
+    c->last_idx = -1;
+    return WMPC_OK;
+}
+
+void wmpc_get_options(const wmpc_ctx *c, wmpc_options *opt) { *opt = c->opt; }
+
 int wmpc_set_reference(wmpc_ctx *c, int n, const double *s, const double *x, const double *y, const double *psi,
                        const double *v, double length, int closed) {
     if (!c || n < 2 || !s || !x || !y || !psi || !v) return WMPC_BAD_ARGUMENT;
@@ -279,7 +316,11 @@ int wmpc_set_reference(wmpc_ctx *c, int n, const double *s, const double *x, con
     size_t sz = (size_t)n * sizeof(double);
     c->rs = malloc(sz); c->rx = malloc(sz); c->ry = malloc(sz); c->rpsi = malloc(sz); c->rv = malloc(sz);
     c->rt = malloc(sz + sizeof(double));
-    if (!c->rs || !c->rx || !c->ry || !c->rpsi || !c->rv || !c->rt) {
+    /* the planner window holds at most a few laps of points (more only on a track shorter than the horizon) */
+    c->win_cap = 4 * ((long)n + 1) + 64;
+    c->win = malloc((size_t)c->win_cap * sizeof(long));
+    c->wyaw = malloc((size_t)c->win_cap * sizeof(double));
+    if (!c->rs || !c->rx || !c->ry || !c->rpsi || !c->rv || !c->rt || !c->win || !c->wyaw) {
         free_reference(c);
         return WMPC_BAD_ARGUMENT;
     }
@@ -373,8 +414,7 @@ static long wrap_seg(const wmpc_ctx *c, long i) {
     return i < 0 ? 0 : (i >= ns ? ns - 1 : i);
 }
 
-int wmpc_reference_window(wmpc_ctx *c, const double x0[WMPC_NX], double *yref, wmpc_info *info) {
-    if (!c || c->n_ref < 2) return WMPC_NO_REFERENCE;
+static int window_time(wmpc_ctx *c, const double x0[WMPC_NX], double *yref, wmpc_info *info) {
     double px = x0[0], py = x0[1], t = 0.0, best = INFINITY, tt;
     long ibest = 0, ns = n_segments(c);
     /* 1. nearest segment: global search after a reset, local search (+-60 segments) afterwards */
@@ -406,6 +446,7 @@ int wmpc_reference_window(wmpc_ctx *c, const double x0[WMPC_NX], double *yref, w
         info->vel_dev = x0[3] - vref0;
         info->ref_index = ibest;
         info->ref_end = 0;
+        info->near_index = (t <= 0.5 ? ibest : ibest + 1) % c->n_ref;
     }
     /* 2. resample in time: node k at t0 + k Ts along the reference speed profile */
     long j = ibest;
@@ -440,6 +481,120 @@ int wmpc_reference_window(wmpc_ctx *c, const double x0[WMPC_NX], double *yref, w
     double shift = TWO_PI * round((x0[2] - yref[2]) / TWO_PI);
     for (int k = 0; k <= N; k++) yref[k * NY + 2] += shift;
     return WMPC_OK;
+}
+
+/* points of the planner window: the path's points, on a closed path with its closing point (a repeat of
+ * point 0 one lap on) as in the authors' reference files */
+static long n_points(const wmpc_ctx *c) { return c->closed ? c->n_ref + 1 : c->n_ref; }
+
+static double mod_2pi(double a) {
+    double m = fmod(a, TWO_PI);
+    return m < 0 ? m + TWO_PI : m;
+}
+
+static double point_dist2(const wmpc_ctx *c, long i, double px, double py) {
+    double x, y, p, v, s;
+    ref_point(c, i, &x, &y, &p, &v, &s);
+    return (x - px) * (x - px) + (y - py) * (y - py);
+}
+
+/* linear interpolation of vals[0..m-1] at fractional index pos (np.interp on 0..m-1) */
+static double interp_index(const double *vals, long m, double pos) {
+    if (m < 2 || pos <= 0.0) return vals[0];
+    if (pos >= (double)(m - 1)) return vals[m - 1];
+    long i = (long)floor(pos);
+    double f = pos - (double)i;
+    return vals[i] + f * (vals[i + 1] - vals[i]);
+}
+
+/* The authors' planner emulator (DESIGN.md, "The authors' closed loop", item 3). */
+static int window_planner(wmpc_ctx *c, const double x0[WMPC_NX], double *yref, wmpc_info *info) {
+    const long np = n_points(c);
+    const double px = x0[0], py = x0[1], tp = N * WMPC_TS;
+    /* 1. nearest point, the first of equals (argmin): global after a reset, local afterwards */
+    long ib = 0;
+    double best = INFINITY;
+    if (c->last_idx < 0 || c->last_idx >= np) {
+        for (long i = 0; i < np; i++) {
+            double d = point_dist2(c, i, px, py);
+            if (d < best) { best = d; ib = i; }
+        }
+    } else {
+        for (long j = -20; j <= 60; j++) {
+            long i = c->last_idx + j;
+            if (c->closed) { i %= np; if (i < 0) i += np; }
+            else if (i < 0 || i >= np) continue;
+            double d = point_dist2(c, i, px, py);
+            if (d < best || (d == best && i < ib)) { best = d; ib = i; }
+        }
+    }
+    c->last_idx = ib;
+    /* 2. the points ahead while the time to reach them, |dp| / v of each next point, stays <= Tp */
+    double x, y, p, v, s, xn, yn, pn, vn, sn;
+    long m = 1;
+    int ended = 0, laps = 0;
+    double tsum = 0.0;
+    c->win[0] = ib;
+    ref_point(c, ib, &x, &y, &p, &v, &s);
+    c->wyaw[0] = c->opt.yaw_mod_2pi ? mod_2pi(p) : p;
+    while (tsum <= tp && m < c->win_cap) {
+        long cur = c->win[m - 1], nxt = cur + 1;
+        if (nxt >= np) {
+            if (!c->closed) { ended = 1; break; }
+            nxt = 0;
+            laps++;
+        }
+        ref_point(c, cur, &x, &y, &p, &v, &s);
+        ref_point(c, nxt, &xn, &yn, &pn, &vn, &sn);
+        c->win[m] = nxt;
+        c->wyaw[m] = c->opt.yaw_mod_2pi ? mod_2pi(pn) : pn + laps * c->psi_lap;
+        m++;
+        tsum += sqrt((xn - x) * (xn - x) + (yn - y) * (yn - y)) / fmax(vn, 0.1);
+    }
+    /* yaw in [0, 2pi) jumps by 2pi where it wraps: interpolate it unwrapped when a jump > 250 deg is in
+     * the window, then map back (as the authors' emulator does) */
+    int unwrap = 0;
+    if (c->opt.yaw_mod_2pi)
+        for (long j = 1; j < m; j++)
+            if (fabs(c->wyaw[j] - c->wyaw[j - 1]) > 250.0 * TWO_PI / 360.0) { unwrap = 1; break; }
+    if (unwrap)
+        for (long j = 1; j < m; j++)
+            c->wyaw[j] -= TWO_PI * round((c->wyaw[j] - c->wyaw[j - 1]) / TWO_PI);
+    /* 3. N+1 nodes uniform in point index */
+    for (int k = 0; k <= N; k++) {
+        double pos = (double)k * (double)(m - 1) / (double)N;
+        long i = m < 2 || pos <= 0.0 ? 0 : (pos >= (double)(m - 1) ? m - 2 : (long)floor(pos));
+        double f = m < 2 ? 0.0 : pos - (double)i;
+        long i1 = m < 2 ? i : i + 1;
+        ref_point(c, c->win[i], &x, &y, &p, &v, &s);
+        ref_point(c, c->win[i1], &xn, &yn, &pn, &vn, &sn);
+        double *yr = yref + k * NY;
+        yr[0] = x + f * (xn - x);
+        yr[1] = y + f * (yn - y);
+        yr[2] = interp_index(c->wyaw, m, pos);
+        yr[3] = v + f * (vn - v);
+        if (unwrap) yr[2] = mod_2pi(yr[2]);
+    }
+    if (!c->opt.yaw_mod_2pi) {
+        double sh = TWO_PI * round((x0[2] - yref[2]) / TWO_PI);
+        for (int k = 0; k <= N; k++) yref[k * NY + 2] += sh;
+    }
+    if (info) {
+        ref_point(c, ib, &x, &y, &p, &v, &s);
+        info->s = s;
+        info->lat_dev = -sin(p) * (px - x) + cos(p) * (py - y);
+        info->v_ref = v;
+        info->vel_dev = x0[3] - v;
+        info->ref_index = ib % c->n_ref;
+        info->near_index = ib % c->n_ref;
+        info->ref_end = ended;
+    }
+    return WMPC_OK;
+}
+
+int wmpc_reference_window(wmpc_ctx *c, const double x0[WMPC_NX], double *yref, wmpc_info *info) {
+    if (!c || c->n_ref < 2) return WMPC_NO_REFERENCE;
+    return c->opt.window == WMPC_WINDOW_PLANNER ? window_planner(c, x0, yref, info) : window_time(c, x0, yref, info);
 }
 
 /* ---------------------------------------------------------------- plan handling */
@@ -497,14 +652,17 @@ static void build_qp(wmpc_ctx *c, const double x0[NX]) {
         memset(c->q, 0, sizeof(c->q));
         for (int i = 0; i < NX; i++) c->Q[i * NX + i] = reg;
         for (int i = 0; i < 4; i++) {
+            double target = yr[i];
+            /* yaw cost on psi mod 2pi: linearised at xbar_k, the reference moves by the 2pi multiple of xbar_k */
+            if (i == 2 && c->opt.yaw_mod_2pi) target += TWO_PI * floor(xk[2] / TWO_PI);
             c->Q[i * NX + i] += sc * wx[i];
-            c->q[i] = -sc * wx[i] * yr[i];
+            c->q[i] = -sc * wx[i] * target;
         }
         if (k >= 1) {
             c->arg_cs[0] = xk;
             c->res_cs[0] = &c->h; c->res_cs[1] = c->Jh; c->res_cs[2] = c->Jphi;
             wmpc_gg(c->arg_cs, c->res_cs, c->iw_cs, c->w_cs, 0);
-            double m = c->mu[k] > 0 ? c->mu[k] : 0.0;
+            double m = c->mu[k] > 0 && c->opt.hessian == WMPC_HESSIAN_GGN ? c->mu[k] : 0.0;
             if (m > 0) {
                 /* Jphi is 2 x NX column-major: Jphi[j*2 + r] */
                 for (int a = 0; a < NX; a++)
@@ -609,19 +767,21 @@ int wmpc_step(wmpc_ctx *c, const double x0[WMPC_NX], double cmd[2], wmpc_info *i
     } else if (!c->use_ext_window && wmpc_reference_window(c, x0, c->yref, &info) != WMPC_OK) {
         status = WMPC_NO_REFERENCE;
     }
+    int shifted = 0;
     if (status == WMPC_OK) {
         int iters = 1;
         if (!c->have_plan) {
             cold_plan(c, x0);
             iters = WMPC_N_ITER_COLD;
-        } else {
+        } else if (c->opt.shift) {
             shift_plan(c, WMPC_SIM_DT / WMPC_TS);
+            shifted = 1;
         }
         for (int i = 0; i < iters && status <= WMPC_MAX_ITER; i++) status = sqp_iteration(c, x0, &info);
         if (status <= WMPC_MAX_ITER) c->have_plan = 1;
-    } else if (c->have_plan) {
-        shift_plan(c, WMPC_SIM_DT / WMPC_TS);
     }
+    /* the fallback serves the last valid plan one controller period on */
+    if (status > WMPC_MAX_ITER && c->have_plan && !shifted) shift_plan(c, WMPC_SIM_DT / WMPC_TS);
     c->use_ext_window = 0;
     double a0 = (x0 && all_finite(x0, NX)) ? x0[7] : c->a_prev;
     if (status <= WMPC_MAX_ITER) {
@@ -637,7 +797,12 @@ int wmpc_step(wmpc_ctx *c, const double x0[WMPC_NX], double cmd[2], wmpc_info *i
             goto done;
         }
     }
-    cmd[0] = clampd(a0 + WMPC_SIM_DT * c->ubar[0], WMPC_A_MIN, WMPC_A_MAX);
+    if (c->opt.command == WMPC_COMMAND_NODE1) {
+        /* the plan's acceleration one node ahead, as the authors' plant takes it */
+        cmd[0] = c->opt.hard_bounds ? clampd(c->xbar[NX + 7], WMPC_A_MIN, WMPC_A_MAX) : c->xbar[NX + 7];
+    } else {
+        cmd[0] = clampd(a0 + WMPC_SIM_DT * c->ubar[0], WMPC_A_MIN, WMPC_A_MAX);
+    }
     cmd[1] = clampd(c->ubar[1], -WMPC_DELTA_DOT_MAX, WMPC_DELTA_DOT_MAX);
 done:
     c->a_prev = cmd[0];

@@ -8,8 +8,12 @@
  *
  * State  x = [x, y, psi, v_lon, v_lat, r, delta, a]   (SI, ENU, yaw unwrapped)
  * Input  u = [jerk, delta_dot]
- * Command  = [a, delta_dot] for the plant (a integrated over one controller period).
+ * Command  = [a, delta_dot] for the plant (a: see wmpc_options.command).
  * Weights theta = [q_xy, q_psi, q_v, r_j, r_w, L1, L2]
+ *
+ * The closed-loop conditions that belong to the controller (reference window, command timing, yaw cost,
+ * Hessian, shifting, hard bounds) are options (wmpc_options); their defaults are compiled in from the
+ * loop profile the library was generated for (WMPC_OPT_* in wmpc_dims.h, see wmpc_fmi.sim.profile).
  */
 #ifndef WMPC_RTI_H
 #define WMPC_RTI_H
@@ -46,12 +50,40 @@ typedef struct {
     double v_ref;        /* reference speed at the projection [m/s] */
     long ref_index;      /* index of the reference point before the projection */
     int ref_end;         /* 1 if the window ran past the end of an open reference */
+    long near_index;     /* index of the reference point nearest to the pose (0..n-1) */
 } wmpc_info;
+
+/* Reference window: */
+#define WMPC_WINDOW_TIME 0    /* from the projection, resampled every Ts along the reference's time */
+#define WMPC_WINDOW_PLANNER 1 /* the authors' planner emulator: nearest point, points while their time <= Tp,
+                                 N+1 nodes uniform in point index */
+/* Plant acceleration command: */
+#define WMPC_COMMAND_INTEGRATE 0 /* a0 + sim_dt * jerk_0 */
+#define WMPC_COMMAND_NODE1 1     /* the planned acceleration at node 1 (one Ts ahead) */
+/* Hessian: */
+#define WMPC_HESSIAN_GGN 0 /* Gauss-Newton + multiplier-weighted curvature of the g-g constraint */
+#define WMPC_HESSIAN_GN 1  /* plain Gauss-Newton */
+
+typedef struct {
+    int window;      /* WMPC_WINDOW_* */
+    int command;     /* WMPC_COMMAND_* */
+    int yaw_mod_2pi; /* 1: yaw cost on psi mod 2pi against a reference yaw in [0, 2pi) */
+    int hessian;     /* WMPC_HESSIAN_* */
+    int shift;       /* 1: shift the previous plan by one controller period; 0: reuse it as it is */
+    int hard_bounds; /* 1: jerk and acceleration bounds are hard constraints; 0: only the soft g-g circle */
+} wmpc_options;
 
 typedef struct wmpc_ctx wmpc_ctx;
 
 wmpc_ctx *wmpc_create(void);
+/* Digest of the OCP options this library was generated for (wmpc_fmi.mpc.ocp.OcpSpec.digest). */
+const char *wmpc_ocp_digest(void);
 void wmpc_free(wmpc_ctx *ctx);
+
+/* Closed-loop options (defaults: WMPC_OPT_* of wmpc_dims.h). Takes effect at the next step; values out of
+ * range give WMPC_BAD_ARGUMENT and change nothing. */
+int wmpc_set_options(wmpc_ctx *ctx, const wmpc_options *opt);
+void wmpc_get_options(const wmpc_ctx *ctx, wmpc_options *opt);
 
 /* Weights; values are checked for finiteness and sign (bounds are the caller's policy). */
 int wmpc_set_theta(wmpc_ctx *ctx, const double theta[WMPC_NTHETA]);
@@ -62,8 +94,8 @@ void wmpc_get_theta(const wmpc_ctx *ctx, double theta[WMPC_NTHETA]);
 int wmpc_set_reference(wmpc_ctx *ctx, int n, const double *s, const double *x, const double *y,
                        const double *psi, const double *v, double length, int closed);
 
-/* Reference window for the horizon from state x0: yref (N+1) x 4 rows of [x, y, psi, v], psi aligned
- * with x0's yaw. Fills info's s/lat_dev/vel_dev/v_ref/ref_index. Used by wmpc_step and reference solvers. */
+/* Reference window for the horizon from state x0: yref (N+1) x 4 rows of [x, y, psi, v]; psi aligned
+ * with x0's yaw, or in [0, 2pi) with yaw_mod_2pi. Fills info's s/lat_dev/vel_dev/v_ref/ref_index. Used by wmpc_step and reference solvers. */
 int wmpc_reference_window(wmpc_ctx *ctx, const double x0[WMPC_NX], double *yref, wmpc_info *info);
 
 /* Use an external window instead of the stored path for the next step (yref as above). */

@@ -18,16 +18,23 @@ def oval():
 
 @pytest.fixture(scope="module")
 def ctrl():
-    c = RtiController()
+    """The mechanisms (fallbacks, windows, reset) are tested on the ideal profile's controller: hard
+    bounds make an infeasible QP easy to provoke."""
+    c = RtiController(profile="ideal")
     yield c
     c.close()
 
 
-def test_tracks_the_oval(oval, ctrl):
-    ctrl.set_theta(THETA_EXPERT)
-    log = run_lap(oval, ctrl, CasadiPlant(), duration=30.0)
+@pytest.mark.parametrize("profile", ["paper", "ideal"])
+def test_tracks_the_oval(oval, profile):
+    # the paper's loop lags: like the authors' references (about 10 % slower than the g-g-v limits) it needs
+    # a speed profile below the limits; at usage 1.0 it leaves the oval's first curve
+    ref = load_track("oval", usage_lat=0.9, usage_lon=0.9) if profile == "paper" else oval
+    with RtiController(theta=THETA_EXPERT, profile=profile) as ctrl:
+        log = run_lap(ref, ctrl, CasadiPlant(), duration=30.0)
     s = log.summary()
-    assert s["steps"] == 1500
+    assert s["profile"] == profile
+    assert s["steps"] == (1499 if profile == "paper" else 1500)
     assert s["solver_failures"] == 0
     assert s["max_abs_lat_m"] < 2.0
     assert s["rms_vel_mps"] < 1.5
@@ -150,13 +157,14 @@ def test_reference_solver_agrees_with_rti(oval):
     assert np.max(np.abs(a.vel_dev - b.vel_dev)) < 0.05
 
 
-def test_reset_forgets_the_previous_run(oval):
+@pytest.mark.parametrize("profile", ["paper", "ideal"])
+def test_reset_forgets_the_previous_run(oval, profile):
     """After reset, a run is bit-identical to the same run on a fresh controller (HPIPM's warm start and
     iterates included): MOBO evaluations and RL episodes must not depend on what ran before."""
     th_a, th_b = [20, 3, 5, 1, 100, 600, 1800], list(THETA_EXPERT)
-    with RtiController(theta=th_b) as fresh:
+    with RtiController(theta=th_b, profile=profile) as fresh:
         want = run_lap(oval, fresh, CasadiPlant(), duration=8.0)
-    with RtiController(theta=th_a) as used:
+    with RtiController(theta=th_a, profile=profile) as used:
         run_lap(oval, used, CasadiPlant(), duration=8.0, start_index=200)
         used.set_theta(th_b)
         got = run_lap(oval, used, CasadiPlant(), duration=8.0)

@@ -408,7 +408,7 @@ class ExportedController(Controller):
         self.lib.wmpc_controller_get_info(self._ctx, self._ip)
         i = self._info
         return StepRecord(self._cmd.copy(), StepStatus(st), i.qp_iter, i.solve_ms, i.s, i.lat_dev, i.vel_dev,
-                          i.v_ref, bool(i.ref_end))
+                          i.v_ref, bool(i.ref_end), i.near_index)
 
     # -- outputs
     def timing(self) -> dict[str, float]:

@@ -39,7 +39,8 @@ class StepStatus(IntEnum):
 
 @dataclass(frozen=True)
 class StepRecord:
-    """Result of one step. ``cmd`` = [a, delta_dot] for the plant; deviations at the projection."""
+    """Result of one step. ``cmd`` = [a, delta_dot] for the plant; deviations at the projection (time
+    window) or at the nearest point (planner window); ``near_index``: reference point nearest the pose."""
 
     cmd: np.ndarray
     status: StepStatus
@@ -50,6 +51,7 @@ class StepRecord:
     vel_dev: float
     v_ref: float
     ref_end: bool = False
+    near_index: int = -1
 
 
 class Controller:

@@ -3,8 +3,12 @@
 Stage cost ``Ts/2 ||y - y_ref||_W^2`` on ``y = [x, y, psi, v_lon, jerk, delta_dot]`` with
 ``W = diag(q_xy, q_xy, q_psi, q_v, r_j, r_w)``; terminal cost ``1/2 ||y_e - y_e,ref||_We^2`` on
 ``[x, y, psi, v_lon]``. Soft constraints with slack penalties ``L1 s + L2/2 s^2`` (scaled like the stage
-cost): the combined-acceleration circle ``(a/a_x,max(v))^2 + (v r/a_y,max(v))^2 <= 1``, ``|delta| <=
-delta_max`` and ``|delta_dot| <= delta_dot_max``. Hard bounds: jerk and acceleration limits.
+cost): the combined-acceleration circle ``(a/a_x,lim(v))^2 + (v r/a_y,max(v))^2 <= 1``, ``|delta| <=
+delta_max`` and ``|delta_dot| <= delta_dot_max``. Hard bounds (optional): jerk and acceleration limits.
+
+The options that make the closed loop the authors' or the ideal one (window, command timing, yaw cost,
+Hessian, shifting, hard bounds, braking limit, RK4 steps) are fields of :class:`OcpSpec`, set from a
+:class:`wmpc_fmi.sim.profile.LoopProfile` (``profile.ocp_spec()``).
 
 θ = [q_xy, q_psi, q_v, r_j, r_w, L1, L2] is a runtime parameter (the weights-varying hook).
 """
@@ -29,6 +33,17 @@ THETA_BOUNDS = np.array([[1, 30], [0, 5], [1, 30], [0, 6], [20, 400], [500, 2000
 THETA_EXPERT = np.array([5.0, 1.0, 15.0, 4.0, 300.0, 1000.0, 1000.0])
 
 NX, NU = 8, 2
+
+#: valid values of the OcpSpec fields that are choices (the first is the C driver's value 0)
+OPTION_VALUES = {
+    "cost_scaling": ("integral", "none"),
+    "window": ("time", "planner"),
+    "command": ("integrate", "node1"),
+    "yaw_cost": ("unwrapped", "mod2pi"),
+    "hessian": ("ggn", "gn"),
+    "shift": (True, False),
+    "hard_bounds": (True, False),
+}
 
 
 def validate_theta(theta, *, bounds: np.ndarray = THETA_BOUNDS, where: str = "theta") -> np.ndarray:
@@ -75,6 +90,16 @@ class OcpSpec:
 
     Attributes:
         N: shooting intervals. Ts: interval [s] (Tp = N Ts). substeps: RK4 steps per interval.
+        window: reference window, ``"time"`` (from the projection, resampled in time) or ``"planner"``
+            (the authors' planner emulator, nodes uniform in point index).
+        command: plant acceleration, ``"integrate"`` (a0 + sim_dt jerk_0) or ``"node1"`` (the plan at node 1).
+        yaw_cost: ``"unwrapped"`` (continuous yaw against an aligned reference) or ``"mod2pi"`` (psi mod 2pi
+            against a reference yaw in [0, 2pi), as the authors' cost).
+        hessian: ``"ggn"`` (with the g-g curvature) or ``"gn"`` (plain Gauss-Newton).
+        shift: shift the previous plan by one controller period before linearising (else reuse it).
+        hard_bounds: jerk and acceleration bounds as hard constraints (else only the soft g-g circle).
+        brake_limit: constant braking limit [m/s^2, > 0] of the g-g circle, or ``None`` for the g-g-v table's
+            ``|a_x,min(v)|``.
         sim_dt: how often the controller is called [s]; the warm start is shifted by this.
         cost_scaling: ``"integral"`` multiplies stage cost and slack penalties by Ts (the integral of
             Problem 1, as acados does); ``"none"`` applies W per node.
@@ -96,13 +121,23 @@ class OcpSpec:
     qp_mu0: float = 100.0
     qp_ric_alg: int = -1
     qp_pred_corr: int = 1
+    window: str = "time"
+    command: str = "integrate"
+    yaw_cost: str = "unwrapped"
+    hessian: str = "ggn"
+    shift: bool = True
+    hard_bounds: bool = True
+    brake_limit: float | None = None
     vehicle: VehicleParams = field(default_factory=load_vehicle_params, compare=False, repr=False)
 
     def __post_init__(self):
         if self.N < 2 or self.Ts <= 0 or self.substeps < 1 or self.sim_dt <= 0:
             raise ParameterError(f"OcpSpec: need N >= 2, Ts > 0, substeps >= 1, sim_dt > 0; got {self}")
-        if self.cost_scaling not in ("integral", "none"):
-            raise ParameterError(f"OcpSpec.cost_scaling={self.cost_scaling!r}; valid: 'integral', 'none'")
+        for name, valid in OPTION_VALUES.items():
+            if getattr(self, name) not in valid:
+                raise ParameterError(f"OcpSpec.{name}={getattr(self, name)!r}; valid: {', '.join(map(repr, valid))}")
+        if self.brake_limit is not None and not (isinstance(self.brake_limit, (int, float)) and self.brake_limit > 0):
+            raise ParameterError(f"OcpSpec.brake_limit={self.brake_limit!r}; need a number > 0 or None (g-g-v table)")
 
     @property
     def stage_scale(self) -> float:
@@ -132,7 +167,8 @@ def gg_terms(spec: OcpSpec, x) -> tuple:
 
     p = spec.vehicle
     v, r, a = x[3], x[5], x[7]
-    ax = ca.if_else(a >= 0, piecewise_linear(v, p.ggv.v, p.ggv.ax_max), -piecewise_linear(v, p.ggv.v, p.ggv.ax_min))
+    brake = (-piecewise_linear(v, p.ggv.v, p.ggv.ax_min) if spec.brake_limit is None else spec.brake_limit)
+    ax = ca.if_else(a >= 0, piecewise_linear(v, p.ggv.v, p.ggv.ax_max), brake)
     return (a / ax, v * r / piecewise_linear(v, p.ggv.v, p.ggv.ay_max))
 
 
@@ -141,5 +177,5 @@ def gg_constraint(spec: OcpSpec) -> ca.Function:
     two square roots, from which the generalised Gauss–Newton curvature ``2 Jphi' Jphi`` is built."""
     x = ca.SX.sym("x", NX)
     phi = ca.vertcat(*gg_terms(spec, x))
-    h = gg_ratio_expr(spec.vehicle, x[3], x[5], x[7])  # == sumsqr(phi); the expression the metrics use
+    h = gg_ratio_expr(spec.vehicle, x[3], x[5], x[7], brake_limit=spec.brake_limit)  # == sumsqr(phi), as the metrics
     return ca.Function("wmpc_gg", [x], [h, ca.jacobian(h, x), ca.jacobian(phi, x)], ["x"], ["h", "Jh", "Jphi"])

@@ -27,11 +27,18 @@ class ReferenceController(Controller):
         theta: initial weights ``(7,)``.
         solver: CasADi nlpsol plugin name.
         tol: convergence tolerance.
+        profile: loop profile, as for :class:`~wmpc_fmi.mpc.rti.RtiController`. Of its controller
+            conditions the window, command timing, hard bounds, braking limit and RK4 steps apply; the yaw
+            cost mod 2pi is applied with the 2pi multiple of the warm start's yaw at each node; Hessian and
+            shifting are RTI matters (Ipopt converges).
     """
 
-    def __init__(self, spec: OcpSpec | None = None, theta=THETA_EXPERT, solver: str = "ipopt", tol: float = 1e-8):
+    def __init__(self, spec: OcpSpec | None = None, theta=THETA_EXPERT, solver: str = "ipopt", tol: float = 1e-8,
+                 profile=None):
+        from ..sim.profile import resolve
+
         super().__init__(theta)
-        self.spec = spec or OcpSpec()
+        self.profile, self.spec = resolve(spec, profile)
         self._lib = RtiLibrary(build(self.spec))  # for the reference window only
         self._ctx = self._lib.wmpc_create()
         self._solver, self._lbg, self._ubg, self._lbx, self._ubx = self._build(solver, tol)
@@ -87,9 +94,10 @@ class ReferenceController(Controller):
         lbx = np.full(w.shape[0], -np.inf)
         ubx = np.full(w.shape[0], np.inf)
         nX = NX * (N + 1)
-        lbx[7:nX:NX], ubx[7:nX:NX] = lim.a_min, lim.a_max
-        lbx[7], ubx[7] = -np.inf, np.inf  # x0's acceleration is given
-        lbx[nX:nX + NU * N:NU], ubx[nX:nX + NU * N:NU] = lim.jerk_min, lim.jerk_max
+        if sp.hard_bounds:
+            lbx[7:nX:NX], ubx[7:nX:NX] = lim.a_min, lim.a_max
+            lbx[7], ubx[7] = -np.inf, np.inf  # x0's acceleration is given
+            lbx[nX:nX + NU * N:NU], ubx[nX:nX + NU * N:NU] = lim.jerk_min, lim.jerk_max
         lbx[nX + NU * N:] = 0.0
         return nlp, np.array(lbg, float), np.array(ubg, float), lbx, ubx
 
@@ -119,12 +127,16 @@ class ReferenceController(Controller):
         if self._lib.wmpc_reference_window(self._ctx, _ptr(xx), _ptr(yref), C.byref(info)) != 0:
             return StepRecord(np.array([0.0, 0.0]), StepStatus.NO_REFERENCE, 0, 0.0, np.nan, np.nan, np.nan, np.nan)
         if self._w0 is None:
+            if self.spec.yaw_cost == "mod2pi":  # the window's yaw is in [0, 2pi): start the guess at the car's
+                yref[:, 2] += 2 * np.pi * np.round((x[2] - yref[0, 2]) / (2 * np.pi))
             X0 = np.tile(x, (N + 1, 1))
             X0[:, :4] = yref
             X0[0] = x
             w0 = np.concatenate([X0.ravel(), np.zeros(NU * N), np.zeros(N + 4 * N)])
         else:
             w0 = self._w0
+            if self.spec.yaw_cost == "mod2pi":
+                yref[:, 2] += 2 * np.pi * np.floor(w0[2:NX * (N + 1):NX] / (2 * np.pi))
         p = np.concatenate([x, yref.ravel(), self._theta])  # vec() of the 4 x (N+1) window
         args = {"x0": w0, "p": p, "lbg": self._lbg, "ubg": self._ubg, "lbx": self._lbx, "ubx": self._ubx}
         if self._lam is not None:
@@ -142,10 +154,14 @@ class ReferenceController(Controller):
         u0 = w[nX:nX + NU] if status != StepStatus.NAN_SOLUTION else np.zeros(NU)
         lim = self.spec.vehicle.limits
         # the command as the C driver forms it: acceleration integrated over one controller period
-        cmd = np.array([np.clip(x[7] + self.spec.sim_dt * u0[0], lim.a_min, lim.a_max),
-                        np.clip(u0[1], -lim.delta_dot_max, lim.delta_dot_max)])
+        if self.spec.command == "node1":
+            a = w[NX + 7] if status != StepStatus.NAN_SOLUTION else x[7]
+            a = np.clip(a, lim.a_min, lim.a_max) if self.spec.hard_bounds else a
+        else:
+            a = np.clip(x[7] + self.spec.sim_dt * u0[0], lim.a_min, lim.a_max)
+        cmd = np.array([a, np.clip(u0[1], -lim.delta_dot_max, lim.delta_dot_max)])
         return StepRecord(cmd, status, int(stats.get("iter_count", 0)), 1e3 * (time.perf_counter() - t0),
-                          info.s, info.lat_dev, info.vel_dev, info.v_ref, bool(info.ref_end))
+                          info.s, info.lat_dev, info.vel_dev, info.v_ref, bool(info.ref_end), info.near_index)
 
     def close(self):
         if self._ctx:

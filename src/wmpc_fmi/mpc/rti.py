@@ -14,16 +14,30 @@ import numpy as np
 from ..common.clib import DoublePtr as _dp
 from ..common.clib import as_ptr as _ptr
 from ..common.clib import bind_library
-from ..errors import ParameterError, SolverError
+from ..errors import ConfigError, ParameterError, SolverError
 from .codegen import build
 from .controller import Controller, StepRecord, StepStatus
-from .ocp import NU, NX, THETA_EXPERT, OcpSpec
+from .ocp import NU, NX, OPTION_VALUES, THETA_EXPERT, OcpSpec
 
 
 class WmpcInfo(C.Structure):
     _fields_ = [("status", C.c_int), ("qp_status", C.c_int), ("qp_iter", C.c_int), ("fallback_steps", C.c_int),
                 ("solve_ms", C.c_double), ("qp_ms", C.c_double), ("s", C.c_double), ("lat_dev", C.c_double),
-                ("vel_dev", C.c_double), ("v_ref", C.c_double), ("ref_index", C.c_long), ("ref_end", C.c_int)]
+                ("vel_dev", C.c_double), ("v_ref", C.c_double), ("ref_index", C.c_long), ("ref_end", C.c_int),
+                ("near_index", C.c_long)]
+
+
+class WmpcOptions(C.Structure):
+    """``wmpc_options`` of ``wmpc_rti.h`` (the controller's closed-loop conditions)."""
+
+    _fields_ = [("window", C.c_int), ("command", C.c_int), ("yaw_mod_2pi", C.c_int), ("hessian", C.c_int),
+                ("shift", C.c_int), ("hard_bounds", C.c_int)]
+
+    @classmethod
+    def from_spec(cls, spec: OcpSpec) -> WmpcOptions:
+        idx = {k: OPTION_VALUES[k].index(getattr(spec, k)) for k in ("window", "command", "yaw_cost", "hessian")}
+        return cls(idx["window"], idx["command"], idx["yaw_cost"], idx["hessian"], int(spec.shift),
+                   int(spec.hard_bounds))
 
 
 class RtiLibrary:
@@ -40,6 +54,9 @@ class RtiLibrary:
         "wmpc_reset": (None, [C.c_void_p]),
         "wmpc_step": (C.c_int, [C.c_void_p, _dp, _dp, C.POINTER(WmpcInfo)]),
         "wmpc_get_plan": (None, [C.c_void_p, _dp, _dp]),
+        "wmpc_set_options": (C.c_int, [C.c_void_p, C.POINTER(WmpcOptions)]),
+        "wmpc_ocp_digest": (C.c_char_p, []),
+        "wmpc_get_options": (None, [C.c_void_p, C.POINTER(WmpcOptions)]),
     }
 
     def __init__(self, path: str | Path):
@@ -55,12 +72,23 @@ class RtiController(Controller):
         spec: OCP options; the library is built (or reused from the cache) for them.
         theta: initial weight set ``(7,)``.
         library: an already built ``libwmpc_rti.so`` (e.g. from an exported package) instead of building.
+        profile: loop profile (name or :class:`~wmpc_fmi.sim.profile.LoopProfile`) whose controller
+            conditions are applied to ``spec`` (default: :data:`~wmpc_fmi.sim.profile.DEFAULT_PROFILE`);
+            ``profile=None`` with an explicit ``spec`` takes the spec as it is.
     """
 
-    def __init__(self, spec: OcpSpec | None = None, theta=THETA_EXPERT, library: str | Path | None = None):
+    def __init__(self, spec: OcpSpec | None = None, theta=THETA_EXPERT, library: str | Path | None = None,
+                 profile=None):
+        from ..sim.profile import resolve
+
         super().__init__(theta)
-        self.spec = spec or OcpSpec()
+        self.profile, self.spec = resolve(spec, profile)
         self.lib = RtiLibrary(library or build(self.spec))
+        built_for = self.lib.wmpc_ocp_digest().decode()
+        if built_for != self.spec.digest():
+            raise ConfigError(f"{self.lib.path}: library generated for OCP digest {built_for}, the controller's spec "
+                              f"(profile '{self.profile.name}') has {self.spec.digest()}; build it with "
+                              f"wmpc_fmi.mpc.codegen.build(spec)")
         self._ctx = self.lib.wmpc_create()
         if not self._ctx:
             raise SolverError("wmpc_create returned NULL (out of memory)")
@@ -70,6 +98,9 @@ class RtiController(Controller):
         self._xp, self._cp, self._ip = _ptr(self._x), _ptr(self._cmd), C.byref(self._info)
         self._reference = None
         self._set_theta(self._theta)
+        # a library given from elsewhere may have other compiled-in defaults: the spec decides
+        if self.lib.wmpc_set_options(self._ctx, C.byref(WmpcOptions.from_spec(self.spec))) != 0:
+            raise SolverError(f"{self.lib.path}: options of {self.spec} rejected")
 
     # -- settings
     def set_reference(self, ref) -> None:
@@ -96,7 +127,7 @@ class RtiController(Controller):
         st = self.lib.wmpc_step(self._ctx, self._xp, self._cp, self._ip)
         i = self._info
         return StepRecord(self._cmd.copy(), StepStatus(st), i.qp_iter, i.solve_ms, i.s, i.lat_dev, i.vel_dev,
-                          i.v_ref, bool(i.ref_end))
+                          i.v_ref, bool(i.ref_end), i.near_index)
 
     def reference_window(self, x) -> np.ndarray:
         """The ``(N+1, 4)`` window [x, y, psi, v] the solver would track from state ``x``."""

@@ -153,22 +153,24 @@ def piecewise_linear(v, xs, ys):
     return expr
 
 
-def gg_ratio_expr(p: VehicleParams, v_lon, r, a):
+def gg_ratio_expr(p: VehicleParams, v_lon, r, a, brake_limit: float | None = None):
     """Combined-acceleration ratio ``(a/a_x,lim(v))^2 + (v r / a_y,max(v))^2`` (DESIGN.md); ≤ 1 is allowed.
 
     ``a_x,lim`` is the g-g-v table's ``a_x,max(v)`` when accelerating and ``|a_x,min(v)|`` when braking,
     the same limits the reference velocity profile uses (with ``a_x,max`` on both sides the NMPC could
     not brake as hard as its reference asks and overshot corners). The ratio stays C1 at ``a = 0``.
+    ``brake_limit`` replaces ``|a_x,min(v)|`` by a constant (the authors' 3.5 m/s^2).
     """
     ax_acc = piecewise_linear(v_lon, p.ggv.v, p.ggv.ax_max)
-    ax_brk = -piecewise_linear(v_lon, p.ggv.v, p.ggv.ax_min)
+    ax_brk = -piecewise_linear(v_lon, p.ggv.v, p.ggv.ax_min) if brake_limit is None else brake_limit
     ay = piecewise_linear(v_lon, p.ggv.v, p.ggv.ay_max)
     return (a / ca.if_else(a >= 0, ax_acc, ax_brk)) ** 2 + (v_lon * r / ay) ** 2
 
 
-def gg_ratio(p: VehicleParams, v_lon, r, a):
+def gg_ratio(p: VehicleParams, v_lon, r, a, brake_limit: float | None = None):
     """Numeric combined-acceleration ratio for arrays (same formula as :func:`gg_ratio_expr`)."""
     v_lon = np.asarray(v_lon, float)
     a = np.asarray(a, float)
-    ax = np.where(a >= 0, p.ggv.ax_max_at(v_lon), -p.ggv.ax_min_at(v_lon))
+    brake = -p.ggv.ax_min_at(v_lon) if brake_limit is None else brake_limit
+    ax = np.where(a >= 0, p.ggv.ax_max_at(v_lon), brake)
     return (a / ax) ** 2 + (v_lon * np.asarray(r) / p.ggv.ay_max_at(v_lon)) ** 2
