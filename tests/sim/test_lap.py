@@ -43,7 +43,8 @@ def test_lap_cli_writes_summary(tmp_path):
                 "wall_s", "solve_ms", "groups"):
         assert key in s
     assert set(s["solve_ms"]) >= {"median", "p99", "max"}
-    assert s["steps"] == 200
+    assert s["steps"] == 199 and s["profile"] == "paper"  # the paper loop's step count: int(T / dt) - 1
+    assert s["profile_conditions"]["window"] == "planner"
     assert (out / "lap.png").stat().st_size > 10_000
 
 

@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import ConfigError, WmpcError
-from ..vehicle import SIM_DT, gg_ratio
+from ..vehicle import SIM_DT
 from .bus import BusConfig, bus_load
 from .codec import Codec
 from .faults import Fault, FaultFilter
@@ -116,20 +116,6 @@ class SilResult:
     reference: object
 
 
-def lap_log_from_arrays(ref, t, X, U, rec, status, vehicle, *, stopped: bool, wall: float):
-    """A :class:`~wmpc_fmi.sim.lap.LapLog` from per-step arrays (``rec`` columns: s, lat, vel, v_ref, solve_ms,
-    qp_iter), with g-g ratio, segment group and distance derived as :class:`~wmpc_fmi.sim.lap.ClosedLoop` does."""
-    from ..sim.lap import LapLog
-
-    k = len(t)
-    gg = gg_ratio(vehicle, X[:, 3], X[:, 5], U[:, 0]) if k else np.zeros(0)
-    idx = np.clip(np.searchsorted(ref.s, rec[:, 0], side="right") - 1, 0, ref.n_points - 1)
-    dist = float(np.sum(np.hypot(np.diff(X[:, 0]), np.diff(X[:, 1])))) if k > 1 else 0.0
-    return LapLog(t=t, x=X, cmd=U, s=rec[:, 0], lat_dev=rec[:, 1], vel_dev=rec[:, 2], v_ref=rec[:, 3],
-                  gg_ratio=np.asarray(gg, float), solve_ms=rec[:, 4], qp_iter=rec[:, 5].astype(int), status=status,
-                  group=ref.group[idx], stopped_early=stopped, distance=dist, wall_s=wall)
-
-
 def true_deviation(ref, px: float, py: float, v: float, s_hint: float) -> tuple[float, float, float, float]:
     """Arc length, signed lateral and velocity deviation and reference speed of a true plant state.
 
@@ -201,7 +187,7 @@ def run_sil(config: SilConfig, *, fmu, package, out: str | Path | None = None, k
     """
     from ..export.controller import ExportedController
     from ..sim.fmu_plant import FmuPlant
-    from ..sim.lap import state_on_reference
+    from ..sim.lap import lap_log, nearest_point_deviation, start_state
     from ..vehicle import load_vehicle_params
     from .policy import resolve_policy
 
@@ -212,13 +198,14 @@ def run_sil(config: SilConfig, *, fmu, package, out: str | Path | None = None, k
         out.mkdir(parents=True, exist_ok=True)
     dt = SIM_DT
     duration = config.duration if config.duration is not None else config.laps * ref.lap_time
-    n = int(round(duration / dt))
     codec = Codec()
     bus_cfg = config.bus
     if bus_cfg.interface == "virtual":  # a channel of its own, so concurrent runs never share frames
         bus_cfg = BusConfig(bus_cfg.interface, f"{bus_cfg.channel}-{uuid.uuid4().hex[:8]}", bus_cfg.bitrate,
                             bus_cfg.settle_s, bus_cfg.options)
     ctrl = ExportedController.load(package)
+    prof = ctrl.profile  # the loop profile the package was built for decides the SIL's conditions too
+    n = prof.n_steps(duration, dt)
     plant = FmuPlant(fmu)
     opened = []
     rec = None
@@ -227,7 +214,8 @@ def run_sil(config: SilConfig, *, fmu, package, out: str | Path | None = None, k
         planner = Planner(ref)
         for _ in range(4):
             opened.append(bus_cfg.open())
-        pnode = PlantNode(opened[0], codec, plant)
+        w = prof.estimator_windows
+        pnode = PlantNode(opened[0], codec, plant, estimator_windows=w[:7] if w is not None else None)
         cnode = ControllerNode(opened[1], codec, ctrl, planner, config.controller, dt)
         switching = pol.env_options.switching_time if pol.env_options is not None else config.switching_time
         if abs(switching - config.switching_time) > 1e-9:
@@ -244,13 +232,14 @@ def run_sil(config: SilConfig, *, fmu, package, out: str | Path | None = None, k
         for node in (pnode, cnode, qnode):
             node.transmit = (lambda m, b=node.bus: filt.process(m, b, clock["k"], clock["t"]))
         veh = load_vehicle_params()
-        x0 = state_on_reference(ref, config.start_index)
+        x0 = start_state(ref, config.start_index, prof.start, veh)[:7]
         pnode.reset(x0)
         cnode.reset()
         qnode.reset()
         settle = bus_cfg.settle
 
         X = np.empty((n, 7))
+        XS = np.full((n, 8), np.nan)
         U = np.empty((n, 2))
         R = np.zeros((n, 6))  # true s, lat, vel, v_ref; controller solve_ms, qp_iter
         C = np.zeros((n, 2))  # the controller's lat, vel (of the state it decoded)
@@ -284,11 +273,15 @@ def run_sil(config: SilConfig, *, fmu, package, out: str | Path | None = None, k
                 C[k] = (r.lat_dev, r.vel_dev)
                 R[k, 4:] = (r.solve_ms, r.qp_iter)
                 status[k] = int(r.status)
+                XS[k] = cnode.x_seen
             else:
                 status[k] = 3  # NAN_STATE: no state to step on
             x = X[k]
             R[k, :4] = true_deviation(ref, float(x[0]), float(x[1]), float(x[3]), s_hint)
             s_hint = R[k, 0]
+            if prof.metric == "nearest" and r is not None and r.near_index >= 0:
+                # the authors' metric: the true state after the step against the planner's nearest point
+                R[k, 1:3] = nearest_point_deviation(ref, r.near_index, pnode.x)
             if cnode.safe_stop:
                 status[k] = 6
             tr["active_set"][k] = cnode.ctrl.active_set
@@ -314,8 +307,8 @@ def run_sil(config: SilConfig, *, fmu, package, out: str | Path | None = None, k
         rec.collect(None if config.realtime else k * dt)
         trace = {key: v[:k] for key, v in tr.items()}
         trace["lat_dev_ctrl"], trace["vel_dev_ctrl"] = C[:k, 0].copy(), C[:k, 1].copy()
-        lap = lap_log_from_arrays(ref, dt * np.arange(k), X[:k], U[:k], R[:k], status[:k], veh, stopped=stopped,
-                                  wall=wall)
+        lap = lap_log(ref, dt * np.arange(k), X[:k], XS[:k], U[:k], R[:k], status[:k], veh, prof, stopped=stopped,
+                      wall=wall)
         trace["t"] = lap.t
         timing = ctrl.timing()
     finally:

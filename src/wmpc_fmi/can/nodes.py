@@ -26,6 +26,7 @@ import numpy as np
 
 from ..errors import ConfigError, ParameterError
 from ..mpc.controller import StepRecord, StepStatus
+from ..sim.profile import MovingAverageEstimator
 from ..vehicle import SIM_DT, load_vehicle_params
 from .bus import drain
 from .codec import REASON, Codec, E2eReceiver
@@ -167,17 +168,24 @@ class PlantNode(Node):
     plant with the newest valid ``ActuatorCmd``; without one in a cycle it holds the last command
     (counted in :attr:`cmd_missing`).
 
+    The state it sends is the vehicle's state estimate: under a loop profile with state estimation (the
+    paper's), the moving average of the plant states after each step, as a car's estimator lags; else
+    the plant state itself.
+
     Args:
         bus: this node's bus.
         codec: the DBC codec.
         plant: an :class:`~wmpc_fmi.sim.fmu_plant.FmuPlant` (or any plant with reset/step).
+        estimator_windows: moving-average windows of the 7 plant states (``None``: the exact state).
     """
 
     name = "PLANT"
 
-    def __init__(self, bus, codec: Codec, plant):
+    def __init__(self, bus, codec: Codec, plant, estimator_windows=None):
         super().__init__(bus, codec)
         self.plant = plant
+        self.estimator = MovingAverageEstimator(estimator_windows) if estimator_windows is not None else None
+        self.xs = np.zeros(7)
         self.rx = E2eReceiver(codec, "ActuatorCmd")
         self.cmd = np.zeros(2)
         self.cmd_missing = 0
@@ -187,11 +195,12 @@ class PlantNode(Node):
     def reset(self, x0) -> None:
         self.plant.reset(np.asarray(x0, float))
         self.x = np.asarray(self.plant.x, float).copy()
+        self.xs = self.estimator.reset(self.x) if self.estimator is not None else self.x
         self.cmd[:] = 0.0
         self.rx.reset()
 
     def send_state(self, k: int) -> None:
-        x = self.x
+        x = self.xs
         derived = getattr(self.plant, "derived", None)
         a_lat = float(derived[1]) if derived is not None and np.isfinite(derived[1]) else float(x[3] * x[5])
         self.send("VehPosition", {"PosX": x[0], "PosY": x[1]})
@@ -214,6 +223,7 @@ class PlantNode(Node):
             self.cmd_missing += 1
         applied = self.cmd.copy()
         self.x = np.asarray(self.plant.step(applied), float).copy()
+        self.xs = self.estimator.update(self.x) if self.estimator is not None else self.x
         return applied
 
 
@@ -242,6 +252,10 @@ class ControllerNode(Node):
                  dt: float = SIM_DT):
         super().__init__(bus, codec)
         self.ctrl = controller
+        # the NMPC's acceleration state: the commanded acceleration, averaged as the loop profile says
+        prof = getattr(controller, "profile", None)
+        w = getattr(prof, "estimator_windows", None)
+        self._a_est = MovingAverageEstimator(w[7:]) if w is not None else None
         self.planner = planner
         self.options = options or ControllerOptions()
         self.dt = float(dt)
@@ -266,6 +280,10 @@ class ControllerNode(Node):
         self._parts: dict = {}
         self.age = dict.fromkeys(STATE_MESSAGES, 0)
         self.a = 0.0
+        self.a_seen = 0.0
+        self.x_seen: np.ndarray | None = None
+        if self._a_est is not None:
+            self._a_est.reset([0.0])
         self.cmd = np.zeros(2)
         self.rejected = Counter()
         self.fallbacks = 0
@@ -371,7 +389,8 @@ class ControllerNode(Node):
                             self.stale_cycles, self.stale_max)
             if self.stale_cycles > 0:
                 self.extrapolated += 1
-            x8 = np.append(self.xhat, self.a)
+            x8 = np.append(self.xhat, self.a_seen)
+            self.x_seen = x8
             rec = self.ctrl.step(x8)
             self.record = rec
             if self.safe_stop:
@@ -387,6 +406,7 @@ class ControllerNode(Node):
                     CmdMode.SAFE_STOP if rec.status == StepStatus.SAFE_STOP else CmdMode.FALLBACK_PLAN)
                 self.cmd[:] = rec.cmd
         self.a = float(self.cmd[0])
+        self.a_seen = float(self._a_est.update([self.a])[0]) if self._a_est is not None else self.a
         self._send_outputs()
 
     def _send_outputs(self) -> None:

@@ -19,6 +19,9 @@ def register(sub) -> None:
     p.add_argument("--duration", type=float, default=110.0, help="simulated seconds [s]")
     p.add_argument("--start-index", type=int, default=0, help="reference point to start from")
     p.add_argument("--solver", choices=("rti", "reference"), default="rti")
+    p.add_argument("--profile", choices=("paper", "ideal"), default="paper",
+                   help="closed-loop conditions (default: paper, the authors' loop; ideal: exact state, "
+                        "a + dt jerk, time-resampled window; docs/nmpc.md)")
     p.add_argument("--plant", choices=("casadi", "fmu"), default="casadi",
                    help="in-process plant or the project's plant FMU stepped by fmpy")
     p.add_argument("--plant-fmu", help="your own FMI 2.0 co-simulation plant FMU (needs --plant-map)")
@@ -48,7 +51,6 @@ def _theta(args):
 
 
 def run(args) -> int:
-    from ..mpc.ocp import OcpSpec
     from ..sim import make_plant, run_lap
     from ..sim.plot import plot_lap
     from ..track import load_track
@@ -58,7 +60,6 @@ def run(args) -> int:
         if getattr(args, key) is not None:
             track_opts[key] = getattr(args, key)
     ref = load_track(args.track, **track_opts)
-    spec = OcpSpec()
     if args.solver == "rti":
         from ..mpc.rti import RtiController as Ctrl
     else:
@@ -74,7 +75,7 @@ def run(args) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    with Ctrl(spec, theta=theta) as ctrl:
+    with Ctrl(theta=theta, profile=args.profile) as ctrl:
         log = run_lap(ref, ctrl, plant, duration=args.duration, start_index=args.start_index)
     plant.close()
     summary = log.summary()
@@ -85,8 +86,8 @@ def run(args) -> int:
     if args.plot:
         where = (f"set {origin['set']} of {Path(origin['catalog']).name}" if "catalog" in origin
                  else "θ = " + ", ".join(f"{v:g}" for v in theta))
-        plot_lap(log, ref, out / "lap.png", title=f"{ref.name}: {args.solver} NMPC, {where}")
-    print(f"{ref.name}: rms_lat {summary['rms_lat_m']:.3f} m, max |lat| {summary['max_abs_lat_m']:.3f} m, "
+        plot_lap(log, ref, out / "lap.png", title=f"{ref.name}: {args.solver} NMPC ({args.profile} loop), {where}")
+    print(f"{ref.name} ({args.profile} loop): rms_lat {summary['rms_lat_m']:.3f} m, max |lat| {summary['max_abs_lat_m']:.3f} m, "
           f"rms_vel {summary['rms_vel_mps']:.3f} m/s, max gg {summary['max_gg_ratio']:.3f}, "
           f"feasible {summary['feasible']}, solve median {summary['solve_ms']['median']:.3f} ms "
           f"(p99 {summary['solve_ms']['p99']:.3f}), wall {summary['wall_s']:.2f} s -> {out / 'summary.json'}")

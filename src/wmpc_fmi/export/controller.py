@@ -114,7 +114,7 @@ def template_values(catalog: Catalog, spec: OcpSpec) -> dict[str, object]:
 
 
 def export_controller(catalog: Catalog | str | Path, out_dir: str | Path, spec: OcpSpec | None = None, *,
-                      demo=None) -> Path:
+                      demo=None, profile=None) -> Path:
     """Write the C package of the NMPC with ``catalog`` compiled in.
 
     Args:
@@ -122,6 +122,8 @@ def export_controller(catalog: Catalog | str | Path, out_dir: str | Path, spec: 
             headerless 7-column CSV; validated on load).
         out_dir: package folder (created; files of an earlier export are overwritten).
         spec: OCP options (default :class:`~wmpc_fmi.mpc.ocp.OcpSpec`).
+        profile: loop profile whose controller conditions the package is built for (default ``paper``; with
+            only ``spec`` given, the spec as it is); recorded in the manifest with the OCP options.
         demo: optional ``(reference, states, commands)`` for ``demo/``: a
             :class:`wmpc_fmi.track.Reference`, states ``(n, 8)`` [SI] and the commands ``(n, 2)``
             [m/s^2, rad/s] they produced (see :func:`demo_run`).
@@ -134,9 +136,12 @@ def export_controller(catalog: Catalog | str | Path, out_dir: str | Path, spec: 
             NaN); the message names the file, set and value.
         BuildError: a template is missing or out of step with the exporter.
     """
+    from ..sim.profile import resolve, warn_if_other_profile
+
     if not isinstance(catalog, Catalog):
         catalog = Catalog.load(catalog)
-    spec = spec or OcpSpec()
+    prof, spec = resolve(spec, profile)
+    warn_if_other_profile(catalog.profile, prof, f"catalog {catalog.source or catalog.content_hash[:12]}")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     # 1. the same sources as the in-process solver
@@ -162,6 +167,8 @@ def export_controller(catalog: Catalog | str | Path, out_dir: str | Path, spec: 
         "default_set": int(catalog.default),
         "ocp": {k: v for k, v in asdict(spec).items() if k != "vehicle"},
         "ocp_digest": spec.digest(),
+        "profile": prof.name,
+        "profile_conditions": prof.to_dict(),
         "hpipm_dir": str(CASADI_DIR),
         "sources": {p.name: source_hash(p) for p in sorted(out.iterdir()) if p.suffix in (".c", ".h")},
     }
@@ -238,18 +245,19 @@ def read_commands_csv(path: str | Path) -> dict[str, np.ndarray]:
     return {n: data[:, i] for i, n in enumerate(names)}
 
 
-def demo_run(ref, catalog: Catalog, spec: OcpSpec | None = None, *, duration: float = 10.0):
+def demo_run(ref, catalog: Catalog, spec: OcpSpec | None = None, *, duration: float = 10.0, profile=None):
     """Drive ``duration`` seconds with the in-process controller and return ``(ref, states, commands)``.
 
     States are the ``(n, 8)`` NMPC inputs, commands the ``(n, 2)`` outputs; the default set drives.
     """
     from ..mpc.rti import RtiController
-    from ..sim import CasadiPlant, run_lap
+    from ..sim import CasadiPlant, ClosedLoop
 
-    with RtiController(spec, theta=catalog[catalog.default]) as ctrl:
-        lap = run_lap(ref, ctrl, CasadiPlant(), duration=duration)
-    a_prev = np.concatenate([[0.0], lap.cmd[:-1, 0]])
-    return ref, np.column_stack([lap.x, a_prev]), lap.cmd
+    with RtiController(spec, theta=catalog[catalog.default], profile=profile) as ctrl:
+        loop = ClosedLoop(ref, ctrl, CasadiPlant())
+        loop.reset(0)
+        lap = loop.run(loop.profile.n_steps(duration, ctrl.spec.sim_dt))
+    return ref, lap.x_seen, lap.cmd
 
 
 def write_demo(folder: str | Path, ref, states: np.ndarray, commands: np.ndarray) -> Path:
@@ -323,6 +331,7 @@ class ExportedController(Controller):
         self.table.setflags(write=False)
         super().__init__(self.table[library.wmpc_catalog_default_set()])
         self.spec = spec or _spec_from_manifest(library.path.parent / MANIFEST)
+        self.profile = _profile_from_manifest(library.path.parent / MANIFEST, self.spec)
         self._ctx = library.wmpc_controller_create()
         if not self._ctx:
             raise SolverError("wmpc_controller_create returned NULL (out of memory)")
@@ -428,6 +437,17 @@ class ExportedController(Controller):
         if self._ctx:
             self.lib.wmpc_controller_free(self._ctx)
             self._ctx = None
+
+
+def _profile_from_manifest(path: Path, spec: OcpSpec):
+    """The loop profile the package was built for (manifest's ``profile_conditions``, else from its spec)."""
+    from ..sim.profile import LoopProfile, profile_of_spec
+
+    try:
+        cond = json.loads(path.read_text()).get("profile_conditions") if path.is_file() else None
+        return LoopProfile.from_dict(cond, where=f"{path}: profile_conditions") if cond else profile_of_spec(spec)
+    except (OSError, ValueError) as exc:
+        raise ConfigError(f"{path}: field 'profile_conditions' unreadable: {exc}") from exc
 
 
 def _spec_from_manifest(path: Path) -> OcpSpec:

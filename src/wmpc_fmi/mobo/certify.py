@@ -34,6 +34,7 @@ class CertifyOptions:
         starts: laps per track, from this many evenly spaced reference points (1: the lap start only).
             A set must pass from every start: RL episodes and a car joining the loop mid-lap start anywhere,
             and a set can fail from a start at speed that a lap from the start line never meets.
+        profile: closed-loop conditions of the laps (:mod:`wmpc_fmi.sim.profile`; default ``paper``).
     """
 
     tracks: tuple = ("tech", "flow", "oval")
@@ -43,8 +44,12 @@ class CertifyOptions:
     track_options: tuple = ()
     workers: int = 1
     starts: int = 1
+    profile: str = "paper"
 
     def __post_init__(self):
+        from ..sim.profile import get_profile
+
+        get_profile(self.profile)
         if not self.tracks:
             raise ConfigError("certify: at least one --track is needed")
         object.__setattr__(self, "tracks", tuple(self.tracks))
@@ -69,26 +74,29 @@ def start_index(ref, k: int, starts: int) -> int:
     return int(k * len(ref.s) // max(1, int(starts)))
 
 
-def _lap_worker(track: str, track_options: tuple, duration, limits: tuple, rows: list, start: tuple = (0, 1)) -> list[dict]:
+def _lap_worker(track: str, track_options: tuple, duration, limits: tuple, rows: list, start: tuple = (0, 1),
+                profile: str = "paper") -> list[dict]:
     """Drive each θ of ``rows`` for ``duration`` s from the start of ``track`` (one process's share).
 
     Every set gets a new :class:`~wmpc_fmi.mpc.rti.RtiController` (belt and braces since f0f4dcb made
     ``reset`` complete, see :mod:`wmpc_fmi.mobo.evaluate`), so a set's result does not depend on the order."""
     from ..mpc.codegen import build
-    from ..mpc.ocp import OcpSpec
     from ..mpc.rti import RtiController
     from ..sim import CasadiPlant, StopRule, run_lap
+    from ..sim.profile import get_profile
     from ..track import load_track
     from ..vehicle import SIM_DT
 
     ref = load_track(track, **dict(track_options))
+    prof = get_profile(profile)
     if "plant" not in _PLANT:
         _PLANT["plant"] = CasadiPlant()
-        _PLANT["library"] = build(OcpSpec())  # once per process, as in SegmentEvaluator
+    if ("library", prof.name) not in _PLANT:
+        _PLANT[("library", prof.name)] = build(prof.ocp_spec())  # once per process, as in SegmentEvaluator
     T = float(duration) if duration is not None else 1.02 * ref.lap_time
     out = []
     for theta in rows:
-        ctrl = RtiController(theta=theta, library=_PLANT["library"])
+        ctrl = RtiController(theta=theta, library=_PLANT[("library", prof.name)], profile=prof)
         try:
             log = run_lap(ref, ctrl, _PLANT["plant"], duration=T, start_index=start_index(ref, *start),
                           stop=StopRule(max_lat_dev=limits[0], max_gg_ratio=limits[1]))
@@ -105,7 +113,7 @@ def _lap_worker(track: str, track_options: tuple, duration, limits: tuple, rows:
 
 def nominal_laps(theta: np.ndarray, track: str, *, duration: float | None = 110.0, track_options: dict | None = None,
                  max_lat_dev: float = 2.0, max_gg_ratio: float = 1.02, workers: int = 1,
-                 start: tuple[int, int] = (0, 1)) -> list[dict]:
+                 start: tuple[int, int] = (0, 1), profile: str = "paper") -> list[dict]:
     """Drive each weight set of ``theta`` ``(n, 7)`` as a nominal NMPC from the start of ``track``.
 
     Args:
@@ -117,6 +125,7 @@ def nominal_laps(theta: np.ndarray, track: str, *, duration: float | None = 110.
         max_gg_ratio: stop and label infeasible above this combined-acceleration ratio.
         workers: processes.
         start: ``(k, starts)``: drive from start ``k`` of ``starts`` evenly spaced points (default: point 0).
+        profile: loop profile name (default ``paper``).
 
     Returns:
         One metrics dict per set (rms_lat_m, max_abs_lat_m, rms_vel_mps, max_gg_ratio, feasible, ...).
@@ -131,11 +140,11 @@ def nominal_laps(theta: np.ndarray, track: str, *, duration: float | None = 110.
     limits = (float(max_lat_dev), float(max_gg_ratio))
     workers = max(1, min(int(workers), len(rows)))
     if workers == 1:
-        return _lap_worker(track, topt, duration, limits, rows, start)
+        return _lap_worker(track, topt, duration, limits, rows, start, profile)
     chunks = [rows[i::workers] for i in range(workers)]
     with ProcessPoolExecutor(workers) as pool:
         parts = list(pool.map(_lap_worker, [track] * workers, [topt] * workers, [duration] * workers,
-                              [limits] * workers, chunks, [start] * workers))
+                              [limits] * workers, chunks, [start] * workers, [profile] * workers))
     out = [None] * len(rows)
     for w, part in enumerate(parts):
         for j, rec in enumerate(part):
@@ -163,7 +172,7 @@ def certify_catalog(catalog, opts: CertifyOptions, *, command: str = ""):
     cases = {(t if opts.starts == 1 else f"{t}@{k}"): (t, k) for t, k in opts.cases()}
     results = {name: nominal_laps(catalog.theta, t, duration=opts.duration, track_options=dict(opts.track_options),
                                   max_lat_dev=opts.max_lat_dev, max_gg_ratio=opts.max_gg_ratio, workers=opts.workers,
-                                  start=(k, opts.starts))
+                                  start=(k, opts.starts), profile=opts.profile)
                for name, (t, k) in cases.items()}
     ok = [all(results[c][i]["feasible"] for c in cases) for i in range(len(catalog))]
     objectives = []
@@ -174,7 +183,7 @@ def certify_catalog(catalog, opts: CertifyOptions, *, command: str = ""):
     prov = {**catalog.provenance, "certification": {"tracks": list(opts.tracks), "duration_s": opts.duration,
                                                     "max_lat_dev": opts.max_lat_dev, "max_gg_ratio": opts.max_gg_ratio,
                                                     "track_options": dict(opts.track_options),
-                                                    "starts": int(opts.starts),
+                                                    "starts": int(opts.starts), "profile": opts.profile,
                                                     "passed": int(sum(ok)), "failed": int(len(ok) - sum(ok)),
                                                     "command": command}}
     full = Catalog(catalog.theta, catalog.default, catalog.origin, tuple(objectives), prov, tuple(ok), catalog.source)

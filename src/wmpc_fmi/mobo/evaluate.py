@@ -53,6 +53,7 @@ class EvalSettings:
         chunk_steps: steps simulated between checks of the distance covered and of solver failures.
         stop_on_infeasible: skip the remaining segments of θ once one is infeasible (its objectives are
             not used by the objective models anyway); ``False`` drives every segment.
+        profile: the closed-loop conditions (:mod:`wmpc_fmi.sim.profile`; default ``paper``).
     """
 
     tracks: tuple = ("tech", "flow")
@@ -63,8 +64,12 @@ class EvalSettings:
     time_margin: float = 1.6
     chunk_steps: int = 25
     stop_on_infeasible: bool = True
+    profile: str = "paper"
 
     def __post_init__(self):
+        from ..sim.profile import get_profile
+
+        get_profile(self.profile)  # a clear error for an unknown name
         if not self.tracks:
             raise ConfigError("evaluation.tracks: at least one training track is needed")
         object.__setattr__(self, "tracks", tuple(str(t) for t in self.tracks))
@@ -204,9 +209,9 @@ class SegmentEvaluator:
 
     def __init__(self, settings: EvalSettings, refs=None):
         from ..mpc.codegen import build
-        from ..mpc.ocp import OcpSpec
         from ..mpc.rti import RtiController
         from ..sim import CasadiPlant, ClosedLoop
+        from ..sim.profile import get_profile
         from ..track import load_track
 
         self.settings = settings
@@ -215,8 +220,9 @@ class SegmentEvaluator:
         self._RtiController = RtiController
         # build (or take from the cache) once: every later controller of this evaluator loads this library,
         # so a source edit in the tree during a run cannot change or break the run's NMPC halfway
-        self.library = build(OcpSpec())
-        self.controller = RtiController(library=self.library)
+        self.profile = get_profile(settings.profile)
+        self.library = build(self.profile.ocp_spec())
+        self.controller = RtiController(library=self.library, profile=self.profile)
         self.plant = CasadiPlant()
         self._loops = [None] * len(self.refs)
         self._ClosedLoop = ClosedLoop
@@ -225,7 +231,7 @@ class SegmentEvaluator:
     def _fresh_controller(self) -> None:
         """A new NMPC (see the module docstring: independent of the worker's history by construction)."""
         self.controller.close()
-        self.controller = self._RtiController(library=self.library)
+        self.controller = self._RtiController(library=self.library, profile=self.profile)
         self._loops = [None] * len(self.refs)
         self._active = None
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
 import time
 from pathlib import Path
@@ -53,35 +54,119 @@ def bench_speed(duration: float = 110.0, reference_duration: float | None = None
     return out
 
 
-def bench_quality(duration: float = 110.0) -> dict:
-    """All sets of the authors' catalog on Monteblanco; ratios to their per-set results, rank correlation."""
+def bench_profile_speed(duration: float = 110.0, profiles=("paper", "ideal"), rounds: int = 2,
+                        set_index: int = 0) -> dict:
+    """Step time of the RTI under each loop profile on the same Monteblanco lap, laps alternating between
+    the profiles (``rounds`` each) so that machine load hits them alike; ratios to the first profile."""
+    cat_file, _ = _ref_files()
+    theta = Catalog.load(cat_file)[set_index]
+    ref = load_track("monteblanco")
+    ctrls = {name: RtiController(theta=theta, profile=name) for name in profiles}
+    ms = {name: [] for name in profiles}
+    walls = {name: [] for name in profiles}
+    try:
+        for _ in range(rounds):
+            for name, c in ctrls.items():
+                log = run_lap(ref, c, CasadiPlant(), duration=duration)
+                ms[name].append(log.solve_ms)
+                walls[name].append(log.wall_s)
+    finally:
+        for c in ctrls.values():
+            c.close()
+    out = {"track": ref.name, "set": set_index, "duration_s": duration, "rounds": rounds, "profiles": {}}
+    for name in profiles:
+        a = np.concatenate(ms[name])
+        out["profiles"][name] = {"median_ms": float(np.median(a)), "p99_ms": float(np.percentile(a, 99)),
+                                 "lap_wall_s": float(np.median(walls[name]))}
+    first = out["profiles"][profiles[0]]
+    for name in profiles[1:]:
+        out[f"median_ratio_{profiles[0]}_over_{name}"] = first["median_ms"] / out["profiles"][name]["median_ms"]
+    out["load_avg"] = list(os.getloadavg())
+    return out
+
+
+def _authors_max_gg(k: int, vehicle, brake_limit) -> float | None:
+    """Max combined-acceleration ratio of the authors' own lap of set ``k`` (from their per-step log)."""
+    from ..vehicle import gg_ratio
+
+    d = shared_data_dir()
+    f = d / "reference" / "authors_logs_monteblanco" / f"set_{k:02d}.npz" if d else None
+    if f is None or not f.is_file():
+        return None
+    log = np.load(f)
+    x, a = log["plant_x"], log["mpc_x"][:, 7]
+    return float(np.max(gg_ratio(vehicle, x[:, 3], x[:, 5], a, brake_limit)))
+
+
+def bench_quality(duration: float = 110.0, profile: str = "paper", max_lat_dev: float = 2.0) -> dict:
+    """All sets of the authors' catalog on Monteblanco under ``profile``: per set RMS lateral, max |lateral|
+    and RMS velocity deviation with their ratios to the authors' published results, Spearman rank
+    correlations, and whether each lap completed (no solver failure, |lateral| <= ``max_lat_dev``).
+
+    The g-g ratio is reported beside the authors' own lap's (from their logs): their soft g-g circle lets
+    their laps reach 1.015-1.034, so the MOBO label (1.02) is not a lap criterion here.
+    """
     from scipy.stats import spearmanr
 
+    from ..sim.profile import get_profile
+
+    prof = get_profile(profile)
     cat_file, base_file = _ref_files()
     cat = Catalog.load(cat_file)
     base = np.genfromtxt(base_file, delimiter=",", names=True, dtype=None, encoding=None)
     ref = load_track("monteblanco")
+    keys = ("rms_lat_m", "max_abs_lat_m", "rms_vel_mps")
     rows = []
-    with RtiController(OcpSpec()) as c:
-        for k in tqdm(range(len(cat)), desc="26 sets on Monteblanco", unit="lap"):
+    with RtiController(theta=cat[0], profile=prof) as c:
+        for k in tqdm(range(len(cat)), desc=f"26 sets on Monteblanco ({prof.name})", unit="lap"):
             c.set_theta(cat[k])
-            s = run_lap(ref, c, CasadiPlant(), duration=duration).summary()
-            rows.append({"set": k, "rms_lat_m": s["rms_lat_m"], "rms_vel_mps": s["rms_vel_mps"],
-                         "max_abs_lat_m": s["max_abs_lat_m"], "max_gg_ratio": s["max_gg_ratio"], "feasible": s["feasible"],
-                         "solve_median_ms": s["solve_ms"]["median"],
-                         "paper_rms_lat_m": float(base["rms_lat_m"][k]), "paper_rms_vel_mps": float(base["rms_vel_mps"][k])})
-    lat = np.array([r["rms_lat_m"] for r in rows])
-    vel = np.array([r["rms_vel_mps"] for r in rows])
-    plat = np.array([r["paper_rms_lat_m"] for r in rows])
-    pvel = np.array([r["paper_rms_vel_mps"] for r in rows])
-    return {
-        "rows": rows,
-        "all_feasible": bool(all(r["feasible"] for r in rows)),
-        "max_ratio_lat": float(np.max(lat / plat)),
-        "max_ratio_vel": float(np.max(vel / pvel)),
-        "spearman_lat": float(spearmanr(lat, plat).statistic),
-        "spearman_vel": float(spearmanr(vel, pvel).statistic),
-    }
+            s = run_lap(ref, c, CasadiPlant(), duration=duration).summary(max_lat_dev=max_lat_dev)
+            row = {"set": k, **{key: s[key] for key in keys}, "max_gg_ratio": s["max_gg_ratio"],
+                   "authors_max_gg_ratio": _authors_max_gg(k, c.spec.vehicle, prof.brake_limit),
+                   "solver_failures": s["solver_failures"], "steps": s["steps"],
+                   "completed": bool(s["solver_failures"] == 0 and s["max_abs_lat_m"] <= max_lat_dev
+                                     and not s["stopped_early"]),
+                   "solve_median_ms": s["solve_ms"]["median"]}
+            for key in keys:
+                row["paper_" + key] = float(base[key][k])
+                row["ratio_" + key] = row[key] / row["paper_" + key]
+            rows.append(row)
+    out = {"profile": prof.to_dict(), "track": ref.name, "duration_s": duration, "rows": rows,
+           "all_completed": bool(all(r["completed"] for r in rows))}
+    for key in keys:
+        ours = np.array([r[key] for r in rows])
+        theirs = np.array([r["paper_" + key] for r in rows])
+        out["ratio_" + key] = {"min": float(np.min(ours / theirs)), "max": float(np.max(ours / theirs))}
+        out["spearman_" + key] = float(spearmanr(ours, theirs).statistic)
+    out["within_5pct"] = bool(all(abs(r["ratio_" + key] - 1) <= 0.05 for r in rows for key in keys))
+    return out
+
+
+def plot_quality(results: dict, path: Path) -> Path:
+    """Ours against the authors' per-set figures, one panel per metric, one colour per profile."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from ..common.figures import save_figure
+
+    keys = (("rms_lat_m", "RMS lateral [m]"), ("max_abs_lat_m", "max |lateral| [m]"), ("rms_vel_mps", "RMS velocity [m/s]"))
+    fig, axes = plt.subplots(1, 3, figsize=(13, 4.2))
+    for ax, (key, label) in zip(axes, keys):
+        lo, hi = np.inf, 0.0
+        for name, q in results.items():
+            theirs = np.array([r["paper_" + key] for r in q["rows"]])
+            ours = np.array([r[key] for r in q["rows"]])
+            ax.scatter(theirs, ours, s=14, label=f"{name}: Spearman {q['spearman_' + key]:.2f}")
+            lo, hi = min(lo, theirs.min(), ours.min()), max(hi, theirs.max(), ours.max())
+        ax.plot([lo, hi], [lo, hi], "k--", lw=0.8)
+        ax.fill_between([lo, hi], [0.95 * lo, 0.95 * hi], [1.05 * lo, 1.05 * hi], color="0.85", label="±5 %")
+        ax.set_xlabel(f"authors' {label}")
+        ax.set_ylabel(f"this project's {label}")
+        ax.legend(fontsize=8)
+    fig.suptitle("The authors' 26 weight sets on Monteblanco, 110 s: this project's loop profiles against the paper")
+    return save_figure(fig, path)
 
 
 #: functions whose inclusive instruction counts make the profile (callgrind symbol -> label)
@@ -138,12 +223,22 @@ def main(argv=None) -> int:
     ap.add_argument("--option", action="append", default=[], metavar="NAME=VALUE",
                     help="OcpSpec option for 'profile', e.g. qp_cond_n2=19 (repeatable)")
     ap.add_argument("--out", type=Path, default=Path("docs/bench"))
+    ap.add_argument("--figures", type=Path, default=Path("docs/figures"))
+    ap.add_argument("--profile", action="append", choices=("paper", "ideal"),
+                    help="loop profile(s) for 'quality' and 'speed' (repeatable; default: paper and ideal)")
     ap.add_argument("--duration", type=float, default=110.0)
     ap.add_argument("--reference-duration", type=float, default=None,
                     help="shorter reference-solver run (default: the whole lap)")
     args = ap.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
     if args.what in ("speed", "all"):
+        names = tuple(args.profile or ("paper", "ideal"))
+        if len(names) > 1:
+            ps = bench_profile_speed(args.duration, names)
+            (args.out / "nmpc_speed_profiles.json").write_text(json.dumps(ps, indent=1))
+            print("step median by loop profile (alternating laps): " + ", ".join(
+                f"{k} {v['median_ms']:.3f} ms (p99 {v['p99_ms']:.3f})" for k, v in ps["profiles"].items())
+                + "; " + ", ".join(f"{k} {v:.3f}" for k, v in ps.items() if k.startswith("median_ratio")))
         r = bench_speed(args.duration, args.reference_duration)
         (args.out / "nmpc_speed.json").write_text(json.dumps(r, indent=1))
         print(f"RTI: median {r['rti']['solve_ms']['median']:.3f} ms, p99 {r['rti']['solve_ms']['p99']:.3f} ms, "
@@ -160,10 +255,15 @@ def main(argv=None) -> int:
         for k, v in p["instructions_per_step"].items():
             print(f"{k:<40} {v / 1e6:7.3f} M instructions/step  {100 * p['share'][k]:5.1f} %")
     if args.what in ("quality", "all"):
-        q = bench_quality(args.duration)
-        (args.out / "nmpc_quality.json").write_text(json.dumps(q, indent=1))
-        print(f"26 sets: all feasible {q['all_feasible']}, worst ratio to paper lat {q['max_ratio_lat']:.2f} "
-              f"vel {q['max_ratio_vel']:.2f}, Spearman lat {q['spearman_lat']:.2f} vel {q['spearman_vel']:.2f}")
+        results = {}
+        for name in args.profile or ["paper", "ideal"]:
+            q = results[name] = bench_quality(args.duration, name)
+            print(f"{name}: 26 sets, all completed {q['all_completed']}, within 5 % {q['within_5pct']}; ratio to the "
+                  "paper " + ", ".join(f"{k} {q['ratio_' + k]['min']:.3f}..{q['ratio_' + k]['max']:.3f} "
+                                        f"(Spearman {q['spearman_' + k]:.3f})"
+                                        for k in ("rms_lat_m", "max_abs_lat_m", "rms_vel_mps")))
+        (args.out / "nmpc_quality.json").write_text(json.dumps(results, indent=1))
+        plot_quality(results, args.figures / "nmpc_quality_26_sets.png")
     return 0
 
 

@@ -101,6 +101,17 @@ class Catalog:
             "track_options") or {}
         return {k: float(v) for k, v in opts.items() if k in ("usage_lat", "usage_lon")}
 
+    @property
+    def profile(self) -> str | None:
+        """Name of the loop profile the catalog was made and certified under (``None``: not recorded, e.g. a
+        CSV catalog or one made before profiles existed). Using it under another one logs a warning
+        (:func:`wmpc_fmi.sim.profile.warn_if_other_profile`)."""
+        prov = self.provenance or {}
+        for where in (prov.get("certification") or {}, prov, (prov.get("config") or {}).get("evaluation") or {}):
+            if where.get("profile"):
+                return str(where["profile"])
+        return None
+
     def subset(self, keep) -> Catalog:
         """Catalog of the sets in ``keep`` (indices); the default moves with its set or becomes 0."""
         keep = [int(i) for i in keep]

@@ -28,6 +28,9 @@ log = logging.getLogger(__name__)
 
 DRIVER_DIR = CONTROLLER_EXPORT_DIR / "driver"
 DRIVER_SOURCES = ("wmpc_rti.c", "wmpc_rti.h")
+#: the closed loop in C (wmpc_fmi.sim.cloop), compiled into the in-process library only
+LOOP_DIR = Path(__file__).resolve().parents[1] / "sim"
+LOOP_SOURCES = ("wmpc_loop.c", "wmpc_loop.h")
 LIB_NAME = "libwmpc_rti.so"
 A_SAFE_STOP = -3.0  # deceleration of the documented safe stop [m/s^2]
 N_ITER_COLD = 5  # SQP iterations on the first step after a reset
@@ -114,6 +117,9 @@ def build(spec: OcpSpec, *, force: bool = False) -> Path:
     root = cache_dir()
     with tempfile.TemporaryDirectory(dir=root) as tmp:
         sources = generate(spec, Path(tmp))
+        for name in LOOP_SOURCES:
+            shutil.copyfile(LOOP_DIR / name, Path(tmp) / name)
+        sources.append(Path(tmp) / LOOP_SOURCES[0])
         key = source_hash(*sorted(Path(tmp).iterdir()), extra=" ".join(RTI_CFLAGS) + ca.__version__)[:16]
         folder = root / f"rti_{key}"
         lib = folder / LIB_NAME

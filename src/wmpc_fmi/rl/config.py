@@ -128,6 +128,7 @@ class EnvOptions:
             (docs/rl.md).
         observation: observation layout and bounds.
         reward: reward options.
+        profile: closed-loop conditions of the episodes (:mod:`wmpc_fmi.sim.profile`; default ``paper``).
     """
 
     tracks: tuple = ("tech", "flow")
@@ -140,9 +141,14 @@ class EnvOptions:
     usage_lon: float = 0.85
     observation: ObservationOptions = field(default_factory=ObservationOptions)
     reward: RewardOptions = field(default_factory=RewardOptions)
+    profile: str = "paper"
 
     def __post_init__(self):
+        from ..sim.profile import PROFILES
+
         problems = []
+        if self.profile not in PROFILES:
+            problems.append(f"profile={self.profile!r} (valid: {', '.join(PROFILES)})")
         tracks = (self.tracks,) if isinstance(self.tracks, str) else tuple(self.tracks)
         if not tracks:
             problems.append("tracks must name at least one track")

@@ -9,6 +9,7 @@ reports).
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 
@@ -32,10 +33,12 @@ class StopRule:
 
 @dataclass
 class LapLog:
-    """Per-step arrays of a run (``n`` steps). States ``x`` are the plant's before each step."""
+    """Per-step arrays of a run (``n`` steps). States ``x`` are the plant's before each step, ``x_seen`` the
+    NMPC states the controller was given (the estimate under a profile with state estimation)."""
 
     t: np.ndarray
     x: np.ndarray  # (n, 7)
+    x_seen: np.ndarray  # (n, 8)
     cmd: np.ndarray  # (n, 2) [a, delta_dot]
     s: np.ndarray
     lat_dev: np.ndarray
@@ -106,13 +109,17 @@ class ClosedLoop:
         controller: a :class:`~wmpc_fmi.mpc.controller.Controller` (it is given ``ref``).
         plant: a :class:`~wmpc_fmi.sim.plant.Plant`.
         profile: the loop profile (name, mapping or :class:`LoopProfile`); default: the controller's.
+        backend: ``"c"`` (the closed loop in C, :mod:`wmpc_fmi.sim.cloop`: an RtiController and the compiled
+            in-process plant), ``"python"`` (the step loop here: any controller and plant) or ``"auto"``
+            (C where it can drive them).
 
     Raises:
         ConfigError: the plant's step is not the simulation step, or the controller was built for other
             controller conditions than the profile's (both named).
     """
 
-    def __init__(self, ref, controller: Controller, plant: Plant, profile: str | LoopProfile | None = None):
+    def __init__(self, ref, controller: Controller, plant: Plant, profile: str | LoopProfile | None = None,
+                 backend: str = "auto"):
         if abs(getattr(plant, "dt", SIM_DT) - SIM_DT) > 1e-12:
             raise ConfigError(f"plant step {plant.dt} s differs from the simulation step {SIM_DT} s")
         self.profile = get_profile(profile if profile is not None else getattr(controller, "profile", None))
@@ -129,6 +136,15 @@ class ClosedLoop:
         self._vehicle = getattr(plant, "vehicle", None) or controller.spec.vehicle
         self._estimator = self.profile.estimator()
         self._xc = None  # the state the controller sees next (estimator output)
+        from . import cloop
+
+        if backend not in ("auto", "c", "python"):
+            raise ConfigError(f"backend={backend!r}; valid: auto, c, python")
+        fast = backend != "python" and cloop.available(controller, plant)
+        if backend == "c" and not fast:
+            raise ConfigError("backend='c' needs an RtiController and the compiled CasadiPlant")
+        self._c = cloop.CLoop(ref, controller, plant, self.profile) if fast else None
+        self.backend = "c" if fast else "python"
 
     def reset(self, index: int = 0, x0: np.ndarray | None = None) -> np.ndarray:
         """Place the car on the reference at point ``index`` (start state of the profile) or at state ``x0``
@@ -149,6 +165,8 @@ class ClosedLoop:
         self.a = float(x8[7])
         self.t = 0.0
         self._xc = self._estimator.reset(x8) if self._estimator is not None else None
+        if self._c is not None:
+            self._c.reset(x8)
         return x8[:7].copy()
 
     def run(self, n_steps: int, stop: StopRule | None = None, theta=None) -> LapLog:
@@ -156,7 +174,27 @@ class ClosedLoop:
         if theta is not None:
             self.controller.set_theta(theta)
         n = int(n_steps)
+        lim_lat = stop.max_lat_dev if stop else None
+        lim_gg = stop.max_gg_ratio if stop else None
+        t0 = time.perf_counter()
+        if self._c is not None:
+            k, X, XS, U, rec, status, stopped, _ = self._c.run(n, lim_lat, lim_gg)
+            self.plant.x = self._c.x
+            self.a = self._c.a
+            self.controller.n_steps += k
+            self.controller.n_failed += int(np.sum(status > 1))
+        else:
+            X, XS, U, rec, status, stopped = self._run_python(n, lim_lat, lim_gg)
+        wall = time.perf_counter() - t0
+        t = self.t + SIM_DT * np.arange(len(X))
+        self.t += SIM_DT * len(X)
+        return lap_log(self.ref, t, X, XS, U, rec, status.astype(np.int8), self._vehicle, self.profile,
+                       stopped=stopped, wall=wall)
+
+    def _run_python(self, n: int, lim_lat, lim_gg):
+        """The step loop in Python (any controller and plant); the C loop mirrors it operation by operation."""
         X = np.empty((n, 7))
+        XS = np.empty((n, 8))
         U = np.empty((n, 2))
         rec = np.empty((n, 6))  # s, lat, vel, v_ref, solve_ms, qp_iter
         status = np.empty(n, dtype=np.int8)
@@ -164,21 +202,20 @@ class ClosedLoop:
         if x is None:
             raise ConfigError("plant has no state; call reset() first")
         stopped = False
-        lim_lat = stop.max_lat_dev if stop else None
-        lim_gg = stop.max_gg_ratio if stop else None
         veh = self._vehicle
         brake = self.profile.brake_limit
         nearest = self.profile.metric == "nearest"
         est = self._estimator
         ref = self.ref
-        t0 = time.perf_counter()
         k = 0
         x8 = np.empty(8)
         for k in range(n):
             x8[:7] = x
             x8[7] = self.a
-            r = self.controller.step(x8 if est is None else self._xc)
+            xs = x8 if est is None else self._xc
+            r = self.controller.step(xs)
             X[k] = x
+            XS[k] = xs
             U[k] = r.cmd
             self.a = float(r.cmd[0])
             x = self.plant.step(r.cmd)
@@ -197,30 +234,35 @@ class ClosedLoop:
             elif lim_gg is not None and float(gg_ratio(veh, x[3], x[5], self.a, brake)) > lim_gg:
                 stopped = True
             if stopped or r.ref_end:
-                stopped = stopped or False
                 k += 1
                 break
         else:
             k = n
-        wall = time.perf_counter() - t0
-        X, U, rec, status = X[:k], U[:k], rec[:k], status[:k]
-        t = self.t + SIM_DT * np.arange(k)
-        self.t += SIM_DT * k
-        gg = gg_ratio(veh, X[:, 3], X[:, 5], U[:, 0], brake) if k else np.zeros(0)
-        idx = np.clip(np.searchsorted(self.ref.s, rec[:, 0], side="right") - 1, 0, self.ref.n_points - 1)
-        dist = float(np.sum(np.hypot(np.diff(X[:, 0]), np.diff(X[:, 1])))) if k > 1 else 0.0
-        return LapLog(t=t, x=X, cmd=U, s=rec[:, 0], lat_dev=rec[:, 1], vel_dev=rec[:, 2], v_ref=rec[:, 3],
-                      gg_ratio=gg, solve_ms=rec[:, 4], qp_iter=rec[:, 5].astype(int), status=status,
-                      group=self.ref.group[idx], stopped_early=stopped, distance=dist, wall_s=wall,
-                      meta={"profile": self.profile.name})
+        return X[:k], XS[:k], U[:k], rec[:k], status[:k], stopped
+
+
+def lap_log(ref, t, X, XS, U, rec, status, vehicle, profile: LoopProfile, *, stopped: bool, wall: float) -> LapLog:
+    """A :class:`LapLog` from per-step arrays (``rec`` columns: s, lateral, velocity deviation, v_ref, solve_ms,
+    qp_iter), with the g-g ratio (the profile's braking limit), segment group and distance derived."""
+    k = len(t)
+    gg = gg_ratio(vehicle, X[:, 3], X[:, 5], U[:, 0], profile.brake_limit) if k else np.zeros(0)
+    idx = np.clip(np.searchsorted(ref.s, rec[:, 0], side="right") - 1, 0, ref.n_points - 1)
+    dist = float(np.sum(np.hypot(np.diff(X[:, 0]), np.diff(X[:, 1])))) if k > 1 else 0.0
+    return LapLog(t=t, x=X, x_seen=XS, cmd=U, s=rec[:, 0], lat_dev=rec[:, 1], vel_dev=rec[:, 2], v_ref=rec[:, 3],
+                  gg_ratio=np.asarray(gg, float), solve_ms=rec[:, 4], qp_iter=rec[:, 5].astype(int), status=status,
+                  group=ref.group[idx], stopped_early=stopped, distance=dist, wall_s=wall,
+                  meta={"profile": profile.name, "profile_conditions": profile.to_dict()})
 
 
 def nearest_point_deviation(ref, index: int, x) -> tuple[float, float]:
-    """The authors' deviations of plant state ``x`` from reference point ``index``: the offset in the car's
-    frame (rotation by -psi), lateral component, and ``|v_lon - v_ref|``."""
-    dx, dy = ref.x[index] - x[0], ref.y[index] - x[1]
-    s, c = np.sin(-x[2]), np.cos(-x[2])
-    return float(s * dx + c * dy), float(abs(x[3] - ref.v[index]))
+    """The authors' deviations of plant state ``x`` from reference point ``index``: the lateral component of
+    the offset in the car's frame (rotation by -psi), and ``|v_lon - v_ref|``.
+
+    Signed like the projection metric: positive when the car is left of the point (the authors' logs
+    carry the offset of the point from the car, the opposite sign)."""
+    dx, dy = float(x[0] - ref.x[index]), float(x[1] - ref.y[index])
+    s, c = math.sin(-float(x[2])), math.cos(-float(x[2]))  # libm, as the C loop
+    return s * dx + c * dy, abs(float(x[3] - ref.v[index]))
 
 
 def run_lap(ref, controller: Controller, plant: Plant, *, duration: float = 110.0, start_index: int = 0,

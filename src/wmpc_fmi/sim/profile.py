@@ -227,14 +227,17 @@ class MovingAverageEstimator:
         return np.asarray(x0, float).copy()
 
     def update(self, sample) -> np.ndarray:
-        """Add a sample ``(8,)`` and return the estimate ``(8,)``."""
+        """Add a sample and return the estimate (same length)."""
         self._buf[self._n % self._cap] = sample
         self._n += 1
         out = np.empty(len(self.windows))
-        for j, w in enumerate(self.windows):
-            k = min(int(w), self._n)
-            idx = [(self._n - 1 - i) % self._cap for i in range(k)]
-            out[j] = np.mean(self._buf[idx, j])
+        buf, n, cap = self._buf, self._n, self._cap
+        for j, w in enumerate(self.windows.tolist()):
+            k = min(w, n)
+            s = 0.0
+            for i in range(n - k, n):  # oldest first, as the C loop sums
+                s += float(buf[i % cap, j])
+            out[j] = s / k
         return out
 
     def state(self) -> tuple[np.ndarray, int]:
