@@ -181,9 +181,7 @@ wmpc_ctx *wmpc_create(void) {
     d_ocp_qp_dim_create(N, &c->dim, c->mem_dim);
     set_dims(&c->dim);
     c->mem_qp = malloc(d_ocp_qp_memsize(&c->dim));
-    d_ocp_qp_create(&c->dim, &c->qp, c->mem_qp);
     c->mem_sol = malloc(d_ocp_qp_sol_memsize(&c->dim));
-    d_ocp_qp_sol_create(&c->dim, &c->sol, c->mem_sol);
     struct d_ocp_qp_dim *sdim = &c->dim;
     c->cond = WMPC_QP_COND_N2 > 0 && WMPC_QP_COND_N2 < N;
     if (c->cond) {
@@ -193,15 +191,12 @@ wmpc_ctx *wmpc_create(void) {
         d_part_cond_qp_compute_block_size(N, N2, c->block_size);
         d_part_cond_qp_compute_dim(&c->dim, c->block_size, &c->dim2);
         c->mem_qp2 = malloc(d_ocp_qp_memsize(&c->dim2));
-        d_ocp_qp_create(&c->dim2, &c->qp2, c->mem_qp2);
         c->mem_sol2 = malloc(d_ocp_qp_sol_memsize(&c->dim2));
-        d_ocp_qp_sol_create(&c->dim2, &c->sol2, c->mem_sol2);
         c->mem_cond_arg = malloc(d_part_cond_qp_arg_memsize(N2));
         d_part_cond_qp_arg_create(N2, &c->cond_arg, c->mem_cond_arg);
         d_part_cond_qp_arg_set_default(&c->cond_arg);
         d_part_cond_qp_arg_set_comp_dual_sol_ineq(1, &c->cond_arg);
         c->mem_cond_ws = malloc(d_part_cond_qp_ws_memsize(&c->dim, c->block_size, &c->dim2, &c->cond_arg));
-        d_part_cond_qp_ws_create(&c->dim, c->block_size, &c->dim2, &c->cond_arg, &c->cond_ws, c->mem_cond_ws);
         sdim = &c->dim2;
     }
     c->mem_arg = malloc(d_ocp_qp_ipm_arg_memsize(sdim));
@@ -224,14 +219,12 @@ wmpc_ctx *wmpc_create(void) {
         d_ocp_qp_ipm_arg_set_pred_corr(&pred_corr, &c->arg);
     }
     c->mem_ws = malloc(d_ocp_qp_ipm_ws_memsize(sdim, &c->arg));
-    d_ocp_qp_ipm_ws_create(sdim, &c->arg, &c->ws, c->mem_ws);
     c->opt.window = WMPC_OPT_WINDOW;
     c->opt.command = WMPC_OPT_COMMAND;
     c->opt.yaw_mod_2pi = WMPC_OPT_YAW_MOD_2PI;
     c->opt.hessian = WMPC_OPT_HESSIAN;
     c->opt.shift = WMPC_OPT_SHIFT;
     c->opt.hard_bounds = WMPC_OPT_HARD_BOUNDS;
-    set_static_qp(c);
     {
         casadi_int sz_arg = 0, sz_res = 0, sz_iw = 0, sz_w = 0, a, r, i, w;
         wmpc_disc_work(&a, &r, &i, &w);
@@ -247,7 +240,7 @@ wmpc_ctx *wmpc_create(void) {
         c->w_cs = (casadi_real *)calloc((size_t)sz_w + 1, sizeof(casadi_real));
     }
     if (!c->mem_dim || !c->mem_qp || !c->mem_sol || !c->mem_arg || !c->mem_ws || !c->arg_cs || !c->res_cs ||
-        !c->iw_cs || !c->w_cs) {
+        !c->iw_cs || !c->w_cs || (c->cond && (!c->mem_qp2 || !c->mem_sol2 || !c->mem_cond_ws))) {
         wmpc_free(c);
         return NULL;
     }
@@ -255,7 +248,7 @@ wmpc_ctx *wmpc_create(void) {
         double th[WMPC_NTHETA] = WMPC_THETA_DEFAULT;
         memcpy(c->theta, th, sizeof(th));
     }
-    c->last_idx = -1;
+    wmpc_reset(c);
     return c;
 }
 
@@ -357,25 +350,40 @@ int wmpc_set_window(wmpc_ctx *c, const double *yref) {
     return WMPC_OK;
 }
 
+/* (Re)create every HPIPM structure that holds data of a solve (QP, condensed QP and its workspace,
+ * solutions, IPM workspace) in its own, zeroed memory; a controller after wmpc_reset is then in exactly
+ * the state of a fresh one, whatever a failed run left there (no allocation). */
+static void hpipm_setup(wmpc_ctx *c) {
+    memset(c->mem_qp, 0, d_ocp_qp_memsize(&c->dim));
+    d_ocp_qp_create(&c->dim, &c->qp, c->mem_qp);
+    memset(c->mem_sol, 0, d_ocp_qp_sol_memsize(&c->dim));
+    d_ocp_qp_sol_create(&c->dim, &c->sol, c->mem_sol);
+    struct d_ocp_qp_dim *sdim = &c->dim;
+    if (c->cond) {
+        memset(c->mem_qp2, 0, d_ocp_qp_memsize(&c->dim2));
+        d_ocp_qp_create(&c->dim2, &c->qp2, c->mem_qp2);
+        memset(c->mem_sol2, 0, d_ocp_qp_sol_memsize(&c->dim2));
+        d_ocp_qp_sol_create(&c->dim2, &c->sol2, c->mem_sol2);
+        memset(c->mem_cond_ws, 0, d_part_cond_qp_ws_memsize(&c->dim, c->block_size, &c->dim2, &c->cond_arg));
+        d_part_cond_qp_ws_create(&c->dim, c->block_size, &c->dim2, &c->cond_arg, &c->cond_ws, c->mem_cond_ws);
+        sdim = &c->dim2;
+    }
+    memset(c->mem_ws, 0, d_ocp_qp_ipm_ws_memsize(sdim, &c->arg));
+    d_ocp_qp_ipm_ws_create(sdim, &c->arg, &c->ws, c->mem_ws);
+    set_static_qp(c);
+}
+
 void wmpc_reset(wmpc_ctx *c) {
     c->have_plan = 0;
     c->fallback_steps = 0;
     c->last_idx = -1;
     c->a_prev = 0.0;
+    c->use_ext_window = 0;
     memset(c->mu, 0, sizeof(c->mu));
-    /* HPIPM keeps the last solution (the warm start) and its iterates in sol and ws: set them up again
-     * in the memory they already have (no allocation), so that a run after a reset is bit-identical to
-     * the same run on a fresh controller. */
-    memset(c->mem_sol, 0, d_ocp_qp_sol_memsize(&c->dim));
-    d_ocp_qp_sol_create(&c->dim, &c->sol, c->mem_sol);
-    struct d_ocp_qp_dim *sdim = &c->dim;
-    if (c->cond) {
-        memset(c->mem_sol2, 0, d_ocp_qp_sol_memsize(&c->dim2));
-        d_ocp_qp_sol_create(&c->dim2, &c->sol2, c->mem_sol2);
-        sdim = &c->dim2;
-    }
-    memset(c->mem_ws, 0, d_ocp_qp_ipm_ws_memsize(sdim, &c->arg));
-    d_ocp_qp_ipm_ws_create(sdim, &c->arg, &c->ws, c->mem_ws);
+    memset(c->xbar, 0, sizeof(c->xbar));
+    memset(c->ubar, 0, sizeof(c->ubar));
+    memset(c->yref, 0, sizeof(c->yref));
+    hpipm_setup(c);
 }
 
 /* ---------------------------------------------------------------- reference window */
@@ -740,7 +748,8 @@ static int sqp_iteration(wmpc_ctx *c, const double x0[NX], wmpc_info *info) {
     d_ocp_qp_ipm_get_iter(&c->ws, &it);
     info->qp_status = st;
     info->qp_iter += it;
-    if (st != 0 && st != 1) return WMPC_QP_FAILED; /* 0 success, 1 max iter */
+    if (st == 1) return WMPC_MAX_ITER; /* not converged: the iterate is discarded, it never drives the car */
+    if (st != 0) return WMPC_QP_FAILED;
     double xs[(N + 1) * NX], us[N * NU], mus[N + 1];
     for (int k = 0; k <= N; k++) {
         d_ocp_qp_sol_get_x(k, &c->sol, xs + k * NX);
@@ -753,7 +762,7 @@ static int sqp_iteration(wmpc_ctx *c, const double x0[NX], wmpc_info *info) {
     memcpy(c->xbar, xs, sizeof(xs));
     memcpy(c->ubar, us, sizeof(us));
     memcpy(c->mu, mus, sizeof(mus));
-    return st == 1 ? WMPC_MAX_ITER : WMPC_OK;
+    return WMPC_OK;
 }
 
 int wmpc_step(wmpc_ctx *c, const double x0[WMPC_NX], double cmd[2], wmpc_info *info_out) {
@@ -767,7 +776,7 @@ int wmpc_step(wmpc_ctx *c, const double x0[WMPC_NX], double cmd[2], wmpc_info *i
     } else if (!c->use_ext_window && wmpc_reference_window(c, x0, c->yref, &info) != WMPC_OK) {
         status = WMPC_NO_REFERENCE;
     }
-    int shifted = 0;
+    int shifted = 0, solved = 0; /* solved: a converged QP gave this step's plan */
     if (status == WMPC_OK) {
         int iters = 1;
         if (!c->have_plan) {
@@ -777,14 +786,21 @@ int wmpc_step(wmpc_ctx *c, const double x0[WMPC_NX], double cmd[2], wmpc_info *i
             shift_plan(c, WMPC_SIM_DT / WMPC_TS);
             shifted = 1;
         }
-        for (int i = 0; i < iters && status <= WMPC_MAX_ITER; i++) status = sqp_iteration(c, x0, &info);
-        if (status <= WMPC_MAX_ITER) c->have_plan = 1;
+        for (int i = 0; i < iters; i++) {
+            status = sqp_iteration(c, x0, &info);
+            if (status != WMPC_OK) break;
+            solved = 1;
+        }
+        if (solved) {
+            c->have_plan = 1;
+            if (status != WMPC_OK && iters > 1) status = WMPC_OK; /* a later cold iteration failed: keep the earlier */
+        }
     }
-    /* the fallback serves the last valid plan one controller period on */
-    if (status > WMPC_MAX_ITER && c->have_plan && !shifted) shift_plan(c, WMPC_SIM_DT / WMPC_TS);
+    /* otherwise the last converged plan serves, one controller period on (a MAX_ITER iterate never drives) */
+    if (!solved && c->have_plan && !shifted) shift_plan(c, WMPC_SIM_DT / WMPC_TS);
     c->use_ext_window = 0;
     double a0 = (x0 && all_finite(x0, NX)) ? x0[7] : c->a_prev;
-    if (status <= WMPC_MAX_ITER) {
+    if (solved) {
         c->fallback_steps = 0;
     } else {
         /* fallback: keep following the last valid plan (already shifted) for a while, then stop */

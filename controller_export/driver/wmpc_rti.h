@@ -27,7 +27,7 @@ extern "C" {
 /* Status of a step (also returned by wmpc_step). Values are part of the CAN interface: keep them. */
 enum wmpc_status {
     WMPC_OK = 0,            /* QP solved */
-    WMPC_MAX_ITER = 1,      /* QP hit the iteration limit; its iterate was used */
+    WMPC_MAX_ITER = 1,      /* QP hit the iteration limit: its iterate is discarded, the last plan serves */
     WMPC_QP_FAILED = 2,     /* QP failed: fallback command from the last valid plan */
     WMPC_NAN_STATE = 3,     /* measured state not finite: fallback command, plan untouched */
     WMPC_NAN_SOLUTION = 4,  /* QP returned non-finite numbers: fallback command */

@@ -169,3 +169,46 @@ def test_reset_forgets_the_previous_run(oval, profile):
         used.set_theta(th_b)
         got = run_lap(oval, used, CasadiPlant(), duration=8.0)
     np.testing.assert_array_equal(got.x, want.x)
+
+
+@pytest.mark.parametrize("profile", ["paper", "ideal"])
+def test_reset_recovers_a_failed_controller(profile):
+    """A run from a wild state (yaw rate 3 rad/s, v_lat 8 m/s, steering at full lock) ends in failures and
+    the safe stop; after reset the same controller drives a normal lap exactly as a fresh one does (an
+    ECU cannot be recreated)."""
+    mb = load_track("oval", usage_lat=0.9, usage_lon=0.9)
+    with RtiController(theta=THETA_EXPERT, profile=profile) as fresh:
+        want = run_lap(mb, fresh, CasadiPlant(), duration=6.0)
+    with RtiController(theta=THETA_EXPERT, profile=profile) as used:
+        loop = ClosedLoop(mb, used, CasadiPlant())
+        wild = np.r_[mb.x[0], mb.y[0], mb.psi[0], 30.0, 8.0, 3.0, 0.6, 0.0]
+        loop.reset(x0=wild)
+        bad = loop.run(600)
+        assert np.any(bad.status != StepStatus.OK) and np.max(np.abs(bad.lat_dev)) > 2.0  # the wild run did fail
+        got = run_lap(mb, used, CasadiPlant(), duration=6.0)
+    np.testing.assert_array_equal(got.x, want.x)
+    np.testing.assert_array_equal(got.cmd, want.cmd)
+
+
+def test_max_iter_iterate_never_drives():
+    """With a QP iteration limit of 1 nothing converges: the command then comes from the last converged
+    plan (never from an unconverged iterate) and a run of such steps ends in the safe stop."""
+    import dataclasses
+
+    from wmpc_fmi.sim.profile import IDEAL
+
+    oval = load_track("oval")
+    with RtiController(theta=THETA_EXPERT, profile="ideal") as good:
+        loop = ClosedLoop(oval, good, CasadiPlant())
+        loop.reset(0)
+        loop.run(50)
+        xs, _ = good.plan()
+    spec = dataclasses.replace(IDEAL.ocp_spec(), qp_iter_max=1)
+    with RtiController(spec, theta=THETA_EXPERT) as c:
+        loop = ClosedLoop(oval, c, CasadiPlant())
+        loop.reset(0)
+        log = loop.run(200)
+    st = log.status
+    assert np.all(st[st != StepStatus.OK] >= StepStatus.MAX_ITER)
+    assert StepStatus.SAFE_STOP in st  # no converged plan for long: the documented safe stop
+    assert np.all(np.abs(log.cmd[:, 1]) <= 0.322 + 1e-12)
