@@ -16,7 +16,8 @@ REL_TOL = 0.05
 FLOOR = {"rms_lat_m": 0.03, "max_abs_lat_m": 0.10, "rms_vel_mps": 0.03, "max_abs_vel_mps": 0.10}
 
 
-def in_process_metrics(ref, catalog, policy, *, duration: float, start_index: int = 0, env_options=None) -> dict:
+def in_process_metrics(ref, catalog, policy, *, duration: float, start_index: int = 0, env_options=None,
+                       profile: str | None = None) -> dict:
     """Metrics of the in-process run (:func:`~wmpc_fmi.rl.evaluate.summarize_run` keys).
 
     Args:
@@ -24,6 +25,7 @@ def in_process_metrics(ref, catalog, policy, *, duration: float, start_index: in
         policy: the policy object the SIL's policy node ran (``step(obs)``; ``raw_input`` honoured).
         duration: simulated time [s]. start_index: start point.
         env_options: the policy's :class:`~wmpc_fmi.rl.config.EnvOptions` (observation, switching time).
+        profile: the loop profile of the SIL's controller package (the in-process run uses the same).
     """
     from dataclasses import replace
 
@@ -32,6 +34,8 @@ def in_process_metrics(ref, catalog, policy, *, duration: float, start_index: in
     from ..rl.evaluate import drive, summarize_run
 
     o = env_options or EnvOptions(tracks=(ref.name,))
+    if profile is not None:
+        o = replace(o, profile=profile)
     n_int = int(duration / o.switching_time) + 2
     o = replace(o, tracks=(ref.name,), random_start=False, start_index=int(start_index), episode_length=n_int)
     env = WmpcEnv(o, catalog, references=[ref])

@@ -298,11 +298,11 @@ def run_scenario(scenario: Scenario, *, fmu, package, out: str | Path | None = N
     if scenario.compare_in_process:
         from .compare import compare, in_process_metrics
 
-        if catalog is None:
-            with ExportedController.load(package) as ctrl:
-                catalog = catalog_of(ctrl)
+        with ExportedController.load(package) as ctrl:
+            catalog = catalog if catalog is not None else catalog_of(ctrl)
+            prof = ctrl.profile.name
         m = in_process_metrics(res.reference, catalog, policy.policy, duration=summary["sim_s"],
-                               start_index=cfg.start_index, env_options=policy.env_options)
+                               start_index=cfg.start_index, env_options=policy.env_options, profile=prof)
         summary["in_process"] = compare(summary, m)
         summary["in_process_completed"] = bool(m["completed"])
     checks = [c.check(summary) for c in scenario.criteria]

@@ -122,8 +122,9 @@ def export_controller(catalog: Catalog | str | Path, out_dir: str | Path, spec: 
             headerless 7-column CSV; validated on load).
         out_dir: package folder (created; files of an earlier export are overwritten).
         spec: OCP options (default :class:`~wmpc_fmi.mpc.ocp.OcpSpec`).
-        profile: loop profile whose controller conditions the package is built for (default ``paper``; with
-            only ``spec`` given, the spec as it is); recorded in the manifest with the OCP options.
+        profile: loop profile whose controller conditions the package is built for (default: the one the
+            catalog was made under, else ``paper``; with only ``spec`` given, the spec as it is); recorded in
+            the manifest with the OCP options.
         demo: optional ``(reference, states, commands)`` for ``demo/``: a
             :class:`wmpc_fmi.track.Reference`, states ``(n, 8)`` [SI] and the commands ``(n, 2)``
             [m/s^2, rad/s] they produced (see :func:`demo_run`).
@@ -136,12 +137,13 @@ def export_controller(catalog: Catalog | str | Path, out_dir: str | Path, spec: 
             NaN); the message names the file, set and value.
         BuildError: a template is missing or out of step with the exporter.
     """
-    from ..sim.profile import resolve, warn_if_other_profile
+    from ..sim.profile import profile_for, resolve
 
     if not isinstance(catalog, Catalog):
         catalog = Catalog.load(catalog)
-    prof, spec = resolve(spec, profile)
-    warn_if_other_profile(catalog.profile, prof, f"catalog {catalog.source or catalog.content_hash[:12]}")
+    prof, spec = resolve(spec, profile if (profile is not None or spec is not None) else profile_for(catalog))
+    if profile is not None:
+        profile_for(catalog, profile)  # warns when the catalog was made under another profile
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     # 1. the same sources as the in-process solver

@@ -128,7 +128,8 @@ class EnvOptions:
             (docs/rl.md).
         observation: observation layout and bounds.
         reward: reward options.
-        profile: closed-loop conditions of the episodes (:mod:`wmpc_fmi.sim.profile`; default ``paper``).
+        profile: closed-loop conditions of the episodes (:mod:`wmpc_fmi.sim.profile`); ``None``: the one the
+            catalog was made under, else ``paper``.
     """
 
     tracks: tuple = ("tech", "flow")
@@ -141,13 +142,13 @@ class EnvOptions:
     usage_lon: float = 0.85
     observation: ObservationOptions = field(default_factory=ObservationOptions)
     reward: RewardOptions = field(default_factory=RewardOptions)
-    profile: str = "paper"
+    profile: str | None = None
 
     def __post_init__(self):
         from ..sim.profile import PROFILES
 
         problems = []
-        if self.profile not in PROFILES:
+        if self.profile is not None and self.profile not in PROFILES:
             problems.append(f"profile={self.profile!r} (valid: {', '.join(PROFILES)})")
         tracks = (self.tracks,) if isinstance(self.tracks, str) else tuple(self.tracks)
         if not tracks:

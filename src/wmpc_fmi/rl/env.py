@@ -24,7 +24,7 @@ from gymnasium import spaces
 
 from ..errors import ConfigError
 from ..mpc.catalog import Catalog, expert_catalog
-from ..sim.profile import warn_if_other_profile
+from ..sim.profile import profile_for
 from ..track import load_track
 from .config import EnvOptions
 from .observation import Normalisation, PolicyError, ReferencePreview, observation_bounds, project, raw_observation
@@ -121,7 +121,7 @@ class WmpcEnv(gym.Env):
         if certified and any(abs(certified[k] - used[k]) > 1e-9 for k in certified):
             logger.warning("env: speed profiles at %s, but the catalog %s was certified at %s; its sets may "
                            "leave the corridor (docs/rl.md)", used, self.catalog.source or "", certified)
-        warn_if_other_profile(self.catalog.profile, self.options.profile, f"catalog {self.catalog.source or ''}")
+        self.profile = profile_for(self.catalog, self.options.profile)
         if references is None:
             refs = []
             for name in self.options.tracks:
@@ -158,7 +158,7 @@ class WmpcEnv(gym.Env):
 
         theta = self.catalog[self.catalog.default]
         if self._controller is None:
-            self._controller = RtiController(theta=theta, profile=self.options.profile)
+            self._controller = RtiController(theta=theta, profile=self.profile)
             self._plant = CasadiPlant()
         else:
             library = self._controller.lib.path

@@ -267,3 +267,16 @@ def resolve(spec=None, profile=None):
         prof = get_profile(profile)
         return prof, prof.ocp_spec(spec)
     return profile_of_spec(spec), spec
+
+
+def profile_for(catalog=None, requested: str | LoopProfile | None = None) -> LoopProfile:
+    """The profile to use with ``catalog``: ``requested`` if given, else the one the catalog was made under
+    (its provenance), else :data:`DEFAULT_PROFILE`. A catalog is only safe under the conditions it was
+    certified in, so artefacts built from it (controller package, SIL, RL) follow it by default."""
+    if requested is not None:
+        prof = get_profile(requested)
+        if catalog is not None:
+            warn_if_other_profile(catalog.profile, prof, f"catalog {catalog.source or catalog.content_hash[:12]}")
+        return prof
+    recorded = getattr(catalog, "profile", None)
+    return get_profile(recorded if recorded in PROFILES else None)
