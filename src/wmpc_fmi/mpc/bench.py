@@ -158,10 +158,11 @@ def plot_quality(results: dict, path: Path) -> Path:
         for name, q in results.items():
             theirs = np.array([r["paper_" + key] for r in q["rows"]])
             ours = np.array([r[key] for r in q["rows"]])
-            ax.scatter(theirs, ours, s=14, label=f"{name}: Spearman {q['spearman_' + key]:.2f}")
+            ax.scatter(theirs, ours, s=14, label=f"{name}: Spearman {q['spearman_' + key]:.2f}", zorder=2)
             lo, hi = min(lo, theirs.min(), ours.min()), max(hi, theirs.max(), ours.max())
-        ax.plot([lo, hi], [lo, hi], "k--", lw=0.8)
-        ax.fill_between([lo, hi], [0.95 * lo, 0.95 * hi], [1.05 * lo, 1.05 * hi], color="0.85", label="±5 %")
+        ax.plot([lo, hi], [lo, hi], "k--", lw=0.8, zorder=1)
+        ax.fill_between([lo, hi], [0.95 * lo, 0.95 * hi], [1.05 * lo, 1.05 * hi], color="0.85", label="±5 %",
+                        zorder=0)
         ax.set_xlabel(f"authors' {label}")
         ax.set_ylabel(f"this project's {label}")
         ax.legend(fontsize=8)
