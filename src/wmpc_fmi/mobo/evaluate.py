@@ -54,6 +54,9 @@ class EvalSettings:
         stop_on_infeasible: skip the remaining segments of θ once one is infeasible (its objectives are
             not used by the objective models anyway); ``False`` drives every segment.
         profile: the closed-loop conditions (:mod:`wmpc_fmi.sim.profile`; default ``paper``).
+        start: how the car is placed at a segment's start (:func:`wmpc_fmi.sim.lap.start_state`): default
+            ``consistent`` (a = a_ref, delta from the path curvature, yaw rate v kappa: a segment starts
+            mid-lap, where the paper's standing-yaw-rate start of a lap would be a transient of its own).
     """
 
     tracks: tuple = ("tech", "flow")
@@ -65,11 +68,14 @@ class EvalSettings:
     chunk_steps: int = 25
     stop_on_infeasible: bool = True
     profile: str = "paper"
+    start: str = "consistent"
 
     def __post_init__(self):
-        from ..sim.profile import get_profile
+        from ..sim.profile import CHOICES, get_profile
 
         get_profile(self.profile)  # a clear error for an unknown name
+        if self.start not in CHOICES["start"]:
+            raise ConfigError(f"evaluation.start={self.start!r}; valid: {', '.join(CHOICES['start'])}")
         if not self.tracks:
             raise ConfigError("evaluation.tracks: at least one training track is needed")
         object.__setattr__(self, "tracks", tuple(str(t) for t in self.tracks))
@@ -250,7 +256,7 @@ class SegmentEvaluator:
         st = self.settings
         ref = self.refs[task.track]
         loop = self._loop(task.track)
-        loop.reset(task.i_start)
+        loop.reset(task.i_start, start=st.start)
         stop = StopRule(max_lat_dev=st.max_lat_dev, max_gg_ratio=st.max_gg_ratio)
         n_max = int(math.ceil(st.time_margin * task.t_ref / SIM_DT)) + 50
         first = min(n_max, max(1, int(math.ceil(task.t_ref / SIM_DT))))

@@ -202,7 +202,9 @@ class WmpcEnv(gym.Env):
         else:
             start = int(self.options.start_index) % ref.n_points
         self._select_track(k)
-        x0 = self._loop.reset(start)
+        # an episode starting mid-lap starts on the path's own motion (consistent start); the lap start of
+        # the evaluation keeps the profile's (the paper's standing start from point 0)
+        x0 = self._loop.reset(start, start=None if start == 0 else "consistent")
         self._s = float(ref.s[start])
         self._steps = 0
         self.last_log = None

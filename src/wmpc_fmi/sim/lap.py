@@ -146,15 +146,16 @@ class ClosedLoop:
         self._c = cloop.CLoop(ref, controller, plant, self.profile) if fast else None
         self.backend = "c" if fast else "python"
 
-    def reset(self, index: int = 0, x0: np.ndarray | None = None) -> np.ndarray:
-        """Place the car on the reference at point ``index`` (start state of the profile) or at state ``x0``
-        (plant state ``(7,)``, or ``(8,)`` with the acceleration) and reset the NMPC and the estimator.
+    def reset(self, index: int = 0, x0: np.ndarray | None = None, start: str | None = None) -> np.ndarray:
+        """Place the car on the reference at point ``index`` (start state ``start``, default the profile's:
+        see :func:`start_state`) or at state ``x0`` (plant state ``(7,)``, or ``(8,)`` with the
+        acceleration) and reset the NMPC and the estimator.
 
         Returns:
             The plant state ``(7,)``.
         """
         if x0 is None:
-            x8 = start_state(self.ref, index, self.profile.start, self._vehicle)
+            x8 = start_state(self.ref, index, start or self.profile.start, self._vehicle)
         else:
             x0 = np.asarray(x0, float).reshape(-1)
             if x0.shape not in ((7,), (8,)):
@@ -266,9 +267,9 @@ def nearest_point_deviation(ref, index: int, x) -> tuple[float, float]:
 
 
 def run_lap(ref, controller: Controller, plant: Plant, *, duration: float = 110.0, start_index: int = 0,
-            stop: StopRule | None = None, profile: str | LoopProfile | None = None) -> LapLog:
+            stop: StopRule | None = None, profile: str | LoopProfile | None = None, start: str | None = None) -> LapLog:
     """Drive ``duration`` seconds from reference point ``start_index`` under ``profile`` (default: the
-    controller's)."""
+    controller's), starting as ``start`` says (default: the profile's start)."""
     loop = ClosedLoop(ref, controller, plant, profile)
-    loop.reset(start_index)
+    loop.reset(start_index, start=start)
     return loop.run(loop.profile.n_steps(duration, SIM_DT), stop=stop)
