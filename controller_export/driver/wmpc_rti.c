@@ -65,9 +65,17 @@ struct wmpc_ctx {
     double xbar[(N + 1) * NX];
     double ubar[N * NU];
     double mu[N + 1];
-    int have_plan;
+    int have_plan;  /* xbar/ubar hold an iterate to linearise at */
     int fallback_steps;
     double a_prev;
+    /* the last converged plan: the only source of commands (a MAX_ITER iterate is linearised at, never driven) */
+    double cp_x[(N + 1) * NX];
+    double cp_u[N * NU];
+    double cp_s[N + 1];  /* distance along the plan's nodes [m] */
+    int have_cp;
+    long cp_age;         /* controller periods since it was made */
+    double cp_dist;      /* distance driven since it was made [m] */
+    double v_last, delta_last; /* last finite measured speed and steering angle */
     /* weights and closed-loop options */
     double theta[WMPC_NTHETA];
     wmpc_options opt;
@@ -383,6 +391,14 @@ void wmpc_reset(wmpc_ctx *c) {
     memset(c->xbar, 0, sizeof(c->xbar));
     memset(c->ubar, 0, sizeof(c->ubar));
     memset(c->yref, 0, sizeof(c->yref));
+    memset(c->cp_x, 0, sizeof(c->cp_x));
+    memset(c->cp_u, 0, sizeof(c->cp_u));
+    memset(c->cp_s, 0, sizeof(c->cp_s));
+    c->have_cp = 0;
+    c->cp_age = 0;
+    c->cp_dist = 0.0;
+    c->v_last = 0.0;
+    c->delta_last = 0.0;
     hpipm_setup(c);
 }
 
@@ -637,7 +653,7 @@ static void cold_plan(wmpc_ctx *c, const double x0[NX]) {
         xk[1] = c->yref[k * NY + 1];
         xk[2] = c->yref[k * NY + 2];
         xk[3] = c->yref[k * NY + 3];
-        xk[4] = 0.0; xk[5] = 0.0;
+        /* v_lat, yaw rate, steering and acceleration as measured: a start mid-curve is on its own motion */
     }
     memcpy(c->xbar, x0, NX * sizeof(double));
     memset(c->ubar, 0, sizeof(c->ubar));
@@ -748,8 +764,7 @@ static int sqp_iteration(wmpc_ctx *c, const double x0[NX], wmpc_info *info) {
     d_ocp_qp_ipm_get_iter(&c->ws, &it);
     info->qp_status = st;
     info->qp_iter += it;
-    if (st == 1) return WMPC_MAX_ITER; /* not converged: the iterate is discarded, it never drives the car */
-    if (st != 0) return WMPC_QP_FAILED;
+    if (st != 0 && st != 1) return WMPC_QP_FAILED; /* 0 converged, 1 iteration limit */
     double xs[(N + 1) * NX], us[N * NU], mus[N + 1];
     for (int k = 0; k <= N; k++) {
         d_ocp_qp_sol_get_x(k, &c->sol, xs + k * NX);
@@ -759,10 +774,68 @@ static int sqp_iteration(wmpc_ctx *c, const double x0[NX], wmpc_info *info) {
     }
     if (!all_finite(xs, (N + 1) * NX) || !all_finite(us, N * NU) || !all_finite(mus, N + 1))
         return WMPC_NAN_SOLUTION;
+    /* a MAX_ITER iterate is where the next step linearises (the RTI keeps converging), but it never drives
+     * the car: wmpc_step commands from the last converged plan then */
     memcpy(c->xbar, xs, sizeof(xs));
     memcpy(c->ubar, us, sizeof(us));
     memcpy(c->mu, mus, sizeof(mus));
-    return WMPC_OK;
+    return st == 1 ? WMPC_MAX_ITER : WMPC_OK;
+}
+
+/* ---------------------------------------------------------------- commands */
+
+static void keep_command_plan(wmpc_ctx *c) {
+    memcpy(c->cp_x, c->xbar, sizeof(c->cp_x));
+    memcpy(c->cp_u, c->ubar, sizeof(c->cp_u));
+    c->cp_s[0] = 0.0;
+    for (int k = 1; k <= N; k++) {
+        double dx = c->cp_x[k * NX] - c->cp_x[(k - 1) * NX], dy = c->cp_x[k * NX + 1] - c->cp_x[(k - 1) * NX + 1];
+        c->cp_s[k] = c->cp_s[k - 1] + sqrt(dx * dx + dy * dy);
+    }
+    c->have_cp = 1;
+    c->cp_age = 0;
+    c->cp_dist = 0.0;
+}
+
+/* component i of the command plan's state (is_u = 0) or input (is_u = 1) at fractional node pos */
+static double plan_at(const wmpc_ctx *c, int is_u, int i, double pos) {
+    int last = is_u ? N - 1 : N, n = is_u ? NU : NX;
+    const double *v = is_u ? c->cp_u : c->cp_x;
+    if (pos <= 0.0) return v[i];
+    if (pos >= (double)last) return v[last * n + i];
+    int k = (int)floor(pos);
+    double f = pos - (double)k;
+    return v[k * n + i] + f * (v[(k + 1) * n + i] - v[k * n + i]);
+}
+
+/* the command of the last converged plan, cp_age controller periods after it was made */
+static void command_from_plan(const wmpc_ctx *c, double a0, double cmd[2]) {
+    double pos = (double)c->cp_age * WMPC_SIM_DT / WMPC_TS;
+    if (c->opt.command == WMPC_COMMAND_NODE1) {
+        /* the plan's acceleration one node ahead, as the authors' plant takes it */
+        double a = plan_at(c, 0, 7, pos + 1.0);
+        cmd[0] = c->opt.hard_bounds ? clampd(a, WMPC_A_MIN, WMPC_A_MAX) : a;
+    } else {
+        cmd[0] = clampd(a0 + WMPC_SIM_DT * plan_at(c, 1, 0, pos), WMPC_A_MIN, WMPC_A_MAX);
+    }
+    cmd[1] = clampd(plan_at(c, 1, 1, pos), -WMPC_DELTA_DOT_MAX, WMPC_DELTA_DOT_MAX);
+}
+
+/* the safe stop: braking at the jerk limit to WMPC_A_SAFE_STOP, steering along the last converged plan by
+ * the distance driven since it was made (the car is slower than planned), then held */
+static void safe_stop_command(const wmpc_ctx *c, double a0, double cmd[2]) {
+    double a = fmax(a0 + WMPC_JERK_MIN * WMPC_SIM_DT, WMPC_A_SAFE_STOP);
+    cmd[0] = fmin(a, fmax(a0, WMPC_A_SAFE_STOP));
+    cmd[1] = 0.0;
+    if (!c->have_cp) return;
+    double d = c->cp_dist + fmax(c->v_last, 0.0) * WMPC_SIM_DT; /* where the car will be after this period */
+    if (d >= c->cp_s[N]) return;                                  /* past the plan: hold the steering */
+    int k = 0;
+    while (k < N - 1 && c->cp_s[k + 1] <= d) k++;
+    double seg = c->cp_s[k + 1] - c->cp_s[k];
+    double pos = k + (seg > 0 ? (d - c->cp_s[k]) / seg : 0.0);
+    double target = plan_at(c, 0, 6, pos);
+    cmd[1] = clampd((target - c->delta_last) / WMPC_SIM_DT, -WMPC_DELTA_DOT_MAX, WMPC_DELTA_DOT_MAX);
 }
 
 int wmpc_step(wmpc_ctx *c, const double x0[WMPC_NX], double cmd[2], wmpc_info *info_out) {
@@ -788,39 +861,38 @@ int wmpc_step(wmpc_ctx *c, const double x0[WMPC_NX], double cmd[2], wmpc_info *i
         }
         for (int i = 0; i < iters; i++) {
             status = sqp_iteration(c, x0, &info);
-            if (status != WMPC_OK) break;
-            solved = 1;
-        }
-        if (solved) {
+            if (status > WMPC_MAX_ITER) break;
             c->have_plan = 1;
-            if (status != WMPC_OK && iters > 1) status = WMPC_OK; /* a later cold iteration failed: keep the earlier */
         }
+        solved = status == WMPC_OK;
     }
-    /* otherwise the last converged plan serves, one controller period on (a MAX_ITER iterate never drives) */
-    if (!solved && c->have_plan && !shifted) shift_plan(c, WMPC_SIM_DT / WMPC_TS);
+    /* no iterate this step: the linearisation point moves on with time */
+    if (status > WMPC_MAX_ITER && c->have_plan && !shifted) shift_plan(c, WMPC_SIM_DT / WMPC_TS);
     c->use_ext_window = 0;
-    double a0 = (x0 && all_finite(x0, NX)) ? x0[7] : c->a_prev;
+    int finite = x0 && all_finite(x0, NX);
+    double a0 = finite ? x0[7] : c->a_prev;
+    if (finite) { c->v_last = x0[3]; c->delta_last = x0[6]; }
     if (solved) {
+        keep_command_plan(c);
         c->fallback_steps = 0;
+        command_from_plan(c, a0, cmd);
     } else {
-        /* fallback: keep following the last valid plan (already shifted) for a while, then stop */
+        /* fallback: the last converged plan, where it has got to in time, for a while; then the safe stop */
         c->fallback_steps++;
-        if (!c->have_plan || c->fallback_steps > WMPC_MAX_FALLBACK) {
+        c->cp_age++;
+        c->cp_dist += fmax(c->v_last, 0.0) * WMPC_SIM_DT;
+        if (!c->have_cp || c->fallback_steps > WMPC_MAX_FALLBACK) {
             if (c->fallback_steps > WMPC_MAX_FALLBACK) status = WMPC_SAFE_STOP;
-            double a = fmax(a0 + WMPC_JERK_MIN * WMPC_SIM_DT, WMPC_A_SAFE_STOP);
-            cmd[0] = fmin(a, fmax(a0, WMPC_A_SAFE_STOP));
-            cmd[1] = 0.0;
+            safe_stop_command(c, a0, cmd);
             goto done;
         }
+        command_from_plan(c, a0, cmd);
     }
-    if (c->opt.command == WMPC_COMMAND_NODE1) {
-        /* the plan's acceleration one node ahead, as the authors' plant takes it */
-        cmd[0] = c->opt.hard_bounds ? clampd(c->xbar[NX + 7], WMPC_A_MIN, WMPC_A_MAX) : c->xbar[NX + 7];
-    } else {
-        cmd[0] = clampd(a0 + WMPC_SIM_DT * c->ubar[0], WMPC_A_MIN, WMPC_A_MAX);
-    }
-    cmd[1] = clampd(c->ubar[1], -WMPC_DELTA_DOT_MAX, WMPC_DELTA_DOT_MAX);
 done:
+    if (!finite) { /* no measurement: dead-reckon what the safe stop steers and slows by */
+        c->delta_last += cmd[1] * WMPC_SIM_DT;
+        c->v_last = fmax(c->v_last + cmd[0] * WMPC_SIM_DT, 0.0);
+    }
     c->a_prev = cmd[0];
     info.status = status;
     info.fallback_steps = c->fallback_steps;

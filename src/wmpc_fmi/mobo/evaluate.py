@@ -45,7 +45,8 @@ class EvalSettings:
     Attributes:
         tracks: training tracks (built-in names, shared-data names or file paths).
         max_lat_dev: lateral deviation limit [m] of the feasibility label (paper: 2.0).
-        max_gg_ratio: combined-acceleration ratio limit of the label (paper: 1.02).
+        max_gg_ratio: combined-acceleration limit of the label (paper: 1.02, on the norm under the ``paper``
+            profile, the authors' measure; on the squared ratio under ``ideal``).
         max_segments_per_group: use only the first ``n`` segments of each group over all tracks (``None``:
             all). For quick configs and tests.
         max_segment_length: drive at most this many metres of each segment (``None``: the whole segment).
@@ -249,6 +250,10 @@ class SegmentEvaluator:
         self._active = k
         return self._loops[k]
 
+    def _gg(self, ratio: float) -> float:
+        """A logged (squared) g-g ratio in the measure of the profile's label."""
+        return float(np.sqrt(ratio)) if self.profile.gg_label == "norm" else float(ratio)
+
     def run_segment(self, task: SegmentTask) -> SegmentResult:
         """Drive one segment with the controller's current θ (see the module docstring)."""
         from ..sim import StopRule
@@ -300,14 +305,15 @@ class SegmentEvaluator:
         if not reason:
             if J0 > st.max_lat_dev:
                 reason = f"lateral deviation {J0:.3f} m > {st.max_lat_dev:g} m"
-            elif max_gg > st.max_gg_ratio:
-                reason = f"g-g ratio {max_gg:.3f} > {st.max_gg_ratio:g}"
+            elif max_gg > self.profile.gg_limit(st.max_gg_ratio):
+                reason = f"g-g {self.profile.gg_label} {self._gg(max_gg):.3f} > {st.max_gg_ratio:g}"
             elif np.any(status > 1):
                 reason = "solver failure"
         if reason == "limit crossed":
             # the stop rule checks the state after each step; the logged ratio is the one before it
             reason = (f"lateral deviation {J0:.3f} m > {st.max_lat_dev:g} m" if J0 > st.max_lat_dev
-                      else f"g-g ratio above {st.max_gg_ratio:g} after the last step (logged max {max_gg:.3f})")
+                      else f"g-g {self.profile.gg_label} above {st.max_gg_ratio:g} after the last step (logged max "
+                           f"{self._gg(max_gg):.3f})")
         return SegmentResult(task, J0, J1, not reason, reason, int(len(lat)), max_gg)
 
     def evaluate(self, theta) -> Evaluation:

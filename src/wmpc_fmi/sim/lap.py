@@ -176,7 +176,7 @@ class ClosedLoop:
             self.controller.set_theta(theta)
         n = int(n_steps)
         lim_lat = stop.max_lat_dev if stop else None
-        lim_gg = stop.max_gg_ratio if stop else None
+        lim_gg = self.profile.gg_limit(stop.max_gg_ratio) if stop else None
         t0 = time.perf_counter()
         if self._c is not None:
             k, X, XS, U, rec, status, stopped, _ = self._c.run(n, lim_lat, lim_gg)

@@ -34,6 +34,8 @@ def summarize(log, *, max_lat_dev: float = 2.0, max_gg_ratio: float = 1.02) -> d
     acceleration ratio within ``max_gg_ratio``, no solver failure and the lap not stopped early.
     """
     d = deviation_metrics(log.lat_dev, log.vel_dev, log.gg_ratio)
+    if (getattr(log, "meta", None) or {}).get("profile_conditions", {}).get("gg_label") == "norm":
+        max_gg_ratio = max_gg_ratio ** 2  # the limit bounds the norm (the authors' label); the log holds squares
     ok = log.status <= 1
     d["solver_failures"] = int(np.sum(~ok))
     d["feasible"] = bool(d["max_abs_lat_m"] <= max_lat_dev and d["max_gg_ratio"] <= max_gg_ratio

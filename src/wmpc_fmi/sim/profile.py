@@ -42,6 +42,7 @@ CHOICES = {
     "metric": ("projection", "nearest"),
     "start": ("ideal", "paper", "consistent"),
     "step_count": ("round", "authors"),
+    "gg_label": ("ratio", "norm"),
 }
 CONTROLLER_FIELDS = ("window", "command", "yaw_cost", "hessian", "shift", "hard_bounds", "brake_limit", "rk4_steps")
 
@@ -73,6 +74,9 @@ class LoopProfile:
             ``"ideal"`` (speed and yaw rate v kappa, delta = a = 0).
         step_count: steps of a run of T seconds, ``"round"`` (``round(T / dt)``) or ``"authors"`` (one fewer:
             their logs of a 110 s run hold 5499 steps).
+        gg_label: what a g-g limit of a feasibility label or stop rule (e.g. MOBO's 1.02) bounds: ``"norm"``
+            (the authors': ``sqrt((a/a_x,lim)^2 + (a_y/a_y,max)^2)``) or ``"ratio"`` (its square, the
+            constraint's left side). The logged ``gg_ratio`` is always the square.
     """
 
     name: str
@@ -88,6 +92,7 @@ class LoopProfile:
     metric: str = "projection"
     start: str = "ideal"
     step_count: str = "round"
+    gg_label: str = "ratio"
 
     def __post_init__(self):
         problems = []
@@ -134,6 +139,12 @@ class LoopProfile:
         n = int(round(duration / dt))
         return max(n - 1, 1) if self.step_count == "authors" else max(n, 1)
 
+    def gg_limit(self, limit: float | None) -> float | None:
+        """A g-g label limit (``gg_label``'s measure) as a limit on the logged squared ratio."""
+        if limit is None:
+            return None
+        return float(limit) ** 2 if self.gg_label == "norm" else float(limit)
+
     def estimator(self) -> MovingAverageEstimator | None:
         return None if self.estimator_windows is None else MovingAverageEstimator(self.estimator_windows)
 
@@ -170,7 +181,7 @@ PAPER_ESTIMATOR_WINDOWS = (1, 1, 4, 2, 2, 3, 4, 2)
 PAPER = LoopProfile(
     name="paper", window="planner", command="node1", estimator_windows=PAPER_ESTIMATOR_WINDOWS,
     yaw_cost="mod2pi", hessian="gn", shift=False, hard_bounds=False, brake_limit=3.5, rk4_steps=3,
-    metric="nearest", start="paper", step_count="authors")
+    metric="nearest", start="paper", step_count="authors", gg_label="norm")
 IDEAL = LoopProfile(name="ideal")
 PROFILES = {"paper": PAPER, "ideal": IDEAL}
 #: the profile of everything that compares with the paper or makes the project's artefacts
