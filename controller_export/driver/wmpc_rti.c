@@ -814,7 +814,7 @@ static void command_from_plan(const wmpc_ctx *c, double a0, double cmd[2]) {
     if (c->opt.command == WMPC_COMMAND_NODE1) {
         /* the plan's acceleration one node ahead, as the authors' plant takes it */
         double a = plan_at(c, 0, 7, pos + 1.0);
-        cmd[0] = c->opt.hard_bounds ? clampd(a, WMPC_A_MIN, WMPC_A_MAX) : a;
+        cmd[0] = clampd(a, WMPC_A_MIN, WMPC_A_MAX); /* the actuator range, also where the plan has no hard bound */
     } else {
         cmd[0] = clampd(a0 + WMPC_SIM_DT * plan_at(c, 1, 0, pos), WMPC_A_MIN, WMPC_A_MAX);
     }

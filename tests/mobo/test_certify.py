@@ -71,7 +71,9 @@ def test_certify_from_several_starts():
     idx = [start_index(ref, k, 3) for k in range(3)]
     assert idx[0] == 0 and idx == sorted(set(idx)) and idx[-1] < len(ref.s)
     cat = Catalog(THETA_EXPERT[None], 0, ("expert",))
-    full, safe = certify_catalog(cat, CertifyOptions(tracks=("oval",), duration=2.0, starts=3))
+    # the paper loop needs a speed profile below the g-g-v limits (docs/nmpc.md): 0.9 as the authors' references
+    full, safe = certify_catalog(cat, CertifyOptions(tracks=("oval",), duration=2.0, starts=3,
+                                                     track_options={"usage_lat": 0.9, "usage_lon": 0.9}))
     cert = full.objectives[0]["certification"]
     assert sorted(cert) == ["oval@0", "oval@1", "oval@2"]
     assert [cert[f"oval@{k}"]["start_index"] for k in range(3)] == idx
@@ -97,7 +99,7 @@ def test_compare_catalogs_cli(tmp_path, capsys):
     np.savetxt(b, THETA_EXPERT[None], delimiter=",")
     out = tmp_path / "cmp.json"
     assert main(["catalog", "compare", f"ours={a}", f"paper={b}", "--track", "oval", "--duration", "3",
-                 "--json", str(out)]) == 0
+                 "--usage-lat", "0.9", "--usage-lon", "0.9", "--json", str(out)]) == 0
     doc = json.loads(out.read_text())
     assert set(doc["catalogs"]) == {"ours", "paper"} and len(doc["catalogs"]["ours"]["laps"]) == 2
     # a catalog that holds the other's only set cannot have less hypervolume

@@ -38,10 +38,12 @@ def _certify(args: argparse.Namespace) -> int:
     from ..mobo.certify import CertifyOptions, certify_catalog
     from ..mpc.catalog import Catalog
 
+    from ..sim.profile import profile_for
+
     cat = Catalog.load(args.catalog)
     topt = {k: v for k, v in (("usage_lat", args.usage_lat), ("usage_lon", args.usage_lon)) if v is not None}
     opts = CertifyOptions(tracks=tuple(args.track), duration=args.duration, track_options=topt, workers=args.workers,
-                          starts=args.starts)
+                          starts=args.starts, profile=profile_for(cat, args.profile).name)
     full, safe = certify_catalog(cat, opts, command=_command(args))
     safe.save(args.output)
     if args.report:
@@ -62,7 +64,8 @@ def _compare(args: argparse.Namespace) -> int:
         cats[name or path] = Catalog.load(path)
     topt = {k: v for k, v in (("usage_lat", args.usage_lat), ("usage_lon", args.usage_lon)) if v is not None}
     fronts, ref = compare_catalogs(cats, args.track, duration=args.duration, track_options=topt,
-                                   ref_point=args.ref_point, workers=args.workers)
+                                   ref_point=args.ref_point, workers=args.workers, profile=args.profile or "paper")
+    print(f"loop profile: {args.profile or 'paper'}")
     print(f"{args.track}, {args.duration or 'one lap'} s per set, hypervolume of (RMS lat [m], RMS vel [m/s]) "
           f"up to ({ref[0]:.4f}, {ref[1]:.4f}):")
     for name, f in fronts.items():
@@ -121,6 +124,8 @@ def register(subparsers) -> None:
     cer.add_argument("--starts", type=int, default=1,
                      help="laps per track from this many evenly spaced points (default 1: the lap start)")
     cer.add_argument("--workers", type=int, default=1, help="processes (default 1)")
+    cer.add_argument("--profile", choices=("paper", "ideal"),
+                     help="loop profile of the laps (default: the one the catalog was made under, else paper)")
     cer.add_argument("--report", help="also write the full catalog with every set's flags and metrics")
     cer.add_argument("-o", "--output", required=True, help="safe catalog JSON to write")
     cer.set_defaults(func=_certify)
@@ -133,6 +138,7 @@ def register(subparsers) -> None:
     cmp_.add_argument("--ref-point", type=float, nargs=2, metavar=("LAT", "VEL"),
                       help="hypervolume reference point (default 1.2 x the worst feasible set)")
     cmp_.add_argument("--workers", type=int, default=1, help="processes (default 1)")
+    cmp_.add_argument("--profile", choices=("paper", "ideal"), help="loop profile of every lap (default: paper)")
     cmp_.add_argument("--json", help="write every lap's metrics and the hypervolumes to this file")
     cmp_.set_defaults(func=_compare)
     show = sub.add_parser("show", help="print a catalog")

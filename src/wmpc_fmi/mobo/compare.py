@@ -29,7 +29,7 @@ class CatalogFront:
 
 
 def compare_catalogs(catalogs: dict, track: str, *, duration: float | None = 110.0, track_options: dict | None = None,
-                     ref_point=None, workers: int = 1) -> tuple[dict, tuple]:
+                     ref_point=None, workers: int = 1, profile: str = "paper") -> tuple[dict, tuple]:
     """Drive every set of every catalog on ``track`` and score each catalog's front.
 
     Args:
@@ -39,6 +39,7 @@ def compare_catalogs(catalogs: dict, track: str, *, duration: float | None = 110
         track_options: keyword arguments of :func:`wmpc_fmi.track.load_track`.
         ref_point: ``(rms_lat_m, rms_vel_mps)`` of the hypervolume (default: 1.2 × the worst feasible).
         workers: processes.
+        profile: loop profile of every lap (default ``paper``: the conditions the paper's figures come from).
 
     Returns:
         ``({name: CatalogFront}, ref_point)``.
@@ -51,7 +52,8 @@ def compare_catalogs(catalogs: dict, track: str, *, duration: float | None = 110
 
     if not catalogs:
         raise ConfigError("compare: no catalog given")
-    laps = {name: nominal_laps(cat.theta, track, duration=duration, track_options=track_options, workers=workers)
+    laps = {name: nominal_laps(cat.theta, track, duration=duration, track_options=track_options, workers=workers,
+                               profile=profile)
             for name, cat in catalogs.items()}
     pts = {name: np.array([[r["rms_lat_m"], r["rms_vel_mps"]] for r in rows if r["feasible"]]).reshape(-1, 2)
            for name, rows in laps.items()}
