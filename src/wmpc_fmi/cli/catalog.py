@@ -37,7 +37,6 @@ def _reduce(args: argparse.Namespace) -> int:
 def _certify(args: argparse.Namespace) -> int:
     from ..mobo.certify import CertifyOptions, certify_catalog
     from ..mpc.catalog import Catalog
-
     from ..sim.profile import profile_for
 
     cat = Catalog.load(args.catalog)
