@@ -76,6 +76,7 @@ struct wmpc_ctx {
     long cp_age;         /* controller periods since it was made */
     double cp_dist;      /* distance driven since it was made [m] */
     double v_last, delta_last; /* last finite measured speed and steering angle */
+    int stop_requested;
     /* weights and closed-loop options */
     double theta[WMPC_NTHETA];
     wmpc_options opt;
@@ -399,6 +400,7 @@ void wmpc_reset(wmpc_ctx *c) {
     c->cp_dist = 0.0;
     c->v_last = 0.0;
     c->delta_last = 0.0;
+    c->stop_requested = 0;
     hpipm_setup(c);
 }
 
@@ -821,8 +823,9 @@ static void command_from_plan(const wmpc_ctx *c, double a0, double cmd[2]) {
     cmd[1] = clampd(plan_at(c, 1, 1, pos), -WMPC_DELTA_DOT_MAX, WMPC_DELTA_DOT_MAX);
 }
 
-/* the safe stop: braking at the jerk limit to WMPC_A_SAFE_STOP, steering along the last converged plan by
- * the distance driven since it was made (the car is slower than planned), then held */
+/* the safe stop: braking at the jerk limit to WMPC_A_SAFE_STOP, steering along the last converged plan's path
+ * by the distance driven since it was made (the car is slower than planned: the kinematic steering angle of
+ * the plan's curvature there), then held */
 static void safe_stop_command(const wmpc_ctx *c, double a0, double cmd[2]) {
     double a = fmax(a0 + WMPC_JERK_MIN * WMPC_SIM_DT, WMPC_A_SAFE_STOP);
     cmd[0] = fmin(a, fmax(a0, WMPC_A_SAFE_STOP));
@@ -834,7 +837,11 @@ static void safe_stop_command(const wmpc_ctx *c, double a0, double cmd[2]) {
     while (k < N - 1 && c->cp_s[k + 1] <= d) k++;
     double seg = c->cp_s[k + 1] - c->cp_s[k];
     double pos = k + (seg > 0 ? (d - c->cp_s[k]) / seg : 0.0);
-    double target = plan_at(c, 0, 6, pos);
+    /* the steering angle for the plan's path curvature at the car's lower speed: the plan's angle there less
+     * the understeer share, which goes with speed squared (steady state: delta = L kappa + K v^2 kappa) */
+    double vp = fmax(plan_at(c, 0, 3, pos), 1.0), kappa = plan_at(c, 0, 5, pos) / vp;
+    double dk = atan(WMPC_WHEELBASE * kappa), ratio = fmin(fmax(c->v_last, 0.0) / vp, 1.0);
+    double target = dk + (plan_at(c, 0, 6, pos) - dk) * ratio * ratio;
     cmd[1] = clampd((target - c->delta_last) / WMPC_SIM_DT, -WMPC_DELTA_DOT_MAX, WMPC_DELTA_DOT_MAX);
 }
 
@@ -849,6 +856,7 @@ int wmpc_step(wmpc_ctx *c, const double x0[WMPC_NX], double cmd[2], wmpc_info *i
     } else if (!c->use_ext_window && wmpc_reference_window(c, x0, c->yref, &info) != WMPC_OK) {
         status = WMPC_NO_REFERENCE;
     }
+    if (c->stop_requested) status = WMPC_SAFE_STOP; /* the window above still reports where the car is */
     int shifted = 0, solved = 0; /* solved: a converged QP gave this step's plan */
     if (status == WMPC_OK) {
         int iters = 1;
@@ -881,8 +889,8 @@ int wmpc_step(wmpc_ctx *c, const double x0[WMPC_NX], double cmd[2], wmpc_info *i
         c->fallback_steps++;
         c->cp_age++;
         c->cp_dist += fmax(c->v_last, 0.0) * WMPC_SIM_DT;
-        if (!c->have_cp || c->fallback_steps > WMPC_MAX_FALLBACK) {
-            if (c->fallback_steps > WMPC_MAX_FALLBACK) status = WMPC_SAFE_STOP;
+        if (!c->have_cp || c->fallback_steps > WMPC_MAX_FALLBACK || c->stop_requested) {
+            if (c->fallback_steps > WMPC_MAX_FALLBACK || c->stop_requested) status = WMPC_SAFE_STOP;
             safe_stop_command(c, a0, cmd);
             goto done;
         }
@@ -899,6 +907,10 @@ done:
     info.solve_ms = now_ms() - t_start;
     if (info_out) *info_out = info;
     return status;
+}
+
+void wmpc_request_safe_stop(wmpc_ctx *c) {
+    if (c) c->stop_requested = 1;
 }
 
 void wmpc_get_plan(const wmpc_ctx *c, double *x, double *u) {

@@ -212,3 +212,25 @@ def test_max_iter_iterate_never_drives():
     assert np.all(st[st != StepStatus.OK] >= StepStatus.MAX_ITER)
     assert StepStatus.SAFE_STOP in st  # no converged plan for long: the documented safe stop
     assert np.all(np.abs(log.cmd[:, 1]) <= 0.322 + 1e-12)
+
+
+@pytest.mark.parametrize("profile", ["paper", "ideal"])
+def test_requested_safe_stop_follows_the_plan_into_the_curve(profile):
+    """The latched safe stop brakes to standstill and steers along the last converged plan by distance (at
+    the car's lower speed), so a stop requested just before a curve ends near the path, not off it."""
+    ref = load_track("oval", usage_lat=0.9, usage_lon=0.9)
+    i_curve = int(np.flatnonzero(np.abs(ref.kappa) > 0.005)[0])
+    with RtiController(theta=THETA_EXPERT, profile=profile) as c:
+        loop = ClosedLoop(ref, c, CasadiPlant())
+        loop.reset(i_curve - 20)
+        loop.run(50)
+        c.request_safe_stop()
+        log = loop.run(700)
+        assert np.all(log.status == StepStatus.SAFE_STOP)
+        stopped = np.flatnonzero(log.x[:, 3] < 0.1)
+        assert len(stopped), "the car did not stop"
+        k = int(stopped[0])
+        assert np.all(np.diff(log.x[: k + 1, 3]) <= 1e-9)  # braking all the way
+        assert abs(log.lat_dev[k]) < 2.0
+        loop.reset(0)  # resets the controller, which clears the latch
+        assert np.all(loop.run(5).status == StepStatus.OK)

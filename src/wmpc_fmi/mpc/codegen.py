@@ -67,6 +67,7 @@ def dims_header(spec: OcpSpec) -> str:
 #define WMPC_A_MIN {lim.a_min:.17g}
 #define WMPC_A_MAX {lim.a_max:.17g}
 #define WMPC_A_SAFE_STOP {A_SAFE_STOP:.17g}
+#define WMPC_WHEELBASE {spec.vehicle.chassis.wheelbase:.17g}
 #define WMPC_QP_ITER_MAX {spec.qp_iter_max}
 #define WMPC_QP_TOL {spec.qp_tol:.17g}
 #define WMPC_QP_MODE {spec.qp_mode}

@@ -56,6 +56,7 @@ class RtiLibrary:
         "wmpc_get_plan": (None, [C.c_void_p, _dp, _dp]),
         "wmpc_set_options": (C.c_int, [C.c_void_p, C.POINTER(WmpcOptions)]),
         "wmpc_ocp_digest": (C.c_char_p, []),
+        "wmpc_request_safe_stop": (None, [C.c_void_p]),
         "wmpc_get_options": (None, [C.c_void_p, C.POINTER(WmpcOptions)]),
     }
 
@@ -128,6 +129,10 @@ class RtiController(Controller):
         i = self._info
         return StepRecord(self._cmd.copy(), StepStatus(st), i.qp_iter, i.solve_ms, i.s, i.lat_dev, i.vel_dev,
                           i.v_ref, bool(i.ref_end), i.near_index)
+
+    def request_safe_stop(self) -> None:
+        """Latch the safe stop (see ``wmpc_request_safe_stop``); :meth:`reset` clears it."""
+        self.lib.wmpc_request_safe_stop(self._ctx)
 
     def reference_window(self, x) -> np.ndarray:
         """The ``(N+1, 4)`` window [x, y, psi, v] the solver would track from state ``x``."""
