@@ -11,7 +11,9 @@
  * COMMANDS.csv   written: a,delta_dot,status,qp_iter,solve_ms,active_set per row.
  *
  * Lines starting with '#' and lines that do not start with a number (headers) are skipped. A step-time
- * summary goes to stderr. Exit status: 0 done, 1 bad input, 2 out of memory.
+ * summary goes to stderr; built with -DWMPC_ALLOC_HOOKS and alloc_hooks.c (glibc; the Makefile's
+ * default there) also the heap the controller took at set-up and what the steps allocated.
+ * Exit status: 0 done, 1 bad input, 2 out of memory, 3 a step or set switch allocated (with the hooks).
  */
 #include <errno.h>
 #include <stdio.h>
@@ -19,99 +21,36 @@
 #include <string.h>
 
 #include "wmpc_controller.h"
+#include "wmpc_csv.h"
+#ifdef WMPC_ALLOC_HOOKS
+#include "alloc_hooks.h"
+#endif
 
-#define MAX_COLS 16
-#define LINE_MAX_LEN 4096
+#if defined(__aarch64__)
+#define WMPC_ARCH "aarch64"
+#elif defined(__x86_64__)
+#define WMPC_ARCH "x86_64"
+#elif defined(__arm__)
+#define WMPC_ARCH "arm"
+#else
+#define WMPC_ARCH "this machine"
+#endif
 
-typedef struct {
-    long n_rows;
-    int n_cols; /* columns of the first data row; every row must have them */
-    double *data; /* n_rows x n_cols */
-    int closed;   /* from a "# closed=1 length=L" comment, -1 if none */
-    double length;
-} table;
+#ifdef WMPC_ALLOC_HOOKS
+/* what the statement allocated goes into in_loop */
+#define MEASURED(stmt)                                                     \
+    wmpc_alloc_stats before_ = wmpc_alloc_snapshot();                      \
+    stmt;                                                                  \
+    accumulate(&in_loop, wmpc_alloc_diff(before_, wmpc_alloc_snapshot()))
 
-static void table_free(table *t) {
-    free(t->data);
-    t->data = NULL;
+static void accumulate(wmpc_alloc_stats *sum, wmpc_alloc_stats d) {
+    sum->n_alloc += d.n_alloc;
+    sum->n_free += d.n_free;
+    sum->bytes += d.bytes;
 }
-
-/* parse up to MAX_COLS comma-separated numbers; returns the count, -1 if the line is not numeric */
-static int parse_row(char *line, double *out) {
-    int n = 0;
-    char *p = line;
-    while (*p == ' ' || *p == '\t') p++;
-    if (*p == '\0' || *p == '\n' || *p == '\r') return 0;
-    for (;;) {
-        char *end;
-        errno = 0;
-        double v = strtod(p, &end);
-        if (end == p || errno == ERANGE) return -1;
-        if (n == MAX_COLS) return -1;
-        out[n++] = v;
-        p = end;
-        while (*p == ' ' || *p == '\t') p++;
-        if (*p == ',') {
-            p++;
-            continue;
-        }
-        if (*p == '\0' || *p == '\n' || *p == '\r') return n;
-        return -1;
-    }
-}
-
-static int read_table(const char *path, table *t) {
-    FILE *f = fopen(path, "r");
-    char line[LINE_MAX_LEN];
-    long cap = 0, lineno = 0;
-    memset(t, 0, sizeof(*t));
-    t->closed = -1;
-    if (!f) {
-        fprintf(stderr, "%s: cannot open: %s\n", path, strerror(errno));
-        return 1;
-    }
-    while (fgets(line, sizeof(line), f)) {
-        double row[MAX_COLS];
-        lineno++;
-        if (line[0] == '#') {
-            const char *cl = strstr(line, "closed="), *ln = strstr(line, "length=");
-            if (cl) t->closed = atoi(cl + 7);
-            if (ln) t->length = strtod(ln + 7, NULL);
-            continue;
-        }
-        int n = parse_row(line, row);
-        if (n == 0) continue;
-        if (n < 0) {
-            if (t->n_rows == 0) continue; /* a header line */
-            fprintf(stderr, "%s:%ld: not a row of numbers\n", path, lineno);
-            fclose(f);
-            table_free(t);
-            return 1;
-        }
-        if (t->n_rows == 0) t->n_cols = n;
-        if (n != t->n_cols) {
-            fprintf(stderr, "%s:%ld: %d columns, the first row has %d\n", path, lineno, n, t->n_cols);
-            fclose(f);
-            table_free(t);
-            return 1;
-        }
-        if (t->n_rows == cap) {
-            long ncap = cap ? 2 * cap : 1024;
-            double *d = (double *)realloc(t->data, (size_t)ncap * (size_t)t->n_cols * sizeof(double));
-            if (!d) {
-                fclose(f);
-                table_free(t);
-                return 2;
-            }
-            t->data = d;
-            cap = ncap;
-        }
-        memcpy(t->data + t->n_rows * t->n_cols, row, (size_t)n * sizeof(double));
-        t->n_rows++;
-    }
-    fclose(f);
-    return 0;
-}
+#else
+#define MEASURED(stmt) stmt
+#endif
 
 static int cmp_double(const void *a, const void *b) {
     double x = *(const double *)a, y = *(const double *)b;
@@ -144,25 +83,25 @@ int main(int argc, char **argv) {
     if (argc - argi != 3) return usage();
     const char *ref_path = argv[argi], *states_path = argv[argi + 1], *out_path = argv[argi + 2];
 
-    table ref, st;
-    int rc = read_table(ref_path, &ref);
+    wmpc_table ref, st;
+    int rc = wmpc_table_read(ref_path, &ref);
     if (rc) return rc;
     if (ref.n_cols != 5 || ref.n_rows < 2) {
         fprintf(stderr, "%s: need at least 2 rows of s,x,y,psi,v (got %ld rows of %d)\n", ref_path, ref.n_rows,
                 ref.n_cols);
-        table_free(&ref);
+        wmpc_table_free(&ref);
         return 1;
     }
-    rc = read_table(states_path, &st);
+    rc = wmpc_table_read(states_path, &st);
     if (rc) {
-        table_free(&ref);
+        wmpc_table_free(&ref);
         return rc;
     }
     if (st.n_cols != WMPC_NX && st.n_cols != WMPC_NX + 1) {
         fprintf(stderr, "%s: need rows of %d state values (+ optional set index), got %d columns\n", states_path,
                 WMPC_NX, st.n_cols);
-        table_free(&ref);
-        table_free(&st);
+        wmpc_table_free(&ref);
+        wmpc_table_free(&st);
         return 1;
     }
     int closed = closed_opt >= 0 ? closed_opt : (ref.closed > 0);
@@ -172,7 +111,13 @@ int main(int argc, char **argv) {
     long n = ref.n_rows;
     double *cols = (double *)malloc((size_t)(5 * n) * sizeof(double));
     double *times = (double *)malloc((size_t)(st.n_rows > 0 ? st.n_rows : 1) * sizeof(double));
+#ifdef WMPC_ALLOC_HOOKS
+    wmpc_alloc_stats mem0 = wmpc_alloc_snapshot(), mem1, mem2, in_loop = {0, 0, 0};
+#endif
     wmpc_controller *c = wmpc_controller_create();
+#ifdef WMPC_ALLOC_HOOKS
+    mem1 = wmpc_alloc_snapshot();
+#endif
     FILE *out = NULL;
     if (!cols || !times || !c) {
         fprintf(stderr, "out of memory\n");
@@ -188,6 +133,9 @@ int main(int argc, char **argv) {
         rc = 1;
         goto cleanup;
     }
+#ifdef WMPC_ALLOC_HOOKS
+    mem2 = wmpc_alloc_snapshot();
+#endif
     if (set >= 0 && wmpc_controller_select(c, set) != WMPC_OK) {
         fprintf(stderr, "-s %d: no such set; valid 0..%d\n", set, wmpc_catalog_n_sets() - 1);
         rc = 1;
@@ -206,11 +154,14 @@ int main(int argc, char **argv) {
         wmpc_info info;
         if (st.n_cols == WMPC_NX + 1) {
             int want = (int)x[WMPC_NX];
-            if (want != wmpc_controller_active_set(c) && wmpc_controller_select(c, want) != WMPC_OK)
-                fprintf(stderr, "%s: row %ld: no set %d, keeping set %d\n", states_path, k + 1, want,
-                        wmpc_controller_active_set(c));
+            if (want != wmpc_controller_active_set(c)) {
+                MEASURED(int sel = wmpc_controller_select(c, want));
+                if (sel != WMPC_OK)
+                    fprintf(stderr, "%s: row %ld: no set %d, keeping set %d\n", states_path, k + 1, want,
+                            wmpc_controller_active_set(c));
+            }
         }
-        int status = wmpc_controller_step(c, x, cmd);
+        MEASURED(int status = wmpc_controller_step(c, x, cmd));
         wmpc_controller_get_info(c, &info);
         times[k] = info.solve_ms;
         fprintf(out, "%.17g,%.17g,%d,%d,%.6f,%d\n", cmd[0], cmd[1], status, info.qp_iter, info.solve_ms,
@@ -220,17 +171,30 @@ int main(int argc, char **argv) {
         wmpc_timing tm;
         wmpc_controller_get_timing(c, &tm);
         qsort(times, (size_t)st.n_rows, sizeof(double), cmp_double);
-        fprintf(stderr, "wmpc_replay: %ld steps, catalog %.12s (%d sets), step ms: median %.3f p99 %.3f max %.3f mean %.3f\n",
+        fprintf(stderr,
+                "wmpc_replay (" WMPC_ARCH "): %ld steps, catalog %.12s (%d sets), step ms: median %.3f p99 %.3f max %.3f "
+                "mean %.3f\n",
                 st.n_rows, wmpc_catalog_hash(), wmpc_catalog_n_sets(), times[st.n_rows / 2],
                 times[(long)(0.99 * (double)(st.n_rows - 1))], tm.max_ms, tm.total_ms / (double)tm.n_steps);
     }
     rc = 0;
+#ifdef WMPC_ALLOC_HOOKS
+    {
+        wmpc_alloc_stats ctl = wmpc_alloc_diff(mem0, mem1), refm = wmpc_alloc_diff(mem1, mem2);
+        fprintf(stderr,
+                "wmpc_replay: heap: controller %lu bytes in %ld allocations (context, HPIPM workspaces, model work), "
+                "reference of %ld points %lu bytes in %ld; steps: %ld allocations, %ld frees\n",
+                (unsigned long)ctl.bytes, ctl.n_alloc, n, (unsigned long)refm.bytes, refm.n_alloc, in_loop.n_alloc,
+                in_loop.n_free);
+        if (in_loop.n_alloc || in_loop.n_free) rc = 3;
+    }
+#endif
 cleanup:
     if (out && fclose(out) != 0) rc = 1;
     wmpc_controller_free(c);
     free(cols);
     free(times);
-    table_free(&ref);
-    table_free(&st);
+    wmpc_table_free(&ref);
+    wmpc_table_free(&st);
     return rc;
 }

@@ -1,10 +1,13 @@
 """``wmpc export``: export deployable artefacts.
 
-    wmpc export controller --catalog FILE -o DIR [--track TRACK] [--demo-seconds 10] [--build]
+    wmpc export controller --catalog FILE -o DIR [--target aarch64-linux-gnu] [--track TRACK]
+                           [--demo-seconds 10] [--build]
 
 ``controller`` writes the NMPC as a C package with the catalog compiled in (see
-``docs/controller_export.md``); ``--track`` adds a demo reference and a short closed-loop run to
-replay with ``make demo``; ``--build`` also compiles the package's shared library for Python.
+``docs/controller_export.md``); ``--target`` makes its Makefile and CMake toolchain file cross-build for
+the car's ECU (default: this machine); ``--track`` adds a demo reference and a short closed-loop run to
+replay with ``make demo`` and ``make check`` (a cross target gets one by default); ``--build`` also
+compiles the package's shared library for Python.
 """
 
 from __future__ import annotations
@@ -22,8 +25,12 @@ def register(subparsers) -> None:
     c.add_argument("--catalog", type=Path, required=True,
                    help="catalog JSON or headerless 7-column CSV of θ rows")
     c.add_argument("-o", "--out", type=Path, required=True, help="package folder to write")
+    c.add_argument("--target", default="host",
+                   help="build target: host (default) or a GNU triple, e.g. aarch64-linux-gnu (cross compiler, "
+                        "HPIPM/BLASFEO for it from $HPIPM_DIR/$BLASFEO_DIR or fetched once)")
     c.add_argument("--track", default=None,
-                   help="track for demo/ (built-in name, file or shared-data name); omitted: no demo")
+                   help="track for demo/ (built-in name, file or shared-data name); omitted: no demo, or for a "
+                        "cross --target monteblanco (shared data) or tech")
     c.add_argument("--demo-seconds", type=float, default=10.0, help="length of the demo run [s] (default 10)")
     c.add_argument("--build", action="store_true", help="also compile the shared library for Python")
     c.set_defaults(func=_controller)
@@ -31,20 +38,25 @@ def register(subparsers) -> None:
 
 def _controller(args: argparse.Namespace) -> int:
     from ..errors import ConfigError
-    from ..export.controller import build_package, demo_run, export_controller
+    from ..export.controller import build_package, default_check_track, demo_run, export_controller
+    from ..export.controller_target import find_compiler, resolve_target
     from ..mpc.catalog import Catalog
 
     if args.demo_seconds <= 0:
         raise ConfigError(f"--demo-seconds {args.demo_seconds}: must be > 0")
+    target = resolve_target(args.target)
+    if target is not None:
+        find_compiler(target)  # before the demo run: a missing cross compiler fails at once
     catalog = Catalog.load(args.catalog)
+    track = args.track or (default_check_track() if target is not None else None)
     demo = None
-    if args.track:
+    if track:
         from ..track import load_track
 
-        demo = demo_run(load_track(args.track), catalog, duration=args.demo_seconds)
-    pkg = export_controller(catalog, args.out, demo=demo)
-    result = {"package": str(pkg), "sets": len(catalog), "catalog_hash": catalog.content_hash,
-              "demo": bool(demo)}
+        demo = demo_run(load_track(track), catalog, duration=args.demo_seconds)
+    pkg = export_controller(catalog, args.out, demo=demo, target=args.target)
+    result = {"package": str(pkg), "target": args.target, "sets": len(catalog),
+              "catalog_hash": catalog.content_hash, "demo": track}
     if args.build:
         result["library"] = str(build_package(pkg))
     print(json.dumps(result, indent=2))

@@ -22,6 +22,7 @@ from __future__ import annotations
 import ctypes as C
 import json
 import logging
+import platform
 import re
 import shutil
 from dataclasses import asdict
@@ -41,6 +42,7 @@ from ..mpc.codegen import RTI_CFLAGS, generate
 from ..mpc.controller import Controller, StepRecord, StepStatus
 from ..mpc.ocp import NU, NX, THETA_BOUNDS, THETA_NAMES, OcpSpec
 from ..mpc.rti import WmpcInfo
+from .controller_target import HOST, Libraries, Target, find_compiler, host_libraries, resolve_target, target_libraries
 
 log = logging.getLogger(__name__)
 
@@ -48,8 +50,11 @@ TEMPLATE_DIR = CONTROLLER_EXPORT_DIR / "templates"
 #: rendered templates: template file -> file in the package
 RENDERED = {"wmpc_catalog.h.in": "wmpc_catalog.h", "Makefile.in": "Makefile",
             "CMakeLists.txt.in": "CMakeLists.txt", "README.md.in": "README.md"}
-#: files copied as they are
-COPIED = ("wmpc_controller.h", "wmpc_controller.c", "main.c", "alloc_check.c")
+#: the CMake toolchain file of a cross target (``toolchain-<triple>.cmake``)
+TOOLCHAIN_TEMPLATE = "toolchain.cmake.in"
+#: files copied as they are: the API, the replay and compare tools with their CSV reader, the allocation check
+COPIED = ("wmpc_controller.h", "wmpc_controller.c", "main.c", "compare.c", "wmpc_csv.h", "wmpc_csv.c",
+          "alloc_check.c", "alloc_hooks.h", "alloc_hooks.c")
 #: sources of the package library, in link order
 LIB_SOURCES = ("wmpc_model.c", "wmpc_rti.c", "wmpc_controller.c")
 LIB_NAME = "libwmpc_controller_py.so"
@@ -88,8 +93,42 @@ def _c_rows(table: np.ndarray) -> str:
     return ",\n".join("    {" + ", ".join(repr(float(v)) for v in row) + "}" for row in np.asarray(table, float))
 
 
-def template_values(catalog: Catalog, spec: OcpSpec) -> dict[str, object]:
-    """Values of the template placeholders for ``catalog`` and ``spec``."""
+def _glibc(target: Target | None) -> bool:
+    """Whether ``target`` (``None``: this machine) links glibc, which the allocation hooks need."""
+    return target.triple.endswith("-gnu") if target else platform.libc_ver()[0] == "glibc"
+
+
+def _target_values(target: Target | None, libs: Libraries, host: Libraries) -> dict[str, object]:
+    hooks = _glibc(target)
+    return {
+        "target_name": target.triple if target else f"this machine ({platform.machine()})",
+        "triple": target.triple if target else "",
+        "processor": target.triple.split("-")[0] if target else platform.machine(),
+        "sysroot": target.sysroot if target else "",
+        "emulator": target.emulator_command if target else "",
+        "emulator_program": target.emulator if target else "",
+        "cc_install": target.apt_line(target.apt_compiler) if target else "apt-get install -y gcc",
+        "emulator_install": target.apt_line(target.apt_emulator) if target else "the emulator of the target "
+                            "(Debian: apt-get install -y --no-install-recommends qemu-user)",
+        "cmake_toolchain_arg": f"-DCMAKE_TOOLCHAIN_FILE=toolchain-{target.triple}.cmake " if target else "",
+        "hpipm_dir": libs.hpipm_dir,
+        "blasfeo_dir": libs.blasfeo_dir,
+        "libs_source": libs.source,
+        "blasfeo_target": libs.blasfeo_target,
+        "alloc_hooks": int(hooks),
+        "cmake_alloc_hooks": "ON" if hooks else "OFF",
+        "host_hpipm_dir": host.hpipm_dir,
+        "host_blasfeo_dir": host.blasfeo_dir,
+        "host_blasfeo_target": host.blasfeo_target,
+        "host_alloc_hooks": int(_glibc(None)),
+    }
+
+
+def template_values(catalog: Catalog, spec: OcpSpec, target: Target | None = None,
+                    libs: Libraries | None = None) -> dict[str, object]:
+    """Values of the template placeholders for ``catalog``, ``spec`` and the build ``target``
+    (``None``: this machine) with its HPIPM/BLASFEO ``libs`` (default: the casadi wheel's)."""
+    host = host_libraries()
     return {
         "version": __version__,
         "catalog_source": (catalog.source or "an in-memory catalog").replace("*/", "*_/"),
@@ -101,8 +140,7 @@ def template_values(catalog: Catalog, spec: OcpSpec) -> dict[str, object]:
         "n_theta": len(THETA_NAMES),
         "theta_rows": _c_rows(catalog.theta),
         "bounds_rows": _c_rows(THETA_BOUNDS + np.array([-BOUND_TOL, BOUND_TOL])),
-        "hpipm_dir": CASADI_DIR,
-        "blasfeo_dir": CASADI_DIR,
+        **_target_values(target, libs or host, host),
         "N": spec.N,
         "Ts": spec.Ts,
         "sim_dt": spec.sim_dt,
@@ -114,8 +152,8 @@ def template_values(catalog: Catalog, spec: OcpSpec) -> dict[str, object]:
 
 
 def export_controller(catalog: Catalog | str | Path, out_dir: str | Path, spec: OcpSpec | None = None, *,
-                      demo=None, profile=None) -> Path:
-    """Write the C package of the NMPC with ``catalog`` compiled in.
+                      demo=None, profile=None, target: str | None = None) -> Path:
+    """Write the C package of the NMPC with ``catalog`` compiled in, to be built for ``target``.
 
     Args:
         catalog: a :class:`~wmpc_fmi.mpc.catalog.Catalog` or the path of a catalog file (JSON or
@@ -127,7 +165,12 @@ def export_controller(catalog: Catalog | str | Path, out_dir: str | Path, spec: 
             the manifest with the OCP options.
         demo: optional ``(reference, states, commands)`` for ``demo/``: a
             :class:`wmpc_fmi.track.Reference`, states ``(n, 8)`` [SI] and the commands ``(n, 2)``
-            [m/s^2, rad/s] they produced (see :func:`demo_run`).
+            [m/s^2, rad/s] they produced (see :func:`demo_run`). ``make check`` replays it on the target.
+        target: ``None``/``"host"`` (this machine) or a triple of
+            :data:`~wmpc_fmi.export.controller_target.TARGETS` (``"aarch64-linux-gnu"``): the package's
+            Makefile and ``toolchain-<triple>.cmake`` cross-build for it against its HPIPM/BLASFEO
+            (``$HPIPM_DIR``/``$BLASFEO_DIR``, else fetched once into the build cache, see
+            :func:`~wmpc_fmi.export.controller_target.target_libraries`).
 
     Returns:
         ``out_dir``.
@@ -135,7 +178,9 @@ def export_controller(catalog: Catalog | str | Path, out_dir: str | Path, spec: 
     Raises:
         ParameterError: the catalog file is unreadable or invalid (θ out of bounds, wrong column count,
             NaN); the message names the file, set and value.
-        BuildError: a template is missing or out of step with the exporter.
+        ConfigError: an unknown ``target``, or only one of ``HPIPM_DIR``/``BLASFEO_DIR`` set.
+        BuildError: a template is missing or out of step with the exporter; the target's cross compiler
+            is not installed, or its HPIPM/BLASFEO could not be fetched (the message says how to get them).
     """
     from ..sim.profile import profile_for, resolve
 
@@ -144,13 +189,25 @@ def export_controller(catalog: Catalog | str | Path, out_dir: str | Path, spec: 
     prof, spec = resolve(spec, profile if (profile is not None or spec is not None) else profile_for(catalog))
     if profile is not None:
         profile_for(catalog, profile)  # warns when the catalog was made under another profile
+    tgt = resolve_target(target)
+    if tgt is None:
+        try:
+            compiler = find_compiler(None)
+        except BuildError as exc:  # the sources can be exported for a machine that has one
+            compiler = f"none found here ({exc})"
+    else:
+        compiler = find_compiler(tgt)
+    libs = target_libraries(tgt)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     # 1. the same sources as the in-process solver
     generate(spec, out)
     # 2. templates
-    values = template_values(catalog, spec)
-    for src, dst in RENDERED.items():
+    values = template_values(catalog, spec, tgt, libs)
+    rendered = dict(RENDERED)
+    if tgt is not None:
+        rendered[TOOLCHAIN_TEMPLATE] = f"toolchain-{tgt.triple}.cmake"
+    for src, dst in rendered.items():
         (out / dst).write_text(render_template(src, values))
     for name in COPIED:
         shutil.copyfile(TEMPLATE_DIR / name, out / name)
@@ -171,11 +228,18 @@ def export_controller(catalog: Catalog | str | Path, out_dir: str | Path, spec: 
         "ocp_digest": spec.digest(),
         "profile": prof.name,
         "profile_conditions": prof.to_dict(),
-        "hpipm_dir": str(CASADI_DIR),
+        "hpipm_dir": str(libs.hpipm_dir),
+        "target": {"name": tgt.triple if tgt else HOST, "machine": values["processor"], "compiler": compiler,
+                   "hpipm_dir": str(libs.hpipm_dir), "blasfeo_dir": str(libs.blasfeo_dir),
+                   "libraries": libs.source, "blasfeo_target": libs.blasfeo_target,
+                   "emulator": values["emulator"] or None, "cflags": "-O2 -ffp-contract=off"},
+        "check_reference": {"machine": platform.machine(), "hpipm_dir": str(values["host_hpipm_dir"]),
+                            "blasfeo_target": values["host_blasfeo_target"]},
         "sources": {p.name: source_hash(p) for p in sorted(out.iterdir()) if p.suffix in (".c", ".h")},
     }
     (out / MANIFEST).write_text(json.dumps(manifest, indent=1, default=float))
-    log.info("exported the controller (%d sets, catalog %s) to %s", len(catalog), catalog.content_hash[:12], out)
+    log.info("exported the controller (%d sets, catalog %s) for %s to %s", len(catalog), catalog.content_hash[:12],
+             tgt.triple if tgt else HOST, out)
     return out
 
 
@@ -260,6 +324,17 @@ def demo_run(ref, catalog: Catalog, spec: OcpSpec | None = None, *, duration: fl
         loop.reset(0)
         lap = loop.run(loop.profile.n_steps(duration, ctrl.spec.sim_dt))
     return ref, lap.x_seen, lap.cmd
+
+
+def default_check_track() -> str:
+    """The track of the recorded run a cross-target export replays in ``make check`` when none is named:
+    ``monteblanco`` where the shared data holds it, else the built-in ``tech``."""
+    from ..track import shared_data_dir
+
+    data = shared_data_dir()
+    if data is not None and (data / "tracks" / "tumcontrol" / "reftraj_monteblanco_edgar.json").is_file():
+        return "monteblanco"
+    return "tech"
 
 
 def write_demo(folder: str | Path, ref, states: np.ndarray, commands: np.ndarray) -> Path:

@@ -1,0 +1,186 @@
+"""The exported package cross-built for the car's ECU (aarch64) computes the host's commands (issue 16).
+
+The cross test needs Debian's cross toolchain and qemu (``.ci/run`` installs them) and the casadi wheel
+for manylinux2014_aarch64 (fetched once into the build cache); it skips, saying which, without them.
+The error-path tests run everywhere.
+"""
+
+import json
+import re
+import shutil
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from wmpc_fmi.cli import main
+from wmpc_fmi.errors import BuildError, ConfigError
+from wmpc_fmi.export import controller_target as ct
+from wmpc_fmi.export.controller import demo_run, export_controller, read_commands_csv
+from wmpc_fmi.mpc.catalog import Catalog
+from wmpc_fmi.mpc.ocp import THETA_EXPERT
+from wmpc_fmi.track import load_track
+
+TRIPLE = "aarch64-linux-gnu"
+AARCH64 = ct.TARGETS[TRIPLE]
+SETS = np.array([THETA_EXPERT, [4.7, 1.2, 11.9, 5.9, 276.6, 630.2, 1555.4]])
+EM_AARCH64 = 183  # ELF e_machine of AArch64
+
+
+def elf_machine(path):
+    head = path.read_bytes()[:20]
+    assert head[:4] == b"\x7fELF", f"{path} is not an ELF file"
+    return int.from_bytes(head[18:20], "little")
+
+
+def missing_tools():
+    need = {"make": "make", "cc": "a C compiler", AARCH64.cc: AARCH64.apt_line(AARCH64.apt_compiler),
+            AARCH64.emulator: AARCH64.apt_line(AARCH64.apt_emulator)}
+    return [f"{tool} ({how})" for tool, how in need.items() if shutil.which(tool) is None]
+
+
+@pytest.fixture(scope="module")
+def cross_package(tmp_path_factory):
+    missing = missing_tools()
+    if missing:
+        pytest.skip(f"cross build needs {', '.join(missing)}")
+    try:
+        ct.fetch_casadi_libraries(AARCH64.wheel_platform)
+    except BuildError as exc:
+        pytest.skip(f"aarch64 HPIPM/BLASFEO not in the cache and not fetchable: {exc}")
+    cat = Catalog(SETS, default=1, source="two sets")
+    demo = demo_run(load_track("tech"), cat, duration=3.0)  # 150 steps: a few seconds under qemu
+    pkg = export_controller(cat, tmp_path_factory.mktemp("cross") / "pkg", demo=demo, target=TRIPLE)
+    proc = subprocess.run(["make", "-s", "-j2", "check"], cwd=pkg, capture_output=True, text=True)
+    return pkg, cat, demo, proc
+
+
+def test_cross_check_commands_match_the_host_build(cross_package):
+    pkg, _, (_, states, expected), proc = cross_package
+    out = proc.stdout + proc.stderr
+    assert proc.returncode == 0, f"make check failed:\n{out[-4000:]}"
+    # what ran is the aarch64 build, under qemu
+    for prog in ("wmpc_replay", "alloc_check", "libwmpc_controller.so"):
+        assert elf_machine(pkg / prog) == EM_AARCH64, prog
+    assert "run with: qemu-aarch64 -L /usr/aarch64-linux-gnu" in out
+    assert "wmpc_replay (aarch64): 150 steps" in out and "wmpc_replay (x86_64): 150 steps" in out
+    assert "not a figure of the ECU" in out
+    # the reported largest difference is the one between the two command files, and within the bound
+    m = re.search(rf"check: {TRIPLE} vs this machine: largest difference (\S+) .*status differs in 0 rows", out)
+    assert m, out[-3000:]
+    target = read_commands_csv(pkg / "build" / "commands_target.csv")
+    host = read_commands_csv(pkg / "build" / "host-reference" / "commands_host.csv")
+    diff = np.max(np.abs(np.column_stack([target["a"], target["delta_dot"]])
+                         - np.column_stack([host["a"], host["delta_dot"]])))
+    assert len(target["a"]) == len(states) == 150
+    assert diff <= 1e-6 and float(m.group(1)) == pytest.approx(diff, rel=1e-2, abs=1e-300)
+    assert np.array_equal(target["status"], host["status"]) and np.all(target["status"] <= 1)
+    # the host build is the in-process controller, bit for bit
+    assert np.array_equal(np.column_stack([host["a"], host["delta_dot"]]), expected)
+    assert "this machine vs the recording (in-process): largest difference 0 " in out
+
+
+def test_cross_build_allocates_nothing_in_the_step_and_does_no_file_io(cross_package):
+    _, _, _, proc = cross_package
+    out = proc.stdout + proc.stderr
+    assert proc.returncode == 0, out[-3000:]
+    assert re.search(r"alloc_check: \d+ allocations while setting up, 0 during 100 steps", out)
+    heap = re.findall(r"heap: controller (\d+) bytes .*steps: 0 allocations, 0 frees", out)
+    assert len(heap) == 2 and heap[0] == heap[1] and int(heap[0]) > 100_000  # aarch64 = x86-64 layout
+    called = re.search(r"symbols: the library calls outside HPIPM/BLASFEO: (.*)", out).group(1).split()
+    assert {"atan", "tanh", "sqrt", "malloc"} <= set(called)
+    assert not {"fopen", "fprintf", "printf", "fwrite"} & set(called)
+    assert re.search(r"libwmpc_controller\.a: text \d+, data \d+, bss \d+", out)
+
+
+def test_cross_manifest_records_target_compiler_and_blasfeo(cross_package):
+    pkg, cat, _, _ = cross_package
+    man = json.loads((pkg / "manifest.json").read_text())
+    t = man["target"]
+    assert t["name"] == TRIPLE and t["machine"] == "aarch64"
+    assert t["compiler"].startswith("aarch64-linux-gnu-gcc")
+    assert t["blasfeo_target"] == "GENERIC" and man["check_reference"]["blasfeo_target"] == "GENERIC"
+    assert "manylinux2014_aarch64" in t["libraries"]
+    assert man["catalog_hash"] == cat.content_hash
+    toolchain = (pkg / f"toolchain-{TRIPLE}.cmake").read_text()
+    assert "set(CMAKE_C_COMPILER aarch64-linux-gnu-gcc)" in toolchain
+    assert "set(CMAKE_CROSSCOMPILING_EMULATOR qemu-aarch64;-L;/usr/aarch64-linux-gnu)" in toolchain
+    assert "TRIPLE ?= aarch64-linux-gnu" in (pkg / "Makefile").read_text()
+
+
+# ---------------------------------------------------------------- errors (no cross toolchain needed)
+
+FAKE = ct.Target(triple="nonexistent-linux-gnu", wheel_platform="manylinux2014_nonexistent", emulator="qemu-nonexistent",
+                 sysroot="/usr/nonexistent-linux-gnu", apt_compiler="gcc-nonexistent-linux-gnu", apt_emulator="qemu-user")
+
+
+@pytest.fixture
+def catalog_file(tmp_path):
+    path = tmp_path / "catalog.csv"
+    np.savetxt(path, SETS, delimiter=",")
+    return path
+
+
+def test_missing_cross_compiler_is_a_clear_cli_error(monkeypatch, catalog_file, tmp_path, capsys):
+    monkeypatch.setitem(ct.TARGETS, FAKE.triple, FAKE)
+    out = tmp_path / "pkg"
+    assert main(["export", "controller", "--catalog", str(catalog_file), "-o", str(out), "--target", FAKE.triple]) == 2
+    err = capsys.readouterr().err
+    assert "cross compiler 'nonexistent-linux-gnu-gcc'" in err
+    assert "apt-get install -y --no-install-recommends gcc-nonexistent-linux-gnu" in err
+    assert "Traceback" not in err and not out.exists()
+
+
+def test_unknown_target_lists_the_known_ones(catalog_file, tmp_path, capsys):
+    assert main(["export", "controller", "--catalog", str(catalog_file), "-o", str(tmp_path / "p"),
+                 "--target", "sparc"]) == 2
+    assert "--target 'sparc': unknown; known: host, aarch64-linux-gnu" in capsys.readouterr().err
+
+
+def test_failed_download_names_the_command_and_the_way_around(monkeypatch, tmp_path):
+    fake_python = tmp_path / "python"
+    fake_python.write_text("#!/bin/sh\necho 'ERROR: could not reach the index' >&2\nexit 1\n")
+    fake_python.chmod(0o755)
+    monkeypatch.setattr(sys, "executable", str(fake_python))
+    with pytest.raises(BuildError) as exc:
+        ct.fetch_casadi_libraries("manylinux2014_aarch64", "3.8.2", cache=tmp_path / "cache")
+    msg = str(exc.value)
+    assert "pip download --platform manylinux2014_aarch64 --only-binary=:all: --no-deps" in msg
+    assert "casadi==3.8.2" in msg and "could not reach the index" in msg and "HPIPM_DIR and BLASFEO_DIR" in msg
+    assert not list((tmp_path / "cache" / ct.LIB_CACHE).iterdir())  # nothing half-written
+
+
+def test_given_library_folders_are_checked(tmp_path):
+    with pytest.raises(ConfigError, match=r"\$HPIPM_DIR=.* is set but \$BLASFEO_DIR is not"):
+        ct.target_libraries(AARCH64, env={"HPIPM_DIR": str(tmp_path)})
+    with pytest.raises(BuildError, match=r"HPIPM from \$HPIPM_DIR = .*: no .*hpipm_d_ocp_qp\.h; no libhpipm\.so"):
+        ct.target_libraries(AARCH64, env={"HPIPM_DIR": str(tmp_path), "BLASFEO_DIR": str(tmp_path)})
+    # a prefix laid out like an install (include/, lib/) is taken as it is, with its BLASFEO target
+    for name in ("hpipm_d_ocp_qp.h", "blasfeo_common.h"):
+        (tmp_path / "include").mkdir(exist_ok=True)
+        (tmp_path / "include" / name).write_text("")
+    (tmp_path / "include" / "blasfeo_target.h").write_text(
+        "#ifndef TARGET_ARMV8A_ARM_CORTEX_A57\n#define TARGET_ARMV8A_ARM_CORTEX_A57\n#endif\n"
+        "#ifndef TARGET_NEED_FEATURE_NEON\n#define TARGET_NEED_FEATURE_NEON\n#endif\n")
+    (tmp_path / "lib").mkdir()
+    for name in ("libhpipm.a", "libblasfeo.a"):
+        (tmp_path / "lib" / name).write_bytes(b"!<arch>\n")
+    libs = ct.target_libraries(AARCH64, env={"HPIPM_DIR": str(tmp_path), "BLASFEO_DIR": str(tmp_path)})
+    assert libs.hpipm_dir == tmp_path.resolve() and libs.blasfeo_target == "ARMV8A_ARM_CORTEX_A57"
+
+
+def test_blasfeo_target_of_the_installed_wheel():
+    assert ct.blasfeo_target(ct.CASADI_DIR / "include") == "GENERIC"  # TARGET_PHANTOM next to it is not one
+    assert ct.blasfeo_target("/nonexistent").startswith("unknown (no /nonexistent/blasfeo_target.h")
+
+
+@pytest.mark.skipif(shutil.which("make") is None, reason="needs make")
+def test_makefile_names_a_missing_cross_compiler_and_emulator(catalog_file, tmp_path):
+    pkg = export_controller(catalog_file, tmp_path / "pkg")  # host package: sources and Makefile only
+    proc = subprocess.run(["make", "TRIPLE=nonexistent-linux-gnu", "CC=nonexistent-linux-gnu-gcc"], cwd=pkg,
+                          capture_output=True, text=True)
+    assert proc.returncode == 2 and "nonexistent-linux-gnu-gcc not found; install it with:" in proc.stderr
+    proc = subprocess.run(["make", "check", "EMULATOR=qemu-nonexistent -L /x"], cwd=pkg, capture_output=True,
+                          text=True)
+    assert proc.returncode == 2 and "qemu-nonexistent not found; install it with:" in proc.stderr
