@@ -109,6 +109,17 @@ def test_cross_manifest_records_target_compiler_and_blasfeo(cross_package):
     assert "TRIPLE ?= aarch64-linux-gnu" in (pkg / "Makefile").read_text()
 
 
+@pytest.mark.skipif(shutil.which("cmake") is None, reason="needs cmake")
+def test_cmake_cross_builds_with_the_toolchain_file(cross_package, tmp_path):
+    pkg = cross_package[0]
+    build = tmp_path / "build-aarch64"
+    for cmd in (["cmake", "-S", str(pkg), "-B", str(build), f"-DCMAKE_TOOLCHAIN_FILE={pkg}/toolchain-{TRIPLE}.cmake"],
+                ["cmake", "--build", str(build), "-j2"]):
+        proc = subprocess.run(cmd, capture_output=True, text=True)
+        assert proc.returncode == 0, f"{' '.join(cmd)}:\n{proc.stdout[-2000:]}\n{proc.stderr[-2000:]}"
+    assert elf_machine(build / "wmpc_replay") == elf_machine(build / "alloc_check") == EM_AARCH64
+
+
 # ---------------------------------------------------------------- errors (no cross toolchain needed)
 
 FAKE = ct.Target(triple="nonexistent-linux-gnu", wheel_platform="manylinux2014_nonexistent", emulator="qemu-nonexistent",
