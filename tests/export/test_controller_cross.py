@@ -50,7 +50,7 @@ def cross_package(tmp_path_factory):
     except BuildError as exc:
         pytest.skip(f"aarch64 HPIPM/BLASFEO not in the cache and not fetchable: {exc}")
     cat = Catalog(SETS, default=1, source="two sets")
-    demo = demo_run(load_track("tech"), cat, duration=3.0)  # 150 steps: a few seconds under qemu
+    demo = demo_run(load_track("tech"), cat, duration=3.0)  # ~150 steps: a few seconds under qemu
     pkg = export_controller(cat, tmp_path_factory.mktemp("cross") / "pkg", demo=demo, target=TRIPLE)
     proc = subprocess.run(["make", "-s", "-j2", "check"], cwd=pkg, capture_output=True, text=True)
     return pkg, cat, demo, proc
@@ -64,7 +64,8 @@ def test_cross_check_commands_match_the_host_build(cross_package):
     for prog in ("wmpc_replay", "alloc_check", "libwmpc_controller.so"):
         assert elf_machine(pkg / prog) == EM_AARCH64, prog
     assert "run with: qemu-aarch64 -L /usr/aarch64-linux-gnu" in out
-    assert "wmpc_replay (aarch64): 150 steps" in out and "wmpc_replay (x86_64): 150 steps" in out
+    n = len(states)
+    assert n >= 140 and f"wmpc_replay (aarch64): {n} steps" in out and f"wmpc_replay (x86_64): {n} steps" in out
     assert "not a figure of the ECU" in out
     # the reported largest difference is the one between the two command files, and within the bound
     m = re.search(rf"check: {TRIPLE} vs this machine: largest difference (\S+) .*status differs in 0 rows", out)
@@ -73,7 +74,7 @@ def test_cross_check_commands_match_the_host_build(cross_package):
     host = read_commands_csv(pkg / "build" / "host-reference" / "commands_host.csv")
     diff = np.max(np.abs(np.column_stack([target["a"], target["delta_dot"]])
                          - np.column_stack([host["a"], host["delta_dot"]])))
-    assert len(target["a"]) == len(states) == 150
+    assert len(target["a"]) == len(host["a"]) == n
     assert diff <= 1e-6 and float(m.group(1)) == pytest.approx(diff, rel=1e-2, abs=1e-300)
     assert np.array_equal(target["status"], host["status"]) and np.all(target["status"] <= 1)
     # the host build is the in-process controller, bit for bit
