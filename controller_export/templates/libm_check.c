@@ -3,8 +3,8 @@
  *
  *   libm_check [N]      (default 1000000 arguments per function)
  *
- * Evaluates atan, sin, cos, tanh and sqrt - the libm calls of the library (`make symbols`; sincos is
- * sin and cos) - at N arguments per function from a fixed pseudo-random sequence (log-uniform
+ * Evaluates atan, sin, cos, tanh, sqrt and fmod(x, 2 pi) - the libm calls of the library (`make symbols`;
+ * sincos is sin and cos; update this list with it) - at N arguments per function from a fixed pseudo-random sequence (log-uniform
  * magnitudes 1e-4..1e4, both signs) and prints, per function, a 64-bit FNV-1a hash of the results' bit
  * patterns. Two machines that print the same lines computed the same doubles on every argument; a
  * different line means the target's libm rounds differently somewhere, a source of command
@@ -32,13 +32,13 @@ static uint64_t bits(double x) {
 }
 
 int main(int argc, char **argv) {
-    static const char *names[] = {"atan", "sin", "cos", "tanh", "sqrt"};
+    static const char *names[] = {"atan", "sin", "cos", "tanh", "sqrt", "fmod"};
     long n = argc > 1 ? atol(argv[1]) : 1000000;
     if (n < 1) {
         fprintf(stderr, "usage: libm_check [N > 0]\n");
         return 1;
     }
-    for (int f = 0; f < 5; f++) {
+    for (int f = 0; f < 6; f++) {
         uint64_t h = 0xcbf29ce484222325ULL;
         for (long i = 0; i < n; i++) {
             /* sign * 10^(k-4) * [1, 10) from basic operations only (no libm): the same on every machine */
@@ -51,7 +51,8 @@ int main(int argc, char **argv) {
             case 1: y = sin(x); break;
             case 2: y = cos(x); break;
             case 3: y = tanh(x); break;
-            default: y = sqrt(fabs(x)); break;
+            case 4: y = sqrt(fabs(x)); break;
+            default: y = fmod(x, 6.283185307179586); break;
             }
             h = (h ^ bits(y)) * 0x100000001b3ULL;
         }

@@ -91,3 +91,17 @@ def test_cmake_builds_and_replays(package, tmp_path):
     run([str(build / "wmpc_replay"), "demo/reference.csv", "demo/states.csv", str(tmp_path / "c.csv")], pkg)
     out = read_commands_csv(tmp_path / "c.csv")
     assert np.array_equal(np.column_stack([out["a"], out["delta_dot"]]), expected)
+
+
+def test_demo_is_recorded_under_the_catalogs_profile(tmp_path):
+    """The package follows the catalog's profile (export_controller); so must its recorded demo, or
+    `make demo`/`make check` compare the package with a run of another controller."""
+    cat = Catalog(SETS, default=1, source="ideal sets", provenance={"profile": "ideal"})
+    ref = load_track("oval")
+    _, states, cmds = demo_run(ref, cat, duration=0.5)
+    _, states_ideal, cmds_ideal = demo_run(ref, cat, duration=0.5, profile="ideal")
+    _, _, cmds_paper = demo_run(ref, cat, duration=0.5, profile="paper")
+    assert np.array_equal(states, states_ideal) and np.array_equal(cmds, cmds_ideal)
+    assert not np.array_equal(cmds, cmds_paper[: len(cmds)])
+    pkg = export_controller(cat, tmp_path / "pkg", demo=(ref, states, cmds))
+    assert '"profile": "ideal"' in (pkg / "manifest.json").read_text()

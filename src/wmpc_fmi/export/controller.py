@@ -314,11 +314,16 @@ def read_commands_csv(path: str | Path) -> dict[str, np.ndarray]:
 def demo_run(ref, catalog: Catalog, spec: OcpSpec | None = None, *, duration: float = 10.0, profile=None):
     """Drive ``duration`` seconds with the in-process controller and return ``(ref, states, commands)``.
 
-    States are the ``(n, 8)`` NMPC inputs, commands the ``(n, 2)`` outputs; the default set drives.
+    States are the ``(n, 8)`` NMPC inputs, commands the ``(n, 2)`` outputs; the default set drives. The
+    profile defaults as in :func:`export_controller` (the catalog's), so the recording is what the package
+    computes.
     """
     from ..mpc.rti import RtiController
     from ..sim import CasadiPlant, ClosedLoop
+    from ..sim.profile import profile_for
 
+    if profile is None and spec is None:
+        profile = profile_for(catalog)
     with RtiController(spec, theta=catalog[catalog.default], profile=profile) as ctrl:
         loop = ClosedLoop(ref, ctrl, CasadiPlant())
         loop.reset(0)
