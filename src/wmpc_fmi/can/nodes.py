@@ -387,6 +387,8 @@ class ControllerNode(Node):
                 self.safe_stop, self.safe_stop_cycle = True, k
                 log.warning("cycle %d: vehicle state stale for %d cycles (bound %d); safe stop", k,
                             self.stale_cycles, self.stale_max)
+                if hasattr(self.ctrl, "request_safe_stop"):
+                    self.ctrl.request_safe_stop()  # the driver's: brakes and steers along its last plan
             if self.stale_cycles > 0:
                 self.extrapolated += 1
             x8 = np.append(self.xhat, self.a_seen)
@@ -396,10 +398,13 @@ class ControllerNode(Node):
             if self.safe_stop:
                 self.node_state = NodeState.SAFE_STOP
                 self.cmd_mode = CmdMode.SAFE_STOP
-                a = max(self.a + self.jerk_min * self.dt, -self.options.safe_stop_decel)
+                if hasattr(self.ctrl, "request_safe_stop") and rec.status == StepStatus.SAFE_STOP:
+                    a, steer = float(rec.cmd[0]), float(rec.cmd[1])  # follows the last plan by distance
+                else:
+                    a, steer = max(self.a + self.jerk_min * self.dt, -self.options.safe_stop_decel), 0.0
                 if self.xhat[3] <= 0.1:
-                    a = 0.0  # standing: hold
-                self.cmd[:] = (a, 0.0)
+                    a, steer = 0.0, 0.0  # standing: hold
+                self.cmd[:] = (a, steer)
             else:
                 self.node_state = NodeState.EXTRAPOLATING if self.stale_cycles > 0 else NodeState.NORMAL
                 self.cmd_mode = CmdMode.NMPC if rec.status.ok else (
