@@ -5,8 +5,11 @@
 # DERIVED_NAMES, PLANT_PARAM_NAMES) and writes names, units and start values into
 # modelDescription.xml and fmu_config.h. Parameter start values come from the vehicle file.
 #
-# Per signal: key (the model's name), name (FMU variable name), unit (one of `units`), description,
-# optionally min (lower bound in SI, checked by fmi2SetReal) and min_strict (value must be > min).
+# Per signal: key (the model's name), name (FMU variable name), unit (one of `units`), description; every
+# input, parameter and initial state also has min and max [SI]: the range declared in modelDescription.xml
+# (both inclusive, FMI 2.0 section 2.2.7) and the one fmi2SetReal enforces (a value outside is refused
+# with fmi2Error and a logged message). The ranges hold any road vehicle with margin; the packaged
+# vehicle's values must lie inside them (checked at build).
 units:
   # name: SI base-unit exponents, and factor/offset with SI = factor * value + offset (FMI 2.0 2.2.2)
   s: {s: 1}
@@ -27,8 +30,9 @@ units:
   deg/s: {rad: 1, s: -1, factor: 0.017453292519943295}
 
 inputs:
-  - {key: a, name: a_req, unit: m/s2, description: "Longitudinal acceleration request (drive/brake force over mass)"}
-  - {key: delta_dot, name: delta_dot, unit: rad/s, description: "Steering angle rate request"}
+  - {key: a, name: a_req, unit: m/s2, min: -50, max: 50,
+     description: "Longitudinal acceleration request (drive/brake force over mass); braking stops the car at standstill, it never reverses"}
+  - {key: delta_dot, name: delta_dot, unit: rad/s, min: -10, max: 10, description: "Steering angle rate request"}
 
 states:
   - {key: x, name: x, unit: m, description: "Position east of the centre of gravity (ENU)"}
@@ -48,31 +52,31 @@ derived:
   - {key: F_yr, name: F_yr, unit: N, description: "Rear lateral tyre force (simplified Pacejka)"}
 
 parameters:
-  - {key: m, name: m, unit: kg, description: "Vehicle mass", min: 0, min_strict: true}
-  - {key: I_z, name: I_z, unit: kg.m2, description: "Yaw moment of inertia", min: 0, min_strict: true}
-  - {key: l_f, name: l_f, unit: m, description: "Distance centre of gravity to front axle", min: 0, min_strict: true}
-  - {key: l_r, name: l_r, unit: m, description: "Distance centre of gravity to rear axle", min: 0, min_strict: true}
-  - {key: rho, name: rho, unit: kg/m3, description: "Air density", min: 0, min_strict: true}
-  - {key: S, name: S, unit: m2, description: "Frontal area", min: 0, min_strict: true}
-  - {key: c_d, name: c_d, unit: "1", description: "Aerodynamic drag coefficient", min: 0}
-  - {key: c_roll, name: c_roll, unit: "1", description: "Rolling resistance coefficient on static axle loads", min: 0}
-  - {key: g, name: g, unit: m/s2, description: "Gravitational acceleration", min: 0, min_strict: true}
-  - {key: B_f, name: B_f, unit: "1/rad", description: "Front tyre stiffness factor B (Pacejka)", min: 0, min_strict: true}
-  - {key: C_f, name: C_f, unit: "1", description: "Front tyre shape factor C (Pacejka)", min: 0, min_strict: true}
-  - {key: mu_f, name: mu_f, unit: "1", description: "Front tyre peak factor: D_f = mu_f F_z,f (static load)", min: 0, min_strict: true}
-  - {key: E_f, name: E_f, unit: "1", description: "Front tyre curvature factor E (Pacejka)"}
-  - {key: B_r, name: B_r, unit: "1/rad", description: "Rear tyre stiffness factor B (Pacejka)", min: 0, min_strict: true}
-  - {key: C_r, name: C_r, unit: "1", description: "Rear tyre shape factor C (Pacejka)", min: 0, min_strict: true}
-  - {key: mu_r, name: mu_r, unit: "1", description: "Rear tyre peak factor: D_r = mu_r F_z,r (static load)", min: 0, min_strict: true}
-  - {key: E_r, name: E_r, unit: "1", description: "Rear tyre curvature factor E (Pacejka)"}
-  - {key: v_slip_min, name: v_slip_min, unit: m/s, description: "Speed below which slip angles use this speed (low-speed guard)", min: 0, min_strict: true}
+  - {key: m, name: m, unit: kg, min: 100, max: 100000, description: "Vehicle mass"}
+  - {key: I_z, name: I_z, unit: kg.m2, min: 10, max: 1000000, description: "Yaw moment of inertia"}
+  - {key: l_f, name: l_f, unit: m, min: 0.1, max: 10, description: "Distance centre of gravity to front axle"}
+  - {key: l_r, name: l_r, unit: m, min: 0.1, max: 10, description: "Distance centre of gravity to rear axle"}
+  - {key: rho, name: rho, unit: kg/m3, min: 0.1, max: 2, description: "Air density"}
+  - {key: S, name: S, unit: m2, min: 0.1, max: 50, description: "Frontal area"}
+  - {key: c_d, name: c_d, unit: "1", min: 0, max: 3, description: "Aerodynamic drag coefficient"}
+  - {key: c_roll, name: c_roll, unit: "1", min: 0, max: 0.5, description: "Rolling resistance coefficient on static axle loads"}
+  - {key: g, name: g, unit: m/s2, min: 1, max: 30, description: "Gravitational acceleration"}
+  - {key: B_f, name: B_f, unit: "1/rad", min: 0.1, max: 100, description: "Front tyre stiffness factor B (Pacejka)"}
+  - {key: C_f, name: C_f, unit: "1", min: 0.1, max: 3, description: "Front tyre shape factor C (Pacejka)"}
+  - {key: mu_f, name: mu_f, unit: "1", min: 0.05, max: 5, description: "Front tyre peak factor: D_f = mu_f F_z,f (static load)"}
+  - {key: E_f, name: E_f, unit: "1", min: -10, max: 1, description: "Front tyre curvature factor E (Pacejka)"}
+  - {key: B_r, name: B_r, unit: "1/rad", min: 0.1, max: 100, description: "Rear tyre stiffness factor B (Pacejka)"}
+  - {key: C_r, name: C_r, unit: "1", min: 0.1, max: 3, description: "Rear tyre shape factor C (Pacejka)"}
+  - {key: mu_r, name: mu_r, unit: "1", min: 0.05, max: 5, description: "Rear tyre peak factor: D_r = mu_r F_z,r (static load)"}
+  - {key: E_r, name: E_r, unit: "1", min: -10, max: 1, description: "Rear tyre curvature factor E (Pacejka)"}
+  - {key: v_slip_min, name: v_slip_min, unit: m/s, min: 0.01, max: 10, description: "Speed below which slip angles use this speed (low-speed guard)"}
 
 initial:
   # one per state, same order as `states`
-  - {key: x, name: x0, unit: m, description: "Initial east position", start: 0.0}
-  - {key: y, name: y0, unit: m, description: "Initial north position", start: 0.0}
-  - {key: psi, name: psi0, unit: rad, description: "Initial yaw angle", start: 0.0}
-  - {key: v_lon, name: v0, unit: m/s, description: "Initial longitudinal velocity", start: 0.0}
-  - {key: v_lat, name: v_lat0, unit: m/s, description: "Initial lateral velocity", start: 0.0}
-  - {key: r, name: r0, unit: rad/s, description: "Initial yaw rate", start: 0.0}
-  - {key: delta, name: delta0, unit: rad, description: "Initial steering angle", start: 0.0}
+  - {key: x, name: x0, unit: m, min: -1000000, max: 1000000, description: "Initial east position", start: 0.0}
+  - {key: y, name: y0, unit: m, min: -1000000, max: 1000000, description: "Initial north position", start: 0.0}
+  - {key: psi, name: psi0, unit: rad, min: -100, max: 100, description: "Initial yaw angle", start: 0.0}
+  - {key: v_lon, name: v0, unit: m/s, min: 0, max: 100, description: "Initial longitudinal velocity", start: 0.0}
+  - {key: v_lat, name: v_lat0, unit: m/s, min: -50, max: 50, description: "Initial lateral velocity", start: 0.0}
+  - {key: r, name: r0, unit: rad/s, min: -10, max: 10, description: "Initial yaw rate", start: 0.0}
+  - {key: delta, name: delta0, unit: rad, min: -1.5, max: 1.5, description: "Initial steering angle", start: 0.0}

@@ -320,9 +320,10 @@ fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
                         "fmi2ExitInitializationMode or after fmi2Reset", fmu_name[k], k);
         if (!isfinite(value[i]) || !isfinite(si))
             return fail(inst, "fmi2SetReal", "%s = %g is not finite; value not set", fmu_name[k], value[i]);
-        if (fmu_lower_strict[k] ? !(si > fmu_lower[k]) : !(si >= fmu_lower[k]))
-            return fail(inst, "fmi2SetReal", "%s = %g is invalid (must be %s %g); value not set", fmu_name[k],
-                        value[i], fmu_lower_strict[k] ? ">" : ">=", (fmu_lower[k] - fmu_offset[k]) / fmu_factor[k]);
+        /* the range declared in modelDescription.xml, in the same FMU units and digits */
+        if (!(value[i] >= fmu_min[k] && value[i] <= fmu_max[k]))
+            return fail(inst, "fmi2SetReal", "%s = %.10g is outside its range [%.10g, %.10g]; value not set",
+                        fmu_name[k], value[i], fmu_min[k], fmu_max[k]);
     }
     /* 2. store in SI */
     for (i = 0; i < nvr; i++) inst->d.v[vr[i]] = fmu_factor[vr[i]] * value[i] + fmu_offset[vr[i]];
@@ -442,10 +443,18 @@ fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReferenc
     return fail(inst, "fmi2GetRealOutputDerivatives", "not supported (maxOutputDerivativeOrder=0)");
 }
 
+/* Time policy (docs/fmu.md). The plant advances in whole fixed steps and keeps its time as a step count,
+ * so its time is always t_start + n_steps * FMU_DT, whatever the importer's floating-point time does.
+ * A communicationStepSize within STEP_RTOL (relative to the step and at least to FMU_DT) of a whole
+ * number n of fixed steps is taken as n steps; n = 0 is the leftover of an importer that steps to a time
+ * (e.g. 1e-14 s at the end of 10 s of t += 0.02) and does nothing. The importer's
+ * currentCommunicationPoint must be the FMU's time within the same kind of rounding. */
+#define STEP_RTOL 1e-9
+
 fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2Real communicationStepSize,
                       fmi2Boolean noSetFMUStatePriorToCurrentPoint) {
     double *v, x_save[FMU_NX], d_save[FMU_ND];
-    double now;
+    double now, h = communicationStepSize, tol;
     long long n, k;
     int i;
     CHECK_INSTANCE(c);
@@ -453,16 +462,20 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2R
     REQUIRE_MODE("fmi2DoStep", M(MODE_STEP));
     v = inst->d.v;
     now = inst->d.t_start + (double)inst->d.n_steps * FMU_DT;
-    /* 1. the communication step must be a whole number of plant steps, starting where the last ended */
-    if (!(communicationStepSize > 0) || !isfinite(communicationStepSize))
-        return fail(inst, "fmi2DoStep", "communicationStepSize %g must be finite and > 0", communicationStepSize);
-    n = llround(communicationStepSize / FMU_DT);
-    if (n < 1 || fabs((double)n * FMU_DT - communicationStepSize) > 1e-9 * communicationStepSize)
-        return fail(inst, "fmi2DoStep", "communicationStepSize %.17g is not a multiple of the fixed step %g s",
-                    communicationStepSize, FMU_DT);
-    if (fabs(currentCommunicationPoint - now) > 1e-6 * FMU_DT)
+    /* 1. the communication step must be a whole number n >= 0 of plant steps (within rounding),
+     *    starting where the last ended (within rounding) */
+    if (!isfinite(h) || !isfinite(currentCommunicationPoint))
+        return fail(inst, "fmi2DoStep", "currentCommunicationPoint %g and communicationStepSize %g must be finite",
+                    currentCommunicationPoint, h);
+    tol = STEP_RTOL * fmax(fabs(h), FMU_DT);
+    n = h > 0 ? llround(h / FMU_DT) : 0;
+    if (fabs((double)n * FMU_DT - h) > tol)
+        return fail(inst, "fmi2DoStep", "communicationStepSize %.17g is not a whole multiple of the fixed step %g s "
+                    "(within %g s); nothing was done", h, FMU_DT, tol);
+    if (fabs(currentCommunicationPoint - now) > fmax(1e-6 * FMU_DT, STEP_RTOL * fabs(now)))
         return fail(inst, "fmi2DoStep", "currentCommunicationPoint %.17g does not match the FMU time %.17g",
                     currentCommunicationPoint, now);
+    if (n == 0) return fmi2OK; /* a step within rounding of zero */
     if (!all_finite(v + FMU_VR_U, FMU_NU)) return fail(inst, "fmi2DoStep", "inputs are not finite");
     memcpy(x_save, v + FMU_VR_X, sizeof x_save);
     memcpy(d_save, v + FMU_VR_D, sizeof d_save);

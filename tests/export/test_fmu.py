@@ -167,7 +167,7 @@ def test_negative_mass_is_refused_with_message(plant, caplog):
     with pytest.raises(FMICallException) as exc:
         s.fmi2SetReal(plant._c, vr, 1, (ctypes.c_double * 1)(-100.0))
     assert exc.value.status == 3  # fmi2Error
-    assert "must be > 0" in plant.log[-1][1] and "m [kg]" in plant.log[-1][1]
+    assert "m [kg] = -100 is outside its range [100, 100000]" in plant.log[-1][1]
     # the importer carries on: nothing was set, the FMU still initialises and steps
     plant._stepping = False
     plant.reset([0, 0, 0, 10, 0, 0, 0])
@@ -178,7 +178,7 @@ def test_negative_mass_through_the_plant_is_an_fmu_error(fmu):
     heavy = load_vehicle_params()
     bad = heavy.replace(m=1.0)
     object.__setattr__(bad.chassis, "m", -5.0)  # bypass the dataclass check to reach the FMU
-    with pytest.raises(FmuError, match=r"fmi2SetReal returned fmi2Error .*m \[kg\] = -5 is invalid"):
+    with pytest.raises(FmuError, match=r"fmi2SetReal returned fmi2Error .*m \[kg\] = -5 is outside its range"):
         FmuPlant(fmu, vehicle=bad)
 
 
@@ -205,7 +205,111 @@ def test_unknown_value_reference_is_refused(plant):
 def test_step_size_must_be_a_multiple_of_dt(plant):
     with pytest.raises(FMICallException):
         plant._slave.fmi2DoStep(plant._c, 0.0, 0.013, 1)
-    assert "not a multiple" in plant.log[-1][1]
+    assert "not a whole multiple of the fixed step 0.02 s" in plant.log[-1][1]
+    with pytest.raises(FMICallException):
+        plant._slave.fmi2DoStep(plant._c, 0.0, -0.02, 1)
+    with pytest.raises(FMICallException):
+        plant._slave.fmi2DoStep(plant._c, 0.0, 1e-6, 1)  # not rounding: a step the FMU cannot take
+    assert plant.step([0.0, 0.0]).shape == (7,)  # and it carries on
+
+
+def _time(plant) -> float:
+    t = ctypes.c_double()
+    plant._slave.fmi2GetRealStatus(plant._c, 2, ctypes.byref(t))  # fmi2LastSuccessfulTime
+    return t.value
+
+
+@pytest.mark.parametrize("master", ["accumulate", "to_grid"])
+def test_importer_stepping_to_a_floating_point_time(plant, master):
+    """An importer that steps to a time (OMSimulator: t += h, last step the leftover to the stop time)."""
+    u = [0.8, 0.05]
+    plant.reset([0, 0, 0, 10, 0, 0, 0])
+    ref = CasadiPlant()
+    ref.reset([0, 0, 0, 10, 0, 0, 0])
+    s, c = plant._slave, plant._c
+    s.fmi2SetReal(c, plant._in_vr, 2, (ctypes.c_double * 2)(*u))
+    t, k, steps = 0.0, 0, []
+    while t < 10.0:
+        h = min(0.02, 10.0 - t) if master == "accumulate" else (k + 1) * 0.02 - t
+        assert s.fmi2DoStep(c, t, h, 1) == 0
+        steps.append(h)
+        t += h
+        k += 1
+        if master == "to_grid" and k == 500:
+            break
+    if master == "accumulate":
+        assert len(steps) == 501 and 0 < steps[-1] < 1e-12  # the leftover, a no-op
+        assert s.fmi2DoStep(c, t, 1e-14, 1) == 0  # and another one
+    assert _time(plant) == 10.0  # on the grid: 500 whole steps
+    for _ in range(500):
+        x_ref = ref.step(u)
+    np.testing.assert_array_equal(plant._read(), x_ref)
+
+
+def test_whole_multiples_advance_that_many_steps(plant, lap):
+    x0, U, X = lap
+    plant.reset(x0)
+    plant._set_named({"a_req": 0.0, "delta_dot": 0.0})
+    assert plant._slave.fmi2DoStep(plant._c, 0.0, 0.1 * (1 + 3e-10), 1) == 0  # 5 steps, within rounding
+    assert _time(plant) == 5 * 0.02
+    assert plant._slave.fmi2DoStep(plant._c, 0.1 + 1e-15, 0.06, 1) == 0  # 3 more; point within rounding
+    assert _time(plant) == 8 * 0.02
+
+
+def test_declared_ranges_are_what_the_fmu_accepts(fmu, plant):
+    md = read_model_description(str(fmu))
+    ranged = [v for v in md.modelVariables if v.causality in ("input", "parameter")]
+    assert len(ranged) == 2 + 18 + 7
+    for v in ranged:
+        assert v.min is not None and v.max is not None, v.name
+        lo, hi, start = float(v.min), float(v.max), float(v.start)
+        assert lo <= start <= hi, v.name
+    by = {v.name: v for v in ranged}
+    assert float(by["m"].min) > 0 and float(by["v0"].min) == 0.0 and float(by["E_f"].max) == 1.0
+    s, c = plant._slave, plant._c
+    plant._call(s.fmi2Reset, c)
+    plant._stepping = False
+    for name, value in (("v0", -5.0), ("v0", 1e9), ("E_f", 5.0), ("m", 0.0), ("a_req", -51.0)):
+        vr = (ctypes.c_uint * 1)(_vr(plant, name))
+        with pytest.raises(FMICallException) as exc:
+            s.fmi2SetReal(c, vr, 1, (ctypes.c_double * 1)(value))
+        assert exc.value.status == 3, name
+        msg = plant.log[-1][1]
+        assert msg.startswith("fmi2SetReal: " + name + " [") and f"= {value:.10g} is outside its range" in msg
+    # each bound itself is accepted
+    for v in ranged:
+        vr = (ctypes.c_uint * 1)(v.valueReference)
+        for b in (v.min, v.max):
+            assert s.fmi2SetReal(c, vr, 1, (ctypes.c_double * 1)(float(b))) == 0, v.name
+
+
+def test_variant_declares_ranges_in_its_own_units(variant_fmu):
+    v = {x.name: x for x in read_model_description(str(variant_fmu)).modelVariables}
+    assert (float(v["speed_fwd_kmh_0"].min), float(v["speed_fwd_kmh_0"].max)) == (0.0, pytest.approx(360.0))
+    # lateral speed positive to the right: the SI range [-50, 50] m/s, sign and factor applied
+    assert float(v["speed_right_kmh_0"].min) == pytest.approx(-180.0) and float(v["speed_right_kmh_0"].start) == 0.0
+
+
+def test_vehicle_outside_the_declared_range_is_a_build_error():
+    from wmpc_fmi.export.fmu import fmu_spec
+
+    with pytest.raises(ConfigError, match=r"parameters\.m: start value 50\.0 \(from vehicle 'edgar'\) is outside"):
+        fmu_spec(load_vehicle_params().replace(m=50.0))
+
+
+def test_braking_from_rest_stops_instead_of_reversing(plant):
+    """a_req = -50 from standstill (and from 5 m/s): the FMU, like the in-process plant, stops at v_lon = 0."""
+    for v0 in (0.0, 5.0):
+        plant.reset([0, 0, 0, v0, 0, 0, 0])
+        ref = CasadiPlant()
+        ref.reset([0, 0, 0, v0, 0, 0, 0])
+        X = np.array([plant.step([-50.0, 0.0]) for _ in range(40)])  # 0.8 s
+        Xr = np.array([ref.step([-50.0, 0.0]).copy() for _ in range(40)])
+        np.testing.assert_array_equal(X, Xr)
+        assert X[:, 3].min() == 0.0 and X[-1, 3] == 0.0
+        assert np.all(np.diff(X[:, 0]) >= 0)  # never rolls back
+    x = [plant.step([2.0, 0.0]) for _ in range(50)][-1]  # and drives off again
+    assert x[3] == pytest.approx(1.92, abs=0.05)
 
 
 def test_output_cannot_be_set(plant):

@@ -40,6 +40,30 @@ def test_steady_cornering_turns_left_for_positive_delta(p):
     assert x[5] > 0.1 and x[1] > 0
 
 
+def test_plant_stops_at_standstill_instead_of_reversing(p):
+    step = plant_step_function()
+    P = param_vector(p)
+    for v0, a in ((0.0, -50.0), (5.0, -50.0), (0.3, -3.5), (0.0, 0.0)):
+        x = np.array([0, 0, 0.4, v0, 0, 0, 0.0])
+        X = []
+        for _ in range(40):
+            x = np.asarray(step(x, [a, 0.0], P)[0]).ravel()
+            X.append(x)
+        X = np.array(X)
+        assert X[:, 3].min() == 0.0 and X[-1, 3] == 0.0, (v0, a)
+        assert np.all(np.diff(X[:, 0]) >= 0) and np.all(np.diff(X[:, 1]) >= 0)  # heading 0.4 rad: never rolls back
+    for _ in range(50):  # a drive force moves it off again
+        x = np.asarray(step(x, [2.0, 0.0], P)[0]).ravel()
+    assert 1.8 < x[3] < 2.0
+
+
+def test_prediction_model_keeps_no_standstill_switch(p):
+    """The NMPC's model is smooth through v = 0 (the switch is the plant's only)."""
+    f = prediction_ode(p)
+    xdot = np.asarray(f([0, 0, 0, 0.0, 0, 0, 0, -3.0], [0.0, 0.0])).ravel()
+    assert xdot[3] == pytest.approx(-3.0)
+
+
 def test_prediction_model_matches_plant_dynamics(p):
     f = prediction_ode(p)
     from wmpc_fmi.vehicle import plant_ode_function

@@ -120,8 +120,9 @@ class FmuVariable:
         factor: SI value = factor * FMU value + offset (includes the sign).
         offset: see ``factor``.
         start_si: start value [SI] (parameters, initial states, inputs), else ``None``.
-        min_si: lower bound [SI] that ``fmi2SetReal`` checks, or ``None``.
-        min_strict: the bound is exclusive.
+        min_si: lower bound [SI] (inclusive) that the model description declares and ``fmi2SetReal``
+            enforces; ``None`` for outputs.
+        max_si: upper bound [SI], as ``min_si``.
     """
 
     vr: int
@@ -134,7 +135,7 @@ class FmuVariable:
     offset: float = 0.0
     start_si: float | None = None
     min_si: float | None = None
-    min_strict: bool = False
+    max_si: float | None = None
 
     @property
     def causality(self) -> str:
@@ -148,6 +149,13 @@ class FmuVariable:
     def to_fmu(self, si: float) -> float:
         """FMU value of an SI value."""
         return (si - self.offset) / self.factor
+
+    def fmu_range(self) -> tuple[float, float] | None:
+        """``(min, max)`` in FMU units (swapped where the sign is negative), or ``None`` without a range."""
+        if self.min_si is None:
+            return None
+        lo, hi = self.to_fmu(self.min_si), self.to_fmu(self.max_si)
+        return (lo, hi) if lo <= hi else (hi, lo)
 
 
 @dataclass(frozen=True)
@@ -224,17 +232,27 @@ def fmu_spec(vehicle: VehicleParams | None = None, options: FmuBuildOptions = Fm
             if row["unit"] != unit and not _same_dimension(units[row["unit"]] or {}, u):
                 problems.append(f"{vpath}: {group}.{row['key']}: unit '{unit}' is not a unit of the same "
                                 f"quantity as '{row['unit']}'")
-            start = None
+            start = lo = hi = None
             if group == "parameters":
                 start = float(P[row["key"]])
             elif group in ("initial", "inputs"):
                 start = float(row.get("start", 0.0))
+            if start is not None:
+                lo, hi = row.get("min"), row.get("max")
+                where = f"{table_path}: {group}.{row['key']}"
+                if not all(isinstance(b, (int, float)) and not isinstance(b, bool) and math.isfinite(b)
+                           for b in (lo, hi)) or not lo <= hi:
+                    problems.append(f"{where}: needs finite numbers min <= max [SI], got min={lo!r}, max={hi!r}")
+                    continue
+                if not lo <= start <= hi:
+                    source = f"vehicle '{vehicle.name}'" if group == "parameters" else table_path
+                    problems.append(f"{where}: start value {start!r} (from {source}) is outside the declared range "
+                                    f"[{lo:g}, {hi:g}]")
             variables.append(FmuVariable(
                 vr=len(variables), key=row["key"], group=group, name=str(o.get("name", row["name"])), unit=unit,
                 description=str(o.get("description", row["description"])),
                 factor=sign * float(u.get("factor", 1.0)), offset=float(u.get("offset", 0.0)), start_si=start,
-                min_si=None if row.get("min") is None else float(row["min"]),
-                min_strict=bool(row.get("min_strict", False))))
+                min_si=None if lo is None else float(lo), max_si=None if hi is None else float(hi)))
     names = [v.name for v in variables]
     for n in sorted({n for n in names if names.count(n) > 1}):
         problems.append(f"{vpath or table_path}: variable name '{n}' is used more than once")
@@ -250,8 +268,8 @@ def _same_dimension(a: dict, b: dict) -> bool:
 
 
 def _num(x: float) -> str:
-    """Shortest round-trip text of a float (17 significant digits at most)."""
-    return repr(float(x))
+    """Shortest round-trip text of a float (17 significant digits at most; -0.0 written as 0.0)."""
+    return repr(float(x) + 0.0)
 
 
 def _template(name: str) -> Template:
@@ -262,7 +280,7 @@ def render_fmu_config(spec: FmuSpec, guid: str, dt: float) -> str:
     """Text of ``fmu_config.h`` for the wrapper."""
     vs = spec.variables
     first = {g: next(v.vr for v in vs if v.group == g) for g in GROUPS}
-    lower = ["-DBL_MAX" if v.min_si is None else _num(v.min_si) for v in vs]
+    ranges = [v.fmu_range() for v in vs]
     return _template("fmu_config.h.in").substitute(
         variant=spec.variant, model_name=spec.model_name, guid=guid, dt=_num(dt), step_name=STEP_NAME,
         nv=len(vs), nu=len(PLANT_INPUT_NAMES), nx=len(PLANT_STATE_NAMES), nd=len(DERIVED_NAMES),
@@ -272,7 +290,8 @@ def render_fmu_config(spec: FmuSpec, guid: str, dt: float) -> str:
         names=", ".join(f'"{v.name} [{v.unit}]"' for v in vs),
         factors=", ".join(_num(v.factor) for v in vs), offsets=", ".join(_num(v.offset) for v in vs),
         starts=", ".join(_num(0.0 if v.start_si is None else v.start_si) for v in vs),
-        lowers=", ".join(lower), lower_stricts=", ".join(str(int(v.min_strict)) for v in vs))
+        mins=", ".join("-DBL_MAX" if r is None else _num(r[0]) for r in ranges),
+        maxs=", ".join("DBL_MAX" if r is None else _num(r[1]) for r in ranges))
 
 
 def render_model_description(spec: FmuSpec, guid: str, dt: float, source_files: list[str]) -> str:
@@ -296,8 +315,8 @@ def render_model_description(spec: FmuSpec, guid: str, dt: float, source_files: 
             initial = ' initial="exact"'
         if v.start_si is not None:
             real += f' start="{_num(v.to_fmu(v.start_si))}"'
-        if v.min_si is not None and v.factor > 0:
-            real += f' min="{_num(v.to_fmu(v.min_si))}"'
+        if (r := v.fmu_range()) is not None:
+            real += f' min="{_num(r[0])}" max="{_num(r[1])}"'
         var_xml.append(var_t.substitute(index=i, name=escape(v.name), vr=v.vr, description=escape(v.description, {'"': "&quot;"}),
                                         causality=v.causality, variability=v.variability, initial=initial,
                                         real_attrs=real).rstrip("\n"))

@@ -2,7 +2,8 @@
 
 Everything that moves in wmpc-fmi is generated from :func:`single_track_ode`: the 8-state NMPC
 prediction model (inputs jerk and steering rate), the 7-state plant (inputs acceleration and steering
-rate, RK4 with sub-steps), its C code for the FMU and the fast simulator.
+rate, RK4 with sub-steps, stopping at standstill: :func:`plant_ode`), its C code for the FMU and the fast
+simulator.
 
 The physical parameters enter as a vector ``P`` (see :data:`PLANT_PARAM_NAMES`) so that generated C
 can expose them as FMU parameters; the NMPC substitutes the numbers and CasADi folds them.
@@ -86,13 +87,28 @@ def single_track_ode(x7, a, delta_dot, P):
     )
 
 
+def plant_ode(x7, a, delta_dot, P):
+    """The plant's time derivative: :func:`single_track_ode` with the standstill stop.
+
+    A car at or below standstill (``v_lon <= 0``) whose longitudinal forces push it backwards (braking,
+    drag, a steering component) stays where it is: ``dv_lon/dt = 0``, as brakes hold a stopped car, and
+    the rest of the derivative is that of the car at ``v_lon = 0`` (an RK4 stage that overshoots below
+    zero does not roll the car back). A positive drive force moves it off. The NMPC's prediction model
+    (:func:`prediction_ode`) does not have this switch: it never plans through standstill, and the switch
+    has no useful derivative.
+    """
+    x7 = ca.vertcat(x7[:3], ca.fmax(x7[3], 0), x7[4:])
+    xdot = single_track_ode(x7, a, delta_dot, P)
+    held = ca.logic_and(x7[3] <= 0, xdot[3] < 0)
+    return ca.vertcat(xdot[:3], ca.if_else(held, 0, xdot[3]), xdot[4:])
+
+
 def plant_ode_function() -> ca.Function:
-    """``f(x7, u=[a, delta_dot], P) -> xdot7`` (parameters symbolic)."""
+    """``f(x7, u=[a, delta_dot], P) -> xdot7`` of the plant (:func:`plant_ode`; parameters symbolic)."""
     x = ca.SX.sym("x", 7)
     u = ca.SX.sym("u", 2)
     P = ca.SX.sym("P", len(PLANT_PARAM_NAMES))
-    return ca.Function("plant_ode", [x, u, P], [single_track_ode(x, u[0], u[1], P)],
-                       ["x", "u", "P"], ["xdot"])
+    return ca.Function("plant_ode", [x, u, P], [plant_ode(x, u[0], u[1], P)], ["x", "u", "P"], ["xdot"])
 
 
 def rk4(f, x, u, P, dt, substeps):
@@ -110,14 +126,20 @@ def rk4(f, x, u, P, dt, substeps):
 def plant_step_function(dt: float = SIM_DT, substeps: int = SIM_SUBSTEPS, name: str = "plant_step") -> ca.Function:
     """``F(x7, u=[a, delta_dot], P) -> (x7_next, derived)``: one simulation step (RK4, sub-steps).
 
-    ``derived`` holds :data:`DERIVED_NAMES` at the *new* state (speed, lateral acceleration
-    ``v_lon r + v̇_lat``, slip angles, lateral forces) for plotting and the FMU outputs.
+    The plant stops at standstill instead of reversing: the ODE holds a stopped car
+    (:func:`plant_ode`), and each RK4 sub-step that would end below ``v_lon = 0`` (braking through
+    zero within the sub-step) ends at ``v_lon = 0``. Above standstill both switches leave every bit of
+    the step as it is. ``derived`` holds :data:`DERIVED_NAMES` at the *new* state (speed, lateral
+    acceleration ``v_lon r + v̇_lat``, slip angles, lateral forces) for plotting and the FMU outputs.
     """
     f = plant_ode_function()
     x = ca.SX.sym("x", 7)
     u = ca.SX.sym("u", 2)
     P = ca.SX.sym("P", len(PLANT_PARAM_NAMES))
-    xn = rk4(f, x, u, P, dt, substeps)
+    xn = x
+    for _ in range(substeps):
+        xn = rk4(f, xn, u, P, dt / substeps, 1)
+        xn = ca.vertcat(xn[:3], ca.fmax(xn[3], 0), xn[4:])
     return ca.Function(name, [x, u, P], [xn, derived_signals(xn, u, P)], ["x", "u", "P"], ["x_next", "derived"])
 
 
