@@ -189,6 +189,32 @@ def test_bad_or_missing_selection_holds_then_falls_back(runner, other_set, fault
         assert np.all(tr["active_set"][tr["t"] >= t_fb] == default)
 
 
+def test_refused_observations_hold_the_last_decision(runner, monkeypatch):
+    """A non-finite observation is refused by the ONNX policy; the policy ECU holds its last set and counts it."""
+    from wmpc_fmi.can import nodes
+
+    observe = nodes.PolicyNode.observe
+    calls = []
+
+    def poisoned(self):
+        obs = observe(self)
+        calls.append(self.t)
+        if obs is not None and len(calls) in (1, 3, 4):  # at 0.0 s (nothing to hold yet), 3.2 s and 4.8 s
+            obs = np.array(obs, dtype=float)
+            obs[0] = np.nan
+        return obs
+
+    monkeypatch.setattr(nodes.PolicyNode, "observe", poisoned)
+    res = _run(runner, [], policy="untrained")
+    _safe(res)
+    s, tr = res.summary, res.result.trace
+    assert s["policy"]["refused_observations"] == 3 and s["policy"]["decisions"] == 2  # 1.6 s and 6.4 s
+    assert s["selections"] == 4  # 1.6 s, the two holds, 6.4 s; nothing sent at 0.0 s
+    assert s["fallbacks"] == 0 and not np.any(tr["select_state"] == SelectState.FALLBACK)
+    assert np.all(tr["select_state"][tr["t"] < 1.6 - 0.01] == SelectState.DEFAULT)  # no set sent at 0.0 s
+    assert np.all(tr["select_state"][tr["t"] > 1.6 - 0.01] == SelectState.VALID)  # held, never overdue
+
+
 def test_short_stale_state_is_extrapolated(runner):
     res = _run(runner, [{"type": "stale", "messages": STATE, "start": 3.0, "end": 3.1}])
     _safe(res)

@@ -166,6 +166,28 @@ def test_shipped_policy_fits_the_shipped_catalog():
     env.close()
 
 
+@pytest.mark.skipif(not (DATA / "policy.onnx").is_file(), reason="no shipped policy")
+def test_shipped_policy_refuses_a_non_finite_observation():
+    """onnxruntime itself answers a NaN observation with an action; the wrapper refuses it, naming the element."""
+    import onnxruntime
+
+    pol = OnnxPolicy(DATA / "policy.onnx")
+    obs = np.full(pol.obs_dim, 10.0, np.float32)
+    obs[0] = np.nan
+    raw = onnxruntime.InferenceSession(str(DATA / "policy.onnx"), providers=["CPUExecutionProvider"])
+    (action, *_) = raw.run(None, {raw.get_inputs()[0].name: obs[None]})
+    assert action.shape == (1,)  # the graph alone gives an answer: the check must be the wrapper's
+    with pytest.raises(ObservationError, match=r"OnnxPolicy.step: the observation is not finite: element 0 = nan"):
+        pol.step(obs)
+    obs[0], obs[5] = 10.0, np.inf
+    with pytest.raises(ObservationError, match=r"element 5 = inf \(1 non-finite"):
+        pol.step(obs)
+    batch = np.full((3, pol.obs_dim), 1.0, np.float32)
+    batch[2, 1] = -np.inf
+    with pytest.raises(ObservationError, match=r"element \(2, 1\) = -inf"):
+        pol.run(batch)
+
+
 def test_bench_inference_and_env(tmp_path):
     from wmpc_fmi.rl import bench
 

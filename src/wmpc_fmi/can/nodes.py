@@ -8,7 +8,8 @@
   to the catalog's default set, extrapolates a stale state up to a bound and then commands a safe stop.
 - :class:`PolicyNode` (``POLICY_ECU``): the policy (``policy.onnx`` in onnxruntime) picks a set every
   switching time from an observation built from the bus (speed, position, the controller's reported
-  deviations) and the planner's reference, with :mod:`wmpc_fmi.rl.observation`.
+  deviations) and the planner's reference, with :mod:`wmpc_fmi.rl.observation`. When the policy refuses
+  an observation (not finite), it holds its last decision and counts the refusal.
 
 A node never calls another node; the loop (:mod:`wmpc_fmi.can.loop`) only tells each node when its
 turn in the cycle has come.
@@ -432,6 +433,12 @@ class PolicyNode(Node):
     the controller's ``NmpcDiag.PathS``), and sends ``WeightSelect`` with the catalog hash it was
     trained for.
 
+    A policy refuses an observation that is not finite
+    (:class:`~wmpc_fmi.rl.observation.ObservationError`). The node then holds: it sends its last decision
+    again (so the controller keeps that set and does not time out), or nothing before its first decision
+    (the controller stays on its default set). Each refusal is counted in :attr:`refused` (the SIL
+    summary's ``policy.refused_observations``) and logged.
+
     Args:
         bus: this node's bus.
         codec: the DBC codec.
@@ -469,6 +476,8 @@ class PolicyNode(Node):
         self.lat, self.vel = [], []
         self.rejected = Counter()
         self.decisions: list[tuple[float, int]] = []
+        self.refused = 0
+        self.held: list[tuple[float, int | None]] = []
         if hasattr(self.policy, "reset"):
             self.policy.reset()
 
@@ -504,8 +513,20 @@ class PolicyNode(Node):
         obs = self.observe()
         if obs is None:
             return
-        idx = int(self.policy.step(obs))
+        from ..rl.observation import ObservationError
+
         self.lat, self.vel = [], []
-        self.decisions.append((self.t, idx))
+        try:
+            idx = int(self.policy.step(obs))
+        except ObservationError as exc:
+            self.refused += 1
+            idx = self.decisions[-1][1] if self.decisions else None
+            self.held.append((self.t, idx))
+            log.warning("cycle %d: %s; %s", k, exc, f"holding set {idx}" if idx is not None else
+                        "no decision to hold yet (the controller keeps its default set)")
+            if idx is None:
+                return
+        else:
+            self.decisions.append((self.t, idx))
         self.send("WeightSelect", {"PolicyState": int(self.default_only), "SetIndex": idx,
                                    "CatalogHash": self.hash32})

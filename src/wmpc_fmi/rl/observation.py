@@ -39,8 +39,13 @@ def check_observation(obs, size: int, *, where: str = "observation") -> np.ndarr
     a = np.asarray(obs, dtype=np.float32)
     if a.ndim not in (1, 2) or a.shape[-1] != size:
         raise ObservationError(f"{where}: expected shape ({size},) or (batch, {size}), got {a.shape}")
-    if not np.all(np.isfinite(a)):
-        raise ObservationError(f"{where}: contains NaN or inf")
+    finite = np.isfinite(a)
+    if not np.all(finite):
+        bad = np.argwhere(~finite)
+        first = tuple(int(i) for i in bad[0])
+        at = first[0] if a.ndim == 1 else first
+        raise ObservationError(f"{where}: the observation is not finite: element {at} = {a[first]} "
+                               f"({len(bad)} non-finite of {a.size}); a policy does not act on NaN or inf")
     return a
 
 
