@@ -9,6 +9,25 @@ import numpy as np
 from ..common.figures import save_figure
 
 
+def _span(values) -> str:
+    lo, hi = float(np.min(values)), float(np.max(values))
+    return f"{lo:g}" if lo == hi else f"{lo:g}…{hi:g}"
+
+
+def gg_points(log, vehicle) -> tuple[np.ndarray, np.ndarray]:
+    """The g-g panel's coordinates: ``(a_y / a_y,max(v), a_x / a_x,lim(v))``, each ``(n,)``.
+
+    ``a_x,lim`` is the limit the combined-acceleration ratio checks against
+    (:func:`wmpc_fmi.vehicle.gg_ratio`): ``a_x,max(v)`` when accelerating and ``|a_x,min(v)|`` when
+    braking. So a point's squared distance from the origin is the step's g-g ratio, and the unit circle is
+    the limit on both sides.
+    """
+    v = log.x[:, 3]
+    ax = log.cmd[:, 0]
+    ax_lim = np.where(ax >= 0, vehicle.ggv.ax_max_at(v), -vehicle.ggv.ax_min_at(v))
+    return v * log.x[:, 5] / vehicle.ggv.ay_max_at(v), ax / ax_lim
+
+
 def plot_lap(log, ref, path: str | Path, *, title: str = "") -> Path:
     """Write a 2 x 2 figure of a :class:`~wmpc_fmi.sim.lap.LapLog` on its reference to ``path``."""
     import matplotlib
@@ -46,15 +65,18 @@ def plot_lap(log, ref, path: str | Path, *, title: str = "") -> Path:
     a.set_xlabel("t [s]")
     a.legend()
     a = ax[1, 1]
-    v = log.x[:, 3]
-    ay = v * log.x[:, 5]
-    ax_ = log.cmd[:, 0]
-    a.scatter(ay / veh.ggv.ay_max_at(v), ax_ / veh.ggv.ax_max_at(v), s=2, c=log.gg_ratio, cmap="magma", vmin=0,
-              vmax=1.1)
-    th = np.linspace(0, 2 * np.pi, 200)
-    a.plot(np.cos(th), np.sin(th), "k--", lw=0.8)
+    gx, gy = gg_points(log, veh)
+    a.scatter(gx, gy, s=2, c=log.gg_ratio, cmap="magma", vmin=0, vmax=1.1)
+    # the limit the ratio checks against, drawn per side: a_x,max(v) above, |a_x,min(v)| below
+    th = np.linspace(0, np.pi, 100)
+    g = veh.ggv
+    a.plot(np.cos(th), np.sin(th), "k--", lw=0.8,
+           label=f"accelerating: a_x,max(v) = {_span(g.ax_max)} m/s²")
+    a.plot(np.cos(th), -np.sin(th), "b--", lw=0.8,
+           label=f"braking: |a_x,min(v)| = {_span(np.abs(g.ax_min))} m/s²")
     a.set_aspect("equal")
-    a.set_xlabel("a_y / a_y,max")
-    a.set_ylabel("a_x / a_x,max")
-    a.set_title(f"g-g (max ratio {np.max(log.gg_ratio):.3f})")
+    a.set_xlabel(f"a_y / a_y,max(v)  (a_y,max = {_span(g.ay_max)} m/s²)")
+    a.set_ylabel("a_x / a_x,lim(v)  (limit 1 = ratio 1)")
+    a.legend(loc="lower left", fontsize=7)
+    a.set_title(f"g-g, max ratio {np.max(log.gg_ratio):.3f} (the circle is ratio 1)" if len(gx) else "g-g")
     return save_figure(fig, path, title=title or ref.name, dpi=110)
