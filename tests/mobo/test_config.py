@@ -42,7 +42,7 @@ def test_inverted_bounds():
 def test_batch_size_zero():
     with pytest.raises(ConfigError, match=r"x.yaml.*budget.batch_size must be >= 1, got 0"):
         config_from_dict({**BASE, "budget": {"batch_size": 0}}, where="x.yaml")
-    with pytest.raises(ConfigError, match=r"budget.n_initial must be an integer"):
+    with pytest.raises(ConfigError, match=r"x.yaml: budget.n_initial = 'ten': must be an integer"):
         config_from_dict({**BASE, "budget": {"n_initial": "ten"}}, where="x.yaml")
 
 
@@ -61,3 +61,31 @@ def test_other_bad_values(tmp_path):
         load_config(bad)
     with pytest.raises(ConfigError, match="cannot read"):
         load_config(tmp_path / "missing.yaml")
+
+
+def test_wrong_types_name_file_field_and_value(tmp_path, capsys):
+    from wmpc_fmi.cli import main
+
+    bad = tmp_path / "typo.yaml"
+    bad.write_text("tracks: [oval]\nevaluation: {max_lat_dev: two, stop_on_infeasible: 1, max_segments_per_group: x}\n")
+    with pytest.raises(ConfigError) as exc:
+        load_config(bad)
+    msg = str(exc.value)
+    assert msg.startswith(f"{bad}: ")
+    assert "evaluation.max_lat_dev = 'two': must be a number" in msg
+    assert "evaluation.stop_on_infeasible = 1: must be true or false" in msg
+    assert "evaluation.max_segments_per_group = 'x': must be an integer or null" in msg
+    with pytest.raises(ConfigError, match=r"optimizer.batch_mode = 'fast': must be one of \['believer', 'joint'\]"):
+        config_from_dict({**BASE, "optimizer": {"batch_mode": "fast"}}, where="x.yaml")
+    with pytest.raises(ConfigError, match=r"optimizer.epsilon = '0.8': must be a number"):
+        config_from_dict({**BASE, "optimizer": {"epsilon": "0.8"}}, where="x.yaml")
+    assert main(["mobo", "run", "--config", str(bad), "--out", str(tmp_path / "run")]) == 2
+    err = capsys.readouterr().err
+    assert str(bad) in err and "evaluation.max_lat_dev = 'two'" in err
+    assert not (tmp_path / "run").exists()  # refused before anything ran
+
+
+def test_right_types_still_load():
+    cfg = config_from_dict({**BASE, "evaluation": {"max_lat_dev": 2, "max_segments_per_group": None},
+                            "optimizer": {"batch_mode": "joint", "warm_start": False, "num_restarts": 3}}, where="x")
+    assert cfg.evaluation.max_lat_dev == 2 and cfg.optimizer.num_restarts == 3

@@ -23,6 +23,8 @@ from __future__ import annotations
 
 import copy
 import os
+import types
+import typing
 from dataclasses import dataclass, field, fields
 from enum import Enum
 from pathlib import Path
@@ -124,6 +126,34 @@ def _merge(base: dict, over: dict) -> dict:
     return out
 
 
+def _type_problem(hint, value) -> str | None:
+    """What ``value`` should have been for the field type ``hint`` (``None`` if it fits)."""
+    if typing.get_origin(hint) in (typing.Union, types.UnionType):
+        args = typing.get_args(hint)
+        if value is None and type(None) in args:
+            return None
+        probs = [_type_problem(a, value) for a in args if a is not type(None)]
+        if any(p is None for p in probs):
+            return None
+        return " or ".join(probs) + (" or null" if type(None) in args else "")
+    if hint is bool:
+        return None if isinstance(value, bool) else "true or false"
+    if hint is int:
+        return None if isinstance(value, int) and not isinstance(value, bool) else "an integer"
+    if hint is float:
+        return None if isinstance(value, (int, float)) and not isinstance(value, bool) else "a number"
+    if hint is str:
+        return None if isinstance(value, str) else "a string"
+    if isinstance(hint, type) and issubclass(hint, Enum):
+        values = [m.value for m in hint]
+        return None if value in values or isinstance(value, hint) else f"one of {values}"
+    if hint in (tuple, list) or typing.get_origin(hint) in (tuple, list):
+        return None if isinstance(value, (list, tuple)) else "a list"
+    if hint is dict or typing.get_origin(hint) is dict:
+        return None if isinstance(value, dict) else "a mapping"
+    return None
+
+
 def _section(raw, name: str, cls, where: str, extra: dict | None = None):
     if raw is None:
         raw = {}
@@ -134,6 +164,12 @@ def _section(raw, name: str, cls, where: str, extra: dict | None = None):
     if unknown:
         raise ConfigError(f"{where}: unknown key(s) {', '.join(f'{name}.{k}' for k in unknown)}; "
                           f"valid keys of '{name}': {sorted(valid)}")
+    # 1. types, every field at once, with file, field and value (before the options check ranges)
+    hints = typing.get_type_hints(cls)
+    problems = [f"{name}.{k} = {v!r}: must be {want}" for k, v in raw.items()
+                if (want := _type_problem(hints.get(k), v)) is not None]
+    if problems:
+        raise ConfigError(f"{where}: " + "; ".join(problems))
     try:
         return cls(**raw, **(extra or {}))
     except ConfigError as exc:
