@@ -139,3 +139,24 @@ def test_reference_from_path_errors():
     x, y = _circle()
     with pytest.raises(TrackFormatError, match="mine"):
         reference_from_path(x[:5], y[:5], name="mine")
+
+
+def test_reftraj_without_its_track_file_warns_and_has_no_bounds(tmp_path, caplog):
+    """The documented fallback: a reftraj JSON loads without bounds, and says so."""
+    x, y = _circle(n=80, r=60.0)
+    path = _write_json(tmp_path / "reftraj_lonely_edgar.json", x, y, v=np.full(81, 12.0))
+    with caplog.at_level("WARNING", logger="wmpc_fmi.track.io"):
+        ref = load_track(path)
+    assert ref.left is None and ref.right is None
+    (rec,) = [r for r in caplog.records if "track_lonely.json" in r.getMessage()]
+    assert str(path) in rec.getMessage() and "no track bounds" in rec.getMessage()
+    # with the track file beside it: bounds, no warning
+    inner, outer = _circle(n=80, r=55.0), _circle(n=80, r=65.0)
+    (tmp_path / "track_lonely.json").write_text(json.dumps({"X_i": list(inner[0]), "Y_i": list(inner[1]),
+                                                            "X_o": list(outer[0]), "Y_o": list(outer[1])}))
+    path2 = _write_json(tmp_path / "reftraj_lonely.json", x, y, v=np.full(81, 12.0))
+    caplog.clear()
+    with caplog.at_level("WARNING", logger="wmpc_fmi.track.io"):
+        ref = load_track(path2)
+    assert ref.left is not None and not caplog.records
+    assert np.allclose(np.hypot(*ref.left.T), 55.0)  # anticlockwise circle: the inner bound is on the left

@@ -8,6 +8,8 @@ Formats:
 * the authors' ``reftraj_*.json`` (keys ``pos_x``, ``pos_y``, optional ``ref_v``, ``ref_acc``, ...):
   a closed lap whose last point repeats the first (dropped). With ``ref_v`` the points and the speed
   are used as given; ``track_<name>.json`` beside it (``X_i, Y_i, X_o, Y_o``) supplies the bounds.
+  Without that file the reference loads without bounds and a warning says so: the bounds are only drawn
+  in figures; the corridor a lap is judged by is its lateral deviation (``wmpc lap --max-lat-dev``).
 
 Every validator collects all problems of a file and raises one :class:`TrackFormatError` that names the
 file, the field and the value.
@@ -299,7 +301,11 @@ def _load_reftraj(path: Path, vehicle: VehicleParams, regenerate_speed: bool, us
         raise TrackFormatError(f"{path}: " + "; ".join(problems))
     stem = path.stem.removeprefix("reftraj_")
     name = stem.removesuffix("_edgar")
-    left, right = _bounds(path.parent / f"track_{name.split('_')[0]}.json", x, y)
+    track_file = path.parent / f"track_{name.split('_')[0]}.json"
+    left, right = _bounds(track_file, x, y)
+    if left is None:
+        logger.warning("%s: no track file %s beside it; the reference has no track bounds (figures draw none; a "
+                       "lap is judged by its lateral deviation)", path, track_file.name)
     if v is None or regenerate_speed:
         logger.debug("%s: computing the speed profile (regenerate_speed=%s)", path, regenerate_speed)
         v = acc = None
@@ -309,7 +315,8 @@ def _load_reftraj(path: Path, vehicle: VehicleParams, regenerate_speed: bool, us
 
 
 def _bounds(path: Path, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray | None, np.ndarray | None]:
-    """Left and right bounds from ``track_*.json`` (``X_i, Y_i, X_o, Y_o``), or ``(None, None)`` if absent."""
+    """Left and right bounds from ``track_*.json`` (``X_i, Y_i, X_o, Y_o``), or ``(None, None)`` if absent
+    (with a warning: a documented fallback, the bounds are for figures only)."""
     if not path.is_file():
         return None, None
     raw = _read_json(path)
