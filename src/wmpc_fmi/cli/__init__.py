@@ -27,8 +27,30 @@ COMMANDS = {
 }
 
 
+class DefaultsHelpFormatter(argparse.HelpFormatter):
+    """``--help`` states every option's default: help text that does not mention one gets ``(default: X)``.
+
+    Options whose default is ``None`` or ``False`` say in their own text what happens without them.
+    """
+
+    def _get_help_string(self, action):
+        text = action.help or ""
+        if ("default" in text.lower() or not action.option_strings or action.default is None
+                or action.default is False or action.default is argparse.SUPPRESS):
+            return text
+        return f"{text} (default: %(default)s)"
+
+
+class WmpcArgumentParser(argparse.ArgumentParser):
+    """The ``wmpc`` parser; its sub-command parsers (same class) use :class:`DefaultsHelpFormatter`."""
+
+    def __init__(self, *args, **kwargs):
+        kwargs.setdefault("formatter_class", DefaultsHelpFormatter)
+        super().__init__(*args, **kwargs)
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="wmpc", description=__doc__.splitlines()[0])
+    parser = WmpcArgumentParser(prog="wmpc", description=__doc__.splitlines()[0])
     parser.add_argument("-v", "--verbose", action="store_true", help="log at DEBUG level")
     sub = parser.add_subparsers(dest="command", required=True)
     for name, module in COMMANDS.items():

@@ -111,15 +111,17 @@ def register(subparsers) -> None:
     red = sub.add_parser("reduce", help="Pareto fronts of a MOBO run -> catalog (Algorithm 2)")
     red.add_argument("run", help="MOBO run folder (with trials.jsonl)")
     red.add_argument("--per-group", type=int, default=15, help="sets per segment group (default 15)")
-    red.add_argument("--seed", type=int, default=0, help="k-means seed")
+    red.add_argument("--seed", type=int, default=0, help="k-means seed (default 0)")
     red.add_argument("-o", "--output", required=True, help="catalog JSON to write")
     red.set_defaults(func=_reduce)
     cer = sub.add_parser("certify", help="drive every set for a lap on each track; keep the sets that pass")
     cer.add_argument("catalog", help="catalog JSON or CSV")
     cer.add_argument("--track", action="append", required=True, help="certification track (repeat)")
     cer.add_argument("--duration", type=float, help="seconds per lap (default: one lap at reference speed + 2%%)")
-    cer.add_argument("--usage-lat", type=float, help="lateral g-g usage of computed speed profiles (0, 1]")
-    cer.add_argument("--usage-lon", type=float, help="longitudinal g-g usage of computed speed profiles (0, 1]")
+    cer.add_argument("--usage-lat", type=float, help="lateral g-g usage of computed speed profiles (0, 1] "
+                       "(default 1.0, the full limits; tracks with their own speed keep it)")
+    cer.add_argument("--usage-lon", type=float, help="longitudinal g-g usage of computed speed profiles (0, 1] "
+                       "(default 1.0)")
     cer.add_argument("--starts", type=int, default=1,
                      help="laps per track from this many evenly spaced points (default 1: the lap start)")
     cer.add_argument("--workers", type=int, default=1, help="processes (default 1)")
@@ -132,8 +134,10 @@ def register(subparsers) -> None:
     cmp_.add_argument("catalogs", nargs="+", help="catalogs as [NAME=]PATH (JSON or 7-column CSV)")
     cmp_.add_argument("--track", required=True, help="track of the laps, e.g. monteblanco")
     cmp_.add_argument("--duration", type=float, default=110.0, help="seconds per lap (default 110, the paper's)")
-    cmp_.add_argument("--usage-lat", type=float, help="lateral g-g usage of computed speed profiles (0, 1]")
-    cmp_.add_argument("--usage-lon", type=float, help="longitudinal g-g usage of computed speed profiles (0, 1]")
+    cmp_.add_argument("--usage-lat", type=float, help="lateral g-g usage of computed speed profiles (0, 1] "
+                       "(default 1.0, the full limits; tracks with their own speed keep it)")
+    cmp_.add_argument("--usage-lon", type=float, help="longitudinal g-g usage of computed speed profiles (0, 1] "
+                       "(default 1.0)")
     cmp_.add_argument("--ref-point", type=float, nargs=2, metavar=("LAT", "VEL"),
                       help="hypervolume reference point (default 1.2 x the worst feasible set)")
     cmp_.add_argument("--workers", type=int, default=1, help="processes (default 1)")

@@ -2,6 +2,9 @@
 
     wmpc fmu build [-o DIR] [--dt 0.02] [--substeps 4] [--name VehiclePlant] [--variant si kmh_deg]
     wmpc fmu check FILE.fmu [--plant-map MAP.yaml]
+
+``check`` exits 0 for a valid FMU (and mapping) and 2, as for any bad input, when the file is not an FMU,
+fmpy's validation finds problems or the mapping does not fit; every problem is listed with the file.
 """
 
 from __future__ import annotations
@@ -25,12 +28,17 @@ def register(subparsers) -> None:
     b.add_argument("--name", default=None, help="modelName/modelIdentifier (one variant only; default from variant)")
     b.add_argument("--variant", nargs="+", default=["si"], metavar="VARIANT",
                    help="'si' (SI units), a name under fmus/variants/ (e.g. kmh_deg) or a variant YAML; several allowed")
-    b.add_argument("--vehicle", type=Path, default=None, help="vehicle YAML for the parameter start values")
+    b.add_argument("--vehicle", type=Path, default=None,
+                   help="vehicle YAML for the parameter start values (default: the packaged research car, "
+                        "wmpc_fmi/data/vehicle_edgar.yaml)")
     b.set_defaults(func=_build)
 
-    c = sub.add_parser("check", help="validate an FMU with fmpy (and a plant mapping against it)")
-    c.add_argument("fmu", type=Path)
-    c.add_argument("--plant-map", type=Path, default=None, help="mapping YAML to check against the FMU")
+    c = sub.add_parser("check", help="validate an FMU with fmpy (and a plant mapping against it)",
+                       description="Validate an FMU with fmpy (and a plant mapping against it). Exit code 0: valid; "
+                                   "2: not an FMU, validation problems or a mapping that does not fit (each listed).")
+    c.add_argument("fmu", type=Path, help="the .fmu file")
+    c.add_argument("--plant-map", type=Path, default=None,
+                   help="mapping YAML to check against the FMU (default: none, the FMU alone)")
     c.set_defaults(func=_check)
 
 
@@ -54,17 +62,21 @@ def _check(args: argparse.Namespace) -> int:
     from fmpy import read_model_description
     from fmpy.validation import validate_fmu
 
+    from ..errors import FmuError
     from ..sim.fmu_plant import PlantMapping
 
     if not args.fmu.is_file():
         raise ConfigError(f"{args.fmu}: no such FMU")
-    problems = validate_fmu(str(args.fmu))
-    if args.plant_map is not None:
+    try:
+        problems = validate_fmu(str(args.fmu))
+    except Exception as exc:  # noqa: BLE001 - fmpy raises zipfile/XML/bare errors for a file that is no FMU
+        raise FmuError(f"{args.fmu}: not a readable FMU: {type(exc).__name__}: {exc}") from exc
+    if args.plant_map is not None and not problems:
         try:
             PlantMapping.load(args.plant_map).validate(read_model_description(str(args.fmu)), args.fmu.name)
         except ConfigError as exc:
             problems.append(str(exc))
-    for p in problems:
-        print(f"{args.fmu}: {p}")
-    print(f"{args.fmu}: {'OK' if not problems else f'{len(problems)} problem(s)'}")
-    return 1 if problems else 0
+    if problems:
+        raise FmuError(f"{args.fmu}: {len(problems)} problem(s):\n  " + "\n  ".join(problems))
+    print(f"{args.fmu}: OK")
+    return 0

@@ -1,8 +1,15 @@
-"""``wmpc lap``: one closed-loop lap of the NMPC with a fixed weight set."""
+"""``wmpc lap``: one closed-loop lap of the NMPC with a fixed weight set.
+
+Exit codes: 0 the lap stayed feasible; 1 it did not (left the corridor ``--max-lat-dev``, g-g ratio above
+1.02, solver failures, non-finite state), with where and why on stderr and in ``summary.json``
+(``findings``); 2 bad input (the message names the option or file and the value).
+"""
 
 from __future__ import annotations
 
 import json
+import math
+import sys
 import time
 from pathlib import Path
 
@@ -10,15 +17,22 @@ from ..errors import ConfigError
 
 
 def register(sub) -> None:
-    p = sub.add_parser("lap", help="drive a closed-loop lap with a fixed weight set θ")
+    p = sub.add_parser("lap", help="drive a closed-loop lap with a fixed weight set θ",
+                       description="Drive a closed-loop lap with a fixed weight set θ. Exit code 0: the lap stayed "
+                                   "feasible; 1: it left the corridor or ended infeasible (where and why on stderr "
+                                   "and in summary.json 'findings'); 2: bad input.")
     p.add_argument("--track", required=True, help="built-in track name or file (see `wmpc track list`)")
     g = p.add_mutually_exclusive_group()
-    g.add_argument("--theta", help='weights "q_xy,q_psi,q_v,r_j,r_w,L1,L2"')
-    g.add_argument("--catalog", help="catalog JSON or headerless 7-column CSV")
+    g.add_argument("--theta", help='weights "q_xy,q_psi,q_v,r_j,r_w,L1,L2" (default: without --theta and '
+                                   '--catalog, the expert set ' + _expert_text() + ')')
+    g.add_argument("--catalog", help="catalog JSON or headerless 7-column CSV (default: none, the expert set)")
     p.add_argument("--set", type=int, default=None, help="set index in --catalog (default: its default set)")
-    p.add_argument("--duration", type=float, default=110.0, help="simulated seconds [s]")
-    p.add_argument("--start-index", type=int, default=0, help="reference point to start from")
-    p.add_argument("--solver", choices=("rti", "reference"), default="rti")
+    p.add_argument("--duration", type=float, default=110.0, help="simulated seconds [s], > 0")
+    p.add_argument("--start-index", type=int, default=0, help="reference point to start from, 0..n_points-1")
+    p.add_argument("--max-lat-dev", type=float, default=2.0,
+                   help="corridor [m]: a lap whose |lateral deviation| exceeds it exits 1 (default 2.0, the paper's)")
+    p.add_argument("--solver", choices=("rti", "reference"), default="rti",
+                   help="generated C RTI, or the converged CasADi/Ipopt reference")
     p.add_argument("--profile", choices=("paper", "ideal"), default="paper",
                    help="closed-loop conditions (default: paper, the authors' loop; ideal: exact state, "
                         "a + dt jerk, time-resampled window; docs/nmpc.md)")
@@ -27,12 +41,42 @@ def register(sub) -> None:
     p.add_argument("--plant-fmu", help="your own FMI 2.0 co-simulation plant FMU (needs --plant-map)")
     p.add_argument("--plant-map", help="YAML mapping your FMU's variables to the controller's signals")
     p.add_argument("--usage-lat", type=float, default=None,
-                   help="lateral g-g-v usage of computed speed profiles (default: what --catalog was certified "
-                        "with, else 1.0; files with their own speed keep it)")
+                   help="lateral g-g-v usage of computed speed profiles, (0, 1] (default: what --catalog was "
+                        "certified with, else 1.0 = the full limits; files with their own speed keep it)")
     p.add_argument("--usage-lon", type=float, default=None, help="longitudinal usage, as --usage-lat")
     p.add_argument("--out", default="out/lap", help="output folder")
     p.add_argument("--plot", action="store_true", help="write lap.png")
     p.set_defaults(func=run)
+
+
+def _expert_text() -> str:
+    from ..mpc.ocp import THETA_EXPERT
+
+    return ",".join(f"{v:g}" for v in THETA_EXPERT)
+
+
+def _check_args(args) -> None:
+    """Refuse bad option values before anything is built (exit 2)."""
+    problems = []
+    if not (math.isfinite(args.duration) and args.duration > 0):
+        problems.append(f"--duration {args.duration!r}: must be a finite number of seconds > 0")
+    if args.start_index < 0:
+        problems.append(f"--start-index {args.start_index}: must be >= 0")
+    if not (math.isfinite(args.max_lat_dev) and args.max_lat_dev > 0):
+        problems.append(f"--max-lat-dev {args.max_lat_dev!r}: must be a finite number of metres > 0")
+    for key in ("usage_lat", "usage_lon"):
+        v = getattr(args, key)
+        if v is not None and not (math.isfinite(v) and 0 < v <= 1):
+            problems.append(f"--{key.replace('_', '-')} {v!r}: must be in (0, 1]")
+    if problems:
+        raise ConfigError("; ".join(problems))
+
+
+def _profile_text(track_opts: dict, from_catalog: bool) -> str:
+    u = f"usage lat {track_opts.get('usage_lat', 1.0):g} / lon {track_opts.get('usage_lon', 1.0):g}"
+    if from_catalog:
+        return f"{u} (as the catalog was certified)"
+    return u + ("" if track_opts else " (default: the full g-g-v limits)")
 
 
 def _theta(args):
@@ -52,14 +96,20 @@ def _theta(args):
 
 def run(args) -> int:
     from ..sim import make_plant, run_lap
+    from ..sim.metrics import describe_where, lap_findings
     from ..sim.plot import plot_lap
     from ..track import load_track
 
+    _check_args(args)
     theta, origin, track_opts = _theta(args)
+    from_catalog = bool(track_opts) and all(getattr(args, k) is None for k in track_opts)
     for key in ("usage_lat", "usage_lon"):
         if getattr(args, key) is not None:
             track_opts[key] = getattr(args, key)
     ref = load_track(args.track, **track_opts)
+    if args.start_index >= ref.n_points:
+        raise ConfigError(f"--start-index {args.start_index}: out of range for track {ref.name} "
+                          f"({ref.n_points} points: 0..{ref.n_points - 1})")
     if args.solver == "rti":
         from ..mpc.rti import RtiController as Ctrl
     else:
@@ -78,17 +128,28 @@ def run(args) -> int:
     with Ctrl(theta=theta, profile=args.profile) as ctrl:
         log = run_lap(ref, ctrl, plant, duration=args.duration, start_index=args.start_index)
     plant.close()
-    summary = log.summary()
+    summary = log.summary(max_lat_dev=args.max_lat_dev)
+    findings = lap_findings(log, ref, max_lat_dev=args.max_lat_dev)
+    summary["findings"] = findings
     summary.update({"track": ref.name, "solver": args.solver, "plant": plant_name, "theta": [float(v) for v in theta],
                     "duration_s": args.duration, "track_options": track_opts, "total_wall_s": time.perf_counter() - t0, **origin})
     (out / "summary.json").write_text(json.dumps(summary, indent=1))
     log.to_npz(out / "log.npz")
+    where = (f"set {origin['set']} of {Path(origin['catalog']).name}" if "catalog" in origin
+             else "θ = " + ", ".join(f"{v:g}" for v in theta))
     if args.plot:
-        where = (f"set {origin['set']} of {Path(origin['catalog']).name}" if "catalog" in origin
-                 else "θ = " + ", ".join(f"{v:g}" for v in theta))
         plot_lap(log, ref, out / "lap.png", title=f"{ref.name}: {args.solver} NMPC ({args.profile} loop), {where}")
+    weights = "expert set (default) " + _expert_text() if origin.get("theta") == "expert" else where
+    loop = f"{args.profile} loop" + (" (default)" if args.profile == "paper" else "")
+    print(f"{ref.name}: {weights}; {loop}; speed profile {_profile_text(track_opts, from_catalog)}; start point "
+          f"{args.start_index}, {args.duration:g} s, {args.solver}, plant {plant_name}")
     print(f"{ref.name} ({args.profile} loop): rms_lat {summary['rms_lat_m']:.3f} m, max |lat| {summary['max_abs_lat_m']:.3f} m, "
           f"rms_vel {summary['rms_vel_mps']:.3f} m/s, max gg {summary['max_gg_ratio']:.3f}, "
-          f"feasible {summary['feasible']}, solve median {summary['solve_ms']['median']:.3f} ms "
-          f"(p99 {summary['solve_ms']['p99']:.3f}), wall {summary['wall_s']:.2f} s -> {out / 'summary.json'}")
+          f"feasible {summary['feasible']}, solve median {summary['solve_ms'].get('median', math.nan):.3f} ms "
+          f"(p99 {summary['solve_ms'].get('p99', math.nan):.3f}), wall {summary['wall_s']:.2f} s -> "
+          f"{out / 'summary.json'}")
+    if findings:
+        for f in findings:
+            print(f"wmpc lap: {ref.name}: {f['why']}; at {describe_where(f['where'])}", file=sys.stderr)
+        return 1
     return 0

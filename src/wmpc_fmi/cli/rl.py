@@ -90,7 +90,10 @@ def register(subparsers) -> None:
     t.add_argument("--no-progress", action="store_true", help="no progress bar")
     t.set_defaults(func=_train)
 
-    e = sub.add_parser("evaluate", help="110 s laps: trained, untrained, every catalog set, expert; figures")
+    e = sub.add_parser("evaluate", help="110 s laps: trained, untrained, every catalog set, expert; figures",
+                       description="110 s laps of the policies, an untrained one, every set of the catalog "
+                                   "(default: the shipped one) and the expert set, on one track with the speed "
+                                   "profile of the training config; Pareto figures.")
     e.add_argument("--policy", required=True, nargs="+", metavar="[NAME=]PATH",
                    help="policy .zip or .onnx; several (NAME=PATH) share one set of nominal runs; the "
                         "untrained run copies the first .zip's architecture")
@@ -98,10 +101,11 @@ def register(subparsers) -> None:
     e.add_argument("--track", required=True, help="built-in name, file or shared-data name")
     e.add_argument("--out", help="output folder (default out/rl/eval/<track>)")
     e.add_argument("--duration", type=float, default=110.0, help="lap duration [s] (default 110)")
-    e.add_argument("--start-index", type=int, default=0, help="reference point to start on")
+    e.add_argument("--start-index", type=int, default=0, help="reference point to start on (default 0)")
     e.add_argument("--seed", type=int, default=0, help="seed of the untrained policy")
     e.add_argument("--config", help="training config whose env options to use (speed profile, limits); "
-                   "default: the run's config.yaml next to the first policy")
+                   "default: the run's config.yaml next to the first policy, else the defaults (speed profile "
+                   "usage lat/lon 0.85)")
     e.add_argument("--prefix", default="rl_", help="figure file prefix (default rl_)")
     e.set_defaults(func=_evaluate)
 
@@ -112,11 +116,11 @@ def register(subparsers) -> None:
     x.add_argument("--catalog", help="check the action count against this catalog and store its hash")
     x.add_argument("--config", help="training config whose observation options to use "
                    "(default: the run's config.yaml next to the policy)")
-    x.add_argument("--opset", type=int, default=17)
+    x.add_argument("--opset", type=int, default=17, help="ONNX opset, >= 17")
     x.set_defaults(func=_export)
 
     b = sub.add_parser("bench", help="env throughput on one core (env steps/s, closed-loop sim steps/s)")
     b.add_argument("--steps", type=int, default=100, help="env steps to time (default 100)")
-    b.add_argument("--tracks", nargs="+", default=["tech", "flow"])
+    b.add_argument("--tracks", nargs="+", default=["tech", "flow"], help="tracks of the environment")
     b.add_argument("--catalog", help="catalog file (default: the shipped one)")
     b.set_defaults(func=_bench)

@@ -22,18 +22,27 @@ def register(sub) -> None:
         q.add_argument("--catalog", help="catalog for the exported controller (default: the shipped one)")
         q.add_argument("--duration", type=float, help="override the scenarios' simulated time [s]")
         q.add_argument("--policy", help="override the scenarios' policy (auto, shipped, untrained, default, "
-                                        "constant:K, FILE.onnx)")
+                                        "constant:K, FILE.onnx; a scenario without one: auto)")
         q.add_argument("--bus", metavar="INTERFACE[:CHANNEL]",
                        help="override the scenarios' bus, e.g. socketcan:vcan0 (python-can interface names)")
 
-    r = s.add_parser("run", help="run one scenario file and check its criteria")
+    r = s.add_parser("run", help="run one scenario file and check its criteria",
+                     description="Run one scenario file and check its criteria. Defaults: the controller is "
+                                 "exported with the shipped catalog (--catalog), the track's speed profile is the "
+                                 "scenario's track_options (default 'catalog': the usage factors that catalog was "
+                                 "certified with, 0.85 for the shipped one), the policy the scenario's (default "
+                                 "'auto': the shipped policy.onnx where it fits). Exit code 0: every criterion "
+                                 "passed; 1: some failed (each named); 2: bad input, checked before anything is "
+                                 "built.")
     r.add_argument("--scenario", required=True, help="scenario YAML (see hil_sim/)")
     r.add_argument("--out", help="output folder (default: out/sil/<scenario name>)")
     r.add_argument("--no-plot", action="store_true", help="skip the figures")
     common(r)
     r.set_defaults(func=run)
 
-    t = s.add_parser("test", help="run every scenario of a folder and write a JUnit XML report")
+    t = s.add_parser("test", help="run every scenario of a folder and write a JUnit XML report",
+                     description="Run every scenario of a folder (defaults as for `wmpc sil run`) and write a "
+                                 "JUnit XML report. Exit code 0: all passed; 1: some failed; 2: bad input.")
     t.add_argument("folder", help="folder of scenario YAML files (e.g. hil_sim)")
     t.add_argument("--out", default="out/sil_test", help="output folder (one subfolder per scenario)")
     t.add_argument("--junit", help="JUnit XML file (default: OUT/junit.xml)")
@@ -59,11 +68,32 @@ def _overrides(args) -> dict:
     return out
 
 
+def _check_track(scn) -> None:
+    """Load the scenario's track before anything is built, so a bad track or start point fails at once.
+
+    Raises:
+        ConfigError: the track cannot be loaded or ``start_index`` is beyond its points (file, field, value).
+    """
+    from ..can.loop import load_reference
+    from ..errors import ConfigError, WmpcError
+
+    cfg = scn.config
+    opts = {} if cfg.track_options == "catalog" else dict(cfg.track_options)
+    try:
+        ref = load_reference(cfg.track, opts)
+    except WmpcError as exc:
+        raise ConfigError(f"{scn.source}: track {cfg.track!r}: {exc}") from exc
+    if cfg.start_index >= ref.n_points:
+        raise ConfigError(f"{scn.source}: start_index {cfg.start_index}: out of range for track {ref.name} "
+                          f"({ref.n_points} points: 0..{ref.n_points - 1})")
+
+
 def run(args) -> int:
     from ..can.artifacts import prepare
     from ..can.scenario import load_scenario, run_scenario
 
     scn = load_scenario(args.scenario, **_overrides(args))
+    _check_track(scn)  # before the controller is exported and compiled
     out = Path(args.out) if args.out else Path("out/sil") / scn.name
     fmu, pkg = prepare(out, fmu=args.fmu, package=args.controller, catalog=args.catalog)
     res = run_scenario(scn, fmu=fmu, package=pkg, out=out, plot=not args.no_plot)

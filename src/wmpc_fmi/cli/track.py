@@ -53,13 +53,18 @@ def register(subparsers) -> None:
     sub = p.add_subparsers(dest="track_command", required=True)
     ls = sub.add_parser("list", help="built-in tracks and the shared-data tracks found")
     ls.set_defaults(func=_list)
-    info = sub.add_parser("info", help="summary of a track (length, lap time, speeds, segments)")
+    info = sub.add_parser("info", help="summary of a track (length, lap time, speeds, segments)",
+                          description="Summary of a track. Speed: the file's own where it has one, else the "
+                                      "computed profile at the full g-g-v limits (usage 1.0; `wmpc lap` and the "
+                                      "SIL apply a catalog's certified usage).")
     info.add_argument("track", help="built-in name, file path or shared-data name")
     info.add_argument("--json", action="store_true", help="print JSON, with the segment list")
     info.add_argument("--regenerate-speed", action="store_true",
-                      help="replace a speed the file carries with the computed profile")
+                      help="replace a speed the file carries with the computed profile (full g-g-v limits)")
     info.set_defaults(func=_info)
-    plot = sub.add_parser("plot", help="plot a track coloured by reference speed")
+    plot = sub.add_parser("plot", help="plot a track coloured by reference speed",
+                          description="Plot a track coloured by its reference speed (the file's own, else the "
+                                      "computed profile at the full g-g-v limits, usage 1.0).")
     plot.add_argument("track", help="built-in name, file path or shared-data name")
     plot.add_argument("-o", "--output", required=True, help="output image, e.g. track.png")
     plot.add_argument("--regenerate-speed", action="store_true",

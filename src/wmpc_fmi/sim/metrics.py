@@ -51,3 +51,70 @@ def summarize(log, *, max_lat_dev: float = 2.0, max_gg_ratio: float = 1.02) -> d
         m = log.group == gi
         d["groups"][name] = deviation_metrics(log.lat_dev[m], log.vel_dev[m], log.gg_ratio[m])
     return d
+
+
+def _where(log, k: int, ref=None) -> dict:
+    """Where step ``k`` of ``log`` was: time, arc length, nearest reference point, position."""
+    w = {"step": int(k), "t_s": float(log.t[k]), "s_m": float(log.s[k]), "x_m": float(log.x[k, 0]),
+         "y_m": float(log.x[k, 1])}
+    if ref is not None and np.isfinite(log.s[k]):
+        w["ref_index"] = int(np.clip(np.searchsorted(ref.s, log.s[k], side="right") - 1, 0, ref.n_points - 1))
+    return w
+
+
+def lap_findings(log, ref=None, *, max_lat_dev: float = 2.0, max_gg_ratio: float = 1.02) -> list[dict]:
+    """Why a lap is not :func:`summarize`'s ``feasible``, each with where it first happened.
+
+    One entry per reason, in this order: the state or deviation became non-finite; the car left the corridor
+    (``|lateral| > max_lat_dev``); the g-g ratio exceeded ``max_gg_ratio``; the solver failed (status above
+    MAX_ITER; the entry says how often and the status the run ended with); the run was stopped early. Each entry
+    has ``why`` (one line of text), ``kind``, the value and limit where they apply, and ``where``: ``step``,
+    ``t_s``, ``s_m``, ``x_m``, ``y_m`` and, with ``ref``, ``ref_index`` (the reference point at ``s``).
+    The list is empty exactly when the lap is feasible under the same limits.
+    """
+    from ..mpc.controller import StepStatus
+
+    out: list[dict] = []
+    n = len(log.lat_dev)
+    if n == 0:
+        return [{"kind": "empty", "why": "no step was driven", "where": {}}]
+    bad = ~(np.isfinite(log.lat_dev) & np.all(np.isfinite(log.x), axis=1))
+    if bad.any():
+        k = int(np.argmax(bad))
+        out.append({"kind": "non_finite", "why": "the state or its lateral deviation became non-finite",
+                    "where": _where(log, k, ref)})
+    lat = np.abs(log.lat_dev)
+    over = lat > max_lat_dev
+    if over.any():
+        k, kmax = int(np.argmax(over)), int(np.nanargmax(lat))
+        out.append({"kind": "corridor", "value": float(lat[k]), "limit": float(max_lat_dev),
+                    "max": float(lat[kmax]), "max_where": _where(log, kmax, ref), "where": _where(log, k, ref),
+                    "why": f"left the corridor: |lateral| {lat[k]:.2f} m > {max_lat_dev:g} m "
+                           f"(max {lat[kmax]:.2f} m at t = {log.t[kmax]:.2f} s)"})
+    gg = np.asarray(log.gg_ratio)
+    over = gg > max_gg_ratio
+    if over.any():
+        k, kmax = int(np.argmax(over)), int(np.nanargmax(gg))
+        out.append({"kind": "gg_ratio", "value": float(gg[k]), "limit": float(max_gg_ratio), "max": float(gg[kmax]),
+                    "where": _where(log, k, ref),
+                    "why": f"g-g ratio {gg[k]:.3f} > {max_gg_ratio:g} (max {gg[kmax]:.3f} at t = {log.t[kmax]:.2f} s)"})
+    failed = np.asarray(log.status) > int(StepStatus.MAX_ITER)
+    if failed.any():
+        k = int(np.argmax(failed))
+        first, last = StepStatus(int(log.status[k])).name, StepStatus(int(log.status[-1])).name
+        out.append({"kind": "solver", "value": int(failed.sum()), "first_status": first, "last_status": last,
+                    "where": _where(log, k, ref),
+                    "why": f"solver failures on {int(failed.sum())} of {n} steps (first {first}); the run ended in "
+                           f"{last}"})
+    if log.stopped_early:
+        out.append({"kind": "stopped", "why": "the run was stopped early (a stop rule's limit was crossed)",
+                    "where": _where(log, n - 1, ref)})
+    return out
+
+
+def describe_where(w: dict) -> str:
+    """``t = 1.24 s, s = 512.3 m (reference point 512), x = 10.0 m, y = -3.2 m`` of a finding's ``where``."""
+    if not w:
+        return "before the first step"
+    point = f" (reference point {w['ref_index']})" if "ref_index" in w else ""
+    return f"t = {w['t_s']:.2f} s, s = {w['s_m']:.1f} m{point}, x = {w['x_m']:.1f} m, y = {w['y_m']:.1f} m"
