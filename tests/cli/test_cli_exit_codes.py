@@ -122,3 +122,17 @@ def test_help_names_which_set_profile_and_usage(capsys, cmd, needles):
     text = " ".join(capsys.readouterr().out.split())
     for n in needles:
         assert n in text, (cmd, n)
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["catalog", "certify", "c.json", "--track", "oval", "--duration", "inf", "-o", "o.json"], "--duration inf"),
+    (["catalog", "compare", "c.json", "--track", "oval", "--duration", "nan"], "--duration nan"),
+    (["catalog", "compare", "c.json", "--track", "oval", "--usage-lon", "0"], "--usage-lon 0.0: must be in (0, 1]"),
+    (["rl", "evaluate", "--policy", "p.zip", "--track", "oval", "--duration", "-5"], "--duration -5.0"),
+    (["rl", "evaluate", "--policy", "p.zip", "--track", "oval", "--start-index", "-2"], "--start-index -2"),
+])
+def test_other_commands_refuse_bad_durations_before_work(tmp_path, capsys, monkeypatch, argv, needle):
+    monkeypatch.chdir(tmp_path)  # nothing exists here: the value is refused before any file is read
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert needle in err and "Traceback" not in err

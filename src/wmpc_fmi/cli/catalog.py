@@ -6,6 +6,8 @@ import argparse
 import json
 import shlex
 
+from .checks import positive_finite, usage_factor
+
 
 def _command(args: argparse.Namespace) -> str:
     """The command line (``wmpc catalog ...``) rebuilt from the parsed options, for the catalog's provenance."""
@@ -34,11 +36,18 @@ def _reduce(args: argparse.Namespace) -> int:
     return 0
 
 
+def _check_lap_args(args: argparse.Namespace) -> None:
+    positive_finite(args.duration, "--duration", "seconds")
+    usage_factor(args.usage_lat, "--usage-lat")
+    usage_factor(args.usage_lon, "--usage-lon")
+
+
 def _certify(args: argparse.Namespace) -> int:
     from ..mobo.certify import CertifyOptions, certify_catalog
     from ..mpc.catalog import Catalog
     from ..sim.profile import profile_for
 
+    _check_lap_args(args)
     cat = Catalog.load(args.catalog)
     topt = {k: v for k, v in (("usage_lat", args.usage_lat), ("usage_lon", args.usage_lon)) if v is not None}
     opts = CertifyOptions(tracks=tuple(args.track), duration=args.duration, track_options=topt, workers=args.workers,
@@ -57,6 +66,7 @@ def _compare(args: argparse.Namespace) -> int:
     from ..mobo.compare import compare_catalogs
     from ..mpc.catalog import Catalog
 
+    _check_lap_args(args)
     cats = {}
     for spec in args.catalogs:
         name, _, path = spec.rpartition("=")

@@ -14,6 +14,7 @@ import time
 from pathlib import Path
 
 from ..errors import ConfigError
+from .checks import positive_finite, start_index, usage_factor
 
 
 def register(sub) -> None:
@@ -57,19 +58,11 @@ def _expert_text() -> str:
 
 def _check_args(args) -> None:
     """Refuse bad option values before anything is built (exit 2)."""
-    problems = []
-    if not (math.isfinite(args.duration) and args.duration > 0):
-        problems.append(f"--duration {args.duration!r}: must be a finite number of seconds > 0")
-    if args.start_index < 0:
-        problems.append(f"--start-index {args.start_index}: must be >= 0")
-    if not (math.isfinite(args.max_lat_dev) and args.max_lat_dev > 0):
-        problems.append(f"--max-lat-dev {args.max_lat_dev!r}: must be a finite number of metres > 0")
-    for key in ("usage_lat", "usage_lon"):
-        v = getattr(args, key)
-        if v is not None and not (math.isfinite(v) and 0 < v <= 1):
-            problems.append(f"--{key.replace('_', '-')} {v!r}: must be in (0, 1]")
-    if problems:
-        raise ConfigError("; ".join(problems))
+    positive_finite(args.duration, "--duration", "seconds")
+    start_index(args.start_index)
+    positive_finite(args.max_lat_dev, "--max-lat-dev", "metres")
+    usage_factor(args.usage_lat, "--usage-lat")
+    usage_factor(args.usage_lon, "--usage-lon")
 
 
 def _profile_text(track_opts: dict, from_catalog: bool) -> str:
@@ -107,9 +100,7 @@ def run(args) -> int:
         if getattr(args, key) is not None:
             track_opts[key] = getattr(args, key)
     ref = load_track(args.track, **track_opts)
-    if args.start_index >= ref.n_points:
-        raise ConfigError(f"--start-index {args.start_index}: out of range for track {ref.name} "
-                          f"({ref.n_points} points: 0..{ref.n_points - 1})")
+    start_index(args.start_index, ref.n_points, ref.name)
     if args.solver == "rti":
         from ..mpc.rti import RtiController as Ctrl
     else:

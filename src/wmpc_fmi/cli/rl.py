@@ -7,6 +7,8 @@ import argparse
 import json
 from pathlib import Path
 
+from .checks import positive_finite, start_index
+
 
 def _train(args: argparse.Namespace) -> int:
     import dataclasses
@@ -33,6 +35,8 @@ def _evaluate(args: argparse.Namespace) -> int:
     from ..rl.evaluate import evaluate
     from ..rl.observation import PolicyError
 
+    positive_finite(args.duration, "--duration", "seconds")
+    start_index(args.start_index)
     opts = load_config(args.config, smoke=False).env if args.config else None
     out = args.out or str(Path("out") / "rl" / "eval" / Path(args.track).stem)
     policies = {}
