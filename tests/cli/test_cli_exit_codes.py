@@ -32,8 +32,10 @@ def test_lap_within_the_corridor_exits_0_and_says_its_defaults(tmp_path, capsys)
     text = capsys.readouterr().out
     assert "expert set (default) 5,1,15,4,300,1000,1000" in text
     assert "speed profile usage lat 1 / lon 1 (default: the full g-g-v limits)" in text
+    assert "paper loop (default)" in text
     s = json.loads((out / "summary.json").read_text())
-    assert s["feasible"] and s["findings"] == []
+    assert not s["failed"] and s["max_abs_lat_m"] < 2.0
+    assert not [f for f in s["findings"] if f["fails"]]  # warnings (a g-g ratio above 1.02) do not fail it
 
 
 def test_lap_that_leaves_the_corridor_exits_1_and_says_where(tmp_path, capsys):
@@ -53,8 +55,9 @@ def test_lap_that_leaves_the_corridor_exits_1_and_says_where(tmp_path, capsys):
     assert line.startswith("wmpc lap: oval: left the corridor: |lateral| ") and "> 2 m" in line
     assert "at t = " in line and "s = " in line and "(reference point 3" in line and "x = " in line
     s = json.loads((out / "summary.json").read_text())
-    assert not s["feasible"]
+    assert not s["feasible"] and s["failed"]
     (corr,) = [f for f in s["findings"] if f["kind"] == "corridor"]
+    assert corr["fails"]
     w = corr["where"]
     assert corr["value"] > 2.0 and corr["max"] == pytest.approx(s["max_abs_lat_m"])
     assert 0 < w["t_s"] < 3 and 330 <= w["ref_index"] < 600 and math.isfinite(w["x_m"] + w["y_m"])

@@ -15,7 +15,7 @@ def _log(n=200, lat=None, gg=None, status=None, stopped=False):
     x = np.zeros((n, 7))
     x[:, 0], x[:, 3] = s, 20.0
     z = np.zeros(n)
-    return LapLog(t=0.02 * np.arange(n), x=x, cmd=np.zeros((n, 2)), s=s, lat_dev=z.copy() if lat is None else lat,
+    return LapLog(t=0.02 * np.arange(n), x=x, x_seen=np.zeros((n, 8)), cmd=np.zeros((n, 2)), s=s, lat_dev=z.copy() if lat is None else lat,
                   vel_dev=z, v_ref=z + 20.0, gg_ratio=z + 0.5 if gg is None else gg, solve_ms=z + 0.5,
                   qp_iter=z.astype(int), status=np.zeros(n, np.int8) if status is None else status,
                   group=z.astype(np.int8), stopped_early=stopped), ref
@@ -52,12 +52,25 @@ def test_each_reason_is_reported_once_in_order():
     status[100:] = StepStatus.QP_FAILED
     status[-20:] = StepStatus.SAFE_STOP
     log, ref = _log(lat=lat, gg=gg, status=status, stopped=True)
-    kinds = [f["kind"] for f in lap_findings(log, ref)]
-    assert kinds == ["non_finite", "gg_ratio", "solver", "stopped"]
-    solver = lap_findings(log, ref)[2]
+    found = lap_findings(log, ref)
+    assert [(f["kind"], f["fails"]) for f in found] == [("non_finite", True), ("gg_ratio", False), ("solver", True),
+                                                        ("stopped", True)]
+    solver = found[2]
     assert solver["value"] == 100 and solver["first_status"] == "QP_FAILED" and solver["last_status"] == "SAFE_STOP"
     assert solver["where"]["step"] == 100 and "ended in SAFE_STOP" in solver["why"]
     assert not summarize(log)["feasible"]
+
+
+def test_recovered_failures_and_gg_only_warn():
+    """The paper's label counts them; the lap itself did not fail (the car stayed on its path)."""
+    gg = np.full(200, 0.5)
+    gg[10] = 5.9  # e.g. the paper loop's start
+    status = np.zeros(200, np.int8)
+    status[50:53] = StepStatus.QP_FAILED
+    log, ref = _log(gg=gg, status=status)
+    found = lap_findings(log, ref)
+    assert [(f["kind"], f["fails"]) for f in found] == [("gg_ratio", False), ("solver", False)]
+    assert "(recovered)" in found[1]["why"] and not summarize(log)["feasible"]
 
 
 @pytest.mark.parametrize("seed", range(5))

@@ -18,7 +18,7 @@ def _log(n=400, seed=0):
     x[:, 5] = rng.uniform(-0.3, 0.3, n)
     cmd = np.column_stack((rng.uniform(-4.5, 3.0, n), np.zeros(n)))
     z = np.zeros(n)
-    return LapLog(t=0.02 * np.arange(n), x=x, cmd=cmd, s=z, lat_dev=z, vel_dev=z, v_ref=x[:, 3], gg_ratio=gg_ratio(
+    return LapLog(t=0.02 * np.arange(n), x=x, x_seen=np.column_stack((x, cmd[:, 0])), cmd=cmd, s=z, lat_dev=z, vel_dev=z, v_ref=x[:, 3], gg_ratio=gg_ratio(
         veh, x[:, 3], x[:, 5], cmd[:, 0]), solve_ms=z, qp_iter=z.astype(int), status=z.astype(np.int8),
         group=z.astype(np.int8)), veh
 
@@ -43,6 +43,33 @@ def test_braking_at_the_limit_lies_on_the_circle():
     gx, gy = gg_points(log, veh)
     np.testing.assert_allclose(gy, -1.0)
     assert log.gg_ratio == pytest.approx([1.0, 1.0])
+
+
+def test_a_profile_with_a_constant_braking_limit_is_drawn_with_it():
+    """The paper loop judges braking against a constant 3.5 m/s^2: its points read against that."""
+    from wmpc_fmi.sim.plot import brake_limit_of
+
+    veh = load_vehicle_params()
+    log, _ = _log()
+    log.gg_ratio = gg_ratio(veh, log.x[:, 3], log.x[:, 5], log.cmd[:, 0], 3.5)
+    log.meta = {"profile": "paper", "profile_conditions": {"brake_limit": 3.5}}
+    assert brake_limit_of(log) == 3.5
+    gx, gy = gg_points(log, veh, brake_limit_of(log))
+    np.testing.assert_allclose(gx**2 + gy**2, log.gg_ratio, rtol=1e-12)
+
+
+def test_a_real_lap_reads_against_its_own_ratio(tmp_path):
+    from wmpc_fmi.mpc.rti import RtiController
+    from wmpc_fmi.sim import CasadiPlant, run_lap
+    from wmpc_fmi.sim.plot import brake_limit_of
+
+    ref = load_track("tech")
+    with RtiController() as c:
+        log = run_lap(ref, c, CasadiPlant(), duration=12.0)
+    assert (log.cmd[:, 0] < 0).any()  # it braked
+    gx, gy = gg_points(log, load_vehicle_params(), brake_limit_of(log))
+    np.testing.assert_allclose(gx**2 + gy**2, log.gg_ratio, rtol=1e-9)
+    plot_lap(log, ref, tmp_path / "tech.png")
 
 
 def test_plot_lap_writes_the_figure(tmp_path):

@@ -1,8 +1,10 @@
 """``wmpc lap``: one closed-loop lap of the NMPC with a fixed weight set.
 
-Exit codes: 0 the lap stayed feasible; 1 it did not (left the corridor ``--max-lat-dev``, g-g ratio above
-1.02, solver failures, non-finite state), with where and why on stderr and in ``summary.json``
-(``findings``); 2 bad input (the message names the option or file and the value).
+Exit codes: 0 the lap stayed on its path under NMPC control; 1 it did not (left the corridor
+``--max-lat-dev``, ended in the safe stop or a solver failure, non-finite state), with where and why on stderr
+and in ``summary.json`` (``findings``, ``failed``); 2 bad input (the message names the option or file and the
+value). A g-g ratio above 1.02 or recovered solver failures make the lap infeasible by the paper's label
+(``feasible``) and are reported as warnings with where, but do not fail it.
 """
 
 from __future__ import annotations
@@ -20,8 +22,10 @@ from .checks import positive_finite, start_index, usage_factor
 def register(sub) -> None:
     p = sub.add_parser("lap", help="drive a closed-loop lap with a fixed weight set θ",
                        description="Drive a closed-loop lap with a fixed weight set θ. Exit code 0: the lap stayed "
-                                   "feasible; 1: it left the corridor or ended infeasible (where and why on stderr "
-                                   "and in summary.json 'findings'); 2: bad input.")
+                                   "in the corridor under NMPC control; 1: it left the corridor, ended in the safe "
+                                   "stop or a solver failure, or its state became non-finite (where and why on "
+                                   "stderr and in summary.json 'findings'); 2: bad input. A g-g ratio above 1.02 is "
+                                   "reported as a warning.")
     p.add_argument("--track", required=True, help="built-in track name or file (see `wmpc track list`)")
     g = p.add_mutually_exclusive_group()
     g.add_argument("--theta", help='weights "q_xy,q_psi,q_v,r_j,r_w,L1,L2" (default: without --theta and '
@@ -122,6 +126,7 @@ def run(args) -> int:
     summary = log.summary(max_lat_dev=args.max_lat_dev)
     findings = lap_findings(log, ref, max_lat_dev=args.max_lat_dev)
     summary["findings"] = findings
+    summary["failed"] = any(f["fails"] for f in findings)
     summary.update({"track": ref.name, "solver": args.solver, "plant": plant_name, "theta": [float(v) for v in theta],
                     "duration_s": args.duration, "track_options": track_opts, "total_wall_s": time.perf_counter() - t0, **origin})
     (out / "summary.json").write_text(json.dumps(summary, indent=1))
@@ -139,8 +144,7 @@ def run(args) -> int:
           f"feasible {summary['feasible']}, solve median {summary['solve_ms'].get('median', math.nan):.3f} ms "
           f"(p99 {summary['solve_ms'].get('p99', math.nan):.3f}), wall {summary['wall_s']:.2f} s -> "
           f"{out / 'summary.json'}")
-    if findings:
-        for f in findings:
-            print(f"wmpc lap: {ref.name}: {f['why']}; at {describe_where(f['where'])}", file=sys.stderr)
-        return 1
-    return 0
+    for f in findings:
+        tag = "" if f["fails"] else "warning: "
+        print(f"wmpc lap: {ref.name}: {tag}{f['why']}; at {describe_where(f['where'])}", file=sys.stderr)
+    return 1 if summary["failed"] else 0

@@ -68,26 +68,31 @@ def lap_findings(log, ref=None, *, max_lat_dev: float = 2.0, max_gg_ratio: float
     One entry per reason, in this order: the state or deviation became non-finite; the car left the corridor
     (``|lateral| > max_lat_dev``); the g-g ratio exceeded ``max_gg_ratio``; the solver failed (status above
     MAX_ITER; the entry says how often and the status the run ended with); the run was stopped early. Each entry
-    has ``why`` (one line of text), ``kind``, the value and limit where they apply, and ``where``: ``step``,
-    ``t_s``, ``s_m``, ``x_m``, ``y_m`` and, with ``ref``, ``ref_index`` (the reference point at ``s``).
+    has ``why`` (one line of text), ``kind``, ``fails``, the value and limit where they apply, and ``where``:
+    ``step``, ``t_s``, ``s_m``, ``x_m``, ``y_m`` and, with ``ref``, ``ref_index`` (the reference point at ``s``).
     The list is empty exactly when the lap is feasible under the same limits.
+
+    ``fails`` marks what fails a lap (``wmpc lap`` exits 1): a non-finite state, leaving the corridor, a
+    stopped run, and solver failures that the run ended in (the safe stop or a failed last step). A g-g ratio
+    above the label's limit, and solver failures the controller recovered from, make the lap infeasible by
+    the paper's label but are reported only (``fails`` false): the car stayed on its path under NMPC control.
     """
     from ..mpc.controller import StepStatus
 
     out: list[dict] = []
     n = len(log.lat_dev)
     if n == 0:
-        return [{"kind": "empty", "why": "no step was driven", "where": {}}]
+        return [{"kind": "empty", "fails": True, "why": "no step was driven", "where": {}}]
     bad = ~(np.isfinite(log.lat_dev) & np.all(np.isfinite(log.x), axis=1))
     if bad.any():
         k = int(np.argmax(bad))
-        out.append({"kind": "non_finite", "why": "the state or its lateral deviation became non-finite",
+        out.append({"kind": "non_finite", "fails": True, "why": "the state or its lateral deviation became non-finite",
                     "where": _where(log, k, ref)})
     lat = np.abs(log.lat_dev)
     over = lat > max_lat_dev
     if over.any():
         k, kmax = int(np.argmax(over)), int(np.nanargmax(lat))
-        out.append({"kind": "corridor", "value": float(lat[k]), "limit": float(max_lat_dev),
+        out.append({"kind": "corridor", "fails": True, "value": float(lat[k]), "limit": float(max_lat_dev),
                     "max": float(lat[kmax]), "max_where": _where(log, kmax, ref), "where": _where(log, k, ref),
                     "why": f"left the corridor: |lateral| {lat[k]:.2f} m > {max_lat_dev:g} m "
                            f"(max {lat[kmax]:.2f} m at t = {log.t[kmax]:.2f} s)"})
@@ -95,19 +100,20 @@ def lap_findings(log, ref=None, *, max_lat_dev: float = 2.0, max_gg_ratio: float
     over = gg > max_gg_ratio
     if over.any():
         k, kmax = int(np.argmax(over)), int(np.nanargmax(gg))
-        out.append({"kind": "gg_ratio", "value": float(gg[k]), "limit": float(max_gg_ratio), "max": float(gg[kmax]),
+        out.append({"kind": "gg_ratio", "fails": False, "value": float(gg[k]), "limit": float(max_gg_ratio), "max": float(gg[kmax]),
                     "where": _where(log, k, ref),
                     "why": f"g-g ratio {gg[k]:.3f} > {max_gg_ratio:g} (max {gg[kmax]:.3f} at t = {log.t[kmax]:.2f} s)"})
     failed = np.asarray(log.status) > int(StepStatus.MAX_ITER)
     if failed.any():
         k = int(np.argmax(failed))
         first, last = StepStatus(int(log.status[k])).name, StepStatus(int(log.status[-1])).name
-        out.append({"kind": "solver", "value": int(failed.sum()), "first_status": first, "last_status": last,
-                    "where": _where(log, k, ref),
+        ended = bool(failed[-1])
+        out.append({"kind": "solver", "fails": ended, "value": int(failed.sum()), "first_status": first,
+                    "last_status": last, "where": _where(log, k, ref),
                     "why": f"solver failures on {int(failed.sum())} of {n} steps (first {first}); the run ended in "
-                           f"{last}"})
+                           f"{last}" + ("" if ended else " (recovered)")})
     if log.stopped_early:
-        out.append({"kind": "stopped", "why": "the run was stopped early (a stop rule's limit was crossed)",
+        out.append({"kind": "stopped", "fails": True, "why": "the run was stopped early (a stop rule's limit was crossed)",
                     "where": _where(log, n - 1, ref)})
     return out
 

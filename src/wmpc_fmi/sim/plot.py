@@ -14,17 +14,25 @@ def _span(values) -> str:
     return f"{lo:g}" if lo == hi else f"{lo:g}…{hi:g}"
 
 
-def gg_points(log, vehicle) -> tuple[np.ndarray, np.ndarray]:
+def brake_limit_of(log) -> float | None:
+    """The constant braking limit the log's g-g ratio used (its loop profile's, e.g. the paper loop's 3.5 m/s^2),
+    or ``None`` for the g-g-v table's ``|a_x,min(v)|``."""
+    b = (log.meta.get("profile_conditions") or {}).get("brake_limit")
+    return None if b is None else float(b)
+
+
+def gg_points(log, vehicle, brake_limit: float | None = None) -> tuple[np.ndarray, np.ndarray]:
     """The g-g panel's coordinates: ``(a_y / a_y,max(v), a_x / a_x,lim(v))``, each ``(n,)``.
 
     ``a_x,lim`` is the limit the combined-acceleration ratio checks against
-    (:func:`wmpc_fmi.vehicle.gg_ratio`): ``a_x,max(v)`` when accelerating and ``|a_x,min(v)|`` when
-    braking. So a point's squared distance from the origin is the step's g-g ratio, and the unit circle is
-    the limit on both sides.
+    (:func:`wmpc_fmi.vehicle.gg_ratio`): ``a_x,max(v)`` when accelerating and, when braking, ``brake_limit``
+    or else ``|a_x,min(v)|``. So a point's squared distance from the origin is the step's g-g ratio, and the
+    unit circle is the limit on both sides.
     """
     v = log.x[:, 3]
     ax = log.cmd[:, 0]
-    ax_lim = np.where(ax >= 0, vehicle.ggv.ax_max_at(v), -vehicle.ggv.ax_min_at(v))
+    brake = -vehicle.ggv.ax_min_at(v) if brake_limit is None else brake_limit
+    ax_lim = np.where(ax >= 0, vehicle.ggv.ax_max_at(v), brake)
     return v * log.x[:, 5] / vehicle.ggv.ay_max_at(v), ax / ax_lim
 
 
@@ -65,15 +73,17 @@ def plot_lap(log, ref, path: str | Path, *, title: str = "") -> Path:
     a.set_xlabel("t [s]")
     a.legend()
     a = ax[1, 1]
-    gx, gy = gg_points(log, veh)
+    brake = brake_limit_of(log)
+    gx, gy = gg_points(log, veh, brake)
     a.scatter(gx, gy, s=2, c=log.gg_ratio, cmap="magma", vmin=0, vmax=1.1)
-    # the limit the ratio checks against, drawn per side: a_x,max(v) above, |a_x,min(v)| below
+    # the limit the ratio checks against, drawn per side: a_x,max(v) above, the braking limit below
     th = np.linspace(0, np.pi, 100)
     g = veh.ggv
     a.plot(np.cos(th), np.sin(th), "k--", lw=0.8,
            label=f"accelerating: a_x,max(v) = {_span(g.ax_max)} m/s²")
     a.plot(np.cos(th), -np.sin(th), "b--", lw=0.8,
-           label=f"braking: |a_x,min(v)| = {_span(np.abs(g.ax_min))} m/s²")
+           label=f"braking: |a_x,min(v)| = {_span(np.abs(g.ax_min))} m/s²" if brake is None else
+           f"braking: {brake:g} m/s² ({log.meta.get('profile', 'loop')} profile's constant)")
     a.set_aspect("equal")
     a.set_xlabel(f"a_y / a_y,max(v)  (a_y,max = {_span(g.ay_max)} m/s²)")
     a.set_ylabel("a_x / a_x,lim(v)  (limit 1 = ratio 1)")
