@@ -6,6 +6,8 @@ import argparse
 import json
 import shlex
 
+from .checks import positive_finite, usage_factor
+
 
 def _command(args: argparse.Namespace) -> str:
     """The command line (``wmpc catalog ...``) rebuilt from the parsed options, for the catalog's provenance."""
@@ -34,11 +36,18 @@ def _reduce(args: argparse.Namespace) -> int:
     return 0
 
 
+def _check_lap_args(args: argparse.Namespace) -> None:
+    positive_finite(args.duration, "--duration", "seconds")
+    usage_factor(args.usage_lat, "--usage-lat")
+    usage_factor(args.usage_lon, "--usage-lon")
+
+
 def _certify(args: argparse.Namespace) -> int:
     from ..mobo.certify import CertifyOptions, certify_catalog
     from ..mpc.catalog import Catalog
     from ..sim.profile import profile_for
 
+    _check_lap_args(args)
     cat = Catalog.load(args.catalog)
     topt = {k: v for k, v in (("usage_lat", args.usage_lat), ("usage_lon", args.usage_lon)) if v is not None}
     opts = CertifyOptions(tracks=tuple(args.track), duration=args.duration, track_options=topt, workers=args.workers,
@@ -57,6 +66,7 @@ def _compare(args: argparse.Namespace) -> int:
     from ..mobo.compare import compare_catalogs
     from ..mpc.catalog import Catalog
 
+    _check_lap_args(args)
     cats = {}
     for spec in args.catalogs:
         name, _, path = spec.rpartition("=")
@@ -111,15 +121,17 @@ def register(subparsers) -> None:
     red = sub.add_parser("reduce", help="Pareto fronts of a MOBO run -> catalog (Algorithm 2)")
     red.add_argument("run", help="MOBO run folder (with trials.jsonl)")
     red.add_argument("--per-group", type=int, default=15, help="sets per segment group (default 15)")
-    red.add_argument("--seed", type=int, default=0, help="k-means seed")
+    red.add_argument("--seed", type=int, default=0, help="k-means seed (default 0)")
     red.add_argument("-o", "--output", required=True, help="catalog JSON to write")
     red.set_defaults(func=_reduce)
     cer = sub.add_parser("certify", help="drive every set for a lap on each track; keep the sets that pass")
     cer.add_argument("catalog", help="catalog JSON or CSV")
     cer.add_argument("--track", action="append", required=True, help="certification track (repeat)")
     cer.add_argument("--duration", type=float, help="seconds per lap (default: one lap at reference speed + 2%%)")
-    cer.add_argument("--usage-lat", type=float, help="lateral g-g usage of computed speed profiles (0, 1]")
-    cer.add_argument("--usage-lon", type=float, help="longitudinal g-g usage of computed speed profiles (0, 1]")
+    cer.add_argument("--usage-lat", type=float, help="lateral g-g usage of computed speed profiles (0, 1] "
+                       "(default 1.0, the full limits; tracks with their own speed keep it)")
+    cer.add_argument("--usage-lon", type=float, help="longitudinal g-g usage of computed speed profiles (0, 1] "
+                       "(default 1.0)")
     cer.add_argument("--starts", type=int, default=1,
                      help="laps per track from this many evenly spaced points (default 1: the lap start)")
     cer.add_argument("--workers", type=int, default=1, help="processes (default 1)")
@@ -132,8 +144,10 @@ def register(subparsers) -> None:
     cmp_.add_argument("catalogs", nargs="+", help="catalogs as [NAME=]PATH (JSON or 7-column CSV)")
     cmp_.add_argument("--track", required=True, help="track of the laps, e.g. monteblanco")
     cmp_.add_argument("--duration", type=float, default=110.0, help="seconds per lap (default 110, the paper's)")
-    cmp_.add_argument("--usage-lat", type=float, help="lateral g-g usage of computed speed profiles (0, 1]")
-    cmp_.add_argument("--usage-lon", type=float, help="longitudinal g-g usage of computed speed profiles (0, 1]")
+    cmp_.add_argument("--usage-lat", type=float, help="lateral g-g usage of computed speed profiles (0, 1] "
+                       "(default 1.0, the full limits; tracks with their own speed keep it)")
+    cmp_.add_argument("--usage-lon", type=float, help="longitudinal g-g usage of computed speed profiles (0, 1] "
+                       "(default 1.0)")
     cmp_.add_argument("--ref-point", type=float, nargs=2, metavar=("LAT", "VEL"),
                       help="hypervolume reference point (default 1.2 x the worst feasible set)")
     cmp_.add_argument("--workers", type=int, default=1, help="processes (default 1)")
