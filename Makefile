@@ -12,6 +12,8 @@ $(STAMP): pyproject.toml
 	# torch first: the CPU build on this disk. A looser pin pulls a multi-GB CUDA build.
 	$(BIN)/pip install -q torch==2.13.0
 	$(BIN)/pip install -q -e ".[dev]"
+	# optional, into .deps/ (never the venv): the AVX2 BLASFEO + acados for make bench, and patchelf
+	$(BIN)/python -m wmpc_fmi.common.build deps
 	touch $(STAMP)
 
 venv: $(STAMP)

@@ -15,11 +15,13 @@ from pathlib import Path
 import casadi as ca
 
 from ..common.build import (
-    CASADI_DIR,
     CASADI_INCLUDE,
     CONTROLLER_EXPORT_DIR,
+    BlasfeoChoice,
+    blasfeo_choice,
     cache_dir,
     compile_shared_library,
+    solver_libs,
     source_hash,
 )
 from .ocp import NU, NX, OPTION_VALUES, THETA_EXPERT, OcpSpec, discrete_dynamics, gg_constraint
@@ -104,31 +106,43 @@ def generate(spec: OcpSpec, out_dir: Path) -> list[Path]:
     return [out_dir / "wmpc_model.c", out_dir / "wmpc_rti.c"]
 
 
-def build(spec: OcpSpec, *, force: bool = False) -> Path:
+def build(spec: OcpSpec, *, force: bool = False, blasfeo: str | BlasfeoChoice | None = None) -> Path:
     """Generate and compile the RTI library for ``spec``, reusing a cached build of identical sources.
 
-    The cache key is the hash of every generated and copied source plus the compiler flags, so a
-    change of the model, the limits or the driver always rebuilds.
+    The cache key is the hash of every generated and copied source, the compiler flags and the BLASFEO
+    identity (file, hash, target), so a change of the model, the limits, the driver or the BLASFEO always
+    rebuilds.
+
+    Args:
+        spec: OCP options.
+        force: rebuild even if the cache has this build.
+        blasfeo: ``"auto"``, ``"wheel"``, a BLASFEO folder, or a :class:`BlasfeoChoice`; default
+            ``$WMPC_BLASFEO`` or ``auto`` (see :func:`wmpc_fmi.common.build.blasfeo_choice`).
 
     Returns:
         Path of ``libwmpc_rti.so``.
     Raises:
-        BuildError: compilation failed.
+        BuildError: compilation failed. ConfigError: a bad BLASFEO choice.
     """
+    choice = blasfeo if isinstance(blasfeo, BlasfeoChoice) else blasfeo_choice(blasfeo)
     root = cache_dir()
     with tempfile.TemporaryDirectory(dir=root) as tmp:
         sources = generate(spec, Path(tmp))
         for name in LOOP_SOURCES:
             shutil.copyfile(LOOP_DIR / name, Path(tmp) / name)
         sources.append(Path(tmp) / LOOP_SOURCES[0])
-        key = source_hash(*sorted(Path(tmp).iterdir()), extra=" ".join(RTI_CFLAGS) + ca.__version__)[:16]
+        extra = " ".join(RTI_CFLAGS) + ca.__version__ + choice.identity()
+        key = source_hash(*sorted(Path(tmp).iterdir()), extra=extra)[:16]
         folder = root / f"rti_{key}"
         lib = folder / LIB_NAME
         if lib.exists() and not force:
             return lib
-        log.info("building the RTI solver in %s", folder)
+        lib_dir, libs = solver_libs(choice, root)
+        log.info("building the RTI solver in %s (BLASFEO %s)", folder, choice.target)
+        # headers: the wheel's, which its HPIPM was compiled with (same blasfeo_common.h for both BLASFEOs)
         compile_shared_library(sources, Path(tmp) / LIB_NAME, include_dirs=[tmp, CASADI_INCLUDE],
-                               libs=["hpipm", "blasfeo"], lib_dirs=[CASADI_DIR], cflags=RTI_CFLAGS)
+                               libs=libs, lib_dirs=[lib_dir], cflags=RTI_CFLAGS)
+        (Path(tmp) / "blasfeo.txt").write_text(f"{choice.kind}\n{choice.target}\n{choice.lib}\n{choice.reason}\n")
         shutil.rmtree(folder, ignore_errors=True)
         shutil.copytree(tmp, folder)
     return lib
