@@ -16,7 +16,10 @@ from pathlib import Path
 
 #: name -> (module, arguments); a module that is not part of the tree is skipped.
 BENCHMARKS = {
-    "nmpc": ("wmpc_fmi.mpc.bench", ["all"]),
+    "nmpc": ("wmpc_fmi.mpc.bench", ["speed"]),
+    "nmpc_blasfeo": ("wmpc_fmi.mpc.bench", ["blasfeo"]),  # wheel vs AVX2 BLASFEO, substeps 1 vs 2
+    "nmpc_acados": ("wmpc_fmi.mpc.bench", ["acados"]),  # acados side by side; says why where it is skipped
+    "nmpc_quality": ("wmpc_fmi.mpc.bench", ["quality"]),
     "nmpc_profile": ("wmpc_fmi.mpc.bench", ["profile"]),  # instructions per step; needs valgrind
     "fmu_plant": ("wmpc_fmi.export.fmu_bench", []),
     "controller_export": ("wmpc_fmi.export.controller_bench", []),

@@ -1,13 +1,15 @@
-"""NMPC benchmarks: speed on a Monteblanco lap (RTI vs the Ipopt reference, same lap) and quality
-of the authors' 26 weight sets against their published per-set results.
+"""NMPC benchmarks: speed on a Monteblanco lap (RTI vs the Ipopt reference, same lap), the BLASFEO
+builds and RK4 substeps against each other, acados side by side, and quality of the authors' 26 weight
+sets against their published per-set results.
 
-Run ``python -m wmpc_fmi.mpc.bench [speed|quality|all] --out docs/bench`` (``make bench`` runs all).
-Needs ``../shared/data`` (the authors' track, catalog and results).
+Run ``python -m wmpc_fmi.mpc.bench [speed|blasfeo|acados|quality|all] --out docs/bench`` (``make bench``
+runs all). Needs ``../shared/data`` (the authors' track, catalog and results).
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import platform
@@ -20,6 +22,7 @@ from tqdm import tqdm
 from ..mpc.catalog import Catalog
 from ..sim import CasadiPlant, run_lap
 from ..track import load_track, shared_data_dir
+from .codegen import build
 from .ocp import OcpSpec
 from .reference import ReferenceController
 from .rti import RtiController
@@ -30,6 +33,121 @@ def _ref_files():
     if d is None:
         raise SystemExit("bench needs ../shared/data (the authors' Monteblanco reference and results)")
     return d / "reference" / "paper_catalog_F.csv", d / "reference" / "paper_baseline_monteblanco.csv"
+
+
+def lap_theta(set_index: int = 0) -> np.ndarray:
+    """Weight set ``set_index`` of the authors' catalog (the one every speed figure is measured with)."""
+    return Catalog.load(_ref_files()[0])[set_index]
+
+
+def cpu_timer(ctrl: RtiController) -> list[int]:
+    """Thread CPU time [ns] of each C step of ``ctrl``, appended to the returned list.
+
+    ``time.thread_time_ns`` (CLOCK_THREAD_CPUTIME_ID) around the ctypes call of ``wmpc_step``: the driver
+    times wall clock only, so this includes the few microseconds of the ctypes call itself.
+    """
+    fn, cpu = ctrl.lib.wmpc_step, []
+
+    def timed(*args):
+        t = time.thread_time_ns()
+        r = fn(*args)
+        cpu.append(time.thread_time_ns() - t)
+        return r
+
+    ctrl.lib.wmpc_step = timed
+    return cpu
+
+
+METRICS = ("rms_lat_m", "rms_vel_mps", "max_abs_lat_m", "max_gg_ratio")
+
+
+def lap_row(log, times_ms, cpu_ms, py_ms, load: tuple) -> dict:
+    """One timed lap: its metrics, per-step times [ms] and the 1-min load average before and after."""
+    s = log.summary()
+    row = {k: s[k] for k in (*METRICS, "solver_failures", "steps")}
+    row.update(solve_ms=np.asarray(times_ms).tolist(), cpu_ms=np.asarray(cpu_ms).tolist(), load=list(load))
+    if py_ms is not None:
+        row["python_step_ms"] = np.asarray(py_ms).tolist()
+    return row
+
+
+def pool_rounds(rows: list[dict]) -> dict:
+    """Pool the rounds of one variant: step median/p99/max, CPU p99, per-round medians and loads, metrics."""
+    t = np.concatenate([r["solve_ms"] for r in rows])
+    cpu = np.concatenate([r["cpu_ms"] for r in rows])
+    out = {"steps": int(t.size), "median_ms": float(np.median(t)), "p99_ms": float(np.percentile(t, 99)),
+           "max_ms": float(t.max()), "cpu_median_ms": float(np.median(cpu)), "cpu_p99_ms": float(np.percentile(cpu, 99)),
+           "median_ms_per_round": [float(np.median(r["solve_ms"])) for r in rows],
+           "load_per_round": [r["load"] for r in rows]}
+    if "python_step_ms" in rows[0]:
+        out["python_step_median_ms"] = float(np.median(np.concatenate([r["python_step_ms"] for r in rows])))
+    for k in (*METRICS, "solver_failures"):
+        out[k] = rows[0][k]
+    return out
+
+
+def run_variants(variants: dict, duration: float, rounds: int, theta) -> dict:
+    """Laps of each ``name -> RtiController`` in turn, ``rounds`` times (order reversed every other round),
+    all in this process; :func:`pool_rounds` of each."""
+    ref = load_track("monteblanco")
+    timers = {k: cpu_timer(c) for k, c in variants.items()}
+    rows = {k: [] for k in variants}
+    for r in range(rounds):
+        for name in (list(variants) if r % 2 == 0 else list(variants)[::-1]):
+            c, cpu = variants[name], timers[name]
+            c.set_theta(theta)
+            cpu.clear()
+            load0 = os.getloadavg()[0]
+            log = run_lap(ref, c, CasadiPlant(), duration=duration)
+            rows[name].append(lap_row(log, log.solve_ms, np.array(cpu) * 1e-6, None, (load0, os.getloadavg()[0])))
+    return {k: pool_rounds(v) for k, v in rows.items()}
+
+
+def bench_blasfeo(duration: float = 110.0, rounds: int = 3, set_index: int = 0) -> dict:
+    """The RTI on the casadi wheel's BLASFEO against the AVX2 build, and RK4 ``substeps`` 1 against 2 on the
+    AVX2 build: the same lap, alternating, in one process (both BLASFEOs loaded side by side)."""
+    from ..common.build import blasfeo_choice
+
+    theta = lap_theta(set_index)
+    fast = blasfeo_choice("auto")
+    base = OcpSpec()
+    specs = {"wheel": (base, "wheel")}
+    out = {"track": "monteblanco", "set": set_index, "duration_s": duration, "rounds": rounds,
+           "machine": platform.processor() or platform.machine(), "cpus": os.cpu_count(),
+           "auto": {"kind": fast.kind, "target": fast.target, "lib": str(fast.lib), "reason": fast.reason}}
+    if fast.kind == "wheel":
+        out["skipped_avx2"] = fast.reason
+    else:
+        specs["avx2"] = (base, fast)
+    other = 1 if base.substeps != 1 else 2
+    specs[f"{'avx2' if fast.kind != 'wheel' else 'wheel'}_substeps{other}"] = (
+        dataclasses.replace(base, substeps=other), fast)
+    ctrls = {k: RtiController(sp, theta=theta, library=build(sp, blasfeo=b)) for k, (sp, b) in specs.items()}
+    try:
+        res = run_variants(ctrls, duration, rounds, theta)
+    finally:
+        for c in ctrls.values():
+            c.close()
+    out["default_substeps"] = base.substeps
+    out.update(res)
+    w = res["wheel"]
+    if "avx2" in res:
+        a = res["avx2"]
+        out["avx2_over_wheel"] = {"median": a["median_ms"] / w["median_ms"], "p99": a["p99_ms"] / w["p99_ms"],
+                                  "cpu_p99": a["cpu_p99_ms"] / w["cpu_p99_ms"],
+                                  "cpu_median": a["cpu_median_ms"] / w["cpu_median_ms"],
+                                  "max_metric_rel_diff": _rel_diff(a, w)}
+    fast_name = "avx2" if "avx2" in res else "wheel"
+    alt = f"{fast_name}_substeps{other}"
+    out[f"substeps{other}_over_substeps{base.substeps}"] = {
+        "median": res[alt]["median_ms"] / res[fast_name]["median_ms"],
+        "cpu_median": res[alt]["cpu_median_ms"] / res[fast_name]["cpu_median_ms"],
+        "max_metric_rel_diff": _rel_diff(res[alt], res[fast_name])}
+    return out
+
+
+def _rel_diff(a: dict, b: dict) -> float:
+    return max(abs(a[k] - b[k]) / abs(b[k]) for k in METRICS)
 
 
 def bench_speed(duration: float = 110.0, reference_duration: float | None = None, set_index: int = 0) -> dict:
@@ -220,7 +338,7 @@ def _profile_target(seconds: float, options: dict) -> None:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("what", nargs="?", default="all", choices=("speed", "quality", "profile", "all"))
+    ap.add_argument("what", nargs="?", default="all", choices=("speed", "blasfeo", "acados", "quality", "profile", "all"))
     ap.add_argument("--option", action="append", default=[], metavar="NAME=VALUE",
                     help="OcpSpec option for 'profile', e.g. qp_cond_n2=19 (repeatable)")
     ap.add_argument("--out", type=Path, default=Path("docs/bench"))
@@ -230,6 +348,7 @@ def main(argv=None) -> int:
     ap.add_argument("--duration", type=float, default=110.0)
     ap.add_argument("--reference-duration", type=float, default=None,
                     help="shorter reference-solver run (default: the whole lap)")
+    ap.add_argument("--rounds", type=int, default=3, help="laps of each variant for 'blasfeo' and 'acados'")
     args = ap.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
     if args.what in ("speed", "all"):
@@ -245,6 +364,28 @@ def main(argv=None) -> int:
         print(f"RTI: median {r['rti']['solve_ms']['median']:.3f} ms, p99 {r['rti']['solve_ms']['p99']:.3f} ms, "
               f"lap wall {r['rti']['lap_wall_s']:.2f} s; reference median {r['reference']['solve_ms']['median']:.1f} ms "
               f"-> {r['speedup_median']:.0f}x")
+    if args.what in ("blasfeo", "all"):
+        r = bench_blasfeo(args.duration, args.rounds)
+        (args.out / "nmpc_blasfeo.json").write_text(json.dumps(r, indent=1))
+        for k, v in r.items():
+            if isinstance(v, dict) and "median_ms" in v:
+                print(f"{k:<16} median {v['median_ms']:.3f} ms  p99 {v['p99_ms']:.3f} ms  "
+                      f"CPU p99 {v['cpu_p99_ms']:.3f} ms  rms lat {v['rms_lat_m']:.6f} m  vel {v['rms_vel_mps']:.6f} m/s")
+        if "avx2_over_wheel" in r:
+            q = r["avx2_over_wheel"]
+            print(f"AVX2 / wheel: median {q['median']:.3f}x, p99 {q['p99']:.3f}x, CPU p99 {q['cpu_p99']:.3f}x, "
+                  f"metrics differ by {q['max_metric_rel_diff']:.1e}")
+        else:
+            print(f"AVX2 build skipped: {r['skipped_avx2']}")
+        for k, q in r.items():
+            if k.startswith("substeps"):
+                print(f"{k}: median {q['median']:.3f}x, metrics differ by {q['max_metric_rel_diff']:.1e}")
+    if args.what in ("acados", "all"):
+        from .acados_bench import bench_acados, summary_line
+
+        r = bench_acados(args.duration, args.rounds)
+        (args.out / "nmpc_acados.json").write_text(json.dumps(r, indent=1))
+        print(summary_line(r))
     if args.what == "profile":
         opts = {}
         for kv in args.option:
