@@ -18,6 +18,7 @@ from pathlib import Path
 BENCHMARKS = {
     "nmpc": ("wmpc_fmi.mpc.bench", ["speed"]),
     "nmpc_blasfeo": ("wmpc_fmi.mpc.bench", ["blasfeo"]),  # wheel vs AVX2 BLASFEO, substeps 1 vs 2
+    "nmpc_substeps": ("wmpc_fmi.mpc.bench", ["substeps"]),  # RK4 steps 1 vs 2 at low speed
     "nmpc_acados": ("wmpc_fmi.mpc.bench", ["acados"]),  # acados side by side; says why where it is skipped
     "nmpc_quality": ("wmpc_fmi.mpc.bench", ["quality"]),
     "nmpc_profile": ("wmpc_fmi.mpc.bench", ["profile"]),  # instructions per step; needs valgrind

@@ -104,46 +104,90 @@ def run_variants(variants: dict, duration: float, rounds: int, theta) -> dict:
 
 
 def bench_blasfeo(duration: float = 110.0, rounds: int = 3, set_index: int = 0) -> dict:
-    """The RTI on the casadi wheel's BLASFEO against the AVX2 build, and RK4 ``substeps`` 1 against 2 on the
-    AVX2 build: the same lap, alternating, in one process (both BLASFEOs loaded side by side)."""
+    """The RTI on the casadi wheel's BLASFEO and on the AVX2 build, each with RK4 ``substeps`` 1 and 2:
+    the same lap, alternating, in one process (both BLASFEOs loaded side by side).
+
+    Keys ``<blasfeo>_s<substeps>`` hold each variant's pooled rounds (:func:`pool_rounds`); ``ratios`` the
+    comparisons: AVX2 over wheel at each substeps, substeps 1 over 2 on each build, and the default spec
+    on ``auto`` over the wheel build with 2 substeps (the build before the AVX2 BLASFEO).
+    """
     from ..common.build import blasfeo_choice
 
     theta = lap_theta(set_index)
     fast = blasfeo_choice("auto")
     base = OcpSpec()
-    specs = {"wheel": (base, "wheel")}
     out = {"track": "monteblanco", "set": set_index, "duration_s": duration, "rounds": rounds,
            "machine": platform.processor() or platform.machine(), "cpus": os.cpu_count(),
+           "default_substeps": base.substeps,
            "auto": {"kind": fast.kind, "target": fast.target, "lib": str(fast.lib), "reason": fast.reason}}
+    builds = {"wheel": "wheel"}
     if fast.kind == "wheel":
         out["skipped_avx2"] = fast.reason
     else:
-        specs["avx2"] = (base, fast)
-    other = 1 if base.substeps != 1 else 2
-    specs[f"{'avx2' if fast.kind != 'wheel' else 'wheel'}_substeps{other}"] = (
-        dataclasses.replace(base, substeps=other), fast)
+        builds["avx2"] = fast
+    specs = {f"{b}_s{n}": (dataclasses.replace(base, substeps=n), choice)
+             for b, choice in builds.items() for n in (1, 2)}
     ctrls = {k: RtiController(sp, theta=theta, library=build(sp, blasfeo=b)) for k, (sp, b) in specs.items()}
     try:
         res = run_variants(ctrls, duration, rounds, theta)
     finally:
         for c in ctrls.values():
             c.close()
-    out["default_substeps"] = base.substeps
     out.update(res)
-    w = res["wheel"]
-    if "avx2" in res:
-        a = res["avx2"]
-        out["avx2_over_wheel"] = {"median": a["median_ms"] / w["median_ms"], "p99": a["p99_ms"] / w["p99_ms"],
-                                  "cpu_p99": a["cpu_p99_ms"] / w["cpu_p99_ms"],
-                                  "cpu_median": a["cpu_median_ms"] / w["cpu_median_ms"],
-                                  "max_metric_rel_diff": _rel_diff(a, w)}
-    fast_name = "avx2" if "avx2" in res else "wheel"
-    alt = f"{fast_name}_substeps{other}"
-    out[f"substeps{other}_over_substeps{base.substeps}"] = {
-        "median": res[alt]["median_ms"] / res[fast_name]["median_ms"],
-        "cpu_median": res[alt]["cpu_median_ms"] / res[fast_name]["cpu_median_ms"],
-        "max_metric_rel_diff": _rel_diff(res[alt], res[fast_name])}
+    ratios = {}
+    if "avx2" in builds:
+        for n in (1, 2):
+            a, w = res[f"avx2_s{n}"], res[f"wheel_s{n}"]
+            ratios[f"avx2_over_wheel_s{n}"] = _ratios(a, w)
+    for b in builds:
+        ratios[f"s1_over_s2_{b}"] = _ratios(res[f"{b}_s1"], res[f"{b}_s2"])
+    fast_name = "avx2" if "avx2" in builds else "wheel"
+    ratios["default_over_wheel_s2"] = _ratios(res[f"{fast_name}_s{base.substeps}"], res["wheel_s2"])
+    out["ratios"] = ratios
     return out
+
+
+def bench_substeps(factors=(1.0, 0.7, 0.5, 0.35, 0.25), duration: float = 60.0, set_index: int = 0) -> dict:
+    """RK4 ``substeps`` 1 against 2 away from racing speed: Monteblanco with its reference speed scaled by
+    each factor (same path), and the RK4 stability margin ``max|eig(df/dx)| * Ts/substeps`` of the
+    prediction model at rest-to-racing speeds (RK4 is stable on the negative real axis up to 2.785)."""
+    import casadi as ca
+
+    from ..vehicle import prediction_ode
+
+    theta = lap_theta(set_index)
+    base = OcpSpec()
+    f = prediction_ode(base.vehicle)
+    x, u = ca.SX.sym("x", 8), ca.SX.sym("u", 2)
+    jac = ca.Function("jac", [x, u], [ca.jacobian(f(x, u), x)])
+    margin = []
+    for v in (1.0, 2.0, 3.0, 5.0, 7.5, 10.0, 20.0, 37.5):
+        xv = np.zeros(8)
+        xv[3] = v
+        lam = float(np.max(np.abs(np.linalg.eigvals(np.array(jac(xv, np.zeros(2)))))))
+        margin.append({"v_mps": v, "max_abs_eig": lam, **{f"eig_h_s{n}": lam * base.Ts / n for n in (1, 2)}})
+    ref0 = load_track("monteblanco")
+    rows = []
+    ctrls = {n: RtiController(dataclasses.replace(base, substeps=n), theta=theta) for n in (1, 2)}
+    try:
+        for fac in factors:
+            ref = dataclasses.replace(ref0, v=ref0.v * fac)
+            row = {"speed_factor": fac, "v_ref_min": float(ref.v.min()), "v_ref_max": float(ref.v.max())}
+            for n, c in ctrls.items():
+                s = run_lap(ref, c, CasadiPlant(), duration=duration).summary()
+                row[f"s{n}"] = {k: s[k] for k in (*METRICS, "solver_failures")} | {"median_ms": s["solve_ms"]["median"]}
+            rows.append(row)
+    finally:
+        for c in ctrls.values():
+            c.close()
+    return {"duration_s": duration, "set": set_index, "default_substeps": base.substeps, "rk4_margin": margin,
+            "laps": rows}
+
+
+def _ratios(a: dict, b: dict) -> dict:
+    return {"median": a["median_ms"] / b["median_ms"], "p99": a["p99_ms"] / b["p99_ms"],
+            "cpu_median": a["cpu_median_ms"] / b["cpu_median_ms"], "cpu_p99": a["cpu_p99_ms"] / b["cpu_p99_ms"],
+            "max_metric_rel_diff": _rel_diff(a, b)}
 
 
 def _rel_diff(a: dict, b: dict) -> float:
@@ -338,7 +382,7 @@ def _profile_target(seconds: float, options: dict) -> None:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("what", nargs="?", default="all", choices=("speed", "blasfeo", "acados", "quality", "profile", "all"))
+    ap.add_argument("what", nargs="?", default="all", choices=("speed", "blasfeo", "substeps", "acados", "quality", "profile", "all"))
     ap.add_argument("--option", action="append", default=[], metavar="NAME=VALUE",
                     help="OcpSpec option for 'profile', e.g. qp_cond_n2=19 (repeatable)")
     ap.add_argument("--out", type=Path, default=Path("docs/bench"))
@@ -369,17 +413,22 @@ def main(argv=None) -> int:
         (args.out / "nmpc_blasfeo.json").write_text(json.dumps(r, indent=1))
         for k, v in r.items():
             if isinstance(v, dict) and "median_ms" in v:
-                print(f"{k:<16} median {v['median_ms']:.3f} ms  p99 {v['p99_ms']:.3f} ms  "
+                print(f"{k:<10} median {v['median_ms']:.3f} ms  p99 {v['p99_ms']:.3f} ms  "
                       f"CPU p99 {v['cpu_p99_ms']:.3f} ms  rms lat {v['rms_lat_m']:.6f} m  vel {v['rms_vel_mps']:.6f} m/s")
-        if "avx2_over_wheel" in r:
-            q = r["avx2_over_wheel"]
-            print(f"AVX2 / wheel: median {q['median']:.3f}x, p99 {q['p99']:.3f}x, CPU p99 {q['cpu_p99']:.3f}x, "
-                  f"metrics differ by {q['max_metric_rel_diff']:.1e}")
-        else:
+        if "skipped_avx2" in r:
             print(f"AVX2 build skipped: {r['skipped_avx2']}")
-        for k, q in r.items():
-            if k.startswith("substeps"):
-                print(f"{k}: median {q['median']:.3f}x, metrics differ by {q['max_metric_rel_diff']:.1e}")
+        for k, q in r["ratios"].items():
+            print(f"{k:<24} median {q['median']:.3f}x  p99 {q['p99']:.3f}x  CPU p99 {q['cpu_p99']:.3f}x  "
+                  f"metrics differ by {q['max_metric_rel_diff']:.1e}")
+    if args.what in ("substeps", "all"):
+        r = bench_substeps()
+        (args.out / "nmpc_substeps.json").write_text(json.dumps(r, indent=1))
+        for m in r["rk4_margin"]:
+            print(f"v {m['v_mps']:5.1f} m/s: max|eig| h = {m['eig_h_s1']:.2f} (1 step), {m['eig_h_s2']:.2f} (2 steps)")
+        for row in r["laps"]:
+            print(f"speed x{row['speed_factor']:.2f} (v_ref {row['v_ref_min']:.1f}..{row['v_ref_max']:.1f} m/s): " + "; ".join(
+                f"substeps {n}: rms lat {row[f's{n}']['rms_lat_m']:.4f} m, failures {row[f's{n}']['solver_failures']}"
+                for n in (1, 2)))
     if args.what in ("acados", "all"):
         from .acados_bench import bench_acados, summary_line
 
