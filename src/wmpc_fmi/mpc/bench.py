@@ -72,11 +72,21 @@ def lap_row(log, times_ms, cpu_ms, py_ms, load: tuple) -> dict:
 
 
 def pool_rounds(rows: list[dict]) -> dict:
-    """Pool the rounds of one variant: step median/p99/max, CPU p99, per-round medians and loads, metrics."""
+    """Pool the rounds of one variant: step median/p99/max, CPU p99, per-round medians and loads, metrics.
+
+    The laps of one variant are the same computation every round, so the per-step minimum over the rounds
+    (``*_min_of_rounds``) is that step's cost with most of the machine's interference (other jobs, the
+    scheduler tick, a preempted virtual CPU) taken out; its p99 is the tail of the work itself.
+    """
     t = np.concatenate([r["solve_ms"] for r in rows])
     cpu = np.concatenate([r["cpu_ms"] for r in rows])
+    n = min(len(r["solve_ms"]) for r in rows)
+    t_min = np.min([r["solve_ms"][:n] for r in rows], axis=0)
+    cpu_min = np.min([r["cpu_ms"][:n] for r in rows], axis=0)
     out = {"steps": int(t.size), "median_ms": float(np.median(t)), "p99_ms": float(np.percentile(t, 99)),
            "max_ms": float(t.max()), "cpu_median_ms": float(np.median(cpu)), "cpu_p99_ms": float(np.percentile(cpu, 99)),
+           "p99_min_of_rounds_ms": float(np.percentile(t_min, 99)),
+           "cpu_p99_min_of_rounds_ms": float(np.percentile(cpu_min, 99)),
            "median_ms_per_round": [float(np.median(r["solve_ms"])) for r in rows],
            "load_per_round": [r["load"] for r in rows]}
     if "python_step_ms" in rows[0]:
@@ -159,7 +169,7 @@ def bench_substeps(factors=(1.0, 0.7, 0.5, 0.35, 0.25), duration: float = 60.0, 
     base = OcpSpec()
     f = prediction_ode(base.vehicle)
     x, u = ca.SX.sym("x", 8), ca.SX.sym("u", 2)
-    jac = ca.Function("jac", [x, u], [ca.jacobian(f(x, u), x)])
+    jac = ca.Function("pred_jac", [x, u], [ca.jacobian(f(x, u), x)])
     margin = []
     for v in (1.0, 2.0, 3.0, 5.0, 7.5, 10.0, 20.0, 37.5):
         xv = np.zeros(8)
@@ -187,6 +197,8 @@ def bench_substeps(factors=(1.0, 0.7, 0.5, 0.35, 0.25), duration: float = 60.0, 
 def _ratios(a: dict, b: dict) -> dict:
     return {"median": a["median_ms"] / b["median_ms"], "p99": a["p99_ms"] / b["p99_ms"],
             "cpu_median": a["cpu_median_ms"] / b["cpu_median_ms"], "cpu_p99": a["cpu_p99_ms"] / b["cpu_p99_ms"],
+            "p99_min_of_rounds": a["p99_min_of_rounds_ms"] / b["p99_min_of_rounds_ms"],
+            "cpu_p99_min_of_rounds": a["cpu_p99_min_of_rounds_ms"] / b["cpu_p99_min_of_rounds_ms"],
             "max_metric_rel_diff": _rel_diff(a, b)}
 
 
@@ -419,6 +431,7 @@ def main(argv=None) -> int:
             print(f"AVX2 build skipped: {r['skipped_avx2']}")
         for k, q in r["ratios"].items():
             print(f"{k:<24} median {q['median']:.3f}x  p99 {q['p99']:.3f}x  CPU p99 {q['cpu_p99']:.3f}x  "
+                  f"(min of rounds: p99 {q['p99_min_of_rounds']:.3f}x, CPU p99 {q['cpu_p99_min_of_rounds']:.3f}x)  "
                   f"metrics differ by {q['max_metric_rel_diff']:.1e}")
     if args.what in ("substeps", "all"):
         r = bench_substeps()
