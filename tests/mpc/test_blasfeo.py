@@ -68,6 +68,26 @@ def test_target_needing_missing_cpu_features_is_refused(tmp_path):
         B._resolve(str(tmp_path), "WMPC_BLASFEO='d'", frozenset({"sse2"}))
 
 
+def test_blasfeo_with_other_structs_is_refused(tmp_path):
+    (tmp_path / "lib").mkdir()
+    (tmp_path / "include").mkdir()
+    (tmp_path / "lib" / "libblasfeo.so").write_bytes(b"\x7fELF")
+    (tmp_path / "include" / "blasfeo_target.h").write_text("#define TARGET_GENERIC\n")
+    (tmp_path / "include" / "blasfeo_common.h").write_text("struct blasfeo_dmat { int m; };\n")
+    with pytest.raises(ConfigError, match=r"blasfeo_common.h differs"):
+        B._resolve(str(tmp_path), "WMPC_BLASFEO='d'", AVX2_FLAGS)
+
+
+@pytest.mark.skipif(B.patchelf() is None, reason="patchelf not installed (make puts it in .deps/patchelf)")
+def test_blasfeo_folder_is_taken(tmp_path):
+    (tmp_path / "lib").mkdir()
+    lib = tmp_path / "lib" / "libblasfeo.so"
+    lib.write_bytes((B.CASADI_DIR / "libblasfeo.so").read_bytes())
+    c = B.blasfeo_choice(tmp_path)
+    assert c.kind == "dir" and c.lib == lib.resolve() and c.target == "unknown"
+    assert c.lib_dir == lib.parent.resolve() and str(lib.resolve()) in c.identity()
+
+
 def test_wheel_build_runs(monkeypatch):
     monkeypatch.setenv(B.BLASFEO_ENV, "wheel")
     lib = build(OcpSpec())

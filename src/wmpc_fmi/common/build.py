@@ -183,6 +183,17 @@ def _target_of(header: Path | None) -> tuple[str, set[str]]:
     return (names[0] if names else "unknown"), needs
 
 
+def _abi_mismatch(header: Path | None) -> str | None:
+    """Why a BLASFEO cannot serve the wheel's HPIPM: its ``blasfeo_common.h`` (the matrix and vector structs
+    HPIPM was compiled against) differs from the wheel's. None: same, or no header to compare."""
+    other = header.parent / "blasfeo_common.h" if header else None
+    if other is None or not other.is_file():
+        return None
+    if other.read_bytes() != (CASADI_INCLUDE / "blasfeo_common.h").read_bytes():
+        return f"{other} differs from the casadi wheel's, which its HPIPM was compiled against"
+    return None
+
+
 def _missing_features(needs: set[str], flags: frozenset[str]) -> list[str]:
     return sorted(f for f in needs if _CPU_FLAG.get(f, f.lower()) not in flags)
 
@@ -247,6 +258,8 @@ def _resolve(text: str, where: str, flags: frozenset[str]) -> BlasfeoChoice:
         target, needs = _target_of(header)
         if _missing_features(needs, flags):
             return _wheel_choice(f"{lib} is built for {target}, this CPU lacks {_missing_features(needs, flags)}")
+        if _abi_mismatch(header):
+            return _wheel_choice(_abi_mismatch(header))
         return BlasfeoChoice("avx2", lib, header.parent if header else None, target,
                              "CPU has avx2 and fma and the AVX2 build is installed")
     folder = Path(text).expanduser()
@@ -260,6 +273,8 @@ def _resolve(text: str, where: str, flags: frozenset[str]) -> BlasfeoChoice:
     missing = _missing_features(needs, flags)
     if missing:
         raise ConfigError(f"{where}: {lib} is built for {target}, which needs {missing} that this CPU lacks")
+    if _abi_mismatch(header):
+        raise ConfigError(f"{where}: {_abi_mismatch(header)}")
     if patchelf() is None:
         raise ConfigError(f"{where}: linking a BLASFEO other than the wheel's needs patchelf "
                           "(`make` installs it in .deps/patchelf, or apt-get install patchelf)")

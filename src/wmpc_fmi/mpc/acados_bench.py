@@ -334,6 +334,8 @@ def bench_acados(duration: float = 110.0, rounds: int = 3, set_index: int = 0, l
     for name in VARIANTS:
         a = res[f"acados_{name}"]
         a["acados_over_rti_median"] = a["median_ms"] / rti["median_ms"]
+        a["acados_over_rti_median_min_of_rounds"] = a["median_min_of_rounds_ms"] / rti["median_min_of_rounds_ms"]
+        a["acados_over_rti_cpu_median"] = a["cpu_median_ms"] / rti["cpu_median_ms"]
         a["metric_ratio_over_rti"] = {k: a[k] / rti[k] for k in ("rms_lat_m", "rms_vel_mps", "max_abs_lat_m")}
     return res
 
@@ -364,7 +366,8 @@ def summary_line(r: dict) -> str:
     return "; ".join(
         [f"RTI median {r['rti']['median_ms']:.3f} ms"]
         + [f"acados {n} median {r[f'acados_{n}']['median_ms']:.3f} ms "
-           f"({r[f'acados_{n}']['acados_over_rti_median']:.2f}x the RTI's), python step "
+           f"({r[f'acados_{n}']['acados_over_rti_median']:.2f}x the RTI's; per-step min over rounds "
+           f"{r[f'acados_{n}']['acados_over_rti_median_min_of_rounds']:.2f}x), python step "
            f"{r[f'acados_{n}']['python_step_median_ms']:.3f} ms" for n in VARIANTS])
 
 

@@ -85,7 +85,7 @@ def pool_rounds(rows: list[dict]) -> dict:
     cpu_min = np.min([r["cpu_ms"][:n] for r in rows], axis=0)
     out = {"steps": int(t.size), "median_ms": float(np.median(t)), "p99_ms": float(np.percentile(t, 99)),
            "max_ms": float(t.max()), "cpu_median_ms": float(np.median(cpu)), "cpu_p99_ms": float(np.percentile(cpu, 99)),
-           "p99_min_of_rounds_ms": float(np.percentile(t_min, 99)),
+           "median_min_of_rounds_ms": float(np.median(t_min)), "p99_min_of_rounds_ms": float(np.percentile(t_min, 99)),
            "cpu_p99_min_of_rounds_ms": float(np.percentile(cpu_min, 99)),
            "median_ms_per_round": [float(np.median(r["solve_ms"])) for r in rows],
            "load_per_round": [r["load"] for r in rows]}
@@ -196,6 +196,7 @@ def bench_substeps(factors=(1.0, 0.7, 0.5, 0.35, 0.25), duration: float = 60.0, 
 
 def _ratios(a: dict, b: dict) -> dict:
     return {"median": a["median_ms"] / b["median_ms"], "p99": a["p99_ms"] / b["p99_ms"],
+            "median_min_of_rounds": a["median_min_of_rounds_ms"] / b["median_min_of_rounds_ms"],
             "cpu_median": a["cpu_median_ms"] / b["cpu_median_ms"], "cpu_p99": a["cpu_p99_ms"] / b["cpu_p99_ms"],
             "p99_min_of_rounds": a["p99_min_of_rounds_ms"] / b["p99_min_of_rounds_ms"],
             "cpu_p99_min_of_rounds": a["cpu_p99_min_of_rounds_ms"] / b["cpu_p99_min_of_rounds_ms"],
