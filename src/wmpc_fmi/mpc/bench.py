@@ -171,7 +171,7 @@ def bench_substeps(factors=(1.0, 0.7, 0.5, 0.35, 0.25), duration: float = 60.0, 
     x, u = ca.SX.sym("x", 8), ca.SX.sym("u", 2)
     jac = ca.Function("pred_jac", [x, u], [ca.jacobian(f(x, u), x)])
     margin = []
-    for v in (1.0, 2.0, 3.0, 5.0, 7.5, 10.0, 20.0, 37.5):
+    for v in (1.0, 2.5, 3.5, 5.0, 7.0, 10.0, 20.0, 37.5):
         xv = np.zeros(8)
         xv[3] = v
         lam = float(np.max(np.abs(np.linalg.eigvals(np.array(jac(xv, np.zeros(2)))))))
