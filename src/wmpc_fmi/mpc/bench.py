@@ -190,7 +190,10 @@ def bench_substeps(factors=(1.0, 0.7, 0.5, 0.35, 0.25), duration: float = 60.0, 
     finally:
         for c in ctrls.values():
             c.close()
-    return {"duration_s": duration, "set": set_index, "default_substeps": base.substeps, "rk4_margin": margin,
+    from ..common.build import blasfeo_choice
+
+    return {"duration_s": duration, "set": set_index, "default_substeps": base.substeps,
+            "blasfeo": blasfeo_choice().target, "rk4_margin": margin,
             "laps": rows}
 
 
