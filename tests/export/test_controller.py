@@ -21,6 +21,14 @@ SETS = np.array([THETA_EXPERT,
                  [5.8, 3.2, 23.1, 5.5, 350.2, 1295.4, 1984.0]])
 
 
+@pytest.fixture(autouse=True)
+def _in_process_on_the_packages_blasfeo(monkeypatch):
+    """The package links the casadi wheel's BLASFEO (export.controller); the in-process solver takes the
+    AVX2 build where there is one (WMPC_BLASFEO=auto), whose commands differ in the last bits (~5e-8).
+    Bit-identical commands need the same BLASFEO on both sides."""
+    monkeypatch.setenv("WMPC_BLASFEO", "wheel")
+
+
 class Lockstep(Controller):
     """Steps controller ``a`` (which drives the plant) and ``b`` on the same state and records how far
     their commands are apart. Set changes go to ``a`` as θ and to ``b`` as a catalog index."""

@@ -36,13 +36,17 @@ from pathlib import Path
 import numpy as np
 
 from ..common.build import ACADOS_DEPS_DIR, ACADOS_PACKAGE, cache_dir, digest, patchelf
-from .bench import cpu_timer, lap_row, lap_theta, pool_rounds
+from ..errors import ConfigError
+from .bench import cpu_timer, lap_row, lap_theta, pool_rounds, python_lap
 from .controller import Controller, StepRecord, StepStatus
 from .ocp import NU, NX, THETA_EXPERT, OcpSpec, discrete_dynamics, gg_terms
 
 #: acados variants timed: name -> QP solver (N2 of partial condensing = the project's qp_cond_n2)
 VARIANTS = {"partial": "PARTIAL_CONDENSING_HPIPM", "full": "FULL_CONDENSING_HPIPM"}
 ACADOS_INSTALL = ACADOS_DEPS_DIR / "acados" / "install"
+#: the controller conditions the acados OCP and controller here implement (the ``ideal`` loop profile's)
+IDEAL_CONDITIONS = {"window": "time", "command": "integrate", "yaw_cost": "unwrapped", "hessian": "ggn",
+                    "shift": True, "hard_bounds": True}
 _SRC = Path(__file__).resolve().parents[2]
 
 
@@ -78,6 +82,9 @@ def acados_ocp(spec: OcpSpec, qp_solver: str, theta=THETA_EXPERT):
     import casadi as ca
     from acados_template import AcadosModel, AcadosOcp
 
+    other = {k: getattr(spec, k) for k, v in IDEAL_CONDITIONS.items() if getattr(spec, k) != v}
+    if other:
+        raise ConfigError(f"acados side by side is the ideal profile's OCP; this spec has {other}")
     lim = spec.vehicle.limits
     x, u = ca.SX.sym("x", NX), ca.SX.sym("u", NU)
     model = AcadosModel()
@@ -176,8 +183,11 @@ class AcadosController(Controller):
     """
 
     def __init__(self, solver, window_lib, spec: OcpSpec, theta=THETA_EXPERT):
+        from ..sim.profile import profile_of_spec
+
         super().__init__(theta)
         self.solver, self.spec, self.lib = solver, spec, window_lib
+        self.profile = profile_of_spec(spec)
         self._ctx = window_lib.wmpc_create()
         self.times: list[tuple[float, float, float]] = []
         self._set_theta(self._theta)
@@ -295,7 +305,7 @@ def _worker(library: Path, duration: float, rounds: int, set_index: int) -> dict
             load0 = os.getloadavg()[0]
             if name == "rti":
                 rti_cpu.clear()
-                log = run_lap(ref, c, CasadiPlant(), duration=duration)
+                log = python_lap(ref, c, duration)
                 row = lap_row(log, log.solve_ms, np.array(rti_cpu) * 1e-6, None, (load0, os.getloadavg()[0]))
             else:
                 c.times.clear()

@@ -20,7 +20,7 @@ import numpy as np
 from tqdm import tqdm
 
 from ..mpc.catalog import Catalog
-from ..sim import CasadiPlant, run_lap
+from ..sim import CasadiPlant, ClosedLoop, run_lap
 from ..track import load_track, shared_data_dir
 from .codegen import build
 from .ocp import OcpSpec
@@ -59,6 +59,16 @@ def cpu_timer(ctrl: RtiController) -> list[int]:
 
 
 METRICS = ("rms_lat_m", "rms_vel_mps", "max_abs_lat_m", "max_gg_ratio")
+
+
+def python_lap(ref, ctrl, duration: float):
+    """A lap in the Python step loop (``backend="python"``), so that :func:`cpu_timer` sees every C step;
+    the C closed loop gives the same numbers (``tests/sim/test_cloop.py``) but calls the step from C."""
+    from ..vehicle import SIM_DT
+
+    loop = ClosedLoop(ref, ctrl, CasadiPlant(), backend="python")
+    loop.reset(0)
+    return loop.run(loop.profile.n_steps(duration, SIM_DT))
 
 
 def lap_row(log, times_ms, cpu_ms, py_ms, load: tuple) -> dict:
@@ -108,7 +118,7 @@ def run_variants(variants: dict, duration: float, rounds: int, theta) -> dict:
             c.set_theta(theta)
             cpu.clear()
             load0 = os.getloadavg()[0]
-            log = run_lap(ref, c, CasadiPlant(), duration=duration)
+            log = python_lap(ref, c, duration)
             rows[name].append(lap_row(log, log.solve_ms, np.array(cpu) * 1e-6, None, (load0, os.getloadavg()[0])))
     return {k: pool_rounds(v) for k, v in rows.items()}
 
