@@ -34,7 +34,11 @@ def run(cmd, cwd):
 def package(tmp_path_factory):
     d = tmp_path_factory.mktemp("controller_build")
     cat = Catalog(SETS, default=1, source="two sets")
-    demo = demo_run(load_track("oval"), cat, duration=3.0)
+    with pytest.MonkeyPatch.context() as mp:
+        # the package links the casadi wheel's BLASFEO: the in-process demo must run on it too to be
+        # replayed bit for bit (the AVX2 build that WMPC_BLASFEO=auto takes differs in the last bits)
+        mp.setenv("WMPC_BLASFEO", "wheel")
+        demo = demo_run(load_track("oval"), cat, duration=3.0)
     return export_controller(cat, d / "pkg", demo=demo), demo
 
 
