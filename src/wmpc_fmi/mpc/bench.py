@@ -1,13 +1,15 @@
-"""NMPC benchmarks: speed on a Monteblanco lap (RTI vs the Ipopt reference, same lap) and quality
-of the authors' 26 weight sets against their published per-set results.
+"""NMPC benchmarks: speed on a Monteblanco lap (RTI vs the Ipopt reference, same lap), the BLASFEO
+builds and RK4 substeps against each other, acados side by side, and quality of the authors' 26 weight
+sets against their published per-set results.
 
-Run ``python -m wmpc_fmi.mpc.bench [speed|quality|all] --out docs/bench`` (``make bench`` runs all).
-Needs ``../shared/data`` (the authors' track, catalog and results).
+Run ``python -m wmpc_fmi.mpc.bench [speed|blasfeo|acados|quality|all] --out docs/bench`` (``make bench``
+runs all). Needs ``../shared/data`` (the authors' track, catalog and results).
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import platform
@@ -18,8 +20,9 @@ import numpy as np
 from tqdm import tqdm
 
 from ..mpc.catalog import Catalog
-from ..sim import CasadiPlant, run_lap
+from ..sim import CasadiPlant, ClosedLoop, run_lap
 from ..track import load_track, shared_data_dir
+from .codegen import build
 from .ocp import OcpSpec
 from .reference import ReferenceController
 from .rti import RtiController
@@ -30,6 +33,191 @@ def _ref_files():
     if d is None:
         raise SystemExit("bench needs ../shared/data (the authors' Monteblanco reference and results)")
     return d / "reference" / "paper_catalog_F.csv", d / "reference" / "paper_baseline_monteblanco.csv"
+
+
+def lap_theta(set_index: int = 0) -> np.ndarray:
+    """Weight set ``set_index`` of the authors' catalog (the one every speed figure is measured with)."""
+    return Catalog.load(_ref_files()[0])[set_index]
+
+
+def cpu_timer(ctrl: RtiController) -> list[int]:
+    """Thread CPU time [ns] of each C step of ``ctrl``, appended to the returned list.
+
+    ``time.thread_time_ns`` (CLOCK_THREAD_CPUTIME_ID) around the ctypes call of ``wmpc_step``: the driver
+    times wall clock only, so this includes the few microseconds of the ctypes call itself.
+    """
+    fn, cpu = ctrl.lib.wmpc_step, []
+
+    def timed(*args):
+        t = time.thread_time_ns()
+        r = fn(*args)
+        cpu.append(time.thread_time_ns() - t)
+        return r
+
+    ctrl.lib.wmpc_step = timed
+    return cpu
+
+
+METRICS = ("rms_lat_m", "rms_vel_mps", "max_abs_lat_m", "max_gg_ratio")
+
+
+def python_lap(ref, ctrl, duration: float):
+    """A lap in the Python step loop (``backend="python"``), so that :func:`cpu_timer` sees every C step;
+    the C closed loop gives the same numbers (``tests/sim/test_cloop.py``) but calls the step from C."""
+    from ..vehicle import SIM_DT
+
+    loop = ClosedLoop(ref, ctrl, CasadiPlant(), backend="python")
+    loop.reset(0)
+    return loop.run(loop.profile.n_steps(duration, SIM_DT))
+
+
+def lap_row(log, times_ms, cpu_ms, py_ms, load: tuple) -> dict:
+    """One timed lap: its metrics, per-step times [ms] and the 1-min load average before and after."""
+    s = log.summary()
+    row = {k: s[k] for k in (*METRICS, "solver_failures", "steps")}
+    row.update(solve_ms=np.asarray(times_ms).tolist(), cpu_ms=np.asarray(cpu_ms).tolist(), load=list(load))
+    if py_ms is not None:
+        row["python_step_ms"] = np.asarray(py_ms).tolist()
+    return row
+
+
+def pool_rounds(rows: list[dict]) -> dict:
+    """Pool the rounds of one variant: step median/p99/max, CPU p99, per-round medians and loads, metrics.
+
+    The laps of one variant are the same computation every round, so the per-step minimum over the rounds
+    (``*_min_of_rounds``) is that step's cost with most of the machine's interference (other jobs, the
+    scheduler tick, a preempted virtual CPU) taken out; its p99 is the tail of the work itself.
+    """
+    t = np.concatenate([r["solve_ms"] for r in rows])
+    cpu = np.concatenate([r["cpu_ms"] for r in rows])
+    n = min(len(r["solve_ms"]) for r in rows)
+    t_min = np.min([r["solve_ms"][:n] for r in rows], axis=0)
+    cpu_min = np.min([r["cpu_ms"][:n] for r in rows], axis=0)
+    out = {"steps": int(t.size), "median_ms": float(np.median(t)), "p99_ms": float(np.percentile(t, 99)),
+           "max_ms": float(t.max()), "cpu_median_ms": float(np.median(cpu)), "cpu_p99_ms": float(np.percentile(cpu, 99)),
+           "median_min_of_rounds_ms": float(np.median(t_min)), "p99_min_of_rounds_ms": float(np.percentile(t_min, 99)),
+           "cpu_p99_min_of_rounds_ms": float(np.percentile(cpu_min, 99)),
+           "median_ms_per_round": [float(np.median(r["solve_ms"])) for r in rows],
+           "load_per_round": [r["load"] for r in rows]}
+    if "python_step_ms" in rows[0]:
+        out["python_step_median_ms"] = float(np.median(np.concatenate([r["python_step_ms"] for r in rows])))
+    for k in (*METRICS, "solver_failures"):
+        out[k] = rows[0][k]
+    return out
+
+
+def run_variants(variants: dict, duration: float, rounds: int, theta) -> dict:
+    """Laps of each ``name -> RtiController`` in turn, ``rounds`` times (order reversed every other round),
+    all in this process; :func:`pool_rounds` of each."""
+    ref = load_track("monteblanco")
+    timers = {k: cpu_timer(c) for k, c in variants.items()}
+    rows = {k: [] for k in variants}
+    for r in range(rounds):
+        for name in (list(variants) if r % 2 == 0 else list(variants)[::-1]):
+            c, cpu = variants[name], timers[name]
+            c.set_theta(theta)
+            cpu.clear()
+            load0 = os.getloadavg()[0]
+            log = python_lap(ref, c, duration)
+            rows[name].append(lap_row(log, log.solve_ms, np.array(cpu) * 1e-6, None, (load0, os.getloadavg()[0])))
+    return {k: pool_rounds(v) for k, v in rows.items()}
+
+
+def bench_blasfeo(duration: float = 110.0, rounds: int = 3, set_index: int = 0) -> dict:
+    """The RTI on the casadi wheel's BLASFEO and on the AVX2 build, each with RK4 ``substeps`` 1 and 2:
+    the same lap, alternating, in one process (both BLASFEOs loaded side by side).
+
+    Keys ``<blasfeo>_s<substeps>`` hold each variant's pooled rounds (:func:`pool_rounds`); ``ratios`` the
+    comparisons: AVX2 over wheel at each substeps, substeps 1 over 2 on each build, and the default spec
+    on ``auto`` over the wheel build with 2 substeps (the build before the AVX2 BLASFEO).
+    """
+    from ..common.build import blasfeo_choice
+
+    theta = lap_theta(set_index)
+    fast = blasfeo_choice("auto")
+    base = OcpSpec()
+    out = {"track": "monteblanco", "set": set_index, "duration_s": duration, "rounds": rounds,
+           "machine": platform.processor() or platform.machine(), "cpus": os.cpu_count(),
+           "default_substeps": base.substeps,
+           "auto": {"kind": fast.kind, "target": fast.target, "lib": str(fast.lib), "reason": fast.reason}}
+    builds = {"wheel": "wheel"}
+    if fast.kind == "wheel":
+        out["skipped_avx2"] = fast.reason
+    else:
+        builds["avx2"] = fast
+    specs = {f"{b}_s{n}": (dataclasses.replace(base, substeps=n), choice)
+             for b, choice in builds.items() for n in (1, 2)}
+    ctrls = {k: RtiController(sp, theta=theta, library=build(sp, blasfeo=b)) for k, (sp, b) in specs.items()}
+    try:
+        res = run_variants(ctrls, duration, rounds, theta)
+    finally:
+        for c in ctrls.values():
+            c.close()
+    out.update(res)
+    ratios = {}
+    if "avx2" in builds:
+        for n in (1, 2):
+            a, w = res[f"avx2_s{n}"], res[f"wheel_s{n}"]
+            ratios[f"avx2_over_wheel_s{n}"] = _ratios(a, w)
+    for b in builds:
+        ratios[f"s1_over_s2_{b}"] = _ratios(res[f"{b}_s1"], res[f"{b}_s2"])
+    fast_name = "avx2" if "avx2" in builds else "wheel"
+    ratios["default_over_wheel_s2"] = _ratios(res[f"{fast_name}_s{base.substeps}"], res["wheel_s2"])
+    out["ratios"] = ratios
+    return out
+
+
+def bench_substeps(factors=(1.0, 0.7, 0.5, 0.35, 0.25), duration: float = 60.0, set_index: int = 0) -> dict:
+    """RK4 ``substeps`` 1 against 2 away from racing speed: Monteblanco with its reference speed scaled by
+    each factor (same path), and the RK4 stability margin ``max|eig(df/dx)| * Ts/substeps`` of the
+    prediction model at rest-to-racing speeds (RK4 is stable on the negative real axis up to 2.785)."""
+    import casadi as ca
+
+    from ..vehicle import prediction_ode
+
+    theta = lap_theta(set_index)
+    base = OcpSpec()
+    f = prediction_ode(base.vehicle)
+    x, u = ca.SX.sym("x", 8), ca.SX.sym("u", 2)
+    jac = ca.Function("pred_jac", [x, u], [ca.jacobian(f(x, u), x)])
+    margin = []
+    for v in (1.0, 2.5, 3.5, 5.0, 7.0, 10.0, 20.0, 37.5):
+        xv = np.zeros(8)
+        xv[3] = v
+        lam = float(np.max(np.abs(np.linalg.eigvals(np.array(jac(xv, np.zeros(2)))))))
+        margin.append({"v_mps": v, "max_abs_eig": lam, **{f"eig_h_s{n}": lam * base.Ts / n for n in (1, 2)}})
+    ref0 = load_track("monteblanco")
+    rows = []
+    ctrls = {n: RtiController(dataclasses.replace(base, substeps=n), theta=theta) for n in (1, 2)}
+    try:
+        for fac in factors:
+            ref = dataclasses.replace(ref0, v=ref0.v * fac)
+            row = {"speed_factor": fac, "v_ref_min": float(ref.v.min()), "v_ref_max": float(ref.v.max())}
+            for n, c in ctrls.items():
+                s = run_lap(ref, c, CasadiPlant(), duration=duration).summary()
+                row[f"s{n}"] = {k: s[k] for k in (*METRICS, "solver_failures")} | {"median_ms": s["solve_ms"]["median"]}
+            rows.append(row)
+    finally:
+        for c in ctrls.values():
+            c.close()
+    from ..common.build import blasfeo_choice
+
+    return {"duration_s": duration, "set": set_index, "default_substeps": base.substeps,
+            "blasfeo": blasfeo_choice().target, "rk4_margin": margin,
+            "laps": rows}
+
+
+def _ratios(a: dict, b: dict) -> dict:
+    return {"median": a["median_ms"] / b["median_ms"], "p99": a["p99_ms"] / b["p99_ms"],
+            "median_min_of_rounds": a["median_min_of_rounds_ms"] / b["median_min_of_rounds_ms"],
+            "cpu_median": a["cpu_median_ms"] / b["cpu_median_ms"], "cpu_p99": a["cpu_p99_ms"] / b["cpu_p99_ms"],
+            "p99_min_of_rounds": a["p99_min_of_rounds_ms"] / b["p99_min_of_rounds_ms"],
+            "cpu_p99_min_of_rounds": a["cpu_p99_min_of_rounds_ms"] / b["cpu_p99_min_of_rounds_ms"],
+            "max_metric_rel_diff": _rel_diff(a, b)}
+
+
+def _rel_diff(a: dict, b: dict) -> float:
+    return max(abs(a[k] - b[k]) / abs(b[k]) for k in METRICS)
 
 
 def bench_speed(duration: float = 110.0, reference_duration: float | None = None, set_index: int = 0) -> dict:
@@ -220,7 +408,7 @@ def _profile_target(seconds: float, options: dict) -> None:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("what", nargs="?", default="all", choices=("speed", "quality", "profile", "all"))
+    ap.add_argument("what", nargs="?", default="all", choices=("speed", "blasfeo", "substeps", "acados", "quality", "profile", "all"))
     ap.add_argument("--option", action="append", default=[], metavar="NAME=VALUE",
                     help="OcpSpec option for 'profile', e.g. qp_cond_n2=19 (repeatable)")
     ap.add_argument("--out", type=Path, default=Path("docs/bench"))
@@ -230,6 +418,7 @@ def main(argv=None) -> int:
     ap.add_argument("--duration", type=float, default=110.0)
     ap.add_argument("--reference-duration", type=float, default=None,
                     help="shorter reference-solver run (default: the whole lap)")
+    ap.add_argument("--rounds", type=int, default=3, help="laps of each variant for 'blasfeo' and 'acados'")
     args = ap.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
     if args.what in ("speed", "all"):
@@ -245,6 +434,34 @@ def main(argv=None) -> int:
         print(f"RTI: median {r['rti']['solve_ms']['median']:.3f} ms, p99 {r['rti']['solve_ms']['p99']:.3f} ms, "
               f"lap wall {r['rti']['lap_wall_s']:.2f} s; reference median {r['reference']['solve_ms']['median']:.1f} ms "
               f"-> {r['speedup_median']:.0f}x")
+    if args.what in ("blasfeo", "all"):
+        r = bench_blasfeo(args.duration, args.rounds)
+        (args.out / "nmpc_blasfeo.json").write_text(json.dumps(r, indent=1))
+        for k, v in r.items():
+            if isinstance(v, dict) and "median_ms" in v:
+                print(f"{k:<10} median {v['median_ms']:.3f} ms  p99 {v['p99_ms']:.3f} ms  "
+                      f"CPU p99 {v['cpu_p99_ms']:.3f} ms  rms lat {v['rms_lat_m']:.6f} m  vel {v['rms_vel_mps']:.6f} m/s")
+        if "skipped_avx2" in r:
+            print(f"AVX2 build skipped: {r['skipped_avx2']}")
+        for k, q in r["ratios"].items():
+            print(f"{k:<24} median {q['median']:.3f}x  p99 {q['p99']:.3f}x  CPU p99 {q['cpu_p99']:.3f}x  "
+                  f"(min of rounds: p99 {q['p99_min_of_rounds']:.3f}x, CPU p99 {q['cpu_p99_min_of_rounds']:.3f}x)  "
+                  f"metrics differ by {q['max_metric_rel_diff']:.1e}")
+    if args.what in ("substeps", "all"):
+        r = bench_substeps()
+        (args.out / "nmpc_substeps.json").write_text(json.dumps(r, indent=1))
+        for m in r["rk4_margin"]:
+            print(f"v {m['v_mps']:5.1f} m/s: max|eig| h = {m['eig_h_s1']:.2f} (1 step), {m['eig_h_s2']:.2f} (2 steps)")
+        for row in r["laps"]:
+            print(f"speed x{row['speed_factor']:.2f} (v_ref {row['v_ref_min']:.1f}..{row['v_ref_max']:.1f} m/s): " + "; ".join(
+                f"substeps {n}: rms lat {row[f's{n}']['rms_lat_m']:.4f} m, failures {row[f's{n}']['solver_failures']}"
+                for n in (1, 2)))
+    if args.what in ("acados", "all"):
+        from .acados_bench import bench_acados, summary_line
+
+        r = bench_acados(args.duration, args.rounds)
+        (args.out / "nmpc_acados.json").write_text(json.dumps(r, indent=1))
+        print(summary_line(r))
     if args.what == "profile":
         opts = {}
         for kv in args.option:
