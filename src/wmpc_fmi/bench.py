@@ -20,7 +20,8 @@ BENCHMARKS = {
     "nmpc_blasfeo": ("wmpc_fmi.mpc.bench", ["blasfeo"]),  # wheel vs AVX2 BLASFEO, substeps 1 vs 2
     "nmpc_substeps": ("wmpc_fmi.mpc.bench", ["substeps"]),  # RK4 steps 1 vs 2 at low speed
     "nmpc_acados": ("wmpc_fmi.mpc.bench", ["acados"]),  # acados side by side; says why where it is skipped
-    "nmpc_quality": ("wmpc_fmi.mpc.bench", ["quality"]),
+    "nmpc_quality": ("wmpc_fmi.mpc.bench", ["quality"]),  # the authors' 26 sets under both loop profiles
+    "loop": ("wmpc_fmi.sim.bench", []),  # the whole closed loop: C loop + AVX2 against the Python loop on the wheel
     "nmpc_profile": ("wmpc_fmi.mpc.bench", ["profile"]),  # instructions per step; needs valgrind
     "fmu_plant": ("wmpc_fmi.export.fmu_bench", []),
     "controller_export": ("wmpc_fmi.export.controller_bench", []),
@@ -46,7 +47,7 @@ def main(argv=None) -> int:
             print(f"[bench] {name}: valgrind not installed, skipped")
             continue
         cmd = [sys.executable, "-m", module, *extra]
-        if name.startswith("nmpc"):
+        if name.startswith("nmpc") or name == "loop":
             cmd += ["--out", str(args.out)]
         print(f"[bench] {name}: {' '.join(cmd)}", flush=True)
         t0 = time.perf_counter()

@@ -10,6 +10,7 @@ reports).
 from __future__ import annotations
 
 import math
+import os
 import time
 from dataclasses import dataclass, field
 
@@ -21,6 +22,9 @@ from ..vehicle import SIM_DT, gg_ratio
 from .metrics import summarize
 from .plant import Plant
 from .profile import LoopProfile, get_profile
+
+#: environment variable with the default loop backend (``auto``, ``c``, ``python``)
+LOOP_BACKEND_ENV = "WMPC_LOOP_BACKEND"
 
 
 @dataclass(frozen=True)
@@ -111,7 +115,8 @@ class ClosedLoop:
         profile: the loop profile (name, mapping or :class:`LoopProfile`); default: the controller's.
         backend: ``"c"`` (the closed loop in C, :mod:`wmpc_fmi.sim.cloop`: an RtiController and the compiled
             in-process plant), ``"python"`` (the step loop here: any controller and plant) or ``"auto"``
-            (C where it can drive them).
+            (C where it can drive them). Default: ``$WMPC_LOOP_BACKEND``, else ``"auto"`` (the variable is a
+            switch for diagnostics and benchmarks: ``python`` puts every loop of a process on the step loop).
 
     Raises:
         ConfigError: the plant's step is not the simulation step, or the controller was built for other
@@ -119,7 +124,7 @@ class ClosedLoop:
     """
 
     def __init__(self, ref, controller: Controller, plant: Plant, profile: str | LoopProfile | None = None,
-                 backend: str = "auto"):
+                 backend: str | None = None):
         if abs(getattr(plant, "dt", SIM_DT) - SIM_DT) > 1e-12:
             raise ConfigError(f"plant step {plant.dt} s differs from the simulation step {SIM_DT} s")
         self.profile = get_profile(profile if profile is not None else getattr(controller, "profile", None))
@@ -138,8 +143,10 @@ class ClosedLoop:
         self._xc = None  # the state the controller sees next (estimator output)
         from . import cloop
 
+        if backend is None:
+            backend = os.environ.get(LOOP_BACKEND_ENV) or "auto"
         if backend not in ("auto", "c", "python"):
-            raise ConfigError(f"backend={backend!r}; valid: auto, c, python")
+            raise ConfigError(f"backend={backend!r} (or ${LOOP_BACKEND_ENV}); valid: auto, c, python")
         fast = backend != "python" and cloop.available(controller, plant)
         if backend == "c" and not fast:
             raise ConfigError("backend='c' needs an RtiController and the compiled CasadiPlant")
