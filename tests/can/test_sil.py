@@ -227,7 +227,8 @@ def test_long_stale_state_ends_in_the_safe_stop(runner):
     s, log, tr = res.summary, res.result.log, res.result.trace
     assert s["safe_stop"] and s["safe_stop_t"] == pytest.approx(3.2)  # bound 0.2 s = 10 cycles
     after = log.t >= 3.2
-    assert np.all(log.cmd[after, 1] == 0.0) and np.all(np.diff(log.cmd[after, 0]) <= 1e-12)
+    # the driver's safe stop: braking, steering along the last plan (bounded rate), held once standing
+    assert np.all(np.abs(log.cmd[after, 1]) <= 0.322 + 1e-9) and np.all(np.diff(log.cmd[after, 0]) <= 1e-12)
     assert log.cmd[-1, 0] == pytest.approx(-3.0, abs=1e-3)  # ramped at the jerk limit to -3 m/s^2
     assert log.x[-1, 3] < log.x[np.argmax(after), 3] - 5.0  # and it slows down
     assert np.all(tr["node_state"][after] == NodeState.SAFE_STOP) and np.all(tr["cmd_mode"][after] == 2)

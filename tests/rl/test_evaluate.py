@@ -51,7 +51,7 @@ def test_front_analysis_matches_the_points(short_eval):
     for name in ("trained", "onnx", "untrained", "expert"):
         p = summary["policies"][name]
         ex = exclusive_hypervolume([p["rms_lat_m"], p["rms_vel_mps"]], Y, ref)
-        assert p["exclusive_hv"] == pytest.approx(ex, rel=1e-3, abs=1e-9)
+        assert p["exclusive_hv"] == pytest.approx(ex, rel=1e-3, abs=1e-7)  # the CSV holds rounded metrics
         assert p["dominated"] == bool(p["dominated_by"])
         # a dominated point adds nothing
         if p["dominated"]:

@@ -23,7 +23,7 @@ def test_stop_rule_stops_early():
 
 
 def test_groups_are_reported():
-    ref = load_track("oval")
+    ref = load_track("oval", usage_lat=0.9, usage_lon=0.9)  # the paper loop needs the margin (docs/nmpc.md)
     with RtiController() as c:
         loop = ClosedLoop(ref, c, CasadiPlant())
         loop.reset(0)

@@ -161,7 +161,7 @@ def test_node1_command_is_the_planned_acceleration_one_node_ahead(paper_ctrl):
     loop.run(30)
     rec = paper_ctrl.step(np.r_[loop.plant.x, loop.a])
     xs, _ = paper_ctrl.plan()
-    assert rec.cmd[0] == xs[1, 7]
+    assert rec.cmd[0] == np.clip(xs[1, 7], -3.5, 2.5)  # within the actuator range
     with RtiController(theta=THETA_EXPERT, profile="ideal") as ideal:
         ClosedLoop(ref, ideal, CasadiPlant()).reset(10)
         x = np.r_[loop.plant.x, 0.3]

@@ -47,7 +47,8 @@ def register(sub) -> None:
     p.add_argument("--plant-map", help="YAML mapping your FMU's variables to the controller's signals")
     p.add_argument("--usage-lat", type=float, default=None,
                    help="lateral g-g-v usage of computed speed profiles, (0, 1] (default: what --catalog was "
-                        "certified with, else 1.0 = the full limits; files with their own speed keep it)")
+                        "certified with, else 0.9 under the paper loop - its lag needs the authors' margin below "
+                        "the limits - and 1.0 under ideal; files with their own speed keep it)")
     p.add_argument("--usage-lon", type=float, default=None, help="longitudinal usage, as --usage-lat")
     p.add_argument("--out", default="out/lap", help="output folder")
     p.add_argument("--plot", action="store_true", help="write lap.png")
@@ -69,10 +70,18 @@ def _check_args(args) -> None:
     usage_factor(args.usage_lon, "--usage-lon")
 
 
-def _profile_text(track_opts: dict, from_catalog: bool) -> str:
+#: speed-profile usage of computed profiles where nothing else says: the paper loop lags (estimate, node-1
+#: command, window), and like the authors' references (about 10 % slower than the g-g-v limits) it needs a
+#: margin: the expert set leaves the built-in oval at 1.0 and tracks it at 0.95 and 0.9 (docs/nmpc.md)
+DEFAULT_USAGE = {"paper": 0.9, "ideal": 1.0}
+
+
+def _profile_text(track_opts: dict, from_catalog: bool, defaulted: bool = False) -> str:
     u = f"usage lat {track_opts.get('usage_lat', 1.0):g} / lon {track_opts.get('usage_lon', 1.0):g}"
     if from_catalog:
         return f"{u} (as the catalog was certified)"
+    if defaulted:
+        return u + " (default of the loop profile)"
     return u + ("" if track_opts else " (default: the full g-g-v limits)")
 
 
@@ -103,6 +112,9 @@ def run(args) -> int:
     for key in ("usage_lat", "usage_lon"):
         if getattr(args, key) is not None:
             track_opts[key] = getattr(args, key)
+    defaulted = not track_opts
+    if defaulted:
+        track_opts = dict.fromkeys(("usage_lat", "usage_lon"), DEFAULT_USAGE[args.profile])
     ref = load_track(args.track, **track_opts)
     start_index(args.start_index, ref.n_points, ref.name)
     if args.solver == "rti":
@@ -137,7 +149,7 @@ def run(args) -> int:
         plot_lap(log, ref, out / "lap.png", title=f"{ref.name}: {args.solver} NMPC ({args.profile} loop), {where}")
     weights = "expert set (default) " + _expert_text() if origin.get("theta") == "expert" else where
     loop = f"{args.profile} loop" + (" (default)" if args.profile == "paper" else "")
-    print(f"{ref.name}: {weights}; {loop}; speed profile {_profile_text(track_opts, from_catalog)}; start point "
+    print(f"{ref.name}: {weights}; {loop}; speed profile {_profile_text(track_opts, from_catalog, defaulted)}; start point "
           f"{args.start_index}, {args.duration:g} s, {args.solver}, plant {plant_name}")
     print(f"{ref.name} ({args.profile} loop): rms_lat {summary['rms_lat_m']:.3f} m, max |lat| {summary['max_abs_lat_m']:.3f} m, "
           f"rms_vel {summary['rms_vel_mps']:.3f} m/s, max gg {summary['max_gg_ratio']:.3f}, "

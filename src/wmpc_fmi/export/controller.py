@@ -315,16 +315,18 @@ def demo_run(ref, catalog: Catalog, spec: OcpSpec | None = None, *, duration: fl
     """Drive ``duration`` seconds with the in-process controller and return ``(ref, states, commands)``.
 
     States are the ``(n, 8)`` NMPC inputs, commands the ``(n, 2)`` outputs; the default set drives. The
-    profile defaults as in :func:`export_controller` (the catalog's), so the recording is what the package
-    computes.
+    profile defaults as in :func:`export_controller` (the catalog's), and the solver runs on the BLASFEO the
+    package links (the casadi wheel's), so the recording is what the package computes, bit for bit.
     """
+    from ..mpc.codegen import build
     from ..mpc.rti import RtiController
     from ..sim import CasadiPlant, ClosedLoop
-    from ..sim.profile import profile_for
+    from ..sim.profile import profile_for, resolve
 
     if profile is None and spec is None:
         profile = profile_for(catalog)
-    with RtiController(spec, theta=catalog[catalog.default], profile=profile) as ctrl:
+    _, full = resolve(spec, profile)
+    with RtiController(full, theta=catalog[catalog.default], library=build(full, blasfeo="wheel")) as ctrl:
         loop = ClosedLoop(ref, ctrl, CasadiPlant())
         loop.reset(0)
         lap = loop.run(loop.profile.n_steps(duration, ctrl.spec.sim_dt))
