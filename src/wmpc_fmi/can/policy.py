@@ -144,6 +144,9 @@ def resolve_policy(spec: str | Path | None, controller, ref, out_dir: str | Path
         raise ConfigError(f"policy: {spec!r} is not a policy; valid: auto, shipped, untrained, default, "
                           "constant:K or a path to an .onnx file")
     pol = OnnxPolicy(path, catalog=catalog)
+    from ..sim.profile import warn_if_other_profile
+
+    warn_if_other_profile(pol.metadata.get("wmpc.profile"), getattr(controller, "profile", "paper"), label)
     stored = pol.metadata.get("wmpc.catalog_hash")
     hash32 = int(stored[:8], 16) if stored else controller.hash32
     return ResolvedPolicy(pol, label, kind, path, hash32, env_options=policy_env_options(pol, ref))

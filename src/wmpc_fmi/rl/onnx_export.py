@@ -102,6 +102,8 @@ def export_onnx(policy: str | Path | SB3Policy, out: str | Path, *, catalog: Cat
     cat_hash = catalog.content_hash if catalog is not None else run_hash
     if cat_hash:
         meta["wmpc.catalog_hash"] = cat_hash
+    # the loop profile of the training episodes (the catalog's unless the options named one)
+    meta["wmpc.profile"] = o.profile or (getattr(catalog, "profile", None) if catalog is not None else None) or "paper"
     for k, v in meta.items():
         entry = model.metadata_props.add()
         entry.key, entry.value = k, v
