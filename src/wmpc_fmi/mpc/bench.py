@@ -246,10 +246,14 @@ def bench_profile_speed(duration: float = 110.0, profiles=("paper", "ideal"), ro
                         set_index: int = 0) -> dict:
     """Step time of the RTI under each loop profile on the same Monteblanco lap, laps alternating between
     the profiles (``rounds`` each) so that machine load hits them alike; ratios to the first profile."""
+    from ..sim.profile import get_profile
+
     cat_file, _ = _ref_files()
     theta = Catalog.load(cat_file)[set_index]
     ref = load_track("monteblanco")
-    ctrls = {name: RtiController(theta=theta, profile=name) for name in profiles}
+    profs = [get_profile(p) for p in profiles]
+    profiles = tuple(p.name for p in profs)
+    ctrls = {p.name: RtiController(theta=theta, profile=p) for p in profs}
     ms = {name: [] for name in profiles}
     walls = {name: [] for name in profiles}
     try:
