@@ -31,7 +31,7 @@ def test_lap_within_the_corridor_exits_0_and_says_its_defaults(tmp_path, capsys)
     assert main(["lap", "--track", "oval", "--duration", "2", "--out", str(out)]) == 0
     text = capsys.readouterr().out
     assert "expert set (default) 5,1,15,4,300,1000,1000" in text
-    assert "speed profile usage lat 1 / lon 1 (default: the full g-g-v limits)" in text
+    assert "speed profile usage lat 0.9 / lon 0.9 (default of the loop profile)" in text
     assert "paper loop (default)" in text
     s = json.loads((out / "summary.json").read_text())
     assert not s["failed"] and s["max_abs_lat_m"] < 2.0
@@ -111,7 +111,7 @@ def test_every_help_states_its_defaults():
 
 
 @pytest.mark.parametrize("cmd, needles", [
-    (["lap"], ["expert set 5,1,15,4,300,1000,1000", "certified with, else 1.0", "(default: 110.0)",
+    (["lap"], ["expert set 5,1,15,4,300,1000,1000", "else 0.9 under the paper loop", "(default: 110.0)",
                "(default 2.0"]),
     (["catalog", "certify"], ["usage", "default"]),
     (["sil", "run"], ["shipped", "track_options"]),
