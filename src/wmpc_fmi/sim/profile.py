@@ -27,18 +27,16 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import ConfigError
+from ..mpc.ocp import OPTION_VALUES
 
 log = logging.getLogger(__name__)
 
 #: state components of the NMPC state, in order (for messages and the estimator's windows)
 STATE_NAMES = ("x", "y", "psi", "v_lon", "v_lat", "yaw_rate", "delta", "a")
 
-#: valid values of each choice field
+#: valid values of each choice field (the controller's are the OcpSpec's)
 CHOICES = {
-    "window": ("time", "planner"),
-    "command": ("integrate", "node1"),
-    "yaw_cost": ("unwrapped", "mod2pi"),
-    "hessian": ("ggn", "gn"),
+    **{k: OPTION_VALUES[k] for k in ("window", "command", "yaw_cost", "hessian")},
     "metric": ("projection", "nearest"),
     "start": ("ideal", "paper", "consistent"),
     "step_count": ("round", "authors"),
