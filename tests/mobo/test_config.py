@@ -89,3 +89,16 @@ def test_right_types_still_load():
     cfg = config_from_dict({**BASE, "evaluation": {"max_lat_dev": 2, "max_segments_per_group": None},
                             "optimizer": {"batch_mode": "joint", "warm_start": False, "num_restarts": 3}}, where="x")
     assert cfg.evaluation.max_lat_dev == 2 and cfg.optimizer.num_restarts == 3
+
+
+def test_evaluation_profile_start_and_run_in_are_checked():
+    from wmpc_fmi.errors import ConfigError
+    from wmpc_fmi.mobo.evaluate import EvalSettings
+
+    assert EvalSettings().profile == "paper" and EvalSettings().start == "consistent"
+    with pytest.raises(ConfigError, match="unknown loop profile 'fast'"):
+        EvalSettings(profile="fast")
+    with pytest.raises(ConfigError, match="evaluation.start='standing'"):
+        EvalSettings(start="standing")
+    with pytest.raises(ConfigError, match="evaluation.run_in_s=-1"):
+        EvalSettings(run_in_s=-1)

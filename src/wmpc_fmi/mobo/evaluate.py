@@ -55,6 +55,9 @@ class EvalSettings:
         stop_on_infeasible: skip the remaining segments of θ once one is infeasible (its objectives are
             not used by the objective models anyway); ``False`` drives every segment.
         profile: the closed-loop conditions (:mod:`wmpc_fmi.sim.profile`; default ``paper``).
+        run_in_s: seconds of reference time driven before each segment, unscored: the car is placed that far
+            ahead of the segment (with ``start``) and reaches the segment on its own motion, past the start
+            transient of a cold NMPC (0: placed at the segment's start).
         start: how the car is placed at a segment's start (:func:`wmpc_fmi.sim.lap.start_state`): default
             ``consistent`` (a = a_ref, delta from the path curvature, yaw rate v kappa: a segment starts
             mid-lap, where the paper's standing-yaw-rate start of a lap would be a transient of its own).
@@ -70,11 +73,14 @@ class EvalSettings:
     stop_on_infeasible: bool = True
     profile: str = "paper"
     start: str = "consistent"
+    run_in_s: float = 0.0
 
     def __post_init__(self):
         from ..sim.profile import CHOICES, get_profile
 
         get_profile(self.profile)  # a clear error for an unknown name
+        if not (isinstance(self.run_in_s, (int, float)) and 0 <= self.run_in_s < 60):
+            raise ConfigError(f"evaluation.run_in_s={self.run_in_s!r}; valid: seconds in [0, 60)")
         if self.start not in CHOICES["start"]:
             raise ConfigError(f"evaluation.start={self.start!r}; valid: {', '.join(CHOICES['start'])}")
         if not self.tracks:
@@ -254,6 +260,26 @@ class SegmentEvaluator:
         """A logged (squared) g-g ratio in the measure of the profile's label."""
         return float(np.sqrt(ratio)) if self.profile.gg_label == "norm" else float(ratio)
 
+    def _run_in(self, loop, ref, task: SegmentTask, stop) -> None:
+        """Place the car ``run_in_s`` of reference time before the segment and drive it to the segment's start."""
+        n, i, t = ref.n_points, task.i_start, 0.0
+        while t < self.settings.run_in_s and (ref.closed or i > 0):
+            j = (i - 1) % n
+            t += float(ref.ds[j % len(ref.ds)]) / max(0.5 * (ref.v[i % n] + ref.v[j]), 1.0)
+            i = j
+        loop.reset(i, start=self.settings.start)
+        ahead = (task.s_start - float(ref.s[i])) % ref.length if ref.closed else task.s_start - float(ref.s[i])
+        s_prev, driven = float(ref.s[i]), 0.0
+        for _ in range(int(math.ceil(3 * self.settings.run_in_s / SIM_DT / 10)) + 1):
+            log = loop.run(10)
+            d = np.diff(np.concatenate(([s_prev], log.s)))
+            if ref.closed:
+                d = np.where(d < -0.5 * ref.length, d + ref.length, d)
+            driven += float(np.sum(d))
+            s_prev = float(log.s[-1]) if len(log.s) else s_prev
+            if driven >= ahead or len(log.s) < 10:
+                return
+
     def run_segment(self, task: SegmentTask) -> SegmentResult:
         """Drive one segment with the controller's current θ (see the module docstring)."""
         from ..sim import StopRule
@@ -261,8 +287,11 @@ class SegmentEvaluator:
         st = self.settings
         ref = self.refs[task.track]
         loop = self._loop(task.track)
-        loop.reset(task.i_start, start=st.start)
         stop = StopRule(max_lat_dev=st.max_lat_dev, max_gg_ratio=st.max_gg_ratio)
+        if st.run_in_s > 0:
+            self._run_in(loop, ref, task, stop)
+        else:
+            loop.reset(task.i_start, start=st.start)
         n_max = int(math.ceil(st.time_margin * task.t_ref / SIM_DT)) + 50
         first = min(n_max, max(1, int(math.ceil(task.t_ref / SIM_DT))))
         lat, vel, gg, status = [], [], [], []
