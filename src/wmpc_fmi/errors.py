@@ -47,3 +47,21 @@ class FmuError(WmpcError, RuntimeError):
 
 class CanError(WmpcError, RuntimeError):
     """A CAN frame or DBC is invalid."""
+
+
+class ResourceError(WmpcError, FileNotFoundError):
+    """A file the package ships (FMU sources, controller templates, RTI driver) cannot be found."""
+
+
+class MissingExtraError(WmpcError, ImportError):
+    """A feature needs an optional part of the package (an extra such as ``[rl]``) that is not installed.
+
+    Attributes:
+        extra: the extra to install (``pip install 'wmpc-fmi[<extra>]'``).
+        missing: the import names that are not there.
+    """
+
+    def __init__(self, message: str, extra: str, missing: tuple[str, ...] = ()):
+        super().__init__(message)
+        self.extra = extra
+        self.missing = tuple(missing)

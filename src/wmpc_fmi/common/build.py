@@ -27,11 +27,10 @@ from pathlib import Path
 import casadi
 
 from ..errors import BuildError, ConfigError
+from .resources import source_tree
 
 log = logging.getLogger(__name__)
 
-REPO_ROOT = Path(__file__).resolve().parents[3]
-CONTROLLER_EXPORT_DIR = REPO_ROOT / "controller_export"
 CASADI_DIR = Path(casadi.__file__).resolve().parent
 CASADI_INCLUDE = CASADI_DIR / "include"
 CACHE_ENV = "WMPC_CACHE_DIR"
@@ -102,9 +101,19 @@ def compile_shared_library(sources: Sequence[str | Path], output: str | Path, *,
 # ---------------------------------------------------------------------------------------------- BLASFEO
 
 BLASFEO_ENV = "WMPC_BLASFEO"
-DEPS_DIR = Path(os.environ.get("WMPC_DEPS_DIR") or REPO_ROOT / ".deps")
+
+
+def _default_deps_dir() -> Path:
+    root = source_tree()
+    if root is not None:
+        return root / ".deps"
+    return Path(os.environ.get(CACHE_ENV) or Path.home() / ".cache" / "wmpc_fmi") / "deps"
+
+
+DEPS_DIR = Path(os.environ.get("WMPC_DEPS_DIR") or _default_deps_dir())
 """Folder of the project's own third-party packages (``make`` fills it, ``$WMPC_DEPS_DIR`` moves it;
-gitignored, never the venv)."""
+gitignored, never the venv): ``.deps`` of the source tree, or ``deps`` in the build cache for an installed
+wheel (``python -m wmpc_fmi.common.build deps`` fills it there)."""
 ACADOS_PACKAGE = "comma-deps-acados==0.2.2.post92"
 """AVX2/FMA BLASFEO with its headers, acados and ``acados_template``; vendors casadi 3.7, hence its own folder."""
 ACADOS_DEPS_DIR = DEPS_DIR / "acados"

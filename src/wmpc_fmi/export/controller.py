@@ -32,10 +32,11 @@ import casadi as ca
 import numpy as np
 
 from .. import __version__
-from ..common.build import CASADI_DIR, CONTROLLER_EXPORT_DIR, compile_shared_library, source_hash
+from ..common.build import CASADI_DIR, compile_shared_library, source_hash
 from ..common.clib import DoublePtr as _dp
 from ..common.clib import as_ptr as _ptr
 from ..common.clib import bind_library
+from ..common.resources import resource_dir
 from ..errors import BuildError, ConfigError, ParameterError, SolverError
 from ..mpc.catalog import Catalog
 from ..mpc.codegen import RTI_CFLAGS, generate
@@ -46,7 +47,6 @@ from .controller_target import HOST, Libraries, Target, find_compiler, host_libr
 
 log = logging.getLogger(__name__)
 
-TEMPLATE_DIR = CONTROLLER_EXPORT_DIR / "templates"
 #: rendered templates: template file -> file in the package
 RENDERED = {"wmpc_catalog.h.in": "wmpc_catalog.h", "Makefile.in": "Makefile",
             "CMakeLists.txt.in": "CMakeLists.txt", "README.md.in": "README.md"}
@@ -69,6 +69,12 @@ BOUND_TOL = 1e-9
 _PLACEHOLDER = re.compile(r"@([a-z_0-9]+)@")
 
 
+def template_dir() -> Path:
+    """``controller_export/templates/``, wherever the package is installed
+    (:func:`~wmpc_fmi.common.resources.resource_dir`)."""
+    return resource_dir("controller_export") / "templates"
+
+
 def render_template(name: str, values: dict[str, object]) -> str:
     """Fill the ``@key@`` placeholders of ``controller_export/templates/<name>``.
 
@@ -76,7 +82,7 @@ def render_template(name: str, values: dict[str, object]) -> str:
         BuildError: the template is missing or uses a key not in ``values`` (a template out of step
             with the exporter).
     """
-    path = TEMPLATE_DIR / name
+    path = template_dir() / name
     try:
         text = path.read_text()
     except OSError as exc:
@@ -210,7 +216,7 @@ def export_controller(catalog: Catalog | str | Path, out_dir: str | Path, spec: 
     for src, dst in rendered.items():
         (out / dst).write_text(render_template(src, values))
     for name in COPIED:
-        shutil.copyfile(TEMPLATE_DIR / name, out / name)
+        shutil.copyfile(template_dir() / name, out / name)
     # 3. the catalog and what the package is made of
     catalog.save(out / "catalog.json")
     if demo is not None:

@@ -35,6 +35,7 @@ import numpy as np
 from .. import __version__
 from ..common.build import cache_dir, compile_shared_library, source_hash
 from ..common.files import read_yaml_mapping
+from ..common.resources import RESOURCE_ENV, resource_dir
 from ..errors import ConfigError, FmuError
 from ..vehicle import (
     DERIVED_NAMES,
@@ -51,7 +52,7 @@ from ..vehicle.codegen import generate_plant_c
 
 logger = logging.getLogger(__name__)
 
-FMUS_ENV = "WMPC_FMUS_DIR"
+FMUS_ENV = RESOURCE_ENV["fmus"]
 DEFAULT_MODEL_NAME = "VehiclePlant"
 STEP_NAME = "plant_step"
 WRAPPER_SOURCE = "vehicle_plant_fmu.c"
@@ -65,16 +66,13 @@ _BASE_UNITS = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
 
 
 def fmus_dir() -> Path:
-    """The ``fmus/`` folder of the project (``$WMPC_FMUS_DIR`` overrides).
+    """The ``fmus/`` folder: ``$WMPC_FMUS_DIR``, else the package's copy, else the source tree's
+    (:func:`~wmpc_fmi.common.resources.resource_dir`).
 
     Raises:
-        FmuError: the folder is not there (e.g. a non-editable install without the sources).
+        ResourceError: the folder is not there.
     """
-    env = os.environ.get(FMUS_ENV)
-    path = Path(env) if env else Path(__file__).resolve().parents[3] / "fmus"
-    if not (path / "variables.yaml").is_file():
-        raise FmuError(f"FMU sources not found in {path}; set ${FMUS_ENV} to the project's fmus/ folder")
-    return path
+    return resource_dir("fmus")
 
 
 @dataclass(frozen=True)

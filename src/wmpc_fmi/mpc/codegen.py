@@ -16,7 +16,6 @@ import casadi as ca
 
 from ..common.build import (
     CASADI_INCLUDE,
-    CONTROLLER_EXPORT_DIR,
     BlasfeoChoice,
     blasfeo_choice,
     cache_dir,
@@ -24,11 +23,11 @@ from ..common.build import (
     solver_libs,
     source_hash,
 )
+from ..common.resources import resource_dir
 from .ocp import NU, NX, OPTION_VALUES, THETA_EXPERT, OcpSpec, discrete_dynamics, gg_constraint
 
 log = logging.getLogger(__name__)
 
-DRIVER_DIR = CONTROLLER_EXPORT_DIR / "driver"
 DRIVER_SOURCES = ("wmpc_rti.c", "wmpc_rti.h")
 #: the closed loop in C (wmpc_fmi.sim.cloop), compiled into the in-process library only
 LOOP_DIR = Path(__file__).resolve().parents[1] / "sim"
@@ -44,6 +43,12 @@ def _dense(f: ca.Function) -> ca.Function:
     ins = [ca.SX.sym(f.name_in(i), f.sparsity_in(i)) for i in range(f.n_in())]
     outs = [ca.densify(o) for o in f.call(ins)]
     return ca.Function(f.name(), ins, outs, f.name_in(), f.name_out())
+
+
+def driver_dir() -> Path:
+    """``controller_export/driver/`` (the RTI driver), wherever the package is installed
+    (:func:`~wmpc_fmi.common.resources.resource_dir`)."""
+    return resource_dir("controller_export") / "driver"
 
 
 def dims_header(spec: OcpSpec) -> str:
@@ -101,8 +106,9 @@ def generate(spec: OcpSpec, out_dir: Path) -> list[Path]:
     cg.add(_dense(gg_constraint(spec)))
     cg.generate(str(out_dir) + "/")
     (out_dir / "wmpc_dims.h").write_text(dims_header(spec))
+    driver = driver_dir()
     for name in DRIVER_SOURCES:
-        shutil.copyfile(DRIVER_DIR / name, out_dir / name)
+        shutil.copyfile(driver / name, out_dir / name)
     return [out_dir / "wmpc_model.c", out_dir / "wmpc_rti.c"]
 
 

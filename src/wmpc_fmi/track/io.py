@@ -27,6 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..common.resources import source_tree
 from ..errors import TrackFormatError
 from ..vehicle import VehicleParams
 from . import builtin, geometry
@@ -46,13 +47,15 @@ def list_builtin() -> list[str]:
 
 
 def shared_data_dir() -> Path | None:
-    """The shared data folder: ``$WMPC_SHARED_DATA``, else ``../shared/data`` beside the repository."""
+    """The shared data folder: ``$WMPC_SHARED_DATA``, else ``../shared/data`` beside the source tree
+    (none for an installed wheel without ``$WMPC_SHARED_DATA``)."""
     env = os.environ.get(SHARED_ENV)
     if env:
         p = Path(env)
         return p if p.is_dir() else None
-    p = Path(__file__).resolve().parents[3].parent / "shared" / "data"
-    return p if p.is_dir() else None
+    root = source_tree()
+    p = root.parent / "shared" / "data" if root is not None else None
+    return p if p is not None and p.is_dir() else None
 
 
 def shared_tracks() -> dict[str, Path]:
