@@ -11,7 +11,7 @@ log = logging.getLogger(__name__)
 def prepare(out: str | Path, *, fmu: str | Path | None = None, package: str | Path | None = None,
             catalog: str | Path | None = None) -> tuple[Path, Path]:
     """``(fmu, package)``: the given ones, else the cached project FMU and the controller exported with
-    ``catalog`` (default: :func:`wmpc_fmi.rl.env.default_catalog`, the catalog a shipped policy was trained
+    ``catalog`` (default: :func:`wmpc_fmi.rl.switching.default_catalog`, the catalog a shipped policy was trained
     for) into ``out/controller`` and built (reused while its sources are unchanged).
 
     Raises:
@@ -23,7 +23,7 @@ def prepare(out: str | Path, *, fmu: str | Path | None = None, package: str | Pa
     fmu = Path(fmu) if fmu is not None else cached_fmu()
     if package is None:
         from ..mpc.catalog import Catalog
-        from ..rl.env import default_catalog
+        from ..rl.switching import default_catalog
 
         cat = Catalog.load(catalog) if catalog is not None else default_catalog()
         package = export_controller(cat, Path(out) / "controller")

@@ -1,5 +1,6 @@
 """The in-process evaluation a SIL run is checked against: the same policy, catalog, track and start,
-driven by :func:`wmpc_fmi.rl.evaluate.drive` in the RL environment (in-process NMPC and plant step, no bus).
+driven by :func:`wmpc_fmi.rl.evaluate.drive` in the RL environment's closed loop
+(:class:`~wmpc_fmi.rl.switching.SwitchingLoop`: in-process NMPC and plant step, no bus, no gymnasium).
 
 The issue's acceptance check is that a SIL lap's metrics lie within 5% of these.
 """
@@ -30,15 +31,15 @@ def in_process_metrics(ref, catalog, policy, *, duration: float, start_index: in
     from dataclasses import replace
 
     from ..rl.config import EnvOptions
-    from ..rl.env import WmpcEnv
     from ..rl.evaluate import drive, summarize_run
+    from ..rl.switching import SwitchingLoop
 
     o = env_options or EnvOptions(tracks=(ref.name,))
     if profile is not None:
         o = replace(o, profile=profile)
     n_int = int(duration / o.switching_time) + 2
     o = replace(o, tracks=(ref.name,), random_start=False, start_index=int(start_index), episode_length=n_int)
-    env = WmpcEnv(o, catalog, references=[ref])
+    env = SwitchingLoop(o, catalog, references=[ref])
     try:
         tr = drive(env, policy, name="in_process", kind="in_process", duration=duration, start_index=start_index)
     finally:

@@ -77,6 +77,9 @@ def untrained_onnx(catalog: Catalog, ref, out: str | Path, *, seed: int = 0) -> 
             out.parent.mkdir(parents=True, exist_ok=True)
             shutil.copyfile(done, out)
         return out
+    from ..common.extras import require_extra
+
+    require_extra("rl", "an untrained policy (policy: untrained, or auto without a fitting shipped policy)")
     from stable_baselines3 import PPO
 
     from ..rl.config import EnvOptions

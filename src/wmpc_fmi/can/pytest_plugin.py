@@ -77,7 +77,7 @@ def sil_fmu():
 @pytest.fixture(scope="session")
 def sil_catalog(request):
     from ..mpc.catalog import Catalog
-    from ..rl.env import default_catalog
+    from ..rl.switching import default_catalog
 
     path = request.config.getoption("--sil-catalog", default=None)
     return Catalog.load(path) if path else default_catalog()

@@ -6,6 +6,7 @@ import argparse
 import json
 import shlex
 
+from ..common.extras import require_extra
 from .checks import positive_finite, usage_factor
 
 
@@ -26,6 +27,7 @@ def _command(args: argparse.Namespace) -> str:
 
 
 def _reduce(args: argparse.Namespace) -> int:
+    require_extra("mobo", "wmpc catalog reduce")
     from ..mobo.reduce import ReduceOptions, reduce_run
 
     cat, info = reduce_run(args.run, ReduceOptions(per_group=args.per_group, seed=args.seed),
@@ -63,6 +65,7 @@ def _certify(args: argparse.Namespace) -> int:
 
 
 def _compare(args: argparse.Namespace) -> int:
+    require_extra("mobo", "wmpc catalog compare")
     from ..mobo.compare import compare_catalogs
     from ..mpc.catalog import Catalog
 

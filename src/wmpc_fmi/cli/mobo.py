@@ -5,8 +5,13 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from ..common.extras import require_extra
+
 
 def _run(args: argparse.Namespace) -> int:
+    require_extra("mobo", "wmpc mobo run")
+    if args.executor == "ray":
+        require_extra("ray", "wmpc mobo run --executor ray")
     from ..mobo.config import load_config, with_strategy
     from ..mobo.run import run_mobo
 
@@ -24,6 +29,7 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def _plot(args: argparse.Namespace) -> int:
+    require_extra("mobo", "wmpc mobo plot")
     from ..mobo.plots import plot_run
 
     for p in plot_run(args.run, args.output, catalog=args.catalog, baseline=args.baseline):

@@ -7,11 +7,14 @@ import argparse
 import json
 from pathlib import Path
 
+from ..common.extras import require_extra
 from .checks import positive_finite, start_index
 
 
 def _train(args: argparse.Namespace) -> int:
     import dataclasses
+
+    require_extra("rl", "wmpc rl train")
 
     from ..rl.config import load_config
     from ..rl.train import train
@@ -31,6 +34,7 @@ def _train(args: argparse.Namespace) -> int:
 
 
 def _evaluate(args: argparse.Namespace) -> int:
+    require_extra("rl", "wmpc rl evaluate")
     from ..rl.config import load_config
     from ..rl.evaluate import evaluate
     from ..rl.observation import PolicyError
@@ -58,6 +62,7 @@ def _evaluate(args: argparse.Namespace) -> int:
 
 
 def _export(args: argparse.Namespace) -> int:
+    require_extra("rl", "wmpc rl export-onnx")
     from ..mpc.catalog import Catalog
     from ..rl.config import load_config
     from ..rl.onnx_export import export_onnx
@@ -71,6 +76,7 @@ def _export(args: argparse.Namespace) -> int:
 
 def _bench(args: argparse.Namespace) -> int:
     """Env throughput in this process (one core): env steps/s and closed-loop sim steps/s."""
+    require_extra("rl", "wmpc rl bench")
     from ..rl.bench import env_throughput
 
     print(json.dumps(env_throughput(args.steps, tracks=tuple(args.tracks), catalog=args.catalog), indent=1))

@@ -227,7 +227,7 @@ class TrainConfig:
     Attributes:
         name: run name (default output folder ``out/rl/<name>``).
         out_dir: output folder; relative paths are relative to the config file's folder's parent.
-        catalog: catalog file; ``None``: :func:`wmpc_fmi.rl.env.default_catalog`.
+        catalog: catalog file; ``None``: :func:`wmpc_fmi.rl.switching.default_catalog`.
         n_envs: parallel environments (SubprocVecEnv above 1).
         total_timesteps: env steps of the run (a target count; ``--resume`` continues up to it).
         seed: RNG seed of PPO and the environments.

@@ -1,101 +1,39 @@
-"""The weights-varying NMPC as a gymnasium environment (paper, section V, Algorithm "Safe RL driven WMPC").
+"""The weights-varying NMPC as a gymnasium environment (paper, section V): :class:`WmpcEnv` is
+:class:`~wmpc_fmi.rl.switching.SwitchingLoop` (one step = one switching interval with ``catalog[action]``)
+with gymnasium's ``Discrete``/``Box`` spaces and seeding. Needs the [rl] extra (gymnasium).
 
-One step of the environment is one switching time T_sw (1.6 s = 80 closed-loop steps of 0.02 s) with
-the weight set ``catalog[action]``. The observation after a step holds the RMS deviations of exactly
-that interval (the authors' environment read them one step before they were written, so their policy
-always saw the normalised mid value; ``tests/rl/test_env.py`` checks ours). Episodes start at a random
-point of a random training track and end when ``|lateral deviation| > max_lat_dev`` (terminated) or
-after ``episode_length`` steps (truncated).
-
-Use :func:`gymnasium.make` with :data:`ENV_ID` or build :class:`WmpcEnv` directly; one controller and
-one plant are built per environment (on the first ``reset``) and reused across resets and tracks
-(the controller's C context is renewed per episode, see :meth:`WmpcEnv._select_track`).
+Use :func:`gymnasium.make` with :data:`ENV_ID` (registered when this module is imported, e.g. by
+``from wmpc_fmi.rl import WmpcEnv``) or build :class:`WmpcEnv` directly; one controller and one plant are
+built per environment (on the first ``reset``) and reused across resets and tracks (the controller's C
+context is renewed per episode, see :meth:`SwitchingLoop._select_track`).
 """
 
 from __future__ import annotations
 
-import logging
-from dataclasses import dataclass
 from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from ..errors import ConfigError
-from ..mpc.catalog import Catalog, expert_catalog
-from ..sim.profile import profile_for
-from ..track import load_track
+from ..mpc.catalog import Catalog
 from .config import EnvOptions
-from .observation import Normalisation, PolicyError, ReferencePreview, observation_bounds, project, raw_observation
-from .reward import mog_reward
+from .observation import observation_bounds
+from .switching import Interval, SwitchingLoop, default_catalog, resolve_catalog
 
-logger = logging.getLogger(__name__)
+__all__ = ["ENV_ID", "Interval", "WmpcEnv", "default_catalog", "resolve_catalog"]
 
-#: gymnasium id (registered on ``import wmpc_fmi.rl``).
+#: gymnasium id (registered on import of this module).
 ENV_ID = "wmpc_fmi/WeightsVaryingNMPC-v0"
 
-_PACKAGE_CATALOG = Path(__file__).resolve().parents[1] / "data" / "catalog_default.json"
 
-
-def default_catalog() -> Catalog:
-    """The project's shipped catalog, else the authors' 26-set catalog from the shared data, else the
-    one-set expert catalog (in that order; the choice is logged)."""
-    if _PACKAGE_CATALOG.is_file():
-        return Catalog.load(_PACKAGE_CATALOG)
-    from ..track import shared_data_dir
-
-    root = shared_data_dir()
-    if root is not None and (root / "reference" / "paper_catalog_F.csv").is_file():
-        logger.info("no shipped catalog at %s; using the authors' paper_catalog_F.csv", _PACKAGE_CATALOG)
-        return Catalog.load(root / "reference" / "paper_catalog_F.csv")
-    logger.warning("no catalog found; using the one-set expert catalog")
-    return expert_catalog()
-
-
-def resolve_catalog(catalog: Catalog | str | Path | None) -> Catalog:
-    """A :class:`Catalog` from a catalog, a file path, or ``None`` (:func:`default_catalog`)."""
-    if catalog is None:
-        return default_catalog()
-    if isinstance(catalog, Catalog):
-        return catalog
-    return Catalog.load(catalog)
-
-
-def _rms(a: np.ndarray) -> float:
-    return float(np.sqrt(np.mean(np.square(a)))) if len(a) else 0.0
-
-
-@dataclass(frozen=True)
-class Interval:
-    """What happened in one environment step (returned as ``info["interval"]``).
-
-    Attributes:
-        track: track name. action: catalog index applied. s_start, s_end: arc length [m] at the first
-        step and at the car's projection after the interval. rms_lat [m], rms_vel [m/s], max_abs_lat [m]:
-        deviations over the interval. reward: the MOG reward. steps: closed-loop steps run (80 unless
-        it stopped early). terminated: the lateral limit was crossed or the state became non-finite.
-    """
-
-    track: str
-    action: int
-    s_start: float
-    s_end: float
-    rms_lat: float
-    rms_vel: float
-    max_abs_lat: float
-    reward: float
-    steps: int
-    terminated: bool
-
-
-class WmpcEnv(gym.Env):
+class WmpcEnv(SwitchingLoop, gym.Env):
     """Weights-varying NMPC environment: Discrete(len(catalog)) actions, Box observations in [-1, 1].
 
     Args:
         options: environment options (tracks, switching time, episode length, observation, reward).
         catalog: the weight-set catalog (a :class:`Catalog`, a file, or ``None`` for
-            :func:`default_catalog`).
+            :func:`~wmpc_fmi.rl.switching.default_catalog`).
         references: already loaded references to use instead of ``options.tracks``.
         render_mode: unused (no rendering); accepted for gymnasium's ``make``.
 
@@ -113,172 +51,17 @@ class WmpcEnv(gym.Env):
 
     def __init__(self, options: EnvOptions | None = None, catalog: Catalog | str | Path | None = None, *,
                  references=None, render_mode: str | None = None):
-        super().__init__()
-        self.options = options or EnvOptions()
-        self.catalog = resolve_catalog(catalog)
-        certified = self.catalog.track_options
-        used = {"usage_lat": self.options.usage_lat, "usage_lon": self.options.usage_lon}
-        if certified and any(abs(certified[k] - used[k]) > 1e-9 for k in certified):
-            logger.warning("env: speed profiles at %s, but the catalog %s was certified at %s; its sets may "
-                           "leave the corridor (docs/rl.md)", used, self.catalog.source or "", certified)
-        self.profile = profile_for(self.catalog, self.options.profile)
-        if references is None:
-            refs = []
-            for name in self.options.tracks:
-                try:
-                    refs.append(load_track(name, usage_lat=self.options.usage_lat, usage_lon=self.options.usage_lon))
-                except (ValueError, OSError) as exc:
-                    raise ConfigError(f"env.tracks: cannot load track {name!r}: {exc}") from exc
-            references = refs
-        self.references = tuple(references)
-        self._previews = tuple(ReferencePreview(r, self.options.observation) for r in self.references)
-        self.action_space = spaces.Discrete(len(self.catalog))
+        SwitchingLoop.__init__(self, options, catalog, references=references)
+        self.action_space = spaces.Discrete(self.n_actions)
         low, high = observation_bounds(self.options.observation)
         self.observation_space = spaces.Box(low, high, dtype=np.float32)
-        self.normalisation = Normalisation.from_options(self.options.observation, self.options.reward)
         self.render_mode = render_mode
-        self._controller = self._plant = None
-        self._loop = None
-        self._track = -1
-        self._s = 0.0
-        self._steps = 0
-        self.last_log = None
 
-    # -- construction of the closed loop (once per env)
-    def _select_track(self, k: int):
-        """Point the closed loop at track ``k`` with a fresh NMPC context.
-
-        The generated library is built (or found in the cache) once per env and the plant is reused.
-        The C context (about 15 ms) is recreated on every reset because ``wmpc_reset`` keeps HPIPM's
-        warm start from the previous episode, which makes the first QPs of an episode depend on the
-        one before (1e-12 differences that fail gymnasium's determinism check).
-        """
-        from ..mpc.rti import RtiController
-        from ..sim import CasadiPlant, ClosedLoop
-
-        theta = self.catalog[self.catalog.default]
-        if self._controller is None:
-            self._controller = RtiController(theta=theta, profile=self.profile)
-            self._plant = CasadiPlant()
-        else:
-            library = self._controller.lib.path
-            self._controller.close()
-            self._controller = RtiController(self._controller.spec, theta=theta, library=library)
-        self._loop = ClosedLoop(self.references[k], self._controller, self._plant)
-        self._track = k
-
-    def _track_index(self, track) -> int:
-        if isinstance(track, (int, np.integer)):
-            if not 0 <= int(track) < len(self.references):
-                raise ConfigError(f"reset(options={{'track': {track}}}): valid 0..{len(self.references) - 1}")
-            return int(track)
-        names = [r.name for r in self.references]
-        if track in names:
-            return names.index(track)
-        raise ConfigError(f"reset(options={{'track': {track!r}}}): not one of {names}")
-
-    # -- gymnasium API
-    def reset(self, *, seed: int | None = None, options: dict | None = None):
-        """Start an episode.
-
-        Args:
-            seed: RNG seed (gymnasium semantics).
-            options: ``{"track": name or index, "start_index": int}`` to fix the start (both optional).
-
-        Returns:
-            ``(observation, info)``; the observation's deviation entries are 0. ``info`` has
-            ``track``, ``start_index`` and ``raw_observation`` (the observation in SI units).
-        """
-        super().reset(seed=seed)
-        opts = options or {}
-        k = self._track_index(opts["track"]) if opts.get("track") is not None else \
-            int(self.np_random.integers(len(self.references)))
-        ref = self.references[k]
-        if opts.get("start_index") is not None:
-            start = int(opts["start_index"]) % ref.n_points
-        elif self.options.random_start:
-            hi = ref.n_points if ref.closed else max(1, ref.n_points - 1 - int(ref.n_points // 4))
-            start = int(self.np_random.integers(hi))
-        else:
-            start = int(self.options.start_index) % ref.n_points
-        self._select_track(k)
-        # an episode starting mid-lap starts on the path's own motion (consistent start); the lap start of
-        # the evaluation keeps the profile's (the paper's standing start from point 0)
-        x0 = self._loop.reset(start, start=None if start == 0 else "consistent")
-        self._s = float(ref.s[start])
-        self._steps = 0
-        self.last_log = None
-        obs, raw = self._observe(float(x0[3]), 0.0, 0.0)
-        return obs, {"track": ref.name, "start_index": start, "raw_observation": raw}
-
-    def step(self, action):
-        """Drive one switching interval with ``catalog[action]``.
-
-        Returns:
-            ``(observation, reward, terminated, truncated, info)``; ``info["interval"]`` is the
-            :class:`Interval` and ``info["raw_observation"]`` the observation in SI units.
-
-        Raises:
-            PolicyError: ``action`` is not an integer in ``[0, len(catalog))``.
-            RuntimeError: called before ``reset``.
-        """
-        a = self._check_action(action)
-        if self._loop is None:
-            raise RuntimeError("WmpcEnv.step() called before reset()")
-        o = self.options
-        ref = self.references[self._track]
-        log = self._loop.run(o.steps_per_switch, stop=_stop_rule(o.max_lat_dev), theta=self.catalog[a])
-        self.last_log = log
-        rms_lat, rms_vel = _rms(log.lat_dev), _rms(log.vel_dev)
-        x = self._plant.x
-        finite = bool(np.all(np.isfinite(x)) and np.isfinite(rms_lat) and np.isfinite(rms_vel))
-        terminated = bool(log.stopped_early or not finite)
-        self._steps += 1
-        reached_end = (not ref.closed) and len(log.s) < o.steps_per_switch and not terminated
-        truncated = bool(not terminated and (self._steps >= o.episode_length or reached_end))
-        s_start = float(log.s[0]) if len(log.s) else self._s
-        if finite and len(log.s):
-            self._s = project(ref, float(x[0]), float(x[1]), float(log.s[-1]))
-        reward = mog_reward(rms_lat, rms_vel, o.reward)
-        obs, raw = self._observe(float(x[3]) if finite else 0.0, rms_lat, rms_vel)
-        interval = Interval(ref.name, a, s_start, self._s, rms_lat, rms_vel,
-                            float(np.max(np.abs(log.lat_dev))) if len(log.lat_dev) else 0.0, reward,
-                            len(log.s), terminated)
-        return obs, reward, terminated, truncated, {"interval": interval, "raw_observation": raw}
-
-    def close(self):
-        if self._controller is not None:
-            self._controller.close()
-            self._controller = None
-        if self._plant is not None and hasattr(self._plant, "close"):
-            self._plant.close()
-            self._plant = None
-        self._loop = None
-
-    # -- helpers
-    def _check_action(self, action) -> int:
-        a = np.asarray(action)
-        if a.size != 1 or not np.issubdtype(a.dtype, np.integer):
-            raise PolicyError(f"action {action!r}: expected one integer in Discrete({self.action_space.n})")
-        a = int(a.reshape(()))
-        if not 0 <= a < self.action_space.n:
-            raise PolicyError(f"action {a} out of range: the catalog has {self.action_space.n} sets "
-                              f"(valid 0..{self.action_space.n - 1})")
-        return a
-
-    def _observe(self, v: float, rms_lat: float, rms_vel: float) -> tuple[np.ndarray, np.ndarray]:
-        """``(normalised, raw)`` observation; the raw one [SI] is what an exported ONNX policy takes."""
-        v_prev, r_prev = self._previews[self._track].sample(self._s)
-        raw = raw_observation(v, rms_lat, rms_vel, v_prev, r_prev, self.options.reward)
-        return self.normalisation(raw), raw
-
-    @property
-    def reference(self):
-        """The reference of the current episode."""
-        return self.references[self._track] if self._track >= 0 else None
+    def _seeded(self, seed: int | None) -> np.random.Generator:
+        """gymnasium's seeding (``Env.reset(seed=...)``, then ``np_random``)."""
+        gym.Env.reset(self, seed=seed)
+        return self.np_random
 
 
-def _stop_rule(max_lat_dev: float):
-    from ..sim import StopRule
-
-    return StopRule(max_lat_dev=max_lat_dev)
+if ENV_ID not in gym.registry:
+    gym.register(id=ENV_ID, entry_point="wmpc_fmi.rl.env:WmpcEnv")

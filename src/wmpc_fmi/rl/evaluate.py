@@ -27,11 +27,11 @@ from ..sim.metrics import deviation_metrics
 from ..track import load_track
 from ..vehicle import SIM_DT
 from .config import EnvOptions, _plain, run_config
-from .env import WmpcEnv, resolve_catalog
 from .observation import PolicyError
 from .pareto import dominated_by, exclusive_hypervolume, hypervolume_2d, pareto_mask
 from .policy import ConstantPolicy, SB3Policy, check_action_count, load_policy
 from .reward import mog_reward
+from .switching import SwitchingLoop, resolve_catalog
 
 logger = logging.getLogger(__name__)
 
@@ -58,8 +58,11 @@ class RunTrace:
     distance: float
 
 
-def drive(env: WmpcEnv, policy, *, name: str, kind: str, duration: float, start_index: int = 0) -> RunTrace:
+def drive(env: SwitchingLoop, policy, *, name: str, kind: str, duration: float, start_index: int = 0) -> RunTrace:
     """Run ``policy`` on ``env``'s first track for ``duration`` seconds from ``start_index``.
+
+    ``env`` is a :class:`~wmpc_fmi.rl.switching.SwitchingLoop` (a :class:`~wmpc_fmi.rl.env.WmpcEnv` or
+    the plain loop, which needs no gymnasium).
 
     A policy with ``raw_input = True`` (ONNX) gets the SI observation, the others the normalised one.
     """
@@ -102,8 +105,9 @@ def summarize_run(tr: RunTrace, reward_options=None) -> dict:
     return d
 
 
-def untrained_policy(trained: SB3Policy, env: WmpcEnv, seed: int = 0) -> SB3Policy:
-    """A PPO policy with the trained one's architecture and a random initial network (``seed``)."""
+def untrained_policy(trained: SB3Policy, env, seed: int = 0) -> SB3Policy:
+    """A PPO policy with the trained one's architecture and a random initial network (``seed``) on the
+    :class:`~wmpc_fmi.rl.env.WmpcEnv` ``env``."""
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import DummyVecEnv
 
@@ -135,7 +139,7 @@ def evaluate(policy_path: str | Path | Mapping[str, str | Path], *, catalog: Cat
         policy_path: trained policy (``.zip`` from training or ``.onnx``), or ``{name: path}`` to compare
             several trained policies against one set of nominal runs (the first one's network gives the
             untrained policy's architecture).
-        catalog: the catalog the policies index (``None``: :func:`~wmpc_fmi.rl.env.default_catalog`).
+        catalog: the catalog the policies index (``None``: :func:`~wmpc_fmi.rl.switching.default_catalog`).
         track: evaluation track (built-in name, file or shared-data name).
         out_dir: output folder.
         duration: lap duration [s] (paper: 110 s = 5500 steps).
@@ -154,6 +158,11 @@ def evaluate(policy_path: str | Path | Mapping[str, str | Path], *, catalog: Cat
         PolicyError: a policy's action count differs from the catalog, or a policy name is reserved.
         ConfigError: the track cannot be loaded.
     """
+    from ..common.extras import require_extra
+
+    require_extra("rl", "the RL evaluation")
+    from .env import WmpcEnv
+
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     cat = resolve_catalog(catalog)
