@@ -111,9 +111,8 @@ def test_wheel_and_sdist_carry_what_runs(install):
     wheel = set(zipfile.ZipFile(install.wheel).namelist())
     for f in _tracked("fmus", "controller_export"):
         assert f"wmpc_fmi/_resources/{f}" in wheel, f"{f} is not in the wheel"
-    for f in _tracked("src/wmpc_fmi/data"):
-        if not f.endswith(".py"):
-            assert f.removeprefix("src/") in wheel, f"{f} is not in the wheel"
+    for f in _tracked("src/wmpc_fmi"):  # every file of the package: modules, data, C of the in-process loop
+        assert f.removeprefix("src/") in wheel, f"{f} is not in the wheel"
     assert not [n for n in wheel if n.endswith((".so", ".o", ".pyc"))]
     assert all(n.startswith(("wmpc_fmi/", "wmpc_fmi-")) for n in wheel)
     with tarfile.open(install.sdist) as tar:

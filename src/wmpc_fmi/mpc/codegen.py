@@ -10,6 +10,7 @@ from __future__ import annotations
 import logging
 import shutil
 import tempfile
+from importlib import resources
 from pathlib import Path
 
 import casadi as ca
@@ -30,7 +31,7 @@ log = logging.getLogger(__name__)
 
 DRIVER_SOURCES = ("wmpc_rti.c", "wmpc_rti.h")
 #: the closed loop in C (wmpc_fmi.sim.cloop), compiled into the in-process library only
-LOOP_DIR = Path(__file__).resolve().parents[1] / "sim"
+LOOP_DIR = Path(str(resources.files("wmpc_fmi").joinpath("sim")))
 LOOP_SOURCES = ("wmpc_loop.c", "wmpc_loop.h")
 LIB_NAME = "libwmpc_rti.so"
 A_SAFE_STOP = -3.0  # deceleration of the documented safe stop [m/s^2]
