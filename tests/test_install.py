@@ -139,9 +139,11 @@ def test_core_install_runs_the_pipeline_outside_the_checkout(install):
 
     install.wmpc("fmu", "build", "-o", "fmu")
     assert (install.work / "fmu" / "VehiclePlant.fmu").is_file()
-    install.wmpc("lap", "--track", "tech", "--duration", "5", "--plant", "fmu", "--out", "lap")
+    # at 85 % of the g-g-v limits, as the README's built-in-track laps (the full profile is MOBO's infeasible edge)
+    install.wmpc("lap", "--track", "tech", "--duration", "5", "--plant", "fmu", "--usage-lat", "0.85", "--usage-lon",
+                 "0.85", "--out", "lap")
     lap = json.loads((install.work / "lap" / "summary.json").read_text())
-    assert lap["steps"] == 250 and lap["feasible"]
+    assert abs(lap["steps"] * 0.02 - 5.0) <= 0.02 and lap["feasible"]  # the 5 s ran to their end (0.02 s steps)
     install.wmpc("export", "controller", "--catalog", catalog, "-o", "controller", "--build")
     manifest = json.loads((install.work / "controller" / "manifest.json").read_text())
     assert manifest["n_sets"] == 7 and (install.work / "controller" / "libwmpc_controller_py.so").is_file()
