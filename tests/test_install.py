@@ -2,9 +2,10 @@
 wheel installed with only the core into a fresh venv, the pipeline run from a folder outside the checkout with
 its own build cache; then the same venv with ``[all]`` for a short MOBO run and an RL smoke training.
 
-About 2-3 minutes on 2 cores, most of it pip (from its cache; ``torch==2.13.0`` first, as the Makefile does, so
-the CPU build on disk is the one used). ``WMPC_INSTALL_TEST=0`` skips it; it skips by itself where no package
-registry answers.
+Measured on the shared 2-core machine (load average 3-5): 3.5-5.3 min wall, about 2 min of CPU, most of it pip
+(from its cache; ``torch==2.13.0`` first, as the Makefile does, so the CPU build on disk is the one used):
+``pytest -m install tests/test_install.py --durations=4``. ``WMPC_INSTALL_TEST=0`` skips it; it skips by
+itself where no package registry answers.
 """
 
 from __future__ import annotations
@@ -79,7 +80,7 @@ class Install:
 
 
 @pytest.fixture(scope="module")
-def install(tmp_path_factory) -> Install:
+def install(tmp_path_factory):
     if os.environ.get("WMPC_INSTALL_TEST") == "0":
         pytest.skip("WMPC_INSTALL_TEST=0")
     if not (ROOT / "setup.py").is_file():
@@ -104,7 +105,8 @@ def install(tmp_path_factory) -> Install:
            if not k.startswith(("WMPC_", "PYTHON", "VIRTUAL_ENV")) and k != "SMOKE_TEST"}
     env.update(PATH=f"{venv / 'bin'}{os.pathsep}{env.get('PATH', '')}", WMPC_CACHE_DIR=str(base / "cache"),
                MPLBACKEND="Agg", PIP_DISABLE_PIP_VERSION_CHECK="1")
-    return Install(wheel, sdist, venv, work, base / "cache", env)
+    yield Install(wheel, sdist, venv, work, base / "cache", env)
+    shutil.rmtree(venv, ignore_errors=True)  # 2 GB with [all]; the work folder stays for a look
 
 
 def test_wheel_and_sdist_carry_what_runs(install):
