@@ -37,7 +37,7 @@ bench: $(STAMP)
 	$(BIN)/python -m wmpc_fmi.bench --out docs/bench
 
 clean:
-	rm -rf out build .pytest_cache
+	rm -rf out build dist .pytest_cache
 
 fmu: $(STAMP)
 	$(BIN)/wmpc fmu build -o build/fmu
