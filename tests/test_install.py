@@ -2,9 +2,9 @@
 wheel installed with only the core into a fresh venv, the pipeline run from a folder outside the checkout with
 its own build cache; then the same venv with ``[all]`` for a short MOBO run and an RL smoke training.
 
-Measured on the shared 2-core machine (load average 3-5): 3.5-5.3 min wall, about 2 min of CPU, most of it pip
-(from its cache; ``torch==2.13.0`` first, as the Makefile does, so the CPU build on disk is the one used):
-``pytest -m install tests/test_install.py --durations=4``. ``WMPC_INSTALL_TEST=0`` skips it; it skips by
+Measured on the shared 2-core machine (``pytest -m install tests/test_install.py --durations=4``): 1.9 min wall
+when it is calm, 3.5-5.3 min under a load average of 3-5 (about 2 min of CPU either way), most of it pip from
+its cache (``torch==2.13.0`` first, as the Makefile does, so the CPU build on disk is the one used). ``WMPC_INSTALL_TEST=0`` skips it; it skips by
 itself where no package registry answers.
 """
 
