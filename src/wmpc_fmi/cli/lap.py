@@ -38,9 +38,9 @@ def register(sub) -> None:
                    help="corridor [m]: a lap whose |lateral deviation| exceeds it exits 1 (default 2.0, the paper's)")
     p.add_argument("--solver", choices=("rti", "reference"), default="rti",
                    help="generated C RTI, or the converged CasADi/Ipopt reference")
-    p.add_argument("--profile", choices=("paper", "ideal"), default="paper",
-                   help="closed-loop conditions (default: paper, the authors' loop; ideal: exact state, "
-                        "a + dt jerk, time-resampled window; docs/nmpc.md)")
+    p.add_argument("--profile", choices=("paper", "ideal"), default=None,
+                   help="closed-loop conditions (default: the one --catalog was made under, else paper, the "
+                        "authors' loop; ideal: exact state, a + dt jerk, time-resampled window; docs/nmpc.md)")
     p.add_argument("--plant", choices=("casadi", "fmu"), default="casadi",
                    help="in-process plant or the project's plant FMU stepped by fmpy")
     p.add_argument("--plant-fmu", help="your own FMI 2.0 co-simulation plant FMU (needs --plant-map)")
@@ -94,6 +94,11 @@ def _theta(args):
     if args.catalog:
         cat = Catalog.load(args.catalog)
         k = cat.default if args.set is None else args.set
+        if args.profile is None:
+            from ..sim.profile import profile_for
+
+            args.profile = profile_for(cat).name  # a catalog is safe under the loop it was made under
+            args.profile_from_catalog = True
         return cat[k], {"catalog": str(args.catalog), "set": k, "catalog_hash": cat.content_hash}, cat.track_options
     if args.set is not None:
         raise ConfigError("--set needs --catalog")
@@ -108,6 +113,8 @@ def run(args) -> int:
 
     _check_args(args)
     theta, origin, track_opts = _theta(args)
+    if args.profile is None:
+        args.profile = "paper"
     from_catalog = bool(track_opts) and all(getattr(args, k) is None for k in track_opts)
     for key in ("usage_lat", "usage_lon"):
         if getattr(args, key) is not None:
@@ -148,7 +155,8 @@ def run(args) -> int:
     if args.plot:
         plot_lap(log, ref, out / "lap.png", title=f"{ref.name}: {args.solver} NMPC ({args.profile} loop), {where}")
     weights = "expert set (default) " + _expert_text() if origin.get("theta") == "expert" else where
-    loop = f"{args.profile} loop" + (" (default)" if args.profile == "paper" else "")
+    loop = f"{args.profile} loop" + (" (as the catalog was made)" if getattr(args, "profile_from_catalog", False)
+                                     else " (default)" if args.profile == "paper" else "")
     print(f"{ref.name}: {weights}; {loop}; speed profile {_profile_text(track_opts, from_catalog, defaulted)}; start point "
           f"{args.start_index}, {args.duration:g} s, {args.solver}, plant {plant_name}")
     print(f"{ref.name} ({args.profile} loop): rms_lat {summary['rms_lat_m']:.3f} m, max |lat| {summary['max_abs_lat_m']:.3f} m, "
