@@ -655,7 +655,7 @@ static void cold_plan(wmpc_ctx *c, const double x0[NX]) {
         xk[1] = c->yref[k * NY + 1];
         xk[2] = c->yref[k * NY + 2];
         xk[3] = c->yref[k * NY + 3];
-        /* v_lat, yaw rate, steering and acceleration as measured: a start mid-curve is on its own motion */
+        xk[4] = 0.0; xk[5] = 0.0;
     }
     memcpy(c->xbar, x0, NX * sizeof(double));
     memset(c->ubar, 0, sizeof(c->ubar));

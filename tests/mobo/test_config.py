@@ -95,7 +95,7 @@ def test_evaluation_profile_start_and_run_in_are_checked():
     from wmpc_fmi.errors import ConfigError
     from wmpc_fmi.mobo.evaluate import EvalSettings
 
-    assert EvalSettings().profile == "paper" and EvalSettings().start == "consistent"
+    assert EvalSettings().profile == "paper" and EvalSettings().start is None  # the profile's start
     with pytest.raises(ConfigError, match="unknown loop profile 'fast'"):
         EvalSettings(profile="fast")
     with pytest.raises(ConfigError, match="evaluation.start='standing'"):

@@ -98,9 +98,7 @@ def _lap_worker(track: str, track_options: tuple, duration, limits: tuple, rows:
     for theta in rows:
         ctrl = RtiController(theta=theta, library=_PLANT[("library", prof.name)], profile=prof)
         try:
-            # from the start line as the profile starts a lap; from the spread starts on the path's motion
             log = run_lap(ref, ctrl, _PLANT["plant"], duration=T, start_index=start_index(ref, *start),
-                          start=None if start[0] == 0 else "consistent",
                           stop=StopRule(max_lat_dev=limits[0], max_gg_ratio=limits[1]))
         finally:
             ctrl.close()

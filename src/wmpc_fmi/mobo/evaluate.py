@@ -58,9 +58,10 @@ class EvalSettings:
         run_in_s: seconds of reference time driven before each segment, unscored: the car is placed that far
             ahead of the segment (with ``start``) and reaches the segment on its own motion, past the start
             transient of a cold NMPC (0: placed at the segment's start).
-        start: how the car is placed at a segment's start (:func:`wmpc_fmi.sim.lap.start_state`): default
-            ``consistent`` (a = a_ref, delta from the path curvature, yaw rate v kappa: a segment starts
-            mid-lap, where the paper's standing-yaw-rate start of a lap would be a transient of its own).
+        start: how the car is placed at a segment's start (:func:`wmpc_fmi.sim.lap.start_state`); ``None``: the
+            profile's. Measured under the paper loop, the profile's standing start (yaw rate, steering and a
+            zero) leaves fewer starts than ``consistent`` (a = a_ref, delta from the curvature, yaw rate v
+            kappa): 9 against 15 of 234 spread starts on the 26 racetrack-database lines (docs/mobo.md).
     """
 
     tracks: tuple = ("tech", "flow")
@@ -72,7 +73,7 @@ class EvalSettings:
     chunk_steps: int = 25
     stop_on_infeasible: bool = True
     profile: str = "paper"
-    start: str = "consistent"
+    start: str | None = None
     run_in_s: float = 0.0
 
     def __post_init__(self):
@@ -81,7 +82,7 @@ class EvalSettings:
         get_profile(self.profile)  # a clear error for an unknown name
         if not (isinstance(self.run_in_s, (int, float)) and 0 <= self.run_in_s < 60):
             raise ConfigError(f"evaluation.run_in_s={self.run_in_s!r}; valid: seconds in [0, 60)")
-        if self.start not in CHOICES["start"]:
+        if self.start is not None and self.start not in CHOICES["start"]:
             raise ConfigError(f"evaluation.start={self.start!r}; valid: {', '.join(CHOICES['start'])}")
         if not self.tracks:
             raise ConfigError("evaluation.tracks: at least one training track is needed")

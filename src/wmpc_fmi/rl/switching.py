@@ -192,9 +192,9 @@ class SwitchingLoop:
         else:
             start = int(self.options.start_index) % ref.n_points
         self._select_track(k)
-        # an episode starting mid-lap starts on the path's own motion (consistent start); the lap start of
-        # the evaluation keeps the profile's (the paper's standing start from point 0)
-        x0 = self._loop.reset(start, start=None if start == 0 else "consistent")
+        # the profile's start also mid-lap: under the paper loop its standing start leaves fewer starts than
+        # the 'consistent' one (docs/mobo.md, the racetrack-database start matrix)
+        x0 = self._loop.reset(start)
         self._s = float(ref.s[start])
         self._steps = 0
         self.last_log = None
