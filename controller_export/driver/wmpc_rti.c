@@ -77,6 +77,7 @@ struct wmpc_ctx {
     double cp_dist;      /* distance driven since it was made [m] */
     double v_last, delta_last; /* last finite measured speed and steering angle */
     int stop_requested;
+    int stop_blind; /* the latched safe stop must not trust x0's pose */
     /* weights and closed-loop options */
     double theta[WMPC_NTHETA];
     wmpc_options opt;
@@ -401,6 +402,7 @@ void wmpc_reset(wmpc_ctx *c) {
     c->v_last = 0.0;
     c->delta_last = 0.0;
     c->stop_requested = 0;
+    c->stop_blind = 0;
     hpipm_setup(c);
 }
 
@@ -823,13 +825,28 @@ static void command_from_plan(const wmpc_ctx *c, double a0, double cmd[2]) {
     cmd[1] = clampd(plan_at(c, 1, 1, pos), -WMPC_DELTA_DOT_MAX, WMPC_DELTA_DOT_MAX);
 }
 
-/* the safe stop: braking at the jerk limit to WMPC_A_SAFE_STOP, steering along the last converged plan's path
- * by the distance driven since it was made (the car is slower than planned: the kinematic steering angle of
- * the plan's curvature there), then held */
-static void safe_stop_command(const wmpc_ctx *c, double a0, double cmd[2]) {
+/* the safe stop: braking at the jerk limit to WMPC_A_SAFE_STOP; steering for the reference where the pose is
+ * known, else along the last converged plan's path by the distance dead-reckoned since it was made (at the
+ * car's lower speed), then held */
+static void safe_stop_command(const wmpc_ctx *c, const double *x0, int window_ok, double a0, double cmd[2]) {
     double a = fmax(a0 + WMPC_JERK_MIN * WMPC_SIM_DT, WMPC_A_SAFE_STOP);
     cmd[0] = fmin(a, fmax(a0, WMPC_A_SAFE_STOP));
     cmd[1] = 0.0;
+    if (window_ok) {
+        /* the pose is known: steer for the reference itself (pure pursuit on this step's window, look-ahead
+         * 1 s of the car's speed within 4..25 m) - the last plan covers only its 3 s, not the stop */
+        double ld = fmin(fmax(x0[3] * 1.0, 4.0), 25.0), tx = c->yref[N * NY], ty = c->yref[N * NY + 1];
+        for (int k = 0; k <= N; k++) {
+            double dx = c->yref[k * NY] - x0[0], dy = c->yref[k * NY + 1] - x0[1];
+            if (dx * dx + dy * dy >= ld * ld) { tx = c->yref[k * NY]; ty = c->yref[k * NY + 1]; break; }
+        }
+        double dx = tx - x0[0], dy = ty - x0[1], dist = fmax(sqrt(dx * dx + dy * dy), 1.0);
+        double alpha = atan2(dy, dx) - x0[2];
+        alpha = atan2(sin(alpha), cos(alpha));
+        double target = clampd(atan(2.0 * WMPC_WHEELBASE * sin(alpha) / dist), -WMPC_DELTA_MAX, WMPC_DELTA_MAX);
+        cmd[1] = clampd((target - x0[6]) / WMPC_SIM_DT, -WMPC_DELTA_DOT_MAX, WMPC_DELTA_DOT_MAX);
+        return;
+    }
     if (!c->have_cp) return;
     double d = c->cp_dist + fmax(c->v_last, 0.0) * WMPC_SIM_DT; /* where the car will be after this period */
     if (d >= c->cp_s[N]) return;                                  /* past the plan: hold the steering */
@@ -851,10 +868,13 @@ int wmpc_step(wmpc_ctx *c, const double x0[WMPC_NX], double cmd[2], wmpc_info *i
     memset(&info, 0, sizeof(info));
     int status = WMPC_OK;
     if (!c) return WMPC_BAD_ARGUMENT;
+    int window_ok = 0; /* this step's window from this step's (finite) pose */
     if (!x0 || !all_finite(x0, NX)) {
         status = WMPC_NAN_STATE;
     } else if (!c->use_ext_window && wmpc_reference_window(c, x0, c->yref, &info) != WMPC_OK) {
         status = WMPC_NO_REFERENCE;
+    } else {
+        window_ok = !c->use_ext_window;
     }
     if (c->stop_requested) status = WMPC_SAFE_STOP; /* the window above still reports where the car is */
     int shifted = 0, solved = 0; /* solved: a converged QP gave this step's plan */
@@ -891,7 +911,7 @@ int wmpc_step(wmpc_ctx *c, const double x0[WMPC_NX], double cmd[2], wmpc_info *i
         c->cp_dist += fmax(c->v_last, 0.0) * WMPC_SIM_DT;
         if (!c->have_cp || c->fallback_steps > WMPC_MAX_FALLBACK || c->stop_requested) {
             if (c->fallback_steps > WMPC_MAX_FALLBACK || c->stop_requested) status = WMPC_SAFE_STOP;
-            safe_stop_command(c, a0, cmd);
+            safe_stop_command(c, x0, window_ok && !(c->stop_requested && c->stop_blind), a0, cmd);
             goto done;
         }
         command_from_plan(c, a0, cmd);
@@ -909,8 +929,10 @@ done:
     return status;
 }
 
-void wmpc_request_safe_stop(wmpc_ctx *c) {
-    if (c) c->stop_requested = 1;
+void wmpc_request_safe_stop(wmpc_ctx *c, int pose_known) {
+    if (!c) return;
+    c->stop_requested = 1;
+    c->stop_blind = !pose_known;
 }
 
 void wmpc_get_plan(const wmpc_ctx *c, double *x, double *u) {

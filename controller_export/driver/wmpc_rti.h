@@ -108,10 +108,11 @@ void wmpc_reset(wmpc_ctx *ctx);
  * failed QP or non-finite data the command comes from the fallback (see enum wmpc_status). */
 int wmpc_step(wmpc_ctx *ctx, const double x0[WMPC_NX], double cmd[2], wmpc_info *info);
 
-/* Latch the safe stop (e.g. the vehicle state went stale): from the next step on, wmpc_step brakes at the
- * jerk limit to the safe-stop deceleration and steers along the last converged plan by the distance driven
- * (x0's speed, or dead-reckoned when x0 is not finite), then holds the steering. wmpc_reset clears it. */
-void wmpc_request_safe_stop(wmpc_ctx *ctx);
+/* Latch the safe stop: from the next step on, wmpc_step brakes at the jerk limit to the safe-stop
+ * deceleration and steers for the reference from x0's pose (pure pursuit on the window) - or, with
+ * pose_known = 0 (e.g. the vehicle state went stale and x0 is extrapolated) or a non-finite x0, along the
+ * last converged plan by the distance driven, then holds the steering. wmpc_reset clears it. */
+void wmpc_request_safe_stop(wmpc_ctx *ctx, int pose_known);
 
 /* Predicted plan of the last step: x (N+1) x NX, u N x NU (row-major). */
 void wmpc_get_plan(const wmpc_ctx *ctx, double *x, double *u);

@@ -215,22 +215,25 @@ def test_max_iter_iterate_never_drives():
 
 
 @pytest.mark.parametrize("profile", ["paper", "ideal"])
-def test_requested_safe_stop_follows_the_plan_into_the_curve(profile):
-    """The latched safe stop brakes to standstill and steers along the last converged plan by distance (at
-    the car's lower speed), so a stop requested just before a curve ends near the path, not off it."""
+@pytest.mark.parametrize("where, lead, settle, pose_known, bound", [
+    ("top speed", 150, 150, True, 1.0), ("curve entry", 20, 150, True, 1.0), ("mid-corner", -60, 150, True, 1.0),
+    ("curve entry, pose unknown", 20, 50, False, 2.0)])
+def test_requested_safe_stop_ends_on_the_path(profile, where, lead, settle, pose_known, bound):
+    """The latched safe stop brakes to standstill; with the pose known it steers for the reference (pure
+    pursuit on the window), without it along the last converged plan by distance, then holds."""
     ref = load_track("oval", usage_lat=0.9, usage_lon=0.9)
     i_curve = int(np.flatnonzero(np.abs(ref.kappa) > 0.005)[0])
     with RtiController(theta=THETA_EXPERT, profile=profile) as c:
         loop = ClosedLoop(ref, c, CasadiPlant())
-        loop.reset(i_curve - 20)
-        loop.run(50)
-        c.request_safe_stop()
-        log = loop.run(700)
+        loop.reset(i_curve - lead - 4 * settle if pose_known else i_curve - lead)
+        loop.run(settle)
+        c.request_safe_stop(pose_known=pose_known)
+        log = loop.run(900)
         assert np.all(log.status == StepStatus.SAFE_STOP)
         stopped = np.flatnonzero(log.x[:, 3] < 0.1)
         assert len(stopped), "the car did not stop"
         k = int(stopped[0])
         assert np.all(np.diff(log.x[: k + 1, 3]) <= 1e-9)  # braking all the way
-        assert abs(log.lat_dev[k]) < 2.0
+        assert np.max(np.abs(log.lat_dev[: k + 1])) < bound, where
         loop.reset(0)  # resets the controller, which clears the latch
         assert np.all(loop.run(5).status == StepStatus.OK)

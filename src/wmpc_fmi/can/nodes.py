@@ -389,7 +389,9 @@ class ControllerNode(Node):
                 log.warning("cycle %d: vehicle state stale for %d cycles (bound %d); safe stop", k,
                             self.stale_cycles, self.stale_max)
                 if hasattr(self.ctrl, "request_safe_stop"):
-                    self.ctrl.request_safe_stop()  # the driver's: brakes and steers along its last plan
+                    # the driver's safe stop; the pose is only extrapolated from here on, so it steers along its
+                    # last plan by the distance driven, not for the reference from that pose (docs/sil.md)
+                    self.ctrl.request_safe_stop(pose_known=False)
             if self.stale_cycles > 0:
                 self.extrapolated += 1
             x8 = np.append(self.xhat, self.a_seen)

@@ -379,7 +379,7 @@ class ControllerLibrary:
         "wmpc_controller_create": (C.c_void_p, []),
         "wmpc_controller_free": (None, [C.c_void_p]),
         "wmpc_controller_reset": (None, [C.c_void_p]),
-        "wmpc_request_safe_stop": (None, [C.c_void_p]),
+        "wmpc_request_safe_stop": (None, [C.c_void_p, C.c_int]),
         "wmpc_controller_set_reference": (C.c_int, [C.c_void_p, C.c_int, _dp, _dp, _dp, _dp, _dp, C.c_double,
                                                     C.c_int]),
         "wmpc_controller_set_window": (C.c_int, [C.c_void_p, _dp]),
@@ -501,9 +501,9 @@ class ExportedController(Controller):
     def _reset(self) -> None:
         self.lib.wmpc_controller_reset(self._ctx)
 
-    def request_safe_stop(self) -> None:
+    def request_safe_stop(self, pose_known: bool = True) -> None:
         """Latch the driver's safe stop (``wmpc_request_safe_stop`` on ``wmpc_controller_rti``); reset clears it."""
-        self.lib.wmpc_request_safe_stop(self.lib.wmpc_controller_rti(self._ctx))
+        self.lib.wmpc_request_safe_stop(self.lib.wmpc_controller_rti(self._ctx), int(pose_known))
 
     # -- hot path
     def _step(self, x):

@@ -56,7 +56,7 @@ class RtiLibrary:
         "wmpc_get_plan": (None, [C.c_void_p, _dp, _dp]),
         "wmpc_set_options": (C.c_int, [C.c_void_p, C.POINTER(WmpcOptions)]),
         "wmpc_ocp_digest": (C.c_char_p, []),
-        "wmpc_request_safe_stop": (None, [C.c_void_p]),
+        "wmpc_request_safe_stop": (None, [C.c_void_p, C.c_int]),
         "wmpc_get_options": (None, [C.c_void_p, C.POINTER(WmpcOptions)]),
     }
 
@@ -130,9 +130,10 @@ class RtiController(Controller):
         return StepRecord(self._cmd.copy(), StepStatus(st), i.qp_iter, i.solve_ms, i.s, i.lat_dev, i.vel_dev,
                           i.v_ref, bool(i.ref_end), i.near_index)
 
-    def request_safe_stop(self) -> None:
-        """Latch the safe stop (see ``wmpc_request_safe_stop``); :meth:`reset` clears it."""
-        self.lib.wmpc_request_safe_stop(self._ctx)
+    def request_safe_stop(self, pose_known: bool = True) -> None:
+        """Latch the safe stop (see ``wmpc_request_safe_stop``): steering for the reference from the measured
+        pose, or with ``pose_known=False`` along the last plan by distance; :meth:`reset` clears it."""
+        self.lib.wmpc_request_safe_stop(self._ctx, int(pose_known))
 
     def reference_window(self, x) -> np.ndarray:
         """The ``(N+1, 4)`` window [x, y, psi, v] the solver would track from state ``x``."""
