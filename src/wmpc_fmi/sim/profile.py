@@ -249,12 +249,6 @@ class MovingAverageEstimator:
             out[j] = s / k
         return out
 
-    def state(self) -> tuple[np.ndarray, int]:
-        """Snapshot (buffer copy, sample count) for :meth:`restore`."""
-        return self._buf.copy(), self._n
-
-    def restore(self, snap) -> None:
-        self._buf[:], self._n = snap[0], snap[1]
 
 
 def profile_of_spec(spec) -> LoopProfile:
