@@ -8,6 +8,7 @@ tracks: [monteblanco, modena]
 evaluation:
   max_lat_dev: 2.0
   max_gg_ratio: 1.02
+  segmentation: paper   # the authors' 10 overlapping segments a lap (track.segments.paper_segments)
 bounds:
   q_xy: [1, 30]
   q_psi: [0, 5]

@@ -8,7 +8,8 @@ Schema (every key optional except ``tracks``; unknown keys are errors)::
     track_options: {usage_lat: 0.85, usage_lon: 0.85}   # speed profile of tracks without speed
     bounds: {q_xy: [1, 30], ...}                          # search box, inside THETA_BOUNDS
     evaluation: {max_lat_dev: 2.0, max_gg_ratio: 1.02, max_segments_per_group: null,
-                 max_segment_length: null, time_margin: 1.6, chunk_steps: 25, stop_on_infeasible: true}
+                 max_segment_length: null, time_margin: 1.6, chunk_steps: 25, stop_on_infeasible: true,
+                 segmentation: project}
     budget: {n_initial: 50, n_iterations: 400, batch_size: 5}
     strategy: mobo              # or sobol (random-search baseline of the same budget)
     optimizer: {ref_point: {curve: [0.5, 0.75], straight: [0.4, 0.9]}, k: 1.0, epsilon: 0.8, ...}

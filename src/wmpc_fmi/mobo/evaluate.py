@@ -36,6 +36,8 @@ logger = logging.getLogger(__name__)
 GROUPS = ("curve", "straight")
 #: objective names, in column order of ``J``.
 OBJECTIVES = ("J0_max_lat_m", "J1_rms_vel_mps")
+#: how a training track is split into segments (:attr:`EvalSettings.segmentation`).
+SEGMENTATIONS = ("project", "paper")
 
 
 @dataclass(frozen=True)
@@ -75,6 +77,7 @@ class EvalSettings:
     profile: str = "paper"
     start: str | None = None
     run_in_s: float = 0.0
+    segmentation: str = "project"
 
     def __post_init__(self):
         from ..sim.profile import CHOICES, get_profile
@@ -84,6 +87,8 @@ class EvalSettings:
             raise ConfigError(f"evaluation.run_in_s={self.run_in_s!r}; valid: seconds in [0, 60)")
         if self.start is not None and self.start not in CHOICES["start"]:
             raise ConfigError(f"evaluation.start={self.start!r}; valid: {', '.join(CHOICES['start'])}")
+        if self.segmentation not in SEGMENTATIONS:
+            raise ConfigError(f"evaluation.segmentation={self.segmentation!r}; valid: {', '.join(SEGMENTATIONS)}")
         if not self.tracks:
             raise ConfigError("evaluation.tracks: at least one training track is needed")
         object.__setattr__(self, "tracks", tuple(str(t) for t in self.tracks))
@@ -187,11 +192,14 @@ def build_tasks(refs, settings: EvalSettings) -> tuple[SegmentTask, ...]:
     Raises:
         ConfigError: a group ends up with no segment.
     """
-    from ..track.segments import merge_wrap
+    from ..track.segments import merge_wrap, paper_segments
 
     tasks, count = [], {g: 0 for g in GROUPS}
     for k, ref in enumerate(refs):
-        segs = merge_wrap(ref.segments, ref.n_points, ref.length) if ref.closed else ref.segments
+        if settings.segmentation == "paper":
+            segs = paper_segments(ref.s, ref.psi, ref.v, closed=ref.closed, length=ref.length)
+        else:
+            segs = merge_wrap(ref.segments, ref.n_points, ref.length) if ref.closed else ref.segments
         for seg in segs:
             cap = settings.max_segments_per_group
             if cap is not None and count[seg.group] >= int(cap):

@@ -190,3 +190,70 @@ def merge_wrap(segments: tuple[Segment, ...], n: int, length: float) -> tuple[Se
     first, last = segments[0], segments[-1]
     joined = Segment(last.group, last.i_start, n + first.i_end, last.s_start, length + first.s_end)
     return (*segments[1:-1], joined)
+
+
+#: The authors' segmentation (``BO_WMPC/track_segmentation.py`` of bzarr/TUM-CONTROL, facts only): thresholds
+#: on ``|psi[i+1] - psi[i]| / v[i]`` of their 2 m reference grid, points of overlap and of minimum length.
+PAPER_C_ON = 1e-3
+PAPER_C_OFF = 2e-5
+PAPER_OVERLAP = 10
+PAPER_MIN_POINTS = 20
+PAPER_SPACING = 2.0  # [m] spacing of the authors' references, to which their thresholds and counts refer
+
+
+def paper_segments(s: np.ndarray, psi: np.ndarray, v: np.ndarray, *, closed: bool, length: float) -> tuple[Segment, ...]:
+    """The authors' MOBO segments: overlapping runs split at the changes of a hysteresis on heading change.
+
+    The indicator is ``c_i = |psi[i+1] - psi[i]| / v[i]`` (heading change per point over speed, the authors'
+    measure, not a curvature); a point enters the curve group when ``c`` rises above ``1e-3`` and leaves it
+    when it falls below ``2e-5``, starting in the straight group at point 0. Each segment spans from one change
+    to the next, extended by ``10`` points on both sides (so consecutive segments overlap by 20 points and
+    each starts a little before its group begins); spans under 20 points are dropped; on a closed lap the last
+    change joins the first across the start/finish line. Counts and thresholds refer to the authors' 2 m point
+    spacing and are scaled to the median spacing of ``s``.
+
+    Args:
+        s: ``(n,)`` arc length [m].
+        psi: ``(n,)`` heading [rad] (unwrapped or not).
+        v: ``(n,)`` reference speed [m/s], positive.
+        closed: the path is a lap.
+        length: lap length [m] (closed) or path length.
+
+    Returns:
+        Segments in order of their start; indices and arc length may run past the lap's end (``i_end > n``,
+        ``s_end > length``) for the joined segment and for a start moved before point 0 (then shifted by
+        one lap), as in :func:`merge_wrap`. Empty when the path has fewer than two changes.
+    """
+    s, v = np.asarray(s, float), np.asarray(v, float)
+    n = len(s)
+    h = float(np.median(np.diff(s))) if n > 1 else PAPER_SPACING
+    scale = PAPER_SPACING / h  # per-point measure -> per-2 m measure
+    c = np.abs(np.diff(np.unwrap(np.asarray(psi, float)))) * scale / np.maximum(v[:-1], 0.1)
+    state = False
+    ind = np.empty(len(c), bool)
+    for i, val in enumerate(c.tolist()):
+        state = (val > PAPER_C_OFF) if state else (val > PAPER_C_ON)
+        ind[i] = state
+    changes = np.flatnonzero(ind[:-1] != ind[1:])
+    overlap = int(round(PAPER_OVERLAP * scale))
+    min_points = int(round(PAPER_MIN_POINTS * scale))
+    s_ext = np.append(s, length)
+    pairs = list(zip(changes[:-1], changes[1:]))
+    if closed and len(changes) >= 2:
+        pairs.append((changes[-1], changes[0] + n))
+    out = []
+    for a, b in pairs:
+        i0, i1 = int(a) - overlap, int(b) + overlap
+        if i1 - i0 < min_points:
+            continue
+        if closed and i0 < 0:
+            i0, i1 = i0 + n, i1 + n
+        elif not closed:
+            i0, i1 = max(i0, 0), min(i1, n - 1)
+        group = "curve" if c[(int(a) + 1) % len(c)] > PAPER_C_OFF else "straight"
+
+        def arc(i):
+            return float(s_ext[i % n] + (i // n) * length) if closed else float(s_ext[i])
+
+        out.append(Segment(group, i0, i1, arc(i0), arc(i1)))
+    return tuple(out)
