@@ -23,10 +23,15 @@ budget:
   batch_size: 5
 strategy: mobo
 optimizer:
-  ref_point: {curve: [0.5, 0.75], straight: [0.4, 0.9]}   # R0, R1 (the config writes them negated)
+  # The paper's R0 = [0.5, 0.75], R1 = [0.4, 0.9] with J0 scaled to this loop: for the authors' 26 catalog
+  # sets, this evaluation's J0 is 1.98x (curve) and 2.37x (straight) what the authors' MOBO log records for
+  # the same theta, J1 1.03x and 1.00x (docs/mobo.md: their MOBO ran a gentler loop than their own full laps,
+  # whose per-segment maxima match ours). The paper's points would leave the curve front almost empty.
+  ref_point: {curve: [1.0, 0.75], straight: [0.95, 0.9]}
   k: 1.0
   epsilon: 0.8                                            # paper text; its table says 0.9
   refit_every: 5      # re-optimise GP hyper-parameters every 5th proposal of a group (docs/mobo.md, bench)
+  max_train: 300      # each GP trains on at most 300 trials (front layers / recent + random): 4-5 s a batch at any n
 smoke:
   budget: {n_initial: 6, n_iterations: 2, batch_size: 2}
   evaluation: {max_segments_per_group: 1, max_segment_length: 30.0}

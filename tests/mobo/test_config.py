@@ -14,7 +14,9 @@ def test_quick_and_paper_configs_load(monkeypatch):
     assert cfg.evaluation.tracks == ("tech", "flow") and cfg.budget.batch_size == 5
     paper = load_config("training/mobo_paper.yaml")
     assert paper.budget.total == 50 + 400 * 5
-    assert paper.optimizer.ref_point == {"curve": (0.5, 0.75), "straight": (0.4, 0.9)}
+    # the paper's R0, R1 with J0 scaled to this loop (x1.98 curve, x2.37 straight: docs/mobo.md)
+    assert paper.optimizer.ref_point == {"curve": (1.0, 0.75), "straight": (0.95, 0.9)}
+    assert paper.evaluation.segmentation == "paper" and paper.optimizer.max_train == 300
     short = load_config("training/mobo_paper_short.yaml")
     assert short.evaluation.tracks == paper.evaluation.tracks and (short.bounds == paper.bounds).all()
     assert short.budget.total == 40

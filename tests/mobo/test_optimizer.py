@@ -84,3 +84,45 @@ def test_refit_every_reuses_hyperparameters():
     opt.propose(X, J, feas, "curve", 2, seed=3)  # third: refit
     third = opt._obj_state[("curve", 0)]
     assert any(not torch.equal(third[k], first[k]) for k in first if "lengthscale" in k)
+
+
+def test_front_layers_keeps_the_front_first():
+    from wmpc_fmi.mobo.optimizer import front_layers, pareto_mask
+
+    rng = np.random.default_rng(3)
+    J = torch.as_tensor(rng.random((200, 2)))
+    front = torch.nonzero(pareto_mask(J)).reshape(-1)
+    sel = front_layers(J, 40)
+    assert len(sel) == 40 and len(torch.unique(sel)) == 40
+    assert set(front.tolist()) <= set(sel.tolist())
+    # nothing kept is dominated by a point left out of the first layers it was taken from
+    left = torch.as_tensor(sorted(set(range(200)) - set(sel.tolist())))
+    assert pareto_mask(J[left]).sum() > 0  # the rest still has its own front
+    assert torch.equal(front_layers(J[:10], 40), torch.arange(10))
+
+
+def test_recent_and_random_is_seeded_and_keeps_the_latest():
+    from wmpc_fmi.mobo.optimizer import recent_and_random
+
+    a, b = recent_and_random(1000, 300, 7), recent_and_random(1000, 300, 7)
+    assert torch.equal(a, b) and len(a) == 300 and len(torch.unique(a)) == 300
+    assert set(range(850, 1000)) <= set(a.tolist())
+    assert not torch.equal(a, recent_and_random(1000, 300, 8))
+
+
+def test_max_train_caps_the_models(monkeypatch):
+    rng = np.random.default_rng(0)
+    X = rng.random((400, 7))
+    J = np.stack([0.2 + 0.3 * X[:, 0], 0.3 + 0.3 * (1 - X[:, 0]) ** 2], 1)
+    feas = rng.random(400) > 0.2
+    J[~feas] = np.nan
+    opt = MoboOptimizer(OptimizerSettings(max_train=60, **TINY))
+    seen = {}
+    fit_o, fit_f = opt.fit_objectives, opt.fit_feasibility
+    monkeypatch.setattr(opt, "fit_objectives", lambda X, J, *a: seen.setdefault("obj", len(X)) and fit_o(X, J, *a))
+    monkeypatch.setattr(opt, "fit_feasibility", lambda X, f, *a: seen.setdefault("clf", len(X)) and fit_f(X, f, *a))
+    p = opt.propose(X, J, feas, "curve", 2, seed=1)
+    assert p.method == "ehvi" and p.X.shape == (2, 7)
+    assert seen == {"obj": 60, "clf": 60}
+    with pytest.raises(ConfigError, match="max_train"):
+        OptimizerSettings(max_train=5)

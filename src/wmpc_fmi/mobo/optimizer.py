@@ -82,6 +82,12 @@ class OptimizerSettings:
         batch_mode: ``believer`` or ``joint`` (:class:`BatchMode`).
         threads: torch threads of the optimiser process. 1 by default: the evaluation workers keep the
             cores busy, and on this 2-core machine 2 threads under load made a proposal 10x slower.
+        max_train: at most this many trials train each model (``None``: all). An exact GP costs O(n^3) to
+            fit and O(n^2) a prediction, so above a few hundred trials it dominates a proposal (measured: 37 s
+            a batch at 1000 trials against 4 s at 250, docs/mobo.md). The objective models keep the feasible
+            trials of the best non-dominated layers (the front and what lies just behind it, where EHVI
+            decides); the classifier keeps the most recent half of its cap (where the search is now) and
+            a seeded random draw of the older trials for the rest.
     """
 
     ref_point: dict = field(default_factory=lambda: dict(PAPER_REF_POINTS))
@@ -99,6 +105,7 @@ class OptimizerSettings:
     min_feasible: int = 3
     batch_mode: BatchMode = BatchMode.BELIEVER
     threads: int = 1
+    max_train: int | None = None
 
     def __post_init__(self):
         try:
@@ -125,6 +132,8 @@ class OptimizerSettings:
                      "feasibility_samples", "min_feasible", "threads"):
             if int(getattr(self, name)) < 1:
                 raise ConfigError(f"optimizer.{name} must be >= 1, got {getattr(self, name)}")
+        if self.max_train is not None and (isinstance(self.max_train, bool) or int(self.max_train) < 20):
+            raise ConfigError(f"optimizer.max_train must be >= 20 or null, got {self.max_train!r}")
         if not self.k > 0:
             raise ConfigError(f"optimizer.k must be > 0, got {self.k}")
         if not self.epsilon >= 0:
@@ -155,6 +164,37 @@ def pareto_mask(J) -> torch.Tensor:
     from botorch.utils.multi_objective.pareto import is_non_dominated
 
     return is_non_dominated(-torch.as_tensor(J, dtype=DTYPE))
+
+
+def front_layers(J: torch.Tensor, keep: int) -> torch.Tensor:
+    """Indices of the first non-dominated layers of ``J`` ``(n, m)`` (minimise) that hold ``keep`` points.
+
+    Layers are peeled off until ``keep`` are taken; the last layer is cut in the order of the sum of the
+    objectives scaled to [0, 1]. Returns all indices when ``n <= keep``.
+    """
+    n = J.shape[0]
+    if n <= keep:
+        return torch.arange(n)
+    span = (J.max(0).values - J.min(0).values).clamp_min(1e-12)
+    score = ((J - J.min(0).values) / span).sum(-1)
+    left, taken = torch.arange(n), []
+    while len(taken) < keep and len(left):
+        layer = left[pareto_mask(J[left])]
+        room = keep - len(taken)
+        if len(layer) > room:
+            layer = layer[torch.argsort(score[layer])[:room]]
+        taken.extend(layer.tolist())
+        left = left[~torch.isin(left, layer)]
+    return torch.as_tensor(sorted(taken))
+
+
+def recent_and_random(n: int, keep: int, seed: int) -> torch.Tensor:
+    """Indices of the last ``keep // 2`` of ``n`` trials and a seeded random draw of the others (all if ``n <= keep``)."""
+    if n <= keep:
+        return torch.arange(n)
+    recent = torch.arange(n - keep // 2, n)
+    older = torch.randperm(n - keep // 2, generator=torch.Generator().manual_seed(int(seed)))[:keep - keep // 2]
+    return torch.sort(torch.cat([older, recent])).values
 
 
 # ----------------------------------------------------------------------------------------------- models
@@ -403,19 +443,27 @@ class MoboOptimizer:
         torch.manual_seed(int(seed))
         refit = self._n_proposals[group] % st.refit_every == 0
         self._n_proposals[group] += 1
-        # 1. objective models of the active group (feasible trials only)
+        # 1. objective models of the active group (feasible trials only; the front's layers past max_train)
         t0 = time.perf_counter()
-        model = self.fit_objectives(X[ok], J[ok], group, refit)
+        Xo, Jo = X[ok], J[ok]
+        if st.max_train is not None:
+            sel = front_layers(Jo, int(st.max_train))
+            Xo, Jo = Xo[sel], Jo[sel]
+        model = self.fit_objectives(Xo, Jo, group, refit)
         t1 = time.perf_counter()
-        # 2. shared feasibility classifier (all trials)
-        classifier = self.fit_feasibility(X, feas, refit)
+        # 2. shared feasibility classifier (all trials; recent and a random draw past max_train)
+        Xc, fc = X, feas
+        if st.max_train is not None:
+            sel = recent_and_random(len(X), int(st.max_train), seed)
+            Xc, fc = X[sel], feas[sel]
+        classifier = self.fit_feasibility(Xc, fc, refit)
         t2 = time.perf_counter()
         # 3. qLogEHVI on the observed front of the group, weighted by feasibility, q points one at a time
         ref = -torch.as_tensor(st.ref_point[group], dtype=DTYPE)
         g = torch.Generator().manual_seed(int(seed))
         base = torch.randn(st.feasibility_samples, 2, 1, generator=g, dtype=DTYPE)
         bounds = torch.stack([torch.zeros(self.d, dtype=DTYPE), torch.ones(self.d, dtype=DTYPE)])
-        Y = -J[ok]
+        Y = -J[ok]  # the observed front is always the whole feasible set's
 
         def acquisition(model, Y):
             partitioning = FastNondominatedPartitioning(ref_point=ref, Y=Y)
