@@ -31,6 +31,8 @@ optimizer:
   k: 1.0
   epsilon: 0.8                                            # paper text; its table says 0.9
   refit_every: 5      # re-optimise GP hyper-parameters every 5th proposal of a group (docs/mobo.md, bench)
+  warm_start: false   # refits start from the defaults: warm-started from an earlier fit the classifier stayed
+                      # degenerate (a constant class) and the BO batches went 0 of 50 feasible (docs/mobo.md)
   max_train: 300      # each GP trains on at most 300 trials (front layers / recent + random): 4-5 s a batch at any n
 smoke:
   budget: {n_initial: 6, n_iterations: 2, batch_size: 2}

@@ -65,7 +65,45 @@ def match(log: list[dict], theta: np.ndarray, tol: float = 0.051) -> dict | None
     return None
 
 
-def compare(config: str, trials: str, catalog: str) -> dict:
+def full_lap_segment_maxima(log_dir: str | Path, sets=None) -> dict:
+    """Per-group mean of the per-segment max |dev_lat| in the authors' own 110 s Monteblanco laps.
+
+    Reads ``set_KK.npz`` of ``../shared/data/reference/authors_logs_monteblanco`` (their ``dev_lat`` and plant
+    states) and assigns each step to the authors' segments (:func:`~wmpc_fmi.track.segments.paper_segments`)
+    by the reference point nearest the state before the step; this is what their MOBO's J0 would be on
+    Monteblanco if their segment runs drove like their laps.
+
+    Returns:
+        ``{set: {"curve": mean max, "straight": mean max}}``.
+    """
+    from ..track import load_track
+    from ..track.segments import paper_segments
+
+    log_dir = Path(log_dir)
+    ref = load_track("monteblanco")
+    segs = paper_segments(ref.s, ref.psi, ref.v, closed=ref.closed, length=ref.length)
+    P = np.c_[ref.x, ref.y]
+    files = sorted(log_dir.glob("set_*.npz"))
+    if not files:
+        raise ParameterError(f"{log_dir}: no set_KK.npz logs")
+    out = {}
+    for f in files:
+        k = int(f.stem.split("_")[1])
+        if sets is not None and k not in sets:
+            continue
+        d = np.load(f)
+        x, dl = d["plant_x"], d["dev_lat"]
+        near = np.array([int(np.argmin(np.sum((P - x[i, :2]) ** 2, 1))) for i in range(len(dl))])
+        res = {g: [] for g in GROUPS}
+        for seg in segs:
+            m = np.isin(near, np.arange(seg.i_start, seg.i_end) % ref.n_points)
+            if m.any():
+                res[seg.group].append(float(np.max(np.abs(dl[m]))))
+        out[k] = {g: round(float(np.mean(v)), 4) for g, v in res.items()}
+    return out
+
+
+def compare(config: str, trials: str, catalog: str, full_lap_logs: str | None = None) -> dict:
     """Evaluate the catalog's θ under ``config`` and set them against the log (see the module docstring)."""
     from ..mpc.catalog import Catalog
     from .config import load_config
@@ -95,6 +133,15 @@ def compare(config: str, trials: str, catalog: str) -> dict:
             if len(r):
                 ratios[f"{g}_{name}"] = {"median": round(float(np.median(r)), 3), "min": round(float(r.min()), 3),
                                          "max": round(float(r.max()), 3)}
+    laps = full_lap_segment_maxima(full_lap_logs) if full_lap_logs else None
+    if laps:
+        for r in rows:
+            r["theirs_full_lap_monteblanco"] = laps.get(r["set"])
+        for g in GROUPS:
+            q = [laps[r["set"]][g] / r["theirs"][g][0] for r in found if r["set"] in laps and r["theirs"][g][0] > 0]
+            if q:
+                ratios[f"{g}_J0_their_laps_to_their_mobo"] = {"median": round(float(np.median(q)), 3),
+                                                              "min": round(float(min(q)), 3), "max": round(float(max(q)), 3)}
     return {"config": config, "trials": str(trials), "catalog": str(catalog), "log_trials": len(log),
             "log_feasible": int(sum(r["feasible"] for r in log)), "sets": len(rows), "found_in_log": len(found),
             "feasible_ours": int(sum(r["ours_feasible"] for r in rows)),
@@ -108,12 +155,15 @@ def main(argv=None) -> int:
     ap.add_argument("--config", default="training/mobo_paper.yaml", help="MOBO config whose evaluation is used")
     ap.add_argument("--catalog", default=None,
                     help="θ to compare (default: ../shared/data/reference/paper_catalog_F.csv)")
+    ap.add_argument("--full-lap-logs", default=None,
+                    help="the authors' per-step lap logs (../shared/data/reference/authors_logs_monteblanco): adds "
+                         "their own laps' per-segment maxima")
     ap.add_argument("--out", type=Path, default=Path("docs/bench"))
     args = ap.parse_args(argv)
     catalog = args.catalog or str(Path(__file__).resolve().parents[4] / "shared" / "data" / "reference"
                                   / "paper_catalog_F.csv")
     try:
-        res = compare(args.config, args.trials, catalog)
+        res = compare(args.config, args.trials, catalog, args.full_lap_logs)
     except ParameterError as exc:
         print(f"error: {exc}")
         return 2
