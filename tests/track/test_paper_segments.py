@@ -60,3 +60,12 @@ def test_paper_segments_match_the_authors(tumcontrol, name, spans):
     segs = paper_segments(ref.s, ref.psi, ref.v, closed=ref.closed, length=ref.length)
     assert [(g.i_start, g.i_end) for g in segs] == spans
     assert [g.group for g in segs] == ["curve", "straight"] * 5
+
+
+def test_paper_groups_per_point():
+    from wmpc_fmi.track.segments import paper_groups
+
+    s, psi, v, length = _lap()
+    g = paper_groups(s, psi, v)
+    assert g.shape == s.shape and g.dtype == np.int8
+    assert g[:49].sum() == 0 and g[49:109].all() and not g[120:190].any()

@@ -33,14 +33,18 @@ def _synthetic(n: int, seed: int = 0):
     return X, J, feas
 
 
-def optimiser_cost(n: int, mode: str = "believer", q: int = 5) -> dict:
+def optimiser_cost(n: int, mode: str = "believer", q: int = 5, settings=None) -> dict:
     """Seconds per phase of proposals of ``q`` points on ``n`` synthetic trials: ``cold`` (first fit),
-    ``warm`` (hyper-parameters re-optimised from the previous fit) and ``reuse`` (the previous
-    hyper-parameters kept, as between refits with ``refit_every > 1``)."""
+    ``warm`` (hyper-parameters re-optimised, from the previous fit if ``settings.warm_start``) and ``reuse``
+    (the previous hyper-parameters kept, as between refits with ``refit_every > 1``). ``settings``: the
+    :class:`OptimizerSettings` to time (default: the stock defaults)."""
+    import dataclasses
+
     from .optimizer import MoboOptimizer, OptimizerSettings
 
     X, J, feas = _synthetic(n)
-    opt = MoboOptimizer(OptimizerSettings(batch_mode=mode, refit_every=2))
+    base = settings if settings is not None else OptimizerSettings()
+    opt = MoboOptimizer(dataclasses.replace(base, batch_mode=mode, refit_every=2))
     out = {}
     # refit_every=2: proposals 0 and 2 of the group refit, proposal 1 reuses
     for label, seed in (("cold", 1), ("reuse", 2), ("warm", 3)):
@@ -80,7 +84,8 @@ def evaluation_cost(config: str, n_theta: int = 3) -> dict:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=Path("docs/bench"))
-    ap.add_argument("--sizes", type=int, nargs="*", default=[50, 250, 1000], help="trial counts of the optimiser cost")
+    ap.add_argument("--sizes", type=int, nargs="*", default=[50, 250, 500, 1000, 2000],
+                    help="trial counts of the optimiser cost")
     ap.add_argument("--joint-size", type=int, default=50, help="trial count of the stock joint-batch comparison (0: skip)")
     ap.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="evaluation workers of the projection")
     args = ap.parse_args(argv)
@@ -96,15 +101,23 @@ def main(argv=None) -> int:
     except Exception as exc:  # noqa: BLE001 - the shared data may be absent; the bench reports it and goes on
         res["evaluation"]["paper"] = {"error": f"{type(exc).__name__}: {exc}"}
     # 2. optimiser cost per batch of 5
-    res["optimizer"] = {"believer": {str(n): optimiser_cost(n) for n in args.sizes}}
+    from .config import load_config
+
+    paper_cfg = load_config("training/mobo_paper.yaml", smoke=False)
+    res["optimizer"] = {"believer": {str(n): optimiser_cost(n, settings=paper_cfg.optimizer) for n in args.sizes},
+                        "settings": {k: (v.value if hasattr(v, "value") else v)
+                                     for k, v in paper_cfg.optimizer.__dict__.items()}}
+    if 1000 in args.sizes:  # the same without the training-set cap, for the record of what the cap buys
+        import dataclasses
+
+        res["optimizer"]["believer_uncapped"] = {"1000": optimiser_cost(
+            1000, settings=dataclasses.replace(paper_cfg.optimizer, max_train=None))}
     if args.joint_size:
         res["optimizer"]["joint"] = {str(args.joint_size): optimiser_cost(args.joint_size, "joint")}
     # 3. paper budget: 2050 evaluations over the workers, 400 proposals at the mean trial count (about 1050)
     paper = res["evaluation"].get("paper", {})
     ev_s = paper.get("mean_wall_s") or res["evaluation"]["quick"]["mean_wall_s"]
-    from .config import load_config
-
-    refit = load_config("training/mobo_paper.yaml", smoke=False).optimizer.refit_every
+    refit = paper_cfg.optimizer.refit_every
     sizes = sorted(args.sizes)
     cost = [(res["optimizer"]["believer"][str(n)]["warm"]["total"]
              + (refit - 1) * res["optimizer"]["believer"][str(n)]["reuse"]["total"]) / refit for n in sizes]

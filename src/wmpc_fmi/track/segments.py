@@ -201,6 +201,30 @@ PAPER_MIN_POINTS = 20
 PAPER_SPACING = 2.0  # [m] spacing of the authors' references, to which their thresholds and counts refer
 
 
+def _paper_indicator(s, psi, v) -> tuple[float, np.ndarray, np.ndarray]:
+    """``(scale, c, curve)``: the spacing scale, the authors' measure ``c`` ``(n-1,)`` and its hysteresis state."""
+    s, v = np.asarray(s, float), np.asarray(v, float)
+    h = float(np.median(np.diff(s))) if len(s) > 1 else PAPER_SPACING
+    scale = PAPER_SPACING / h  # per-point measure -> per-2 m measure
+    c = np.abs(np.diff(np.unwrap(np.asarray(psi, float)))) * scale / np.maximum(v[:-1], 0.1)
+    state = False
+    ind = np.empty(len(c), bool)
+    for i, val in enumerate(c.tolist()):
+        state = (val > PAPER_C_OFF) if state else (val > PAPER_C_ON)
+        ind[i] = state
+    return scale, c, ind
+
+
+def paper_groups(s: np.ndarray, psi: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """``(n,)`` int8 group of every point by the authors' indicator (1 curve, 0 straight; see :func:`paper_segments`).
+
+    The group of point ``i`` is the hysteresis state of the heading change from ``i`` to ``i + 1`` (the last
+    point repeats the one before it), without the segments' overlap.
+    """
+    _, _, ind = _paper_indicator(s, psi, v)
+    return np.append(ind, ind[-1:]).astype(np.int8)
+
+
 def paper_segments(s: np.ndarray, psi: np.ndarray, v: np.ndarray, *, closed: bool, length: float) -> tuple[Segment, ...]:
     """The authors' MOBO segments: overlapping runs split at the changes of a hysteresis on heading change.
 
@@ -224,16 +248,9 @@ def paper_segments(s: np.ndarray, psi: np.ndarray, v: np.ndarray, *, closed: boo
         ``s_end > length``) for the joined segment and for a start moved before point 0 (then shifted by
         one lap), as in :func:`merge_wrap`. Empty when the path has fewer than two changes.
     """
-    s, v = np.asarray(s, float), np.asarray(v, float)
+    s = np.asarray(s, float)
     n = len(s)
-    h = float(np.median(np.diff(s))) if n > 1 else PAPER_SPACING
-    scale = PAPER_SPACING / h  # per-point measure -> per-2 m measure
-    c = np.abs(np.diff(np.unwrap(np.asarray(psi, float)))) * scale / np.maximum(v[:-1], 0.1)
-    state = False
-    ind = np.empty(len(c), bool)
-    for i, val in enumerate(c.tolist()):
-        state = (val > PAPER_C_OFF) if state else (val > PAPER_C_ON)
-        ind[i] = state
+    scale, c, ind = _paper_indicator(s, psi, v)
     changes = np.flatnonzero(ind[:-1] != ind[1:])
     overlap = int(round(PAPER_OVERLAP * scale))
     min_points = int(round(PAPER_MIN_POINTS * scale))
