@@ -137,3 +137,22 @@ def test_ray_executor_matches_local():
         assert got[k]["J"] == want[k]["J"] and got[k]["feasible"] == want[k]["feasible"]
     with pytest.raises(ConfigError, match="executor 'dask' unknown"):
         make_executor("dask", cfg.evaluation, cfg.track_options)
+
+
+def test_versus_equal_evaluations_and_wall_time():
+    from wmpc_fmi.mobo.run import versus
+
+    def trials(js, dt):
+        return [{"trial": i, "x": [0.5] * 7, "feasible": True, "J": {"curve": list(j), "straight": list(j)},
+                 "t_run": dt * (i + 1), "eval_s": 2 * dt} for i, j in enumerate(js)]
+
+    ref = {"curve": (1.0, 1.0), "straight": (1.0, 1.0)}
+    good = trials([(0.5, 0.5), (0.2, 0.2), (0.1, 0.1)], 1.0)     # improves, 1 s of wall a trial
+    slow = trials([(0.5, 0.5), (0.4, 0.4), (0.3, 0.3)], 2.0)     # 4 s of evaluation a trial on 2 workers: 2 s
+    res = versus(good, slow, ref, at=(1, 2, 3), workers=2)
+    assert [r["n"] for r in res["evaluations"]] == [1, 2, 3]
+    assert res["evaluations"][0]["run"] == res["evaluations"][0]["baseline"]
+    assert res["evaluations"][2]["run"]["curve"] == pytest.approx(0.81)
+    assert res["evaluations"][2]["baseline"]["curve"] == pytest.approx(0.49)
+    # at the run's 1 s the baseline has done none, at 2 s one (2 s on 2 workers), at 3 s still one
+    assert [(r["n_run"], r["n_baseline"]) for r in res["wall"]] == [(1, 0), (2, 1), (3, 1)]

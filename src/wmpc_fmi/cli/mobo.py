@@ -37,6 +37,29 @@ def _plot(args: argparse.Namespace) -> int:
     return 0
 
 
+def _versus(args: argparse.Namespace) -> int:
+    require_extra("mobo", "wmpc mobo versus")
+    import json
+
+    from ..mobo.config import load_config
+    from ..mobo.run import load_trials, versus
+
+    ref = load_config(args.config, smoke=False).optimizer.ref_point
+    res = versus(load_trials(args.run), load_trials(args.baseline), ref, at=tuple(args.at), workers=args.workers)
+    res.update(run=str(args.run), baseline=str(args.baseline), ref_point={g: list(v) for g, v in ref.items()})
+    for row in res["evaluations"]:
+        print(f"{row['n']:5d} evaluations: " + ", ".join(
+            f"{g} {row['run'][g]:.4f} vs {row['baseline'][g]:.4f}" for g in row["run"]))
+    for row in res["wall"]:
+        print(f"{row['t_s']:8.0f} s: run {row['n_run']} / baseline {row['n_baseline']} evaluations: " + ", ".join(
+            f"{g} {row['run'][g]:.4f} vs {row['baseline'][g]:.4f}" for g in row["run"]))
+    if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(json.dumps(res, indent=1))
+        print(f"wrote {args.json}")
+    return 0
+
+
 def register(subparsers) -> None:
     """Add the ``mobo`` command and its sub-commands to the ``wmpc`` parser."""
     p = subparsers.add_parser("mobo", help="constrained multi-objective Bayesian optimisation of the NMPC weights",
@@ -60,3 +83,13 @@ def register(subparsers) -> None:
     plot.add_argument("--catalog", help="catalog JSON whose sets are marked on the fronts")
     plot.add_argument("--baseline", help="a second run folder (e.g. the Sobol baseline) for the history plots")
     plot.set_defaults(func=_plot)
+    vs = sub.add_parser("versus", help="hypervolume of a run against a baseline run at equal evaluations and wall time")
+    vs.add_argument("run", help="run folder")
+    vs.add_argument("baseline", help="baseline run folder (e.g. the Sobol run of the same config)")
+    vs.add_argument("--config", required=True, help="the runs' configuration (its reference points are used)")
+    vs.add_argument("--at", type=int, nargs="+", default=[50, 100, 250, 500, 1000, 1500, 2050],
+                    help="evaluation counts to compare at (default: 50 100 250 500 1000 1500 2050)")
+    vs.add_argument("--workers", type=int, default=2,
+                    help="workers the baseline's evaluation time is spread over for the wall-time rows (default 2)")
+    vs.add_argument("--json", help="also write the table as JSON")
+    vs.set_defaults(func=_versus)

@@ -176,6 +176,39 @@ def hypervolume_history(trials: list[dict], ref_point: dict) -> dict:
     return out
 
 
+def versus(run: list[dict], baseline: list[dict], ref_point: dict, *, at=(50, 100, 250, 500, 1000, 2000),
+           workers: int = 2) -> dict:
+    """Hypervolume per group of two runs at equal evaluations and at equal wall time.
+
+    Equal evaluations: the first ``n`` trials of each (in trial order) for each ``n`` of ``at`` that both
+    reached. Equal wall time: the run's measured time (``t_run``: evaluations and its optimiser) against the
+    baseline's evaluation time spread over ``workers`` processes (the sum of its ``eval_s`` / ``workers``,
+    no optimiser: what a Sobol baseline costs on the run's workers, whatever machine share it had when it ran).
+
+    Returns:
+        ``{"evaluations": [{n, run: {group: hv}, baseline: {group: hv}}], "wall": [{t_s, n_run, n_baseline, ...}]}``.
+    """
+    run = sorted(run, key=lambda r: r["trial"])
+    baseline = sorted(baseline, key=lambda r: r["trial"])
+    out = {"evaluations": [], "wall": [], "workers": int(workers)}
+    for n in at:
+        if n <= min(len(run), len(baseline)):
+            out["evaluations"].append({"n": int(n), "run": hypervolumes(run[:n], ref_point),
+                                       "baseline": hypervolumes(baseline[:n], ref_point)})
+    t_run = np.array([float(r.get("t_run", np.nan)) for r in run])
+    t_base = np.cumsum([float(r.get("eval_s", 0.0)) for r in baseline]) / max(int(workers), 1)
+    for n in at:
+        if n > len(run) or not np.isfinite(t_run[n - 1]):
+            continue
+        t = float(np.nanmax(t_run[:n]))
+        m = int(np.searchsorted(t_base, t, side="right"))
+        if m > len(baseline) or (m == len(baseline) and t_base[-1] < t):
+            continue  # the baseline did not last that long
+        out["wall"].append({"t_s": round(t, 1), "n_run": int(n), "n_baseline": m,
+                            "run": hypervolumes(run[:n], ref_point), "baseline": hypervolumes(baseline[:m], ref_point)})
+    return out
+
+
 # ------------------------------------------------------------------------------------------ the run
 @dataclass(frozen=True)
 class RunResult:
