@@ -78,6 +78,7 @@ struct wmpc_ctx {
     double v_last, delta_last; /* last finite measured speed and steering angle */
     int stop_requested;
     int stop_blind; /* the latched safe stop must not trust x0's pose */
+    int inject_fail; /* controller periods left whose QP is taken as failed (wmpc_inject_qp_failures) */
     /* weights and closed-loop options */
     double theta[WMPC_NTHETA];
     wmpc_options opt;
@@ -403,6 +404,7 @@ void wmpc_reset(wmpc_ctx *c) {
     c->delta_last = 0.0;
     c->stop_requested = 0;
     c->stop_blind = 0;
+    c->inject_fail = 0;
     hpipm_setup(c);
 }
 
@@ -786,6 +788,14 @@ static int sqp_iteration(wmpc_ctx *c, const double x0[NX], wmpc_info *info) {
     return st == 1 ? WMPC_MAX_ITER : WMPC_OK;
 }
 
+/* an injected failure (wmpc_inject_qp_failures): what sqp_iteration leaves behind when HPIPM fails - x0 in
+ * the linearisation point, the plan untouched - without building or solving the QP */
+static int injected_failure(wmpc_ctx *c, const double x0[NX], wmpc_info *info) {
+    memcpy(c->xbar, x0, NX * sizeof(double));
+    info->qp_status = WMPC_QP_STATUS_INJECTED;
+    return WMPC_QP_FAILED;
+}
+
 /* ---------------------------------------------------------------- commands */
 
 static void keep_command_plan(wmpc_ctx *c) {
@@ -877,6 +887,8 @@ int wmpc_step(wmpc_ctx *c, const double x0[WMPC_NX], double cmd[2], wmpc_info *i
         window_ok = !c->use_ext_window;
     }
     if (c->stop_requested) status = WMPC_SAFE_STOP; /* the window above still reports where the car is */
+    const int inject = c->inject_fail > 0; /* this period's QP is taken as failed (test hook) */
+    if (inject) c->inject_fail--;
     int shifted = 0, solved = 0; /* solved: a converged QP gave this step's plan */
     if (status == WMPC_OK) {
         int iters = 1;
@@ -888,7 +900,7 @@ int wmpc_step(wmpc_ctx *c, const double x0[WMPC_NX], double cmd[2], wmpc_info *i
             shifted = 1;
         }
         for (int i = 0; i < iters; i++) {
-            status = sqp_iteration(c, x0, &info);
+            status = inject ? injected_failure(c, x0, &info) : sqp_iteration(c, x0, &info);
             if (status > WMPC_MAX_ITER) break;
             c->have_plan = 1;
         }
@@ -933,6 +945,12 @@ void wmpc_request_safe_stop(wmpc_ctx *c, int pose_known) {
     if (!c) return;
     c->stop_requested = 1;
     c->stop_blind = !pose_known;
+}
+
+int wmpc_inject_qp_failures(wmpc_ctx *c, int n) {
+    if (!c || n < 0) return WMPC_BAD_ARGUMENT;
+    c->inject_fail = n;
+    return WMPC_OK;
 }
 
 void wmpc_get_plan(const wmpc_ctx *c, double *x, double *u) {

@@ -114,6 +114,16 @@ int wmpc_step(wmpc_ctx *ctx, const double x0[WMPC_NX], double cmd[2], wmpc_info 
  * last converged plan by the distance driven, then holds the steering. wmpc_reset clears it. */
 void wmpc_request_safe_stop(wmpc_ctx *ctx, int pose_known);
 
+/* Fault injection (a test and validation hook, like the CAN bus's fault injection; not for driving): the
+ * next n calls of wmpc_step take their QP as failed - no QP is built or solved, the plan is not updated,
+ * status WMPC_QP_FAILED with qp_status WMPC_QP_STATUS_INJECTED - so the command comes from the fallback
+ * exactly as after a real failed QP (the last converged plan for up to WMPC_MAX_FALLBACK steps, then
+ * the safe stop). A period that fails anyway (non-finite state, latched safe stop) counts too. n
+ * replaces what is left of an earlier injection (0 cancels it); wmpc_reset clears it. n < 0 or no
+ * context: WMPC_BAD_ARGUMENT, nothing changed. Costs wmpc_step one integer test. */
+#define WMPC_QP_STATUS_INJECTED (-1) /* wmpc_info.qp_status of an injected failure (HPIPM's are >= 0) */
+int wmpc_inject_qp_failures(wmpc_ctx *ctx, int n);
+
 /* Predicted plan of the last step: x (N+1) x NX, u N x NU (row-major). */
 void wmpc_get_plan(const wmpc_ctx *ctx, double *x, double *u);
 

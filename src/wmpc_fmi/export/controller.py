@@ -42,7 +42,7 @@ from ..mpc.catalog import Catalog
 from ..mpc.codegen import RTI_CFLAGS, generate
 from ..mpc.controller import Controller, StepRecord, StepStatus
 from ..mpc.ocp import NU, NX, THETA_BOUNDS, THETA_NAMES, OcpSpec
-from ..mpc.rti import WmpcInfo
+from ..mpc.rti import WmpcInfo, inject_qp_failures
 from .controller_target import HOST, Libraries, Target, find_compiler, host_libraries, resolve_target, target_libraries
 
 log = logging.getLogger(__name__)
@@ -380,6 +380,7 @@ class ControllerLibrary:
         "wmpc_controller_free": (None, [C.c_void_p]),
         "wmpc_controller_reset": (None, [C.c_void_p]),
         "wmpc_request_safe_stop": (None, [C.c_void_p, C.c_int]),
+        "wmpc_inject_qp_failures": (C.c_int, [C.c_void_p, C.c_int]),
         "wmpc_controller_set_reference": (C.c_int, [C.c_void_p, C.c_int, _dp, _dp, _dp, _dp, _dp, C.c_double,
                                                     C.c_int]),
         "wmpc_controller_set_window": (C.c_int, [C.c_void_p, _dp]),
@@ -504,6 +505,11 @@ class ExportedController(Controller):
     def request_safe_stop(self, pose_known: bool = True) -> None:
         """Latch the driver's safe stop (``wmpc_request_safe_stop`` on ``wmpc_controller_rti``); reset clears it."""
         self.lib.wmpc_request_safe_stop(self.lib.wmpc_controller_rti(self._ctx), int(pose_known))
+
+    def inject_qp_failures(self, n: int) -> None:
+        """Test hook: the next ``n`` steps take their QP as failed (``wmpc_inject_qp_failures`` on
+        ``wmpc_controller_rti``, see :meth:`~wmpc_fmi.mpc.rti.RtiController.inject_qp_failures`); reset clears it."""
+        inject_qp_failures(self.lib, self.lib.wmpc_controller_rti(self._ctx), n)
 
     # -- hot path
     def _step(self, x):

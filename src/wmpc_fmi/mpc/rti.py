@@ -57,6 +57,7 @@ class RtiLibrary:
         "wmpc_set_options": (C.c_int, [C.c_void_p, C.POINTER(WmpcOptions)]),
         "wmpc_ocp_digest": (C.c_char_p, []),
         "wmpc_request_safe_stop": (None, [C.c_void_p, C.c_int]),
+        "wmpc_inject_qp_failures": (C.c_int, [C.c_void_p, C.c_int]),
         "wmpc_get_options": (None, [C.c_void_p, C.POINTER(WmpcOptions)]),
     }
 
@@ -135,6 +136,16 @@ class RtiController(Controller):
         pose, or with ``pose_known=False`` along the last plan by distance; :meth:`reset` clears it."""
         self.lib.wmpc_request_safe_stop(self._ctx, int(pose_known))
 
+    def inject_qp_failures(self, n: int) -> None:
+        """Test hook: the next ``n`` steps take their QP as failed (``wmpc_inject_qp_failures``), so the command
+        comes from the fallback exactly as after a real failure; ``n`` replaces an earlier injection, ``0``
+        cancels it, :meth:`reset` clears it. It acts in the C context, so it holds for the C closed loop too.
+
+        Raises:
+            ParameterError: ``n`` is not an integer >= 0.
+        """
+        inject_qp_failures(self.lib, self._ctx, n)
+
     def reference_window(self, x) -> np.ndarray:
         """The ``(N+1, 4)`` window [x, y, psi, v] the solver would track from state ``x``."""
         yref = np.zeros((self.spec.N + 1, 4))
@@ -152,3 +163,15 @@ class RtiController(Controller):
         if self._ctx:
             self.lib.wmpc_free(self._ctx)
             self._ctx = None
+
+
+def inject_qp_failures(lib, ctx, n) -> None:
+    """``wmpc_inject_qp_failures(ctx, n)`` of ``lib`` (a bound RTI driver: in-process or exported package).
+
+    Raises:
+        ParameterError: ``n`` is not an integer >= 0 (or above the C int range).
+    """
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or not 0 <= int(n) <= 2**31 - 1:
+        raise ParameterError(f"inject_qp_failures: n={n!r}; valid: an integer 0..{2**31 - 1}")
+    if lib.wmpc_inject_qp_failures(ctx, int(n)) != 0:
+        raise ParameterError(f"inject_qp_failures({n}) rejected by the solver")
