@@ -922,7 +922,15 @@ int wmpc_step(wmpc_ctx *c, const double x0[WMPC_NX], double cmd[2], wmpc_info *i
         c->cp_age++;
         c->cp_dist += fmax(c->v_last, 0.0) * WMPC_SIM_DT;
         if (!c->have_cp || c->fallback_steps > WMPC_MAX_FALLBACK || c->stop_requested) {
-            if (c->fallback_steps > WMPC_MAX_FALLBACK || c->stop_requested) status = WMPC_SAFE_STOP;
+            /* a run of failures ends in the safe stop: latched (to standstill, until wmpc_reset) as a requested
+             * one with the pose known - a plan that converges again mid-stop does not take over (measured: after
+             * 200 failed periods mid-corner on the oval the paper loop's NMPC, resuming at 13.5 m/s against a
+             * reference of 20.7 m/s, left the path by 3.4 m) */
+            if (c->fallback_steps > WMPC_MAX_FALLBACK && !c->stop_requested) {
+                c->stop_requested = 1;
+                c->stop_blind = 0;
+            }
+            if (c->stop_requested) status = WMPC_SAFE_STOP;
             safe_stop_command(c, x0, window_ok && !(c->stop_requested && c->stop_blind), a0, cmd);
             goto done;
         }

@@ -32,7 +32,8 @@ enum wmpc_status {
     WMPC_NAN_STATE = 3,     /* measured state not finite: fallback command, plan untouched */
     WMPC_NAN_SOLUTION = 4,  /* QP returned non-finite numbers: fallback command */
     WMPC_NO_REFERENCE = 5,  /* no reference set */
-    WMPC_SAFE_STOP = 6,     /* no valid plan for too long: braking with wheels straight */
+    WMPC_SAFE_STOP = 6,     /* no converged plan for WMPC_MAX_FALLBACK steps, or requested: braking to
+                               standstill (see wmpc_request_safe_stop), latched until wmpc_reset */
     WMPC_BAD_ARGUMENT = 7   /* invalid argument to an API call (nothing changed) */
 };
 
@@ -108,7 +109,8 @@ void wmpc_reset(wmpc_ctx *ctx);
  * failed QP or non-finite data the command comes from the fallback (see enum wmpc_status). */
 int wmpc_step(wmpc_ctx *ctx, const double x0[WMPC_NX], double cmd[2], wmpc_info *info);
 
-/* Latch the safe stop: from the next step on, wmpc_step brakes at the jerk limit to the safe-stop
+/* Latch the safe stop (wmpc_step latches it itself after WMPC_MAX_FALLBACK steps without a converged plan,
+ * as with pose_known = 1): from the next step on, wmpc_step brakes at the jerk limit to the safe-stop
  * deceleration and steers for the reference from x0's pose (pure pursuit on the window) - or, with
  * pose_known = 0 (e.g. the vehicle state went stale and x0 is extrapolated) or a non-finite x0, along the
  * last converged plan by the distance driven, then holds the steering. wmpc_reset clears it. */
