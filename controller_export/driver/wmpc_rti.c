@@ -33,6 +33,13 @@
 #ifndef WMPC_QP_MU0
 #define WMPC_QP_MU0 1e2
 #endif
+#ifndef WMPC_SAFE_STOP_STEER_TAU
+/* time constant [s] of the safe stop's steering towards the pure-pursuit angle: a one-period (dead-beat) law
+ * on the paper loop's lagging estimate of the angle chattered at the rate limit (measured with
+ * python -m wmpc_fmi.sim.faults --k 200: 89 and 113 steps above 0.1 rad/s, peaks 0.322, stopping from top
+ * speed and mid-corner on the oval; 0 and 5 steps, peaks 0.074 and 0.249 with 0.1 s) */
+#define WMPC_SAFE_STOP_STEER_TAU 0.1
+#endif
 #ifndef WMPC_QP_COND_N2
 #define WMPC_QP_COND_N2 0 /* 0: solve the sparse OCP-QP; > 0: partial condensing to this many stages */
 #endif
@@ -854,7 +861,8 @@ static void safe_stop_command(const wmpc_ctx *c, const double *x0, int window_ok
         double alpha = atan2(dy, dx) - x0[2];
         alpha = atan2(sin(alpha), cos(alpha));
         double target = clampd(atan(2.0 * WMPC_WHEELBASE * sin(alpha) / dist), -WMPC_DELTA_MAX, WMPC_DELTA_MAX);
-        cmd[1] = clampd((target - x0[6]) / WMPC_SIM_DT, -WMPC_DELTA_DOT_MAX, WMPC_DELTA_DOT_MAX);
+        cmd[1] = clampd((target - x0[6]) / fmax(WMPC_SAFE_STOP_STEER_TAU, WMPC_SIM_DT), -WMPC_DELTA_DOT_MAX,
+                        WMPC_DELTA_DOT_MAX);
         return;
     }
     if (!c->have_cp) return;

@@ -18,9 +18,11 @@ from .ocp import THETA_EXPERT, validate_theta
 class StepStatus(IntEnum):
     """Status of one controller step (same values as ``enum wmpc_status`` in ``wmpc_rti.h``).
 
-    On QP_FAILED, NAN_STATE and NAN_SOLUTION the command follows the last valid plan, shifted in
-    time, for up to half the horizon; after that (or with no plan) it is SAFE_STOP: deceleration ramps
-    at the jerk limit to -3 m/s^2 and the steering rate is zero.
+    On MAX_ITER the command comes from the last converged plan; on QP_FAILED, NAN_STATE and NAN_SOLUTION
+    too, where that plan has got to in time, for up to half the horizon (``WMPC_MAX_FALLBACK`` periods).
+    After that it is SAFE_STOP, latched until reset: deceleration ramps at the jerk limit to -3 m/s^2, to
+    standstill, steering for the reference (pure pursuit) where the pose is known, else along the last
+    plan. Without any converged plan the safe stop's command serves from the first failed period on.
     """
 
     OK = 0

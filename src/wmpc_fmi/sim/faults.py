@@ -32,6 +32,9 @@ LEAD_S = 10.0
 AFTER_S = 15.0
 #: a car at rest [m/s]
 REST_SPEED = 0.5
+#: a steering rate the safe stop exceeds only briefly (the hand-over from the plan) [rad/s]: a chattering
+#: steering law exceeds it on most steps
+CALM_RATE = 0.1
 #: recovery: no farther from the path than the undisturbed run plus this [m] (or within recover_tol)
 RECOVER_MARGIN = 0.05
 
@@ -118,6 +121,7 @@ class BurstResult:
         plan_delta_dot_max: largest |steering rate| of the last converged plan before the burst [rad/s].
         fallback_delta_dot_max: largest commanded |steering rate| while the fallback followed that plan.
         stop_delta_dot_max: largest commanded |steering rate| in the safe stop (0 without one).
+        stop_fast_steps: safe-stop steps with a commanded |steering rate| above :data:`CALM_RATE`.
         a_range, delta_dot_max_cmd: range of the commanded acceleration, largest commanded |steering rate|.
         delta_max: largest |steering angle| of the plant [rad].
         safe_stop_step: first step (from the burst's start) in SAFE_STOP, or ``None``.
@@ -145,6 +149,7 @@ class BurstResult:
     plan_delta_dot_max: float
     fallback_delta_dot_max: float
     stop_delta_dot_max: float
+    stop_fast_steps: int
     a_range: tuple[float, float]
     delta_dot_max_cmd: float
     delta_max: float
@@ -168,7 +173,8 @@ class BurstResult:
             end = "neither at rest nor recovered"
         return (f"{self.track:<12} {self.site:<10} k={self.k:<4d} v {self.v_injected:4.1f} m/s: max {self.max_dist:.2f} m "
                 f"(corridor {self.corridor:.1f}); |ddelta/dt| plan {self.plan_delta_dot_max:.3f}, fallback "
-                f"{self.fallback_delta_dot_max:.3f}, stop {self.stop_delta_dot_max:.3f} rad/s; {end}; "
+                f"{self.fallback_delta_dot_max:.3f}, stop {self.stop_delta_dot_max:.3f} rad/s ({self.stop_fast_steps} steps > "
+                f"{CALM_RATE}); {end}; "
                 f"end {self.end_dist:.2f} m")
 
 
@@ -231,6 +237,7 @@ def qp_failure_burst(ref, controller, site: str, k: int, *, after_s: float = AFT
         plan_delta_dot_max=float(np.max(np.abs(plan_u[:, 1]))),
         fallback_delta_dot_max=float(np.max(ddot[:n_fb])) if n_fb else 0.0,
         stop_delta_dot_max=float(np.max(ddot[stop])) if len(stop) else 0.0,
+        stop_fast_steps=int(np.sum(ddot[stop] > CALM_RATE)),
         a_range=(float(np.min(log.cmd[:, 0])), float(np.max(log.cmd[:, 0]))), delta_dot_max_cmd=float(np.max(ddot)),
         delta_max=float(np.max(np.abs(log.x[:, 6]))), safe_stop_step=ss, rest_step=r,
         rest_dist=float(dist[r]) if r is not None else None, end_dist=float(dist[-1]), recovered_s=recovered,
