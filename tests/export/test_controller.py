@@ -144,6 +144,31 @@ def test_same_commands_as_in_process_on_oval(package):
         assert all(s <= 1 for s in both.status)
 
 
+def test_exported_package_has_the_fault_injection_hook(package):
+    """The package compiles the same driver: its wmpc_inject_qp_failures acts as the in-process one's."""
+    from wmpc_fmi.mpc.controller import StepStatus
+
+    pkg, cat = package
+    oval = load_track("oval")
+    logs = []
+    with RtiController(theta=cat[cat.default]) as a, ExportedController.load(pkg) as b:
+        for c in (a, b):
+            loop = ClosedLoop(oval, c, CasadiPlant())
+            loop.reset(0)
+            loop.run(20)
+            c.inject_qp_failures(4)
+            logs.append(loop.run(8))
+        with pytest.raises(ParameterError, match="inject_qp_failures"):
+            b.inject_qp_failures(-1)
+        b.inject_qp_failures(4)
+        b.reset()  # clears it
+        loop.reset(0)
+        assert np.all(loop.run(3).status == StepStatus.OK)
+    assert list(logs[1].status[:4]) == [StepStatus.QP_FAILED] * 4 and np.all(logs[1].status[4:] <= 1)
+    np.testing.assert_array_equal(logs[0].cmd, logs[1].cmd)
+    np.testing.assert_array_equal(logs[0].status, logs[1].status)
+
+
 @pytest.mark.parametrize("rows, match", [
     ([[40.0, 1, 10, 1, 100, 1000, 1000]], r"set 0: q_xy=40 outside \[1, 30\]"),
     ([[5.0, 1, 10, 1, 100, 1000]], r"expected 7 columns"),

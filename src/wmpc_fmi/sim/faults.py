@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import ConfigError
+from ..errors import ConfigError, WmpcError
 from ..mpc.codegen import max_fallback
 from ..mpc.controller import StepStatus
 from ..vehicle import SIM_DT
@@ -260,7 +260,7 @@ def main(argv=None) -> int:
     for name in args.track or ["oval", "monteblanco"]:
         try:
             refs.append(load_track(name, usage_lat=0.9, usage_lon=0.9) if name == "oval" else load_track(name))
-        except Exception as exc:  # noqa: BLE001 - a missing optional track is skipped with its reason
+        except WmpcError as exc:  # a missing optional track is skipped with its reason
             if args.track:
                 raise
             print(f"{name}: skipped ({exc})")
