@@ -33,6 +33,13 @@
 #ifndef WMPC_QP_MU0
 #define WMPC_QP_MU0 1e2
 #endif
+#ifndef WMPC_SAFE_STOP_STEER_TAU
+/* time constant [s] of the safe stop's steering towards the pure-pursuit angle: a one-period (dead-beat) law
+ * on the paper loop's lagging estimate of the angle chattered at the rate limit (measured with
+ * python -m wmpc_fmi.sim.faults --k 200: 89 and 113 steps above 0.1 rad/s, peaks 0.322, stopping from top
+ * speed and mid-corner on the oval; 0 and 5 steps, peaks 0.074 and 0.249 with 0.1 s) */
+#define WMPC_SAFE_STOP_STEER_TAU 0.1
+#endif
 #ifndef WMPC_QP_COND_N2
 #define WMPC_QP_COND_N2 0 /* 0: solve the sparse OCP-QP; > 0: partial condensing to this many stages */
 #endif
@@ -78,6 +85,7 @@ struct wmpc_ctx {
     double v_last, delta_last; /* last finite measured speed and steering angle */
     int stop_requested;
     int stop_blind; /* the latched safe stop must not trust x0's pose */
+    int inject_fail; /* controller periods left whose QP is taken as failed (wmpc_inject_qp_failures) */
     /* weights and closed-loop options */
     double theta[WMPC_NTHETA];
     wmpc_options opt;
@@ -403,6 +411,7 @@ void wmpc_reset(wmpc_ctx *c) {
     c->delta_last = 0.0;
     c->stop_requested = 0;
     c->stop_blind = 0;
+    c->inject_fail = 0;
     hpipm_setup(c);
 }
 
@@ -786,6 +795,14 @@ static int sqp_iteration(wmpc_ctx *c, const double x0[NX], wmpc_info *info) {
     return st == 1 ? WMPC_MAX_ITER : WMPC_OK;
 }
 
+/* an injected failure (wmpc_inject_qp_failures): what sqp_iteration leaves behind when HPIPM fails - x0 in
+ * the linearisation point, the plan untouched - without building or solving the QP */
+static int injected_failure(wmpc_ctx *c, const double x0[NX], wmpc_info *info) {
+    memcpy(c->xbar, x0, NX * sizeof(double));
+    info->qp_status = WMPC_QP_STATUS_INJECTED;
+    return WMPC_QP_FAILED;
+}
+
 /* ---------------------------------------------------------------- commands */
 
 static void keep_command_plan(wmpc_ctx *c) {
@@ -844,7 +861,8 @@ static void safe_stop_command(const wmpc_ctx *c, const double *x0, int window_ok
         double alpha = atan2(dy, dx) - x0[2];
         alpha = atan2(sin(alpha), cos(alpha));
         double target = clampd(atan(2.0 * WMPC_WHEELBASE * sin(alpha) / dist), -WMPC_DELTA_MAX, WMPC_DELTA_MAX);
-        cmd[1] = clampd((target - x0[6]) / WMPC_SIM_DT, -WMPC_DELTA_DOT_MAX, WMPC_DELTA_DOT_MAX);
+        cmd[1] = clampd((target - x0[6]) / fmax(WMPC_SAFE_STOP_STEER_TAU, WMPC_SIM_DT), -WMPC_DELTA_DOT_MAX,
+                        WMPC_DELTA_DOT_MAX);
         return;
     }
     if (!c->have_cp) return;
@@ -877,6 +895,8 @@ int wmpc_step(wmpc_ctx *c, const double x0[WMPC_NX], double cmd[2], wmpc_info *i
         window_ok = !c->use_ext_window;
     }
     if (c->stop_requested) status = WMPC_SAFE_STOP; /* the window above still reports where the car is */
+    const int inject = c->inject_fail > 0; /* this period's QP is taken as failed (test hook) */
+    if (inject) c->inject_fail--;
     int shifted = 0, solved = 0; /* solved: a converged QP gave this step's plan */
     if (status == WMPC_OK) {
         int iters = 1;
@@ -888,7 +908,7 @@ int wmpc_step(wmpc_ctx *c, const double x0[WMPC_NX], double cmd[2], wmpc_info *i
             shifted = 1;
         }
         for (int i = 0; i < iters; i++) {
-            status = sqp_iteration(c, x0, &info);
+            status = inject ? injected_failure(c, x0, &info) : sqp_iteration(c, x0, &info);
             if (status > WMPC_MAX_ITER) break;
             c->have_plan = 1;
         }
@@ -910,7 +930,15 @@ int wmpc_step(wmpc_ctx *c, const double x0[WMPC_NX], double cmd[2], wmpc_info *i
         c->cp_age++;
         c->cp_dist += fmax(c->v_last, 0.0) * WMPC_SIM_DT;
         if (!c->have_cp || c->fallback_steps > WMPC_MAX_FALLBACK || c->stop_requested) {
-            if (c->fallback_steps > WMPC_MAX_FALLBACK || c->stop_requested) status = WMPC_SAFE_STOP;
+            /* a run of failures ends in the safe stop: latched (to standstill, until wmpc_reset) as a requested
+             * one with the pose known - a plan that converges again mid-stop does not take over (measured: after
+             * 200 failed periods mid-corner on the oval the paper loop's NMPC, resuming at 13.5 m/s against a
+             * reference of 20.7 m/s, left the path by 3.4 m) */
+            if (c->fallback_steps > WMPC_MAX_FALLBACK && !c->stop_requested) {
+                c->stop_requested = 1;
+                c->stop_blind = 0;
+            }
+            if (c->stop_requested) status = WMPC_SAFE_STOP;
             safe_stop_command(c, x0, window_ok && !(c->stop_requested && c->stop_blind), a0, cmd);
             goto done;
         }
@@ -933,6 +961,12 @@ void wmpc_request_safe_stop(wmpc_ctx *c, int pose_known) {
     if (!c) return;
     c->stop_requested = 1;
     c->stop_blind = !pose_known;
+}
+
+int wmpc_inject_qp_failures(wmpc_ctx *c, int n) {
+    if (!c || n < 0) return WMPC_BAD_ARGUMENT;
+    c->inject_fail = n;
+    return WMPC_OK;
 }
 
 void wmpc_get_plan(const wmpc_ctx *c, double *x, double *u) {

@@ -32,7 +32,8 @@ enum wmpc_status {
     WMPC_NAN_STATE = 3,     /* measured state not finite: fallback command, plan untouched */
     WMPC_NAN_SOLUTION = 4,  /* QP returned non-finite numbers: fallback command */
     WMPC_NO_REFERENCE = 5,  /* no reference set */
-    WMPC_SAFE_STOP = 6,     /* no valid plan for too long: braking with wheels straight */
+    WMPC_SAFE_STOP = 6,     /* no converged plan for WMPC_MAX_FALLBACK steps, or requested: braking to
+                               standstill (see wmpc_request_safe_stop), latched until wmpc_reset */
     WMPC_BAD_ARGUMENT = 7   /* invalid argument to an API call (nothing changed) */
 };
 
@@ -108,11 +109,22 @@ void wmpc_reset(wmpc_ctx *ctx);
  * failed QP or non-finite data the command comes from the fallback (see enum wmpc_status). */
 int wmpc_step(wmpc_ctx *ctx, const double x0[WMPC_NX], double cmd[2], wmpc_info *info);
 
-/* Latch the safe stop: from the next step on, wmpc_step brakes at the jerk limit to the safe-stop
+/* Latch the safe stop (wmpc_step latches it itself after WMPC_MAX_FALLBACK steps without a converged plan,
+ * as with pose_known = 1): from the next step on, wmpc_step brakes at the jerk limit to the safe-stop
  * deceleration and steers for the reference from x0's pose (pure pursuit on the window) - or, with
  * pose_known = 0 (e.g. the vehicle state went stale and x0 is extrapolated) or a non-finite x0, along the
  * last converged plan by the distance driven, then holds the steering. wmpc_reset clears it. */
 void wmpc_request_safe_stop(wmpc_ctx *ctx, int pose_known);
+
+/* Fault injection (a test and validation hook, like the CAN bus's fault injection; not for driving): the
+ * next n calls of wmpc_step take their QP as failed - no QP is built or solved, the plan is not updated,
+ * status WMPC_QP_FAILED with qp_status WMPC_QP_STATUS_INJECTED - so the command comes from the fallback
+ * exactly as after a real failed QP (the last converged plan for up to WMPC_MAX_FALLBACK steps, then
+ * the safe stop). A period that fails anyway (non-finite state, latched safe stop) counts too. n
+ * replaces what is left of an earlier injection (0 cancels it); wmpc_reset clears it. n < 0 or no
+ * context: WMPC_BAD_ARGUMENT, nothing changed. Costs wmpc_step one integer test. */
+#define WMPC_QP_STATUS_INJECTED (-1) /* wmpc_info.qp_status of an injected failure (HPIPM's are >= 0) */
+int wmpc_inject_qp_failures(wmpc_ctx *ctx, int n);
 
 /* Predicted plan of the last step: x (N+1) x NX, u N x NU (row-major). */
 void wmpc_get_plan(const wmpc_ctx *ctx, double *x, double *u);
