@@ -149,7 +149,7 @@ def test_versus_equal_evaluations_and_wall_time():
     ref = {"curve": (1.0, 1.0), "straight": (1.0, 1.0)}
     good = trials([(0.5, 0.5), (0.2, 0.2), (0.1, 0.1)], 1.0)     # improves, 1 s of wall a trial
     slow = trials([(0.5, 0.5), (0.4, 0.4), (0.3, 0.3)], 2.0)     # 4 s of evaluation a trial on 2 workers: 2 s
-    res = versus(good, slow, ref, at=(1, 2, 3), workers=2)
+    res = versus(good, slow, ref, at=(1, 2, 3), workers=2, same_load=False)
     assert [r["n"] for r in res["evaluations"]] == [1, 2, 3]
     assert res["evaluations"][0]["run"] == res["evaluations"][0]["baseline"]
     assert res["evaluations"][2]["run"]["curve"] == pytest.approx(0.81)

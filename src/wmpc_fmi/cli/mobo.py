@@ -45,7 +45,8 @@ def _versus(args: argparse.Namespace) -> int:
     from ..mobo.run import load_trials, versus
 
     ref = load_config(args.config, smoke=False).optimizer.ref_point
-    res = versus(load_trials(args.run), load_trials(args.baseline), ref, at=tuple(args.at), workers=args.workers)
+    res = versus(load_trials(args.run), load_trials(args.baseline), ref, at=tuple(args.at), workers=args.workers,
+                 same_load=not args.raw_times)
     res.update(run=str(args.run), baseline=str(args.baseline), ref_point={g: list(v) for g, v in ref.items()})
     for row in res["evaluations"]:
         print(f"{row['n']:5d} evaluations: " + ", ".join(
@@ -91,5 +92,8 @@ def register(subparsers) -> None:
                     help="evaluation counts to compare at (default: 50 100 250 500 1000 1500 2050)")
     vs.add_argument("--workers", type=int, default=2,
                     help="workers the baseline's evaluation time is spread over for the wall-time rows (default 2)")
+    vs.add_argument("--raw-times", action="store_true",
+                    help="take the baseline's evaluation times as recorded (default: scaled to the run's load by "
+                         "the θ both runs evaluated)")
     vs.add_argument("--json", help="also write the table as JSON")
     vs.set_defaults(func=_versus)

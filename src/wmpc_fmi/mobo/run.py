@@ -177,13 +177,15 @@ def hypervolume_history(trials: list[dict], ref_point: dict) -> dict:
 
 
 def versus(run: list[dict], baseline: list[dict], ref_point: dict, *, at=(50, 100, 250, 500, 1000, 2000),
-           workers: int = 2) -> dict:
+           workers: int = 2, same_load: bool = True) -> dict:
     """Hypervolume per group of two runs at equal evaluations and at equal wall time.
 
     Equal evaluations: the first ``n`` trials of each (in trial order) for each ``n`` of ``at`` that both
     reached. Equal wall time: the run's measured time (``t_run``: evaluations and its optimiser) against the
     baseline's evaluation time spread over ``workers`` processes (the sum of its ``eval_s`` / ``workers``,
-    no optimiser: what a Sobol baseline costs on the run's workers, whatever machine share it had when it ran).
+    no optimiser: what a Sobol baseline costs on the run's workers). With ``same_load`` the baseline's
+    evaluation times are first scaled by the ratio of the two runs' times on the θ both evaluated (the shared
+    initial design), so a baseline that ran on a busier or quieter machine is timed as if under the run's load.
 
     Returns:
         ``{"evaluations": [{n, run: {group: hv}, baseline: {group: hv}}], "wall": [{t_s, n_run, n_baseline, ...}]}``.
@@ -196,7 +198,16 @@ def versus(run: list[dict], baseline: list[dict], ref_point: dict, *, at=(50, 10
             out["evaluations"].append({"n": int(n), "run": hypervolumes(run[:n], ref_point),
                                        "baseline": hypervolumes(baseline[:n], ref_point)})
     t_run = np.array([float(r.get("t_run", np.nan)) for r in run])
-    t_base = np.cumsum([float(r.get("eval_s", 0.0)) for r in baseline]) / max(int(workers), 1)
+    scale = 1.0
+    if same_load:
+        mine = {tuple(np.round(r["x"], 9)): float(r.get("eval_s", np.nan)) for r in run}
+        pairs = [(mine[k], float(r.get("eval_s", np.nan))) for r in baseline
+                 if (k := tuple(np.round(r["x"], 9))) in mine]
+        pairs = [(a, b) for a, b in pairs if np.isfinite(a) and np.isfinite(b) and b > 0]
+        if pairs:
+            scale = sum(a for a, _ in pairs) / sum(b for _, b in pairs)
+        out["load_scale"] = {"shared_trials": len(pairs), "factor": round(scale, 4)}
+    t_base = scale * np.cumsum([float(r.get("eval_s", 0.0)) for r in baseline]) / max(int(workers), 1)
     for n in at:
         if n > len(run) or not np.isfinite(t_run[n - 1]):
             continue
