@@ -83,9 +83,62 @@ def _bench(args: argparse.Namespace) -> int:
     return 0
 
 
+def _rule_inputs(args: argparse.Namespace):
+    """The catalog and checked options of ``wmpc rl rule``: bad values exit 2 before any lap is driven."""
+    from ..errors import ConfigError
+    from ..rl.rule import check_weight
+    from ..rl.switching import resolve_catalog
+    from ..sim.profile import get_profile
+    from ..track import load_track
+
+    for w in (args.w if isinstance(args.w, list) else [args.w]):
+        check_weight(w, "--w")
+    positive_finite(args.duration, "--duration", "seconds")
+    start_index(args.start_index)
+    if args.profile is not None:
+        get_profile(args.profile)
+    for name in [*args.track, *([args.eval_track] if getattr(args, "eval_track", None) else [])]:
+        try:
+            load_track(name)
+        except (ValueError, OSError) as exc:
+            raise ConfigError(f"--track {name!r}: cannot load it: {exc}") from exc
+    return resolve_catalog(args.catalog)
+
+
+def _rule_fit(args: argparse.Namespace) -> int:
+    from ..rl.rule import GroupRulePolicy
+
+    cat = _rule_inputs(args)
+    rule = GroupRulePolicy.fit(cat, args.track, args.w, profile=args.profile, duration=args.duration,
+                               start_index=args.start_index)
+    path = rule.save(args.output)
+    cost = rule.cost()
+    print(f"group rule on {', '.join(rule.tracks)} ({rule.profile} profile, w {rule.w:g}): curve -> set "
+          f"{rule.picks['curve']} (cost {cost['curve'][rule.picks['curve']]:.4f}), straight -> set "
+          f"{rule.picks['straight']} (cost {cost['straight'][rule.picks['straight']]:.4f})")
+    print(f"wrote {path}")
+    return 0
+
+
+def _rule_sweep(args: argparse.Namespace) -> int:
+    require_extra("rl", "wmpc rl rule sweep")
+    from ..rl.rule import sweep
+
+    cat = _rule_inputs(args)
+    out = args.out or str(Path("out") / "rl" / "rule_sweep" / Path(args.eval_track).stem)
+    s = sweep(cat, args.track, args.eval_track, args.w, out_dir=out, profile=args.profile, duration=args.duration,
+              start_index=args.start_index)
+    print(f"{s['eval_track']}: nominal front {s['front']}, reference point {s['ref_point']}, HV {s['hv_front']:.5f}")
+    for r in s["rules"]:
+        print(f"  w {r['w']:<5g} curve {r['curve']:2d} straight {r['straight']:2d}  rms_lat {r['rms_lat_m']:.4f} m  "
+              f"rms_vel {r['rms_vel_mps']:.4f} m/s  completed {r['completed']}  exclusive HV {r['exclusive_hv_pct']:+.3f}%")
+    print(f"wrote {out}/sweep.csv")
+    return 0
+
+
 def register(subparsers) -> None:
     """Add the ``rl`` command and its sub-commands to the ``wmpc`` parser."""
-    p = subparsers.add_parser("rl", help="RL weight-set policy: train, evaluate, export-onnx, bench",
+    p = subparsers.add_parser("rl", help="RL weight-set policy: train, evaluate, export-onnx, rule, bench",
                               description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="rl_command", required=True)
 
@@ -105,7 +158,7 @@ def register(subparsers) -> None:
                                    "(default: the shipped one) and the expert set, on one track with the speed "
                                    "profile of the training config; Pareto figures.")
     e.add_argument("--policy", required=True, nargs="+", metavar="[NAME=]PATH",
-                   help="policy .zip or .onnx; several (NAME=PATH) share one set of nominal runs; the "
+                   help="policy .zip, .onnx or group rule .json; several (NAME=PATH) share one set of nominal runs; the "
                         "untrained run copies the first .zip's architecture")
     e.add_argument("--catalog", help="catalog file (default: the shipped one)")
     e.add_argument("--track", required=True, help="built-in name, file or shared-data name")
@@ -128,6 +181,31 @@ def register(subparsers) -> None:
                    "(default: the run's config.yaml next to the policy)")
     x.add_argument("--opset", type=int, default=17, help="ONNX opset, >= 17")
     x.set_defaults(func=_export)
+
+    r = sub.add_parser("rule", help="the group rule: one set for curves, one for straights, by the road 1 s ahead",
+                       description="The group rule (docs/rl.md, 'The group rule'): per segment group, the catalog "
+                                   "set of least weighted cost w lat^2/0.2^2 + (1-w) vel^2/0.6^2 in fixed-set laps "
+                                   "on the training tracks.")
+    rsub = r.add_subparsers(dest="rule_command", required=True)
+    for name, func, helptext in (("fit", _rule_fit, "drive the fixed-set laps and write the rule file (.json)"),
+                                 ("sweep", _rule_sweep, "fit for several w and measure each on one track "
+                                                        "(exclusive hypervolume over the nominal front)")):
+        q = rsub.add_parser(name, help=helptext, description=helptext)
+        q.add_argument("--catalog", help="catalog file (default: the shipped one)")
+        q.add_argument("--track", required=True, action="extend", nargs="+",
+                       help="training track(s); repeat or list several")
+        if name == "fit":
+            q.add_argument("--w", type=float, required=True, help="weight of the lateral term, in [0, 1]")
+            q.add_argument("-o", "--output", required=True, help="the rule file (.json)")
+        else:
+            q.add_argument("--w", type=float, nargs="+", default=[0.2, 0.35, 0.5, 0.65, 0.8],
+                           help="weights of the lateral term, each in [0, 1]")
+            q.add_argument("--eval-track", required=True, help="track the rules are measured on")
+            q.add_argument("--out", help="output folder (default out/rl/rule_sweep/<eval track>)")
+        q.add_argument("--profile", help="loop profile (default: the catalog's, else paper)")
+        q.add_argument("--duration", type=float, default=110.0, help="lap duration [s] (default 110)")
+        q.add_argument("--start-index", type=int, default=0, help="reference point the laps start on (default 0)")
+        q.set_defaults(func=func)
 
     b = sub.add_parser("bench", help="env throughput on one core (env steps/s, closed-loop sim steps/s)")
     b.add_argument("--steps", type=int, default=100, help="env steps to time (default 100)")

@@ -64,16 +64,21 @@ def drive(env: SwitchingLoop, policy, *, name: str, kind: str, duration: float, 
     ``env`` is a :class:`~wmpc_fmi.rl.switching.SwitchingLoop` (a :class:`~wmpc_fmi.rl.env.WmpcEnv` or
     the plain loop, which needs no gymnasium).
 
-    A policy with ``raw_input = True`` (ONNX) gets the SI observation, the others the normalised one.
+    A policy with ``raw_input = True`` (ONNX) gets the SI observation, the others the normalised one. A
+    policy with ``needs_position = True`` (the group rule, :mod:`wmpc_fmi.rl.rule`) is told the reference and
+    the car's arc length (``policy.locate(reference, s)``) before each decision.
     """
     n_target = int(round(duration / SIM_DT))
     obs, info = env.reset(options={"track": 0, "start_index": start_index})
     raw_input = bool(getattr(policy, "raw_input", False))
+    needs_position = bool(getattr(policy, "needs_position", False))
     policy.reset()
     parts, actions, rewards = [], [], []
     n = 0
     terminated = False
     while n < n_target:
+        if needs_position:
+            policy.locate(env.reference, env.position)
         a = int(policy.step(info["raw_observation"] if raw_input else obs))
         obs, r, terminated, truncated, info = env.step(a)
         log = env.last_log
@@ -136,7 +141,7 @@ def evaluate(policy_path: str | Path | Mapping[str, str | Path], *, catalog: Cat
     """Run the paper's comparison on one track and write ``results.csv``, ``summary.json`` and figures.
 
     Args:
-        policy_path: trained policy (``.zip`` from training or ``.onnx``), or ``{name: path}`` to compare
+        policy_path: trained policy (``.zip`` from training or ``.onnx``; a group rule ``.json``), or ``{name: path}`` to compare
             several trained policies against one set of nominal runs (the first one's network gives the
             untrained policy's architecture).
         catalog: the catalog the policies index (``None``: :func:`~wmpc_fmi.rl.switching.default_catalog`).
@@ -185,6 +190,11 @@ def evaluate(policy_path: str | Path | Mapping[str, str | Path], *, catalog: Cat
     # nominal runs use the catalog plus the expert set as one more (never chosen by a policy)
     ext = Catalog(np.vstack([cat.theta, THETA_EXPERT[None, :]]), cat.default)
     env = WmpcEnv(opts, ext, references=[ref])
+    for name, pol in pols.items():
+        fitted = getattr(pol, "profile", None) if getattr(pol, "needs_position", False) else None
+        if fitted and fitted != env.profile.name:
+            logger.warning("evaluate: %s was fitted under the %r profile, evaluated under %r", paths[name], fitted,
+                           env.profile.name)
     runs: list[RunTrace] = []
     try:
         for name, pol in pols.items():
@@ -206,7 +216,7 @@ def evaluate(policy_path: str | Path | Mapping[str, str | Path], *, catalog: Cat
     finally:
         env.close()
     rows = [summarize_run(r, opts.reward) for r in runs]
-    summary = _front_analysis(rows)
+    summary = front_analysis(rows)
     summary.update({"track": ref.name, "duration_s": duration, "start_index": start_index, "policy": {k: str(v) for k, v in paths.items()},
                     "catalog_hash": cat.content_hash, "catalog_size": len(cat), "catalog_source": cat.source,
                     "env_options": _plain(dataclasses.asdict(opts))})
@@ -231,7 +241,7 @@ def evaluate(policy_path: str | Path | Mapping[str, str | Path], *, catalog: Cat
     return summary
 
 
-def _front_analysis(rows: list[dict]) -> dict:
+def front_analysis(rows: list[dict]) -> dict:
     """Nominal front, reference point, hypervolumes and each non-nominal run's exclusive share."""
     nominal = [r for r in rows if r["kind"] == "nominal" and r["completed"]]
     if not nominal:

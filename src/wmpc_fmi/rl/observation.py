@@ -76,17 +76,22 @@ class ReferencePreview:
         self.period = float(t[-1])
         self.offsets = np.linspace(0.0, options.lookahead, options.n_preview)
 
-    def sample(self, s0: float) -> tuple[np.ndarray, np.ndarray]:
-        """Reference speed [m/s] and yaw rate [rad/s] at the preview instants, each ``(n,)``."""
+    def arc_ahead(self, s0: float, dt) -> np.ndarray:
+        """Arc length [m] a car on the speed profile reaches ``dt`` seconds (scalar or array) after ``s0``
+        (in ``[0, length)`` on a closed lap; held at the end of an open path)."""
         s, t = self._s, self._t
         if self.ref.closed:
             s0 = float(s0) % float(self.ref.length)
-        t0 = np.interp(s0, s, t)
-        tk = t0 + self.offsets
+        tk = np.interp(s0, s, t) + np.asarray(dt, float)
         if self.ref.closed:
             tk = np.mod(tk, self.period)
         sk = np.interp(tk, t, s)
-        return np.interp(sk, s, self._v), np.interp(sk, s, self._r)
+        return np.mod(sk, float(self.ref.length)) if self.ref.closed else sk
+
+    def sample(self, s0: float) -> tuple[np.ndarray, np.ndarray]:
+        """Reference speed [m/s] and yaw rate [rad/s] at the preview instants, each ``(n,)``."""
+        sk = self.arc_ahead(s0, self.offsets)
+        return np.interp(sk, self._s, self._v), np.interp(sk, self._s, self._r)
 
 
 def project(ref, x: float, y: float, s_hint: float, window: float = 60.0) -> float:

@@ -2,7 +2,8 @@
 
 :class:`SB3Policy` wraps a stable-baselines3 PPO model (training output); :class:`ConstantPolicy`
 is a nominal NMPC (always the same set); :class:`~wmpc_fmi.rl.onnx_policy.OnnxPolicy` is the
-deployed form. Use :func:`load_policy` to open a ``.zip`` or ``.onnx`` file.
+deployed form; :class:`~wmpc_fmi.rl.rule.GroupRulePolicy` is the group rule. Use :func:`load_policy` to open a
+``.zip``, ``.onnx`` or rule ``.json`` file.
 """
 
 from __future__ import annotations
@@ -110,10 +111,11 @@ class ConstantPolicy:
 
 
 def load_policy(path: str | Path, catalog: Catalog | None = None):
-    """Open a policy file: ``.zip`` (SB3) or ``.onnx``.
+    """Open a policy file: ``.zip`` (SB3), ``.onnx`` or ``.json`` (a group rule, :mod:`wmpc_fmi.rl.rule`).
 
     Raises:
-        PolicyError: unknown suffix, missing file, or an action count that differs from ``catalog``.
+        PolicyError: unknown suffix, missing file, or an action count (or, where the file stores one, a
+            catalog hash) that differs from ``catalog``.
     """
     path = Path(path)
     if path.suffix == ".zip":
@@ -122,4 +124,9 @@ def load_policy(path: str | Path, catalog: Catalog | None = None):
         from .onnx_policy import OnnxPolicy
 
         return OnnxPolicy(path, catalog=catalog)
-    raise PolicyError(f"{path}: unknown policy format {path.suffix!r}; valid: .zip (stable-baselines3), .onnx")
+    if path.suffix == ".json":
+        from .rule import GroupRulePolicy
+
+        return GroupRulePolicy.load(path, catalog)
+    raise PolicyError(f"{path}: unknown policy format {path.suffix!r}; valid: .zip (stable-baselines3), .onnx, "
+                      f".json (group rule)")

@@ -269,6 +269,12 @@ class SwitchingLoop:
         return self.normalisation(raw), raw
 
     @property
+    def position(self) -> float:
+        """Arc length [m] of the car on the current reference (its projection after the last step; the start
+        point's after ``reset``)."""
+        return self._s
+
+    @property
     def reference(self):
         """The reference of the current episode."""
         return self.references[self._track] if self._track >= 0 else None
