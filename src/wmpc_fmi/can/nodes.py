@@ -480,6 +480,7 @@ class PolicyNode(Node):
         for r in self.rx.values():
             r.reset()
         self.last = {}
+        self.s = 0.0
         self.lat, self.vel = [], []
         self.rejected = Counter()
         self.decisions: list[tuple[float, int]] = []
@@ -502,6 +503,7 @@ class PolicyNode(Node):
             s = project(ref, p["PosX"], p["PosY"], 0.0, window=float(ref.length))
         else:
             s = project(ref, p["PosX"], p["PosY"], float(hint))
+        self.s = s
         v_prev, r_prev = self.preview.sample(s)
         o = self.env_options
         raw = raw_observation(self.last["VehMotion"]["VLon"], _rms(self.lat), _rms(self.vel), v_prev, r_prev, o.reward)
@@ -523,6 +525,8 @@ class PolicyNode(Node):
         from ..rl.observation import ObservationError
 
         self.lat, self.vel = [], []
+        if getattr(self.policy, "needs_position", False):  # the group rule: its group is not in the observation
+            self.policy.locate(self.planner.reference, self.s)
         try:
             idx = int(self.policy.step(obs))
         except ObservationError as exc:

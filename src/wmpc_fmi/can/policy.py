@@ -9,7 +9,9 @@ Specs (``policy:`` in a scenario file):
 - ``untrained``: an untrained PPO network (seed 0) exported to ONNX for the controller's catalog;
 - ``default``: no policy, the catalog's default set every switching time;
 - ``constant:K``: catalog set ``K`` every switching time;
-- a path to an ``.onnx`` file.
+- a path to an ``.onnx`` file;
+- a path to a group rule ``.json`` (:mod:`wmpc_fmi.rl.rule`; the node tells it the car's place on the
+  planner's reference before each decision).
 
 Every ONNX policy is run by :class:`~wmpc_fmi.rl.onnx_policy.OnnxPolicy`, which checks its action
 count and stored catalog hash against the controller's catalog.
@@ -143,9 +145,19 @@ def resolve_policy(spec: str | Path | None, controller, ref, out_dir: str | Path
         kind, label = "untrained", f"UNTRAINED policy (random initial network, seed 0; {why})"
     elif spec.endswith(".onnx"):
         path, kind, label = Path(spec), "onnx", f"policy {Path(spec).name}"
+    elif spec.endswith(".json"):
+        from ..rl.config import EnvOptions
+        from ..rl.rule import GroupRulePolicy
+        from ..sim.profile import warn_if_other_profile
+
+        rule = GroupRulePolicy.load(spec, catalog)
+        label = f"group rule {Path(spec).name} (curve {rule.picks['curve']}, straight {rule.picks['straight']})"
+        warn_if_other_profile(rule.profile, getattr(controller, "profile", "paper"), label)
+        return ResolvedPolicy(rule, label, "rule", Path(spec), controller.hash32,
+                              env_options=EnvOptions(tracks=(ref.name,), random_start=False))
     else:
         raise ConfigError(f"policy: {spec!r} is not a policy; valid: auto, shipped, untrained, default, "
-                          "constant:K or a path to an .onnx file")
+                          "constant:K or a path to an .onnx or group rule .json file")
     pol = OnnxPolicy(path, catalog=catalog)
     from ..sim.profile import warn_if_other_profile
 

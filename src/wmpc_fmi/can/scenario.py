@@ -8,7 +8,7 @@ A scenario file (see ``hil_sim/*.yaml``)::
     track: oval                      # built-in name or track file
     track_options: catalog           # or {usage_lat: 0.85, usage_lon: 0.85}; catalog = as the catalog was certified
     duration: 20.0                   # simulated seconds (or `laps: 1`)
-    policy: auto                     # auto | shipped | untrained | default | constant:K | file.onnx
+    policy: auto                     # auto | shipped | untrained | default | constant:K | file.onnx | rule.json
     bus: {interface: virtual, channel: wmpc_sil, bitrate: 500000}
     controller: {select_timeout_s: 3.4, stale_max_s: 0.2}
     compare_in_process: false        # also drive the in-process evaluation and report the differences
