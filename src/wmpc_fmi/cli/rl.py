@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 from pathlib import Path
 
 from ..common.extras import require_extra
@@ -95,6 +96,9 @@ def _rule_inputs(args: argparse.Namespace):
         check_weight(w, "--w")
     positive_finite(args.duration, "--duration", "seconds")
     start_index(args.start_index)
+    for la in (args.lookahead if isinstance(args.lookahead, list) else [args.lookahead]):
+        if not (math.isfinite(la) and la >= 0):
+            raise ConfigError(f"--lookahead {la!r}: must be a finite number of seconds >= 0")
     if args.profile is not None:
         get_profile(args.profile)
     for name in [*args.track, *([args.eval_track] if getattr(args, "eval_track", None) else [])]:
@@ -110,7 +114,7 @@ def _rule_fit(args: argparse.Namespace) -> int:
 
     cat = _rule_inputs(args)
     rule = GroupRulePolicy.fit(cat, args.track, args.w, profile=args.profile, duration=args.duration,
-                               start_index=args.start_index)
+                               start_index=args.start_index, lookahead=args.lookahead)
     path = rule.save(args.output)
     cost = rule.cost()
     print(f"group rule on {', '.join(rule.tracks)} ({rule.profile} profile, w {rule.w:g}): curve -> set "
@@ -127,10 +131,10 @@ def _rule_sweep(args: argparse.Namespace) -> int:
     cat = _rule_inputs(args)
     out = args.out or str(Path("out") / "rl" / "rule_sweep" / Path(args.eval_track).stem)
     s = sweep(cat, args.track, args.eval_track, args.w, out_dir=out, profile=args.profile, duration=args.duration,
-              start_index=args.start_index)
+              start_index=args.start_index, lookaheads=args.lookahead)
     print(f"{s['eval_track']}: nominal front {s['front']}, reference point {s['ref_point']}, HV {s['hv_front']:.5f}")
     for r in s["rules"]:
-        print(f"  w {r['w']:<5g} curve {r['curve']:2d} straight {r['straight']:2d}  rms_lat {r['rms_lat_m']:.4f} m  "
+        print(f"  w {r['w']:<5g} lookahead {r['lookahead_s']:g} s  curve {r['curve']:2d} straight {r['straight']:2d}  rms_lat {r['rms_lat_m']:.4f} m  "
               f"rms_vel {r['rms_vel_mps']:.4f} m/s  completed {r['completed']}  exclusive HV {r['exclusive_hv_pct']:+.3f}%")
     print(f"wrote {out}/sweep.csv")
     return 0
@@ -197,11 +201,14 @@ def register(subparsers) -> None:
         if name == "fit":
             q.add_argument("--w", type=float, required=True, help="weight of the lateral term, in [0, 1]")
             q.add_argument("-o", "--output", required=True, help="the rule file (.json)")
+            q.add_argument("--lookahead", type=float, default=1.0, help="seconds ahead of the car [s] (default 1)")
         else:
             q.add_argument("--w", type=float, nargs="+", default=[0.2, 0.35, 0.5, 0.65, 0.8],
                            help="weights of the lateral term, each in [0, 1]")
             q.add_argument("--eval-track", required=True, help="track the rules are measured on")
             q.add_argument("--out", help="output folder (default out/rl/rule_sweep/<eval track>)")
+            q.add_argument("--lookahead", type=float, nargs="+", default=[1.0],
+                           help="seconds ahead of the car [s]; several: one rule per (lookahead, w) (default 1)")
         q.add_argument("--profile", help="loop profile (default: the catalog's, else paper)")
         q.add_argument("--duration", type=float, default=110.0, help="lap duration [s] (default 110)")
         q.add_argument("--start-index", type=int, default=0, help="reference point the laps start on (default 0)")

@@ -395,15 +395,16 @@ class GroupRulePolicy:
 
 def sweep(catalog: Catalog, tracks: Sequence[str], eval_track: str, weights: Sequence[float], *,
           out_dir: str | Path, profile: str | None = None, duration: float = 110.0, start_index: int = 0,
-          env_options: EnvOptions | None = None) -> dict:
+          env_options: EnvOptions | None = None, lookaheads: Sequence[float] = (LOOKAHEAD_S,)) -> dict:
     """Fit the rule on ``tracks`` for each ``w`` of ``weights`` and measure it on ``eval_track`` against the
     catalog's nominal front (the evaluation's reference point, 1.2 x each metric's worst nominal value).
 
     The fixed-set laps are driven once per track; when ``eval_track`` is a training track its nominal points
-    are those same laps (same start and duration as the evaluation). Rules with the same picks share one lap.
+    are those same laps (same start and duration as the evaluation). Rules with the same picks and lookahead
+    share one lap. Several ``lookaheads`` [s] give one rule per (lookahead, w).
 
-    Writes ``results.csv`` (nominal and rule rows), ``sweep.csv`` (one row per w), ``summary.json`` and
-    ``rule_w<W>.json`` per weight into ``out_dir``.
+    Writes ``results.csv`` (nominal and rule rows), ``sweep.csv`` (one row per rule), ``summary.json`` and
+    ``rule_w<W>.json`` (``rule_w<W>_la<L>.json`` with several lookaheads) per rule into ``out_dir``.
 
     Returns:
         The summary dict (``rules``: per w its picks, point and exclusive hypervolume).
@@ -413,8 +414,11 @@ def sweep(catalog: Catalog, tracks: Sequence[str], eval_track: str, weights: Seq
     from .evaluate import drive, front_analysis, summarize_run
 
     weights = [check_weight(w, "--w") for w in weights]
-    if not weights:
-        raise PolicyError("sweep: at least one --w is needed")
+    if not weights or not lookaheads:
+        raise PolicyError("sweep: at least one --w and one --lookahead are needed")
+    for la in lookaheads:
+        if not (math.isfinite(la) and la >= 0):
+            raise PolicyError(f"--lookahead {la!r}: must be a finite number of seconds >= 0")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     cache = {}
@@ -430,13 +434,13 @@ def sweep(catalog: Catalog, tracks: Sequence[str], eval_track: str, weights: Seq
                    env_options=env_options, references=[ref])
     driven, rules = {}, []
     try:
-        for w in weights:
-            rule = GroupRulePolicy.from_statistics(stats, w, catalog)
-            name = f"rule_w{w:g}"
+        for la, w in ((la, w) for la in lookaheads for w in weights):
+            rule = GroupRulePolicy.from_statistics(stats, w, catalog, lookahead=la)
+            name = f"rule_w{w:g}" + (f"_la{la:g}" if len(lookaheads) > 1 else "")
             rule.save(out / f"{name}.json")
-            key = (rule.picks["curve"], rule.picks["straight"])
+            key = (rule.picks["curve"], rule.picks["straight"], float(la))
             if key not in driven:
-                logger.info("sweep: w %g picks %s on %s", w, rule.picks, eval_track)
+                logger.info("sweep: w %g lookahead %g s picks %s on %s", w, la, rule.picks, eval_track)
                 driven[key] = summarize_run(drive(env, rule, name=name, kind="rule", duration=duration,
                                                   start_index=start_index))
             rows.append({**driven[key], "name": name})
@@ -449,7 +453,7 @@ def sweep(catalog: Catalog, tracks: Sequence[str], eval_track: str, weights: Seq
                "front": front["front"], "ref_point": front["ref_point"], "hv_front": front["hv_front"], "rules": []}
     for w, name, rule in rules:
         p = front["policies"][name]
-        summary["rules"].append({"w": w, "curve": rule.picks["curve"], "straight": rule.picks["straight"],
+        summary["rules"].append({"w": w, "lookahead_s": rule.lookahead, "curve": rule.picks["curve"], "straight": rule.picks["straight"],
                                  **{k: p[k] for k in ("rms_lat_m", "rms_vel_mps", "completed", "exclusive_hv_pct",
                                                       "dominated_by")}})
     (out / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
