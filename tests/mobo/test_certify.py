@@ -105,3 +105,18 @@ def test_compare_catalogs_cli(tmp_path, capsys):
     # a catalog that holds the other's only set cannot have less hypervolume
     assert doc["catalogs"]["ours"]["hypervolume"] >= doc["catalogs"]["paper"]["hypervolume"] > 0
     assert "hypervolume" in capsys.readouterr().out
+
+
+def test_certify_again_keeps_the_earlier_certification():
+    """A second certification (other tracks, other usage) adds to the first: records kept, failures stick."""
+    cat = Catalog(np.stack([THETA_EXPERT, THETA_EXPERT]), 0, ("expert", "expert"))
+    opts = {"usage_lat": 0.9, "usage_lon": 0.9}
+    _, first = certify_catalog(cat, CertifyOptions(tracks=("oval",), duration=1.0, track_options=opts))
+    full, second = certify_catalog(first, CertifyOptions(tracks=("tech",), duration=1.0, track_options=opts))
+    assert sorted(full.objectives[0]["certification"]) == ["oval", "tech"]
+    assert [c["tracks"] for c in second.provenance["certifications"]] == [["oval"]]
+    assert second.provenance["certification"]["tracks"] == ["tech"]
+    # a set that failed before stays failed even where it passes now
+    failed = Catalog(first.theta, 0, first.origin, first.objectives, first.provenance, (True, False))
+    full, _ = certify_catalog(failed, CertifyOptions(tracks=("tech",), duration=1.0, track_options=opts))
+    assert full.certified == (True, False)

@@ -174,13 +174,18 @@ def certify_catalog(catalog, opts: CertifyOptions, *, command: str = ""):
                                   max_lat_dev=opts.max_lat_dev, max_gg_ratio=opts.max_gg_ratio, workers=opts.workers,
                                   start=(k, opts.starts), profile=opts.profile)
                for name, (t, k) in cases.items()}
-    ok = [all(results[c][i]["feasible"] for c in cases) for i in range(len(catalog))]
+    # a set failed by an earlier certification of this catalog stays failed; its records are kept
+    ok = [all(results[c][i]["feasible"] for c in cases) and catalog.certified[i] is not False
+          for i in range(len(catalog))]
     objectives = []
     for i in range(len(catalog)):
         base = dict(catalog.objectives[i] or {})
-        base["certification"] = {c: results[c][i] for c in cases}
+        base["certification"] = {**(base.get("certification") or {}), **{c: results[c][i] for c in cases}}
         objectives.append(base)
-    prov = {**catalog.provenance, "certification": {"tracks": list(opts.tracks), "duration_s": opts.duration,
+    earlier = list(catalog.provenance.get("certifications") or [])
+    if catalog.provenance.get("certification"):
+        earlier.append(catalog.provenance["certification"])
+    prov = {**catalog.provenance, **({"certifications": earlier} if earlier else {}), "certification": {"tracks": list(opts.tracks), "duration_s": opts.duration,
                                                     "max_lat_dev": opts.max_lat_dev, "max_gg_ratio": opts.max_gg_ratio,
                                                     "track_options": dict(opts.track_options),
                                                     "starts": int(opts.starts), "profile": opts.profile,
