@@ -263,6 +263,7 @@ def test_policy_for_another_catalog_is_refused(sil_package, tmp_path, monkeypatc
         import wmpc_fmi.can.policy as policy_module
 
         monkeypatch.setattr(policy_module, "SHIPPED_POLICY", path)  # a shipped policy for another catalog
+        monkeypatch.setattr(policy_module, "SHIPPED_RULE", tmp_path / "no_rule.json")  # and no shipped rule
         with pytest.raises(PolicyError, match="trained for catalog"):
             resolve_policy("shipped", c, ref)
         auto = resolve_policy("auto", c, ref, tmp_path)

@@ -3,8 +3,9 @@
 Specs (``policy:`` in a scenario file):
 
 - ``auto`` (default): the shipped ``wmpc_fmi/data/policy.onnx`` if it exists and fits the controller's
-  catalog, else an untrained policy (a freshly initialised PPO network exported to ONNX, clearly labelled
-  as such, with the reason);
+  catalog, else the shipped group rule ``wmpc_fmi/data/rule_default.json`` if it fits (the rule ships where
+  no learned policy beats it, docs/rl.md), else an untrained policy (a freshly initialised PPO network
+  exported to ONNX, clearly labelled as such, with the reason);
 - ``shipped``: the shipped policy (an error where there is none);
 - ``untrained``: an untrained PPO network (seed 0) exported to ONNX for the controller's catalog;
 - ``default``: no policy, the catalog's default set every switching time;
@@ -30,6 +31,7 @@ from ..mpc.catalog import Catalog
 log = logging.getLogger(__name__)
 
 SHIPPED_POLICY = Path(str(resources.files("wmpc_fmi.data").joinpath("policy.onnx")))
+SHIPPED_RULE = Path(str(resources.files("wmpc_fmi.data").joinpath("rule_default.json")))
 
 
 @dataclass
@@ -130,9 +132,16 @@ def resolve_policy(spec: str | Path | None, controller, ref, out_dir: str | Path
                 return resolve_policy("shipped", controller, ref, out_dir)
             except PolicyError as exc:
                 why = f"the shipped policy does not fit this controller's catalog: {exc}"
-                log.warning("%s; the policy ECU runs an UNTRAINED policy", why)
         else:
-            log.warning("no shipped policy at %s: the policy ECU runs an UNTRAINED policy", SHIPPED_POLICY)
+            why = f"no shipped policy at {SHIPPED_POLICY}"
+        if SHIPPED_RULE.is_file():
+            from ..rl.observation import PolicyError
+
+            try:
+                return resolve_policy(str(SHIPPED_RULE), controller, ref, out_dir)
+            except PolicyError as exc:
+                why = f"{why}; the shipped group rule does not fit either: {exc}"
+        log.warning("%s: the policy ECU runs an UNTRAINED policy", why)
         spec = "untrained"
     if spec == "shipped":
         if not SHIPPED_POLICY.is_file():

@@ -45,7 +45,7 @@ def _check_lap_args(args: argparse.Namespace) -> None:
 
 
 def _certify(args: argparse.Namespace) -> int:
-    from ..mobo.certify import CertifyOptions, certify_catalog
+    from ..mobo.certify import CertificationError, CertifyOptions, certify_catalog
     from ..mpc.catalog import Catalog
     from ..sim.profile import profile_for
 
@@ -54,7 +54,13 @@ def _certify(args: argparse.Namespace) -> int:
     topt = {k: v for k, v in (("usage_lat", args.usage_lat), ("usage_lon", args.usage_lon)) if v is not None}
     opts = CertifyOptions(tracks=tuple(args.track), duration=args.duration, track_options=topt, workers=args.workers,
                           starts=args.starts, profile=profile_for(cat, args.profile).name)
-    full, safe = certify_catalog(cat, opts, command=_command(args))
+    try:
+        full, safe = certify_catalog(cat, opts, command=_command(args))
+    except CertificationError as exc:
+        if args.report:
+            exc.full.save(args.report)
+            print(f"wrote {args.report}: every set's per-case results")
+        raise
     safe.save(args.output)
     if args.report:
         full.save(args.report)

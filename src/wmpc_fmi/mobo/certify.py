@@ -193,12 +193,12 @@ def certify_catalog(catalog, opts: CertifyOptions, *, command: str = ""):
                                                     "command": command}}
     full = Catalog(catalog.theta, catalog.default, catalog.origin, tuple(objectives), prov, tuple(ok), catalog.source)
     keep = [i for i, good in enumerate(ok) if good]
-    if not keep:
-        raise ConfigError(f"certify: no set of the catalog passes on {list(opts.tracks)}")
     for i, good in enumerate(ok):
         if not good:
             bad = [f"{c}: {_why(results[c][i])}" for c in cases if not results[c][i]["feasible"]]
-            logger.warning("set %d fails: %s", i, "; ".join(bad))
+            logger.warning("set %d fails: %s", i, "; ".join(bad) or "failed an earlier certification")
+    if not keep:
+        raise CertificationError(f"certify: no set of the catalog passes on {list(opts.tracks)}", full)
     safe = full.subset(keep)
     if catalog.default not in keep:
         # the default failed: the best remaining trade-off on the certification laps
@@ -208,6 +208,14 @@ def certify_catalog(catalog, opts: CertifyOptions, *, command: str = ""):
         logger.warning("the default set %d failed certification; new default: set %d of the safe catalog",
                        catalog.default, safe.default)
     return full, safe
+
+
+class CertificationError(ConfigError):
+    """No set passed: ``full`` is the catalog with every set's flags and per-case results (for a report)."""
+
+    def __init__(self, message: str, full):
+        super().__init__(message)
+        self.full = full
 
 
 def _why(r: dict) -> str:
