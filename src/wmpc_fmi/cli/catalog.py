@@ -81,16 +81,21 @@ def _compare(args: argparse.Namespace) -> int:
         name, _, path = spec.rpartition("=")
         cats[name or path] = Catalog.load(path)
     topt = {k: v for k, v in (("usage_lat", args.usage_lat), ("usage_lon", args.usage_lon)) if v is not None}
-    fronts, ref = compare_catalogs(cats, args.track, duration=args.duration, track_options=topt,
-                                   ref_point=args.ref_point, workers=args.workers, profile=args.profile or "paper")
     print(f"loop profile: {args.profile or 'paper'}")
-    print(f"{args.track}, {args.duration or 'one lap'} s per set, hypervolume of (RMS lat [m], RMS vel [m/s]) "
-          f"up to ({ref[0]:.4f}, {ref[1]:.4f}):")
-    for name, f in fronts.items():
-        print(f"  {name}: {len(f.points)} of {len(f.laps)} sets feasible, hypervolume {f.hypervolume:.5f}")
+    doc = {"duration_s": args.duration, "tracks": {}}
+    for track in args.track:
+        fronts, ref = compare_catalogs(cats, track, duration=args.duration, track_options=topt,
+                                       ref_point=args.ref_point, workers=args.workers, profile=args.profile or "paper")
+        print(f"{track}, {args.duration or 'one lap'} s per set, hypervolume of (RMS lat [m], RMS vel [m/s]) "
+              f"up to ({ref[0]:.4f}, {ref[1]:.4f}):")
+        for name, f in fronts.items():
+            print(f"  {name}: {len(f.points)} of {len(f.laps)} sets feasible, hypervolume {f.hypervolume:.5f}")
+        doc["tracks"][track] = {"ref_point": list(ref), "catalogs": {n: {"hypervolume": f.hypervolume,
+                                                                          "laps": list(f.laps)}
+                                                                      for n, f in fronts.items()}}
+    if len(args.track) == 1:  # the one-track layout of earlier files
+        doc = {"track": args.track[0], "duration_s": args.duration, **doc["tracks"][args.track[0]]}
     if args.json:
-        doc = {"track": args.track, "duration_s": args.duration, "ref_point": list(ref),
-               "catalogs": {n: {"hypervolume": f.hypervolume, "laps": list(f.laps)} for n, f in fronts.items()}}
         with open(args.json, "w") as fh:
             json.dump(doc, fh, indent=1)
         print(f"wrote {args.json}")
@@ -151,7 +156,8 @@ def register(subparsers) -> None:
     cer.set_defaults(func=_certify)
     cmp_ = sub.add_parser("compare", help="run each catalog's sets as nominal NMPCs; hypervolume of each front")
     cmp_.add_argument("catalogs", nargs="+", help="catalogs as [NAME=]PATH (JSON or 7-column CSV)")
-    cmp_.add_argument("--track", required=True, help="track of the laps, e.g. monteblanco")
+    cmp_.add_argument("--track", action="append", required=True,
+                      help="track of the laps, e.g. monteblanco (repeat: each track is compared on its own)")
     cmp_.add_argument("--duration", type=float, default=110.0, help="seconds per lap (default 110, the paper's)")
     cmp_.add_argument("--usage-lat", type=float, help="lateral g-g usage of computed speed profiles (0, 1] "
                        "(default 1.0, the full limits; tracks with their own speed keep it)")
