@@ -1,7 +1,8 @@
 # The paper's MOBO budget (section IV; ../shared/data/reference/bo_config.yaml): 50 Sobol points, then
 # 400 batches of 5, groups alternating, on Monteblanco and Modena (the authors' reference speeds, from
-# the shared data folder). On this 2-core machine it does not fit the session: see docs/mobo.md for the
-# measured per-evaluation and per-iteration cost and the projected wall time.
+# the shared data folder), under the paper's closed loop (evaluation.profile: paper, the default).
+# Measured on this 2-core machine: 1180 evaluations in 38 min; the whole budget projects to about 1.1 h
+# (docs/mobo.md, "The paper's problem at scale"). runs/mobo_paper/trials.jsonl is the shipped catalog's run.
 name: paper
 seed: 0
 tracks: [monteblanco, modena]
