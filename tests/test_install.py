@@ -148,11 +148,12 @@ def test_core_install_runs_the_pipeline_outside_the_checkout(install):
     assert abs(lap["steps"] * 0.02 - 5.0) <= 0.02 and lap["feasible"]  # the 5 s ran to their end (0.02 s steps)
     install.wmpc("export", "controller", "--catalog", catalog, "-o", "controller", "--build")
     manifest = json.loads((install.work / "controller" / "manifest.json").read_text())
-    assert manifest["n_sets"] == 7 and (install.work / "controller" / "libwmpc_controller_py.so").is_file()
+    n_sets = len(json.loads((ROOT / "src" / "wmpc_fmi" / "data" / "catalog_default.json").read_text())["sets"])
+    assert manifest["n_sets"] == n_sets and (install.work / "controller" / "libwmpc_controller_py.so").is_file()
     shutil.copy(ROOT / "hil_sim" / "nominal.yaml", install.work)
     install.wmpc("sil", "run", "--scenario", "nominal.yaml", "--duration", "5", "--no-plot", "--out", "sil")
     sil = json.loads((install.work / "sil" / "summary.json").read_text())
-    assert sil["passed"] and sil["policy"]["kind"] == "shipped" and sil["in_process_completed"]
+    assert sil["passed"] and sil["policy"]["kind"] == "rule" and sil["in_process_completed"]  # the shipped rule
     # the C was compiled from the installed files into this test's cache, not found in the shared one
     assert list(install.cache.glob("rti_*")) and list(install.cache.glob("fmu/*/VehiclePlant.fmu"))
 

@@ -21,6 +21,22 @@ BASE = {"track": "oval", "duration": 8.0, "policy": "default", "logs": []}
 
 
 @pytest.fixture(scope="module")
+def pkg_profile(sil_package):
+    """The loop profile the SIL's controller package was built for (the shipped catalog's)."""
+    from wmpc_fmi.export.controller import ExportedController
+
+    with ExportedController.load(sil_package) as c:
+        return c.profile
+
+
+@pytest.fixture(scope="module")
+def cycles(pkg_profile):
+    """Controller cycles of a run of T seconds under the package's loop profile (the paper loop drives
+    round(T/dt) - 1 steps, as the authors' runs do; ideal round(T/dt))."""
+    return lambda T: pkg_profile.n_steps(T, 0.02)
+
+
+@pytest.fixture(scope="module")
 def runner(sil_fmu, sil_package, tmp_path_factory):
     return SilRunner(sil_fmu, sil_package, tmp_path_factory.mktemp("sil_runs"))
 
@@ -47,7 +63,7 @@ def other_set(sil_package):
         return None if c.n_sets == 1 else (c.default_set + 1) % c.n_sets, c.default_set
 
 
-def test_nominal_within_5_percent_of_in_process(nominal):
+def test_nominal_within_5_percent_of_in_process(nominal, cycles, pkg_profile):
     SilRunner.check(nominal)
     s = nominal.summary
     assert s["policy"]["kind"] == "untrained" and s["policy"]["decisions"] == 7
@@ -55,12 +71,16 @@ def test_nominal_within_5_percent_of_in_process(nominal):
 
     for k, v in s["in_process"].items():  # within 5 %, or within the bus-resolution floor
         assert abs(v["rel_diff"]) <= 0.05 or abs(v["sil"] - v["in_process"]) <= FLOOR[k], (k, v)
-    assert s["cycles"] == 500 and s["sim_s"] == pytest.approx(10.0)
+    assert s["cycles"] == cycles(10.0) and s["sim_s"] == pytest.approx(0.02 * cycles(10.0))
     assert not s["safe_stop"] and s["fallbacks"] == 0 and s["extrapolated_cycles"] == 0
-    # the metrics are of the true state; the controller's view differs by the DBC's resolution only
+    # the metrics are of the true state; without a state estimate (ideal loop) the controller's view differs by
+    # the DBC's resolution only (under the paper loop it sees the lagging estimate against its own window)
     tr, log = nominal.result.trace, nominal.result.log
-    assert np.max(np.abs(log.lat_dev - tr["lat_dev_ctrl"])) < 0.003
-    assert np.max(np.abs(log.vel_dev - tr["vel_dev_ctrl"])) < 0.002
+    if all(w == 1 for w in pkg_profile.estimator_windows) and pkg_profile.metric != "nearest":
+        assert np.max(np.abs(log.lat_dev - tr["lat_dev_ctrl"])) < 0.003
+        assert np.max(np.abs(log.vel_dev - tr["vel_dev_ctrl"])) < 0.002
+    else:
+        assert np.all(np.isfinite(tr["lat_dev_ctrl"])) and np.all(np.isfinite(tr["vel_dev_ctrl"]))
 
 
 def test_compare_tolerance():
@@ -75,10 +95,10 @@ def test_compare_tolerance():
     assert not compare({**m, "rms_lat_m": 0.05}, {**m, "rms_lat_m": 0.01})["rms_lat_m"]["ok"]
 
 
-def test_frames_and_bus_load(nominal):
+def test_frames_and_bus_load(nominal, cycles):
     s = nominal.summary
     frames = s["bus"]["frames"]
-    assert all(frames[m] == 500 for m in [*STATE, "ActuatorCmd", "NmpcStatus", "NmpcDiag"])
+    assert all(frames[m] == cycles(10.0) for m in [*STATE, "ActuatorCmd", "NmpcStatus", "NmpcDiag"])
     assert frames["WeightSelect"] == 7 and s["selections"] == 7  # t = 0, 1.6, ..., 9.6 s
     load, nominal_load = s["bus"]["load"], s["bus"]["load_nominal"]
     assert load["VehPosition"] == pytest.approx(50 * 135 / 500_000)
@@ -91,7 +111,7 @@ def test_frames_and_bus_load(nominal):
 
 
 @pytest.mark.parametrize("suffix", [".blf", ".asc"])
-def test_logs_read_back_frame_for_frame(nominal, suffix):
+def test_logs_read_back_frame_for_frame(nominal, suffix, cycles):
     path = next(Path(p) for p in nominal.summary["logs"] if p.endswith(suffix))
     kept = nominal.result.messages
     with can.LogReader(str(path)) as reader:
@@ -103,10 +123,10 @@ def test_logs_read_back_frame_for_frame(nominal, suffix):
                (b.arbitration_id, bytes(b.data), b.dlc, b.is_extended_id)
         assert b.timestamp - t0b == pytest.approx(a.timestamp - t0a, abs=2e-6)
     t = np.array([m.timestamp for m in back])
-    assert np.all(np.diff(t) > 0) and t[-1] - t[0] == pytest.approx(10.0 - 0.02, abs=1e-3)
+    assert np.all(np.diff(t) > 0) and t[-1] - t[0] == pytest.approx(0.02 * (cycles(10.0) - 1), abs=1e-3)
 
 
-def test_replay_decodes_and_plots(nominal, tmp_path, capsys):
+def test_replay_decodes_and_plots(nominal, tmp_path, capsys, cycles):
     blf = next(p for p in nominal.summary["logs"] if p.endswith(".blf"))
     d = read_log(blf)
     assert d["frames"] == nominal.summary["bus"]["frames"] and d["crc_errors"] == {}
@@ -116,7 +136,7 @@ def test_replay_decodes_and_plots(nominal, tmp_path, capsys):
     assert np.max(np.abs(x - nominal.result.log.x[:, 0])) <= 0.001 + 1e-9
     out = tmp_path / "replay.png"
     assert wmpc(["sil", "replay", blf, "--out", str(out)]) == 0
-    assert out.stat().st_size > 10_000 and '"ActuatorCmd": 500' in capsys.readouterr().out
+    assert out.stat().st_size > 10_000 and f'"ActuatorCmd": {cycles(10.0)}' in capsys.readouterr().out
     assert wmpc(["sil", "replay", str(tmp_path / "missing.blf")]) == 2
 
 
@@ -136,7 +156,7 @@ def _safe(res):
     assert not s["safe_stop"] and s["max_abs_lat_m"] < 2.0 and not s["stopped_early"], s
 
 
-def test_frame_loss_extrapolates(runner):
+def test_frame_loss_extrapolates(runner, cycles):
     res = _run(runner, [{"type": "loss", "messages": STATE, "rate": 0.2, "start": 2.0, "seed": 1},
                         {"type": "loss", "messages": ["ActuatorCmd"], "rate": 0.2, "start": 2.0, "seed": 2}])
     _safe(res)
@@ -144,7 +164,7 @@ def test_frame_loss_extrapolates(runner):
     hits = [f["frames"] for f in s["faults"]]
     assert s["extrapolated_cycles"] >= 0.2 * 300 and s["plant"]["cmd_missing"] == hits[1]
     assert s["bus"]["frames"]["VehPosition"] + s["bus"]["frames"]["VehMotion"] + \
-        s["bus"]["frames"]["VehDynamics"] == 3 * 400 - hits[0]
+        s["bus"]["frames"]["VehDynamics"] == 3 * cycles(8.0) - hits[0]
     assert s["rejected_total"] == 0  # lost frames are not rejected ones
     assert NodeState.EXTRAPOLATING in res.result.trace["node_state"]
 
@@ -232,14 +252,15 @@ def test_long_stale_state_ends_in_the_safe_stop(runner):
     assert log.cmd[-1, 0] == pytest.approx(-3.0, abs=1e-3)  # ramped at the jerk limit to -3 m/s^2
     assert log.x[-1, 3] < log.x[np.argmax(after), 3] - 5.0  # and it slows down
     assert np.all(tr["node_state"][after] == NodeState.SAFE_STOP) and np.all(tr["cmd_mode"][after] == 2)
-    assert s["rejected"] == {"counter": 3 * 250}  # every frozen frame, to the end (no resynchronisation)
-    assert np.all(tr["stale_cycles"][log.t >= 3.0] == np.minimum(np.arange(1, 251), 255))
+    frozen = int(np.sum(log.t >= 3.0))
+    assert s["rejected"] == {"counter": 3 * frozen}  # every frozen frame, to the end (no resynchronisation)
+    assert np.all(tr["stale_cycles"][log.t >= 3.0] == np.minimum(np.arange(1, frozen + 1), 255))
 
 
-def test_realtime_pacing(runner):
+def test_realtime_pacing(runner, cycles):
     res = runner.run({**BASE, "duration": 1.0, "realtime": True})
     s = res.summary
-    assert s["realtime"] and s["wall_s"] >= 0.98 and s["cycles"] == 50
+    assert s["realtime"] and s["wall_s"] >= 0.02 * cycles(1.0) - 0.02 and s["cycles"] == cycles(1.0)
     assert s["step_rate_hz"] <= 51.0
 
 
