@@ -11,6 +11,21 @@ from ..common.figures import save_figure
 from .evaluate import GROUPS
 
 
+def _summary(run_dir: Path) -> dict:
+    """A run's summary.json, or (a run stopped before it wrote one) name, strategy and reference points from
+    the config.yaml it saved; the history is then computed from its trials."""
+    from ..common.files import read_yaml_mapping
+    from .optimizer import PAPER_REF_POINTS
+    from .run import SUMMARY
+
+    if (run_dir / SUMMARY).exists():
+        return json.loads((run_dir / SUMMARY).read_text())
+    cfg = read_yaml_mapping(run_dir / "config.yaml", "run configuration")  # as the run saved it
+    ref = (cfg.get("optimizer") or {}).get("ref_point") or PAPER_REF_POINTS
+    return {"name": cfg.get("name", run_dir.name), "strategy": cfg.get("strategy", "run"),
+            "ref_point": {g: list(v) for g, v in ref.items()}}
+
+
 def plot_run(run_dir, prefix, *, catalog=None, baseline=None) -> list[Path]:
     """Write ``<prefix>_fronts.png`` and ``<prefix>_hypervolume.png``.
 
@@ -38,7 +53,7 @@ def plot_run(run_dir, prefix, *, catalog=None, baseline=None) -> list[Path]:
     run_dir, prefix = Path(run_dir), Path(prefix)
     prefix.parent.mkdir(parents=True, exist_ok=True)
     trials = load_trials(run_dir)
-    summary = json.loads((run_dir / SUMMARY).read_text()) if (run_dir / SUMMARY).exists() else {}
+    summary = _summary(run_dir)
     ref = summary.get("ref_point", {})
     chosen = set()
     if catalog:
@@ -75,16 +90,17 @@ def plot_run(run_dir, prefix, *, catalog=None, baseline=None) -> list[Path]:
     p = save_figure(fig, prefix.with_name(prefix.name + "_fronts.png"), dpi=120)
     out.append(p)
 
-    runs = [(summary.get("strategy", "run"), run_dir)]
+    runs = [(summary.get("strategy", "run"), run_dir, summary)]
     if baseline:
-        bs = json.loads((Path(baseline) / SUMMARY).read_text())
-        runs.append((bs.get("strategy", "baseline"), Path(baseline)))
+        bs = _summary(Path(baseline))
+        runs.append((bs.get("strategy", "baseline"), Path(baseline), bs))
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
-    for label, rd in runs:
-        h = json.loads((rd / SUMMARY).read_text())["history"]
+    for label, rd, s in runs:
+        rs = s["ref_point"]
+        tr = load_trials(rd)
+        h = s.get("history") or hypervolume_history(tr, rs)
         # against wall time the trials count in the order they finished (parallel workers finish out of order)
-        rs = json.loads((rd / SUMMARY).read_text())["ref_point"]
-        ht = hypervolume_history(sorted(load_trials(rd), key=lambda t: t.get("t_run", 0.0)), rs)
+        ht = hypervolume_history(sorted(tr, key=lambda t: t.get("t_run", 0.0)), rs)
         for g, ls in zip(GROUPS, ("-", "--")):
             axes[0].plot(h["evaluations"], h[g], ls, label=f"{label} {g}")
             axes[1].plot(np.array(ht["t_run_s"]) / 60.0, ht[g], ls, label=f"{label} {g}")
