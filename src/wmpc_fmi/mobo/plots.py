@@ -48,7 +48,7 @@ def plot_run(run_dir, prefix, *, catalog=None, baseline=None) -> list[Path]:
 
     from ..mpc.catalog import Catalog
     from .reduce import pareto_indices
-    from .run import SUMMARY, hypervolume_history, load_trials
+    from .run import hypervolume_history, load_trials
 
     run_dir, prefix = Path(run_dir), Path(prefix)
     prefix.parent.mkdir(parents=True, exist_ok=True)
