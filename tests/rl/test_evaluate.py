@@ -101,3 +101,11 @@ def test_run_catalog_hash_is_checked(tiny_model, small_catalog, tmp_path):
     other = Catalog(small_catalog.theta[::-1].copy(), 0)
     with pytest.raises(PolicyError, match="trained on catalog"):
         evaluate(tmp_path / "final_model.zip", catalog=other, track="oval", out_dir=tmp_path / "e", duration=1.6)
+
+
+def test_an_onnx_policy_alone_still_gets_the_untrained_row(tiny_onnx, small_catalog, tmp_path):
+    evaluate({"onnx": tiny_onnx}, catalog=small_catalog, track="oval", out_dir=tmp_path, duration=1.6,
+             env_options=EnvOptions(tracks=("oval",)), figures=False)
+    with (tmp_path / "results.csv").open() as fh:
+        names = [r["name"] for r in csv.DictReader(fh)]
+    assert names[:2] == ["onnx", "untrained"] and names[-1] == "expert"

@@ -110,13 +110,14 @@ def summarize_run(tr: RunTrace, reward_options=None) -> dict:
     return d
 
 
-def untrained_policy(trained: SB3Policy, env, seed: int = 0) -> SB3Policy:
-    """A PPO policy with the trained one's architecture and a random initial network (``seed``) on the
+def untrained_policy(trained: SB3Policy | None, env, seed: int = 0) -> SB3Policy:
+    """A PPO policy with the trained one's architecture (SB3's default MLP when ``trained`` is ``None``, e.g.
+    for an ONNX policy or a rule) and a random initial network (``seed``) on the
     :class:`~wmpc_fmi.rl.env.WmpcEnv` ``env``."""
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import DummyVecEnv
 
-    kwargs = dict(trained.model.policy_kwargs or {})
+    kwargs = dict(trained.model.policy_kwargs or {}) if trained is not None else {}
     model = PPO("MlpPolicy", DummyVecEnv([lambda: env]), policy_kwargs=kwargs, seed=seed, device="cpu", n_steps=8,
                 batch_size=8)
     return SB3Policy(model, env.catalog)
@@ -200,14 +201,14 @@ def evaluate(policy_path: str | Path | Mapping[str, str | Path], *, catalog: Cat
         for name, pol in pols.items():
             logger.info("evaluate %s on %s: policy %s", name, ref.name, paths[name])
             runs.append(drive(env, pol, name=name, kind="trained", duration=duration, start_index=start_index))
+        # always an untrained row: the first SB3 policy's architecture, else SB3's default (ONNX, rule)
         sb3 = [p for p in pols.values() if isinstance(p, SB3Policy)]
-        if sb3:
-            spec_env = WmpcEnv(opts, cat, references=[ref])
-            try:
-                runs.append(drive(env, untrained_policy(sb3[0], spec_env, seed), name="untrained", kind="untrained",
-                                  duration=duration, start_index=start_index))
-            finally:
-                spec_env.close()
+        spec_env = WmpcEnv(opts, cat, references=[ref])
+        try:
+            runs.append(drive(env, untrained_policy(sb3[0] if sb3 else None, spec_env, seed), name="untrained",
+                              kind="untrained", duration=duration, start_index=start_index))
+        finally:
+            spec_env.close()
         for k in range(len(cat)):
             runs.append(drive(env, ConstantPolicy(k), name=f"set_{k:02d}", kind="nominal", duration=duration,
                               start_index=start_index))
