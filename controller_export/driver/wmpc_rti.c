@@ -86,6 +86,7 @@ struct wmpc_ctx {
     int stop_requested;
     int stop_blind; /* the latched safe stop must not trust x0's pose */
     int inject_fail; /* controller periods left whose QP is taken as failed (wmpc_inject_qp_failures) */
+    int cold_mode, cold_iters; /* the first solve after a reset (wmpc_set_cold_start) */
     /* weights and closed-loop options */
     double theta[WMPC_NTHETA];
     wmpc_options opt;
@@ -412,7 +413,18 @@ void wmpc_reset(wmpc_ctx *c) {
     c->stop_requested = 0;
     c->stop_blind = 0;
     c->inject_fail = 0;
+    c->cold_mode = WMPC_COLD_MEASURED;
+    c->cold_iters = WMPC_N_ITER_COLD;
     hpipm_setup(c);
+}
+
+int wmpc_set_cold_start(wmpc_ctx *c, int mode, int iterations) {
+    if (!c || (mode != WMPC_COLD_MEASURED && mode != WMPC_COLD_REFERENCE) || iterations < 0
+        || iterations > WMPC_COLD_ITER_MAX)
+        return WMPC_BAD_ARGUMENT;
+    c->cold_mode = mode;
+    c->cold_iters = iterations ? iterations : WMPC_N_ITER_COLD;
+    return WMPC_OK;
 }
 
 /* ---------------------------------------------------------------- reference window */
@@ -658,15 +670,40 @@ static void shift_plan(wmpc_ctx *c, double frac) {
     }
 }
 
+/* The linearisation point of the first solve after a reset: the window's poses and speeds, the measured
+ * v_lat = yaw rate = 0, steering and acceleration. Its heading is the window's unwrapped from the car's: the
+ * window's yaw (in [0, 2pi) under the mod-2pi yaw cost) jumps by 2pi where it wraps and may lie 2pi k from
+ * the car's, and the yaw cost's reference follows the 2pi multiple of each node's linearisation point - a
+ * jump there asked the first QP for a full turn (measured: the g-g ratio to 1.2-1.5 and the steering rate at
+ * its limit in both directions, starting where the heading wraps within the first window). */
 static void cold_plan(wmpc_ctx *c, const double x0[NX]) {
+    double prev = x0[2];
     for (int k = 0; k <= N; k++) {
         double *xk = c->xbar + k * NX;
         memcpy(xk, x0, NX * sizeof(double));
         xk[0] = c->yref[k * NY + 0];
         xk[1] = c->yref[k * NY + 1];
-        xk[2] = c->yref[k * NY + 2];
+        xk[2] = c->yref[k * NY + 2] + TWO_PI * round((prev - c->yref[k * NY + 2]) / TWO_PI);
+        prev = xk[2];
         xk[3] = c->yref[k * NY + 3];
         xk[4] = 0.0; xk[5] = 0.0;
+    }
+    if (c->cold_mode == WMPC_COLD_REFERENCE) {
+        /* on the reference's own motion: yaw rate v kappa, steering atan(L kappa), acceleration v dv/ds, with
+         * kappa and dv/ds from the neighbouring nodes' (unwrapped) headings, speeds and distances */
+        for (int k = 1; k <= N; k++) {
+            const double *xa = c->xbar + (k - 1) * NX, *xb = c->xbar + (k < N ? k + 1 : k) * NX;
+            double ds = 0.0;
+            for (int j = k - 1; j < (k < N ? k + 1 : k); j++) {
+                const double *p = c->xbar + j * NX, *q = p + NX;
+                ds += sqrt((q[0] - p[0]) * (q[0] - p[0]) + (q[1] - p[1]) * (q[1] - p[1]));
+            }
+            double *xk = c->xbar + k * NX;
+            double kappa = ds > 1e-6 ? (xb[2] - xa[2]) / ds : 0.0, dvds = ds > 1e-6 ? (xb[3] - xa[3]) / ds : 0.0;
+            xk[5] = xk[3] * kappa;
+            xk[6] = clampd(atan(WMPC_WHEELBASE * kappa), -WMPC_DELTA_MAX, WMPC_DELTA_MAX);
+            xk[7] = clampd(xk[3] * dvds, WMPC_A_MIN, WMPC_A_MAX);
+        }
     }
     memcpy(c->xbar, x0, NX * sizeof(double));
     memset(c->ubar, 0, sizeof(c->ubar));
@@ -902,7 +939,7 @@ int wmpc_step(wmpc_ctx *c, const double x0[WMPC_NX], double cmd[2], wmpc_info *i
         int iters = 1;
         if (!c->have_plan) {
             cold_plan(c, x0);
-            iters = WMPC_N_ITER_COLD;
+            iters = c->cold_iters;
         } else if (c->opt.shift) {
             shift_plan(c, WMPC_SIM_DT / WMPC_TS);
             shifted = 1;

@@ -102,8 +102,21 @@ int wmpc_reference_window(wmpc_ctx *ctx, const double x0[WMPC_NX], double *yref,
 /* Use an external window instead of the stored path for the next step (yref as above). */
 int wmpc_set_window(wmpc_ctx *ctx, const double *yref);
 
-/* Forget the plan; the next step starts cold from x0 along the reference. */
+/* Forget the plan; the next step starts cold from x0 along the reference (as wmpc_set_cold_start(ctx,
+ * WMPC_COLD_MEASURED, WMPC_N_ITER_COLD) says). */
 void wmpc_reset(wmpc_ctx *ctx);
+
+/* The first solve after a reset, until the next wmpc_reset (call it after wmpc_reset). Its linearisation
+ * point: node 0 at x0, the other nodes at the window's poses and speeds (heading unwrapped from x0's), with
+ * - WMPC_COLD_MEASURED: v_lat = yaw rate = 0, steering and acceleration of x0 (the default);
+ * - WMPC_COLD_REFERENCE: on the reference's own motion: yaw rate v kappa, steering atan(L kappa),
+ *   acceleration v dv/ds from the window (for a car placed on the reference's motion, mid-track);
+ * and `iterations` SQP iterations (1..WMPC_COLD_ITER_MAX; 0: WMPC_N_ITER_COLD) on that first step instead
+ * of one RTI step.
+ * Bad values: WMPC_BAD_ARGUMENT, nothing changed. */
+enum wmpc_cold_start { WMPC_COLD_MEASURED = 0, WMPC_COLD_REFERENCE = 1 };
+#define WMPC_COLD_ITER_MAX 100
+int wmpc_set_cold_start(wmpc_ctx *ctx, int mode, int iterations);
 
 /* One controller period: from measured state x0 to command [a, delta_dot]. Never fails hard: on a
  * failed QP or non-finite data the command comes from the fallback (see enum wmpc_status). */

@@ -169,6 +169,25 @@ def test_exported_package_has_the_fault_injection_hook(package):
     np.testing.assert_array_equal(logs[0].status, logs[1].status)
 
 
+def test_exported_package_has_the_cold_start_options(package):
+    """reset(cold_plan=..., warm_up_iterations=...) acts in the package as in process (same driver)."""
+    pkg, cat = package
+    oval = load_track("oval")
+    i = int(np.argmax(np.abs(oval.kappa)))
+    logs = []
+    with RtiController(theta=cat[cat.default]) as a, ExportedController.load(pkg) as b:
+        for c in (a, b):
+            loop = ClosedLoop(oval, c, CasadiPlant())
+            for opts in ({"cold_plan": "reference"}, {"cold_plan": "measured", "warm_up_iterations": 1}):
+                loop.reset(i, start="consistent", **opts)
+                logs.append(loop.run(10))
+        with pytest.raises(ParameterError, match="warm_up_iterations"):
+            b.reset(warm_up_iterations=1000)
+    assert not np.array_equal(logs[0].cmd, logs[1].cmd)
+    for got, want in zip(logs[2:], logs[:2]):
+        np.testing.assert_array_equal(got.cmd, want.cmd)
+
+
 @pytest.mark.parametrize("rows, match", [
     ([[40.0, 1, 10, 1, 100, 1000, 1000]], r"set 0: q_xy=40 outside \[1, 30\]"),
     ([[5.0, 1, 10, 1, 100, 1000]], r"expected 7 columns"),

@@ -190,6 +190,36 @@ def test_reset_recovers_a_failed_controller(profile):
     np.testing.assert_array_equal(got.cmd, want.cmd)
 
 
+def test_cold_start_options_of_reset():
+    """reset(cold_plan=..., warm_up_iterations=...) sets the first solve after it and no later one: a plain
+    reset() afterwards drives exactly as a fresh controller; bad values are refused by name."""
+    oval = load_track("oval", usage_lat=0.9, usage_lon=0.9)
+    i = int(np.argmax(np.abs(oval.kappa)))  # mid-curve: yaw rate and steering of the reference far from 0
+    with RtiController(theta=THETA_EXPERT, profile="paper") as fresh:
+        loop = ClosedLoop(oval, fresh, CasadiPlant())
+        loop.reset(i, start="consistent", cold_plan="measured")
+        measured = loop.run(1)
+        loop.reset(i, start="consistent")  # the consistent start's default cold plan is the reference's motion
+        on_ref = loop.run(1)
+        loop.reset(i, start="consistent", cold_plan="reference", warm_up_iterations=1)
+        one = loop.run(1)
+        loop.reset(0)
+        want = loop.run(300)
+    assert not np.array_equal(measured.cmd, on_ref.cmd) and not np.array_equal(on_ref.cmd, one.cmd)
+    assert one.qp_iter[0] < on_ref.qp_iter[0]  # one SQP iteration against the default five
+    with RtiController(theta=THETA_EXPERT, profile="paper") as used:
+        loop = ClosedLoop(oval, used, CasadiPlant())
+        loop.reset(i, start="consistent", cold_plan="reference", warm_up_iterations=20)
+        loop.run(50)
+        loop.reset(0)
+        got = loop.run(300)
+        np.testing.assert_array_equal(got.cmd, want.cmd)
+        for bad, match in (({"cold_plan": "warm"}, "cold_plan='warm'"), ({"warm_up_iterations": 0}, "warm_up_iterations=0"),
+                           ({"warm_up_iterations": 101}, "1..100"), ({"warm_up_iterations": 2.5}, "2.5")):
+            with pytest.raises(ParameterError, match=match):
+                used.reset(**bad)
+
+
 def test_max_iter_iterate_never_drives():
     """With a QP iteration limit of 1 nothing converges: the command then comes from the last converged
     plan (never from an unconverged iterate) and a run of such steps ends in the safe stop."""

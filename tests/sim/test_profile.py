@@ -1,5 +1,7 @@
 """Loop profiles: each of the authors' closed-loop conditions against hand-computed cases."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -198,6 +200,11 @@ def test_start_states():
     p = start_state(ref, i, "paper")
     np.testing.assert_allclose(p, [ref.x[i], ref.y[i], ref.psi[i] % TWO_PI, ref.v[i], 0, 0, 0, 0])
     c = start_state(ref, i, "consistent")
+    # the heading in [0, 2pi) as the paper start's (the mod-2pi yaw cost's reference lies there): an unwrapped
+    # one 2 pi k away made the first QPs turn the car (docs/nmpc.md, "Starts")
+    turned = dataclasses.replace(ref, psi=np.asarray(ref.psi) - 2 * TWO_PI)  # the same path, headings 4 pi lower
+    assert start_state(turned, i, "consistent")[2] == pytest.approx(p[2], abs=1e-9)
+    np.testing.assert_allclose(c[:5], p[:5])
     assert c[5] == pytest.approx(ref.v[i] * ref.kappa[i]) and c[7] == pytest.approx(ref.a[i])
     assert c[6] == pytest.approx(np.arctan(ref.kappa[i] * (1.484 + 1.644)))
     with pytest.raises(ConfigError, match="start index 999999 is not a point"):

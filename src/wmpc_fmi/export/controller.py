@@ -42,7 +42,7 @@ from ..mpc.catalog import Catalog
 from ..mpc.codegen import RTI_CFLAGS, generate
 from ..mpc.controller import Controller, StepRecord, StepStatus
 from ..mpc.ocp import NU, NX, THETA_BOUNDS, THETA_NAMES, OcpSpec
-from ..mpc.rti import WmpcInfo, inject_qp_failures
+from ..mpc.rti import WmpcInfo, inject_qp_failures, set_cold_start
 from .controller_target import HOST, Libraries, Target, find_compiler, host_libraries, resolve_target, target_libraries
 
 log = logging.getLogger(__name__)
@@ -381,6 +381,7 @@ class ControllerLibrary:
         "wmpc_controller_reset": (None, [C.c_void_p]),
         "wmpc_request_safe_stop": (None, [C.c_void_p, C.c_int]),
         "wmpc_inject_qp_failures": (C.c_int, [C.c_void_p, C.c_int]),
+        "wmpc_set_cold_start": (C.c_int, [C.c_void_p, C.c_int, C.c_int]),
         "wmpc_controller_set_reference": (C.c_int, [C.c_void_p, C.c_int, _dp, _dp, _dp, _dp, _dp, C.c_double,
                                                     C.c_int]),
         "wmpc_controller_set_window": (C.c_int, [C.c_void_p, _dp]),
@@ -501,6 +502,9 @@ class ExportedController(Controller):
 
     def _reset(self) -> None:
         self.lib.wmpc_controller_reset(self._ctx)
+
+    def _cold_start(self, mode, iterations) -> None:
+        set_cold_start(self.lib, self.lib.wmpc_controller_rti(self._ctx), mode, iterations)
 
     def request_safe_stop(self, pose_known: bool = True) -> None:
         """Latch the driver's safe stop (``wmpc_request_safe_stop`` on ``wmpc_controller_rti``); reset clears it."""

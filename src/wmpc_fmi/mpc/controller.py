@@ -82,9 +82,26 @@ class Controller:
             self.n_failed += 1
         return rec
 
-    def reset(self) -> None:
+    def reset(self, *, cold_plan: str = "measured", warm_up_iterations: int | None = None) -> None:
+        """Forget the plan and the counters: the next step solves cold.
+
+        Args:
+            cold_plan: the first solve's linearisation point beyond node 0 (the measured state): the
+                reference window's poses and speeds with ``"measured"`` (default) v_lat = yaw rate = 0 and the
+                state's steering and acceleration, or ``"reference"`` the reference's own motion (yaw rate
+                v kappa, steering atan(L kappa), acceleration v dv/ds) - for a car placed on that motion
+                mid-track (:func:`wmpc_fmi.sim.lap.start_state` ``"consistent"``).
+            warm_up_iterations: SQP iterations of that first solve (1..100; default the driver's 5).
+                Controllers without a cold start (the fully converged reference solver) ignore both.
+
+        Raises:
+            ParameterError: an unknown ``cold_plan`` or ``warm_up_iterations`` out of range.
+        """
+        mode = cold_start_mode(cold_plan, warm_up_iterations)
         self.n_steps = self.n_failed = 0
         self._reset()
+        if mode != (0, None):
+            self._cold_start(*mode)
 
     def close(self) -> None:
         """Free what the backend holds; safe to call twice."""
@@ -110,3 +127,29 @@ class Controller:
 
     def _reset(self) -> None:
         raise NotImplementedError
+
+    def _cold_start(self, mode: int, iterations: int | None) -> None:
+        """How the first solve after the reset starts (see :meth:`reset`); default: nothing to set."""
+
+
+#: cold plans of :meth:`Controller.reset`, in the order of ``enum wmpc_cold_start`` (wmpc_rti.h)
+COLD_PLANS = ("measured", "reference")
+#: ``WMPC_COLD_ITER_MAX``: most SQP iterations of the first solve after a reset
+COLD_ITER_MAX = 100
+
+
+def cold_start_mode(cold_plan: str, warm_up_iterations: int | None) -> tuple[int, int | None]:
+    """``(mode, iterations)`` of ``wmpc_set_cold_start`` for :meth:`Controller.reset`'s arguments.
+
+    Raises:
+        ParameterError: an unknown plan or an iteration count that is not an integer 1..100.
+    """
+    from ..errors import ParameterError
+
+    if cold_plan not in COLD_PLANS:
+        raise ParameterError(f"cold_plan={cold_plan!r}; valid: {', '.join(COLD_PLANS)}")
+    n = warm_up_iterations
+    if n is not None and (isinstance(n, bool) or not isinstance(n, (int, np.integer)) or not 1 <= n <= COLD_ITER_MAX):
+        raise ParameterError(f"warm_up_iterations={n!r}; valid: an integer 1..{COLD_ITER_MAX}, or None (the "
+                             f"driver's default)")
+    return COLD_PLANS.index(cold_plan), None if n is None else int(n)

@@ -52,6 +52,7 @@ class RtiLibrary:
         "wmpc_reference_window": (C.c_int, [C.c_void_p, _dp, _dp, C.POINTER(WmpcInfo)]),
         "wmpc_set_window": (C.c_int, [C.c_void_p, _dp]),
         "wmpc_reset": (None, [C.c_void_p]),
+        "wmpc_set_cold_start": (C.c_int, [C.c_void_p, C.c_int, C.c_int]),
         "wmpc_step": (C.c_int, [C.c_void_p, _dp, _dp, C.POINTER(WmpcInfo)]),
         "wmpc_get_plan": (None, [C.c_void_p, _dp, _dp]),
         "wmpc_set_options": (C.c_int, [C.c_void_p, C.POINTER(WmpcOptions)]),
@@ -123,6 +124,9 @@ class RtiController(Controller):
     def _reset(self):
         self.lib.wmpc_reset(self._ctx)
 
+    def _cold_start(self, mode, iterations):
+        set_cold_start(self.lib, self._ctx, mode, iterations)
+
     # -- hot path
     def _step(self, x):
         self._x[:] = x
@@ -175,3 +179,10 @@ def inject_qp_failures(lib, ctx, n) -> None:
         raise ParameterError(f"inject_qp_failures: n={n!r}; valid: an integer 0..{2**31 - 1}")
     if lib.wmpc_inject_qp_failures(ctx, int(n)) != 0:
         raise ParameterError(f"inject_qp_failures({n}) rejected by the solver")
+
+
+def set_cold_start(lib, ctx, mode: int, iterations: int | None) -> None:
+    """``wmpc_set_cold_start(ctx, mode, iterations)`` of ``lib`` (a bound RTI driver; ``iterations`` None:
+    the driver's ``WMPC_N_ITER_COLD``)."""
+    if lib.wmpc_set_cold_start(ctx, int(mode), 0 if iterations is None else int(iterations)) != 0:
+        raise ParameterError(f"wmpc_set_cold_start({mode}, {iterations}) rejected by the solver")

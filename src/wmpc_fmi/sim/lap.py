@@ -79,9 +79,11 @@ def start_state(ref, index: int, mode: str = "paper", vehicle=None) -> np.ndarra
     """NMPC state ``(8,)`` (plant state and acceleration) on reference point ``index``.
 
     ``mode`` is a profile's ``start``: ``"paper"`` (the authors' start: the point's position, yaw mod 2pi
-    and reference speed; v_lat = yaw rate = delta = a = 0), ``"consistent"`` (the same point with
-    a = a_ref, delta = atan(wheelbase kappa) and yaw rate = v kappa: on the path's own motion, for
-    starts mid-track) or ``"ideal"`` (:func:`state_on_reference`, a = 0).
+    and reference speed; v_lat = yaw rate = delta = a = 0), ``"consistent"`` (the same point, yaw mod 2pi,
+    with a = a_ref, delta = atan(wheelbase kappa) and yaw rate = v kappa: on the path's own motion, the
+    start for mid-track starts; :meth:`ClosedLoop.reset` linearises the NMPC's first solve on that motion
+    too) or ``"ideal"`` (:func:`state_on_reference`, a = 0). The standing ``paper`` start is the authors'
+    from the start line; mid-curve it cannot be tracked (docs/nmpc.md, "Starts").
 
     Raises:
         ConfigError: ``index`` not a point of ``ref``, or an unknown mode.
@@ -100,7 +102,7 @@ def start_state(ref, index: int, mode: str = "paper", vehicle=None) -> np.ndarra
 
         wheelbase = (vehicle or default_vehicle()).chassis.wheelbase
         kappa = float(ref.kappa[i])
-        return np.array([ref.x[i], ref.y[i], float(ref.psi[i]), v, 0.0, v * kappa, float(np.arctan(wheelbase * kappa)),
+        return np.array([ref.x[i], ref.y[i], float(ref.psi[i]) % (2 * np.pi), v, 0.0, v * kappa, float(np.arctan(wheelbase * kappa)),
                          float(ref.a[i])])
     raise ConfigError(f"unknown start mode {mode!r}; valid: paper, consistent, ideal")
 
@@ -153,10 +155,16 @@ class ClosedLoop:
         self._c = cloop.CLoop(ref, controller, plant, self.profile) if fast else None
         self.backend = "c" if fast else "python"
 
-    def reset(self, index: int = 0, x0: np.ndarray | None = None, start: str | None = None) -> np.ndarray:
+    def reset(self, index: int = 0, x0: np.ndarray | None = None, start: str | None = None,
+              cold_plan: str | None = None, warm_up_iterations: int | None = None) -> np.ndarray:
         """Place the car on the reference at point ``index`` (start state ``start``, default the profile's:
         see :func:`start_state`) or at state ``x0`` (plant state ``(7,)``, or ``(8,)`` with the
         acceleration) and reset the NMPC and the estimator.
+
+        ``cold_plan`` and ``warm_up_iterations`` say how the NMPC's first solve starts
+        (:meth:`~wmpc_fmi.mpc.controller.Controller.reset`); default: the reference's motion (``"reference"``)
+        for the ``consistent`` start, which puts the car on that motion, else ``"measured"`` (the paper
+        start's, unchanged), and the driver's 5 SQP iterations.
 
         Returns:
             The plant state ``(7,)``.
@@ -168,8 +176,10 @@ class ClosedLoop:
             if x0.shape not in ((7,), (8,)):
                 raise ConfigError(f"start state must have 7 or 8 entries, got {x0.shape[0]}")
             x8 = x0 if x0.shape == (8,) else np.append(x0, 0.0)
+        if cold_plan is None:
+            cold_plan = "reference" if x0 is None and (start or self.profile.start) == "consistent" else "measured"
         self.plant.reset(x8[:7])
-        self.controller.reset()
+        self.controller.reset(cold_plan=cold_plan, warm_up_iterations=warm_up_iterations)
         self.a = float(x8[7])
         self.t = 0.0
         self._xc = self._estimator.reset(x8) if self._estimator is not None else None

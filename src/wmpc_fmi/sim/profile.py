@@ -68,7 +68,8 @@ class LoopProfile:
             the reference point nearest before step i) or ``"projection"`` (signed, at the projection
             before the step).
         start: start state on the reference, ``"paper"`` (the point with its yaw and speed, all else 0),
-            ``"consistent"`` (also a = a_ref, delta from the path curvature, yaw rate v kappa) or
+            ``"consistent"`` (also a = a_ref, delta from the path curvature, yaw rate v kappa, and the NMPC's
+            first solve linearised on that motion: the start for mid-track starts) or
             ``"ideal"`` (speed and yaw rate v kappa, delta = a = 0).
         step_count: steps of a run of T seconds, ``"round"`` (``round(T / dt)``) or ``"authors"`` (one fewer:
             their logs of a 110 s run hold 5499 steps).
