@@ -1,47 +1,73 @@
 """Real circuits of the public racetrack database (../shared/data; skipped without): the expert set under the
-paper loop completes every centre line and raceline from its start line within the 2 m corridor. The
-spread-start matrix is `pytest -m slow` (docs/mobo.md lists where it still leaves the corridor)."""
+paper loop completes every centre line and raceline within the 2 m corridor, from its start line with the
+paper's standing start, and from 8 spread starts (`pytest -m slow`) with the mid-track start: the car on the
+reference's own motion (`consistent`) and the NMPC's first solve linearised on it (cold plan `reference`).
+docs/nmpc.md, "Starts", has the causes of the departures this matrix found and what fixed each."""
 
 import numpy as np
 import pytest
 
 from wmpc_fmi.mpc.ocp import THETA_EXPERT
 from wmpc_fmi.mpc.rti import RtiController
-from wmpc_fmi.sim import CasadiPlant, ClosedLoop, StopRule
-from wmpc_fmi.track import load_track, shared_data_dir
+from wmpc_fmi.sim.starts import USAGE, database_lines, drive_start, line_name
+from wmpc_fmi.track import load_track
 
-DATA = shared_data_dir()
-FILES = (sorted((DATA / "tracks" / "racetrack-database" / "tracks").glob("*.csv"))
-         + sorted((DATA / "tracks" / "racetrack-database" / "racelines").glob("*.csv"))) if DATA else []
+FILES = database_lines()
 pytestmark = pytest.mark.skipif(not FILES, reason="needs ../shared/data/tracks/racetrack-database")
-USAGE = {"usage_lat": 0.9, "usage_lon": 0.9}  # the paper loop's margin below the g-g-v limits
+BY_NAME = {line_name(f): f for f in FILES}
 
 
-def _drive(ctrl, path, start, seconds):
-    ref = load_track(path, **USAGE)
-    loop = ClosedLoop(ref, ctrl, CasadiPlant())
-    loop.reset(start * ref.n_points // 9)
-    log = loop.run(loop.profile.n_steps(seconds, 0.02), stop=StopRule(max_lat_dev=2.0))
-    return log
+def _drive(ctrl, path, k, seconds, mode=None):
+    log, row = drive_start(ctrl, load_track(path, usage_lat=USAGE, usage_lon=USAGE), k, start=mode, seconds=seconds)
+    return log, row
+
+
+def _left(run, name):
+    log, row = run
+    if row["left"]:
+        return f"{name}: left after {row['t_end_s']:.2f} s (max |lateral| {row['max_lat_m']:.2f} m)"
+    return None
 
 
 def test_every_circuit_from_its_start_line():
-    bad = []
     with RtiController(theta=THETA_EXPERT, profile="paper") as c:
-        for f in FILES:
-            log = _drive(c, f, 0, 30.0)
-            if log.stopped_early or np.any(log.status > 1):
-                bad.append(f"{f.parent.name}/{f.stem}: left after {log.t[-1]:.2f} s")
+        bad = [_left(_drive(c, f, 0, 30.0), line_name(f)) for f in FILES]
+    bad = [b for b in bad if b]
     assert not bad, bad
+
+
+# (file, spread start k, start mode): each left the corridor before its fix (docs/nmpc.md, "Starts")
+FORMER_DEPARTURES = [
+    ("racelines/Sochi", 7, "paper"),          # heading wraps in the first window: the cold plan's 2 pi jump
+    ("racelines/Catalunya", 8, "paper"),      # the same, mid-corner
+    ("racelines/BrandsHatch", 4, "consistent"),  # unwrapped heading 2 pi from the mod-2 pi yaw cost's
+    ("tracks/Norisring", 2, "consistent"),    # R = 14 m: cold plan without yaw rate (QPs at MAX_ITER, delta-dot)
+]
+
+
+@pytest.mark.parametrize("name,k,mode", FORMER_DEPARTURES)
+def test_former_start_departures(name, k, mode):
+    with RtiController(theta=THETA_EXPERT, profile="paper") as c:
+        run = _drive(c, BY_NAME[name], k, 4.0, mode)
+    assert _left(run, name) is None
+    assert not np.any(run[0].status == 1)  # no QP at its iteration limit in the start-up
+
+
+def test_standing_start_mid_curve_is_not_trackable():
+    """The paper's standing start (delta = yaw rate = 0) in Norisring's 14 m hairpin at 8.6 m/s: the steering
+    needs 0.5 s at the rate limit, the car runs wide and the g-g circle at 90 % usage leaves too little to
+    come back. The mid-track start on the reference's motion stays within 0.5 m."""
+    with RtiController(theta=THETA_EXPERT, profile="paper") as c:
+        standing = _drive(c, BY_NAME["tracks/Norisring"], 2, 4.0, "paper")[1]
+        moving = _drive(c, BY_NAME["tracks/Norisring"], 2, 4.0, "consistent")[1]
+    assert standing["left"] and standing["curve"] and standing["startup_rate_limit_steps"] >= 20
+    assert not moving["left"] and moving["max_lat_m"] < 0.5 and moving["startup_rate_limit_steps"] == 0
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("start", range(1, 9))
 def test_every_circuit_from_spread_starts(start):
-    bad = []
     with RtiController(theta=THETA_EXPERT, profile="paper") as c:
-        for f in FILES:
-            log = _drive(c, f, start, 30.0)
-            if log.stopped_early or np.any(log.status > 1):
-                bad.append(f"{f.parent.name}/{f.stem}: left after {log.t[-1]:.2f} s")
+        bad = [_left(_drive(c, f, start, 30.0, "consistent"), line_name(f)) for f in FILES]
+    bad = [b for b in bad if b]
     assert not bad, bad
