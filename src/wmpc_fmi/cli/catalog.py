@@ -20,7 +20,7 @@ def _command(args: argparse.Namespace) -> str:
             parts += ["--track", t]
         for flag, v in (("--duration", args.duration), ("--usage-lat", args.usage_lat),
                         ("--usage-lon", args.usage_lon), ("--starts", args.starts), ("--workers", args.workers),
-                        ("--report", args.report)):
+                        ("--profile", args.profile), ("--start", args.start), ("--report", args.report)):
             if v is not None:
                 parts += [flag, str(v)]
     return "wmpc catalog " + " ".join(shlex.quote(p) for p in [*parts, "-o", str(args.output)])
@@ -53,7 +53,7 @@ def _certify(args: argparse.Namespace) -> int:
     cat = Catalog.load(args.catalog)
     topt = {k: v for k, v in (("usage_lat", args.usage_lat), ("usage_lon", args.usage_lon)) if v is not None}
     opts = CertifyOptions(tracks=tuple(args.track), duration=args.duration, track_options=topt, workers=args.workers,
-                          starts=args.starts, profile=profile_for(cat, args.profile).name)
+                          starts=args.starts, profile=profile_for(cat, args.profile).name, start=args.start)
     try:
         full, safe = certify_catalog(cat, opts, command=_command(args))
     except CertificationError as exc:
@@ -151,6 +151,9 @@ def register(subparsers) -> None:
     cer.add_argument("--workers", type=int, default=1, help="processes (default 1)")
     cer.add_argument("--profile", choices=("paper", "ideal"),
                      help="loop profile of the laps (default: the one the catalog was made under, else paper)")
+    cer.add_argument("--start", choices=("paper", "consistent", "ideal"),
+                     help="how the car is placed at each start (default: the profile's; 'consistent' on the "
+                          "reference's own motion for mid-track starts)")
     cer.add_argument("--report", help="also write the full catalog with every set's flags and metrics")
     cer.add_argument("-o", "--output", required=True, help="safe catalog JSON to write")
     cer.set_defaults(func=_certify)

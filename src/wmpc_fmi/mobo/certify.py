@@ -35,6 +35,10 @@ class CertifyOptions:
             A set must pass from every start: RL episodes and a car joining the loop mid-lap start anywhere,
             and a set can fail from a start at speed that a lap from the start line never meets.
         profile: closed-loop conditions of the laps (:mod:`wmpc_fmi.sim.profile`; default ``paper``).
+        start: how the car is placed at a start (:func:`wmpc_fmi.sim.lap.start_state`: ``paper``,
+            ``consistent``, ``ideal``; ``None``: the profile's). Mid-track starts want ``consistent`` (the car on
+            the reference's own motion): the standing start leaves from mid-curve starts no weight set can
+            save (docs/nmpc.md, "Starts").
     """
 
     tracks: tuple = ("tech", "flow", "oval")
@@ -45,11 +49,14 @@ class CertifyOptions:
     workers: int = 1
     starts: int = 1
     profile: str = "paper"
+    start: str | None = None
 
     def __post_init__(self):
-        from ..sim.profile import get_profile
+        from ..sim.profile import CHOICES, get_profile
 
         get_profile(self.profile)
+        if self.start is not None and self.start not in CHOICES["start"]:
+            raise ConfigError(f"certify: --start {self.start!r}; valid: {', '.join(CHOICES['start'])}")
         if not self.tracks:
             raise ConfigError("certify: at least one --track is needed")
         object.__setattr__(self, "tracks", tuple(self.tracks))
@@ -75,7 +82,7 @@ def start_index(ref, k: int, starts: int) -> int:
 
 
 def _lap_worker(track: str, track_options: tuple, duration, limits: tuple, rows: list, start: tuple = (0, 1),
-                profile: str = "paper") -> list[dict]:
+                profile: str = "paper", start_mode: str | None = None) -> list[dict]:
     """Drive each θ of ``rows`` for ``duration`` s from the start of ``track`` (one process's share).
 
     Every set gets a new :class:`~wmpc_fmi.mpc.rti.RtiController` (belt and braces since f0f4dcb made
@@ -99,7 +106,7 @@ def _lap_worker(track: str, track_options: tuple, duration, limits: tuple, rows:
         ctrl = RtiController(theta=theta, library=_PLANT[("library", prof.name)], profile=prof)
         try:
             log = run_lap(ref, ctrl, _PLANT["plant"], duration=T, start_index=start_index(ref, *start),
-                          stop=StopRule(max_lat_dev=limits[0], max_gg_ratio=limits[1]))
+                          stop=StopRule(max_lat_dev=limits[0], max_gg_ratio=limits[1]), start=start_mode)
         finally:
             ctrl.close()
         d = log.summary(max_lat_dev=limits[0], max_gg_ratio=limits[1])
@@ -113,7 +120,7 @@ def _lap_worker(track: str, track_options: tuple, duration, limits: tuple, rows:
 
 def nominal_laps(theta: np.ndarray, track: str, *, duration: float | None = 110.0, track_options: dict | None = None,
                  max_lat_dev: float = 2.0, max_gg_ratio: float = 1.02, workers: int = 1,
-                 start: tuple[int, int] = (0, 1), profile: str = "paper") -> list[dict]:
+                 start: tuple[int, int] = (0, 1), profile: str = "paper", start_mode: str | None = None) -> list[dict]:
     """Drive each weight set of ``theta`` ``(n, 7)`` as a nominal NMPC from the start of ``track``.
 
     Args:
@@ -126,6 +133,7 @@ def nominal_laps(theta: np.ndarray, track: str, *, duration: float | None = 110.
         workers: processes.
         start: ``(k, starts)``: drive from start ``k`` of ``starts`` evenly spaced points (default: point 0).
         profile: loop profile name (default ``paper``).
+        start_mode: how the car is placed (:attr:`CertifyOptions.start`; ``None``: the profile's).
 
     Returns:
         One metrics dict per set (rms_lat_m, max_abs_lat_m, rms_vel_mps, max_gg_ratio, feasible, ...).
@@ -140,11 +148,12 @@ def nominal_laps(theta: np.ndarray, track: str, *, duration: float | None = 110.
     limits = (float(max_lat_dev), float(max_gg_ratio))
     workers = max(1, min(int(workers), len(rows)))
     if workers == 1:
-        return _lap_worker(track, topt, duration, limits, rows, start, profile)
+        return _lap_worker(track, topt, duration, limits, rows, start, profile, start_mode)
     chunks = [rows[i::workers] for i in range(workers)]
     with ProcessPoolExecutor(workers) as pool:
         parts = list(pool.map(_lap_worker, [track] * workers, [topt] * workers, [duration] * workers,
-                              [limits] * workers, chunks, [start] * workers, [profile] * workers))
+                              [limits] * workers, chunks, [start] * workers, [profile] * workers,
+                              [start_mode] * workers))
     out = [None] * len(rows)
     for w, part in enumerate(parts):
         for j, rec in enumerate(part):
@@ -172,7 +181,7 @@ def certify_catalog(catalog, opts: CertifyOptions, *, command: str = ""):
     cases = {(t if opts.starts == 1 else f"{t}@{k}"): (t, k) for t, k in opts.cases()}
     results = {name: nominal_laps(catalog.theta, t, duration=opts.duration, track_options=dict(opts.track_options),
                                   max_lat_dev=opts.max_lat_dev, max_gg_ratio=opts.max_gg_ratio, workers=opts.workers,
-                                  start=(k, opts.starts), profile=opts.profile)
+                                  start=(k, opts.starts), profile=opts.profile, start_mode=opts.start)
                for name, (t, k) in cases.items()}
     # a set failed by an earlier certification of this catalog stays failed; its records are kept
     ok = [all(results[c][i]["feasible"] for c in cases) and catalog.certified[i] is not False
@@ -189,6 +198,7 @@ def certify_catalog(catalog, opts: CertifyOptions, *, command: str = ""):
                                                     "max_lat_dev": opts.max_lat_dev, "max_gg_ratio": opts.max_gg_ratio,
                                                     "track_options": dict(opts.track_options),
                                                     "starts": int(opts.starts), "profile": opts.profile,
+                                                    "start": opts.start,
                                                     "passed": int(sum(ok)), "failed": int(len(ok) - sum(ok)),
                                                     "command": command}}
     full = Catalog(catalog.theta, catalog.default, catalog.origin, tuple(objectives), prov, tuple(ok), catalog.source)
