@@ -79,15 +79,12 @@ def test_every_circuit_with_every_default_catalog_set():
     from wmpc_fmi.rl.switching import default_catalog
 
     cat = default_catalog()
-    opts = cat.track_options or USAGE
+    usage = (cat.track_options or {}).get("usage_lat", USAGE)
     bad = []
     for k, theta in enumerate(cat.theta):
         with RtiController(theta=theta, profile=cat.profile or "paper") as c:
             for f in FILES:
-                ref = load_track(f, **opts)
-                loop = ClosedLoop(ref, c, CasadiPlant())
-                loop.reset(0)
-                log = loop.run(loop.profile.n_steps(30.0, 0.02), stop=StopRule(max_lat_dev=2.0))
-                if log.stopped_early or np.any(log.status > 1):
-                    bad.append(f"set {k} on {f.parent.name}/{f.stem}: left after {log.t[-1]:.2f} s")
+                _, row = drive_start(c, load_track(f, usage_lat=usage, usage_lon=usage), 0, seconds=30.0)
+                if row["left"]:
+                    bad.append(f"set {k} on {line_name(f)}: left after {row['t_end_s']:.2f} s")
     assert not bad, bad
