@@ -61,9 +61,10 @@ class EvalSettings:
             ahead of the segment (with ``start``) and reaches the segment on its own motion, past the start
             transient of a cold NMPC (0: placed at the segment's start).
         start: how the car is placed at a segment's start (:func:`wmpc_fmi.sim.lap.start_state`); ``None``: the
-            profile's. Measured under the paper loop, the profile's standing start (yaw rate, steering and a
-            zero) leaves fewer starts than ``consistent`` (a = a_ref, delta from the curvature, yaw rate v
-            kappa): 9 against 15 of 234 spread starts on the 26 racetrack-database lines (docs/mobo.md).
+            profile's (the authors' segments start that way; their 10 points of overlap are the run-in).
+            Mid-track, ``consistent`` (a = a_ref, delta from the curvature, yaw rate v kappa, the NMPC's first
+            solve on the reference's motion) leaves the corridor from 0 of 208 racetrack-database spread
+            starts, the standing start from 7 (docs/nmpc.md, "Starts").
     """
 
     tracks: tuple = ("tech", "flow")

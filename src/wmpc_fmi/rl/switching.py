@@ -192,8 +192,8 @@ class SwitchingLoop:
         else:
             start = int(self.options.start_index) % ref.n_points
         self._select_track(k)
-        # the profile's start also mid-lap: under the paper loop its standing start leaves fewer starts than
-        # the 'consistent' one (docs/mobo.md, the racetrack-database start matrix)
+        # the profile's start also mid-lap (the 'consistent' start would leave fewer mid-curve starts since its
+        # heading fix, docs/nmpc.md "Starts"; switching episodes to it is issue 14's next step)
         x0 = self._loop.reset(start)
         self._s = float(ref.s[start])
         self._steps = 0
