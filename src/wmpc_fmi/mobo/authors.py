@@ -160,8 +160,13 @@ def main(argv=None) -> int:
                          "their own laps' per-segment maxima")
     ap.add_argument("--out", type=Path, default=Path("docs/bench"))
     args = ap.parse_args(argv)
-    catalog = args.catalog or str(Path(__file__).resolve().parents[4] / "shared" / "data" / "reference"
-                                  / "paper_catalog_F.csv")
+    from ..track import shared_data_dir
+
+    data = shared_data_dir()
+    if args.catalog is None and data is None:
+        print("error: no --catalog and no shared data folder for the authors' catalog (set WMPC_SHARED_DATA)")
+        return 2
+    catalog = args.catalog or str(data / "reference" / "paper_catalog_F.csv")
     try:
         res = compare(args.config, args.trials, catalog, args.full_lap_logs)
     except ParameterError as exc:
