@@ -14,6 +14,7 @@ env:
   episode_length: 128         # env steps (the authors' episode_length)
   max_lat_dev: 2.0            # [m] ends an episode (terminated)
   random_start: true
+  start: consistent           # mid-lap starts on the path's own motion (docs/nmpc.md "Starts"); null: the profile's
   usage_lat: 0.85             # computed speed profiles only (reftraj files keep their own speed):
   usage_lon: 0.85             # the catalog's MOBO conditions (training/mobo_*.yaml track_options)
   observation:

@@ -138,3 +138,22 @@ def test_warns_when_the_profile_differs_from_the_catalogs_certification(small_ca
     with caplog.at_level("WARNING", logger="wmpc_fmi.rl.env"):
         WmpcEnv(EnvOptions(tracks=("oval",), usage_lat=1.0, usage_lon=1.0), cat)
     assert "certified at" in caplog.text
+
+
+def test_start_option_places_the_car_on_the_paths_motion(small_catalog):
+    """``env.start: consistent`` starts on the path's yaw rate and steering; the profile's ``paper`` start
+    stands (yaw rate 0); an unknown start is refused naming the field."""
+    from wmpc_fmi.sim.lap import start_state
+
+    for start, moving in (("consistent", True), ("paper", False)):
+        env = WmpcEnv(EnvOptions(tracks=("oval",), episode_length=2, start=start, profile="paper"), small_catalog)
+        ref = env.references[0]
+        idx = int(np.argmax(np.abs(ref.kappa)))  # on the oval's curve
+        env.reset(seed=0, options={"start_index": idx})
+        x = env._plant.x
+        expect = start_state(ref, idx, start)
+        assert np.allclose(x[:7], expect[:7]), start
+        assert (abs(x[5]) > 1e-3) == moving
+        env.close()
+    with pytest.raises(ConfigError, match="start='standing'"):
+        EnvOptions(start="standing")

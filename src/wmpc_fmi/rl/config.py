@@ -130,6 +130,9 @@ class EnvOptions:
         reward: reward options.
         profile: closed-loop conditions of the episodes (:mod:`wmpc_fmi.sim.profile`); ``None``: the one the
             catalog was made under, else ``paper``.
+        start: how the car is placed at an episode's start point (:func:`wmpc_fmi.sim.lap.start_state`):
+            ``paper`` (standing: v_lat = yaw rate = delta = a = 0), ``consistent`` (on the path's own motion,
+            the start for mid-lap starts) or ``ideal``; ``None``: the profile's (``paper`` for ``paper``).
     """
 
     tracks: tuple = ("tech", "flow")
@@ -143,13 +146,16 @@ class EnvOptions:
     observation: ObservationOptions = field(default_factory=ObservationOptions)
     reward: RewardOptions = field(default_factory=RewardOptions)
     profile: str | None = None
+    start: str | None = None
 
     def __post_init__(self):
-        from ..sim.profile import PROFILES
+        from ..sim.profile import CHOICES, PROFILES
 
         problems = []
         if self.profile is not None and self.profile not in PROFILES:
             problems.append(f"profile={self.profile!r} (valid: {', '.join(PROFILES)})")
+        if self.start is not None and self.start not in CHOICES["start"]:
+            problems.append(f"start={self.start!r} (valid: {', '.join(CHOICES['start'])}, or null for the profile's)")
         tracks = (self.tracks,) if isinstance(self.tracks, str) else tuple(self.tracks)
         if not tracks:
             problems.append("tracks must name at least one track")

@@ -192,9 +192,7 @@ class SwitchingLoop:
         else:
             start = int(self.options.start_index) % ref.n_points
         self._select_track(k)
-        # the profile's start also mid-lap (the 'consistent' start would leave fewer mid-curve starts since its
-        # heading fix, docs/nmpc.md "Starts"; switching episodes to it is issue 14's next step)
-        x0 = self._loop.reset(start)
+        x0 = self._loop.reset(start, start=self.options.start)
         self._s = float(ref.s[start])
         self._steps = 0
         self.last_log = None
