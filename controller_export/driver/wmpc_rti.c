@@ -95,6 +95,7 @@ struct wmpc_ctx {
     double *rs, *rx, *ry, *rpsi, *rv, *rt; /* rt: cumulative time, n_ref + 1 entries */
     double ref_length, lap_time, psi_lap;
     int closed;
+    unsigned long ref_gen; /* counts wmpc_set_reference calls (a snapshot is valid for one reference) */
     long last_idx;
     long *win;   /* planner window: point indices, win_cap entries */
     double *wyaw; /* planner window: yaw of those points */
@@ -339,6 +340,7 @@ int wmpc_set_reference(wmpc_ctx *c, int n, const double *s, const double *x, con
     memcpy(c->rs, s, sz); memcpy(c->rx, x, sz); memcpy(c->ry, y, sz); memcpy(c->rpsi, psi, sz);
     memcpy(c->rv, v, sz);
     c->n_ref = n;
+    c->ref_gen++;
     c->closed = closed ? 1 : 0;
     c->ref_length = closed ? length : s[n - 1];
     /* cumulative time along the path with the reference speed (guarded against standstill) */
@@ -1003,6 +1005,80 @@ void wmpc_request_safe_stop(wmpc_ctx *c, int pose_known) {
 int wmpc_inject_qp_failures(wmpc_ctx *c, int n) {
     if (!c || n < 0) return WMPC_BAD_ARGUMENT;
     c->inject_fail = n;
+    return WMPC_OK;
+}
+
+/* ---------------------------------------------------------------- snapshot and restore */
+
+/* The context is one struct plus HPIPM's memory blocks, whose structs hold pointers into those blocks: a byte
+ * copy restored into the same context (same blocks, same reference arrays) is exact. */
+#define WMPC_SNAP_MAGIC 0x574d5043534e4150ULL /* "WMPCSNAP" */
+typedef struct {
+    unsigned long long magic;
+    const void *ctx;
+    unsigned long ref_gen;
+    size_t size;
+} snap_header;
+
+enum { SNAP_QP, SNAP_SOL, SNAP_WS, SNAP_QP2, SNAP_SOL2, SNAP_COND_WS, SNAP_WIN, SNAP_WYAW, SNAP_NBLOCKS };
+
+static void snap_blocks(const wmpc_ctx *c, void *blk[SNAP_NBLOCKS], size_t len[SNAP_NBLOCKS]) {
+    const struct d_ocp_qp_dim *sdim = c->cond ? &c->dim2 : &c->dim;
+    memset(len, 0, SNAP_NBLOCKS * sizeof(size_t));
+    blk[SNAP_QP] = c->mem_qp; len[SNAP_QP] = d_ocp_qp_memsize((struct d_ocp_qp_dim *)&c->dim);
+    blk[SNAP_SOL] = c->mem_sol; len[SNAP_SOL] = d_ocp_qp_sol_memsize((struct d_ocp_qp_dim *)&c->dim);
+    blk[SNAP_WS] = c->mem_ws;
+    len[SNAP_WS] = d_ocp_qp_ipm_ws_memsize((struct d_ocp_qp_dim *)sdim, (struct d_ocp_qp_ipm_arg *)&c->arg);
+    blk[SNAP_QP2] = c->mem_qp2; blk[SNAP_SOL2] = c->mem_sol2; blk[SNAP_COND_WS] = c->mem_cond_ws;
+    if (c->cond) {
+        len[SNAP_QP2] = d_ocp_qp_memsize((struct d_ocp_qp_dim *)&c->dim2);
+        len[SNAP_SOL2] = d_ocp_qp_sol_memsize((struct d_ocp_qp_dim *)&c->dim2);
+        len[SNAP_COND_WS] = d_part_cond_qp_ws_memsize((struct d_ocp_qp_dim *)&c->dim, (int *)c->block_size,
+                                                      (struct d_ocp_qp_dim *)&c->dim2,
+                                                      (struct d_part_cond_qp_arg *)&c->cond_arg);
+    }
+    blk[SNAP_WIN] = c->win; len[SNAP_WIN] = c->win ? (size_t)c->win_cap * sizeof(long) : 0;
+    blk[SNAP_WYAW] = c->wyaw; len[SNAP_WYAW] = c->wyaw ? (size_t)c->win_cap * sizeof(double) : 0;
+}
+
+size_t wmpc_snapshot_size(const wmpc_ctx *c) {
+    if (!c) return 0;
+    void *blk[SNAP_NBLOCKS];
+    size_t len[SNAP_NBLOCKS], n = sizeof(snap_header) + sizeof(wmpc_ctx);
+    snap_blocks(c, blk, len);
+    for (int i = 0; i < SNAP_NBLOCKS; i++) n += len[i];
+    return n;
+}
+
+int wmpc_snapshot(const wmpc_ctx *c, void *buf, size_t size) {
+    size_t need = wmpc_snapshot_size(c);
+    if (!c || !buf || size < need) return WMPC_BAD_ARGUMENT;
+    void *blk[SNAP_NBLOCKS];
+    size_t len[SNAP_NBLOCKS];
+    snap_blocks(c, blk, len);
+    snap_header h = {WMPC_SNAP_MAGIC, (const void *)c, c->ref_gen, need};
+    char *p = (char *)buf;
+    memcpy(p, &h, sizeof h); p += sizeof h;
+    memcpy(p, c, sizeof(wmpc_ctx)); p += sizeof(wmpc_ctx);
+    for (int i = 0; i < SNAP_NBLOCKS; i++)
+        if (len[i]) { memcpy(p, blk[i], len[i]); p += len[i]; }
+    return WMPC_OK;
+}
+
+int wmpc_restore(wmpc_ctx *c, const void *buf, size_t size) {
+    if (!c || !buf || size < sizeof(snap_header)) return WMPC_BAD_ARGUMENT;
+    snap_header h;
+    memcpy(&h, buf, sizeof h);
+    if (h.magic != WMPC_SNAP_MAGIC || h.ctx != (const void *)c || h.ref_gen != c->ref_gen || h.size != size
+        || size != wmpc_snapshot_size(c))
+        return WMPC_BAD_ARGUMENT;
+    void *blk[SNAP_NBLOCKS];
+    size_t len[SNAP_NBLOCKS];
+    snap_blocks(c, blk, len);
+    const char *p = (const char *)buf + sizeof h;
+    memcpy(c, p, sizeof(wmpc_ctx)); p += sizeof(wmpc_ctx); /* same context: every pointer in it is unchanged */
+    for (int i = 0; i < SNAP_NBLOCKS; i++)
+        if (len[i]) { memcpy(blk[i], p, len[i]); p += len[i]; }
     return WMPC_OK;
 }
 

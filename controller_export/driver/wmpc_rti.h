@@ -22,6 +22,7 @@
 extern "C" {
 #endif
 
+#include <stddef.h>
 #include "wmpc_dims.h"
 
 /* Status of a step (also returned by wmpc_step). Values are part of the CAN interface: keep them. */
@@ -138,6 +139,16 @@ void wmpc_request_safe_stop(wmpc_ctx *ctx, int pose_known);
  * context: WMPC_BAD_ARGUMENT, nothing changed. Costs wmpc_step one integer test. */
 #define WMPC_QP_STATUS_INJECTED (-1) /* wmpc_info.qp_status of an injected failure (HPIPM's are >= 0) */
 int wmpc_inject_qp_failures(wmpc_ctx *ctx, int n);
+
+/* Snapshot and restore of a context's whole solver state (plan, last converged plan, fallback and safe-stop
+ * state, HPIPM's warm start and workspace, weights, options), so that a caller can try several weight sets
+ * from one state and carry on from any of them (a learner, what-if runs). A snapshot belongs to the context it
+ * was taken from and to that context's current reference: wmpc_restore of a buffer from another context, of
+ * one taken before a wmpc_set_reference, or of the wrong size returns WMPC_BAD_ARGUMENT and changes nothing.
+ * wmpc_snapshot_size gives the bytes wmpc_snapshot writes (it returns WMPC_BAD_ARGUMENT when size is less). */
+size_t wmpc_snapshot_size(const wmpc_ctx *ctx);
+int wmpc_snapshot(const wmpc_ctx *ctx, void *buf, size_t size);
+int wmpc_restore(wmpc_ctx *ctx, const void *buf, size_t size);
 
 /* Predicted plan of the last step: x (N+1) x NX, u N x NU (row-major). */
 void wmpc_get_plan(const wmpc_ctx *ctx, double *x, double *u);

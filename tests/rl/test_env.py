@@ -157,3 +157,53 @@ def test_start_option_places_the_car_on_the_paths_motion(small_catalog):
         env.close()
     with pytest.raises(ConfigError, match="start='standing'"):
         EnvOptions(start="standing")
+
+
+def test_snapshot_restore_replays_every_action_exactly(small_catalog):
+    """From one snapshot each set gives the same interval as a straight run from that state, bit for bit, and
+    the episode carries on from a restored branch as if it had never left it; stale snapshots are refused."""
+    env = WmpcEnv(EnvOptions(tracks=("oval",), episode_length=8, start="consistent"), small_catalog)
+    env.reset(seed=0, options={"start_index": 40})
+    env.step(0)
+    snap = env.snapshot()
+    branches = {}
+    for a in range(len(small_catalog)):
+        env.restore(snap)
+        obs, r, *_ = env.step(a)
+        lat = env.last_log.lat_dev.copy()
+        obs2, r2, *_ = env.step(1)
+        branches[a] = (obs, r, lat, obs2, r2)
+    # a fresh episode driven straight through 0, 2, 1 equals the branch a = 2
+    env.reset(seed=0, options={"start_index": 40})
+    env.step(0)
+    obs, r, *_ = env.step(2)
+    lat = env.last_log.lat_dev.copy()
+    obs2, r2, *_ = env.step(1)
+    b = branches[2]
+    assert r == b[1] and r2 == b[4]
+    assert np.array_equal(obs, b[0]) and np.array_equal(obs2, b[3]) and np.array_equal(lat, b[2])
+    assert len({round(v[1], 12) for v in branches.values()}) > 1  # the sets do differ
+    with pytest.raises(RuntimeError, match="another episode"):
+        env.restore(snap)
+    env.close()
+
+
+def test_controller_restore_refuses_a_foreign_snapshot():
+    from wmpc_fmi.errors import SolverError
+    from wmpc_fmi.mpc.rti import RtiController
+    from wmpc_fmi.track import load_track
+
+    ref = load_track("oval")
+    c1, c2 = RtiController(), RtiController()
+    for c in (c1, c2):
+        c.set_reference(ref)
+    snap = c1.snapshot()
+    with pytest.raises(SolverError, match="not a snapshot"):
+        c2.restore(snap)
+    with pytest.raises(SolverError, match="not a snapshot"):
+        c1.restore(snap[:-8])
+    c1.set_reference(ref)  # a new reference invalidates earlier snapshots
+    with pytest.raises(SolverError, match="not a snapshot"):
+        c1.restore(snap)
+    c1.restore(c1.snapshot())
+    c1.close(), c2.close()

@@ -60,6 +60,9 @@ class RtiLibrary:
         "wmpc_request_safe_stop": (None, [C.c_void_p, C.c_int]),
         "wmpc_inject_qp_failures": (C.c_int, [C.c_void_p, C.c_int]),
         "wmpc_get_options": (None, [C.c_void_p, C.POINTER(WmpcOptions)]),
+        "wmpc_snapshot_size": (C.c_size_t, [C.c_void_p]),
+        "wmpc_snapshot": (C.c_int, [C.c_void_p, C.c_void_p, C.c_size_t]),
+        "wmpc_restore": (C.c_int, [C.c_void_p, C.c_void_p, C.c_size_t]),
     }
 
     def __init__(self, path: str | Path):
@@ -156,6 +159,28 @@ class RtiController(Controller):
         xx = np.ascontiguousarray(x, dtype=float)
         self.lib.wmpc_reference_window(self._ctx, _ptr(xx), _ptr(yref), C.byref(WmpcInfo()))
         return yref
+
+    def snapshot(self) -> bytes:
+        """The solver's whole state (plan, fallback and safe-stop state, HPIPM's warm start, weights) as bytes,
+        for :meth:`restore` on this controller while its reference is unchanged (``wmpc_snapshot``)."""
+        n = int(self.lib.wmpc_snapshot_size(self._ctx))
+        buf = C.create_string_buffer(n)
+        if self.lib.wmpc_snapshot(self._ctx, buf, n) != 0:
+            raise SolverError("wmpc_snapshot failed")
+        return buf.raw
+
+    def restore(self, snap: bytes) -> None:
+        """Return to the state of :meth:`snapshot` (its weights included).
+
+        Raises:
+            SolverError: ``snap`` was taken from another controller, before the last :meth:`set_reference`,
+                or is not a snapshot; nothing changed.
+        """
+        if self.lib.wmpc_restore(self._ctx, snap, len(snap)) != 0:
+            raise SolverError("wmpc_restore: not a snapshot of this controller on its current reference")
+        th = np.zeros(len(self._theta))
+        self.lib.wmpc_get_theta(self._ctx, _ptr(th))
+        self._theta = th
 
     def plan(self) -> tuple[np.ndarray, np.ndarray]:
         """Last plan: states ``(N+1, 8)`` and inputs ``(N, 2)``."""

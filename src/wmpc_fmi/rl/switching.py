@@ -132,6 +132,7 @@ class SwitchingLoop:
         self._track = -1
         self._s = 0.0
         self._steps = 0
+        self._episode = 0
         self.last_log = None
 
     # -- construction of the closed loop (once per env)
@@ -192,6 +193,7 @@ class SwitchingLoop:
         else:
             start = int(self.options.start_index) % ref.n_points
         self._select_track(k)
+        self._episode += 1
         x0 = self._loop.reset(start, start=self.options.start)
         self._s = float(ref.s[start])
         self._steps = 0
@@ -233,6 +235,28 @@ class SwitchingLoop:
                             float(np.max(np.abs(log.lat_dev))) if len(log.lat_dev) else 0.0, reward,
                             len(log.s), terminated)
         return obs, reward, terminated, truncated, {"interval": interval, "raw_observation": raw}
+
+    def snapshot(self) -> EnvSnapshot:
+        """The episode's state (closed loop, position, step count), for :meth:`restore` within the same episode:
+        a learner can try every catalog set from one state (:mod:`wmpc_fmi.rl.fqi`).
+
+        Raises:
+            RuntimeError: called before ``reset``.
+        """
+        if self._loop is None:
+            raise RuntimeError(f"{type(self).__name__}.snapshot() called before reset()")
+        return EnvSnapshot(self._episode, self._loop.snapshot(), self._s, self._steps, self.last_log)
+
+    def restore(self, snap: EnvSnapshot) -> None:
+        """Return to the state of :meth:`snapshot`.
+
+        Raises:
+            RuntimeError: the snapshot is of another episode (every ``reset`` starts a new closed loop).
+        """
+        if self._loop is None or snap.episode != self._episode:
+            raise RuntimeError(f"{type(self).__name__}.restore(): the snapshot is of another episode")
+        self._loop.restore(snap.loop)
+        self._s, self._steps, self.last_log = snap.s, snap.steps, snap.last_log
 
     def close(self):
         if self._controller is not None:
@@ -276,6 +300,17 @@ class SwitchingLoop:
     def reference(self):
         """The reference of the current episode."""
         return self.references[self._track] if self._track >= 0 else None
+
+
+@dataclass(frozen=True)
+class EnvSnapshot:
+    """What :meth:`WmpcEnv.snapshot` copies (opaque; valid within the episode it came from)."""
+
+    episode: int
+    loop: object
+    s: float
+    steps: int
+    last_log: object
 
 
 def _stop_rule(max_lat_dev: float):

@@ -107,6 +107,20 @@ def start_state(ref, index: int, mode: str = "paper", vehicle=None) -> np.ndarra
     raise ConfigError(f"unknown start mode {mode!r}; valid: paper, consistent, ideal")
 
 
+@dataclass(frozen=True)
+class LoopSnapshot:
+    """What :meth:`ClosedLoop.snapshot` copies (opaque to callers; valid for the loop it came from)."""
+
+    controller: bytes
+    x: np.ndarray
+    a: float
+    t: float
+    xc: object
+    estimator: object
+    c: bytes | None
+    counts: tuple
+
+
 class ClosedLoop:
     """A controller, a plant and a reference, run step by step or for a lap.
 
@@ -186,6 +200,38 @@ class ClosedLoop:
         if self._c is not None:
             self._c.reset(x8)
         return x8[:7].copy()
+
+    def snapshot(self) -> LoopSnapshot:
+        """The loop's whole state (NMPC, plant, acceleration, estimator, time, counters), for :meth:`restore`:
+        try several weight sets from one state and carry on from any of them.
+
+        Raises:
+            ConfigError: the controller or the plant cannot be snapshot (an :class:`RtiController` and a
+                :class:`~wmpc_fmi.sim.plant.CasadiPlant` can; an FMU's state is not copied here).
+        """
+        from .plant import CasadiPlant
+
+        if not hasattr(self.controller, "snapshot") or not isinstance(self.plant, CasadiPlant):
+            raise ConfigError(f"ClosedLoop.snapshot: needs an RtiController and a CasadiPlant, not "
+                              f"{type(self.controller).__name__} and {type(self.plant).__name__}")
+        import copy
+
+        return LoopSnapshot(self.controller.snapshot(), self.plant.x.copy(), self.a, self.t,
+                            copy.deepcopy(self._xc), copy.deepcopy(self._estimator),
+                            self._c.snapshot() if self._c is not None else None,
+                            (self.controller.n_steps, self.controller.n_failed))
+
+    def restore(self, snap: LoopSnapshot) -> None:
+        """Return to the state of :meth:`snapshot` (of this loop; a snapshot of another raises SolverError)."""
+        import copy
+
+        self.controller.restore(snap.controller)
+        self.plant.x = snap.x.copy()
+        self.a, self.t = snap.a, snap.t
+        self._xc, self._estimator = copy.deepcopy(snap.xc), copy.deepcopy(snap.estimator)
+        if self._c is not None:
+            self._c.restore(snap.c)
+        self.controller.n_steps, self.controller.n_failed = snap.counts
 
     def run(self, n_steps: int, stop: StopRule | None = None, theta=None) -> LapLog:
         """Advance ``n_steps`` simulation steps (optionally with a new weight set first)."""
