@@ -4,6 +4,7 @@ benchmark the environment."""
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 from pathlib import Path
@@ -31,6 +32,28 @@ def _train(args: argparse.Namespace) -> int:
     print(f"trained {res.steps_this_run} steps ({res.num_timesteps} in all) in {res.wall_s:.0f} s: "
           f"{res.env_steps_per_s:.1f} env steps/s, {res.sim_steps_per_s:.0f} sim steps/s over {res.n_envs} env(s)")
     print(f"model: {res.model_path}")
+    return 0
+
+
+def _fqi(args: argparse.Namespace) -> int:
+    require_extra("rl", "wmpc rl fqi")
+    from ..rl.config import load_config
+    from ..rl.fqi import FqiOptions, run
+    from ..rl.switching import resolve_catalog
+
+    cfg = load_config(args.config)
+    if args.catalog:
+        cfg = dataclasses.replace(cfg, catalog=args.catalog)
+    if args.tracks:
+        cfg = dataclasses.replace(cfg, env=dataclasses.replace(cfg.env, tracks=tuple(args.tracks)))
+    opts = FqiOptions(states=args.states, explore=args.explore, gamma=args.gamma if args.gamma is not None else
+                      cfg.ppo.gamma, iterations=args.iterations, seed=args.seed if args.seed is not None else cfg.seed)
+    out = args.out or str(Path("out") / "rl" / "fqi")
+    s = run(cfg, resolve_catalog(cfg.catalog), opts, out, resume=args.resume, progress=not args.no_progress)
+    print(f"fitted Q on {s['states']} states x {s['actions']} sets ({s['intervals_driven']} intervals): collection "
+          f"{s['collect_wall_s']:.0f} s, fit {s['fit_wall_s']:.0f} s; greedy = one-step best on "
+          f"{100 * s['history'][-1]['greedy_matches_one_step_best']:.0f}% of the states")
+    print(f"policy: {s['policy']}")
     return 0
 
 
@@ -157,12 +180,31 @@ def register(subparsers) -> None:
     t.add_argument("--no-progress", action="store_true", help="no progress bar")
     t.set_defaults(func=_train)
 
+    f = sub.add_parser("fqi", help="fitted Q-iteration: every catalog set tried from each visited state "
+                       "(snapshot and restore), a Q network fitted to all of them",
+                       description="Collect states in the training config's environment, trying every set of the "
+                                   "catalog from each, then fit a Q network by fitted Q-iteration; writes "
+                                   "q_policy.pt (for rl evaluate and export-onnx), transitions.npz, fqi.json.")
+    f.add_argument("--config", required=True, help="training/rl_*.yaml whose env (tracks, starts, profile) to use")
+    f.add_argument("--catalog", help="catalog file (default: the config's, else the shipped one)")
+    f.add_argument("--tracks", nargs="+", help="replace the training tracks")
+    f.add_argument("--out", help="output folder (default out/rl/fqi)")
+    f.add_argument("--states", type=int, default=2000, help="visited states to collect (default 2000)")
+    f.add_argument("--explore", type=float, default=0.3,
+                   help="probability of carrying on along a random branch, else the one-step best (default 0.3)")
+    f.add_argument("--gamma", type=float, help="discount per interval (default: the config's PPO gamma)")
+    f.add_argument("--iterations", type=int, default=25, help="fitted-Q iterations (default 25)")
+    f.add_argument("--seed", type=int, help="seed (default: the config's)")
+    f.add_argument("--resume", action="store_true", help="continue collecting from --out's transitions.npz")
+    f.add_argument("--no-progress", action="store_true", help="no progress bar")
+    f.set_defaults(func=_fqi)
+
     e = sub.add_parser("evaluate", help="110 s laps: trained, untrained, every catalog set, expert; figures",
                        description="110 s laps of the policies, an untrained one, every set of the catalog "
                                    "(default: the shipped one) and the expert set, on one track with the speed "
                                    "profile of the training config; Pareto figures.")
     e.add_argument("--policy", required=True, nargs="+", metavar="[NAME=]PATH",
-                   help="policy .zip, .onnx or group rule .json; several (NAME=PATH) share one set of nominal runs; the "
+                   help="policy .zip, .onnx, fitted-Q .pt or group rule .json; several (NAME=PATH) share one set of nominal runs; the "
                         "untrained run copies the first .zip's architecture")
     e.add_argument("--catalog", help="catalog file (default: the shipped one)")
     e.add_argument("--track", required=True, help="built-in name, file or shared-data name")

@@ -407,6 +407,10 @@ def load_config(path: str | Path, *, smoke: bool | None = None, **overrides: Any
     return cfg
 
 
+#: the section of a run's ``config.yaml`` that holds a fitted-Q run's options (:mod:`wmpc_fmi.rl.fqi`)
+FQI_SECTION = "fqi"
+
+
 def run_config(policy_path: str | Path) -> tuple[EnvOptions | None, str | None]:
     """``(env options, catalog hash)`` of the training run a policy file belongs to.
 
@@ -423,5 +427,6 @@ def run_config(policy_path: str | Path) -> tuple[EnvOptions | None, str | None]:
             raw = read_yaml_mapping(f, "RL run configuration")
             cat_hash = raw.pop("catalog_hash", None)
             raw.pop("catalog_source", None)
+            raw.pop(FQI_SECTION, None)  # a fitted-Q run's own options (wmpc_fmi.rl.fqi)
             return config_from_dict(raw, source=str(f), smoke=False).env, cat_hash
     return None, None

@@ -178,7 +178,7 @@ def evaluate(policy_path: str | Path | Mapping[str, str | Path], *, catalog: Cat
     for name, path in paths.items():
         pols[name] = load_policy(path, cat)
         check_action_count(pols[name].n_actions, cat, where=str(path))
-        if path.suffix == ".zip":
+        if path.suffix in (".zip", ".pt"):
             opts_k, hash_k = run_config(path)
             if hash_k and hash_k != cat.content_hash:
                 raise PolicyError(f"{path}: trained on catalog {hash_k[:12]}…, given {cat.content_hash[:12]}… "

@@ -17,7 +17,7 @@ from pathlib import Path
 from ..mpc.catalog import Catalog
 from .config import EnvOptions, run_config
 from .observation import Normalisation, PolicyError
-from .policy import SB3Policy, check_action_count, policy_logits
+from .policy import SB3Policy, check_action_count
 
 logger = logging.getLogger(__name__)
 
@@ -31,7 +31,8 @@ def export_onnx(policy: str | Path | SB3Policy, out: str | Path, *, catalog: Cat
     """Write ``policy`` as an ONNX graph (normalisation, actor, argmax) and check it with ``onnx.checker``.
 
     Args:
-        policy: an :class:`SB3Policy` or the path of a PPO ``.zip``.
+        policy: an :class:`SB3Policy`, a :class:`~wmpc_fmi.rl.fqi.QPolicy` (its Q-values are the logits), or
+            the path of a PPO ``.zip`` or a fitted-Q ``.pt``.
         out: the ``.onnx`` file to write.
         catalog: if given, its size must match the action count (and its hash the training run's, where
             the run's ``config.yaml`` is found); its hash goes into the metadata.
@@ -53,10 +54,16 @@ def export_onnx(policy: str | Path | SB3Policy, out: str | Path, *, catalog: Cat
 
     if opset < 17:
         raise PolicyError(f"export_onnx: opset {opset} < 17")
-    pol = policy if isinstance(policy, SB3Policy) else SB3Policy.load(policy)
+    from .fqi import QPolicy
+
+    from_file = not isinstance(policy, (SB3Policy, QPolicy))
+    if from_file and Path(policy).suffix == ".pt":
+        pol = QPolicy.load(policy)
+    else:
+        pol = SB3Policy.load(policy) if from_file else policy
     check_action_count(pol.n_actions, catalog, where="export_onnx")
     run_hash = None
-    if not isinstance(policy, SB3Policy):
+    if from_file:
         run_env, run_hash = run_config(policy)
         env_options = env_options or run_env
     if catalog is not None and run_hash and run_hash != catalog.content_hash:
@@ -69,7 +76,7 @@ def export_onnx(policy: str | Path | SB3Policy, out: str | Path, *, catalog: Cat
     if norm.size != pol.obs_dim:
         raise PolicyError(f"export_onnx: the policy takes {pol.obs_dim} observations, the options give "
                           f"{norm.size} (n_preview={env_options.observation.n_preview})")
-    torch_policy = pol.model.policy.to("cpu").eval()
+    scores = pol.score_module()
 
     class _Graph(torch.nn.Module):
         def __init__(self, p):
@@ -79,9 +86,9 @@ def export_onnx(policy: str | Path | SB3Policy, out: str | Path, *, catalog: Cat
                 self.register_buffer(name, torch.as_tensor(getattr(norm, name)))
 
         def forward(self, obs):
-            # 1. normalise (same float32 arithmetic as Normalisation.__call__), 2. actor, 3. argmax
+            # 1. normalise (same float32 arithmetic as Normalisation.__call__), 2. actor or Q network, 3. argmax
             x = torch.maximum(torch.minimum(obs * self.scale + self.offset, self.high), self.low)
-            logits = policy_logits(self.p, x)
+            logits = self.p(x)
             return torch.argmax(logits, dim=1), logits
 
     out = Path(out)
@@ -90,12 +97,12 @@ def export_onnx(policy: str | Path | SB3Policy, out: str | Path, *, catalog: Cat
     # the TorchScript exporter (dynamo=False): the torch.export one needs onnxscript, not a dependency here
     with torch.no_grad(), warnings.catch_warnings():
         warnings.simplefilter("ignore", DeprecationWarning)
-        torch.onnx.export(_Graph(torch_policy), (dummy,), str(out), input_names=[INPUT_NAME],
+        torch.onnx.export(_Graph(scores), (dummy,), str(out), input_names=[INPUT_NAME],
                           output_names=list(OUTPUT_NAMES), opset_version=opset, dynamo=False,
                           dynamic_axes={INPUT_NAME: {0: "batch"}, "action": {0: "batch"}, "logits": {0: "batch"}})
     model = onnx.load(str(out))
     o = env_options
-    meta = {"wmpc.format": "wmpc-policy/2", "wmpc.n_actions": str(pol.n_actions), "wmpc.obs_dim": str(pol.obs_dim),
+    meta = {"wmpc.format": "wmpc-policy/2", "wmpc.learner": "fitted-q" if isinstance(pol, QPolicy) else "ppo", "wmpc.n_actions": str(pol.n_actions), "wmpc.obs_dim": str(pol.obs_dim),
             "wmpc.obs_units": "SI (normalised inside the graph)", **norm.metadata(),
             "wmpc.n_preview": str(o.observation.n_preview), "wmpc.lookahead_s": repr(o.observation.lookahead),
             "wmpc.switching_time_s": repr(o.switching_time)}

@@ -88,6 +88,20 @@ class SB3Policy:
         with torch.no_grad():
             return policy_logits(self.model.policy, torch.as_tensor(np.atleast_2d(a))).numpy()
 
+    def score_module(self):
+        """The torch module ``normalised observation -> logits`` (what the ONNX export wraps)."""
+        import torch
+
+        class _Logits(torch.nn.Module):
+            def __init__(self, p):
+                super().__init__()
+                self.p = p
+
+            def forward(self, x):
+                return policy_logits(self.p, x)
+
+        return _Logits(self.model.policy.to("cpu").eval())
+
     def close(self) -> None:
         pass
 
@@ -111,7 +125,8 @@ class ConstantPolicy:
 
 
 def load_policy(path: str | Path, catalog: Catalog | None = None):
-    """Open a policy file: ``.zip`` (SB3), ``.onnx`` or ``.json`` (a group rule, :mod:`wmpc_fmi.rl.rule`).
+    """Open a policy file: ``.zip`` (SB3), ``.onnx``, ``.json`` (a group rule, :mod:`wmpc_fmi.rl.rule`) or ``.pt``
+    (a fitted Q network, :mod:`wmpc_fmi.rl.fqi`).
 
     Raises:
         PolicyError: unknown suffix, missing file, or an action count (or, where the file stores one, a
@@ -128,5 +143,9 @@ def load_policy(path: str | Path, catalog: Catalog | None = None):
         from .rule import GroupRulePolicy
 
         return GroupRulePolicy.load(path, catalog)
+    if path.suffix == ".pt":
+        from .fqi import QPolicy
+
+        return QPolicy.load(path, catalog)
     raise PolicyError(f"{path}: unknown policy format {path.suffix!r}; valid: .zip (stable-baselines3), .onnx, "
-                      f".json (group rule)")
+                      f".json (group rule), .pt (fitted Q)")

@@ -1,0 +1,343 @@
+"""A learner that uses the simulator better than PPO's one rollout per state: every catalog set is tried
+from each visited state, and a Q-function is fitted to all of those outcomes by fitted Q-iteration.
+
+Collection (:func:`collect`): episodes of :class:`~wmpc_fmi.rl.env.WmpcEnv` as in training (random track,
+random start, the options' start state). At each visited state the episode is snapshot
+(:meth:`WmpcEnv.snapshot`, bit-exact) and every set is driven for one switching interval from it, which gives
+for that state the reward and next observation of *every* action. The episode then carries on from one of
+those branches - the one-step best with probability ``1 - explore``, else a random one - without driving it
+again. A state costs ``n_actions`` intervals; PPO's rollout costs one, but learns from one action per state.
+
+Fitting (:func:`fit`): fitted Q-iteration (Ernst et al., 2005) with a small torch MLP ``Q(s, ·)``:
+``Q_{k+1}(s, a) <- r(s, a) + gamma (1 - terminated(s, a)) max_a' Q_k(s'_a, a')`` over every (s, a) in the
+data, each iteration a regression from the previous network's weights. Written here because no well-kept
+library does FQI on a dataset that holds every action's outcome per state (d3rlpy's discrete learners take
+one action per transition); the regression itself is torch's.
+
+The result is a :class:`QPolicy` (greedy in Q) saved as ``q_policy.pt`` with a ``config.yaml`` like a PPO
+run's, so that :func:`~wmpc_fmi.rl.onnx_export.export_onnx` writes it as the same ONNX policy format (the
+Q-values in place of the logits) and ``wmpc rl evaluate`` takes it.
+
+Data is written to ``transitions.npz`` every ``checkpoint_every`` states; ``resume`` continues from it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import logging
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import ConfigError
+from ..mpc.catalog import Catalog
+from .config import FQI_SECTION, TrainConfig, _plain
+from .observation import PolicyError, check_observation
+
+logger = logging.getLogger(__name__)
+
+POLICY_FILE = "q_policy.pt"
+DATA_FILE = "transitions.npz"
+
+
+@dataclass(frozen=True)
+class FqiOptions:
+    """Options of the collection and the fit.
+
+    Attributes:
+        states: visited states to collect (each tries every catalog set for one interval).
+        explore: probability that the episode carries on along a random branch (else the one-step best).
+        gamma: discount per interval (the paper's PPO gamma, 0.8).
+        iterations: fitted-Q iterations.
+        epochs: passes over the data per iteration.
+        batch_size: minibatch size.
+        lr: Adam learning rate.
+        net_arch: hidden layer sizes of the Q network.
+        seed: seed of the episode starts, the exploration and the network.
+        checkpoint_every: write the data every this many states.
+    """
+
+    states: int = 2000
+    explore: float = 0.3
+    gamma: float = 0.8
+    iterations: int = 25
+    epochs: int = 20
+    batch_size: int = 512
+    lr: float = 1e-3
+    net_arch: tuple = (128, 128)
+    seed: int = 0
+    checkpoint_every: int = 50
+
+    def __post_init__(self):
+        problems = []
+        if not (isinstance(self.states, int) and self.states >= 1):
+            problems.append(f"states={self.states!r} must be an integer >= 1")
+        if not 0 <= self.explore <= 1:
+            problems.append(f"explore={self.explore} must be in [0, 1]")
+        if not 0 <= self.gamma < 1:
+            problems.append(f"gamma={self.gamma} must be in [0, 1)")
+        for name in ("iterations", "epochs", "batch_size", "checkpoint_every"):
+            v = getattr(self, name)
+            if not (isinstance(v, int) and v >= 1):
+                problems.append(f"{name}={v!r} must be an integer >= 1")
+        if not self.lr > 0:
+            problems.append(f"lr={self.lr} must be > 0")
+        arch = tuple(self.net_arch)
+        if not arch or not all(isinstance(n, int) and n >= 1 for n in arch):
+            problems.append(f"net_arch={self.net_arch!r} must be positive integers")
+        object.__setattr__(self, "net_arch", arch)
+        if problems:
+            raise ConfigError("fqi: " + "; ".join(problems))
+
+
+@dataclass
+class Transitions:
+    """Every action's outcome from each visited state: ``obs (S, d)``, ``reward (S, A)``,
+    ``next_obs (S, A, d)``, ``terminated (S, A)``, plus the wall time spent collecting [s]."""
+
+    obs: np.ndarray
+    reward: np.ndarray
+    next_obs: np.ndarray
+    terminated: np.ndarray
+    wall_s: float = 0.0
+
+    @property
+    def n_states(self) -> int:
+        return int(self.obs.shape[0])
+
+    def save(self, path: Path) -> None:
+        tmp = path.with_suffix(".tmp.npz")
+        np.savez_compressed(tmp, obs=self.obs, reward=self.reward, next_obs=self.next_obs,
+                            terminated=self.terminated, wall_s=self.wall_s)
+        tmp.replace(path)
+
+    @classmethod
+    def load(cls, path: Path) -> Transitions:
+        try:
+            with np.load(path) as z:
+                return cls(z["obs"], z["reward"], z["next_obs"], z["terminated"], float(z["wall_s"]))
+        except (OSError, KeyError, ValueError) as exc:
+            raise ConfigError(f"{path}: not a transitions file of wmpc_fmi.rl.fqi ({exc})") from exc
+
+
+def collect(env, opts: FqiOptions, *, data: Transitions | None = None, out_dir: Path | None = None,
+            progress: bool = True) -> Transitions:
+    """Visit ``opts.states`` states of ``env`` (a :class:`~wmpc_fmi.rl.env.WmpcEnv`) and try every action
+    from each (see the module docstring); continues ``data`` when given."""
+    n_a = env.n_actions
+    rng = np.random.default_rng(opts.seed + (data.n_states if data is not None else 0))
+    rows = {"obs": [], "reward": [], "next_obs": [], "terminated": []}
+    if data is not None:
+        rows = {"obs": list(data.obs), "reward": list(data.reward), "next_obs": list(data.next_obs),
+                "terminated": list(data.terminated)}
+    wall0 = data.wall_s if data is not None else 0.0
+    t0 = time.perf_counter()
+
+    def snapshot_data() -> Transitions:
+        return Transitions(np.asarray(rows["obs"], np.float32), np.asarray(rows["reward"], np.float64),
+                           np.asarray(rows["next_obs"], np.float32), np.asarray(rows["terminated"], bool),
+                           wall0 + time.perf_counter() - t0)
+
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=opts.states, initial=len(rows["obs"]), desc="FQI states", unit="state")
+    obs, _ = env.reset(seed=int(rng.integers(2**31)))
+    while len(rows["obs"]) < opts.states:
+        snap = env.snapshot()
+        R = np.empty(n_a)
+        O2 = np.empty((n_a, obs.shape[0]), np.float32)
+        D = np.zeros(n_a, bool)
+        T = np.zeros(n_a, bool)
+        posts = []
+        for a in range(n_a):
+            env.restore(snap)
+            o2, r, term, trunc, _ = env.step(a)
+            R[a], O2[a], D[a], T[a] = r, o2, term, trunc
+            posts.append(None if term or trunc else env.snapshot())
+        rows["obs"].append(obs.copy())
+        rows["reward"].append(R)
+        rows["next_obs"].append(O2)
+        rows["terminated"].append(D)
+        alive = np.flatnonzero([p is not None for p in posts])
+        if alive.size == 0:
+            obs, _ = env.reset(seed=int(rng.integers(2**31)))
+        else:
+            a = int(rng.choice(alive)) if rng.random() < opts.explore else int(alive[np.argmax(R[alive])])
+            env.restore(posts[a])
+            obs = O2[a]
+        if bar is not None:
+            bar.update(1)
+        if out_dir is not None and len(rows["obs"]) % opts.checkpoint_every == 0:
+            snapshot_data().save(out_dir / DATA_FILE)
+    if bar is not None:
+        bar.close()
+    out = snapshot_data()
+    if out_dir is not None:
+        out.save(out_dir / DATA_FILE)
+    return out
+
+
+def _q_net(obs_dim: int, n_actions: int, arch: tuple):
+    import torch
+
+    layers, d = [], obs_dim
+    for h in arch:
+        layers += [torch.nn.Linear(d, h), torch.nn.ReLU()]
+        d = h
+    layers.append(torch.nn.Linear(d, n_actions))
+    return torch.nn.Sequential(*layers)
+
+
+def fit(data: Transitions, opts: FqiOptions, *, progress: bool = True):
+    """Fitted Q-iteration on ``data``; returns ``(network, history)`` (per iteration: the regression's final
+    loss and the mean greedy Q of the visited states)."""
+    import torch
+
+    torch.manual_seed(opts.seed)
+    S, A = data.reward.shape
+    obs = torch.as_tensor(data.obs, dtype=torch.float32)
+    nxt = torch.as_tensor(data.next_obs.reshape(S * A, -1), dtype=torch.float32)
+    r = torch.as_tensor(data.reward, dtype=torch.float32)
+    cont = torch.as_tensor(~data.terminated, dtype=torch.float32)
+    net = _q_net(obs.shape[1], A, opts.net_arch)
+    optim = torch.optim.Adam(net.parameters(), lr=opts.lr)
+    gen = torch.Generator().manual_seed(opts.seed)
+    history = []
+    it = range(opts.iterations)
+    if progress:
+        from tqdm import tqdm
+
+        it = tqdm(it, desc="FQI iterations", unit="it")
+    for k in it:
+        with torch.no_grad():
+            target = r if k == 0 else r + opts.gamma * cont * net(nxt).max(dim=1).values.reshape(S, A)
+        loss = torch.tensor(0.0)
+        for _ in range(opts.epochs):
+            perm = torch.randperm(S, generator=gen)
+            for i in range(0, S, opts.batch_size):
+                idx = perm[i:i + opts.batch_size]
+                loss = torch.mean((net(obs[idx]) - target[idx]) ** 2)
+                optim.zero_grad()
+                loss.backward()
+                optim.step()
+        with torch.no_grad():
+            q = net(obs)
+            history.append({"iteration": k + 1, "loss": float(loss), "mean_greedy_q": float(q.max(dim=1).values.mean()),
+                            "greedy_matches_one_step_best": float((q.argmax(dim=1) == r.argmax(dim=1)).float().mean())})
+    return net.eval(), history
+
+
+class QPolicy:
+    """Greedy policy of a fitted Q network (takes the normalised observation, like :class:`SB3Policy`).
+
+    Raises:
+        PolicyError: the action count differs from ``catalog``.
+    """
+
+    raw_input = False
+
+    def __init__(self, net, obs_dim: int, n_actions: int, catalog: Catalog | None = None):
+        from .policy import check_action_count
+
+        self.net, self.obs_dim, self.n_actions = net, int(obs_dim), int(n_actions)
+        check_action_count(self.n_actions, catalog, where="QPolicy")
+
+    def save(self, path: Path, meta: dict) -> None:
+        import torch
+
+        torch.save({"state_dict": self.net.state_dict(), "obs_dim": self.obs_dim, "n_actions": self.n_actions,
+                    "net_arch": list(meta["net_arch"]), "meta": meta}, path)
+
+    @classmethod
+    def load(cls, path: str | Path, catalog: Catalog | None = None) -> QPolicy:
+        import torch
+
+        path = Path(path)
+        if not path.is_file():
+            raise PolicyError(f"{path}: no such policy file")
+        try:
+            d = torch.load(path, map_location="cpu", weights_only=True)
+            net = _q_net(int(d["obs_dim"]), int(d["n_actions"]), tuple(d["net_arch"]))
+            net.load_state_dict(d["state_dict"])
+        except (KeyError, RuntimeError, ValueError) as exc:
+            raise PolicyError(f"{path}: not a Q policy of wmpc_fmi.rl.fqi ({exc})") from exc
+        return cls(net.eval(), d["obs_dim"], d["n_actions"], catalog)
+
+    def reset(self) -> None:
+        """Nothing to reset (the policy has no memory)."""
+
+    def scores(self, obs) -> np.ndarray:
+        """Q-values ``(batch, n_actions)`` for normalised observations ``(batch, obs_dim)``."""
+        import torch
+
+        a = check_observation(obs, self.obs_dim, where="QPolicy.scores")
+        with torch.no_grad():
+            return self.net(torch.as_tensor(np.atleast_2d(a), dtype=torch.float32)).numpy()
+
+    def actions(self, obs) -> np.ndarray:
+        return np.argmax(self.scores(obs), axis=1).astype(np.int64)
+
+    def step(self, obs) -> int:
+        a = check_observation(obs, self.obs_dim, where="QPolicy.step")
+        if a.ndim != 1:
+            raise PolicyError(f"QPolicy.step takes one observation ({self.obs_dim},), got {a.shape}; use actions()")
+        return int(self.actions(a[None])[0])
+
+    def score_module(self):
+        """The torch module ``normalised observation -> scores`` (what the ONNX export wraps)."""
+        return self.net
+
+    def close(self) -> None:
+        pass
+
+
+def run(cfg: TrainConfig, catalog: Catalog, opts: FqiOptions, out_dir: str | Path, *, resume: bool = False,
+        progress: bool = True) -> dict:
+    """Collect (or continue collecting) in the environment of ``cfg`` (a PPO training config: both learners
+    then see the same episodes), fit, and save ``q_policy.pt``, ``config.yaml`` and ``fqi.json``.
+
+    Raises:
+        ConfigError: ``resume`` without a data file, or a data file of another catalog size.
+    """
+    import yaml
+
+    from .env import WmpcEnv
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    data = None
+    if resume:
+        f = out / DATA_FILE
+        if not f.is_file():
+            raise ConfigError(f"--resume: no {DATA_FILE} in {out}")
+        data = Transitions.load(f)
+        if data.reward.shape[1] != len(catalog):
+            raise ConfigError(f"{f}: {data.reward.shape[1]} actions, the catalog has {len(catalog)} sets")
+        logger.info("resuming from %d states (%.0f s of collection)", data.n_states, data.wall_s)
+    (out / "config.yaml").write_text(yaml.safe_dump({**cfg.to_dict(), "catalog_hash": catalog.content_hash,
+                                                     "catalog_source": catalog.source,
+                                                     FQI_SECTION: _plain(dataclasses.asdict(opts))}, sort_keys=False))
+    env = WmpcEnv(cfg.env, catalog)
+    try:
+        if data is None or data.n_states < opts.states:
+            data = collect(env, opts, data=data, out_dir=out, progress=progress)
+    finally:
+        env.close()
+    t0 = time.perf_counter()
+    net, history = fit(data, opts, progress=progress)
+    fit_s = time.perf_counter() - t0
+    pol = QPolicy(net, data.obs.shape[1], data.reward.shape[1], catalog)
+    meta = {"net_arch": list(opts.net_arch), "catalog_hash": catalog.content_hash, "states": data.n_states}
+    pol.save(out / POLICY_FILE, meta)
+    summary = {"states": data.n_states, "actions": int(data.reward.shape[1]),
+               "intervals_driven": int(data.n_states * data.reward.shape[1]),
+               "collect_wall_s": data.wall_s, "fit_wall_s": fit_s, "wall_s": data.wall_s + fit_s,
+               "terminated_share": float(data.terminated.mean()), "history": history,
+               "catalog_hash": catalog.content_hash, "policy": str(out / POLICY_FILE)}
+    (out / "fqi.json").write_text(json.dumps(summary, indent=1))
+    return summary

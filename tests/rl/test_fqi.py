@@ -1,0 +1,86 @@
+"""Fitted Q-iteration: every set tried per state, resume, the fit's targets, export and evaluation."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from wmpc_fmi.errors import ConfigError
+from wmpc_fmi.rl import EnvOptions, ObservationOptions, RewardOptions, WmpcEnv
+from wmpc_fmi.rl.config import TrainConfig
+from wmpc_fmi.rl.fqi import DATA_FILE, POLICY_FILE, FqiOptions, QPolicy, Transitions, collect, fit, run
+from wmpc_fmi.rl.observation import Normalisation
+from wmpc_fmi.rl.policy import load_policy
+
+
+def test_collect_tries_every_set_from_each_state(small_catalog):
+    """Each row holds every set's outcome from that state: the row's reward of set a equals driving set a
+    from a fresh episode placed the same way (the first state of an episode)."""
+    opts = EnvOptions(tracks=("oval",), episode_length=3, start="consistent")
+    env = WmpcEnv(opts, small_catalog)
+    data = collect(env, FqiOptions(states=4, explore=0.0, seed=5), progress=False)
+    assert data.obs.shape == (4, opts.observation.size)
+    assert data.reward.shape == (4, len(small_catalog)) and data.next_obs.shape == (4, 4, opts.observation.size)
+    assert np.all(np.ptp(data.reward, axis=1) > 0)  # the sets differ from one state
+    # first state: the episode's start, reproduced with the same seed sequence
+    rng = np.random.default_rng(5)
+    obs0, info = env.reset(seed=int(rng.integers(2**31)))
+    assert np.array_equal(obs0, data.obs[0])
+    for a in range(len(small_catalog)):
+        env.reset(seed=None, options={"track": info["track"], "start_index": info["start_index"]})
+        o2, r, *_ = env.step(a)
+        assert r == data.reward[0, a] and np.array_equal(o2, data.next_obs[0, a])
+    # explore = 0: the episode carries on along the one-step best branch
+    assert np.array_equal(data.obs[1], data.next_obs[0, int(np.argmax(data.reward[0]))])
+    env.close()
+
+
+def test_fit_regresses_the_bellman_targets():
+    """A toy MDP whose best next state is known: with gamma 0 the greedy action is the one-step best, with
+    gamma > 0 the Q network prefers the action that leads to the rewarding state."""
+    rng = np.random.default_rng(0)
+    S, A, d = 400, 2, 3
+    obs = rng.uniform(-1, 1, (S, d)).astype(np.float32)
+    # action 0 pays 0.5 now and leads to a state marked by obs[2] = -1 (worth 0 later);
+    # action 1 pays 0.3 now and leads to obs[2] = +1, where action 1 pays 1.0
+    reward = np.where(obs[:, 2:3] > 0, [[0.5, 1.0]], [[0.5, 0.3]])
+    nxt = np.repeat(obs[:, None, :], A, axis=1).copy()
+    nxt[:, 0, 2], nxt[:, 1, 2] = -1.0, 1.0
+    data = Transitions(obs, reward, nxt, np.zeros((S, A), bool))
+    myopic, _ = fit(data, FqiOptions(gamma=0.0, iterations=2, epochs=60, seed=1), progress=False)
+    far, hist = fit(data, FqiOptions(gamma=0.8, iterations=25, epochs=30, seed=1), progress=False)
+    low = QPolicy(myopic, d, A).actions(obs[obs[:, 2] < -0.2])
+    assert np.mean(low == 0) > 0.95  # one step: 0.5 > 0.3
+    q = QPolicy(far, d, A).scores(obs[obs[:, 2] < -0.2])
+    # Q(s, 1) = 0.3 + 0.8 V(+1), V(+1) = 1 / (1 - 0.8) = 5: 4.3 against Q(s, 0) = 0.5 + 0.8 V(-1) = 0.5 + 0.8 * 4.3
+    assert np.mean(np.argmax(q, axis=1) == 1) > 0.95
+    np.testing.assert_allclose(np.median(q[:, 1]), 4.3, rtol=0.1)
+    assert len(hist) == 25
+
+
+def test_run_resumes_exports_and_evaluates(small_catalog, tmp_path):
+    """`run` writes data, policy and config; --resume continues the data; the ONNX export gives the same
+    actions as the Q policy; `load_policy` opens the .pt; bad options name the field."""
+    from wmpc_fmi.rl.onnx_export import export_onnx
+    from wmpc_fmi.rl.onnx_policy import OnnxPolicy
+
+    env = EnvOptions(tracks=("oval",), episode_length=3, start="consistent")
+    cfg = dataclasses.replace(TrainConfig(), env=env)
+    opts = FqiOptions(states=3, iterations=2, epochs=2, checkpoint_every=1)
+    s = run(cfg, small_catalog, opts, tmp_path, progress=False)
+    assert s["states"] == 3 and (tmp_path / DATA_FILE).is_file() and (tmp_path / POLICY_FILE).is_file()
+    s2 = run(cfg, small_catalog, dataclasses.replace(opts, states=5), tmp_path, resume=True, progress=False)
+    d = Transitions.load(tmp_path / DATA_FILE)
+    assert s2["states"] == 5 and d.n_states == 5 and d.wall_s >= s["collect_wall_s"]
+    pol = load_policy(tmp_path / POLICY_FILE, small_catalog)
+    onnx_path = export_onnx(tmp_path / POLICY_FILE, tmp_path / "q.onnx", catalog=small_catalog)
+    ort = OnnxPolicy(onnx_path, small_catalog)
+    raw = np.random.default_rng(0).uniform(0, 30, (200, env.observation.size)).astype(np.float32)
+    norm = Normalisation.from_options(ObservationOptions(), RewardOptions())
+    np.testing.assert_array_equal(ort.run(raw)[0], pol.actions(norm(raw)))
+    with pytest.raises(ConfigError, match="explore=2"):
+        FqiOptions(explore=2)
+    with pytest.raises(ConfigError, match="no transitions.npz"):
+        run(cfg, small_catalog, opts, tmp_path / "empty", resume=True, progress=False)
