@@ -109,3 +109,21 @@ def test_an_onnx_policy_alone_still_gets_the_untrained_row(tiny_onnx, small_cata
     with (tmp_path / "results.csv").open() as fh:
         names = [r["name"] for r in csv.DictReader(fh)]
     assert names[:2] == ["onnx", "untrained"] and names[-1] == "expert"
+
+
+def test_several_tracks_one_command(tiny_model, small_catalog, tmp_path, capsys):
+    """`--track A --track B`: one folder per track and a table across them with every non-nominal run."""
+    import json
+
+    cat = small_catalog.save(tmp_path / "c.json")
+    out = tmp_path / "multi"
+    assert main(["rl", "evaluate", "--policy", f"ppo={tiny_model}", "--catalog", str(cat), "--track", "oval",
+                 "--track", "tech", "--out", str(out), "--duration", "3.2"]) == 0
+    table = json.loads((out / "tracks_summary.json").read_text())
+    assert table["tracks"] == ["oval", "tech"]
+    for t in ("oval", "tech"):
+        assert (out / t / "results.csv").is_file()
+        assert set(table["results"][t]["policies"]) == {"ppo", "untrained", "expert"}
+    md = (out / "tracks_summary.md").read_text()
+    assert md.count("| oval |") == 3 and md.count("| tech |") == 3
+    assert "tech: nominal front" in capsys.readouterr().out

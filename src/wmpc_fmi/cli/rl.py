@@ -60,13 +60,14 @@ def _fqi(args: argparse.Namespace) -> int:
 def _evaluate(args: argparse.Namespace) -> int:
     require_extra("rl", "wmpc rl evaluate")
     from ..rl.config import load_config
-    from ..rl.evaluate import evaluate
+    from ..rl.evaluate import evaluate, evaluate_tracks
     from ..rl.observation import PolicyError
 
     positive_finite(args.duration, "--duration", "seconds")
     start_index(args.start_index)
     opts = load_config(args.config, smoke=False).env if args.config else None
-    out = args.out or str(Path("out") / "rl" / "eval" / Path(args.track).stem)
+    tracks = list(dict.fromkeys(args.track))
+    out = args.out or str(Path("out") / "rl" / "eval" / ("+".join(Path(t).stem for t in tracks)))
     policies = {}
     for item in args.policy:
         name, sep, path = item.partition("=")
@@ -75,13 +76,18 @@ def _evaluate(args: argparse.Namespace) -> int:
         if name in policies:
             raise PolicyError(f"--policy: name {name!r} given twice; use NAME=PATH")
         policies[name] = path
-    s = evaluate(policies, catalog=args.catalog, track=args.track, out_dir=out, duration=args.duration,
-                 start_index=args.start_index, seed=args.seed, env_options=opts, figure_prefix=args.prefix)
-    print(f"{s['track']}: nominal front {s['front']}, reference point {s['ref_point']}, HV {s['hv_front']:.5f}")
-    for name, p in s["policies"].items():
-        print(f"  {name:10s} rms_lat {p['rms_lat_m']:.4f} m  rms_vel {p['rms_vel_mps']:.4f} m/s  "
-              f"completed {p['completed']}  dominated {p['dominated']}  exclusive HV {p['exclusive_hv_pct']:+.3f}%")
-    print(f"wrote {out}/results.csv")
+    kw = dict(catalog=args.catalog, duration=args.duration, start_index=args.start_index, seed=args.seed,
+              env_options=opts, figure_prefix=args.prefix)
+    if len(tracks) == 1:
+        results = {tracks[0]: evaluate(policies, track=tracks[0], out_dir=out, **kw)}
+    else:
+        results = evaluate_tracks(policies, tracks, out_dir=out, **kw)["results"]
+    for track, s in results.items():
+        print(f"{track}: nominal front {s['front']}, reference point {s['ref_point']}, HV {s['hv_front']:.5f}")
+        for name, p in s["policies"].items():
+            print(f"  {name:10s} rms_lat {p['rms_lat_m']:.4f} m  rms_vel {p['rms_vel_mps']:.4f} m/s  "
+                  f"completed {p['completed']}  dominated {p['dominated']}  exclusive HV {p['exclusive_hv_pct']:+.3f}%")
+    print(f"wrote {out}/" + ("results.csv" if len(tracks) == 1 else "tracks_summary.md and one folder per track"))
     return 0
 
 
@@ -207,8 +213,10 @@ def register(subparsers) -> None:
                    help="policy .zip, .onnx, fitted-Q .pt or group rule .json; several (NAME=PATH) share one set of nominal runs; the "
                         "untrained run copies the first .zip's architecture")
     e.add_argument("--catalog", help="catalog file (default: the shipped one)")
-    e.add_argument("--track", required=True, help="built-in name, file or shared-data name")
-    e.add_argument("--out", help="output folder (default out/rl/eval/<track>)")
+    e.add_argument("--track", required=True, action="extend", nargs="+",
+                   help="built-in name, file or shared-data name; several (repeat it or list them): one folder "
+                        "each and tracks_summary.md across them (the paper's section VI on several circuits)")
+    e.add_argument("--out", help="output folder (default out/rl/eval/<track>[+<track>...])")
     e.add_argument("--duration", type=float, default=110.0, help="lap duration [s] (default 110)")
     e.add_argument("--start-index", type=int, default=0, help="reference point to start on (default 0)")
     e.add_argument("--seed", type=int, default=0, help="seed of the untrained policy")

@@ -242,6 +242,34 @@ def evaluate(policy_path: str | Path | Mapping[str, str | Path], *, catalog: Cat
     return summary
 
 
+def evaluate_tracks(policy_path, tracks, *, out_dir: str | Path, **kwargs) -> dict:
+    """:func:`evaluate` on each of ``tracks`` (into ``out_dir/<track>``) and one table across them.
+
+    The table (``tracks_summary.json`` and ``tracks_summary.md`` in ``out_dir``) has, per track and per
+    non-nominal run (the policies, the untrained one, the expert set), RMS lateral and velocity deviation,
+    whether it completed, whether a nominal set dominates it, its exclusive hypervolume [% of the front's] and
+    whether it lies within the nominal front's spread. ``kwargs`` are :func:`evaluate`'s.
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    per_track = {}
+    for track in tracks:
+        s = evaluate(policy_path, track=track, out_dir=out / Path(str(track)).stem, **kwargs)
+        per_track[s["track"]] = s
+    table = {"tracks": list(per_track), "catalog_hash": next(iter(per_track.values()))["catalog_hash"] if per_track
+             else None, "results": {t: {"front": s["front"], "hv_front": s["hv_front"], "ref_point": s["ref_point"],
+                                        "policies": s["policies"]} for t, s in per_track.items()}}
+    (out / "tracks_summary.json").write_text(json.dumps(table, indent=1))
+    lines = ["| track | run | RMS lat [m] | RMS vel [m/s] | completed | dominated by | exclusive HV | within spread |",
+             "|---|---|---|---|---|---|---|---|"]
+    for t, s in per_track.items():
+        for name, p in s["policies"].items():
+            lines.append(f"| {t} | {name} | {p['rms_lat_m']:.4f} | {p['rms_vel_mps']:.4f} | {p['completed']} | "
+                         f"{p['dominated_by'] or '—'} | {p['exclusive_hv_pct']:+.2f} % | {p['within_spread']} |")
+    (out / "tracks_summary.md").write_text("\n".join(lines) + "\n")
+    return table
+
+
 def front_analysis(rows: list[dict]) -> dict:
     """Nominal front, reference point, hypervolumes and each non-nominal run's exclusive share."""
     nominal = [r for r in rows if r["kind"] == "nominal" and r["completed"]]
