@@ -8,6 +8,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from wmpc_fmi.errors import ConfigError
@@ -156,3 +157,29 @@ def test_versus_equal_evaluations_and_wall_time():
     assert res["evaluations"][2]["baseline"]["curve"] == pytest.approx(0.49)
     # at the run's 1 s the baseline has done none, at 2 s one (2 s on 2 workers), at 3 s still one
     assert [(r["n_run"], r["n_baseline"]) for r in res["wall"]] == [(1, 0), (2, 1), (3, 1)]
+
+
+def test_pipelined_run_resumes_to_the_same_proposals(tmp_path):
+    """`pipeline: true` proposes batch b+1 during batch b's evaluations from the trials before b; stopped at any
+    point and resumed (the proposal then computed in the main thread) it proposes what an uninterrupted run does."""
+    import dataclasses
+
+    cfg = dataclasses.replace(load_config(QUICK), pipeline=True)
+    cfg = dataclasses.replace(cfg, budget=dataclasses.replace(cfg.budget, n_iterations=4))
+    n0, q = cfg.budget.n_initial, cfg.budget.batch_size
+    run_mobo(cfg, tmp_path / "a", workers=1, progress=False, stop_after=n0 + q + 1)  # inside batch 2
+    run_mobo(cfg, tmp_path / "a", resume=True, workers=1, progress=False)
+    run_mobo(cfg, tmp_path / "b", workers=1, progress=False)
+    pa, pb = read_jsonl(tmp_path / "a" / PROPOSALS), read_jsonl(tmp_path / "b" / PROPOSALS)
+    assert [p["batch"] for p in pb] == list(range(1 + 4))
+    assert [bool(p.get("pipelined")) for p in pb] == [False, False, True, True, True]
+    for a, b in zip(pa, pb):
+        np.testing.assert_allclose(a["x"], b["x"], atol=1e-9)
+    assert all("wait" in p["timing"] for p in pb)
+    summary = json.loads((tmp_path / "b" / SUMMARY).read_text())
+    t = summary["timing"]
+    assert t["wait"] <= t["propose"] + 1e-6 and 0 <= t["optimizer_share_of_wall"] <= 1
+    with pytest.raises(ConfigError, match="pipeline="):
+        from wmpc_fmi.mobo.config import config_from_dict
+
+        config_from_dict({"tracks": ["oval"], "pipeline": "yes"})

@@ -86,6 +86,9 @@ class MoboConfig:
         strategy: MOBO or Sobol random search.
         optimizer: model and acquisition settings.
         workers: evaluation processes (``None``: CPU cores).
+        pipeline: propose batch b+1 while batch b is evaluated (from the trials of batches up to b-1, with
+            batch b's points pending), so that the evaluations do not wait for the optimiser; ``False``: one
+            after the other (Algorithm 1 as written).
         source: the file it was read from.
         raw: the configuration as a plain dict (after the smoke merge), copied into the run folder.
     """
@@ -99,6 +102,7 @@ class MoboConfig:
     strategy: Strategy = Strategy.MOBO
     optimizer: OptimizerSettings = field(default_factory=OptimizerSettings)
     workers: int | None = None
+    pipeline: bool = False
     source: str = ""
     raw: dict = field(default_factory=dict, repr=False)
 
@@ -113,7 +117,7 @@ class MoboConfig:
 
 
 _TOP_KEYS = {"name", "seed", "tracks", "track_options", "bounds", "evaluation", "budget", "strategy", "optimizer",
-             "workers", "smoke"}
+             "workers", "pipeline", "smoke"}
 _TRACK_OPTION_KEYS = {"usage_lat", "usage_lon", "regenerate_speed"}
 
 
@@ -266,10 +270,13 @@ def config_from_dict(raw: dict, *, where: str = "config", smoke: bool | None = N
     workers = merged.get("workers")
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
         raise ConfigError(f"{where}: workers={workers!r} must be a positive integer or null")
+    pipeline = merged.get("pipeline", False)
+    if not isinstance(pipeline, bool):
+        raise ConfigError(f"{where}: pipeline={pipeline!r} must be true or false")
     name = str(merged.get("name", Path(where).stem if where != "config" else "mobo"))
     return MoboConfig(name=name, seed=seed, evaluation=ev, track_options=dict(topt),
                       bounds=_bounds(merged.get("bounds"), where), budget=budget, strategy=strategy, optimizer=opt,
-                      workers=workers, source=where, raw={**merged, "smoke_test": bool(smoke)})
+                      workers=workers, pipeline=pipeline, source=where, raw={**merged, "smoke_test": bool(smoke)})
 
 
 def with_strategy(cfg: MoboConfig, strategy: str) -> MoboConfig:

@@ -406,7 +406,7 @@ class MoboOptimizer:
         self._clf_state = {k: v.detach().clone() for k, v in model.state_dict().items()}
         return model
 
-    def propose(self, X, J, feasible, group: str, q: int, seed: int) -> Proposal:
+    def propose(self, X, J, feasible, group: str, q: int, seed: int, pending=None) -> Proposal:
         """Propose ``q`` points for ``group`` (Algorithm 1, lines 3-5).
 
         Args:
@@ -416,6 +416,9 @@ class MoboOptimizer:
             group: ``"curve"`` or ``"straight"``.
             q: batch size.
             seed: seeds the QMC sampler, the base samples and the restarts (same seed, same batch).
+            pending: ``(m, d)`` points being evaluated (a pipelined run's previous batch): the objective GPs take
+                their posterior mean there as observations, like the believer's own picks, so that the batch
+                does not repeat them; they do not enter the observed front (their feasibility is unknown).
 
         Returns:
             The :class:`Proposal`.
@@ -464,6 +467,11 @@ class MoboOptimizer:
         base = torch.randn(st.feasibility_samples, 2, 1, generator=g, dtype=DTYPE)
         bounds = torch.stack([torch.zeros(self.d, dtype=DTYPE), torch.ones(self.d, dtype=DTYPE)])
         Y = -J[ok]  # the observed front is always the whole feasible set's
+        if pending is not None and len(pending):
+            xp = torch.as_tensor(pending, dtype=DTYPE).reshape(-1, self.d)
+            with torch.no_grad():
+                yp = model.posterior(xp).mean.reshape(len(xp), -1)
+            model = ModelListGP(*[m.condition_on_observations(xp, yp[:, i:i + 1]) for i, m in enumerate(model.models)])
 
         def acquisition(model, Y):
             partitioning = FastNondominatedPartitioning(ref_point=ref, Y=Y)

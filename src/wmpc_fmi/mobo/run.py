@@ -342,6 +342,44 @@ def run_mobo(cfg: MoboConfig, run_dir: str | Path, *, resume: bool = False, work
     show()
     n_session = 0
     ex = None
+
+    def compute(b: int, done: list[dict], pending):
+        """The proposal of batch ``b`` from ``done`` (Sobol for batch 0 and the Sobol strategy)."""
+        nonlocal sobol_all
+        q = bud.n_initial if b == 0 else bud.batch_size
+        t0 = time.perf_counter()
+        group = group_of_batch(b)
+        if b == 0 or cfg.strategy is Strategy.SOBOL:
+            if sobol_all is None:
+                sobol_all = sobol_points(total, 7, cfg.seed).numpy()
+            start = 0 if b == 0 else bud.n_initial + (b - 1) * bud.batch_size
+            Xb, method, timing, values = sobol_all[start:start + q], "sobol", {}, None
+        else:
+            X, J, feas = data_arrays(done)
+            p = opt.propose(X, J[group], feas, group, q, batch_seed(cfg.seed, b), pending=pending)
+            Xb, method, timing, values = p.X.numpy(), p.method, p.timing, p.acq_values
+        timing = {**timing, "propose": time.perf_counter() - t0}
+        return {"batch": b, "group": group, "method": method, "x": np.asarray(Xb, float).tolist(),
+                "timing": {k: round(v, 4) for k, v in timing.items()}, "acq_values": values,
+                "seed": batch_seed(cfg.seed, b), **({"pipelined": True} if pending is not None else {})}
+
+    def commit(prop: dict, waited: float) -> dict:
+        b = prop["batch"]
+        prop = {**prop, "timing": {**prop["timing"], "wait": round(waited, 4)}, "t_run": round(now(), 3)}
+        tmp = _save_state(opt, run_dir / STATE, b) if b > 0 else None
+        _append(props_path, prop)
+        if tmp is not None:
+            os.replace(tmp, run_dir / STATE)
+        proposals[b] = prop
+        return prop
+
+    # pipeline: batch b+1 is proposed in a thread while batch b is evaluated, from the trials of the batches
+    # before b and with b's points pending - the same data whenever it runs, so a resumed run proposes the same
+    pool = ahead = None
+    if cfg.pipeline and cfg.strategy is Strategy.MOBO:
+        from concurrent.futures import ThreadPoolExecutor
+
+        pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="mobo-propose")
     try:
         for b in range(n_batches):
             q = bud.n_initial if b == 0 else bud.batch_size
@@ -351,27 +389,21 @@ def run_mobo(cfg: MoboConfig, run_dir: str | Path, *, resume: bool = False, work
             prop = proposals.get(b)
             # 1. propose the batch (once; a proposed batch is kept across restarts)
             if prop is None:
-                done = [trials[i] for i in sorted(trials)]
                 t0 = time.perf_counter()
-                group = group_of_batch(b)
-                if b == 0 or cfg.strategy is Strategy.SOBOL:
-                    if sobol_all is None:
-                        sobol_all = sobol_points(total, 7, cfg.seed).numpy()
-                    start = 0 if b == 0 else bud.n_initial + (b - 1) * bud.batch_size
-                    Xb, method, timing, values = sobol_all[start:start + q], "sobol", {}, None
+                if ahead is not None and ahead[0] == b:
+                    fresh = ahead[1].result()
                 else:
-                    X, J, feas = data_arrays(done)
-                    p = opt.propose(X, J[group], feas, group, q, batch_seed(cfg.seed, b))
-                    Xb, method, timing, values = p.X.numpy(), p.method, p.timing, p.acq_values
-                timing = {**timing, "propose": time.perf_counter() - t0}
-                tmp = _save_state(opt, run_dir / STATE, b) if b > 0 else None
-                prop = {"batch": b, "group": group, "method": method, "x": np.asarray(Xb, float).tolist(),
-                        "timing": {k: round(v, 4) for k, v in timing.items()}, "acq_values": values,
-                        "seed": batch_seed(cfg.seed, b), "t_run": round(now(), 3)}
-                _append(props_path, prop)
-                if tmp is not None:
-                    os.replace(tmp, run_dir / STATE)
-                proposals[b] = prop
+                    done = [trials[i] for i in sorted(trials)]
+                    pending = None
+                    if pool is not None and b >= 2:  # the pipelined rule, also when the thread did not run
+                        done = [r for r in done if r["batch"] <= b - 2]
+                        pending = proposals[b - 1]["x"]
+                    fresh = compute(b, done, pending)
+                prop = commit(fresh, time.perf_counter() - t0)
+            ahead = None
+            if pool is not None and 1 <= b < n_batches - 1 and (b + 1) not in proposals:
+                done = [trials[i] for i in sorted(trials) if trials[i]["batch"] <= b - 1]
+                ahead = (b + 1, pool.submit(compute, b + 1, done, prop["x"]))
             # 2. evaluate the members that have no trial yet, appending each as it finishes
             if ex is None:
                 ex = make_executor(executor, cfg.evaluation, cfg.track_options, workers=workers or cfg.workers,
@@ -395,6 +427,8 @@ def run_mobo(cfg: MoboConfig, run_dir: str | Path, *, resume: bool = False, work
     except _StopAfter:
         logger.info("stopped after %d evaluations (test hook)", n_session)
     finally:
+        if pool is not None:
+            pool.shutdown(wait=True, cancel_futures=True)
         if ex is not None:
             ex.close()
         if bar is not None:
@@ -405,7 +439,7 @@ def run_mobo(cfg: MoboConfig, run_dir: str | Path, *, resume: bool = False, work
 
 def _summarise(cfg: MoboConfig, run_dir: Path, trials: list[dict], proposals: list[dict]) -> RunResult:
     """Write ``summary.json``: hypervolume history and the cost breakdown."""
-    timing = {"fit_objectives": 0.0, "fit_feasibility": 0.0, "acquisition": 0.0, "propose": 0.0}
+    timing = {"fit_objectives": 0.0, "fit_feasibility": 0.0, "acquisition": 0.0, "propose": 0.0, "wait": 0.0}
     n_bo = 0
     for p in proposals:
         if p.get("method") == "ehvi":
@@ -416,7 +450,12 @@ def _summarise(cfg: MoboConfig, run_dir: Path, trials: list[dict], proposals: li
     timing["wall"] = wall
     timing["evaluation_cpu"] = float(sum(t.get("eval_s", 0.0) for t in trials))
     timing["bo_iterations"] = n_bo
-    timing["optimizer_share_of_wall"] = timing["propose"] / wall if wall > 0 else float("nan")
+    # what the optimiser costs the run: the time the evaluations waited for proposals (all of "propose" when
+    # the run is not pipelined; older runs have no "wait" and were not pipelined)
+    timing["wait"] = sum(float(p.get("timing", {}).get("wait", p.get("timing", {}).get("propose", 0.0)))
+                         for p in proposals)
+    timing["optimizer_share_of_wall"] = timing["wait"] / wall if wall > 0 else float("nan")
+    timing["optimizer_compute_share_of_wall"] = timing["propose"] / wall if wall > 0 else float("nan")
     hv = hypervolumes(trials, cfg.optimizer.ref_point)
     summary = {"name": cfg.name, "strategy": cfg.strategy.value, "n_trials": len(trials),
                "n_planned": cfg.budget.total, "complete": len(trials) >= cfg.budget.total,
