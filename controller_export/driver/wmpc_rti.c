@@ -82,6 +82,8 @@ struct wmpc_ctx {
     int have_cp;
     long cp_age;         /* controller periods since it was made */
     double cp_dist;      /* distance driven since it was made [m] */
+    long cp_ref_seg;     /* reference segment nearest the plan's last node (-1: none), for a stop beyond it */
+    double cp_ref_t;     /* position on that segment [0, 1] */
     double v_last, delta_last; /* last finite measured speed and steering angle */
     int stop_requested;
     int stop_blind; /* the latched safe stop must not trust x0's pose */
@@ -855,6 +857,47 @@ static void keep_command_plan(wmpc_ctx *c) {
     c->have_cp = 1;
     c->cp_age = 0;
     c->cp_dist = 0.0;
+    /* where the plan ends on the reference: a blind safe stop that outlasts the plan follows the path from
+     * there by distance (searched forward from the car's segment over 1.5 plan lengths and 20 m) */
+    c->cp_ref_seg = -1;
+    if (c->n_ref >= 2 && c->last_idx >= 0) {
+        double px = c->cp_x[N * NX], py = c->cp_x[N * NX + 1], best = INFINITY, t, tb = 0.0, run = 0.0;
+        double reach = 1.5 * c->cp_s[N] + 20.0;
+        long ns = n_segments(c), i = wrap_seg(c, c->last_idx);
+        for (long j = 0; j < ns && run <= reach; j++, i = wrap_seg(c, i + 1)) {
+            double d2 = seg_dist2(c, i, px, py, &t);
+            if (d2 < best) { best = d2; c->cp_ref_seg = i; tb = t; }
+            run += (i + 1 < c->n_ref ? c->rs[i + 1] : c->ref_length) - c->rs[i];
+            if (!c->closed && i + 1 >= ns) break;
+        }
+        c->cp_ref_t = tb;
+    }
+}
+
+/* curvature [1/m] of the stored reference at distance ds [m] past segment i, position t (closed paths wrap;
+ * an open path keeps its last segment's) */
+static double ref_curvature_ahead(const wmpc_ctx *c, long i, double t, double ds) {
+    double x0, y0, p0, v0, s0, x1, y1, p1, v1, s1;
+    long ns = n_segments(c);
+    ref_point(c, i, &x0, &y0, &p0, &v0, &s0);
+    ref_point(c, i + 1, &x1, &y1, &p1, &v1, &s1);
+    double left = (1.0 - t) * (s1 - s0);
+    for (long guard = 0; ds > left && guard < ns; guard++) {
+        ds -= left;
+        if (!c->closed && i + 1 >= ns) break;
+        i = wrap_seg(c, i + 1);
+        ref_point(c, i, &x0, &y0, &p0, &v0, &s0);
+        ref_point(c, i + 1, &x1, &y1, &p1, &v1, &s1);
+        left = s1 - s0;
+    }
+    /* heading change over the segment and its successor, per metre */
+    long j = c->closed ? wrap_seg(c, i + 1) : (i + 1 < ns ? i + 1 : i);
+    double xa, ya, pa, va, sa, xb, yb, pb, vb, sb;
+    ref_point(c, j, &xa, &ya, &pa, &va, &sa);
+    ref_point(c, j + 1, &xb, &yb, &pb, &vb, &sb);
+    double h0 = atan2(y1 - y0, x1 - x0), h1 = atan2(yb - ya, xb - xa), dh = atan2(sin(h1 - h0), cos(h1 - h0));
+    double len = 0.5 * (hypot(x1 - x0, y1 - y0) + hypot(xb - xa, yb - ya));
+    return j == i || len <= 0 ? 0.0 : dh / len;
 }
 
 /* component i of the command plan's state (is_u = 0) or input (is_u = 1) at fractional node pos */
@@ -906,7 +949,19 @@ static void safe_stop_command(const wmpc_ctx *c, const double *x0, int window_ok
     }
     if (!c->have_cp) return;
     double d = c->cp_dist + fmax(c->v_last, 0.0) * WMPC_SIM_DT; /* where the car will be after this period */
-    if (d >= c->cp_s[N]) return;                                  /* past the plan: hold the steering */
+    if (d >= c->cp_s[N]) {
+        /* past the plan: the reference's curvature that far along the path from the plan's end (the steering
+         * for it at the car's speed, the plan's last understeer share scaled by speed squared); the steering
+         * is held where the plan's end was not found on the reference */
+        if (c->cp_ref_seg < 0) return;
+        double kappa = ref_curvature_ahead(c, c->cp_ref_seg, c->cp_ref_t, d - c->cp_s[N]);
+        double vp = fmax(c->cp_x[N * NX + 3], 1.0), kp = c->cp_x[N * NX + 5] / vp;
+        double ratio = fmin(fmax(c->v_last, 0.0) / vp, 1.0);
+        double target = atan(WMPC_WHEELBASE * kappa) + (c->cp_x[N * NX + 6] - atan(WMPC_WHEELBASE * kp)) * ratio * ratio;
+        target = clampd(target, -WMPC_DELTA_MAX, WMPC_DELTA_MAX);
+        cmd[1] = clampd((target - c->delta_last) / WMPC_SIM_DT, -WMPC_DELTA_DOT_MAX, WMPC_DELTA_DOT_MAX);
+        return;
+    }
     int k = 0;
     while (k < N - 1 && c->cp_s[k + 1] <= d) k++;
     double seg = c->cp_s[k + 1] - c->cp_s[k];

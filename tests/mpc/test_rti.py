@@ -106,7 +106,8 @@ def test_safe_stop_after_long_outage(oval, ctrl):
     assert statuses[0].status == StepStatus.NAN_STATE
     last = statuses[-1]
     assert last.status == StepStatus.SAFE_STOP
-    assert last.cmd[0] == pytest.approx(-3.0) and last.cmd[1] == 0.0
+    # braking; past the last plan the steering follows the reference's curvature (the oval's straight here)
+    assert last.cmd[0] == pytest.approx(-3.0) and abs(last.cmd[1]) < 1e-9
 
 
 def test_no_reference_status():
@@ -247,7 +248,10 @@ def test_max_iter_iterate_never_drives():
 @pytest.mark.parametrize("profile", ["paper", "ideal"])
 @pytest.mark.parametrize("where, lead, settle, pose_known, bound", [
     ("top speed", 150, 150, True, 1.0), ("curve entry", 20, 150, True, 1.0), ("mid-corner", -60, 150, True, 1.0),
-    ("curve entry, pose unknown", 20, 50, False, 2.0)])
+    ("curve entry, pose unknown", 20, 50, False, 2.0),
+    # stopping from 29-30 m/s outlasts the 3 s plan: past it the steering follows the reference's curvature by
+    # distance (holding the steering instead ended 6.7 / 11.2 m off; docs/sil.md)
+    ("before the curve, pose unknown", 80, 50, False, 5.0)])
 def test_requested_safe_stop_ends_on_the_path(profile, where, lead, settle, pose_known, bound):
     """The latched safe stop brakes to standstill; with the pose known it steers for the reference (pure
     pursuit on the window), without it along the last converged plan by distance, then holds."""
