@@ -18,13 +18,18 @@ def _run(args: argparse.Namespace) -> int:
     cfg = load_config(args.config)
     if args.strategy:
         cfg = with_strategy(cfg, args.strategy)
+    if args.pipeline:  # how the loop runs, not what it optimises: a run may be resumed with or without it
+        import dataclasses
+
+        cfg = dataclasses.replace(cfg, pipeline=True)
     out = Path(args.out) if args.out else Path("runs") / f"mobo_{cfg.name}"
     res = run_mobo(cfg, out, resume=args.resume, workers=args.workers, executor=args.executor, address=args.address,
                    progress=not args.no_progress)
     t = res.timing
     print(f"{res.n_trials} trials in {res.run_dir}; hypervolume curve {res.hypervolume['curve']:.4f} "
           f"straight {res.hypervolume['straight']:.4f}; wall {t['wall']:.0f} s, optimiser {t['propose']:.0f} s "
-          f"(fit {t['fit_objectives'] + t['fit_feasibility']:.0f} s, acquisition {t['acquisition']:.0f} s)")
+          f"(fit {t['fit_objectives'] + t['fit_feasibility']:.0f} s, acquisition {t['acquisition']:.0f} s), "
+          f"evaluations waited {t['wait']:.0f} s for it")
     return 0
 
 
@@ -76,6 +81,8 @@ def register(subparsers) -> None:
     run.add_argument("--strategy", choices=("mobo", "sobol"),
                      help="override the config's strategy (sobol: the random-search baseline of the same budget, "
                           "run name <name>_sobol)")
+    run.add_argument("--pipeline", action="store_true",
+                     help="propose batch b+1 while batch b is evaluated (the config's 'pipeline', default off)")
     run.add_argument("--no-progress", action="store_true", help="no progress bar")
     run.set_defaults(func=_run)
     plot = sub.add_parser("plot", help="figures of a run: both fronts and the hypervolume history")

@@ -81,7 +81,80 @@ def evaluation_cost(config: str, n_theta: int = 3) -> dict:
             "ms_per_step": round(float(np.mean([r["ms_per_step"] for r in rows])), 3)}
 
 
+def pipeline_ab(run_dir: str | Path, config: str, *, batches: int = 10, rounds: int = 2,
+                workers: int | None = None) -> dict:
+    """The same continuation of a run, one after the other (``sequential``) and pipelined, alternating.
+
+    Each leg copies ``run_dir``'s trials, proposals and optimiser state into a temporary folder and resumes it
+    for ``batches`` batches under ``config`` with ``pipeline`` off or on, so both modes start from the same
+    data and optimiser state, under the same load. Per leg: wall seconds per batch, the seconds the
+    evaluations waited for proposals, the optimiser's compute seconds, and the hypervolume reached.
+    """
+    import dataclasses
+    import shutil
+    import tempfile
+
+    from .config import load_config
+    from .run import CONFIG, PROPOSALS, STATE, TRIALS, _config_text, hypervolumes, load_trials, read_jsonl, run_mobo
+
+    base = load_config(config, smoke=False)
+    src = Path(run_dir)
+    n0 = len(load_trials(src))
+    legs = []
+    for r in range(rounds):
+        for mode in (("sequential", "pipelined") if r % 2 == 0 else ("pipelined", "sequential")):
+            cfg = dataclasses.replace(base, pipeline=mode == "pipelined",
+                                      raw={**base.raw, "pipeline": mode == "pipelined"})
+            with tempfile.TemporaryDirectory(prefix="mobo_ab_") as tmp:
+                d = Path(tmp)
+                for f in (TRIALS, PROPOSALS, STATE):
+                    shutil.copy2(src / f, d / f)
+                (d / CONFIG).write_text(_config_text(cfg))
+                n_props = len(read_jsonl(d / PROPOSALS))
+                t0 = time.perf_counter()
+                run_mobo(cfg, d, resume=True, workers=workers, progress=False,
+                         stop_after=batches * cfg.budget.batch_size)
+                wall = time.perf_counter() - t0
+                props = read_jsonl(d / PROPOSALS)[n_props:]
+                trials = load_trials(d)
+                legs.append({"mode": mode, "round": r, "batches": batches, "wall_s": round(wall, 2),
+                             "wall_s_per_batch": round(wall / batches, 3),
+                             "wait_s": round(sum(p["timing"].get("wait", 0.0) for p in props), 2),
+                             "propose_s": round(sum(p["timing"].get("propose", 0.0) for p in props), 2),
+                             "trials": len(trials), "hypervolume": hypervolumes(trials, cfg.optimizer.ref_point),
+                             "load_average": os.getloadavg()[0]})
+    out = {"run": str(src), "config": config, "from_trials": n0, "legs": legs}
+    for mode in ("sequential", "pipelined"):
+        ls = [leg for leg in legs if leg["mode"] == mode]
+        out[mode] = {"wall_s_per_batch": float(np.median([leg["wall_s_per_batch"] for leg in ls])),
+                     "wait_share": float(np.sum([leg["wait_s"] for leg in ls]) / np.sum([leg["wall_s"] for leg in ls])),
+                     "propose_share": float(np.sum([leg["propose_s"] for leg in ls]) / np.sum([leg["wall_s"] for leg in ls]))}
+    out["ratio_wall_pipelined_over_sequential"] = out["pipelined"]["wall_s_per_batch"] / out["sequential"]["wall_s_per_batch"]
+    return out
+
+
 def main(argv=None) -> int:
+    if argv is None:
+        import sys
+
+        argv = sys.argv[1:]
+    if argv[:1] == ["pipeline"]:
+        ap = argparse.ArgumentParser(prog="python -m wmpc_fmi.mobo.bench pipeline",
+                                     description=pipeline_ab.__doc__.splitlines()[0])
+        ap.add_argument("--run", type=Path, default=Path("runs/mobo_paper"), help="run to continue (default runs/mobo_paper)")
+        ap.add_argument("--config", default="training/mobo_paper.yaml")
+        ap.add_argument("--batches", type=int, default=10)
+        ap.add_argument("--rounds", type=int, default=2)
+        ap.add_argument("--workers", type=int, default=None)
+        ap.add_argument("--out", type=Path, default=Path("docs/bench"))
+        a = ap.parse_args(argv[1:])
+        res = pipeline_ab(a.run, a.config, batches=a.batches, rounds=a.rounds, workers=a.workers)
+        a.out.mkdir(parents=True, exist_ok=True)
+        path = a.out / "mobo_pipeline.json"
+        path.write_text(json.dumps(res, indent=1))
+        print(json.dumps({k: res[k] for k in ("sequential", "pipelined", "ratio_wall_pipelined_over_sequential")}, indent=1))
+        print(f"wrote {path}")
+        return 0
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=Path("docs/bench"))
     ap.add_argument("--sizes", type=int, nargs="*", default=[50, 250, 500, 1000, 2000],
