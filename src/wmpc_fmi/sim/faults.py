@@ -245,11 +245,47 @@ def qp_failure_burst(ref, controller, site: str, k: int, *, after_s: float = AFT
         statuses_ok=statuses_ok, log=log, dist=dist)
 
 
+def blind_stop(ref, controller, lead: int, settle: int = 50, max_steps: int = 1500) -> dict:
+    """A latched safe stop whose pose is not trusted (``request_safe_stop(pose_known=False)``), requested after
+    placing the car ``lead`` reference points before the first curve (``|kappa| > 0.005``) and driving ``settle``
+    steps: the speed at the request and the largest |lateral deviation| until standstill."""
+    i_curve = int(np.flatnonzero(np.abs(ref.kappa) > 0.005)[0])
+    loop = ClosedLoop(ref, controller, _plant())
+    loop.reset((i_curve - lead) % ref.n_points)
+    loop.run(settle)
+    v0 = float(loop.plant.x[3])
+    controller.request_safe_stop(pose_known=False)
+    log = loop.run(max_steps)
+    rest = np.flatnonzero(log.x[:, 3] < 0.1)
+    k = int(rest[0]) if len(rest) else len(log.x) - 1
+    return {"lead": lead, "v_request_mps": v0, "max_abs_lat_m": float(np.max(np.abs(log.lat_dev[:k + 1]))),
+            "stopped": bool(len(rest))}
+
+
+def _plant():
+    from .plant import CasadiPlant
+
+    return CasadiPlant()
+
+
 def main(argv=None) -> int:
     from ..mpc.ocp import THETA_EXPERT
     from ..mpc.rti import RtiController
     from ..track import load_track
 
+    if argv is None:
+        import sys
+
+        argv = sys.argv[1:]
+    if argv[:1] == ["blind-stop"]:  # docs/sil.md: the blind safe stop past the last plan
+        ref = load_track("oval", usage_lat=0.9, usage_lon=0.9)
+        for profile in ("paper", "ideal"):
+            for lead in (20, 50, 80, 120):
+                with RtiController(theta=THETA_EXPERT, profile=profile) as c:
+                    r = blind_stop(ref, c, lead)
+                print(f"{profile:6s} lead {lead:4d}: {r['v_request_mps']:.1f} m/s at the request, max |lat| "
+                      f"{r['max_abs_lat_m']:.2f} m until standstill{'' if r['stopped'] else ' (did not stop)'}")
+        return 0
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--track", action="append", help="track (repeatable; default: the oval at usage 0.9, and "
                     "monteblanco where ../shared has it)")
