@@ -127,3 +127,16 @@ def test_several_tracks_one_command(tiny_model, small_catalog, tmp_path, capsys)
     md = (out / "tracks_summary.md").read_text()
     assert md.count("| oval |") == 3 and md.count("| tech |") == 3
     assert "tech: nominal front" in capsys.readouterr().out
+
+
+def test_reported_point_gets_its_share_of_the_front(tiny_model, small_catalog, tmp_path):
+    """A published point (not driven) is scored against the same nominal front: a point that dominates every
+    set has a positive exclusive hypervolume, one dominated by a set has none; bad values are refused."""
+    s = evaluate(tiny_model, catalog=small_catalog, track="oval", out_dir=tmp_path, duration=3.2, figures=True,
+                 reported={"better": (1e-4, 1e-4), "worse": (10.0, 10.0)})
+    assert s["policies"]["better"]["exclusive_hv"] > 0 and not s["policies"]["better"]["dominated"]
+    assert s["policies"]["worse"]["exclusive_hv"] == 0 and s["policies"]["worse"]["dominated"]
+    assert "better" in (tmp_path / "results.csv").read_text()
+    with pytest.raises(PolicyError, match="two positive"):
+        evaluate(tiny_model, catalog=small_catalog, track="oval", out_dir=tmp_path, duration=1.6,
+                 reported={"bad": (float("nan"), 1.0)})

@@ -76,8 +76,18 @@ def _evaluate(args: argparse.Namespace) -> int:
         if name in policies:
             raise PolicyError(f"--policy: name {name!r} given twice; use NAME=PATH")
         policies[name] = path
+    reported = {}
+    for item in args.reported or []:
+        name, sep, vals = item.partition("=")
+        try:
+            lat, vel = (float(v) for v in vals.split(","))
+        except ValueError:
+            raise PolicyError(f"--reported {item!r}: expected NAME=RMS_LAT,RMS_VEL (m, m/s)") from None
+        if not sep or not name:
+            raise PolicyError(f"--reported {item!r}: expected NAME=RMS_LAT,RMS_VEL (m, m/s)")
+        reported[name] = (lat, vel)
     kw = dict(catalog=args.catalog, duration=args.duration, start_index=args.start_index, seed=args.seed,
-              env_options=opts, figure_prefix=args.prefix)
+              env_options=opts, figure_prefix=args.prefix, reported=reported)
     if len(tracks) == 1:
         results = {tracks[0]: evaluate(policies, track=tracks[0], out_dir=out, **kw)}
     else:
@@ -224,6 +234,9 @@ def register(subparsers) -> None:
                    "default: the run's config.yaml next to the first policy, else the defaults (speed profile "
                    "usage lat/lon 0.85)")
     e.add_argument("--prefix", default="rl_", help="figure file prefix (default rl_)")
+    e.add_argument("--reported", action="append", metavar="NAME=RMS_LAT,RMS_VEL",
+                   help="a published point not driven here (e.g. authors=0.155,0.641 for the paper's agent): its "
+                        "exclusive hypervolume against this run's nominal front (repeatable)")
     e.set_defaults(func=_evaluate)
 
     x = sub.add_parser("export-onnx", help="export a PPO .zip to ONNX (SI observation in, normalised inside; "

@@ -138,7 +138,8 @@ def _policy_paths(policy) -> dict[str, Path]:
 
 def evaluate(policy_path: str | Path | Mapping[str, str | Path], *, catalog: Catalog | str | Path | None = None,
              track: str = "tech", out_dir: str | Path, duration: float = 110.0, start_index: int = 0, seed: int = 0,
-             env_options: EnvOptions | None = None, figures: bool = True, figure_prefix: str = "rl_") -> dict:
+             env_options: EnvOptions | None = None, figures: bool = True, figure_prefix: str = "rl_",
+             reported: Mapping[str, tuple[float, float]] | None = None) -> dict:
     """Run the paper's comparison on one track and write ``results.csv``, ``summary.json`` and figures.
 
     Args:
@@ -156,6 +157,9 @@ def evaluate(policy_path: str | Path | Mapping[str, str | Path], *, catalog: Cat
             ``config.yaml`` next to the first ``.zip`` policy, else :class:`EnvOptions` defaults.
         figures: draw the figures.
         figure_prefix: prefix of the figure file names.
+        reported: published points ``{name: (rms_lat_m, rms_vel_mps)}`` (e.g. the authors' agent) that are not
+            driven here: each gets its exclusive hypervolume against this run's nominal front, as a row of kind
+            ``reported``.
 
     Returns:
         The summary dict (also in ``summary.json``).
@@ -217,6 +221,13 @@ def evaluate(policy_path: str | Path | Mapping[str, str | Path], *, catalog: Cat
     finally:
         env.close()
     rows = [summarize_run(r, opts.reward) for r in runs]
+    for name, (lat, vel) in (reported or {}).items():
+        if name in {r["name"] for r in rows}:
+            raise PolicyError(f"evaluate: reported point {name!r} has the name of a run")
+        if not (math.isfinite(lat) and math.isfinite(vel) and lat > 0 and vel > 0):
+            raise PolicyError(f"evaluate: reported point {name!r} = ({lat}, {vel}): need two positive RMS values")
+        rows.append({"name": name, "kind": "reported", "rms_lat_m": float(lat), "rms_vel_mps": float(vel),
+                     "completed": True})
     summary = front_analysis(rows)
     summary.update({"track": ref.name, "duration_s": duration, "start_index": start_index, "policy": {k: str(v) for k, v in paths.items()},
                     "catalog_hash": cat.content_hash, "catalog_size": len(cat), "catalog_source": cat.source,

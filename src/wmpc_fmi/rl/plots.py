@@ -93,7 +93,9 @@ def evaluation_figures(runs, rows, summary, ref, out: Path, *, prefix: str = "rl
         sx, sy = _staircase(F, summary["ref_point"])
         ax.plot(sx, sy, "-", color="C0", alpha=0.5, lw=1, label="nominal front")
     # the view: the catalog, the policies and the reference point; a far-off expert set is named, not drawn
+    reported = [r for r in rows if r["kind"] == "reported"]
     pts = [Y] + [np.array([[row_by[n]["rms_lat_m"], row_by[n]["rms_vel_mps"]]]) for n in highlights if n != "expert"]
+    pts += [np.array([[r["rms_lat_m"], r["rms_vel_mps"]]]) for r in reported]
     if summary.get("ref_point"):
         pts.append(np.array([summary["ref_point"]]))
     P = np.vstack(pts)
@@ -112,6 +114,10 @@ def evaluation_figures(runs, rows, summary, ref, out: Path, *, prefix: str = "rl
             ax.scatter([], [], c=c, marker=m, s=s, label=f"{lab}: off the view at ({y[0]:.3g} m, {y[1]:.3g} m/s)")
             continue
         ax.scatter([y[0]], [y[1]], c=c, marker=m, s=s, label=lab, zorder=5)
+    for i, r in enumerate(reported):  # published points, not driven here: hollow markers
+        pol = summary["policies"].get(r["name"], {})
+        ax.scatter([r["rms_lat_m"]], [r["rms_vel_mps"]], facecolors="none", edgecolors=f"C{7 + i % 3}", marker="o",
+                   s=150, lw=1.8, zorder=5, label=f"{r['name']} (reported, +{pol.get('exclusive_hv_pct', 0):.2f}% HV)")
     ax.set_xlim(lo[0], hi[0])
     ax.set_ylim(lo[1], hi[1])
     ax.set_xlabel("RMS lateral deviation [m]")
