@@ -72,6 +72,9 @@ def test_run_resumes_exports_and_evaluates(small_catalog, tmp_path):
     s = run(cfg, small_catalog, opts, tmp_path, progress=False)
     assert s["states"] == 3 and (tmp_path / DATA_FILE).is_file() and (tmp_path / POLICY_FILE).is_file()
     s2 = run(cfg, small_catalog, dataclasses.replace(opts, states=5), tmp_path, resume=True, progress=False)
+    s3 = run(cfg, small_catalog, dataclasses.replace(opts, states=2), tmp_path / "head", progress=False,
+             data_from=tmp_path / DATA_FILE)
+    assert s3["states"] == 2 and s3["collect_wall_s"] < s2["collect_wall_s"]
     d = Transitions.load(tmp_path / DATA_FILE)
     assert s2["states"] == 5 and d.n_states == 5 and d.wall_s >= s["collect_wall_s"]
     pol = load_policy(tmp_path / POLICY_FILE, small_catalog)

@@ -108,6 +108,12 @@ class Transitions:
     def n_states(self) -> int:
         return int(self.obs.shape[0])
 
+    def head(self, n: int) -> Transitions:
+        """The first ``n`` states (the collection time prorated: states cost about the same)."""
+        n = min(int(n), self.n_states)
+        return Transitions(self.obs[:n], self.reward[:n], self.next_obs[:n], self.terminated[:n],
+                           self.wall_s * n / max(self.n_states, 1))
+
     def save(self, path: Path) -> None:
         tmp = path.with_suffix(".tmp.npz")
         np.savez_compressed(tmp, obs=self.obs, reward=self.reward, next_obs=self.next_obs,
@@ -297,9 +303,12 @@ class QPolicy:
 
 
 def run(cfg: TrainConfig, catalog: Catalog, opts: FqiOptions, out_dir: str | Path, *, resume: bool = False,
-        progress: bool = True) -> dict:
+        progress: bool = True, data_from: str | Path | None = None) -> dict:
     """Collect (or continue collecting) in the environment of ``cfg`` (a PPO training config: both learners
     then see the same episodes), fit, and save ``q_policy.pt``, ``config.yaml`` and ``fqi.json``.
+
+    ``data_from``: fit on the first ``opts.states`` states of another run's ``transitions.npz`` instead of
+    collecting (a learning curve against the states collected).
 
     Raises:
         ConfigError: ``resume`` without a data file, or a data file of another catalog size.
@@ -311,7 +320,11 @@ def run(cfg: TrainConfig, catalog: Catalog, opts: FqiOptions, out_dir: str | Pat
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     data = None
-    if resume:
+    if data_from is not None:
+        data = Transitions.load(Path(data_from)).head(opts.states)
+        if data.reward.shape[1] != len(catalog):
+            raise ConfigError(f"{data_from}: {data.reward.shape[1]} actions, the catalog has {len(catalog)} sets")
+    elif resume:
         f = out / DATA_FILE
         if not f.is_file():
             raise ConfigError(f"--resume: no {DATA_FILE} in {out}")
@@ -322,12 +335,13 @@ def run(cfg: TrainConfig, catalog: Catalog, opts: FqiOptions, out_dir: str | Pat
     (out / "config.yaml").write_text(yaml.safe_dump({**cfg.to_dict(), "catalog_hash": catalog.content_hash,
                                                      "catalog_source": catalog.source,
                                                      FQI_SECTION: _plain(dataclasses.asdict(opts))}, sort_keys=False))
-    env = WmpcEnv(cfg.env, catalog)
-    try:
-        if data is None or data.n_states < opts.states:
+    if data_from is None and (data is None or data.n_states < opts.states):
+        env = WmpcEnv(cfg.env, catalog)
+        try:
             data = collect(env, opts, data=data, out_dir=out, progress=progress)
-    finally:
-        env.close()
+        finally:
+            env.close()
+    data = data.head(opts.states)
     t0 = time.perf_counter()
     net, history = fit(data, opts, progress=progress)
     fit_s = time.perf_counter() - t0
