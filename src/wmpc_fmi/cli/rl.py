@@ -241,9 +241,9 @@ def register(subparsers) -> None:
                         "exclusive hypervolume against this run's nominal front (repeatable)")
     e.set_defaults(func=_evaluate)
 
-    x = sub.add_parser("export-onnx", help="export a PPO .zip to ONNX (SI observation in, normalised inside; "
-                       "action int64 + logits out; opset >= 17)")
-    x.add_argument("policy", help="PPO .zip")
+    x = sub.add_parser("export-onnx", help="export a PPO .zip or fitted-Q .pt to ONNX (SI observation in, normalised "
+                       "inside; action int64 + logits (or Q-values) out; opset >= 17)")
+    x.add_argument("policy", help="PPO .zip or fitted-Q q_policy.pt")
     x.add_argument("-o", "--output", required=True, help="the .onnx file")
     x.add_argument("--catalog", help="check the action count against this catalog and store its hash")
     x.add_argument("--config", help="training config whose observation options to use "
