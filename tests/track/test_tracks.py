@@ -94,9 +94,15 @@ def test_reftraj_uses_file_speed(tumcontrol, track):
     ref = load_track(path)
     _check_reference(ref)
     assert ref.n_points == len(x) - 1
-    np.testing.assert_array_equal(ref.v, v[:-1])
+    changed = np.flatnonzero(ref.v != v[:-1])
+    if track == "modena":  # the file drops 10 m/s at its seam: its last points brake into it (brake_into_seam)
+        assert 0 < len(changed) < 100 and changed.min() == ref.n_points - len(changed)
+        assert np.all(ref.v[changed] < v[:-1][changed])
+        assert expected < ref.lap_time < 1.01 * expected
+    else:
+        assert len(changed) == 0
+        assert ref.lap_time == pytest.approx(expected, rel=1e-9)
     np.testing.assert_array_equal(ref.x, x[:-1])
-    assert ref.lap_time == pytest.approx(expected, rel=1e-9)
     assert ref.length == pytest.approx(ds.sum(), rel=1e-9)
     assert ref.left is not None and ref.right is not None
     # heading from the geometry agrees with the authors' ref_yaw
@@ -168,3 +174,39 @@ def test_reference_from_path_circle():
     assert ref.length == pytest.approx(2 * np.pi * 100, rel=1e-4)
     np.testing.assert_allclose(ref.kappa, 0.01, rtol=1e-3)
     np.testing.assert_allclose(ref.v, math.sqrt(5.886 * 100), rtol=1e-3)
+
+
+def test_brake_into_seam_continues_the_laps_braking():
+    """A lap whose end is faster than its start allows brakes into the seam at the start's deceleration; the
+    start is untouched; a lap without a jump is unchanged."""
+    from wmpc_fmi.track.velocity import brake_into_seam
+
+    n = 200
+    ds = np.full(n, 2.0)
+    v = np.full(n, 37.5)
+    v[:50] = np.sqrt(np.maximum(28.0 ** 2 - 2 * 2.5 * 2.0 * np.arange(50), 1.0))  # the start brakes at 2.5 m/s^2
+    out, changed, decel = brake_into_seam(v, ds)
+    assert decel == pytest.approx(2.5, rel=1e-3) and changed > 0
+    np.testing.assert_array_equal(out[:100], v[:100])
+    assert changed == 62  # (37.5^2 - 28^2) / (2 * 2.5) = 124 m at 2 m a point
+    lim = np.sqrt(np.roll(out, -1) ** 2 + 2 * decel * ds)
+    assert np.all(out[n - changed:] <= lim[n - changed:] + 1e-9)
+    assert out[-1] == pytest.approx(np.sqrt(28.0 ** 2 + 2 * 2.5 * 2.0), rel=1e-6)
+    flat = np.full(n, 30.0)
+    assert brake_into_seam(flat, ds)[1] == 0
+
+
+def test_modena_seam_no_longer_stops_a_full_lap():
+    """The authors' Modena file drops 10 m/s at its seam; loaded, its last points brake into it, so a set that
+    left MOBO's g-g limit there from a mid-lap start (set 4, start 7 of 9: 1.09 after 16 s) completes the lap."""
+    from wmpc_fmi.mobo.certify import nominal_laps, start_index
+    from wmpc_fmi.mpc.catalog import Catalog
+    from wmpc_fmi.track import shared_tracks
+
+    if "modena" not in shared_tracks():
+        pytest.skip("needs ../shared/data")
+    ref = load_track("modena")
+    assert abs(ref.v[-1] - ref.v[0]) < 0.6 and np.all(np.abs(np.diff(ref.v)) < 0.6)
+    cat = Catalog.load("src/wmpc_fmi/data/catalog_default.json")
+    row = nominal_laps(cat.theta[4:5], "modena", duration=None, start=(7, 9), start_mode="consistent")[0]
+    assert start_index(ref, 7, 9) > 0 and row["feasible"], row

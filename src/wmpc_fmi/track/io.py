@@ -313,6 +313,20 @@ def _load_reftraj(path: Path, vehicle: VehicleParams, regenerate_speed: bool, us
         logger.debug("%s: computing the speed profile (regenerate_speed=%s)", path, regenerate_speed)
         v = acc = None
     s, psi, kappa, length = geometry.geometry_at_points(x, y, closed=True)
+    if v is not None:
+        from .velocity import brake_into_seam
+
+        v2, changed, decel = brake_into_seam(v, np.diff(np.append(s, length)))
+        if changed:
+            logger.info("%s: the file's speed drops from %.2f to %.2f m/s across the seam; its last %d points now "
+                        "brake into it at the start's %.2f m/s^2 (track.velocity.brake_into_seam)", path.name,
+                        v[-1], v[0], changed, decel)
+            if acc is not None:  # the file's acceleration, recomputed where the speed changed
+                ds = np.diff(np.append(s, length))
+                acc = np.array(acc, dtype=float)
+                for i in range(len(v2) - changed - 1, len(v2)):
+                    acc[i] = (v2[(i + 1) % len(v2)] ** 2 - v2[i] ** 2) / (2.0 * ds[i])
+            v = v2
     return build_reference(name, s, x, y, psi, kappa, closed=True, length=length, vehicle=vehicle, v=v, a=acc,
                            usage_lat=usage_lat, usage_lon=usage_lon, left=left, right=right, source=str(path))
 

@@ -139,3 +139,36 @@ def _profile(ds: np.ndarray, kappa: np.ndarray, vehicle: VehicleParams, *, close
         a[-1] = a[-2]
     logger.debug("velocity profile: n=%d v in [%.2f, %.2f] m/s", n, v.min(), v.max())
     return v, a
+
+
+def brake_into_seam(v: np.ndarray, ds: np.ndarray, *, min_decel: float = 1.0) -> tuple[np.ndarray, int, float]:
+    """A closed lap's file speed made continuous where the lap's end is faster than its start allows.
+
+    The authors' Modena reference starts mid-braking (27.9 m/s, -2.58 m/s^2) and ends on the straight at 37.5
+    m/s, so a car crossing the seam meets a 10 m/s drop in one point: a full lap or a mid-lap start then brakes
+    at the limit there (g-g ratio up to 1.44 where the catalog's sets are certified at 1.02). This continues the
+    lap's own braking backwards across the seam: ``v[i] = min(v[i], sqrt(v[i+1]^2 + 2 d ds_i))`` from the last
+    point back until the file's speed is the lower, with ``d`` the deceleration at point 0 (at least
+    ``min_decel``). The lap's start is left as it is, so laps from the start line that end before the changed
+    points are unchanged.
+
+    Args:
+        v: ``(n,)`` speed [m/s] of the lap's points.
+        ds: ``(n,)`` distance from each point to the next, the closing piece last [m].
+        min_decel: the smallest deceleration used [m/s^2].
+
+    Returns:
+        ``(v, changed, decel)``: the speed, the number of points changed and the deceleration used.
+    """
+    v = np.array(v, dtype=float)
+    n = len(v)
+    a0 = (v[1] ** 2 - v[0] ** 2) / (2.0 * ds[0]) if n > 1 else 0.0
+    decel = max(-a0, float(min_decel))
+    changed = 0
+    for i in range(n - 1, 0, -1):
+        lim = math.sqrt(v[(i + 1) % n] ** 2 + 2.0 * decel * ds[i])
+        if v[i] <= lim:
+            break
+        v[i] = lim
+        changed += 1
+    return v, changed, decel
