@@ -20,7 +20,8 @@ def _command(args: argparse.Namespace) -> str:
             parts += ["--track", t]
         for flag, v in (("--duration", args.duration), ("--usage-lat", args.usage_lat),
                         ("--usage-lon", args.usage_lon), ("--starts", args.starts), ("--workers", args.workers),
-                        ("--profile", args.profile), ("--start", args.start), ("--report", args.report)):
+                        ("--profile", args.profile), ("--start", args.start), ("--run-in", args.run_in or None),
+                        ("--report", args.report)):
             if v is not None:
                 parts += [flag, str(v)]
     return "wmpc catalog " + " ".join(shlex.quote(p) for p in [*parts, "-o", str(args.output)])
@@ -53,7 +54,8 @@ def _certify(args: argparse.Namespace) -> int:
     cat = Catalog.load(args.catalog)
     topt = {k: v for k, v in (("usage_lat", args.usage_lat), ("usage_lon", args.usage_lon)) if v is not None}
     opts = CertifyOptions(tracks=tuple(args.track), duration=args.duration, track_options=topt, workers=args.workers,
-                          starts=args.starts, profile=profile_for(cat, args.profile).name, start=args.start)
+                          starts=args.starts, profile=profile_for(cat, args.profile).name, start=args.start,
+                          run_in_s=args.run_in)
     try:
         full, safe = certify_catalog(cat, opts, command=_command(args))
     except CertificationError as exc:
@@ -154,6 +156,10 @@ def register(subparsers) -> None:
     cer.add_argument("--start", choices=("paper", "consistent", "ideal"),
                      help="how the car is placed at each start (default: the profile's; 'consistent' on the "
                           "reference's own motion for mid-track starts)")
+    cer.add_argument("--run-in", type=float, default=0.0, metavar="S",
+                     help="a mid-lap start places the car S s of reference time earlier and checks the g-g limit "
+                          "from its start point on (the corridor from the first step), like MOBO's run_in_s "
+                          "(default 0)")
     cer.add_argument("--report", help="also write the full catalog with every set's flags and metrics")
     cer.add_argument("-o", "--output", required=True, help="safe catalog JSON to write")
     cer.set_defaults(func=_certify)

@@ -39,6 +39,10 @@ class CertifyOptions:
             ``consistent``, ``ideal``; ``None``: the profile's). Mid-track starts want ``consistent`` (the car on
             the reference's own motion): the standing start leaves from mid-curve starts no weight set can
             save (docs/nmpc.md, "Starts").
+        run_in_s: a mid-lap start places the car this much reference time before its start point and drives
+            there unlabelled for the g-g limit (the lateral corridor is checked from the first step), as MOBO's
+            ``evaluation.run_in_s`` does for segments: a car placed at the limit mid-corner meets a start-up
+            transient that no lap meets. The start line keeps the profile's start.
     """
 
     tracks: tuple = ("tech", "flow", "oval")
@@ -50,10 +54,13 @@ class CertifyOptions:
     starts: int = 1
     profile: str = "paper"
     start: str | None = None
+    run_in_s: float = 0.0
 
     def __post_init__(self):
         from ..sim.profile import CHOICES, get_profile
 
+        if not (isinstance(self.run_in_s, (int, float)) and 0 <= self.run_in_s < 60):
+            raise ConfigError(f"certify: --run-in {self.run_in_s!r}; valid: seconds in [0, 60)")
         get_profile(self.profile)
         if self.start is not None and self.start not in CHOICES["start"]:
             raise ConfigError(f"certify: --start {self.start!r}; valid: {', '.join(CHOICES['start'])}")
@@ -81,8 +88,35 @@ def start_index(ref, k: int, starts: int) -> int:
     return int(k * len(ref.s) // max(1, int(starts)))
 
 
+def point_before(ref, index: int, seconds: float) -> int:
+    """The reference point ``seconds`` of reference time before point ``index`` (wrapping on a closed lap;
+    point 0 at the most on an open one)."""
+    i, t = int(index), 0.0
+    n = ref.n_points
+    while t < seconds:
+        j = i - 1
+        if j < 0:
+            if not ref.closed:
+                return 0
+            j = n - 1
+        ds = (ref.s[i] - ref.s[j]) if j < i else (ref.length - ref.s[j] + ref.s[i])
+        t += ds / max(0.5 * (ref.v[i] + ref.v[j]), 0.5)
+        i = j
+        if i == index:
+            break
+    return i
+
+
+def _tail(log, k: int):
+    """``log`` from step ``k`` on (every per-step array sliced)."""
+    import dataclasses
+
+    return dataclasses.replace(log, **{f.name: getattr(log, f.name)[k:] for f in dataclasses.fields(log)
+                                       if isinstance(getattr(log, f.name), np.ndarray)})
+
+
 def _lap_worker(track: str, track_options: tuple, duration, limits: tuple, rows: list, start: tuple = (0, 1),
-                profile: str = "paper", start_mode: str | None = None) -> list[dict]:
+                profile: str = "paper", start_mode: str | None = None, run_in_s: float = 0.0) -> list[dict]:
     """Drive each θ of ``rows`` for ``duration`` s from the start of ``track`` (one process's share).
 
     Every set gets a new :class:`~wmpc_fmi.mpc.rti.RtiController` (belt and braces since f0f4dcb made
@@ -101,16 +135,27 @@ def _lap_worker(track: str, track_options: tuple, duration, limits: tuple, rows:
     if ("library", prof.name) not in _PLANT:
         _PLANT[("library", prof.name)] = build(prof.ocp_spec())  # once per process, as in SegmentEvaluator
     T = float(duration) if duration is not None else 1.02 * ref.lap_time
+    i0 = start_index(ref, *start)
+    k_run = int(round(run_in_s / SIM_DT)) if run_in_s > 0 and i0 > 0 else 0
+    i_drive = point_before(ref, i0, run_in_s) if k_run else i0
     out = []
     for theta in rows:
         ctrl = RtiController(theta=theta, library=_PLANT[("library", prof.name)], profile=prof)
         try:
-            log = run_lap(ref, ctrl, _PLANT["plant"], duration=T, start_index=start_index(ref, *start),
-                          stop=StopRule(max_lat_dev=limits[0], max_gg_ratio=limits[1]), start=start_mode)
+            log = run_lap(ref, ctrl, _PLANT["plant"], duration=T + k_run * SIM_DT, start_index=i_drive,
+                          stop=StopRule(max_lat_dev=limits[0], max_gg_ratio=None if k_run else limits[1]),
+                          start=start_mode)
         finally:
             ctrl.close()
+        if k_run:  # the corridor over the whole run, the rest of the label from the start point on
+            whole = log
+            log = _tail(log, min(k_run, len(log.t)))
+            if whole.stopped_early or len(log.t) == 0:
+                import dataclasses
+
+                log = dataclasses.replace(log, stopped_early=True)
         d = log.summary(max_lat_dev=limits[0], max_gg_ratio=limits[1])
-        out.append({"track": track, "start_index": start_index(ref, *start), "duration_s": T, "rms_lat_m": d["rms_lat_m"], "max_abs_lat_m": d["max_abs_lat_m"],
+        out.append({"track": track, "start_index": i0, "run_in_from": i_drive, "duration_s": T, "rms_lat_m": d["rms_lat_m"], "max_abs_lat_m": d["max_abs_lat_m"],
                     "rms_vel_mps": d["rms_vel_mps"], "max_gg_ratio": d["max_gg_ratio"],
                     "solver_failures": d["solver_failures"], "stopped_early": d["stopped_early"],
                     "feasible": bool(d["feasible"]), "driven_s": float(len(log.t) * SIM_DT),
@@ -120,7 +165,8 @@ def _lap_worker(track: str, track_options: tuple, duration, limits: tuple, rows:
 
 def nominal_laps(theta: np.ndarray, track: str, *, duration: float | None = 110.0, track_options: dict | None = None,
                  max_lat_dev: float = 2.0, max_gg_ratio: float = 1.02, workers: int = 1,
-                 start: tuple[int, int] = (0, 1), profile: str = "paper", start_mode: str | None = None) -> list[dict]:
+                 start: tuple[int, int] = (0, 1), profile: str = "paper", start_mode: str | None = None,
+                 run_in_s: float = 0.0) -> list[dict]:
     """Drive each weight set of ``theta`` ``(n, 7)`` as a nominal NMPC from the start of ``track``.
 
     Args:
@@ -134,6 +180,7 @@ def nominal_laps(theta: np.ndarray, track: str, *, duration: float | None = 110.
         start: ``(k, starts)``: drive from start ``k`` of ``starts`` evenly spaced points (default: point 0).
         profile: loop profile name (default ``paper``).
         start_mode: how the car is placed (:attr:`CertifyOptions.start`; ``None``: the profile's).
+        run_in_s: unlabelled run-in before a mid-lap start (:attr:`CertifyOptions.run_in_s`).
 
     Returns:
         One metrics dict per set (rms_lat_m, max_abs_lat_m, rms_vel_mps, max_gg_ratio, feasible, ...).
@@ -148,12 +195,12 @@ def nominal_laps(theta: np.ndarray, track: str, *, duration: float | None = 110.
     limits = (float(max_lat_dev), float(max_gg_ratio))
     workers = max(1, min(int(workers), len(rows)))
     if workers == 1:
-        return _lap_worker(track, topt, duration, limits, rows, start, profile, start_mode)
+        return _lap_worker(track, topt, duration, limits, rows, start, profile, start_mode, run_in_s)
     chunks = [rows[i::workers] for i in range(workers)]
     with ProcessPoolExecutor(workers) as pool:
         parts = list(pool.map(_lap_worker, [track] * workers, [topt] * workers, [duration] * workers,
                               [limits] * workers, chunks, [start] * workers, [profile] * workers,
-                              [start_mode] * workers))
+                              [start_mode] * workers, [run_in_s] * workers))
     out = [None] * len(rows)
     for w, part in enumerate(parts):
         for j, rec in enumerate(part):
@@ -181,7 +228,8 @@ def certify_catalog(catalog, opts: CertifyOptions, *, command: str = ""):
     cases = {(t if opts.starts == 1 else f"{t}@{k}"): (t, k) for t, k in opts.cases()}
     results = {name: nominal_laps(catalog.theta, t, duration=opts.duration, track_options=dict(opts.track_options),
                                   max_lat_dev=opts.max_lat_dev, max_gg_ratio=opts.max_gg_ratio, workers=opts.workers,
-                                  start=(k, opts.starts), profile=opts.profile, start_mode=opts.start)
+                                  start=(k, opts.starts), profile=opts.profile, start_mode=opts.start,
+                                  run_in_s=opts.run_in_s)
                for name, (t, k) in cases.items()}
     # a set failed by an earlier certification of this catalog stays failed; its records are kept
     ok = [all(results[c][i]["feasible"] for c in cases) and catalog.certified[i] is not False
@@ -198,7 +246,7 @@ def certify_catalog(catalog, opts: CertifyOptions, *, command: str = ""):
                                                     "max_lat_dev": opts.max_lat_dev, "max_gg_ratio": opts.max_gg_ratio,
                                                     "track_options": dict(opts.track_options),
                                                     "starts": int(opts.starts), "profile": opts.profile,
-                                                    "start": opts.start,
+                                                    "start": opts.start, "run_in_s": opts.run_in_s,
                                                     "passed": int(sum(ok)), "failed": int(len(ok) - sum(ok)),
                                                     "command": command}}
     full = Catalog(catalog.theta, catalog.default, catalog.origin, tuple(objectives), prov, tuple(ok), catalog.source)
