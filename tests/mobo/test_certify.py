@@ -120,6 +120,10 @@ def test_certify_again_keeps_the_earlier_certification():
     failed = Catalog(first.theta, 0, first.origin, first.objectives, first.provenance, (True, False))
     full, _ = certify_catalog(failed, CertifyOptions(tracks=("tech",), duration=1.0, track_options=opts))
     assert full.certified == (True, False)
+    # a re-certification that records no usage factors (tracks with their own speed) keeps the earlier ones
+    _, third = certify_catalog(second, CertifyOptions(tracks=("oval",), duration=1.0))
+    assert third.provenance["certification"]["track_options"] == {}
+    assert third.track_options == opts
 
 
 def test_run_in_before_a_mid_lap_start():

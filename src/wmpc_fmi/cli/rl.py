@@ -49,8 +49,9 @@ def _fqi(args: argparse.Namespace) -> int:
     opts = FqiOptions(states=args.states, explore=args.explore, gamma=args.gamma if args.gamma is not None else
                       cfg.ppo.gamma, iterations=args.iterations, seed=args.seed if args.seed is not None else cfg.seed)
     out = args.out or str(Path("out") / "rl" / "fqi")
+    data_cat = resolve_catalog(args.data_catalog) if args.data_catalog else None
     s = run(cfg, resolve_catalog(cfg.catalog), opts, out, resume=args.resume, progress=not args.no_progress,
-            data_from=args.data)
+            data_from=args.data, data_catalog=data_cat)
     print(f"fitted Q on {s['states']} states x {s['actions']} sets ({s['intervals_driven']} intervals): collection "
           f"{s['collect_wall_s']:.0f} s, fit {s['fit_wall_s']:.0f} s; greedy = one-step best on "
           f"{100 * s['history'][-1]['greedy_matches_one_step_best']:.0f}% of the states")
@@ -214,6 +215,8 @@ def register(subparsers) -> None:
     f.add_argument("--seed", type=int, help="seed (default: the config's)")
     f.add_argument("--resume", action="store_true", help="continue collecting from --out's transitions.npz")
     f.add_argument("--data", help="fit on the first --states states of this transitions.npz (no collection)")
+    f.add_argument("--data-catalog", help="the catalog --data was collected with, where it is a superset of --catalog "
+                   "(each set found by its weights)")
     f.add_argument("--no-progress", action="store_true", help="no progress bar")
     f.set_defaults(func=_fqi)
 

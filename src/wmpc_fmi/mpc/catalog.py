@@ -97,8 +97,11 @@ class Catalog:
         factors. ``{}`` when the provenance records none (e.g. a CSV catalog).
         """
         prov = self.provenance or {}
-        opts = (prov.get("certification") or {}).get("track_options") or (prov.get("config") or {}).get(
-            "track_options") or {}
+        # the latest certification that records usage factors: a re-certification on tracks that carry their
+        # own speed (Monteblanco, Modena) records none, and the earlier one's still hold
+        certs = [prov.get("certification") or {}] + list(reversed(prov.get("certifications") or []))
+        opts = next((c["track_options"] for c in certs if c.get("track_options")), None) or (
+            prov.get("config") or {}).get("track_options") or {}
         return {k: float(v) for k, v in opts.items() if k in ("usage_lat", "usage_lon")}
 
     @property

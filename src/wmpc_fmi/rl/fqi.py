@@ -114,6 +114,13 @@ class Transitions:
         return Transitions(self.obs[:n], self.reward[:n], self.next_obs[:n], self.terminated[:n],
                            self.wall_s * n / max(self.n_states, 1))
 
+    def select_actions(self, cols) -> Transitions:
+        """The outcomes of actions ``cols`` only, in that order (data collected with a larger catalog reused for a
+        catalog of some of its sets: the states visited stay those of the larger one's episodes)."""
+        cols = np.asarray(cols, dtype=int)
+        return Transitions(self.obs, self.reward[:, cols], self.next_obs[:, cols], self.terminated[:, cols],
+                           self.wall_s)
+
     def save(self, path: Path) -> None:
         tmp = path.with_suffix(".tmp.npz")
         np.savez_compressed(tmp, obs=self.obs, reward=self.reward, next_obs=self.next_obs,
@@ -303,12 +310,13 @@ class QPolicy:
 
 
 def run(cfg: TrainConfig, catalog: Catalog, opts: FqiOptions, out_dir: str | Path, *, resume: bool = False,
-        progress: bool = True, data_from: str | Path | None = None) -> dict:
+        progress: bool = True, data_from: str | Path | None = None, data_catalog: Catalog | None = None) -> dict:
     """Collect (or continue collecting) in the environment of ``cfg`` (a PPO training config: both learners
     then see the same episodes), fit, and save ``q_policy.pt``, ``config.yaml`` and ``fqi.json``.
 
     ``data_from``: fit on the first ``opts.states`` states of another run's ``transitions.npz`` instead of
-    collecting (a learning curve against the states collected).
+    collecting (a learning curve against the states collected). ``data_catalog``: the catalog that data was
+    collected with, when it is not ``catalog``: each set of ``catalog`` is found in it by its weights.
 
     Raises:
         ConfigError: ``resume`` without a data file, or a data file of another catalog size.
@@ -322,6 +330,16 @@ def run(cfg: TrainConfig, catalog: Catalog, opts: FqiOptions, out_dir: str | Pat
     data = None
     if data_from is not None:
         data = Transitions.load(Path(data_from)).head(opts.states)
+        if data_catalog is not None:
+            if data.reward.shape[1] != len(data_catalog):
+                raise ConfigError(f"{data_from}: {data.reward.shape[1]} actions, --data-catalog has {len(data_catalog)}")
+            cols = []
+            for i, th in enumerate(catalog.theta):
+                hit = np.flatnonzero(np.all(data_catalog.theta == th, axis=1))
+                if not len(hit):
+                    raise ConfigError(f"set {i} of the catalog is not in the data's catalog {data_catalog.source}")
+                cols.append(int(hit[0]))
+            data = data.select_actions(cols)
         if data.reward.shape[1] != len(catalog):
             raise ConfigError(f"{data_from}: {data.reward.shape[1]} actions, the catalog has {len(catalog)} sets")
     elif resume:
