@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from wmpc_fmi.errors import ConfigError
+from wmpc_fmi.mpc.catalog import Catalog
 from wmpc_fmi.rl import EnvOptions, ObservationOptions, RewardOptions, WmpcEnv
 from wmpc_fmi.rl.config import TrainConfig
 from wmpc_fmi.rl.fqi import DATA_FILE, POLICY_FILE, FqiOptions, QPolicy, Transitions, collect, fit, run
@@ -75,6 +76,20 @@ def test_run_resumes_exports_and_evaluates(small_catalog, tmp_path):
     s3 = run(cfg, small_catalog, dataclasses.replace(opts, states=2), tmp_path / "head", progress=False,
              data_from=tmp_path / DATA_FILE)
     assert s3["states"] == 2 and s3["collect_wall_s"] < s2["collect_wall_s"]
+    # data of a larger catalog reused for some of its sets (found by their weights)
+    sub = small_catalog.subset([2, 0])
+    s4 = run(cfg, sub, dataclasses.replace(opts, states=5), tmp_path / "sub", progress=False,
+             data_from=tmp_path / DATA_FILE, data_catalog=small_catalog)
+    assert s4["actions"] == 2 and load_policy(tmp_path / "sub" / POLICY_FILE, sub).n_actions == 2
+    d = Transitions.load(tmp_path / DATA_FILE)
+    np.testing.assert_array_equal(d.select_actions([2, 0]).reward, d.reward[:, [2, 0]])
+    with pytest.raises(ConfigError, match="not in the data's catalog"):
+        from wmpc_fmi.mpc.ocp import THETA_EXPERT
+
+        new = THETA_EXPERT.copy()
+        new[0] = 29.0  # a set the data's catalog does not have
+        other = Catalog(np.vstack([sub.theta, new]), 0)
+        run(cfg, other, opts, tmp_path / "x", progress=False, data_from=tmp_path / DATA_FILE, data_catalog=small_catalog)
     d = Transitions.load(tmp_path / DATA_FILE)
     assert s2["states"] == 5 and d.n_states == 5 and d.wall_s >= s["collect_wall_s"]
     pol = load_policy(tmp_path / POLICY_FILE, small_catalog)
