@@ -142,8 +142,9 @@ def test_action_count_mismatch(tiny_model, tiny_onnx, small_catalog):
 
 
 def test_unknown_policy_file(tmp_path):
+    """A suffix no loader knows is refused with the valid ones; .pt is a fitted Q network (test_fqi.py)."""
     with pytest.raises(PolicyError, match="unknown policy format"):
-        load_policy(tmp_path / "p.pt")
+        load_policy(tmp_path / "p.pkl")
     with pytest.raises(PolicyError, match="no such"):
         OnnxPolicy(tmp_path / "missing.onnx")
 
