@@ -47,7 +47,8 @@ def _fqi(args: argparse.Namespace) -> int:
     if args.tracks:
         cfg = dataclasses.replace(cfg, env=dataclasses.replace(cfg.env, tracks=tuple(args.tracks)))
     opts = FqiOptions(states=args.states, explore=args.explore, gamma=args.gamma if args.gamma is not None else
-                      cfg.ppo.gamma, iterations=args.iterations, seed=args.seed if args.seed is not None else cfg.seed)
+                      cfg.ppo.gamma, iterations=args.iterations, seed=args.seed if args.seed is not None else cfg.seed,
+                      loss=args.loss)
     out = args.out or str(Path("out") / "rl" / "fqi")
     data_cat = resolve_catalog(args.data_catalog) if args.data_catalog else None
     s = run(cfg, resolve_catalog(cfg.catalog), opts, out, resume=args.resume, progress=not args.no_progress,
@@ -213,6 +214,9 @@ def register(subparsers) -> None:
     f.add_argument("--gamma", type=float, help="discount per interval (default: the config's PPO gamma)")
     f.add_argument("--iterations", type=int, default=25, help="fitted-Q iterations (default 25)")
     f.add_argument("--seed", type=int, help="seed (default: the config's)")
+    f.add_argument("--loss", choices=("balanced", "mse"), default="balanced",
+                   help="regression loss: 'balanced' weighs the differences between sets as much as the state's "
+                        "value (default), 'mse' plain")
     f.add_argument("--resume", action="store_true", help="continue collecting from --out's transitions.npz")
     f.add_argument("--data", help="fit on the first --states states of this transitions.npz (no collection)")
     f.add_argument("--data-catalog", help="the catalog --data was collected with, where it is a superset of --catalog "

@@ -58,6 +58,10 @@ class FqiOptions:
         net_arch: hidden layer sizes of the Q network.
         seed: seed of the episode starts, the exploration and the network.
         checkpoint_every: write the data every this many states.
+        loss: ``balanced`` (default): the regression's error split into its per-state mean over the sets and
+            the rest, each scaled by the targets' own variance of that part, so that the differences between
+            sets, which decide the policy, weigh as much as the state's value, which is 10-100 times larger
+            (docs/rl.md); ``mse``: plain mean squared error.
     """
 
     states: int = 2000
@@ -70,9 +74,12 @@ class FqiOptions:
     net_arch: tuple = (128, 128)
     seed: int = 0
     checkpoint_every: int = 50
+    loss: str = "balanced"
 
     def __post_init__(self):
         problems = []
+        if self.loss not in ("balanced", "mse"):
+            problems.append(f"loss={self.loss!r} (valid: balanced, mse)")
         if not (isinstance(self.states, int) and self.states >= 1):
             problems.append(f"states={self.states!r} must be an integer >= 1")
         if not 0 <= self.explore <= 1:
@@ -229,12 +236,20 @@ def fit(data: Transitions, opts: FqiOptions, *, progress: bool = True):
     for k in it:
         with torch.no_grad():
             target = r if k == 0 else r + opts.gamma * cont * net(nxt).max(dim=1).values.reshape(S, A)
+            t_mean = target.mean(dim=1, keepdim=True)
+            w_mean = 1.0 / max(float(t_mean.var()), 1e-12)
+            w_rest = 1.0 / max(float(((target - t_mean) ** 2).mean()), 1e-12)
         loss = torch.tensor(0.0)
         for _ in range(opts.epochs):
             perm = torch.randperm(S, generator=gen)
             for i in range(0, S, opts.batch_size):
                 idx = perm[i:i + opts.batch_size]
-                loss = torch.mean((net(obs[idx]) - target[idx]) ** 2)
+                err = net(obs[idx]) - target[idx]
+                if opts.loss == "mse":
+                    loss = torch.mean(err ** 2)
+                else:  # mean squared error = (mean over sets)^2 + the rest: each part on its own scale
+                    e_mean = err.mean(dim=1, keepdim=True)
+                    loss = w_mean * torch.mean(e_mean ** 2) + w_rest * torch.mean((err - e_mean) ** 2)
                 optim.zero_grad()
                 loss.backward()
                 optim.step()
