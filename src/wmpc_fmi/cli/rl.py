@@ -214,9 +214,9 @@ def register(subparsers) -> None:
     f.add_argument("--gamma", type=float, help="discount per interval (default: the config's PPO gamma)")
     f.add_argument("--iterations", type=int, default=25, help="fitted-Q iterations (default 25)")
     f.add_argument("--seed", type=int, help="seed (default: the config's)")
-    f.add_argument("--loss", choices=("balanced", "mse"), default="balanced",
-                   help="regression loss: 'balanced' weighs the differences between sets as much as the state's "
-                        "value (default), 'mse' plain")
+    f.add_argument("--loss", choices=("mse", "balanced"), default="mse",
+                   help="regression loss: 'mse' plain (default), 'balanced' weighs the differences between sets as "
+                        "much as the state's value")
     f.add_argument("--resume", action="store_true", help="continue collecting from --out's transitions.npz")
     f.add_argument("--data", help="fit on the first --states states of this transitions.npz (no collection)")
     f.add_argument("--data-catalog", help="the catalog --data was collected with, where it is a superset of --catalog "

@@ -58,10 +58,10 @@ class FqiOptions:
         net_arch: hidden layer sizes of the Q network.
         seed: seed of the episode starts, the exploration and the network.
         checkpoint_every: write the data every this many states.
-        loss: ``balanced`` (default): the regression's error split into its per-state mean over the sets and
-            the rest, each scaled by the targets' own variance of that part, so that the differences between
-            sets, which decide the policy, weigh as much as the state's value, which is 10-100 times larger
-            (docs/rl.md); ``mse``: plain mean squared error.
+        loss: ``mse`` (default): plain mean squared error; ``balanced``: the error split into its per-state
+            mean over the sets and the rest, each scaled by the targets' own variance of that part, so that the
+            differences between sets, which decide the policy, weigh as much as the state's value, which is
+            10-100 times larger. Measured on Monteblanco and Modena, ``balanced`` did worse (docs/rl.md).
     """
 
     states: int = 2000
@@ -74,7 +74,7 @@ class FqiOptions:
     net_arch: tuple = (128, 128)
     seed: int = 0
     checkpoint_every: int = 50
-    loss: str = "balanced"
+    loss: str = "mse"
 
     def __post_init__(self):
         problems = []
