@@ -88,3 +88,24 @@ def test_every_circuit_with_every_default_catalog_set():
                 if row["left"]:
                     bad.append(f"set {k} on {line_name(f)}: left after {row['t_end_s']:.2f} s")
     assert not bad, bad
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("start", range(1, 9))
+def test_every_circuit_with_every_default_catalog_set_from_spread_starts(start):
+    """Every set of the shipped catalog, at its certified usage and profile, completes every line from spread
+    start ``start`` of 8 with the mid-track start (the car on the reference's motion) within the corridor."""
+    from wmpc_fmi.rl.switching import default_catalog
+
+    cat = default_catalog()
+    usage = (cat.track_options or {}).get("usage_lat", USAGE)
+    refs = [load_track(f, usage_lat=usage, usage_lon=usage) for f in FILES]
+    bad = []
+    for k, theta in enumerate(cat.theta):
+        with RtiController(theta=theta, profile=cat.profile or "paper") as c:
+            for f, ref in zip(FILES, refs):
+                _, row = drive_start(c, ref, start, start="consistent", seconds=30.0)
+                if row["left"]:
+                    bad.append(f"set {k} on {line_name(f)} from start {start}: left after {row['t_end_s']:.2f} s "
+                               f"(max |lateral| {row['max_lat_m']:.2f} m)")
+    assert not bad, bad
