@@ -153,7 +153,8 @@ def test_core_install_runs_the_pipeline_outside_the_checkout(install):
     shutil.copy(ROOT / "hil_sim" / "nominal.yaml", install.work)
     install.wmpc("sil", "run", "--scenario", "nominal.yaml", "--duration", "5", "--no-plot", "--out", "sil")
     sil = json.loads((install.work / "sil" / "summary.json").read_text())
-    assert sil["passed"] and sil["policy"]["kind"] == "rule" and sil["in_process_completed"]  # the shipped rule
+    shipped = "shipped" if (ROOT / "src" / "wmpc_fmi" / "data" / "policy.onnx").is_file() else "rule"
+    assert sil["passed"] and sil["policy"]["kind"] == shipped and sil["in_process_completed"]  # policy.onnx, else the rule
     # the C was compiled from the installed files into this test's cache, not found in the shared one
     assert list(install.cache.glob("rti_*")) and list(install.cache.glob("fmu/*/VehiclePlant.fmu"))
 

@@ -114,5 +114,7 @@ sys.exit(main(["sil", "run", "--scenario", {str(ROOT / "hil_sim" / "nominal.yaml
     p = _python(code, cwd=tmp_path)
     assert p.returncode == 0, p.stdout[-3000:] + p.stderr[-3000:]
     summary = json.loads((tmp_path / "summary.json").read_text())
-    assert summary["passed"] and summary["in_process_completed"] and summary["policy"]["kind"] == "rule"  # the shipped rule
+    # the shipped policy.onnx (onnxruntime is a core dependency), else the shipped group rule
+    shipped = "shipped" if (ROOT / "src" / "wmpc_fmi" / "data" / "policy.onnx").is_file() else "rule"
+    assert summary["passed"] and summary["in_process_completed"] and summary["policy"]["kind"] == shipped
     assert all(summary["in_process"][k]["ok"] for k in ("rms_lat_m", "rms_vel_mps"))
