@@ -82,7 +82,8 @@ struct wmpc_ctx {
     int have_cp;
     long cp_age;         /* controller periods since it was made */
     double cp_dist;      /* distance driven since it was made [m] */
-    long cp_ref_seg;     /* reference segment nearest the plan's last node (-1: none), for a stop beyond it */
+    long cp_ref_seg;     /* reference segment nearest the plan's last node (-1: none, -2: not searched yet) */
+    long cp_from_idx;    /* the car's reference segment when the plan was made (the search's start) */
     double cp_ref_t;     /* position on that segment [0, 1] */
     double v_last, delta_last; /* last finite measured speed and steering angle */
     int stop_requested;
@@ -857,21 +858,27 @@ static void keep_command_plan(wmpc_ctx *c) {
     c->have_cp = 1;
     c->cp_age = 0;
     c->cp_dist = 0.0;
-    /* where the plan ends on the reference: a blind safe stop that outlasts the plan follows the path from
-     * there by distance (searched forward from the car's segment over 1.5 plan lengths and 20 m) */
+    /* where the plan ends on the reference is found only when a blind safe stop outlasts the plan
+     * (plan_end_on_reference): here just the car's segment to search from, off the hot path */
+    c->cp_ref_seg = -2;
+    c->cp_from_idx = c->last_idx;
+}
+
+/* the reference segment nearest the command plan's last node, searched forward from the segment the car was
+ * on when the plan was made, over 1.5 plan lengths and 20 m (-1: no reference or no segment known) */
+static void plan_end_on_reference(wmpc_ctx *c) {
     c->cp_ref_seg = -1;
-    if (c->n_ref >= 2 && c->last_idx >= 0) {
-        double px = c->cp_x[N * NX], py = c->cp_x[N * NX + 1], best = INFINITY, t, tb = 0.0, run = 0.0;
-        double reach = 1.5 * c->cp_s[N] + 20.0;
-        long ns = n_segments(c), i = wrap_seg(c, c->last_idx);
-        for (long j = 0; j < ns && run <= reach; j++, i = wrap_seg(c, i + 1)) {
-            double d2 = seg_dist2(c, i, px, py, &t);
-            if (d2 < best) { best = d2; c->cp_ref_seg = i; tb = t; }
-            run += (i + 1 < c->n_ref ? c->rs[i + 1] : c->ref_length) - c->rs[i];
-            if (!c->closed && i + 1 >= ns) break;
-        }
-        c->cp_ref_t = tb;
+    if (c->n_ref < 2 || c->cp_from_idx < 0) return;
+    double px = c->cp_x[N * NX], py = c->cp_x[N * NX + 1], best = INFINITY, t, tb = 0.0, run = 0.0;
+    double reach = 1.5 * c->cp_s[N] + 20.0;
+    long ns = n_segments(c), i = wrap_seg(c, c->cp_from_idx);
+    for (long j = 0; j < ns && run <= reach; j++, i = wrap_seg(c, i + 1)) {
+        double d2 = seg_dist2(c, i, px, py, &t);
+        if (d2 < best) { best = d2; c->cp_ref_seg = i; tb = t; }
+        run += (i + 1 < c->n_ref ? c->rs[i + 1] : c->ref_length) - c->rs[i];
+        if (!c->closed && i + 1 >= ns) break;
     }
+    c->cp_ref_t = tb;
 }
 
 /* curvature [1/m] of the stored reference at distance ds [m] past segment i, position t (closed paths wrap;
@@ -927,7 +934,7 @@ static void command_from_plan(const wmpc_ctx *c, double a0, double cmd[2]) {
 /* the safe stop: braking at the jerk limit to WMPC_A_SAFE_STOP; steering for the reference where the pose is
  * known, else along the last converged plan's path by the distance dead-reckoned since it was made (at the
  * car's lower speed), then held */
-static void safe_stop_command(const wmpc_ctx *c, const double *x0, int window_ok, double a0, double cmd[2]) {
+static void safe_stop_command(wmpc_ctx *c, const double *x0, int window_ok, double a0, double cmd[2]) {
     double a = fmax(a0 + WMPC_JERK_MIN * WMPC_SIM_DT, WMPC_A_SAFE_STOP);
     cmd[0] = fmin(a, fmax(a0, WMPC_A_SAFE_STOP));
     cmd[1] = 0.0;
@@ -953,6 +960,7 @@ static void safe_stop_command(const wmpc_ctx *c, const double *x0, int window_ok
         /* past the plan: the reference's curvature that far along the path from the plan's end (the steering
          * for it at the car's speed, the plan's last understeer share scaled by speed squared); the steering
          * is held where the plan's end was not found on the reference */
+        if (c->cp_ref_seg == -2) plan_end_on_reference(c);
         if (c->cp_ref_seg < 0) return;
         double kappa = ref_curvature_ahead(c, c->cp_ref_seg, c->cp_ref_t, d - c->cp_s[N]);
         double vp = fmax(c->cp_x[N * NX + 3], 1.0), kp = c->cp_x[N * NX + 5] / vp;
