@@ -133,11 +133,50 @@ def pipeline_ab(run_dir: str | Path, config: str, *, batches: int = 10, rounds: 
     return out
 
 
+def profile_proposal(run_dir: str | Path, config: str, n_trials: int = 1000, top: int = 25) -> str:
+    """cProfile of one proposal (hyper-parameters kept from a first one, as between refits) on the first
+    ``n_trials`` trials of a run: where a late proposal's time goes. Returns the printed statistics."""
+    import cProfile
+    import io
+    import pstats
+
+    import torch
+
+    from .config import load_config
+    from .optimizer import MoboOptimizer
+    from .run import data_arrays, load_trials
+
+    torch.set_num_threads(1)
+    cfg = load_config(config, smoke=False)
+    X, J, feas = data_arrays(load_trials(run_dir)[:n_trials])
+    opt = MoboOptimizer(cfg.optimizer)
+    opt.propose(X, J["curve"], feas, "curve", cfg.budget.batch_size, 1)  # the fit
+    prof = cProfile.Profile()
+    t0 = time.perf_counter()
+    prof.enable()
+    p = opt.propose(X, J["curve"], feas, "curve", cfg.budget.batch_size, 2)
+    prof.disable()
+    out = io.StringIO()
+    out.write(f"{n_trials} trials ({int(np.sum(feas))} feasible): proposal {time.perf_counter() - t0:.2f} s, "
+              f"timing {json.dumps({k: round(v, 3) for k, v in p.timing.items()})}\n")
+    pstats.Stats(prof, stream=out).sort_stats("cumulative").print_stats(top)
+    return out.getvalue()
+
+
 def main(argv=None) -> int:
     if argv is None:
         import sys
 
         argv = sys.argv[1:]
+    if argv[:1] == ["profile-proposal"]:
+        ap = argparse.ArgumentParser(prog="python -m wmpc_fmi.mobo.bench profile-proposal",
+                                     description=profile_proposal.__doc__.splitlines()[0])
+        ap.add_argument("--run", type=Path, default=Path("runs/mobo_paper"))
+        ap.add_argument("--config", default="training/mobo_paper.yaml")
+        ap.add_argument("--trials", type=int, default=1000)
+        a = ap.parse_args(argv[1:])
+        print(profile_proposal(a.run, a.config, a.trials))
+        return 0
     if argv[:1] == ["pipeline"]:
         ap = argparse.ArgumentParser(prog="python -m wmpc_fmi.mobo.bench pipeline",
                                      description=pipeline_ab.__doc__.splitlines()[0])
