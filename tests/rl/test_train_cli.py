@@ -123,3 +123,23 @@ def test_terminations_are_recorded(tmp_path, monkeypatch):
     with (tmp_path / "progress.csv").open() as fh:
         prog = list(csv.DictReader(fh))
     assert int(prog[-1]["terminations"]) == len(rows)
+
+
+def test_sigterm_saves_the_model_and_handlers_are_restored(tmp_path, monkeypatch):
+    """SIGTERM (a scheduler's stop; background jobs ignore SIGINT) ends training like Ctrl-C, with the model
+    saved; the signal handlers are the caller's again afterwards."""
+    import os
+    import signal
+
+    from wmpc_fmi.rl.train import train
+
+    monkeypatch.setenv("SMOKE_TEST", "1")
+    cfg = load_config(TRAINING / "rl_quick.yaml", eval_every=0)
+    before = signal.getsignal(signal.SIGTERM)
+
+    def stop(step):
+        os.kill(os.getpid(), signal.SIGTERM)
+
+    res = train(cfg, tmp_path, progress_bar=False, listeners=[stop])
+    assert res.interrupted and (tmp_path / "final_model.zip").is_file()
+    assert signal.getsignal(signal.SIGTERM) is before

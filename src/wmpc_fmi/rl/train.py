@@ -183,6 +183,27 @@ def make_vec_env(cfg: TrainConfig, catalog: Catalog, *, n_envs: int | None = Non
     return VecMonitor(venv)
 
 
+def _interrupt_on_signals():
+    """SIGINT and SIGTERM raise KeyboardInterrupt while training (a job started in the background ignores
+    SIGINT, and a scheduler sends SIGTERM), so that either ends the run cleanly; returns the undo."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        return lambda: None
+
+    def _raise(signum, frame):
+        raise KeyboardInterrupt(signal.Signals(signum).name)
+
+    old = {sig: signal.signal(sig, _raise) for sig in (signal.SIGINT, signal.SIGTERM)}
+
+    def restore():
+        for sig, handler in old.items():
+            signal.signal(sig, handler)
+
+    return restore
+
+
 def latest_checkpoint(out_dir: Path) -> Path | None:
     """The checkpoint with the most steps in ``out_dir/checkpoints`` (``None`` if there is none)."""
     best, best_n = None, -1
@@ -291,14 +312,17 @@ def train(cfg: TrainConfig, out_dir: str | Path | None = None, *, resume: bool =
                                           deterministic=True, verbose=0))
         t0 = time.perf_counter()
         interrupted = False
+        restore = _interrupt_on_signals()
         try:
             model.learn(steps, callback=CallbackList(callbacks), reset_num_timesteps=False,
                         tb_log_name="ppo", progress_bar=False)
         except KeyboardInterrupt:
-            # Ctrl-C (SIGINT) ends the run cleanly: the model so far is saved like a finished one
+            # Ctrl-C (SIGINT) or SIGTERM ends the run cleanly: the model so far is saved like a finished one
             interrupted = True
             logger.warning("interrupted at %d steps; saving the model so far", model.num_timesteps)
             progress._on_training_end()
+        finally:
+            restore()
         wall = time.perf_counter() - t0
         model_path = out / "final_model.zip"
         model.save(model_path)
