@@ -129,14 +129,14 @@ def test_certify_again_keeps_the_earlier_certification():
 def test_run_in_before_a_mid_lap_start():
     """--run-in S: a mid-lap start drives from S s of reference time earlier; the labelled part starts at the
     start point (its steps are those of the lap) and the run-in's g-g is not labelled; the start line has none."""
-    from wmpc_fmi.mobo.certify import point_before, start_index
+    from wmpc_fmi.mobo.certify import start_index
     from wmpc_fmi.track import load_track
 
     ref = load_track("oval", usage_lat=0.9, usage_lon=0.9)
     i0 = start_index(ref, 1, 3)
-    j = point_before(ref, i0, 2.0)
+    j = ref.index_before(i0, 2.0)
     t = np.sum(np.diff(ref.s[j:i0 + 1]) / (0.5 * (ref.v[j:i0] + ref.v[j + 1:i0 + 1])))
-    assert 2.0 <= t < 2.0 + 0.2 and point_before(ref, 5, 3.0) > ref.n_points - 100  # wraps on a closed lap
+    assert 2.0 <= t < 2.0 + 0.2 and ref.index_before(5, 3.0) > ref.n_points - 100  # wraps on a closed lap
     rows = nominal_laps(THETA_EXPERT[None], "oval", duration=2.0, track_options={"usage_lat": 0.9, "usage_lon": 0.9},
                         start=(1, 3), start_mode="consistent", run_in_s=2.0)
     assert rows[0]["run_in_from"] == j and rows[0]["start_index"] == i0 and rows[0]["feasible"]

@@ -88,25 +88,6 @@ def start_index(ref, k: int, starts: int) -> int:
     return int(k * len(ref.s) // max(1, int(starts)))
 
 
-def point_before(ref, index: int, seconds: float) -> int:
-    """The reference point ``seconds`` of reference time before point ``index`` (wrapping on a closed lap;
-    point 0 at the most on an open one)."""
-    i, t = int(index), 0.0
-    n = ref.n_points
-    while t < seconds:
-        j = i - 1
-        if j < 0:
-            if not ref.closed:
-                return 0
-            j = n - 1
-        ds = (ref.s[i] - ref.s[j]) if j < i else (ref.length - ref.s[j] + ref.s[i])
-        t += ds / max(0.5 * (ref.v[i] + ref.v[j]), 0.5)
-        i = j
-        if i == index:
-            break
-    return i
-
-
 def _tail(log, k: int):
     """``log`` from step ``k`` on (every per-step array sliced)."""
     import dataclasses
@@ -137,7 +118,7 @@ def _lap_worker(track: str, track_options: tuple, duration, limits: tuple, rows:
     T = float(duration) if duration is not None else 1.02 * ref.lap_time
     i0 = start_index(ref, *start)
     k_run = int(round(run_in_s / SIM_DT)) if run_in_s > 0 and i0 > 0 else 0
-    i_drive = point_before(ref, i0, run_in_s) if k_run else i0
+    i_drive = ref.index_before(i0, run_in_s) if k_run else i0
     out = []
     for theta in rows:
         ctrl = RtiController(theta=theta, library=_PLANT[("library", prof.name)], profile=prof)

@@ -272,11 +272,7 @@ class SegmentEvaluator:
 
     def _run_in(self, loop, ref, task: SegmentTask, stop) -> None:
         """Place the car ``run_in_s`` of reference time before the segment and drive it to the segment's start."""
-        n, i, t = ref.n_points, task.i_start, 0.0
-        while t < self.settings.run_in_s and (ref.closed or i > 0):
-            j = (i - 1) % n
-            t += float(ref.ds[j % len(ref.ds)]) / max(0.5 * (ref.v[i % n] + ref.v[j]), 1.0)
-            i = j
+        i = ref.index_before(task.i_start, self.settings.run_in_s)
         loop.reset(i, start=self.settings.start)
         ahead = (task.s_start - float(ref.s[i])) % ref.length if ref.closed else task.s_start - float(ref.s[i])
         s_prev, driven = float(ref.s[i]), 0.0

@@ -178,6 +178,14 @@ class EnvOptions:
         return int(round(self.switching_time / SIM_DT))
 
 
+def check_net_arch(value, problems: list[str]) -> tuple:
+    """``value`` as a tuple of hidden layer sizes; a problem is appended where it is not positive integers."""
+    arch = tuple(value)
+    if not arch or not all(isinstance(u, int) and u >= 1 for u in arch):
+        problems.append(f"net_arch={value!r} must be a list of positive integers")
+    return arch
+
+
 @dataclass(frozen=True)
 class PpoOptions:
     """PPO hyper-parameters (paper, Table "PPO hyperparameters"; defaults are the paper's).
@@ -218,10 +226,7 @@ class PpoOptions:
                 problems.append(f"{name}={getattr(self, name)} must be > 0")
         if not self.ent_coef >= 0:
             problems.append(f"ent_coef={self.ent_coef} must be >= 0")
-        arch = tuple(self.net_arch)
-        if not arch or not all(isinstance(u, int) and u >= 1 for u in arch):
-            problems.append(f"net_arch={self.net_arch!r} must be a list of positive integers")
-        object.__setattr__(self, "net_arch", arch)
+        object.__setattr__(self, "net_arch", check_net_arch(self.net_arch, problems))
         if problems:
             raise ConfigError("ppo: " + "; ".join(problems))
 

@@ -34,7 +34,7 @@ import numpy as np
 
 from ..errors import ConfigError
 from ..mpc.catalog import Catalog
-from .config import FQI_SECTION, TrainConfig, _plain
+from .config import FQI_SECTION, TrainConfig, _plain, check_net_arch
 from .observation import PolicyError, check_observation
 
 logger = logging.getLogger(__name__)
@@ -92,10 +92,7 @@ class FqiOptions:
                 problems.append(f"{name}={v!r} must be an integer >= 1")
         if not self.lr > 0:
             problems.append(f"lr={self.lr} must be > 0")
-        arch = tuple(self.net_arch)
-        if not arch or not all(isinstance(n, int) and n >= 1 for n in arch):
-            problems.append(f"net_arch={self.net_arch!r} must be positive integers")
-        object.__setattr__(self, "net_arch", arch)
+        object.__setattr__(self, "net_arch", check_net_arch(self.net_arch, problems))
         if problems:
             raise ConfigError("fqi: " + "; ".join(problems))
 

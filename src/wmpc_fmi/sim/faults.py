@@ -22,6 +22,7 @@ from ..mpc.codegen import max_fallback
 from ..mpc.controller import StepStatus
 from ..vehicle import SIM_DT
 from .lap import ClosedLoop, LapLog
+from .plant import CasadiPlant
 
 SITES = ("top speed", "mid-corner")
 #: the project's corridor: the largest lateral deviation a lap may have (MOBO's and the lap check's max_lat_dev)
@@ -183,7 +184,6 @@ def qp_failure_burst(ref, controller, site: str, k: int, *, after_s: float = AFT
     """Drive ``controller`` (an :class:`~wmpc_fmi.mpc.rti.RtiController` or the exported package's controller,
     on a :class:`~wmpc_fmi.sim.plant.CasadiPlant`) from a straight to ``site``, inject ``k`` failed QPs and run
     ``after_s`` seconds past the burst; measure it (:class:`BurstResult`)."""
-    from .plant import CasadiPlant
 
     index = site_index(ref, site)
     start, steps = approach(ref, index)
@@ -250,7 +250,7 @@ def blind_stop(ref, controller, lead: int, settle: int = 50, max_steps: int = 15
     placing the car ``lead`` reference points before the first curve (``|kappa| > 0.005``) and driving ``settle``
     steps: the speed at the request and the largest |lateral deviation| until standstill."""
     i_curve = int(np.flatnonzero(np.abs(ref.kappa) > 0.005)[0])
-    loop = ClosedLoop(ref, controller, _plant())
+    loop = ClosedLoop(ref, controller, CasadiPlant())
     loop.reset((i_curve - lead) % ref.n_points)
     loop.run(settle)
     v0 = float(loop.plant.x[3])
@@ -260,12 +260,6 @@ def blind_stop(ref, controller, lead: int, settle: int = 50, max_steps: int = 15
     k = int(rest[0]) if len(rest) else len(log.x) - 1
     return {"lead": lead, "v_request_mps": v0, "max_abs_lat_m": float(np.max(np.abs(log.lat_dev[:k + 1]))),
             "stopped": bool(len(rest))}
-
-
-def _plant():
-    from .plant import CasadiPlant
-
-    return CasadiPlant()
 
 
 def main(argv=None) -> int:

@@ -94,6 +94,19 @@ class Reference:
         d = np.diff(self.s)
         return np.append(d, self.length - self.s[-1]) if self.closed else d
 
+    def index_before(self, index: int, seconds: float) -> int:
+        """The point ``seconds`` of reference time before point ``index`` (at ``v``, at least 1 m/s), wrapping on
+        a closed lap (at most once round) and stopping at point 0 on an open one."""
+        ds, n = self.ds, self.n_points
+        i, t = int(index) % n, 0.0
+        while t < seconds and (self.closed or i > 0):
+            j = (i - 1) % n
+            t += float(ds[j % len(ds)]) / max(0.5 * (self.v[i] + self.v[j]), 1.0)
+            i = j
+            if i == int(index) % n:
+                break
+        return i
+
     @property
     def lap_time(self) -> float:
         """Time to drive the path at ``v`` [s], constant acceleration between points.
