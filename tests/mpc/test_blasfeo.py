@@ -152,3 +152,33 @@ def test_hpipm_binds_the_avx2_blasfeo_even_after_the_wheel_one(tmp_path):
     assert len(lines) > 50, "no BLASFEO bindings of the AVX2 solver's HPIPM seen"
     wrong = [ln for ln in lines if f"to {folder}/{bl}" not in ln and f"/{bl} [0]" not in ln]
     assert not wrong, wrong[:5]
+
+
+
+def _solver_libs_in(root: str, barrier, out) -> None:
+    barrier.wait()  # all at once
+    try:
+        folder, names = B.solver_libs(B.blasfeo_choice("auto"), root)
+        out.put("|".join([str(folder), *names]))
+    except Exception as exc:  # noqa: BLE001 - reported to the test
+        out.put(f"error: {exc!r}")
+
+
+@needs_avx2
+def test_concurrent_first_builds_of_the_solver_libs_agree(tmp_path):
+    """Eight processes on a fresh cache at once (a vector env's first reset): every one gets the same complete
+    folder, and no half-made folder is left beside it (a race here once stopped PPO at its first reset)."""
+    import multiprocessing as mp
+
+    ctx = mp.get_context("fork")
+    barrier, out = ctx.Barrier(8), ctx.Queue()
+    procs = [ctx.Process(target=_solver_libs_in, args=(str(tmp_path), barrier, out)) for _ in range(8)]
+    for p in procs:
+        p.start()
+    got = [out.get(timeout=120) for _ in procs]
+    for p in procs:
+        p.join(timeout=60)
+    assert len(set(got)) == 1, got
+    folder, *names = got[0].split("|")
+    assert all((Path(folder) / f"lib{n}.so").is_file() for n in names)
+    assert not [p.name for p in tmp_path.glob(".blasfeo_*") if p.is_dir()]

@@ -12,6 +12,7 @@ that a process holding casadi's plugins, acados or the other BLASFEO still binds
 
 from __future__ import annotations
 
+import fcntl
 import functools
 import hashlib
 import logging
@@ -311,7 +312,20 @@ def solver_libs(choice: BlasfeoChoice, root: str | Path | None = None) -> tuple[
     names = [f"hpipm_wmpc_{key}", f"blasfeo_wmpc_{key}"]
     if all((folder / f"lib{n}.so").is_file() for n in names):
         return folder, names
-    tmp = Path(cache_dir(root)) / f".blasfeo_{key}.{os.getpid()}"
+    # one builder at a time (the envs of a vector env start together on a fresh cache): the others wait on the
+    # lock and then find the folder made; a complete folder is never removed, since others may have loaded it
+    with open(cache_dir(root) / f".blasfeo_{key}.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if not all((folder / f"lib{n}.so").is_file() for n in names):
+            _patch_solver_libs(tool, choice, hpipm, folder, names)
+    log.info("HPIPM + BLASFEO (%s) with sonames of their own in %s", choice.target, folder)
+    return folder, names
+
+
+def _patch_solver_libs(tool: str, choice: BlasfeoChoice, hpipm: Path, folder: Path, names: list[str]) -> None:
+    """Copies of HPIPM and ``choice``'s BLASFEO under the sonames ``names`` into ``folder`` (made in a temporary
+    folder beside it, then moved in place)."""
+    tmp = folder.parent / f".{folder.name}.{os.getpid()}"
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir()
     bl, hp = tmp / f"lib{names[1]}.so", tmp / f"lib{names[0]}.so"
@@ -323,15 +337,8 @@ def solver_libs(choice: BlasfeoChoice, root: str | Path | None = None) -> tuple[
         _run([tool, "--add-needed", "libm.so.6", str(bl)])
     _run([tool, "--set-soname", hp.name, "--set-rpath", "$ORIGIN",
           *(a for n in old for a in ("--replace-needed", n, bl.name)), str(hp)])
-    try:
-        shutil.rmtree(folder, ignore_errors=True)
-        os.replace(tmp, folder)
-    except OSError:  # another process made it in the meantime
-        shutil.rmtree(tmp, ignore_errors=True)
-        if not all((folder / f"lib{n}.so").is_file() for n in names):
-            raise
-    log.info("HPIPM + BLASFEO (%s) with sonames of their own in %s", choice.target, folder)
-    return folder, names
+    shutil.rmtree(folder, ignore_errors=True)  # an incomplete one (the lock is held)
+    os.replace(tmp, folder)
 
 
 def _run(cmd: list[str]) -> str:
