@@ -182,3 +182,40 @@ def test_concurrent_first_builds_of_the_solver_libs_agree(tmp_path):
     folder, *names = got[0].split("|")
     assert all((Path(folder) / f"lib{n}.so").is_file() for n in names)
     assert not [p.name for p in tmp_path.glob(".blasfeo_*") if p.is_dir()]
+
+
+def _build_in(cache: str, barrier, out) -> None:
+    import logging
+
+    built = []
+    handler = logging.Handler()
+    handler.emit = lambda rec: built.append(rec.getMessage().startswith("building the RTI solver"))
+    logging.getLogger("wmpc_fmi.mpc.codegen").addHandler(handler)
+    logging.getLogger("wmpc_fmi.mpc.codegen").setLevel(logging.INFO)
+    os.environ[B.CACHE_ENV] = cache
+    barrier.wait()
+    try:
+        lib = build(OcpSpec())
+        with RtiController(OcpSpec(), library=lib):
+            pass
+        out.put((str(lib), any(built)))
+    except Exception as exc:  # noqa: BLE001 - reported to the test
+        out.put(f"error: {exc!r}")
+
+
+def test_concurrent_first_builds_of_the_rti_solver_agree(tmp_path):
+    """Four processes build the same solver on a fresh cache at once: one compiles, all load the same library."""
+    import multiprocessing as mp
+
+    ctx = mp.get_context("fork")
+    barrier, out = ctx.Barrier(4), ctx.Queue()
+    procs = [ctx.Process(target=_build_in, args=(str(tmp_path), barrier, out)) for _ in range(4)]
+    for p in procs:
+        p.start()
+    got = [out.get(timeout=600) for _ in procs]
+    for p in procs:
+        p.join(timeout=60)
+    libs = {g[0] for g in got}
+    assert len(libs) == 1 and Path(libs.pop()).is_file(), got
+    assert sum(g[1] for g in got) == 1, got  # one compiled
+    assert not [p.name for p in tmp_path.glob(".rti_*") if p.is_dir()]

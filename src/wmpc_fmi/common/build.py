@@ -12,6 +12,7 @@ that a process holding casadi's plugins, acados or the other BLASFEO still binds
 
 from __future__ import annotations
 
+import contextlib
 import fcntl
 import functools
 import hashlib
@@ -44,6 +45,15 @@ def cache_dir(path: str | Path | None = None) -> Path:
     d = Path(path) if path is not None else Path(os.environ.get(CACHE_ENV) or Path.home() / ".cache" / "wmpc_fmi")
     d.mkdir(parents=True, exist_ok=True)
     return d
+
+
+@contextlib.contextmanager
+def build_lock(name: str, root: str | Path | None = None):
+    """Hold the cache's exclusive lock for ``name`` (``.<name>.lock``): one process builds an entry while the
+    others started at the same time (a vector env's first reset) wait, then find it made."""
+    with open(cache_dir(root) / f".{name}.lock", "w") as f:
+        fcntl.flock(f, fcntl.LOCK_EX)
+        yield
 
 
 def digest(*parts: bytes | str) -> str:
@@ -312,10 +322,7 @@ def solver_libs(choice: BlasfeoChoice, root: str | Path | None = None) -> tuple[
     names = [f"hpipm_wmpc_{key}", f"blasfeo_wmpc_{key}"]
     if all((folder / f"lib{n}.so").is_file() for n in names):
         return folder, names
-    # one builder at a time (the envs of a vector env start together on a fresh cache): the others wait on the
-    # lock and then find the folder made; a complete folder is never removed, since others may have loaded it
-    with open(cache_dir(root) / f".blasfeo_{key}.lock", "w") as lock:
-        fcntl.flock(lock, fcntl.LOCK_EX)
+    with build_lock(folder.name, root):  # a complete folder is never removed: others may have loaded it
         if not all((folder / f"lib{n}.so").is_file() for n in names):
             _patch_solver_libs(tool, choice, hpipm, folder, names)
     log.info("HPIPM + BLASFEO (%s) with sonames of their own in %s", choice.target, folder)

@@ -8,6 +8,7 @@ with Jacobians and of the g-g constraint) and ``wmpc_dims.h`` (horizon, limits, 
 from __future__ import annotations
 
 import logging
+import os
 import shutil
 import tempfile
 from importlib import resources
@@ -19,6 +20,7 @@ from ..common.build import (
     CASADI_INCLUDE,
     BlasfeoChoice,
     blasfeo_choice,
+    build_lock,
     cache_dir,
     compile_shared_library,
     solver_libs,
@@ -150,11 +152,18 @@ def build(spec: OcpSpec, *, force: bool = False, blasfeo: str | BlasfeoChoice | 
         if lib.exists() and not force:
             return lib
         lib_dir, libs = solver_libs(choice, root)
-        log.info("building the RTI solver in %s (BLASFEO %s)", folder, choice.target)
-        # headers: the wheel's, which its HPIPM was compiled with (same blasfeo_common.h for both BLASFEOs)
-        compile_shared_library(sources, Path(tmp) / LIB_NAME, include_dirs=[tmp, CASADI_INCLUDE],
-                               libs=libs, lib_dirs=[lib_dir], cflags=RTI_CFLAGS)
-        (Path(tmp) / "blasfeo.txt").write_text(f"{choice.kind}\n{choice.target}\n{choice.lib}\n{choice.reason}\n")
-        shutil.rmtree(folder, ignore_errors=True)
-        shutil.copytree(tmp, folder)
+        with build_lock(folder.name, root):
+            if lib.exists() and not force:
+                return lib  # another process built it while this one waited
+            log.info("building the RTI solver in %s (BLASFEO %s)", folder, choice.target)
+            # headers: the wheel's, which its HPIPM was compiled with (same blasfeo_common.h for both BLASFEOs)
+            compile_shared_library(sources, Path(tmp) / LIB_NAME, include_dirs=[tmp, CASADI_INCLUDE],
+                                   libs=libs, lib_dirs=[lib_dir], cflags=RTI_CFLAGS)
+            (Path(tmp) / "blasfeo.txt").write_text(
+                f"{choice.kind}\n{choice.target}\n{choice.lib}\n{choice.reason}\n")
+            staged = root / f".{folder.name}.{os.getpid()}"
+            shutil.rmtree(staged, ignore_errors=True)
+            shutil.copytree(tmp, staged)
+            shutil.rmtree(folder, ignore_errors=True)  # forced, or left incomplete
+            os.replace(staged, folder)
     return lib
