@@ -1047,9 +1047,11 @@ int wmpc_step(wmpc_ctx *c, const double x0[WMPC_NX], double cmd[2], wmpc_info *i
         command_from_plan(c, a0, cmd);
     }
 done:
-    if (!finite) { /* no measurement: dead-reckon what the safe stop steers and slows by */
+    if (!finite) { /* no measurement: dead-reckon what the safe stop steers and slows by (the command less the
+                    * model's drag and rolling resistance, as wmpc_fmi.vehicle.params.Chassis.resistance_decel) */
+        double v = c->v_last;
         c->delta_last += cmd[1] * WMPC_SIM_DT;
-        c->v_last = fmax(c->v_last + cmd[0] * WMPC_SIM_DT, 0.0);
+        c->v_last = fmax(v + (cmd[0] - WMPC_DRAG_PER_MASS * v * v - WMPC_ROLL_DECEL * tanh(v / 0.5)) * WMPC_SIM_DT, 0.0);
     }
     c->a_prev = cmd[0];
     info.status = status;

@@ -251,6 +251,10 @@ def test_long_stale_state_ends_in_the_safe_stop(runner):
     assert np.all(np.abs(log.cmd[after, 1]) <= 0.322 + 1e-9) and np.all(np.diff(log.cmd[after, 0]) <= 1e-12)
     assert log.cmd[-1, 0] == pytest.approx(-3.0, abs=1e-3)  # ramped at the jerk limit to -3 m/s^2
     assert log.x[-1, 3] < log.x[np.argmax(after), 3] - 5.0  # and it slows down
+    # blind, the node dead-reckons the speed from the command less drag and rolling resistance: within 0.3 m/s
+    # (the command alone drifted 1 m/s high over a stop from 24 m/s on the oval, and the stop ended 2.05 m off)
+    assert np.max(np.abs(log.x_seen[after, 3] - log.x[after, 3])) < 0.3
+    assert s["safe_stop_max_lat_m"] == pytest.approx(np.max(np.abs(log.lat_dev[after])), abs=0.05)
     assert np.all(tr["node_state"][after] == NodeState.SAFE_STOP) and np.all(tr["cmd_mode"][after] == 2)
     frozen = int(np.sum(log.t >= 3.0))
     assert s["rejected"] == {"counter": 3 * frozen}  # every frozen frame, to the end (no resynchronisation)

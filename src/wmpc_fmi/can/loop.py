@@ -343,6 +343,7 @@ def run_sil(config: SilConfig, *, fmu, package, out: str | Path | None = None, k
         "selections": int(cnode.selections),
         "safe_stop": bool(cnode.safe_stop),
         "safe_stop_t": cnode.safe_stop_cycle * dt if cnode.safe_stop_cycle is not None else None,
+        **_stop_metrics(lap, cnode.safe_stop_cycle),
         "extrapolated_cycles": int(cnode.extrapolated),
         "max_stale_cycles": int(np.max(trace["stale_cycles"])) if k else 0,
         "set_changes": int(np.count_nonzero(np.diff(trace["active_set"]))) if k > 1 else 0,
@@ -356,6 +357,19 @@ def run_sil(config: SilConfig, *, fmu, package, out: str | Path | None = None, k
         "logs": [str(p) for p in paths],
     })
     return SilResult(lap, summary, trace, paths, rec.messages, ref)
+
+
+def _stop_metrics(lap, cycle: int | None) -> dict:
+    """Where a safe stop left the car: ``safe_stop_max_lat_m``, the largest |lateral deviation| of the true state
+    from the stop's cycle to standstill (or the run's end), and ``rest_lat_m``, the |deviation| where it first
+    stood (``v_lon < 0.1``; None if it did not stop); both None without a safe stop."""
+    if cycle is None or cycle >= len(lap.t):
+        return {"safe_stop_max_lat_m": None, "rest_lat_m": None}
+    lat = np.abs(np.asarray(lap.lat_dev[cycle:]))
+    rest = np.flatnonzero(np.asarray(lap.x[cycle:, 3]) < 0.1)
+    end = int(rest[0]) if len(rest) else len(lat) - 1
+    return {"safe_stop_max_lat_m": float(np.max(lat[:end + 1])),
+            "rest_lat_m": float(lat[end]) if len(rest) else None}
 
 
 def _by_sender(codec, load: dict) -> dict:

@@ -97,16 +97,19 @@ def wrap_angle(a: float) -> float:
     return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
-def extrapolate(x: np.ndarray, a: float, delta_dot: float, dt: float, delta_max: float) -> np.ndarray:
+def extrapolate(x: np.ndarray, a: float, delta_dot: float, dt: float, delta_max: float,
+                resistance: float = 0.0) -> np.ndarray:
     """Plant state ``(7,)`` one step ``dt`` ahead on the kinematics of the single-track model.
 
     Position follows the body velocities and the heading the yaw rate; ``v_lon`` integrates the last
-    acceleration command and ``delta`` the last steering-rate command; ``v_lat`` and ``r`` are held.
+    acceleration command less ``resistance`` (the drag and rolling deceleration at this speed,
+    :meth:`~wmpc_fmi.vehicle.params.Chassis.resistance_decel`) and ``delta`` the last steering-rate command;
+    ``v_lat`` and ``r`` are held.
     """
     px, py, psi, v, vy, r, d = x
     c, s = math.cos(psi), math.sin(psi)
     return np.array([px + (v * c - vy * s) * dt, py + (v * s + vy * c) * dt, psi + r * dt,
-                     max(v + a * dt, 0.0), vy, r, min(max(d + delta_dot * dt, -delta_max), delta_max)])
+                     max(v + (a - resistance) * dt, 0.0), vy, r, min(max(d + delta_dot * dt, -delta_max), delta_max)])
 
 
 def _rms(values) -> float:
@@ -263,6 +266,7 @@ class ControllerNode(Node):
         veh = getattr(controller, "spec", None)
         veh = getattr(veh, "vehicle", None) or load_vehicle_params()
         self.delta_max = float(veh.limits.delta_max)
+        self.chassis = veh.chassis
         self.jerk_min = float(veh.limits.jerk_min)
         self.rx = {m: E2eReceiver(codec, m) for m in STATE_MESSAGES}
         self.rx["WeightSelect"] = E2eReceiver(codec, "WeightSelect", cyclic=False, resync_cycles=10 ** 9)
@@ -356,7 +360,8 @@ class ControllerNode(Node):
             self.xhat = x
             self.age = dict.fromkeys(STATE_MESSAGES, 0)
             return
-        x = extrapolate(self.xhat, self.a, float(self.cmd[1]), self.dt, self.delta_max)
+        x = extrapolate(self.xhat, self.a, float(self.cmd[1]), self.dt, self.delta_max,
+                        self.chassis.resistance_decel(float(self.xhat[3])))
         for name in STATE_MESSAGES:
             s = fresh.get(name)
             if s is None:

@@ -51,7 +51,8 @@ SCENARIO_KEYS = {"name", "description", "track", "duration", "laps", "start_inde
 METRIC_ROOTS = {"rms_lat_m", "max_abs_lat_m", "rms_vel_mps", "max_abs_vel_mps", "max_gg_ratio", "steps",
                 "solver_failures", "feasible", "stopped_early", "distance_m", "solve_ms", "qp_iter", "groups",
                 "sim_s", "cycles", "step_rate_hz", "realtime_overruns", "bus", "rejected", "rejected_total",
-                "fallbacks", "selections", "safe_stop", "safe_stop_t", "extrapolated_cycles", "max_stale_cycles",
+                "fallbacks", "selections", "safe_stop", "safe_stop_t", "safe_stop_max_lat_m", "rest_lat_m",
+                "extrapolated_cycles", "max_stale_cycles",
                 "set_changes", "policy", "plant", "saturated_signals", "in_process", "in_process_completed",
                 "track_options", "realtime"}
 OPS = ("max", "min", "equals", "abs_max")
@@ -68,7 +69,9 @@ class Criterion:
     def check(self, summary: dict) -> CriterionResult:
         value = _lookup(summary, self.metric)
         if value is None:
-            return CriterionResult(self, None, False, f"{self.metric}: not in the summary")
+            why = "none (no safe stop, or the car did not come to rest)" if self.metric in (
+                "safe_stop_t", "safe_stop_max_lat_m", "rest_lat_m") else "not in the summary"
+            return CriterionResult(self, None, False, f"{self.metric}: {why}")
         if self.op == "equals":
             ok = value == self.limit
             text = f"{self.metric} = {value!r}, expected {self.limit!r}"

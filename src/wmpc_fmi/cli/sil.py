@@ -103,6 +103,10 @@ def run(args) -> int:
           f"step rate {s['step_rate_hz']:.0f} Hz, bus load {100 * s['bus']['load']['total']:.1f} %")
     print(f"  rejected {s['rejected'] or 0}, fallbacks {s['fallbacks']}, safe stop {s['safe_stop']}, "
           f"extrapolated cycles {s['extrapolated_cycles']}")
+    if s["safe_stop"]:
+        rest = s["rest_lat_m"]
+        print(f"  safe stop at {s['safe_stop_t']:.2f} s: max lat {s['safe_stop_max_lat_m']:.2f} m until "
+              + (f"standstill, at rest {rest:.2f} m from the path" if rest is not None else "the run's end (still moving)"))
     if "in_process" in s:
         print("  vs in-process: " + ", ".join(f"{k} {100 * v['rel_diff']:+.2f} %" for k, v in s["in_process"].items()))
     for c in res.checks:

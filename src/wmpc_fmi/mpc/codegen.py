@@ -83,6 +83,8 @@ def dims_header(spec: OcpSpec) -> str:
 #define WMPC_A_MAX {lim.a_max:.17g}
 #define WMPC_A_SAFE_STOP {A_SAFE_STOP:.17g}
 #define WMPC_WHEELBASE {spec.vehicle.chassis.wheelbase:.17g}
+#define WMPC_DRAG_PER_MASS {spec.vehicle.chassis.drag_per_mass:.17g} /* 0.5 rho S c_d / m [1/m] */
+#define WMPC_ROLL_DECEL {spec.vehicle.chassis.roll_decel:.17g} /* c_roll g [m/s^2] */
 #define WMPC_QP_ITER_MAX {spec.qp_iter_max}
 #define WMPC_QP_TOL {spec.qp_tol:.17g}
 #define WMPC_QP_MODE {spec.qp_mode}

@@ -50,6 +50,21 @@ class Chassis:
         return self.l_f + self.l_r
 
     @property
+    def drag_per_mass(self) -> float:
+        """Aerodynamic drag over mass, ``0.5 rho S c_d / m`` [1/m]: the deceleration ``drag_per_mass * v^2``."""
+        return 0.5 * self.rho * self.S * self.c_d / self.m
+
+    @property
+    def roll_decel(self) -> float:
+        """Rolling resistance as a deceleration, ``c_roll g`` [m/s^2] (while moving)."""
+        return self.c_roll * self.g
+
+    def resistance_decel(self, v: float) -> float:
+        """Deceleration [m/s^2] of drag and rolling resistance at speed ``v`` (the terms of
+        :func:`wmpc_fmi.vehicle.model.single_track_ode`; ``tanh(v / 0.5)`` for the sign of the rolling term)."""
+        return self.drag_per_mass * v * v + self.roll_decel * math.tanh(v / 0.5)
+
+    @property
     def F_zf(self) -> float:
         """Static front axle load [N]."""
         return self.m * self.g * self.l_r / self.wheelbase
