@@ -43,11 +43,45 @@ def test_feasibility_weight_follows_labels():
     acq = FeasibilityWeightedEHVI.__new__(FeasibilityWeightedEHVI)
     torch.nn.Module.__init__(acq)
     acq.classifier = clf
+    acq.cached_variance = True
     acq.register_buffer("base_samples", torch.randn(32, 2, 1, dtype=torch.double))
     grid = torch.rand(200, 7, dtype=torch.double)
     mu, sigma = acq.feasibility(grid)
     lo, hi = mu[grid[:, 1] < 0.4].mean(), mu[grid[:, 1] > 0.9].mean()
     assert lo > 0.6 and hi < 0.4 and bool((sigma >= 0).all())
+    # the cached root gives gpytorch's exact variance, and factorises the training covariance once, not per call
+    calls = []
+    chol = torch.linalg.cholesky_ex
+
+    def counting(*a, **k):
+        calls.append(a[0].shape[-1])
+        return chol(*a, **k)
+
+    torch.linalg.cholesky_ex = counting
+    try:
+        for _ in range(3):
+            mu2, sigma2 = acq.feasibility(torch.rand(4, 7, dtype=torch.double))
+        cached = sum(n == len(X) for n in calls)
+        calls.clear()
+        acq.cached_variance = False
+        mu3, sigma3 = acq.feasibility(grid)
+        for _ in range(2):
+            acq.feasibility(torch.rand(4, 7, dtype=torch.double))
+        uncached = sum(n == len(X) for n in calls)
+    finally:
+        torch.linalg.cholesky_ex = chol
+    torch.testing.assert_close(mu3, mu, rtol=1e-9, atol=1e-12)
+    torch.testing.assert_close(sigma3, sigma, rtol=1e-7, atol=1e-10)
+    assert cached == 0 and uncached >= 3, (cached, uncached)
+
+
+def test_cached_variance_proposes_the_same_batch():
+    X, J, feas = _data(40, seed=2)
+    p = MoboOptimizer(OptimizerSettings(**TINY)).propose(X, J, feas, "curve", 2, seed=3)
+    q = MoboOptimizer(OptimizerSettings(cached_variance=False, **TINY)).propose(X, J, feas, "curve", 2, seed=3)
+    torch.testing.assert_close(p.X, q.X, rtol=1e-6, atol=1e-6)
+    with pytest.raises(ConfigError, match="cached_variance"):
+        OptimizerSettings(cached_variance="yes")
 
 
 def test_too_few_feasible_falls_back_to_sobol():

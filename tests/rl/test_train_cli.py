@@ -61,11 +61,16 @@ def test_smoke_training_under_60s_and_resume(tmp_path, monkeypatch):
     assert list((out / "checkpoints").glob("rl_model_*_steps.zip"))
     s = json.loads((out / "summary.json").read_text())
     assert s["num_timesteps"] >= 48
+    # a row past the last checkpoint (steps trained after it, then lost with the process) leaves the curve
+    with (out / "progress.csv").open("a") as fh:
+        fh.write("999999" + ",0" * 8 + "\n")
     # resume on another track up to a higher target
     assert main(["rl", "train", "--config", str(TRAINING / "rl_quick.yaml"), "--out", str(out), "--resume",
                  "--tracks", "flow", "--steps", "72", "--no-progress"]) == 0
     s = json.loads((out / "summary.json").read_text())
     assert s["num_timesteps"] >= 72 and s["tracks"] == ["flow"] and s["resumed_from"]
+    steps = [int(r.split(",")[0]) for r in (out / "progress.csv").read_text().splitlines()[1:]]
+    assert steps == sorted(steps) and max(steps) == s["num_timesteps"], steps
 
 
 def test_resume_without_checkpoint(tmp_path, monkeypatch):

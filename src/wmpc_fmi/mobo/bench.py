@@ -163,6 +163,54 @@ def profile_proposal(run_dir: str | Path, config: str, n_trials: int = 1000, top
     return out.getvalue()
 
 
+def proposal_cost(run_dir: str | Path, config: str, sizes=(250, 500, 1000), rounds: int = 3,
+                  alt: dict | None = None) -> dict:
+    """Seconds per proposal of a batch on the first ``n`` trials of a run, for each ``n`` in ``sizes``: the
+    config's optimiser settings against the same with ``alt`` changed (default ``cached_variance: false``),
+    alternated ``rounds`` times in this process (hyper-parameters refitted every time, as ``refit_every: 1``).
+    What each buys is the mean log acquisition value of its picks (each scored by its own acquisition, so
+    comparable where only the optimisation effort differs) and whether both chose the same first candidate."""
+    import dataclasses
+
+    import torch
+
+    from .config import load_config
+    from .optimizer import MoboOptimizer
+    from .run import data_arrays, load_trials
+
+    torch.set_num_threads(1)
+    cfg = load_config(config, smoke=False)
+    alt = dict(alt or {"cached_variance": False})
+    trials = load_trials(run_dir)
+    q = cfg.budget.batch_size
+    out = {"run": str(run_dir), "config": config, "alt": alt, "load_average_start": os.getloadavg(), "sizes": {}}
+    variants = {"config": cfg.optimizer, "alt": dataclasses.replace(cfg.optimizer, **alt)}
+    for n in sizes:
+        X, J, feas = data_arrays(trials[:n])
+        opts = {k: MoboOptimizer(v) for k, v in variants.items()}
+        times = {k: [] for k in variants}
+        acq = {k: [] for k in variants}
+        same = True
+        for r in range(rounds + 1):
+            got = {}
+            for k, opt in opts.items():
+                t0 = time.perf_counter()
+                got[k] = opt.propose(X, J["curve"], feas, "curve", q, 10 + r)
+                if r:  # the first round warms up (imports, first fits)
+                    times[k].append(time.perf_counter() - t0)
+                    acq[k].extend(got[k].acq_values or [])
+            same &= bool(torch.allclose(got["config"].X[0], got["alt"].X[0], atol=1e-6))
+        med = {k: float(np.median(v)) for k, v in times.items()}
+        out["sizes"][str(n)] = {"feasible": int(np.sum(feas)),
+                                "seconds": {k: [round(t, 3) for t in v] for k, v in times.items()},
+                                "median_s": {k: round(v, 3) for k, v in med.items()},
+                                "ratio_config_over_alt": round(med["config"] / med["alt"], 3),
+                                "same_first_candidate": same,
+                                "mean_log_acq": {k: round(float(np.mean(v)), 4) for k, v in acq.items()}}
+    out["load_average_end"] = os.getloadavg()
+    return out
+
+
 def main(argv=None) -> int:
     if argv is None:
         import sys
@@ -176,6 +224,38 @@ def main(argv=None) -> int:
         ap.add_argument("--trials", type=int, default=1000)
         a = ap.parse_args(argv[1:])
         print(profile_proposal(a.run, a.config, a.trials))
+        return 0
+    if argv[:1] == ["proposal-cost"]:
+        ap = argparse.ArgumentParser(prog="python -m wmpc_fmi.mobo.bench proposal-cost",
+                                     description=proposal_cost.__doc__.splitlines()[0])
+        ap.add_argument("--run", type=Path, default=Path("runs/mobo_paper"))
+        ap.add_argument("--config", default="training/mobo_paper.yaml")
+        ap.add_argument("--trials", type=int, nargs="+", default=[250, 500, 1000])
+        ap.add_argument("--rounds", type=int, default=3)
+        ap.add_argument("--alt", action="append", default=[], metavar="KEY=VALUE",
+                        help="optimizer setting of the compared variant, YAML value (repeatable; default "
+                             "cached_variance=false)")
+        ap.add_argument("--out", type=Path, default=None,
+                        help="JSON file (default docs/bench/mobo_proposal_cost.json)")
+        a = ap.parse_args(argv[1:])
+        import yaml
+
+        alt = {}
+        for item in a.alt:
+            key, sep, value = item.partition("=")
+            if not sep:
+                ap.error(f"--alt {item!r}: expected KEY=VALUE")
+            alt[key.strip()] = yaml.safe_load(value)
+        res = proposal_cost(a.run, a.config, a.trials, a.rounds, alt or None)
+        path = a.out or Path("docs/bench/mobo_proposal_cost.json")
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps(res, indent=1))
+        print(f"config against {res['alt']}:")
+        for n, r in res["sizes"].items():
+            print(f"{n} trials: config {r['median_s']['config']:.2f} s, alt {r['median_s']['alt']:.2f} s "
+                  f"({r['ratio_config_over_alt']:.2f}x), same first candidate: {r['same_first_candidate']}, "
+                  f"mean log acquisition {r['mean_log_acq']['config']:.3f} / {r['mean_log_acq']['alt']:.3f}")
+        print(f"wrote {path}")
         return 0
     if argv[:1] == ["pipeline"]:
         ap = argparse.ArgumentParser(prog="python -m wmpc_fmi.mobo.bench pipeline",

@@ -34,6 +34,7 @@ import warnings
 from dataclasses import dataclass, field
 from enum import Enum
 
+import gpytorch
 import torch
 from gpytorch.distributions import MultivariateNormal
 from gpytorch.kernels import RBFKernel, ScaleKernel
@@ -82,6 +83,10 @@ class OptimizerSettings:
         batch_mode: ``believer`` or ``joint`` (:class:`BatchMode`).
         threads: torch threads of the optimiser process. 1 by default: the evaluation workers keep the
             cores busy, and on this 2-core machine 2 threads under load made a proposal 10x slower.
+        cached_variance: the classifier's predictive variance from its cached root (gpytorch's
+            ``fast_pred_var``, as BoTorch's ``posterior()`` does for the objective GPs); ``False`` refactorises
+            its training covariance at every acquisition call (the same values, 1.75x slower at 1000 trials;
+            kept for ``python -m wmpc_fmi.mobo.bench proposal-cost``).
         max_train: at most this many trials train each model (``None``: all). An exact GP costs O(n^3) to
             fit and O(n^2) a prediction, so above a few hundred trials it dominates a proposal (measured: 37 s
             a batch at 1000 trials against 4 s at 250, docs/mobo.md). The objective models keep the feasible
@@ -106,6 +111,7 @@ class OptimizerSettings:
     batch_mode: BatchMode = BatchMode.BELIEVER
     threads: int = 1
     max_train: int | None = None
+    cached_variance: bool = True
 
     def __post_init__(self):
         try:
@@ -132,6 +138,8 @@ class OptimizerSettings:
                      "feasibility_samples", "min_feasible", "threads"):
             if int(getattr(self, name)) < 1:
                 raise ConfigError(f"optimizer.{name} must be >= 1, got {getattr(self, name)}")
+        if not isinstance(self.cached_variance, bool):
+            raise ConfigError(f"optimizer.cached_variance must be true or false, got {self.cached_variance!r}")
         if self.max_train is not None and (isinstance(self.max_train, bool) or int(self.max_train) < 20):
             raise ConfigError(f"optimizer.max_train must be >= 20 or null, got {self.max_train!r}")
         if not self.k > 0:
@@ -289,8 +297,10 @@ class FeasibilityWeightedEHVI(_acquisition_base()):
         base_samples: ``(S, 2, 1)`` standard normal samples of the two latent functions.
     """
 
-    def __init__(self, log_ehvi, classifier, k: float, epsilon: float, base_samples: torch.Tensor):
+    def __init__(self, log_ehvi, classifier, k: float, epsilon: float, base_samples: torch.Tensor,
+                 cached_variance: bool = True):
         super().__init__(model=log_ehvi.model)
+        self.cached_variance = bool(cached_variance)
         self.log_ehvi = log_ehvi
         self.classifier = classifier
         self.k = float(k)
@@ -308,7 +318,12 @@ class FeasibilityWeightedEHVI(_acquisition_base()):
     def feasibility(self, X: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """``μ_feas`` and ``σ_feas`` at ``X`` ``(..., d)``, each of shape ``(...)``."""
         shape = X.shape[:-1]
-        post = self.classifier(X.reshape(-1, X.shape[-1]))
+        # the predictive variance from the model's cached root (gpytorch's fast_pred_var, which BoTorch's
+        # posterior() turns on for the objective GPs too); without it gpytorch refactorises the 300-point
+        # training covariance at every call: 1.75x the proposal's time at 1000 trials, same candidates
+        # (docs/mobo.md). Up to gpytorch's max_cholesky_size (800) the root is a Cholesky factor: exact.
+        with gpytorch.settings.fast_pred_var(self.cached_variance):
+            post = self.classifier(X.reshape(-1, X.shape[-1]))
         mean, std = post.mean, post.variance.clamp_min(1e-12).sqrt()  # (2, n)
         f = mean.unsqueeze(0) + std.unsqueeze(0) * self.base_samples  # (S, 2, n)
         p = torch.softmax(f, dim=1)[:, 1]  # (S, n) feasible-class probability
@@ -478,7 +493,7 @@ class MoboOptimizer:
             sampler = SobolQMCNormalSampler(sample_shape=torch.Size([st.mc_samples]), seed=int(seed))
             ehvi = qLogExpectedHypervolumeImprovement(model=model, ref_point=ref, partitioning=partitioning,
                                                       sampler=sampler)
-            return FeasibilityWeightedEHVI(ehvi, classifier, st.k, st.epsilon, base)
+            return FeasibilityWeightedEHVI(ehvi, classifier, st.k, st.epsilon, base, st.cached_variance)
 
         def maximise(acq, n, sequential):
             with warnings.catch_warnings():

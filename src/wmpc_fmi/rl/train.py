@@ -15,6 +15,7 @@ import dataclasses
 import importlib.util
 import json
 import logging
+import os
 import re
 import time
 from collections.abc import Callable, Sequence
@@ -67,6 +68,26 @@ def _base_callback():
     return BaseCallback
 
 
+def _drop_rows_after(path: Path, num_timesteps: int) -> int:
+    """Remove the rows of a run's CSV (first column ``num_timesteps``) after ``num_timesteps``; returns how many."""
+    if not path.exists():
+        return 0
+    with path.open(newline="") as fh:
+        rows = list(csv.reader(fh))
+    if not rows:
+        return 0
+    keep = [rows[0]] + [r for r in rows[1:] if r and int(float(r[0])) <= num_timesteps]
+    dropped = len(rows) - len(keep)
+    if dropped:
+        tmp = path.with_suffix(path.suffix + ".tmp")
+        with tmp.open("w", newline="") as fh:
+            csv.writer(fh).writerows(keep)
+        os.replace(tmp, path)
+        logger.info("%s: %d rows after step %d dropped (trained again from the checkpoint)", path.name, dropped,
+                    num_timesteps)
+    return dropped
+
+
 class ProgressCallback(_base_callback()):
     """Writes ``progress.csv``, shows a tqdm bar and calls ``listeners(TrainStep)`` after each rollout.
 
@@ -101,6 +122,9 @@ class ProgressCallback(_base_callback()):
         if not new:  # a resumed run appends in the file's own column order
             with self.csv_path.open() as fh:
                 fields = next(csv.reader(fh), None) or self.FIELDS
+            # rows past the checkpoint resumed from are steps trained again now: they leave the curve
+            for path in (self.csv_path, self.csv_path.with_name("terminations.csv")):
+                _drop_rows_after(path, self.num_timesteps)
         self._fh = self.csv_path.open("a", newline="")
         self._writer = csv.DictWriter(self._fh, fieldnames=fields, extrasaction="ignore")
         if new:
