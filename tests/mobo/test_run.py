@@ -176,6 +176,14 @@ def test_pipelined_run_resumes_to_the_same_proposals(tmp_path):
     for a, b in zip(pa, pb):
         np.testing.assert_allclose(a["x"], b["x"], atol=1e-9)
     assert all("wait" in p["timing"] for p in pb)
+    # a folder holding only the trial file (as a run is committed) resumes pipelined: batch 2's points, pending
+    # while batch 3 is proposed, come from its trials
+    (tmp_path / "c").mkdir()
+    kept = [r for r in read_jsonl(tmp_path / "b" / "trials.jsonl") if r["batch"] <= 2]
+    (tmp_path / "c" / "trials.jsonl").write_text("".join(json.dumps(r) + "\n" for r in kept))
+    run_mobo(cfg, tmp_path / "c", resume=True, workers=1, progress=False)
+    pc = read_jsonl(tmp_path / "c" / PROPOSALS)
+    assert [p["batch"] for p in pc] == [3, 4] and all(p.get("pipelined") for p in pc)
     summary = json.loads((tmp_path / "b" / SUMMARY).read_text())
     t = summary["timing"]
     assert t["wait"] <= t["propose"] + 1e-6 and 0 <= t["optimizer_share_of_wall"] <= 1

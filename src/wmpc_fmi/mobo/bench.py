@@ -107,10 +107,11 @@ def pipeline_ab(run_dir: str | Path, config: str, *, batches: int = 10, rounds: 
                                       raw={**base.raw, "pipeline": mode == "pipelined"})
             with tempfile.TemporaryDirectory(prefix="mobo_ab_") as tmp:
                 d = Path(tmp)
-                for f in (TRIALS, PROPOSALS, STATE):
-                    shutil.copy2(src / f, d / f)
+                for f in (TRIALS, PROPOSALS, STATE):  # a committed run folder holds only its trial file
+                    if (src / f).exists():
+                        shutil.copy2(src / f, d / f)
                 (d / CONFIG).write_text(_config_text(cfg))
-                n_props = len(read_jsonl(d / PROPOSALS))
+                n_props = len(read_jsonl(d / PROPOSALS)) if (d / PROPOSALS).exists() else 0
                 t0 = time.perf_counter()
                 run_mobo(cfg, d, resume=True, workers=workers, progress=False,
                          stop_after=batches * cfg.budget.batch_size)

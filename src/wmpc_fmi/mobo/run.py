@@ -373,6 +373,13 @@ def run_mobo(cfg: MoboConfig, run_dir: str | Path, *, resume: bool = False, work
         proposals[b] = prop
         return prop
 
+    def batch_x(b: int) -> list:
+        """The points of batch ``b``: its proposal's, else (a run folder holding only its trial file, as
+        committed) those of its trials, in slot order."""
+        if b in proposals:
+            return proposals[b]["x"]
+        return [r["x"] for r in sorted((r for r in trials.values() if r["batch"] == b), key=lambda r: r["slot"])]
+
     # pipeline: batch b+1 is proposed in a thread while batch b is evaluated, from the trials of the batches
     # before b and with b's points pending - the same data whenever it runs, so a resumed run proposes the same
     pool = ahead = None
@@ -397,7 +404,7 @@ def run_mobo(cfg: MoboConfig, run_dir: str | Path, *, resume: bool = False, work
                     pending = None
                     if pool is not None and b >= 2:  # the pipelined rule, also when the thread did not run
                         done = [r for r in done if r["batch"] <= b - 2]
-                        pending = proposals[b - 1]["x"]
+                        pending = batch_x(b - 1)
                     fresh = compute(b, done, pending)
                 prop = commit(fresh, time.perf_counter() - t0)
             ahead = None
