@@ -154,67 +154,62 @@ def test_hpipm_binds_the_avx2_blasfeo_even_after_the_wheel_one(tmp_path):
     assert not wrong, wrong[:5]
 
 
+def _run_at_once(fn, n: int, timeout: float) -> list:
+    """``fn()`` in ``n`` forked processes released together by a barrier; their results (or ``error: ...``)."""
+    import multiprocessing as mp
 
-def _solver_libs_in(root: str, barrier, out) -> None:
-    barrier.wait()  # all at once
-    try:
-        folder, names = B.solver_libs(B.blasfeo_choice("auto"), root)
-        out.put("|".join([str(folder), *names]))
-    except Exception as exc:  # noqa: BLE001 - reported to the test
-        out.put(f"error: {exc!r}")
+    ctx = mp.get_context("fork")
+    barrier, out = ctx.Barrier(n), ctx.Queue()
+
+    def worker():
+        barrier.wait()
+        try:
+            out.put(fn())
+        except Exception as exc:  # noqa: BLE001 - reported to the test
+            out.put(f"error: {exc!r}")
+
+    procs = [ctx.Process(target=worker) for _ in range(n)]
+    for p in procs:
+        p.start()
+    got = [out.get(timeout=timeout) for _ in procs]
+    for p in procs:
+        p.join(timeout=60)
+    return got
 
 
 @needs_avx2
 def test_concurrent_first_builds_of_the_solver_libs_agree(tmp_path):
     """Eight processes on a fresh cache at once (a vector env's first reset): every one gets the same complete
     folder, and no half-made folder is left beside it (a race here once stopped PPO at its first reset)."""
-    import multiprocessing as mp
 
-    ctx = mp.get_context("fork")
-    barrier, out = ctx.Barrier(8), ctx.Queue()
-    procs = [ctx.Process(target=_solver_libs_in, args=(str(tmp_path), barrier, out)) for _ in range(8)]
-    for p in procs:
-        p.start()
-    got = [out.get(timeout=120) for _ in procs]
-    for p in procs:
-        p.join(timeout=60)
+    def libs():
+        folder, names = B.solver_libs(B.blasfeo_choice("auto"), str(tmp_path))
+        return "|".join([str(folder), *names])
+
+    got = _run_at_once(libs, 8, timeout=120)
     assert len(set(got)) == 1, got
     folder, *names = got[0].split("|")
     assert all((Path(folder) / f"lib{n}.so").is_file() for n in names)
     assert not [p.name for p in tmp_path.glob(".blasfeo_*") if p.is_dir()]
 
 
-def _build_in(cache: str, barrier, out) -> None:
+def test_concurrent_first_builds_of_the_rti_solver_agree(tmp_path):
+    """Four processes build the same solver on a fresh cache at once: one compiles, all load the same library."""
     import logging
 
-    built = []
-    handler = logging.Handler()
-    handler.emit = lambda rec: built.append(rec.getMessage().startswith("building the RTI solver"))
-    logging.getLogger("wmpc_fmi.mpc.codegen").addHandler(handler)
-    logging.getLogger("wmpc_fmi.mpc.codegen").setLevel(logging.INFO)
-    os.environ[B.CACHE_ENV] = cache
-    barrier.wait()
-    try:
+    def build_one():
+        built = []
+        handler = logging.Handler()
+        handler.emit = lambda rec: built.append(rec.getMessage().startswith("building the RTI solver"))
+        logging.getLogger("wmpc_fmi.mpc.codegen").addHandler(handler)
+        logging.getLogger("wmpc_fmi.mpc.codegen").setLevel(logging.INFO)
+        os.environ[B.CACHE_ENV] = str(tmp_path)
         lib = build(OcpSpec())
         with RtiController(OcpSpec(), library=lib):
             pass
-        out.put((str(lib), any(built)))
-    except Exception as exc:  # noqa: BLE001 - reported to the test
-        out.put(f"error: {exc!r}")
+        return str(lib), any(built)
 
-
-def test_concurrent_first_builds_of_the_rti_solver_agree(tmp_path):
-    """Four processes build the same solver on a fresh cache at once: one compiles, all load the same library."""
-    import multiprocessing as mp
-
-    ctx = mp.get_context("fork")
-    barrier, out = ctx.Barrier(4), ctx.Queue()
-    procs = [ctx.Process(target=_build_in, args=(str(tmp_path), barrier, out)) for _ in range(4)]
-    for p in procs:
-        p.start()
-    got = [out.get(timeout=600) for _ in procs]
-    for p in procs:
-        p.join(timeout=60)
+    got = _run_at_once(build_one, 4, timeout=600)
     libs = {g[0] for g in got}
     assert len(libs) == 1 and Path(libs.pop()).is_file(), got
     assert sum(g[1] for g in got) == 1, got  # one compiled
