@@ -239,13 +239,20 @@ def main(argv=None) -> int:
         ap.add_argument("--out", type=Path, default=None,
                         help="JSON file (default docs/bench/mobo_proposal_cost.json)")
         a = ap.parse_args(argv[1:])
+        from dataclasses import fields
+
         import yaml
 
+        from .optimizer import OptimizerSettings
+
+        valid = sorted(f.name for f in fields(OptimizerSettings))
         alt = {}
         for item in a.alt:
             key, sep, value = item.partition("=")
             if not sep:
                 ap.error(f"--alt {item!r}: expected KEY=VALUE")
+            if key.strip() not in valid:
+                ap.error(f"--alt {item!r}: unknown optimizer setting {key.strip()!r}; valid: {', '.join(valid)}")
             alt[key.strip()] = yaml.safe_load(value)
         res = proposal_cost(a.run, a.config, a.trials, a.rounds, alt or None)
         path = a.out or Path("docs/bench/mobo_proposal_cost.json")
