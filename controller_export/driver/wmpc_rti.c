@@ -933,7 +933,8 @@ static void command_from_plan(const wmpc_ctx *c, double a0, double cmd[2]) {
 
 /* the safe stop: braking at the jerk limit to WMPC_A_SAFE_STOP; steering for the reference where the pose is
  * known, else along the last converged plan's path by the distance dead-reckoned since it was made (at the
- * car's lower speed), then held */
+ * car's lower speed), then along the stored reference's curvature by distance (held where the plan's end is
+ * not found on the reference) */
 static void safe_stop_command(wmpc_ctx *c, const double *x0, int window_ok, double a0, double cmd[2]) {
     double a = fmax(a0 + WMPC_JERK_MIN * WMPC_SIM_DT, WMPC_A_SAFE_STOP);
     cmd[0] = fmin(a, fmax(a0, WMPC_A_SAFE_STOP));
