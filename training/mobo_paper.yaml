@@ -23,6 +23,11 @@ budget:
   n_iterations: 400
   batch_size: 5
 strategy: mobo
+# batch b+1 is proposed in a thread while batch b is evaluated, and the evaluation processes run at niceness
+# +10 so that the proposal gets a core when they contend (docs/mobo.md, "The optimiser's share"). The run's
+# first 1180 trials were evaluated one batch after the other (pipeline: false, worker_nice: 0).
+pipeline: true
+worker_nice: 10
 optimizer:
   # The paper's R0 = [0.5, 0.75], R1 = [0.4, 0.9] with J0 scaled to this loop: for the authors' 26 catalog
   # sets, this evaluation's J0 is 1.98x (curve) and 2.37x (straight) what the authors' MOBO log records for

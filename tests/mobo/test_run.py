@@ -191,3 +191,40 @@ def test_pipelined_run_resumes_to_the_same_proposals(tmp_path):
         from wmpc_fmi.mobo.config import config_from_dict
 
         config_from_dict({"tracks": ["oval"], "pipeline": "yes"})
+
+
+def test_worker_nice_lowers_the_evaluation_processes_priority():
+    """`worker_nice` is added to each pool worker's niceness (the optimiser's thread keeps its own), and a value
+    outside 0..19 is refused by name."""
+    from wmpc_fmi.mobo.config import config_from_dict
+    from wmpc_fmi.mobo.executor import make_executor
+
+    own = os.nice(0)
+    add = min(3, 19 - own)
+    if add < 1:
+        pytest.skip(f"this process already runs at niceness {own}")
+    cfg = load_config(QUICK)
+    ex = make_executor("local", cfg.evaluation, cfg.track_options, workers=2, nice=add)
+    try:
+        assert {ex._pool.submit(os.nice, 0).result() for _ in range(4)} == {own + add}
+    finally:
+        ex.close()
+    assert os.nice(0) == own
+    assert config_from_dict({"tracks": ["oval"], "worker_nice": 10}).worker_nice == 10
+    for bad in (-1, 20, "low", True):
+        with pytest.raises(ConfigError, match=r"worker_nice=.*0\.\.19"):
+            config_from_dict({"tracks": ["oval"], "worker_nice": bad})
+
+
+def test_bench_leg_config_overrides_and_checks():
+    """A pipeline-bench leg changes top-level keys and optimizer.<key> entries and is checked as a config."""
+    from wmpc_fmi.mobo.bench import leg_config
+
+    base = load_config(QUICK)
+    cfg = leg_config(base, {"pipeline": True, "worker_nice": 5, "optimizer.acq_maxiter": 7})
+    assert cfg.pipeline and cfg.worker_nice == 5 and cfg.optimizer.acq_maxiter == 7
+    assert cfg.optimizer.num_restarts == base.optimizer.num_restarts and not base.pipeline
+    with pytest.raises(ConfigError, match="optimizer.acq_maxiterr"):
+        leg_config(base, {"optimizer.acq_maxiterr": 7})
+    with pytest.raises(ConfigError, match="pipeline="):
+        leg_config(base, {"pipeline": "on"})

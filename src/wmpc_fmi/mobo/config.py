@@ -14,6 +14,8 @@ Schema (every key optional except ``tracks``; unknown keys are errors)::
     strategy: mobo              # or sobol (random-search baseline of the same budget)
     optimizer: {ref_point: {curve: [0.5, 0.75], straight: [0.4, 0.9]}, k: 1.0, epsilon: 0.8, ...}
     workers: null               # default: CPU cores
+    pipeline: false             # propose batch b+1 while batch b is evaluated
+    worker_nice: 0              # niceness added to the evaluation processes (0-19)
     smoke: {budget: {...}, evaluation: {...}}   # merged over the above when SMOKE_TEST=1
 
 The paper's BO settings are in ``../shared/data/reference/bo_config.yaml`` (reference points written there
@@ -89,6 +91,10 @@ class MoboConfig:
         pipeline: propose batch b+1 while batch b is evaluated (from the trials of batches up to b-1, with
             batch b's points pending), so that the evaluations do not wait for the optimiser; ``False``: one
             after the other (Algorithm 1 as written).
+        worker_nice: niceness added to the evaluation processes (``os.nice``; 0 to 19). Pipelined, the
+            proposal is one thread that shares the cores with the workers; a lower worker priority lets it
+            run at a full core's speed while they take the rest, and the evaluations then wait less for it.
+            It matters only while the cores are contended: idle cycles still go to the workers.
         source: the file it was read from.
         raw: the configuration as a plain dict (after the smoke merge), copied into the run folder.
     """
@@ -103,6 +109,7 @@ class MoboConfig:
     optimizer: OptimizerSettings = field(default_factory=OptimizerSettings)
     workers: int | None = None
     pipeline: bool = False
+    worker_nice: int = 0
     source: str = ""
     raw: dict = field(default_factory=dict, repr=False)
 
@@ -114,10 +121,13 @@ class MoboConfig:
         object.__setattr__(self, "bounds", b)
         if self.workers is not None and int(self.workers) < 1:
             raise ConfigError(f"workers must be >= 1, got {self.workers}")
+        if isinstance(self.worker_nice, bool) or not isinstance(self.worker_nice, int) \
+                or not 0 <= self.worker_nice <= 19:
+            raise ConfigError(f"worker_nice={self.worker_nice!r} must be an integer in 0..19")
 
 
 _TOP_KEYS = {"name", "seed", "tracks", "track_options", "bounds", "evaluation", "budget", "strategy", "optimizer",
-             "workers", "pipeline", "smoke"}
+             "workers", "pipeline", "worker_nice", "smoke"}
 _TRACK_OPTION_KEYS = {"usage_lat", "usage_lon", "regenerate_speed"}
 
 
@@ -273,10 +283,14 @@ def config_from_dict(raw: dict, *, where: str = "config", smoke: bool | None = N
     pipeline = merged.get("pipeline", False)
     if not isinstance(pipeline, bool):
         raise ConfigError(f"{where}: pipeline={pipeline!r} must be true or false")
+    worker_nice = merged.get("worker_nice", 0)
+    if isinstance(worker_nice, bool) or not isinstance(worker_nice, int) or not 0 <= worker_nice <= 19:
+        raise ConfigError(f"{where}: worker_nice={worker_nice!r} must be an integer in 0..19")
     name = str(merged.get("name", Path(where).stem if where != "config" else "mobo"))
     return MoboConfig(name=name, seed=seed, evaluation=ev, track_options=dict(topt),
                       bounds=_bounds(merged.get("bounds"), where), budget=budget, strategy=strategy, optimizer=opt,
-                      workers=workers, pipeline=pipeline, source=where, raw={**merged, "smoke_test": bool(smoke)})
+                      workers=workers, pipeline=pipeline, worker_nice=worker_nice,
+                      source=where, raw={**merged, "smoke_test": bool(smoke)})
 
 
 def with_strategy(cfg: MoboConfig, strategy: str) -> MoboConfig:

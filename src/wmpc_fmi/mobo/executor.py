@@ -45,9 +45,12 @@ def load_refs(settings: EvalSettings, track_options: dict):
 _EVALUATOR = None
 
 
-def _init_worker(settings: EvalSettings, track_options: dict, threads: int) -> None:
+def _init_worker(settings: EvalSettings, track_options: dict, threads: int, nice: int = 0) -> None:
     global _EVALUATOR
     import torch
+
+    if nice:
+        os.nice(int(nice))
 
     torch.set_num_threads(max(1, int(threads)))
     from .evaluate import SegmentEvaluator
@@ -66,9 +69,12 @@ class LocalExecutor:
         settings: evaluation settings.
         track_options: keyword arguments of :func:`wmpc_fmi.track.load_track`.
         workers: processes (default: CPU cores).
+        nice: niceness added to the worker processes (``MoboConfig.worker_nice``); not applied with
+            ``workers=1``, where θ is evaluated in this process beside the optimiser.
     """
 
-    def __init__(self, settings: EvalSettings, track_options: dict, workers: int | None = None, **_):
+    def __init__(self, settings: EvalSettings, track_options: dict, workers: int | None = None, nice: int = 0,
+                 **_):
         self.workers = int(workers or os.cpu_count() or 1)
         self.settings, self.track_options = settings, dict(track_options)
         self._pool = None
@@ -79,7 +85,7 @@ class LocalExecutor:
             self._inline = SegmentEvaluator(settings, load_refs(settings, track_options))
         else:
             self._pool = ProcessPoolExecutor(self.workers, initializer=_init_worker,
-                                             initargs=(settings, self.track_options, 1))
+                                             initargs=(settings, self.track_options, 1, int(nice)))
 
     def map_unordered(self, items: list[tuple[int, np.ndarray]]) -> Iterator[tuple[int, dict]]:
         """Evaluate ``(key, θ)`` items; yield ``(key, record)`` as each finishes."""
@@ -123,7 +129,7 @@ class RayExecutor:
     """
 
     def __init__(self, settings: EvalSettings, track_options: dict, workers: int | None = None,
-                 address: str | None = None, **_):
+                 address: str | None = None, nice: int = 0, **_):
         try:
             import ray
         except ImportError as exc:
@@ -144,13 +150,13 @@ class RayExecutor:
 
         @ray.remote(num_cpus=1)
         class _Worker:
-            def __init__(self, settings, track_options):
-                _init_worker(settings, track_options, 1)
+            def __init__(self, settings, track_options, nice):
+                _init_worker(settings, track_options, 1, nice)
 
             def evaluate(self, key, theta):
                 return _evaluate_in_worker(key, theta)
 
-        self._actors = [_Worker.remote(settings, dict(track_options)) for _ in range(n)]
+        self._actors = [_Worker.remote(settings, dict(track_options), int(nice)) for _ in range(n)]
         self.workers = n
 
     def map_unordered(self, items: list[tuple[int, np.ndarray]]) -> Iterator[tuple[int, dict]]:
@@ -179,7 +185,7 @@ class RayExecutor:
 
 
 def make_executor(name: str, settings: EvalSettings, track_options: dict, *, workers: int | None = None,
-                  address: str | None = None):
+                  address: str | None = None, nice: int = 0):
     """Build the executor ``name`` (see :data:`EXECUTORS`).
 
     Raises:
@@ -188,4 +194,5 @@ def make_executor(name: str, settings: EvalSettings, track_options: dict, *, wor
     if name not in EXECUTORS:
         raise ConfigError(f"executor {name!r} unknown; valid: {sorted(EXECUTORS)}")
     module, cls = EXECUTORS[name]
-    return getattr(importlib.import_module(module), cls)(settings, track_options, workers=workers, address=address)
+    return getattr(importlib.import_module(module), cls)(settings, track_options, workers=workers, address=address,
+                                                                      nice=nice)

@@ -414,7 +414,7 @@ def run_mobo(cfg: MoboConfig, run_dir: str | Path, *, resume: bool = False, work
             # 2. evaluate the members that have no trial yet, appending each as it finishes
             if ex is None:
                 ex = make_executor(executor, cfg.evaluation, cfg.track_options, workers=workers or cfg.workers,
-                                   address=address)
+                                   address=address, nice=cfg.worker_nice)
             Xb = np.asarray(prop["x"], float)
             todo = [(i, unnormalize(Xb[j], cfg.bounds)) for j, i in enumerate(ids) if i not in trials]
             slot = {i: j for j, i in enumerate(ids)}
