@@ -228,3 +228,18 @@ def test_bench_leg_config_overrides_and_checks():
         leg_config(base, {"optimizer.acq_maxiterr": 7})
     with pytest.raises(ConfigError, match="pipeline="):
         leg_config(base, {"pipeline": "on"})
+
+
+def test_resume_with_other_run_settings_but_not_another_problem(tmp_path):
+    """`pipeline`, `worker_nice` and `workers` say how the loop runs: a run resumes under other values of them,
+    but not under a changed optimisation setting."""
+    import dataclasses
+
+    cfg = load_config(QUICK)
+    run_mobo(cfg, tmp_path, workers=1, progress=False, stop_after=2)
+    piped = dataclasses.replace(cfg, pipeline=True, worker_nice=4,
+                                raw={**cfg.raw, "pipeline": True, "worker_nice": 4, "workers": 1})
+    run_mobo(piped, tmp_path, resume=True, workers=1, progress=False, stop_after=1)
+    other = dataclasses.replace(cfg, raw={**cfg.raw, "optimizer": {**cfg.raw.get("optimizer", {}), "k": 2.0}})
+    with pytest.raises(ConfigError, match="different configuration"):
+        run_mobo(other, tmp_path, resume=True, workers=1, progress=False)

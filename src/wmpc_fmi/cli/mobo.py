@@ -82,7 +82,8 @@ def register(subparsers) -> None:
                      help="override the config's strategy (sobol: the random-search baseline of the same budget, "
                           "run name <name>_sobol)")
     run.add_argument("--pipeline", action="store_true",
-                     help="propose batch b+1 while batch b is evaluated (the config's 'pipeline', default off)")
+                     help="propose batch b+1 while batch b is evaluated (or 'pipeline: true' in the config, as "
+                          "training/mobo_paper.yaml has; a run resumes with or without it)")
     run.add_argument("--no-progress", action="store_true", help="no progress bar")
     run.set_defaults(func=_run)
     plot = sub.add_parser("plot", help="figures of a run: both fronts and the hypervolume history")

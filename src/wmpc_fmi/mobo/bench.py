@@ -360,7 +360,7 @@ def main(argv=None) -> int:
     ap.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="evaluation workers of the projection")
     ap.add_argument("--run", type=Path, default=Path("runs/mobo_paper"),
                     help="the paper config's run, whose trials ground the projection where it is there")
-    ap.add_argument("--run-sample", type=int, default=10, help="θ of the run evaluated again for the cost per θ")
+    ap.add_argument("--run-sample", type=int, default=40, help="θ of the run evaluated again for the cost per θ")
     ap.add_argument("--pipeline-batches", type=int, default=8,
                     help="batches of each measured continuation of the run (0: skip)")
     args = ap.parse_args(argv)
@@ -393,10 +393,12 @@ def main(argv=None) -> int:
     res["optimizer"] = {"believer": {str(n): optimiser_cost(n, settings=paper_cfg.optimizer) for n in args.sizes},
                         "settings": {k: (v.value if hasattr(v, "value") else v)
                                      for k, v in paper_cfg.optimizer.__dict__.items()}}
-    if trials:  # on the run's own data (its first n trials), the curve group
+    if trials:  # on the run's own data (its first n trials, where the proposal is EHVI's), the curve group
         res["optimizer"]["believer_run"] = {}
         for n in [n for n in args.sizes if n <= len(trials)]:
             X, J, feas = data_arrays(trials[:n])
+            if int(np.sum(feas & ~np.isnan(J["curve"]).any(-1))) < paper_cfg.optimizer.min_feasible:
+                continue  # too few feasible trials: the proposal would be Sobol points
             res["optimizer"]["believer_run"][str(n)] = optimiser_cost(n, settings=paper_cfg.optimizer,
                                                                       data=(X, J["curve"], feas))
     if 1000 in args.sizes:  # the same without the training-set cap, for the record of what the cap buys

@@ -235,10 +235,24 @@ class _StopAfter(Exception):
     """Raised by the test hook ``stop_after`` to imitate a run killed mid-batch."""
 
 
+#: keys of a configuration that say how the loop runs, not what it optimises: a run may be resumed with others
+RUN_ONLY_KEYS = ("pipeline", "worker_nice", "workers")
+
+
 def _config_text(cfg: MoboConfig) -> str:
     import yaml
 
     return yaml.safe_dump(cfg.raw, sort_keys=True)
+
+
+def _same_problem(text_a: str, text_b: str) -> bool:
+    """Whether two stored configurations describe the same optimisation (:data:`RUN_ONLY_KEYS` aside)."""
+    import yaml
+
+    def problem(text: str) -> dict:
+        return {k: v for k, v in (yaml.safe_load(text) or {}).items() if k not in RUN_ONLY_KEYS}
+
+    return problem(text_a) == problem(text_b)
 
 
 def _save_state(opt, path: Path, b: int) -> None:
@@ -302,7 +316,7 @@ def run_mobo(cfg: MoboConfig, run_dir: str | Path, *, resume: bool = False, work
     if cfg_path.exists() and (trials_path.exists() or props_path.exists()):
         if not resume:
             raise ConfigError(f"{run_dir}: holds a run already; pass --resume to continue it or choose another --out")
-        if cfg_path.read_text() != text:
+        if not _same_problem(cfg_path.read_text(), text):
             raise ConfigError(f"{run_dir}: was started with a different configuration ({cfg_path}); "
                               f"resume it with that configuration or choose another --out")
     cfg_path.write_text(text)
