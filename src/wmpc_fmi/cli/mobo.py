@@ -1,4 +1,5 @@
-"""``wmpc mobo``: run (or resume) a constrained multi-objective Bayesian optimisation of θ, plot a run."""
+"""``wmpc mobo``: run (or resume) a constrained multi-objective Bayesian optimisation of θ, plot a run, compare
+it with a baseline, check it against today's evaluation."""
 
 from __future__ import annotations
 
@@ -66,6 +67,33 @@ def _versus(args: argparse.Namespace) -> int:
     return 0
 
 
+def _recheck(args: argparse.Namespace) -> int:
+    require_extra("mobo", "wmpc mobo recheck")
+    import json
+
+    from ..mobo.config import load_config
+    from ..mobo.recheck import recheck
+
+    res = recheck(args.run, load_config(args.config, smoke=False), n=args.n, feasible_only=not args.all,
+                  tolerance=args.tolerance)
+    for r in res["rows"]:
+        print(f"trial {r['trial']:5d}: " + "; ".join(
+            f"{g} J recorded ({r['recorded'][g][0]:.4f}, {r['recorded'][g][1]:.4f}) now "
+            f"({r['now'][g][0]:.4f}, {r['now'][g][1]:.4f})" for g in r["recorded"])
+            + ("" if r["feasible_recorded"] == r["feasible_now"] else
+               f"; label {r['feasible_recorded']} -> {r['feasible_now']}"))
+    print("median relative change: " + ", ".join(
+        f"{g} J0 {d['J0']:+.1%} J1 {d['J1']:+.1%}" for g, d in res["drift"].items())
+        + f"; labels changed: {res['labels_changed']} of {res['n']}")
+    print("consistent with today's evaluation" if res["consistent"] else
+          f"NOT consistent with today's evaluation (tolerance {args.tolerance:.0%}): a resumed run would mix two")
+    if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(json.dumps(res, indent=1))
+        print(f"wrote {args.json}")
+    return 0 if res["consistent"] else 1
+
+
 def register(subparsers) -> None:
     """Add the ``mobo`` command and its sub-commands to the ``wmpc`` parser."""
     p = subparsers.add_parser("mobo", help="constrained multi-objective Bayesian optimisation of the NMPC weights",
@@ -105,3 +133,13 @@ def register(subparsers) -> None:
                          "the θ both runs evaluated)")
     vs.add_argument("--json", help="also write the table as JSON")
     vs.set_defaults(func=_versus)
+    rc = sub.add_parser("recheck", help="evaluate a sample of a run's θ again: does the run hold under today's "
+                                        "evaluation? (exit 1 if not)")
+    rc.add_argument("run", help="run folder")
+    rc.add_argument("--config", required=True, help="the run's configuration (its evaluation is used)")
+    rc.add_argument("-n", type=int, default=10, help="θ to evaluate, evenly spread over the run (default 10)")
+    rc.add_argument("--all", action="store_true", help="draw from all trials, not only the feasible ones")
+    rc.add_argument("--tolerance", type=float, default=0.01,
+                    help="relative change of J counted as drift (default 0.01)")
+    rc.add_argument("--json", help="also write the comparison as JSON")
+    rc.set_defaults(func=_recheck)
