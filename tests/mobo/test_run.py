@@ -243,3 +243,20 @@ def test_resume_with_other_run_settings_but_not_another_problem(tmp_path):
     other = dataclasses.replace(cfg, raw={**cfg.raw, "optimizer": {**cfg.raw.get("optimizer", {}), "k": 2.0}})
     with pytest.raises(ConfigError, match="different configuration"):
         run_mobo(other, tmp_path, resume=True, workers=1, progress=False)
+
+
+def test_summary_shares_cover_the_recorded_proposals_only(tmp_path):
+    """A run resumed from a committed trial file has no proposals of its earlier batches: the optimiser's share
+    is taken over the span its recorded proposals cover, not over the whole run's wall time."""
+    from wmpc_fmi.mobo.run import _summarise
+
+    cfg = load_config(QUICK)
+    old = [{"trial": i, "x": [0.5] * 7, "feasible": False, "J": {"curve": [1.0, 1.0], "straight": [1.0, 1.0]},
+            "t_run": 10.0 * (i + 1), "eval_s": 1.0} for i in range(100)]  # 1000 s, no proposals kept
+    new = [{**old[0], "trial": 100 + i, "t_run": 1000.0 + 10.0 * (i + 1)} for i in range(10)]  # 100 s more
+    props = [{"batch": 50 + b, "method": "ehvi", "t_run": 1000.0 + 20.0 * b + 2.0,
+              "timing": {"propose": 4.0, "wait": 2.0}} for b in range(5)]  # the first waited from 1000 s
+    res = _summarise(cfg, tmp_path, old + new, props)
+    assert res.timing["proposals_span"] == pytest.approx(100.0)
+    assert res.timing["optimizer_share_of_wall"] == pytest.approx(10.0 / 100.0)
+    assert res.timing["optimizer_compute_share_of_wall"] == pytest.approx(20.0 / 100.0)

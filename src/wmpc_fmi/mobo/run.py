@@ -475,8 +475,14 @@ def _summarise(cfg: MoboConfig, run_dir: Path, trials: list[dict], proposals: li
     # the run is not pipelined; older runs have no "wait" and were not pipelined)
     timing["wait"] = sum(float(p.get("timing", {}).get("wait", p.get("timing", {}).get("propose", 0.0)))
                          for p in proposals)
-    timing["optimizer_share_of_wall"] = timing["wait"] / wall if wall > 0 else float("nan")
-    timing["optimizer_compute_share_of_wall"] = timing["propose"] / wall if wall > 0 else float("nan")
+    # the shares are over the span the recorded proposals cover: a folder resumed from a committed trial file
+    # has no proposals of its earlier batches, whose waits are unknown
+    starts = [float(p["t_run"]) - float(p.get("timing", {}).get("wait", p.get("timing", {}).get("propose", 0.0)))
+              for p in proposals if "t_run" in p]
+    span = wall - max(0.0, min(starts)) if starts else wall
+    timing["proposals_span"] = span
+    timing["optimizer_share_of_wall"] = timing["wait"] / span if span > 0 else float("nan")
+    timing["optimizer_compute_share_of_wall"] = timing["propose"] / span if span > 0 else float("nan")
     hv = hypervolumes(trials, cfg.optimizer.ref_point)
     summary = {"name": cfg.name, "strategy": cfg.strategy.value, "n_trials": len(trials),
                "n_planned": cfg.budget.total, "complete": len(trials) >= cfg.budget.total,
