@@ -45,6 +45,8 @@ def register(sub) -> None:
                    help="in-process plant or the project's plant FMU stepped by fmpy")
     p.add_argument("--plant-fmu", help="your own FMI 2.0 co-simulation plant FMU (needs --plant-map)")
     p.add_argument("--plant-map", help="YAML mapping your FMU's variables to the controller's signals")
+    p.add_argument("--perturb", metavar="FILE",
+                   help="plant perturbation file (friction, mass, actuator delay/lag, sensor noise; docs/envelope.md)")
     p.add_argument("--usage-lat", type=float, default=None,
                    help="lateral g-g-v usage of computed speed profiles, (0, 1] (default: what --catalog was "
                         "certified with, else 0.9 under the paper loop - its lag needs the authors' margin below "
@@ -106,12 +108,16 @@ def _theta(args):
 
 
 def run(args) -> int:
-    from ..sim import make_plant, run_lap
+    from ..sim import run_lap
     from ..sim.metrics import describe_where, lap_findings
+    from ..sim.perturb import perturbed_plant
     from ..sim.plot import plot_lap
     from ..track import load_track
 
     _check_args(args)
+    from ..sim.perturb import load_perturbation
+
+    perturbation = load_perturbation(args.perturb) if getattr(args, "perturb", None) else None
     theta, origin, track_opts = _theta(args)
     if args.profile is None:
         args.profile = "paper"
@@ -131,11 +137,13 @@ def run(args) -> int:
     if args.plant_fmu or args.plant_map:
         if not (args.plant_fmu and args.plant_map):
             raise ConfigError("--plant-fmu and --plant-map go together")
-        plant = make_plant("fmu", fmu_path=args.plant_fmu, mapping=args.plant_map)
+        plant = perturbed_plant(perturbation, "fmu", fmu_path=args.plant_fmu, mapping=args.plant_map)
         plant_name = f"fmu:{args.plant_fmu}"
     else:
-        plant = make_plant(args.plant)
+        plant = perturbed_plant(perturbation, args.plant)
         plant_name = args.plant
+    if perturbation is not None:
+        plant_name += f" perturbed ({perturbation.describe()})"
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()

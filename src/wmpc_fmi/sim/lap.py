@@ -38,7 +38,11 @@ class StopRule:
 @dataclass
 class LapLog:
     """Per-step arrays of a run (``n`` steps). States ``x`` are the plant's before each step, ``x_seen`` the
-    NMPC states the controller was given (the estimate under a profile with state estimation)."""
+    NMPC states the controller was given (the estimate under a profile with state estimation). ``cmd`` is what the
+    controller commanded, ``u_applied`` what the plant got (after a perturbation's actuator delay and lag; else
+    the command), ``derived`` the plant's derived signals after each step (:data:`~wmpc_fmi.vehicle.DERIVED_NAMES`:
+    speed, lateral acceleration from the tyre forces, slip angles, lateral tyre forces; NaN where the plant gives
+    none), ``mu_scale`` the plant's friction factor (the smaller axle's)."""
 
     t: np.ndarray
     x: np.ndarray  # (n, 7)
@@ -54,6 +58,9 @@ class LapLog:
     status: np.ndarray
     group: np.ndarray
     stopped_early: bool = False
+    u_applied: np.ndarray | None = None  # (n, 2)
+    derived: np.ndarray | None = None  # (n, 6)
+    mu_scale: float = 1.0
     distance: float = 0.0
     wall_s: float = 0.0
     meta: dict = field(default_factory=dict)
@@ -119,6 +126,7 @@ class LoopSnapshot:
     estimator: object
     c: bytes | None
     counts: tuple
+    perturb: object = None
 
 
 class ClosedLoop:
@@ -155,6 +163,9 @@ class ClosedLoop:
         self.a = 0.0
         self.t = 0.0
         self._vehicle = getattr(plant, "vehicle", None) or controller.spec.vehicle
+        from .perturb import PerturbedPlant
+
+        self._perturbed = plant if isinstance(plant, PerturbedPlant) else None
         self._estimator = self.profile.estimator()
         self._xc = None  # the state the controller sees next (estimator output)
         from . import cloop
@@ -192,7 +203,10 @@ class ClosedLoop:
             x8 = x0 if x0.shape == (8,) else np.append(x0, 0.0)
         if cold_plan is None:
             cold_plan = "reference" if x0 is None and (start or self.profile.start) == "consistent" else "measured"
-        self.plant.reset(x8[:7])
+        if self._perturbed is not None:
+            self.plant.reset(x8[:7], a0=float(x8[7]))
+        else:
+            self.plant.reset(x8[:7])
         self.controller.reset(cold_plan=cold_plan, warm_up_iterations=warm_up_iterations)
         self.a = float(x8[7])
         self.t = 0.0
@@ -209,9 +223,10 @@ class ClosedLoop:
             ConfigError: the controller or the plant cannot be snapshot (an :class:`RtiController` and a
                 :class:`~wmpc_fmi.sim.plant.CasadiPlant` can; an FMU's state is not copied here).
         """
+        from .cloop import _inner
         from .plant import CasadiPlant
 
-        if not hasattr(self.controller, "snapshot") or not isinstance(self.plant, CasadiPlant):
+        if not hasattr(self.controller, "snapshot") or not isinstance(_inner(self.plant), CasadiPlant):
             raise ConfigError(f"ClosedLoop.snapshot: needs an RtiController and a CasadiPlant, not "
                               f"{type(self.controller).__name__} and {type(self.plant).__name__}")
         import copy
@@ -219,7 +234,15 @@ class ClosedLoop:
         return LoopSnapshot(self.controller.snapshot(), self.plant.x.copy(), self.a, self.t,
                             copy.deepcopy(self._xc), copy.deepcopy(self._estimator),
                             self._c.snapshot() if self._c is not None else None,
-                            (self.controller.n_steps, self.controller.n_failed))
+                            (self.controller.n_steps, self.controller.n_failed), self._perturb_state())
+
+    def _perturb_state(self):
+        p = self._perturbed
+        if p is None:
+            return None
+        import copy
+
+        return (copy.deepcopy(p.actuator), copy.deepcopy(p.noise), p.applied.copy())
 
     def restore(self, snap: LoopSnapshot) -> None:
         """Return to the state of :meth:`snapshot` (of this loop; a snapshot of another raises SolverError)."""
@@ -232,6 +255,11 @@ class ClosedLoop:
         if self._c is not None:
             self._c.restore(snap.c)
         self.controller.n_steps, self.controller.n_failed = snap.counts
+        if self._perturbed is not None and snap.perturb is not None:
+            act, noise, applied = copy.deepcopy(snap.perturb)
+            self._perturbed.actuator, self._perturbed.noise, self._perturbed.applied = act, noise, applied
+            if self._c is not None:
+                self._c._noise = noise
 
     def run(self, n_steps: int, stop: StopRule | None = None, theta=None) -> LapLog:
         """Advance ``n_steps`` simulation steps (optionally with a new weight set first)."""
@@ -242,24 +270,28 @@ class ClosedLoop:
         lim_gg = self.profile.gg_limit(stop.max_gg_ratio) if stop else None
         t0 = time.perf_counter()
         if self._c is not None:
-            k, X, XS, U, rec, status, stopped, _ = self._c.run(n, lim_lat, lim_gg)
+            k, X, XS, U, UA, D, rec, status, stopped, _ = self._c.run(n, lim_lat, lim_gg)
             self.plant.x = self._c.x
             self.a = self._c.a
             self.controller.n_steps += k
             self.controller.n_failed += int(np.sum(status > 1))
         else:
-            X, XS, U, rec, status, stopped = self._run_python(n, lim_lat, lim_gg)
+            X, XS, U, UA, D, rec, status, stopped = self._run_python(n, lim_lat, lim_gg)
         wall = time.perf_counter() - t0
         t = self.t + SIM_DT * np.arange(len(X))
         self.t += SIM_DT * len(X)
+        p = self._perturbed
         return lap_log(self.ref, t, X, XS, U, rec, status.astype(np.int8), self._vehicle, self.profile,
-                       stopped=stopped, wall=wall)
+                       stopped=stopped, wall=wall, u_applied=UA, derived=D,
+                       perturbation=p.perturbation if p is not None else None)
 
     def _run_python(self, n: int, lim_lat, lim_gg):
         """The step loop in Python (any controller and plant); the C loop mirrors it operation by operation."""
         X = np.empty((n, 7))
         XS = np.empty((n, 8))
         U = np.empty((n, 2))
+        UA = np.empty((n, 2))
+        D = np.full((n, 6), np.nan)
         rec = np.empty((n, 6))  # s, lat, vel, v_ref, solve_ms, qp_iter
         status = np.empty(n, dtype=np.int8)
         x = self.plant.x if hasattr(self.plant, "x") else None
@@ -271,22 +303,28 @@ class ClosedLoop:
         nearest = self.profile.metric == "nearest"
         est = self._estimator
         ref = self.ref
+        pert = self._perturbed
+        noise = pert.noise.draw(n) if pert is not None and pert.noise is not None else None
         k = 0
         x8 = np.empty(8)
         for k in range(n):
             x8[:7] = x
             x8[7] = self.a
-            xs = x8 if est is None else self._xc
+            xs = (x8 if noise is None else x8 + noise[k]) if est is None else self._xc
             r = self.controller.step(xs)
             X[k] = x
             XS[k] = xs
             U[k] = r.cmd
-            self.a = float(r.cmd[0])
             x = self.plant.step(r.cmd)
+            UA[k] = pert.applied if pert is not None else r.cmd
+            self.a = float(UA[k, 0])
+            d = getattr(self.plant, "derived", None)
+            if d is not None:
+                D[k] = d
             if est is not None:
                 x8[:7] = x
                 x8[7] = self.a
-                self._xc = est.update(x8)
+                self._xc = est.update(x8 if noise is None else x8 + noise[k])
             if nearest:
                 lat, vel = nearest_point_deviation(ref, r.near_index, x)
             else:
@@ -302,12 +340,14 @@ class ClosedLoop:
                 break
         else:
             k = n
-        return X[:k], XS[:k], U[:k], rec[:k], status[:k], stopped
+        return X[:k], XS[:k], U[:k], UA[:k], D[:k], rec[:k], status[:k], stopped
 
 
-def lap_log(ref, t, X, XS, U, rec, status, vehicle, profile: LoopProfile, *, stopped: bool, wall: float) -> LapLog:
+def lap_log(ref, t, X, XS, U, rec, status, vehicle, profile: LoopProfile, *, stopped: bool, wall: float,
+            u_applied=None, derived=None, perturbation=None) -> LapLog:
     """A :class:`LapLog` from per-step arrays (``rec`` columns: s, lateral, velocity deviation, v_ref, solve_ms,
-    qp_iter), with the g-g ratio (the profile's braking limit), segment group and distance derived."""
+    qp_iter), with the g-g ratio (the profile's braking limit), segment group and distance derived.
+    ``perturbation`` (a :class:`~wmpc_fmi.sim.perturb.Perturbation`) goes into the log's ``meta``."""
     k = len(t)
     gg = gg_ratio(vehicle, X[:, 3], X[:, 5], U[:, 0], profile.brake_limit) if k else np.zeros(0)
     idx = np.clip(np.searchsorted(ref.s, rec[:, 0], side="right") - 1, 0, ref.n_points - 1)
@@ -315,7 +355,11 @@ def lap_log(ref, t, X, XS, U, rec, status, vehicle, profile: LoopProfile, *, sto
     return LapLog(t=t, x=X, x_seen=XS, cmd=U, s=rec[:, 0], lat_dev=rec[:, 1], vel_dev=rec[:, 2], v_ref=rec[:, 3],
                   gg_ratio=np.asarray(gg, float), solve_ms=rec[:, 4], qp_iter=rec[:, 5].astype(int), status=status,
                   group=ref.group[idx], stopped_early=stopped, distance=dist, wall_s=wall,
-                  meta={"profile": profile.name, "profile_conditions": profile.to_dict()})
+                  u_applied=U.copy() if u_applied is None else u_applied,
+                  derived=np.full((k, 6), np.nan) if derived is None else derived,
+                  mu_scale=perturbation.mu_scale if perturbation is not None else 1.0,
+                  meta={"profile": profile.name, "profile_conditions": profile.to_dict(),
+                        **({"perturbation": perturbation.to_dict()} if perturbation is not None else {})})
 
 
 def nearest_point_deviation(ref, index: int, x) -> tuple[float, float]:

@@ -18,6 +18,35 @@ void wmpc_loop_reset(wmpc_loop_state *st, const double x8[WMPC_NX]) {
     st->a = x8[7];
     memcpy(st->xc, x8, WMPC_NX * sizeof(double));
     st->n_samples = 0;
+    for (int i = 0; i < WMPC_DELAY_CAP; i++) {
+        st->act_buf[2 * i] = x8[7];
+        st->act_buf[2 * i + 1] = 0.0;
+    }
+    st->act_head = 0;
+    st->act_y[0] = x8[7];
+    st->act_y[1] = 0.0;
+}
+
+/* push cmd; out = what the plant gets now (the same operations as wmpc_fmi.sim.perturb.Actuator.apply) */
+static void actuate(const wmpc_loop_options *opt, wmpc_loop_state *st, const double cmd[2], double out[2]) {
+    st->act_buf[2 * st->act_head] = cmd[0];
+    st->act_buf[2 * st->act_head + 1] = cmd[1];
+    st->act_head = (st->act_head + 1) % WMPC_DELAY_CAP;
+    for (int j = 0; j < 2; j++) {
+        int n = opt->act_steps[j];
+        double f = opt->act_frac[j], u;
+        if (n == 0 && f == 0.0) {
+            u = cmd[j];
+        } else {
+            u = st->act_buf[2 * ((st->act_head - 1 - n + 2 * WMPC_DELAY_CAP) % WMPC_DELAY_CAP) + j];
+            if (f > 0.0) u = (1.0 - f) * u + f * st->act_buf[2 * ((st->act_head - 2 - n + 2 * WMPC_DELAY_CAP) % WMPC_DELAY_CAP) + j];
+        }
+        if (opt->act_alpha[j] > 0.0) {
+            st->act_y[j] = st->act_y[j] + opt->act_alpha[j] * (u - st->act_y[j]);
+            u = st->act_y[j];
+        }
+        out[j] = u;
+    }
 }
 
 /* add a sample; the estimate is each component's mean over its last min(w, n) samples, oldest first */
@@ -44,7 +73,10 @@ static double gg_ratio_after(const wmpc_loop_state *st) {
 }
 
 int wmpc_loop_run(wmpc_ctx *ctx, const wmpc_plant *plant, const wmpc_loop_options *opt, wmpc_loop_state *st,
-                  int n, double *X, double *XS, double *U, double *REC, int *STATUS, int *stopped, int *ref_end) {
+                  int n, const double *NOISE, double *X, double *XS, double *U, double *UA, double *DER, double *REC,
+                  int *STATUS, int *stopped, int *ref_end) {
+    if (opt->use_actuator && (opt->act_steps[0] < 0 || opt->act_steps[1] < 0 || opt->act_steps[0] > WMPC_DELAY_CAP - 3
+                              || opt->act_steps[1] > WMPC_DELAY_CAP - 3)) return -1;
     {
         casadi_int sz_arg, sz_res, sz_iw, sz_w;
         wmpc_gg_work(&sz_arg, &sz_res, &sz_iw, &sz_w);
@@ -52,29 +84,44 @@ int wmpc_loop_run(wmpc_ctx *ctx, const wmpc_plant *plant, const wmpc_loop_option
     }
     *stopped = 0;
     *ref_end = 0;
-    double x8[WMPC_NX], cmd[2], xn[7], derived[6];
+    double x8[WMPC_NX], xm[WMPC_NX], cmd[2], applied[2], xn[7], derived[6];
     wmpc_info info;
     int k;
     for (k = 0; k < n; k++) {
         memcpy(x8, st->x, 7 * sizeof(double));
         x8[7] = st->a;
         const double *xs = opt->use_estimator ? st->xc : x8;
+        if (!opt->use_estimator && NOISE) {
+            for (int j = 0; j < WMPC_NX; j++) xm[j] = x8[j] + NOISE[(long)k * WMPC_NX + j];
+            xs = xm;
+        }
         memcpy(XS + (long)k * WMPC_NX, xs, WMPC_NX * sizeof(double));
         int status = wmpc_step(ctx, xs, cmd, &info);
         memcpy(X + (long)k * 7, st->x, 7 * sizeof(double));
         U[2L * k] = cmd[0];
         U[2L * k + 1] = cmd[1];
-        st->a = cmd[0];
+        if (opt->use_actuator) {
+            actuate(opt, st, cmd, applied);
+        } else {
+            applied[0] = cmd[0];
+            applied[1] = cmd[1];
+        }
+        UA[2L * k] = applied[0];
+        UA[2L * k + 1] = applied[1];
+        st->a = applied[0];
         {
-            const double *arg[3] = {st->x, cmd, plant->P};
+            const double *arg[3] = {st->x, applied, plant->P};
             double *res[2] = {xn, derived};
             if (plant->step(arg, res, plant->iw, plant->w, 0)) return -1;
         }
         memcpy(st->x, xn, 7 * sizeof(double));
+        memcpy(DER + 6L * k, derived, 6 * sizeof(double));
         if (opt->use_estimator) {
             double sample[WMPC_NX];
             memcpy(sample, st->x, 7 * sizeof(double));
             sample[7] = st->a;
+            if (NOISE)
+                for (int j = 0; j < WMPC_NX; j++) sample[j] = sample[j] + NOISE[(long)k * WMPC_NX + j];
             estimate(opt, st, sample);
         }
         double lat = info.lat_dev, vel = info.vel_dev;

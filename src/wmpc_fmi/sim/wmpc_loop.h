@@ -19,7 +19,8 @@
 extern "C" {
 #endif
 
-#define WMPC_EST_CAP 16 /* longest moving-average window */
+#define WMPC_EST_CAP 16    /* longest moving-average window */
+#define WMPC_DELAY_CAP 128 /* commands the actuator delay buffers (wmpc_fmi.sim.perturb.DELAY_CAP) */
 
 /* CasADi's generated C interface: f(arg, res, iw, w, mem) */
 typedef int (*wmpc_casadi_fn)(const double **arg, double **res, long long *iw, double *w, int mem);
@@ -40,6 +41,13 @@ typedef struct {
     /* reference points for the nearest-point metric */
     int n_ref;
     const double *ref_x, *ref_y, *ref_v;
+    /* actuators (wmpc_fmi.sim.perturb.Actuator), per command [a, delta_dot]: pure delay of act_steps whole
+     * steps and act_frac of one more (the step's mean of the two held commands), then a first-order lag
+     * y += act_alpha (u - y) (act_alpha 0: none); use_actuator 0: the plant gets the command as it is */
+    int use_actuator;
+    int act_steps[2];
+    double act_frac[2];
+    double act_alpha[2];
 } wmpc_loop_options;
 
 typedef struct {
@@ -48,18 +56,25 @@ typedef struct {
     double xc[WMPC_NX];                 /* the state the controller sees at the next step */
     double buf[WMPC_EST_CAP * WMPC_NX]; /* estimator samples (ring) */
     long n_samples;
+    double act_buf[WMPC_DELAY_CAP * 2]; /* the last commands (ring) */
+    int act_head;                       /* where the next command goes */
+    double act_y[2];                    /* lag outputs */
 } wmpc_loop_state;
 
 /* Start: plant at x8[0..6], acceleration x8[7]; the estimator forgets its samples (the first step sees
- * x8 as it is). Does not reset the controller. */
+ * x8 as it is); the actuators hold acceleration x8[7] and steering rate 0. Does not reset the controller. */
 void wmpc_loop_reset(wmpc_loop_state *st, const double x8[WMPC_NX]);
 
 /* Up to n steps. Per step k writes X[7k..] (plant state before the step), XS[8k..] (state seen by the
- * controller), U[2k..] (command), REC[6k..] (s, lateral, velocity deviation, v_ref, solve_ms, qp_iter) and
- * STATUS[k]. Stops after a step that crosses a limit (*stopped = 1) or whose window ran past the end of an
- * open reference (*ref_end = 1). Returns the number of steps done, or -1 on a plant error. */
+ * controller), U[2k..] (command), UA[2k..] (the command the plant got, after the actuators), DER[6k..] (the
+ * plant's derived signals after the step), REC[6k..] (s, lateral, velocity deviation, v_ref, solve_ms,
+ * qp_iter) and STATUS[k]. NOISE (n x 8, or NULL) is added to what the controller measures at step k (the
+ * state before the step without an estimator, else the estimator's sample after it). Stops after a step
+ * that crosses a limit (*stopped = 1) or whose window ran past the end of an open reference (*ref_end = 1).
+ * Returns the number of steps done, or -1 on a plant error. */
 int wmpc_loop_run(wmpc_ctx *ctx, const wmpc_plant *plant, const wmpc_loop_options *opt, wmpc_loop_state *st,
-                  int n, double *X, double *XS, double *U, double *REC, int *STATUS, int *stopped, int *ref_end);
+                  int n, const double *NOISE, double *X, double *XS, double *U, double *UA, double *DER, double *REC,
+                  int *STATUS, int *stopped, int *ref_end);
 
 #ifdef __cplusplus
 }

@@ -1,0 +1,112 @@
+"""Plant perturbations: the file format and its checks, and the same lap from the C and the Python loop."""
+
+import math
+
+import numpy as np
+import pytest
+
+from wmpc_fmi.errors import ConfigError
+from wmpc_fmi.mpc.ocp import THETA_EXPERT
+from wmpc_fmi.mpc.rti import RtiController
+from wmpc_fmi.sim import ClosedLoop
+from wmpc_fmi.sim.perturb import Actuator, NoiseStream, Perturbation, PerturbedPlant, load_perturbation, perturbed_plant
+from wmpc_fmi.track import load_track
+from wmpc_fmi.vehicle import load_vehicle_params
+
+FULL = {"mu_scale": 0.8, "mass_scale": 1.15, "delay_s": {"accel": 0.05, "steer": 0.07}, "lag_s": 0.1,
+        "noise": {"pos_m": 0.02, "yaw_rad": 0.0035, "vel_mps": 0.05, "yaw_rate_rps": 0.0035, "seed": 1}}
+
+
+def test_file_round_trip_and_vehicle(tmp_path):
+    f = tmp_path / "p.yaml"
+    f.write_text("mu_scale: 0.8\nmass_scale: 1.15\ndelay_s: {accel: 0.05, steer: 0.07}\nlag_s: 0.1\n"
+                 "noise: {pos_m: 0.02, yaw_rad: 0.0035, vel_mps: 0.05, yaw_rate_rps: 0.0035, seed: 1}\n")
+    p = load_perturbation(f)
+    assert p == Perturbation.from_dict(FULL)
+    assert p.delay_s == (0.05, 0.07) and p.lag_s == (0.1, 0.1) and p.mu_f_scale == p.mu_r_scale == 0.8
+    assert Perturbation.from_dict(p.to_dict()) == p and p.content_hash == Perturbation.from_dict(FULL).content_hash
+    v = load_vehicle_params()
+    w = p.vehicle(v)
+    assert w.tyre.mu_f == pytest.approx(0.8 * v.tyre.mu_f) and w.chassis.I_z == pytest.approx(1.15 * v.chassis.I_z)
+    assert Perturbation().is_nominal and not p.is_nominal
+
+
+@pytest.mark.parametrize("raw, field", [
+    ({"delay_s": -0.01}, "delay_s.accel"), ({"delay_s": {"steer": -1}}, "delay_s.steer"),
+    ({"mu_scale": 0}, "mu_f_scale"), ({"mu_r_scale": -0.5}, "mu_r_scale"), ({"mass_scale": "x"}, "mass_scale"),
+    ({"noise": {"pos_m": float("nan")}}, "noise.pos_m"), ({"noise": {"seed": -1}}, "noise.seed"),
+    ({"lag_s": float("inf")}, "lag_s.accel"), ({"delay": 0.1}, "unknown key"), ({"noise": {"pos": 1}}, "unknown key"),
+    ({"mu_scale": 0.8, "mu_f_scale": 0.9}, "mu_scale with"), ({"delay_s": 5.0}, "delay_s.accel"),
+])
+def test_bad_values_name_the_field(raw, field):
+    with pytest.raises(ConfigError, match=field.replace(".", r"\.")):
+        Perturbation.from_dict(raw, source="p.yaml")
+
+
+def test_bad_file_is_a_config_error(tmp_path):
+    with pytest.raises(ConfigError, match="cannot read"):
+        load_perturbation(tmp_path / "missing.yaml")
+    (tmp_path / "bad.yaml").write_text("delay_s: [1, 2\n")
+    with pytest.raises(ConfigError, match="bad.yaml"):
+        load_perturbation(tmp_path / "bad.yaml")
+
+
+def test_actuator_delay_and_lag():
+    a = Actuator(Perturbation(delay_s=(0.06, 0.03)))  # 3 steps; 1.5 steps
+    a.reset(0.5)
+    out = np.array([a.apply([float(k + 1), float(k + 1)]) for k in range(6)])
+    np.testing.assert_allclose(out[:, 0], [0.5, 0.5, 0.5, 1, 2, 3])
+    np.testing.assert_allclose(out[:, 1], [0, 0.5, 1.5, 2.5, 3.5, 4.5])  # step mean of the held commands
+    lag = Actuator(Perturbation(lag_s=(0.1, 0.0)))
+    lag.reset(0.0)
+    y = [lag.apply([1.0, 1.0]) for _ in range(5)]
+    assert y[-1][1] == 1.0  # no lag on steer
+    assert y[-1][0] == pytest.approx(1 - math.exp(-5 * 0.02 / 0.1))  # exact step response
+
+
+def test_noise_is_seeded_and_has_its_deviations():
+    p = Perturbation.from_dict({"noise": {"pos_m": 0.1, "yaw_rate_rps": 0.01, "seed": 3}})
+    s = NoiseStream(p.noise)
+    a = s.draw(4000)
+    s.reset()
+    np.testing.assert_array_equal(a, s.draw(4000))
+    assert np.all(a[:, [2, 3, 4, 6, 7]] == 0)
+    assert np.std(a[:, 0]) == pytest.approx(0.1, rel=0.05) and np.std(a[:, 5]) == pytest.approx(0.01, rel=0.05)
+
+
+@pytest.mark.parametrize("profile", ["paper", "ideal"])
+def test_c_loop_equals_python_loop_under_a_perturbation(profile):
+    ref = load_track("oval", usage_lat=0.9, usage_lon=0.9)
+    p = Perturbation.from_dict({**FULL, "delay_s": {"accel": 0.05, "steer": 0.07}})
+    logs = {}
+    for backend in ("python", "c"):
+        with RtiController(theta=THETA_EXPERT, profile=profile) as c:
+            plant = perturbed_plant(p)
+            assert isinstance(plant, PerturbedPlant)
+            loop = ClosedLoop(ref, c, plant, backend=backend)
+            assert loop.backend == backend
+            loop.reset(40)
+            first = loop.run(250)
+            second = loop.run(150)
+            logs[backend] = (first, second, loop.plant.x.copy(), loop.a)
+    for a, b in zip(logs["python"][:2], logs["c"][:2]):
+        for f in ("x", "x_seen", "cmd", "u_applied", "derived", "lat_dev", "vel_dev", "status"):
+            np.testing.assert_allclose(getattr(a, f), getattr(b, f), rtol=0, atol=1e-9, err_msg=f)
+    np.testing.assert_allclose(logs["python"][2], logs["c"][2], rtol=0, atol=1e-9)
+    first = logs["c"][0]
+    assert not np.allclose(first.cmd, first.u_applied)  # the actuators acted
+    assert first.meta["perturbation"]["mu_f_scale"] == 0.8 and first.mu_scale == 0.8
+
+
+def test_nominal_perturbation_is_the_plain_plant_and_the_same_lap():
+    from wmpc_fmi.sim import CasadiPlant
+
+    ref = load_track("oval", usage_lat=0.9, usage_lon=0.9)
+    assert type(perturbed_plant(None)) is CasadiPlant
+    logs = []
+    for plant in (CasadiPlant(), PerturbedPlant(Perturbation(), CasadiPlant())):
+        with RtiController(theta=THETA_EXPERT, profile="paper") as c:
+            loop = ClosedLoop(ref, c, plant)
+            loop.reset(0)
+            logs.append(loop.run(200))
+    np.testing.assert_array_equal(logs[0].x, logs[1].x)
