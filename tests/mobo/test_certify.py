@@ -145,3 +145,19 @@ def test_run_in_before_a_mid_lap_start():
     assert line[0]["run_in_from"] == 0
     with pytest.raises(ConfigError, match="--run-in"):
         CertifyOptions(tracks=("oval",), run_in_s=-1)
+
+
+def test_certify_under_a_perturbation_records_it():
+    cat = Catalog(np.stack([THETA_EXPERT]), 0, ("expert",))
+    pert = {"mu_scale": 0.3, "delay_s": 0.1}
+    topt = {"usage_lat": 0.85, "usage_lon": 0.85}
+    full, _ = certify_catalog(cat, CertifyOptions(tracks=("oval",), duration=3.0, track_options=topt))
+    with pytest.raises(ConfigError, match="no set of the catalog passes"):  # friction x 0.3: the car slides off
+        certify_catalog(cat, CertifyOptions(tracks=("oval",), duration=30.0, perturb=pert, track_options=topt))
+    rec = full.provenance["certification"]
+    assert "perturbation" not in rec
+    full2, _ = certify_catalog(cat, CertifyOptions(tracks=("oval",), duration=3.0, perturb={"mass_scale": 1.1},
+                                                   track_options=topt))
+    assert full2.provenance["certification"]["perturbation"]["mass_scale"] == 1.1
+    nominal, heavy = full.objectives[0]["certification"]["oval"], full2.objectives[0]["certification"]["oval"]
+    assert nominal["rms_lat_m"] != heavy["rms_lat_m"]

@@ -207,3 +207,17 @@ def test_controller_restore_refuses_a_foreign_snapshot():
         c1.restore(snap)
     c1.restore(c1.snapshot())
     c1.close(), c2.close()
+
+
+def test_env_drives_a_perturbed_plant(small_catalog):
+    from wmpc_fmi.sim.perturb import PerturbedPlant
+
+    out = {}
+    for name, pert in (("nominal", None), ("delayed", {"delay_s": 0.1, "noise": {"pos_m": 0.05, "seed": 2}})):
+        env = WmpcEnv(EnvOptions(tracks=("oval",), episode_length=4, random_start=False), small_catalog, perturb=pert)
+        env.reset(seed=0)
+        env.step(0)
+        out[name] = (env.last_log.lat_dev.copy(), env._plant, env._loop.backend)
+        env.close()
+    assert isinstance(out["delayed"][1], PerturbedPlant) and out["delayed"][2] == "c"
+    assert not np.allclose(out["nominal"][0], out["delayed"][0])

@@ -21,7 +21,7 @@ def _command(args: argparse.Namespace) -> str:
         for flag, v in (("--duration", args.duration), ("--usage-lat", args.usage_lat),
                         ("--usage-lon", args.usage_lon), ("--starts", args.starts), ("--workers", args.workers),
                         ("--profile", args.profile), ("--start", args.start), ("--run-in", args.run_in or None),
-                        ("--report", args.report)):
+                        ("--perturb", getattr(args, "perturb", None)), ("--report", args.report)):
             if v is not None:
                 parts += [flag, str(v)]
     return "wmpc catalog " + " ".join(shlex.quote(p) for p in [*parts, "-o", str(args.output)])
@@ -48,6 +48,7 @@ def _check_lap_args(args: argparse.Namespace) -> None:
 def _certify(args: argparse.Namespace) -> int:
     from ..mobo.certify import CertificationError, CertifyOptions, certify_catalog
     from ..mpc.catalog import Catalog
+    from ..sim.perturb import load_perturbation
     from ..sim.profile import profile_for
 
     _check_lap_args(args)
@@ -55,7 +56,7 @@ def _certify(args: argparse.Namespace) -> int:
     topt = {k: v for k, v in (("usage_lat", args.usage_lat), ("usage_lon", args.usage_lon)) if v is not None}
     opts = CertifyOptions(tracks=tuple(args.track), duration=args.duration, track_options=topt, workers=args.workers,
                           starts=args.starts, profile=profile_for(cat, args.profile).name, start=args.start,
-                          run_in_s=args.run_in)
+                          run_in_s=args.run_in, perturb=load_perturbation(args.perturb) if args.perturb else None)
     try:
         full, safe = certify_catalog(cat, opts, command=_command(args))
     except CertificationError as exc:
@@ -160,6 +161,8 @@ def register(subparsers) -> None:
                      help="a mid-lap start places the car S s of reference time earlier and checks the g-g limit "
                           "from its start point on (the corridor from the first step), like MOBO's run_in_s "
                           "(default 0)")
+    cer.add_argument("--perturb", metavar="FILE", help="plant perturbation file (friction, mass, actuator delay/lag, "
+                     "sensor noise) of every lap, recorded in the certification (docs/envelope.md)")
     cer.add_argument("--report", help="also write the full catalog with every set's flags and metrics")
     cer.add_argument("-o", "--output", required=True, help="safe catalog JSON to write")
     cer.set_defaults(func=_certify)

@@ -65,6 +65,7 @@ def _evaluate(args: argparse.Namespace) -> int:
     from ..rl.config import load_config
     from ..rl.evaluate import evaluate, evaluate_tracks
     from ..rl.observation import PolicyError
+    from ..sim.perturb import load_perturbation
 
     positive_finite(args.duration, "--duration", "seconds")
     start_index(args.start_index)
@@ -90,7 +91,8 @@ def _evaluate(args: argparse.Namespace) -> int:
             raise PolicyError(f"--reported {item!r}: expected NAME=RMS_LAT,RMS_VEL (m, m/s)")
         reported[name] = (lat, vel)
     kw = dict(catalog=args.catalog, duration=args.duration, start_index=args.start_index, seed=args.seed,
-              env_options=opts, figure_prefix=args.prefix, reported=reported)
+              env_options=opts, figure_prefix=args.prefix, reported=reported,
+              perturb=load_perturbation(args.perturb) if args.perturb else None)
     if len(tracks) == 1:
         results = {tracks[0]: evaluate(policies, track=tracks[0], out_dir=out, **kw)}
     else:
@@ -243,6 +245,7 @@ def register(subparsers) -> None:
                    "default: the run's config.yaml next to the first policy, else the defaults (speed profile "
                    "usage lat/lon 0.85)")
     e.add_argument("--prefix", default="rl_", help="figure file prefix (default rl_)")
+    e.add_argument("--perturb", metavar="FILE", help="plant perturbation file for every run (docs/envelope.md)")
     e.add_argument("--reported", action="append", metavar="NAME=RMS_LAT,RMS_VEL",
                    help="a published point not driven here (e.g. authors=0.155,0.641 for the paper's agent): its "
                         "exclusive hypervolume against this run's nominal front (repeatable)")

@@ -43,6 +43,8 @@ class CertifyOptions:
             there unlabelled for the g-g limit (the lateral corridor is checked from the first step), as MOBO's
             ``evaluation.run_in_s`` does for segments: a car placed at the limit mid-corner meets a start-up
             transient that no lap meets. The start line keeps the profile's start.
+        perturb: the plant's perturbation (:class:`~wmpc_fmi.sim.perturb.Perturbation`, a mapping or a file; ``None``:
+            the plant is the model), recorded in the certification record.
     """
 
     tracks: tuple = ("tech", "flow", "oval")
@@ -55,9 +57,13 @@ class CertifyOptions:
     profile: str = "paper"
     start: str | None = None
     run_in_s: float = 0.0
+    perturb: object = None
 
     def __post_init__(self):
+        from ..sim.perturb import as_perturbation
         from ..sim.profile import CHOICES, get_profile
+
+        object.__setattr__(self, "perturb", as_perturbation(self.perturb))
 
         if not (isinstance(self.run_in_s, (int, float)) and 0 <= self.run_in_s < 60):
             raise ConfigError(f"certify: --run-in {self.run_in_s!r}; valid: seconds in [0, 60)")
@@ -97,22 +103,25 @@ def _tail(log, k: int):
 
 
 def _lap_worker(track: str, track_options: tuple, duration, limits: tuple, rows: list, start: tuple = (0, 1),
-                profile: str = "paper", start_mode: str | None = None, run_in_s: float = 0.0) -> list[dict]:
+                profile: str = "paper", start_mode: str | None = None, run_in_s: float = 0.0,
+                perturb=None) -> list[dict]:
     """Drive each θ of ``rows`` for ``duration`` s from the start of ``track`` (one process's share).
 
     Every set gets a new :class:`~wmpc_fmi.mpc.rti.RtiController` (belt and braces since f0f4dcb made
     ``reset`` complete, see :mod:`wmpc_fmi.mobo.evaluate`), so a set's result does not depend on the order."""
     from ..mpc.codegen import build
     from ..mpc.rti import RtiController
-    from ..sim import CasadiPlant, StopRule, run_lap
+    from ..sim import StopRule, run_lap
+    from ..sim.perturb import perturbed_plant
     from ..sim.profile import get_profile
     from ..track import load_track
     from ..vehicle import SIM_DT
 
     ref = load_track(track, **dict(track_options))
     prof = get_profile(profile)
-    if "plant" not in _PLANT:
-        _PLANT["plant"] = CasadiPlant()
+    key = ("plant", perturb.content_hash if perturb is not None else None)
+    if key not in _PLANT:
+        _PLANT[key] = perturbed_plant(perturb)
     if ("library", prof.name) not in _PLANT:
         _PLANT[("library", prof.name)] = build(prof.ocp_spec())  # once per process, as in SegmentEvaluator
     T = float(duration) if duration is not None else 1.02 * ref.lap_time
@@ -123,7 +132,7 @@ def _lap_worker(track: str, track_options: tuple, duration, limits: tuple, rows:
     for theta in rows:
         ctrl = RtiController(theta=theta, library=_PLANT[("library", prof.name)], profile=prof)
         try:
-            log = run_lap(ref, ctrl, _PLANT["plant"], duration=T + k_run * SIM_DT, start_index=i_drive,
+            log = run_lap(ref, ctrl, _PLANT[key], duration=T + k_run * SIM_DT, start_index=i_drive,
                           stop=StopRule(max_lat_dev=limits[0], max_gg_ratio=None if k_run else limits[1]),
                           start=start_mode)
         finally:
@@ -147,7 +156,7 @@ def _lap_worker(track: str, track_options: tuple, duration, limits: tuple, rows:
 def nominal_laps(theta: np.ndarray, track: str, *, duration: float | None = 110.0, track_options: dict | None = None,
                  max_lat_dev: float = 2.0, max_gg_ratio: float = 1.02, workers: int = 1,
                  start: tuple[int, int] = (0, 1), profile: str = "paper", start_mode: str | None = None,
-                 run_in_s: float = 0.0) -> list[dict]:
+                 run_in_s: float = 0.0, perturb=None) -> list[dict]:
     """Drive each weight set of ``theta`` ``(n, 7)`` as a nominal NMPC from the start of ``track``.
 
     Args:
@@ -162,6 +171,7 @@ def nominal_laps(theta: np.ndarray, track: str, *, duration: float | None = 110.
         profile: loop profile name (default ``paper``).
         start_mode: how the car is placed (:attr:`CertifyOptions.start`; ``None``: the profile's).
         run_in_s: unlabelled run-in before a mid-lap start (:attr:`CertifyOptions.run_in_s`).
+        perturb: the plant's perturbation (:mod:`wmpc_fmi.sim.perturb`; ``None``: the plant is the model).
 
     Returns:
         One metrics dict per set (rms_lat_m, max_abs_lat_m, rms_vel_mps, max_gg_ratio, feasible, ...).
@@ -170,18 +180,20 @@ def nominal_laps(theta: np.ndarray, track: str, *, duration: float | None = 110.
         TrackFormatError: the track cannot be loaded. ParameterError: a θ out of bounds.
     """
     from ..mpc.ocp import validate_theta
+    from ..sim.perturb import as_perturbation
 
+    perturb = as_perturbation(perturb)
     rows = [validate_theta(t, where=f"set {i}") for i, t in enumerate(np.asarray(theta, float).reshape(-1, 7))]
     topt = tuple(sorted((track_options or {}).items()))
     limits = (float(max_lat_dev), float(max_gg_ratio))
     workers = max(1, min(int(workers), len(rows)))
     if workers == 1:
-        return _lap_worker(track, topt, duration, limits, rows, start, profile, start_mode, run_in_s)
+        return _lap_worker(track, topt, duration, limits, rows, start, profile, start_mode, run_in_s, perturb)
     chunks = [rows[i::workers] for i in range(workers)]
     with ProcessPoolExecutor(workers) as pool:
         parts = list(pool.map(_lap_worker, [track] * workers, [topt] * workers, [duration] * workers,
                               [limits] * workers, chunks, [start] * workers, [profile] * workers,
-                              [start_mode] * workers, [run_in_s] * workers))
+                              [start_mode] * workers, [run_in_s] * workers, [perturb] * workers))
     out = [None] * len(rows)
     for w, part in enumerate(parts):
         for j, rec in enumerate(part):
@@ -210,7 +222,7 @@ def certify_catalog(catalog, opts: CertifyOptions, *, command: str = ""):
     results = {name: nominal_laps(catalog.theta, t, duration=opts.duration, track_options=dict(opts.track_options),
                                   max_lat_dev=opts.max_lat_dev, max_gg_ratio=opts.max_gg_ratio, workers=opts.workers,
                                   start=(k, opts.starts), profile=opts.profile, start_mode=opts.start,
-                                  run_in_s=opts.run_in_s)
+                                  run_in_s=opts.run_in_s, perturb=opts.perturb)
                for name, (t, k) in cases.items()}
     # a set failed by an earlier certification of this catalog stays failed; its records are kept
     ok = [all(results[c][i]["feasible"] for c in cases) and catalog.certified[i] is not False
@@ -228,6 +240,8 @@ def certify_catalog(catalog, opts: CertifyOptions, *, command: str = ""):
                                                     "track_options": dict(opts.track_options),
                                                     "starts": int(opts.starts), "profile": opts.profile,
                                                     "start": opts.start, "run_in_s": opts.run_in_s,
+                                                    **({"perturbation": opts.perturb.to_dict()}
+                                                       if opts.perturb is not None else {}),
                                                     "passed": int(sum(ok)), "failed": int(len(ok) - sum(ok)),
                                                     "command": command}}
     full = Catalog(catalog.theta, catalog.default, catalog.origin, tuple(objectives), prov, tuple(ok), catalog.source)

@@ -50,8 +50,8 @@ class WmpcEnv(SwitchingLoop, gym.Env):
     metadata = {"render_modes": []}
 
     def __init__(self, options: EnvOptions | None = None, catalog: Catalog | str | Path | None = None, *,
-                 references=None, render_mode: str | None = None):
-        SwitchingLoop.__init__(self, options, catalog, references=references)
+                 references=None, render_mode: str | None = None, perturb=None):
+        SwitchingLoop.__init__(self, options, catalog, references=references, perturb=perturb)
         self.action_space = spaces.Discrete(self.n_actions)
         low, high = observation_bounds(self.options.observation)
         self.observation_space = spaces.Box(low, high, dtype=np.float32)

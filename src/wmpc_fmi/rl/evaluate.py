@@ -139,7 +139,7 @@ def _policy_paths(policy) -> dict[str, Path]:
 def evaluate(policy_path: str | Path | Mapping[str, str | Path], *, catalog: Catalog | str | Path | None = None,
              track: str = "tech", out_dir: str | Path, duration: float = 110.0, start_index: int = 0, seed: int = 0,
              env_options: EnvOptions | None = None, figures: bool = True, figure_prefix: str = "rl_",
-             reported: Mapping[str, tuple[float, float]] | None = None) -> dict:
+             reported: Mapping[str, tuple[float, float]] | None = None, perturb=None) -> dict:
     """Run the paper's comparison on one track and write ``results.csv``, ``summary.json`` and figures.
 
     Args:
@@ -160,6 +160,8 @@ def evaluate(policy_path: str | Path | Mapping[str, str | Path], *, catalog: Cat
         reported: published points ``{name: (rms_lat_m, rms_vel_mps)}`` (e.g. the authors' agent) that are not
             driven here: each gets its exclusive hypervolume against this run's nominal front, as a row of kind
             ``reported``.
+        perturb: the plant's perturbation for every run (:mod:`wmpc_fmi.sim.perturb`; a file, mapping or
+            Perturbation; ``None``: the plant is the model).
 
     Returns:
         The summary dict (also in ``summary.json``).
@@ -194,7 +196,7 @@ def evaluate(policy_path: str | Path | Mapping[str, str | Path], *, catalog: Cat
     ref = load_track(track, usage_lat=opts.usage_lat, usage_lon=opts.usage_lon)
     # nominal runs use the catalog plus the expert set as one more (never chosen by a policy)
     ext = Catalog(np.vstack([cat.theta, THETA_EXPERT[None, :]]), cat.default)
-    env = WmpcEnv(opts, ext, references=[ref])
+    env = WmpcEnv(opts, ext, references=[ref], perturb=perturb)
     for name, pol in pols.items():
         fitted = getattr(pol, "profile", None) if getattr(pol, "needs_position", False) else None
         if fitted and fitted != env.profile.name:
@@ -231,7 +233,8 @@ def evaluate(policy_path: str | Path | Mapping[str, str | Path], *, catalog: Cat
     summary = front_analysis(rows)
     summary.update({"track": ref.name, "duration_s": duration, "start_index": start_index, "policy": {k: str(v) for k, v in paths.items()},
                     "catalog_hash": cat.content_hash, "catalog_size": len(cat), "catalog_source": cat.source,
-                    "env_options": _plain(dataclasses.asdict(opts))})
+                    "env_options": _plain(dataclasses.asdict(opts)),
+                    **({"perturbation": env.perturbation.to_dict()} if env.perturbation is not None else {})})
     for r in rows:
         r["exclusive_hv"] = summary["policies"].get(r["name"], {}).get("exclusive_hv", "")
         r["exclusive_hv_pct"] = summary["policies"].get(r["name"], {}).get("exclusive_hv_pct", "")

@@ -105,8 +105,12 @@ class SwitchingLoop:
     """
 
     def __init__(self, options: EnvOptions | None = None, catalog: Catalog | str | Path | None = None, *,
-                 references=None):
+                 references=None, perturb=None):
+        from ..sim.perturb import as_perturbation
+
         self.options = options or EnvOptions()
+        #: the plant's perturbation (:mod:`wmpc_fmi.sim.perturb`: a Perturbation, mapping or file), or None
+        self.perturbation = as_perturbation(perturb)
         self.catalog = resolve_catalog(catalog)
         certified = self.catalog.track_options
         used = {"usage_lat": self.options.usage_lat, "usage_lon": self.options.usage_lon}
@@ -145,12 +149,13 @@ class SwitchingLoop:
         one before (1e-12 differences that fail gymnasium's determinism check).
         """
         from ..mpc.rti import RtiController
-        from ..sim import CasadiPlant, ClosedLoop
+        from ..sim import ClosedLoop
+        from ..sim.perturb import perturbed_plant
 
         theta = self.catalog[self.catalog.default]
         if self._controller is None:
             self._controller = RtiController(theta=theta, profile=self.profile)
-            self._plant = CasadiPlant()
+            self._plant = perturbed_plant(self.perturbation)
         else:
             library = self._controller.lib.path
             self._controller.close()
