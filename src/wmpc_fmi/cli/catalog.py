@@ -105,6 +105,41 @@ def _compare(args: argparse.Namespace) -> int:
     return 0
 
 
+def _envelope(args: argparse.Namespace) -> int:
+    require_extra("rl", "wmpc catalog envelope")
+    from ..mpc.catalog import Catalog
+    from ..rl.envelope import EnvelopeOptions, EnvelopeRun, store_in_catalog
+
+    positive_finite(args.duration, "--duration", "seconds")
+    cat = Catalog.load(args.catalog) if args.catalog else None
+    if cat is None:
+        from ..rl.switching import default_catalog
+
+        cat = default_catalog()
+    if args.policy is None:
+        from pathlib import Path
+
+        from .. import data
+
+        args.policy = str(Path(data.__file__).parent / "policy.onnx")
+    policy = None if args.policy == "none" else args.policy
+    opts = EnvelopeOptions(tracks=tuple(args.track or ("monteblanco", "modena")), sets=tuple(args.sets), policy=policy,
+                           factors=tuple(args.factors) if args.factors else EnvelopeOptions.factors,
+                           duration=args.duration, starts=args.starts, run_in_s=args.run_in, usage=args.usage)
+    run = EnvelopeRun(cat, opts, args.out)
+    import sys
+
+    run.command = "wmpc " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+    env = run.run()
+    for n, b in env["summary"].items():
+        print(f"{n}: holds to {b['holds_to']:g}, fails at {b['fails_at']}")
+    print(f"wrote {args.out}/envelope.json, envelope.md and figures")
+    if args.output:
+        store_in_catalog(cat, env).save(args.output)
+        print(f"wrote {args.output}: the envelope in its certification record")
+    return 0
+
+
 def _show(args: argparse.Namespace) -> int:
     from ..mpc.catalog import Catalog
     from ..mpc.ocp import THETA_NAMES
@@ -181,6 +216,22 @@ def register(subparsers) -> None:
     cmp_.add_argument("--profile", choices=("paper", "ideal"), help="loop profile of every lap (default: paper)")
     cmp_.add_argument("--json", help="write every lap's metrics and the hypervolumes to this file")
     cmp_.set_defaults(func=_compare)
+    env = sub.add_parser("envelope", help="how far the plant may differ from the model (friction, delay, lag, mass, "
+                         "noise): bisected boundaries, report and plots (docs/envelope.md)")
+    env.add_argument("catalog", nargs="?", help="catalog JSON (default: the shipped one)")
+    env.add_argument("--track", action="append", help="track (repeat; default monteblanco and modena)")
+    env.add_argument("--sets", type=int, nargs="+", default=[0, 9, 21], help="fixed sets to drive (default 0 9 21)")
+    env.add_argument("--policy",
+                     help="policy file that switches sets, or 'none' (default: the shipped policy.onnx)")
+    env.add_argument("--factors", nargs="+", help="factors to bisect (default: mu_scale delay_s lag_s mass_scale "
+                     "noise_scale)")
+    env.add_argument("--duration", type=float, default=110.0, help="seconds of a lap, split over the starts (110)")
+    env.add_argument("--starts", type=int, default=4, help="spread starts per lap (default 4)")
+    env.add_argument("--run-in", type=float, default=2.0, help="run-in before a mid-lap start [s] (default 2)")
+    env.add_argument("--usage", type=float, default=0.85, help="g-g usage of computed speed profiles (0.85)")
+    env.add_argument("--out", default="out/envelope", help="output folder (resumes from its cells.jsonl)")
+    env.add_argument("-o", "--output", help="write the catalog with the envelope in its certification record")
+    env.set_defaults(func=_envelope)
     show = sub.add_parser("show", help="print a catalog")
     show.add_argument("catalog", help="catalog JSON or CSV")
     show.add_argument("--json", action="store_true", help="print the JSON")

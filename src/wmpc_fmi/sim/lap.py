@@ -61,6 +61,8 @@ class LapLog:
     u_applied: np.ndarray | None = None  # (n, 2)
     derived: np.ndarray | None = None  # (n, 6)
     mu_scale: float = 1.0
+    gg_applied: np.ndarray | None = None  # (n,) applied_gg_ratio
+    tyre_usage: np.ndarray | None = None  # (n, 2) front, rear
     distance: float = 0.0
     wall_s: float = 0.0
     meta: dict = field(default_factory=dict)
@@ -349,15 +351,20 @@ def lap_log(ref, t, X, XS, U, rec, status, vehicle, profile: LoopProfile, *, sto
     qp_iter), with the g-g ratio (the profile's braking limit), segment group and distance derived.
     ``perturbation`` (a :class:`~wmpc_fmi.sim.perturb.Perturbation`) goes into the log's ``meta``."""
     k = len(t)
+    from .metrics import applied_gg_ratio, tyre_usage
+
     gg = gg_ratio(vehicle, X[:, 3], X[:, 5], U[:, 0], profile.brake_limit) if k else np.zeros(0)
+    UA = U.copy() if u_applied is None else u_applied
+    D = np.full((k, 6), np.nan) if derived is None else derived
+    mu = perturbation.mu_scale if perturbation is not None else 1.0
     idx = np.clip(np.searchsorted(ref.s, rec[:, 0], side="right") - 1, 0, ref.n_points - 1)
     dist = float(np.sum(np.hypot(np.diff(X[:, 0]), np.diff(X[:, 1])))) if k > 1 else 0.0
     return LapLog(t=t, x=X, x_seen=XS, cmd=U, s=rec[:, 0], lat_dev=rec[:, 1], vel_dev=rec[:, 2], v_ref=rec[:, 3],
                   gg_ratio=np.asarray(gg, float), solve_ms=rec[:, 4], qp_iter=rec[:, 5].astype(int), status=status,
                   group=ref.group[idx], stopped_early=stopped, distance=dist, wall_s=wall,
-                  u_applied=U.copy() if u_applied is None else u_applied,
-                  derived=np.full((k, 6), np.nan) if derived is None else derived,
-                  mu_scale=perturbation.mu_scale if perturbation is not None else 1.0,
+                  u_applied=UA, derived=D, mu_scale=mu,
+                  gg_applied=applied_gg_ratio(vehicle, X, UA, D, mu, profile.brake_limit),
+                  tyre_usage=tyre_usage(vehicle, D),
                   meta={"profile": profile.name, "profile_conditions": profile.to_dict(),
                         **({"perturbation": perturbation.to_dict()} if perturbation is not None else {})})
 

@@ -27,6 +27,107 @@ def deviation_metrics(lat, vel, gg) -> dict:
     }
 
 
+def applied_gg_ratio(vehicle, X, u_applied, derived, mu_scale: float = 1.0, brake_limit: float | None = None):
+    """g-g usage of what the plant did, against the plant's own friction: ``(a/(mu a_x,lim(v)))^2 +
+    (a_y/(mu a_y,max(v)))^2`` per step, ``a`` the applied acceleration (after a perturbation's actuators),
+    ``a_y`` the lateral acceleration from the applied tyre forces after the step (the plant's derived
+    ``a_lat``), the g-g-v limits scaled by the plant's friction factor ``mu_scale`` (a friction change moves
+    the tyre's limits, and the table is the tyres' at the model's friction). ``(n,)``; NaN where the plant gives
+    no derived signals (a user FMU without them).
+
+    Args:
+        vehicle: the vehicle (its g-g-v table).
+        X: ``(n, 7)`` plant states before each step (``v_lon`` for the limits).
+        u_applied: ``(n, 2)`` applied [a, delta_dot].
+        derived: ``(n, 6)`` the plant's derived signals after each step.
+        mu_scale: the plant's friction factor.
+        brake_limit: the constant braking limit of the loop profile (else the table's ``a_x,min``).
+    """
+    X, u_applied, derived = (np.asarray(a, float) for a in (X, u_applied, derived))
+    if len(X) == 0:
+        return np.zeros(0)
+    v = X[:, 3]
+    a = u_applied[:, 0]
+    brake = -vehicle.ggv.ax_min_at(v) if brake_limit is None else brake_limit
+    ax = mu_scale * np.where(a >= 0, vehicle.ggv.ax_max_at(v), brake)
+    ay = mu_scale * vehicle.ggv.ay_max_at(v)
+    return (a / ax) ** 2 + (derived[:, 1] / ay) ** 2
+
+
+def tyre_usage(vehicle, derived):
+    """``(n, 2)`` lateral tyre force against its peak, ``|F_y| / (mu F_z)`` front and rear (1: the Pacejka peak;
+    ``vehicle`` the plant's own parameters, so a friction factor is in ``mu``)."""
+    derived = np.asarray(derived, float)
+    ch, ty = vehicle.chassis, vehicle.tyre
+    return np.column_stack((np.abs(derived[:, 4]) / (ty.mu_f * ch.F_zf), np.abs(derived[:, 5]) / (ty.mu_r * ch.F_zr)))
+
+
+def _nanmax(a) -> float | None:
+    a = np.asarray(a, float)
+    return float(np.nanmax(a)) if a.size and np.isfinite(a).any() else None
+
+
+def departure(log, max_lat_dev: float = 2.0, ref=None) -> dict | None:
+    """Where the car first left the corridor (``|lateral| > max_lat_dev``), or ``None``: the step, time, arc length,
+    position (:func:`lap_findings`' ``where``), the side (``left``/``right`` of the path) and the speed; with
+    ``ref`` also the reference point and, in a curve, whether it was the ``outside`` or ``inside`` of it."""
+    lat = np.abs(np.asarray(log.lat_dev, float))
+    over = ~(lat <= max_lat_dev)  # NaN counts as out
+    if not over.any():
+        return None
+    k = int(np.argmax(over))
+    w = _where(log, k, ref)
+    sgn = float(np.sign(log.lat_dev[k])) if np.isfinite(log.lat_dev[k]) else 0.0
+    w.update(side="left" if sgn > 0 else "right" if sgn < 0 else "unknown", v_mps=float(log.x[k, 3]))
+    if ref is not None and "ref_index" in w:
+        kappa = float(ref.kappa[w["ref_index"]])
+        if abs(kappa) > 1e-4 and sgn != 0:
+            w["curve_side"] = "inside" if np.sign(kappa) == sgn else "outside"
+    return w
+
+
+def unwrapped_s(s, lap_length: float | None = None) -> np.ndarray:
+    """Arc length made monotonic across the lap's end (a drop of more than half a lap adds a lap)."""
+    s = np.asarray(s, float)
+    if len(s) < 2:
+        return s.copy()
+    L = float(lap_length) if lap_length else float(np.nanmax(s))
+    jumps = np.diff(s) < -0.5 * L
+    return s + L * np.concatenate(([0.0], np.cumsum(jumps)))
+
+
+def deviation_from_nominal(log, nominal, lap_length: float | None = None) -> dict:
+    """How far a run is from the nominal closed-loop run of the same start (same controller, the plant its model).
+
+    The two are compared at the same reference arc length (the nominal's lateral deviation and speed interpolated
+    at each of the run's samples within the stretch both drove), so a run that is slower or faster is not
+    penalised for being elsewhere at the same time. rms lateral deviation alone misreads mismatch (docs/envelope.md:
+    under the ``paper`` loop lower friction can track tighter); the difference from the nominal does not.
+
+    Returns:
+        ``rms_lat_diff_m``, ``max_lat_diff_m``, ``rms_vel_diff_mps`` (speed difference), ``time_diff_s`` (time the
+        run took over the common stretch minus the nominal's), ``compared_m`` (its length); NaN where they share
+        no stretch.
+    """
+    s1, s0 = unwrapped_s(log.s, lap_length), unwrapped_s(nominal.s, lap_length)
+    nan = {"rms_lat_diff_m": float("nan"), "max_lat_diff_m": float("nan"), "rms_vel_diff_mps": float("nan"),
+           "time_diff_s": float("nan"), "compared_m": 0.0}
+    if len(s1) < 2 or len(s0) < 2:
+        return nan
+    order = np.argsort(s0, kind="stable")
+    s0, lat0, v0, t0 = s0[order], nominal.lat_dev[order], nominal.x[order, 3], nominal.t[order]
+    lo, hi = max(s0[0], s1[0]), min(s0[-1], s1[-1])
+    m = (s1 >= lo) & (s1 <= hi) & np.isfinite(log.lat_dev)
+    if hi <= lo or not m.any():
+        return nan
+    dlat = log.lat_dev[m] - np.interp(s1[m], s0, lat0)
+    dv = log.x[m, 3] - np.interp(s1[m], s0, v0)
+    t1 = log.t[m]
+    dt = float((t1[-1] - t1[0]) - (np.interp(s1[m][-1], s0, t0) - np.interp(s1[m][0], s0, t0)))
+    return {"rms_lat_diff_m": _rms(dlat), "max_lat_diff_m": _maxabs(dlat), "rms_vel_diff_mps": _rms(dv),
+            "time_diff_s": dt, "compared_m": float(hi - lo)}
+
+
 def summarize(log, *, max_lat_dev: float = 2.0, max_gg_ratio: float = 1.02) -> dict:
     """Summary dict of a lap (the keys ``wmpc lap`` writes to ``summary.json``).
 
@@ -41,6 +142,13 @@ def summarize(log, *, max_lat_dev: float = 2.0, max_gg_ratio: float = 1.02) -> d
     d["feasible"] = bool(d["max_abs_lat_m"] <= max_lat_dev and d["max_gg_ratio"] <= max_gg_ratio
                          and d["solver_failures"] == 0 and not log.stopped_early)
     d["stopped_early"] = bool(log.stopped_early)
+    d["departure"] = departure(log, max_lat_dev)
+    # what the plant did, against its own friction (the g-g ratio above is the commanded one against the table)
+    d["max_gg_applied"] = _nanmax(getattr(log, "gg_applied", None) if getattr(log, "gg_applied", None) is not None else [])
+    tu = getattr(log, "tyre_usage", None)
+    d["max_tyre_usage"] = ({"front": _nanmax(tu[:, 0]), "rear": _nanmax(tu[:, 1])}
+                           if tu is not None and len(tu) else None)
+    d["plant_mu_scale"] = float(getattr(log, "mu_scale", 1.0))
     d["distance_m"] = float(log.distance)
     ms = log.solve_ms
     d["solve_ms"] = {"median": float(np.median(ms)), "p99": float(np.percentile(ms, 99)), "max": float(np.max(ms)),

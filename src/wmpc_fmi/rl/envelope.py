@@ -1,0 +1,390 @@
+"""The controller's envelope: how far the plant may differ from the NMPC's model before a lap leaves the corridor.
+
+A matrix over the perturbation factors of :mod:`wmpc_fmi.sim.perturb` (friction, actuator delay, actuator lag,
+mass and yaw inertia, sensor noise) x tracks x controllers (fixed catalog sets and the shipped policy), each
+cell a lap driven in pieces from spread starts (:class:`EnvelopeOptions`). One factor at a time: the factor
+walks its grid from the model's value towards harder until a level fails (some cell leaves the 2 m corridor),
+then the boundary is bisected between the last level that holds and the first that fails down to the factor's
+tolerance. Then combined corners (pairs of factors, and all of them, each at a fraction of its own boundary).
+
+Every cell's result goes to ``cells.jsonl`` in the output folder as it is driven (the run resumes from it);
+``envelope.json`` holds the boundaries, ``envelope.md`` the report, ``envelope_*.png`` the plots.
+:func:`store_in_catalog` adds the envelope to a catalog's latest certification record.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import logging
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import ConfigError
+from ..mpc.catalog import Catalog
+from ..sim.perturb import Perturbation, SensorNoise
+from ..vehicle import SIM_DT
+
+logger = logging.getLogger(__name__)
+
+#: the noise one unit of ``noise_scale`` means (the issue's example file: 2 cm, 0.2 deg, 0.05 m/s, 0.2 deg/s)
+BASE_NOISE = SensorNoise(pos_m=0.02, yaw_rad=0.0035, vel_mps=0.05, yaw_rate_rps=0.0035, seed=1)
+
+
+@dataclass(frozen=True)
+class Factor:
+    """One perturbation factor: its value on the model, the grid towards harder, the bisection tolerance."""
+
+    name: str
+    nominal: float
+    levels: tuple
+    tol: float
+    unit: str = ""
+
+    def perturbation(self, value: float, base: Perturbation | None = None) -> Perturbation:
+        base = base or Perturbation()
+        if self.name == "noise_scale":
+            return base.replace(noise=dataclasses.replace(BASE_NOISE), noise_scale=float(value))
+        return base.replace(**{self.name: float(value)})
+
+
+FACTORS = {
+    "mu_scale": Factor("mu_scale", 1.0, (0.9, 0.8, 0.7, 0.6, 0.5), 0.02, "x"),
+    "delay_s": Factor("delay_s", 0.0, (0.05, 0.1, 0.15, 0.2, 0.3), 0.01, "s"),
+    "lag_s": Factor("lag_s", 0.0, (0.1, 0.2, 0.3, 0.4, 0.6), 0.025, "s"),
+    "mass_scale": Factor("mass_scale", 1.0, (1.3, 1.6), 0.05, "x"),
+    "noise_scale": Factor("noise_scale", 0.0, (3.0, 10.0), 0.5, "x base noise"),
+}
+
+
+@dataclass(frozen=True)
+class EnvelopeOptions:
+    """What :func:`run_envelope` drives.
+
+    Attributes:
+        tracks: track names (built-in, file or shared-data names).
+        sets: catalog sets driven as fixed-weight NMPCs.
+        policy: a policy file (``.onnx``, ``.zip``, ``.json``) that picks sets every switching time, or ``None``.
+        factors: names of :data:`FACTORS` to bisect.
+        duration: seconds of a lap (split over the starts).
+        starts: spread starts per lap: start ``k`` at reference point ``k n / starts`` drives
+            ``duration / starts`` s; start 0 is the start line with the profile's start, the others are placed
+            ``run_in_s`` of reference time earlier on the reference's own motion (``consistent``) and drive
+            that much more. The corridor is checked from the first step.
+        run_in_s: the run-in [s].
+        max_lat_dev: the corridor half width [m].
+        usage: g-g usage of computed speed profiles (tracks with their own speed keep it).
+        corners: fractions of each factor's boundary at which the combined corners are driven.
+    """
+
+    tracks: tuple = ("monteblanco", "modena")
+    sets: tuple = (0, 9, 21)
+    policy: str | None = None
+    factors: tuple = tuple(FACTORS)
+    duration: float = 110.0
+    starts: int = 4
+    run_in_s: float = 2.0
+    max_lat_dev: float = 2.0
+    usage: float = 0.85
+    corners: tuple = (0.5,)
+
+    def __post_init__(self):
+        problems = []
+        unknown = [f for f in self.factors if f not in FACTORS]
+        if unknown:
+            problems.append(f"factors {unknown} (valid: {', '.join(FACTORS)})")
+        if not (self.duration > 0 and int(self.starts) >= 1 and 0 <= self.run_in_s < 30 and self.max_lat_dev > 0
+                and 0 < self.usage <= 1):
+            problems.append(f"duration={self.duration}, starts={self.starts}, run_in_s={self.run_in_s}, "
+                            f"max_lat_dev={self.max_lat_dev}, usage={self.usage} (valid: > 0, >= 1, [0, 30), > 0, (0, 1])")
+        if not self.tracks or not (self.sets or self.policy):
+            problems.append("need at least one track and one set or a policy")
+        if problems:
+            raise ConfigError("envelope: " + "; ".join(problems))
+        for k in ("tracks", "sets", "factors", "corners"):
+            object.__setattr__(self, k, tuple(getattr(self, k)))
+
+    def controllers(self) -> list[str]:
+        return [f"set_{k}" for k in self.sets] + (["policy"] if self.policy else [])
+
+
+@dataclass
+class _Cache:
+    """The cells driven so far (from ``cells.jsonl``), keyed by (perturbation hash, track, controller, start)."""
+
+    path: Path
+    rows: dict = field(default_factory=dict)
+
+    def load(self):
+        if self.path.is_file():
+            for line in self.path.read_text().splitlines():
+                if line.strip():
+                    r = json.loads(line)
+                    self.rows[(r["perturbation_hash"], r["track"], r["controller"], r["start"])] = r
+        return self
+
+    def add(self, row: dict) -> None:
+        self.rows[(row["perturbation_hash"], row["track"], row["controller"], row["start"])] = row
+        with self.path.open("a") as fh:
+            fh.write(json.dumps(row) + "\n")
+
+
+class EnvelopeRun:
+    """The matrix of one :class:`EnvelopeOptions` on one catalog, resumable from its output folder."""
+
+    def __init__(self, catalog: Catalog, opts: EnvelopeOptions, out_dir, *, progress: bool = True):
+        from ..track import load_track
+
+        self.catalog, self.opts, self.out = catalog, opts, Path(out_dir)
+        self.out.mkdir(parents=True, exist_ok=True)
+        bad = [k for k in opts.sets if not 0 <= int(k) < len(catalog)]
+        if bad:
+            raise ConfigError(f"envelope: sets {bad} are not in the catalog (0..{len(catalog) - 1})")
+        self.refs = []
+        for t in opts.tracks:
+            try:
+                self.refs.append(load_track(t, usage_lat=opts.usage, usage_lon=opts.usage))
+            except (ValueError, OSError) as exc:
+                raise ConfigError(f"envelope: cannot load track {t!r}: {exc}") from exc
+        self.cache = _Cache(self.out / "cells.jsonl").load()
+        self.progress = progress
+        self._policy = None
+        self._nominal_logs: dict = {}
+        self._t0 = time.perf_counter()
+        self._driven = 0
+
+    # -- one lap's pieces
+    def _policy_for(self, name: str):
+        from .policy import ConstantPolicy, load_policy
+
+        if name == "policy":
+            if self._policy is None:
+                self._policy = load_policy(self.opts.policy, self.catalog)
+            return self._policy
+        return ConstantPolicy(int(name.split("_")[1]))
+
+    def _drive(self, env, ti: int, controller: str, k: int):
+        """Drive start ``k`` of track ``ti``; the concatenated :class:`~wmpc_fmi.sim.lap.LapLog` parts."""
+        from ..sim.lap import LapLog
+
+        o = self.opts
+        ref = self.refs[ti]
+        i0 = k * ref.n_points // o.starts
+        run_in = o.run_in_s if k > 0 else 0.0
+        i_drive = ref.index_before(i0, run_in) if run_in else i0
+        start = "consistent" if k > 0 else None
+        n_target = int(round((o.duration / o.starts + run_in) / SIM_DT))
+        env.options = dataclasses.replace(env.options, start=start)
+        obs, info = env.reset(options={"track": ti, "start_index": i_drive})
+        pol = self._policy_for(controller)
+        pol.reset()
+        raw_input = bool(getattr(pol, "raw_input", False))
+        needs_position = bool(getattr(pol, "needs_position", False))
+        parts, n = [], 0
+        while n < n_target:
+            if needs_position:
+                pol.locate(env.reference, env.position)
+            a = int(pol.step(info["raw_observation"] if raw_input else obs))
+            obs, _, term, trunc, info = env.step(a)
+            parts.append(env.last_log)
+            n += len(env.last_log.t)
+            if term or trunc:
+                break
+        arrays = {f.name: np.concatenate([getattr(p, f.name) for p in parts])[:n_target]
+                  for f in dataclasses.fields(LapLog) if isinstance(getattr(parts[0], f.name), np.ndarray)}
+        arrays["t"] = SIM_DT * np.arange(len(arrays["s"])) - run_in
+        log = LapLog(**arrays, stopped_early=any(p.stopped_early for p in parts), mu_scale=parts[0].mu_scale,
+                     meta=parts[0].meta)
+        return log, i0
+
+    def _cell(self, env, p: Perturbation, ti: int, controller: str, k: int) -> dict:
+        from ..sim.metrics import departure, deviation_from_nominal
+
+        key = (p.content_hash, self.refs[ti].name, controller, k)
+        if key in self.cache.rows and (not p.is_nominal or key in self._nominal_logs):
+            return self.cache.rows[key]
+        log, i0 = self._drive(env, ti, controller, k)
+        self._driven += 1
+        ref = self.refs[ti]
+        dep = departure(log, self.opts.max_lat_dev, ref)
+        lat = np.abs(log.lat_dev)
+        row = {"perturbation_hash": p.content_hash, "perturbation": p.to_dict(), "track": ref.name,
+               "controller": controller, "start": k, "start_index": i0, "in_corridor": dep is None,
+               "departure": dep, "max_abs_lat_m": float(np.nanmax(lat)) if len(lat) else None,
+               "rms_lat_m": float(np.sqrt(np.nanmean(log.lat_dev ** 2))) if len(lat) else None,
+               "rms_vel_mps": float(np.sqrt(np.nanmean(log.vel_dev ** 2))) if len(lat) else None,
+               "max_gg_applied": float(np.nanmax(log.gg_applied)) if len(lat) and np.isfinite(log.gg_applied).any()
+               else None, "driven_s": float(len(log.t) * SIM_DT)}
+        if p.is_nominal:
+            self._nominal_logs[key] = log
+        else:
+            nom = self._nominal_logs.get((Perturbation().content_hash, ref.name, controller, k))
+            if nom is not None:
+                row["vs_nominal"] = deviation_from_nominal(log, nom, float(ref.s[-1] + ref.ds[-1]))
+        if key not in self.cache.rows or p.is_nominal:
+            self.cache.add(row)
+        return row
+
+    def evaluate(self, p: Perturbation, label: str = "") -> dict:
+        """Every cell under ``p``; ``{"holds": bool, "cells": [...], "departures": [...]}``."""
+        from .config import EnvOptions
+        from .switching import SwitchingLoop
+
+        o = self.opts
+        env = SwitchingLoop(EnvOptions(tracks=o.tracks, random_start=False, episode_length=10 ** 6,
+                                       max_lat_dev=o.max_lat_dev, usage_lat=o.usage, usage_lon=o.usage),
+                            self.catalog, references=self.refs, perturb=None if p.is_nominal else p)
+        t0 = time.perf_counter()
+        cells = []
+        try:
+            for ti in range(len(self.refs)):
+                for c in o.controllers():
+                    for k in range(o.starts):
+                        cells.append(self._cell(env, p, ti, c, k))
+        finally:
+            env.close()
+        nominal_fails = self._nominal_failures()
+        judged = [r for r in cells if (r["track"], r["controller"], r["start"]) not in nominal_fails]
+        out = {"perturbation": p.to_dict(), "label": label, "describe": p.describe(),
+               "holds": all(r["in_corridor"] for r in judged), "cells": len(cells),
+               "departures": [{k_: r[k_] for k_ in ("track", "controller", "start", "departure")}
+                              for r in judged if not r["in_corridor"]]}
+        if self.progress:
+            el = time.perf_counter() - self._t0
+            logger.info("envelope: %-40s %s (%d departures of %d cells; %.0f s, %d laps driven, %.0f s total)",
+                        label or p.describe(), "holds" if out["holds"] else "FAILS", len(out["departures"]),
+                        len(cells), time.perf_counter() - t0, self._driven, el)
+        return out
+
+    def _nominal_failures(self) -> set:
+        h = Perturbation().content_hash
+        return {(r["track"], r["controller"], r["start"]) for key, r in self.cache.rows.items()
+                if key[0] == h and not r["in_corridor"]}
+
+    # -- the matrix
+    def bisect(self, f: Factor) -> dict:
+        """Walk ``f``'s grid, then bisect between the last level that holds and the first that fails."""
+        levels = []
+        ok_v, bad_v = f.nominal, None
+        for v in f.levels:
+            r = self.evaluate(f.perturbation(v), f"{f.name} = {v:g}")
+            levels.append({"value": v, **{k: r[k] for k in ("holds", "departures")}})
+            if r["holds"]:
+                ok_v = v
+            else:
+                bad_v = v
+                break
+        if bad_v is not None:
+            while abs(bad_v - ok_v) > f.tol * (1 + 1e-9):
+                mid = round(0.5 * (ok_v + bad_v), 6)
+                r = self.evaluate(f.perturbation(mid), f"{f.name} = {mid:g} (bisection)")
+                levels.append({"value": mid, **{k: r[k] for k in ("holds", "departures")}})
+                if r["holds"]:
+                    ok_v = mid
+                else:
+                    bad_v = mid
+        first = next((lv for lv in levels if lv["value"] == bad_v), None)
+        return {"factor": f.name, "unit": f.unit, "nominal": f.nominal, "holds_to": ok_v, "fails_at": bad_v,
+                "tolerance": f.tol, "levels": levels, "first_departures": first["departures"] if first else []}
+
+    def run(self) -> dict:
+        """The whole matrix; writes ``envelope.json``, ``envelope.md`` and the plots. Returns the envelope."""
+        o = self.opts
+        nominal = self.evaluate(Perturbation(), "nominal")
+        boundaries = {name: self.bisect(FACTORS[name]) for name in o.factors}
+        corners = []
+        # corners: the factors that fail somewhere on their grid (the others hold everywhere it went)
+        names = [n for n in o.factors if boundaries[n]["fails_at"] is not None and boundaries[n]["holds_to"] != FACTORS[n].nominal]
+        for frac in o.corners:
+            combos = [(a, b) for i, a in enumerate(names) for b in names[i + 1:]] + ([tuple(names)] if len(names) > 2 else [])
+            for combo in combos:
+                p = Perturbation()
+                for n in combo:
+                    f = FACTORS[n]
+                    v = f.nominal + frac * (boundaries[n]["holds_to"] - f.nominal)
+                    p = f.perturbation(round(v, 6), p)
+                r = self.evaluate(p, f"corner {'+'.join(combo)} at {frac:g} of their boundaries")
+                corners.append({"factors": list(combo), "fraction": frac, "perturbation": p.to_dict(),
+                                "describe": p.describe(), "holds": r["holds"], "departures": r["departures"]})
+        env = {"options": _plain(dataclasses.asdict(o)), "catalog_hash": self.catalog.content_hash,
+               "nominal_failures": sorted(map(list, self._nominal_failures())), "nominal_holds": nominal["holds"],
+               "boundaries": boundaries, "corners": corners,
+               "summary": {n: {"holds_to": b["holds_to"], "fails_at": b["fails_at"]} for n, b in boundaries.items()},
+               "command": getattr(self, "command", "")}
+        (self.out / "envelope.json").write_text(json.dumps(env, indent=1) + "\n")
+        write_report(env, list(self.cache.rows.values()), self.out)
+        return env
+
+
+def _plain(d):
+    return json.loads(json.dumps(d, default=str))
+
+
+def write_report(env: dict, rows: list[dict], out: Path) -> list[Path]:
+    """``envelope.md`` and ``envelope_boundaries.png`` / ``envelope_departures.png`` from an envelope and its cells."""
+    out = Path(out)
+    lines = ["# Envelope", "", f"Catalog `{env['catalog_hash'][:12]}`, options `{json.dumps(env['options'])}`.", "",
+             "| factor | holds to | fails at | tolerance | first departures (track, controller, start: t, s, side) |",
+             "|---|---|---|---|---|"]
+    for n, b in env["boundaries"].items():
+        deps = "; ".join(f"{d['track']} {d['controller']} #{d['start']}: t {d['departure']['t_s']:.1f} s, "
+                         f"s {d['departure']['s_m']:.0f} m, {d['departure'].get('curve_side', d['departure']['side'])}, "
+                         f"{d['departure']['v_mps']:.1f} m/s" for d in b["first_departures"][:6])
+        more = f" (+{len(b['first_departures']) - 6})" if len(b["first_departures"]) > 6 else ""
+        lines.append(f"| {n} | {b['holds_to']:g} | {'-' if b['fails_at'] is None else format(b['fails_at'], 'g')} | "
+                     f"{b['tolerance']:g} | {deps}{more} |")
+    if env["corners"]:
+        lines += ["", "| corner | holds | departures |", "|---|---|---|"]
+        for c in env["corners"]:
+            lines.append(f"| {c['describe']} | {c['holds']} | {len(c['departures'])} |")
+    if env["nominal_failures"]:
+        lines += ["", f"Cells that leave the corridor on the model itself (not judged): {env['nominal_failures']}"]
+    (out / "envelope.md").write_text("\n".join(lines) + "\n")
+    figs = []
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from ..common.figures import save_figure
+    bs = env["boundaries"]
+    fig, axes = plt.subplots(1, max(1, len(bs)), figsize=(3.2 * max(1, len(bs)), 3.2), squeeze=False)
+    for ax, (n, b) in zip(axes[0], bs.items()):
+        vs = [lv["value"] for lv in b["levels"]]
+        ax.scatter(vs, [1 if lv["holds"] else 0 for lv in b["levels"]],
+                   c=["tab:green" if lv["holds"] else "tab:red" for lv in b["levels"]])
+        ax.axvline(b["holds_to"], color="tab:green", ls="--")
+        if b["fails_at"] is not None:
+            ax.axvline(b["fails_at"], color="tab:red", ls=":")
+        ax.set_xlabel(f"{n} [{b['unit']}]")
+        ax.set_yticks([0, 1], ["fails", "holds"])
+    figs.append(save_figure(fig, out / "envelope_boundaries.png",
+                            title="envelope: every lap in the corridor (green) or a departure (red)"))
+    deps = [r for r in rows if not r["in_corridor"] and r.get("departure")]
+    if deps:
+        fig, ax = plt.subplots(figsize=(7, 3.5))
+        tracks = sorted({r["track"] for r in deps})
+        for i, t in enumerate(tracks):
+            own = [r for r in deps if r["track"] == t]
+            ax.scatter([r["departure"]["s_m"] for r in own], [r["departure"]["v_mps"] for r in own], label=t,
+                       marker="ox^sd"[i % 5], alpha=0.6)
+        ax.set_xlabel("arc length at departure [m]")
+        ax.set_ylabel("speed at departure [m/s]")
+        ax.legend()
+        figs.append(save_figure(fig, out / "envelope_departures.png", title="where the perturbed laps left the corridor"))
+    return figs
+
+
+def store_in_catalog(catalog: Catalog, env: dict) -> Catalog:
+    """``catalog`` with ``env``'s summary added to its latest certification record (``provenance.certification
+    .envelope``; an additive field: the record's other fields and the earlier certifications stay as they are)."""
+    prov = dict(catalog.provenance or {})
+    rec = dict(prov.get("certification") or {})
+    rec["envelope"] = {"summary": env["summary"], "options": env["options"], "corners": [
+        {k: c[k] for k in ("factors", "fraction", "describe", "holds")} for c in env["corners"]],
+        "nominal_failures": env["nominal_failures"], "command": env.get("command", "")}
+    prov["certification"] = rec
+    return dataclasses.replace(catalog, provenance=prov)
