@@ -81,3 +81,10 @@ def test_criteria():
     r = Criterion("fallbacks", "max", 0).check(summary)
     assert not r.passed and "not in the summary" in r.text
     assert not Criterion("max_abs_lat_m", "max", 2.0).check({"max_abs_lat_m": float("nan")}).passed
+
+
+def test_perturb_block():
+    s = scenario_from_dict({"perturb": {"mu_scale": 0.8, "delay_s": {"steer": 0.05}}})
+    assert s.config.perturb.mu_f_scale == 0.8 and s.config.perturb.delay_s == (0.0, 0.05)
+    with pytest.raises(ConfigError, match=r"perturb: perturbation: delay_s\.accel=-1"):
+        scenario_from_dict({"perturb": {"delay_s": -1}}, source="x.yaml")

@@ -398,3 +398,13 @@ def test_demo_hook_rows(sil_fmu, sil_package, tmp_path, monkeypatch):
     summary = json.loads((tmp_path / "sil" / "summary.json").read_text())
     assert summary["runs"]["policy_silent"]["fallbacks"] == 1 and summary["runs"]["nominal"]["passed"]
     assert all(Path(r[2]).is_file() for r in rows[1:])
+
+
+def test_sil_with_a_perturbed_plant(runner):
+    """A perturb block acts in the SIL plant node: the command the plant gets is the controller's, delayed."""
+    res = runner.run({"track": "oval", "duration": 3.0, "policy": "constant:0", "logs": [],
+                      "perturb": {"delay_s": 0.1, "mu_scale": 0.9, "noise": {"pos_m": 0.02, "seed": 4}},
+                      "criteria": {"safe_stop": {"equals": False}}})
+    SilRunner.check(res)
+    log = res.result.log
+    assert np.allclose(log.u_applied[5:, 0], log.cmd[:-5, 0]) and not np.allclose(log.u_applied[:, 0], log.cmd[:, 0])

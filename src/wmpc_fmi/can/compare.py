@@ -18,7 +18,7 @@ FLOOR = {"rms_lat_m": 0.03, "max_abs_lat_m": 0.10, "rms_vel_mps": 0.03, "max_abs
 
 
 def in_process_metrics(ref, catalog, policy, *, duration: float, start_index: int = 0, env_options=None,
-                       profile: str | None = None) -> dict:
+                       profile: str | None = None, perturb=None) -> dict:
     """Metrics of the in-process run (:func:`~wmpc_fmi.rl.evaluate.summarize_run` keys).
 
     Args:
@@ -39,7 +39,7 @@ def in_process_metrics(ref, catalog, policy, *, duration: float, start_index: in
         o = replace(o, profile=profile)
     n_int = int(duration / o.switching_time) + 2
     o = replace(o, tracks=(ref.name,), random_start=False, start_index=int(start_index), episode_length=n_int)
-    env = SwitchingLoop(o, catalog, references=[ref])
+    env = SwitchingLoop(o, catalog, references=[ref], perturb=perturb)
     try:
         tr = drive(env, policy, name="in_process", kind="in_process", duration=duration, start_index=start_index)
     finally:

@@ -56,6 +56,8 @@ class SilConfig:
         switching_time: policy period [s] (paper: 1.6 s).
         track_options: ``usage_lat``/``usage_lon`` of the track's speed profile, or ``"catalog"``: the track
             options the controller's catalog was certified with (its provenance), else the defaults.
+        perturb: the plant's perturbation (:mod:`wmpc_fmi.sim.perturb`: friction and mass into the FMU's parameters,
+            actuator delay and lag and measurement noise in the plant node), or ``None``.
     """
 
     name: str = "sil"
@@ -72,8 +74,12 @@ class SilConfig:
     abort_lat_m: float = 10.0
     switching_time: float = 1.6
     track_options: object = "catalog"
+    perturb: object = None
 
     def __post_init__(self):
+        from ..sim.perturb import as_perturbation
+
+        object.__setattr__(self, "perturb", as_perturbation(self.perturb))
         problems = []
         to = self.track_options
         if to != "catalog" and not (isinstance(to, dict) and set(to) <= {"usage_lat", "usage_lon"} and all(
@@ -206,7 +212,12 @@ def run_sil(config: SilConfig, *, fmu, package, out: str | Path | None = None, k
     ctrl = ExportedController.load(package)
     prof = ctrl.profile  # the loop profile the package was built for decides the SIL's conditions too
     n = prof.n_steps(duration, dt)
-    plant = FmuPlant(fmu)
+    if config.perturb is not None:
+        from ..sim.perturb import PerturbedPlant
+
+        plant = PerturbedPlant(config.perturb, FmuPlant(fmu, vehicle=config.perturb.vehicle(load_vehicle_params())))
+    else:
+        plant = FmuPlant(fmu)
     opened = []
     rec = None
     try:
@@ -241,6 +252,8 @@ def run_sil(config: SilConfig, *, fmu, package, out: str | Path | None = None, k
         X = np.empty((n, 7))
         XS = np.full((n, 8), np.nan)
         U = np.empty((n, 2))
+        UA = np.empty((n, 2))
+        D = np.full((n, 6), np.nan)
         R = np.zeros((n, 6))  # true s, lat, vel, v_ref; controller solve_ms, qp_iter
         C = np.zeros((n, 2))  # the controller's lat, vel (of the state it decoded)
         s_hint = float(ref.s[config.start_index % ref.n_points])
@@ -267,7 +280,9 @@ def run_sil(config: SilConfig, *, fmu, package, out: str | Path | None = None, k
             if settle:
                 time.sleep(settle)
             X[k] = pnode.x
-            U[k] = pnode.step(k)
+            UA[k] = pnode.step(k)
+            U[k] = pnode.cmd
+            D[k] = pnode.plant.derived if getattr(pnode.plant, "derived", None) is not None else np.nan
             r = cnode.record
             if r is not None:
                 C[k] = (r.lat_dev, r.vel_dev)
@@ -308,7 +323,7 @@ def run_sil(config: SilConfig, *, fmu, package, out: str | Path | None = None, k
         trace = {key: v[:k] for key, v in tr.items()}
         trace["lat_dev_ctrl"], trace["vel_dev_ctrl"] = C[:k, 0].copy(), C[:k, 1].copy()
         lap = lap_log(ref, dt * np.arange(k), X[:k], XS[:k], U[:k], R[:k], status[:k], veh, prof, stopped=stopped,
-                      wall=wall)
+                      wall=wall, u_applied=UA[:k], derived=D[:k], perturbation=config.perturb)
         trace["t"] = lap.t
         timing = ctrl.timing()
     finally:

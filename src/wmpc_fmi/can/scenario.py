@@ -12,6 +12,7 @@ A scenario file (see ``hil_sim/*.yaml``)::
     bus: {interface: virtual, channel: wmpc_sil, bitrate: 500000}
     controller: {select_timeout_s: 3.4, stale_max_s: 0.2}
     compare_in_process: false        # also drive the in-process evaluation and report the differences
+    perturb: {mu_scale: 0.8, delay_s: 0.05}   # the plant is not the model (sim.perturb's file format)
     faults:
       - {type: loss, messages: [VehPosition, VehMotion, VehDynamics], rate: 0.1, start: 2.0, seed: 1}
     criteria:
@@ -46,7 +47,7 @@ log = logging.getLogger(__name__)
 #: top-level keys of a scenario file
 SCENARIO_KEYS = {"name", "description", "track", "duration", "laps", "start_index", "policy", "realtime", "bus",
                  "controller", "faults", "criteria", "logs", "compare_in_process", "abort_lat_m", "switching_time",
-                 "track_options"}
+                 "track_options", "perturb"}
 #: summary keys a criterion may name (the first part of a dotted key)
 METRIC_ROOTS = {"rms_lat_m", "max_abs_lat_m", "rms_vel_mps", "max_abs_vel_mps", "max_gg_ratio", "steps",
                 "solver_failures", "feasible", "stopped_early", "distance_m", "solve_ms", "qp_iter", "groups",
@@ -220,6 +221,13 @@ def scenario_from_dict(raw: dict, source: str = "<scenario>") -> Scenario:
         kw["realtime"] = raw["realtime"]
     if "track_options" in raw:
         kw["track_options"] = raw["track_options"]
+    if raw.get("perturb") is not None:
+        from ..sim.perturb import Perturbation
+
+        try:
+            kw["perturb"] = Perturbation.from_dict(raw["perturb"], source=f"{source}: perturb")
+        except ConfigError as exc:
+            problems.append(str(exc))
     if "logs" in raw:
         lg = raw["logs"]
         if not isinstance(lg, list) or not all(isinstance(x, str) for x in lg):
@@ -305,7 +313,8 @@ def run_scenario(scenario: Scenario, *, fmu, package, out: str | Path | None = N
             catalog = catalog if catalog is not None else catalog_of(ctrl)
             prof = ctrl.profile.name
         m = in_process_metrics(res.reference, catalog, policy.policy, duration=summary["sim_s"],
-                               start_index=cfg.start_index, env_options=policy.env_options, profile=prof)
+                               start_index=cfg.start_index, env_options=policy.env_options, profile=prof,
+                               perturb=cfg.perturb)
         summary["in_process"] = compare(summary, m)
         summary["in_process_completed"] = bool(m["completed"])
     checks = [c.check(summary) for c in scenario.criteria]

@@ -52,9 +52,9 @@ class Factor:
 
 
 FACTORS = {
-    "mu_scale": Factor("mu_scale", 1.0, (0.9, 0.8, 0.7, 0.6, 0.5), 0.02, "x"),
-    "delay_s": Factor("delay_s", 0.0, (0.05, 0.1, 0.15, 0.2, 0.3), 0.01, "s"),
-    "lag_s": Factor("lag_s", 0.0, (0.1, 0.2, 0.3, 0.4, 0.6), 0.025, "s"),
+    "mu_scale": Factor("mu_scale", 1.0, (0.8, 0.7, 0.6, 0.5), 0.05, "x"),
+    "delay_s": Factor("delay_s", 0.0, (0.1, 0.12, 0.15, 0.2, 0.3), 0.01, "s"),
+    "lag_s": Factor("lag_s", 0.0, (0.3, 0.4, 0.6), 0.05, "s"),
     "mass_scale": Factor("mass_scale", 1.0, (1.3, 1.6), 0.05, "x"),
     "noise_scale": Factor("noise_scale", 0.0, (3.0, 10.0), 0.5, "x base noise"),
 }
@@ -78,6 +78,8 @@ class EnvelopeOptions:
         max_lat_dev: the corridor half width [m].
         usage: g-g usage of computed speed profiles (tracks with their own speed keep it).
         corners: fractions of each factor's boundary at which the combined corners are driven.
+        complete: drive every cell of a level that fails too (else a level stops at its first departure: its
+            verdict is the same, and the bisection costs a fraction).
     """
 
     tracks: tuple = ("monteblanco", "modena")
@@ -90,6 +92,7 @@ class EnvelopeOptions:
     max_lat_dev: float = 2.0
     usage: float = 0.85
     corners: tuple = (0.5,)
+    complete: bool = False
 
     def __post_init__(self):
         problems = []
@@ -204,7 +207,7 @@ class EnvelopeRun:
         from ..sim.metrics import departure, deviation_from_nominal
 
         key = (p.content_hash, self.refs[ti].name, controller, k)
-        if key in self.cache.rows and (not p.is_nominal or key in self._nominal_logs):
+        if key in self.cache.rows:  # resumed: a nominal row without its log gives no vs_nominal to later cells
             return self.cache.rows[key]
         log, i0 = self._drive(env, ti, controller, k)
         self._driven += 1
@@ -224,8 +227,7 @@ class EnvelopeRun:
             nom = self._nominal_logs.get((Perturbation().content_hash, ref.name, controller, k))
             if nom is not None:
                 row["vs_nominal"] = deviation_from_nominal(log, nom, float(ref.s[-1] + ref.ds[-1]))
-        if key not in self.cache.rows or p.is_nominal:
-            self.cache.add(row)
+        self.cache.add(row)
         return row
 
     def evaluate(self, p: Perturbation, label: str = "") -> dict:
@@ -239,11 +241,18 @@ class EnvelopeRun:
                             self.catalog, references=self.refs, perturb=None if p.is_nominal else p)
         t0 = time.perf_counter()
         cells = []
+        nominal_fails = self._nominal_failures()
         try:
             for ti in range(len(self.refs)):
                 for c in o.controllers():
                     for k in range(o.starts):
-                        cells.append(self._cell(env, p, ti, c, k))
+                        r = self._cell(env, p, ti, c, k)
+                        cells.append(r)
+                        judged = (r["track"], r["controller"], r["start"]) not in nominal_fails
+                        if not (r["in_corridor"] or p.is_nominal or o.complete or not judged):
+                            raise StopIteration
+        except StopIteration:
+            pass
         finally:
             env.close()
         nominal_fails = self._nominal_failures()

@@ -1,0 +1,43 @@
+"""wmpc catalog envelope: the bisection finds a boundary, the run resumes from its cells, the record is additive."""
+
+import json
+
+import numpy as np
+import pytest
+
+from wmpc_fmi.cli import main
+from wmpc_fmi.errors import ConfigError
+from wmpc_fmi.rl import envelope as envmod
+from wmpc_fmi.rl.envelope import EnvelopeOptions, EnvelopeRun, Factor, store_in_catalog
+
+
+@pytest.fixture()
+def tiny_factor(monkeypatch):
+    monkeypatch.setitem(envmod.FACTORS, "delay_s", Factor("delay_s", 0.0, (0.1, 0.8), 0.35, "s"))
+
+
+def test_envelope_bisects_resumes_and_stores(tmp_path, small_catalog, tiny_factor):
+    opts = EnvelopeOptions(tracks=("oval",), sets=(0,), factors=("delay_s",), duration=8.0, starts=2, run_in_s=1.0)
+    run = EnvelopeRun(small_catalog, opts, tmp_path / "env", progress=False)
+    env = run.run()
+    b = env["boundaries"]["delay_s"]
+    assert b["holds_to"] == 0.1 and b["fails_at"] == pytest.approx(0.45)  # 0.8 fails, the bisection's 0.45 too
+    assert [lv["value"] for lv in b["levels"]] == [0.1, 0.8, 0.45] and b["first_departures"]
+    dep = b["first_departures"][0]["departure"]
+    assert dep["t_s"] > 0 and dep["side"] in ("left", "right")
+    rows = [json.loads(line) for line in (tmp_path / "env" / "cells.jsonl").read_text().splitlines()]
+    assert any("vs_nominal" in r for r in rows)
+    assert (tmp_path / "env" / "envelope.md").is_file() and (tmp_path / "env" / "envelope_boundaries.png").is_file()
+    again = EnvelopeRun(small_catalog, opts, tmp_path / "env", progress=False)
+    assert again.run()["summary"] == env["summary"] and again._driven == 0  # all from cells.jsonl
+    cat = store_in_catalog(small_catalog, env)
+    assert cat.provenance["certification"]["envelope"]["summary"]["delay_s"]["holds_to"] == 0.1
+    assert np.array_equal(cat.theta, small_catalog.theta) and cat.content_hash == small_catalog.content_hash
+
+
+def test_envelope_options_refuse_bad_values(small_catalog, tmp_path):
+    with pytest.raises(ConfigError, match="factors"):
+        EnvelopeOptions(factors=("friction",))
+    with pytest.raises(ConfigError, match="not in the catalog"):
+        EnvelopeRun(small_catalog, EnvelopeOptions(tracks=("oval",), sets=(9,)), tmp_path)
+    assert main(["catalog", "envelope", "--track", "oval", "--duration", "-1", "--out", str(tmp_path)]) == 2
