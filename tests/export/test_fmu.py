@@ -10,9 +10,9 @@ from fmpy.fmi1 import FMICallException
 from fmpy.model_description import read_build_description
 from fmpy.validation import validate_fmu
 
+from wmpc_fmi.bench.fmu_plant import synthetic_lap_inputs
 from wmpc_fmi.errors import ConfigError, FmuError
 from wmpc_fmi.export.fmu import FmuBuildOptions, cached_fmu, fmus_dir
-from wmpc_fmi.export.fmu_bench import synthetic_lap_inputs
 from wmpc_fmi.sim.fmu_plant import FmuPlant, PlantMapping
 from wmpc_fmi.sim.plant import CasadiPlant, make_plant
 from wmpc_fmi.vehicle import PLANT_PARAM_NAMES, load_vehicle_params, param_vector

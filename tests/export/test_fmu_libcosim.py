@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
+from wmpc_fmi.bench.fmu_plant import synthetic_lap_inputs
 from wmpc_fmi.export.fmu import FmuBuildOptions, cached_fmu
-from wmpc_fmi.export.fmu_bench import synthetic_lap_inputs
 from wmpc_fmi.sim.fmu_plant import FmuPlant
 
 libcosimpy = pytest.importorskip("libcosimpy", reason="libcosimpy not installed (pip install libcosimpy)")

@@ -218,7 +218,7 @@ def test_worker_nice_lowers_the_evaluation_processes_priority():
 
 def test_bench_leg_config_overrides_and_checks():
     """A pipeline-bench leg changes top-level keys and optimizer.<key> entries and is checked as a config."""
-    from wmpc_fmi.mobo.bench import leg_config
+    from wmpc_fmi.bench.mobo import leg_config
 
     base = load_config(QUICK)
     cfg = leg_config(base, {"pipeline": True, "worker_nice": 5, "optimizer.acq_maxiter": 7})

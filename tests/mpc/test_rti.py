@@ -226,7 +226,7 @@ def test_max_iter_iterate_never_drives():
     plan (never from an unconverged iterate) and a run of such steps ends in the safe stop."""
     import dataclasses
 
-    from wmpc_fmi.sim.profile import IDEAL
+    from wmpc_fmi.mpc.profile import IDEAL
 
     oval = load_track("oval")
     with RtiController(theta=THETA_EXPERT, profile="ideal") as good:

@@ -11,9 +11,10 @@ from wmpc_fmi.errors import ConfigError
 from wmpc_fmi.mpc.catalog import Catalog
 from wmpc_fmi.rl import EnvOptions, ObservationOptions, RewardOptions, WmpcEnv
 from wmpc_fmi.rl.config import TrainConfig
-from wmpc_fmi.rl.fqi import DATA_FILE, POLICY_FILE, FqiOptions, QPolicy, Transitions, collect, fit, run
+from wmpc_fmi.rl.fqi import DATA_FILE, POLICY_FILE, FqiOptions, Transitions, collect, fit, run
 from wmpc_fmi.rl.observation import Normalisation
 from wmpc_fmi.rl.policy import load_policy
+from wmpc_fmi.rl.q_policy import QPolicy
 
 
 def test_collect_tries_every_set_from_each_state(small_catalog):

@@ -187,12 +187,3 @@ def test_shipped_policy_refuses_a_non_finite_observation():
     batch[2, 1] = -np.inf
     with pytest.raises(ObservationError, match=r"element \(2, 1\) = -inf"):
         pol.run(batch)
-
-
-def test_bench_inference_and_env(tmp_path):
-    from wmpc_fmi.rl import bench
-
-    res = bench.inference_latency(n_calls=100, n_actions=5, net_arch=(16, 16))
-    assert res["same_actions"] and res["onnxruntime_us"] > 0 and res["sb3_predict_us"] > 0
-    env = bench.env_throughput(2, tracks=("oval",))
-    assert env["env_steps"] == 2 and env["sim_steps"] == 160 and env["ms_per_env_step"] > 0

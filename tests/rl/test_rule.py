@@ -12,7 +12,8 @@ from wmpc_fmi.mpc.catalog import Catalog
 from wmpc_fmi.rl import EnvOptions, PolicyError
 from wmpc_fmi.rl.evaluate import drive
 from wmpc_fmi.rl.policy import load_policy
-from wmpc_fmi.rl.rule import GroupRulePolicy, LapStatistics, _lap_env, cost_table, pick_sets
+from wmpc_fmi.rl.rule import GroupRulePolicy, LapStatistics, cost_table, pick_sets
+from wmpc_fmi.rl.rule_fit import _lap_env, fit_rule
 from wmpc_fmi.track import load_track
 from wmpc_fmi.track.segments import paper_groups
 
@@ -99,7 +100,7 @@ def test_drive_tells_the_rule_where_the_car_is(small_catalog):
 
 
 def test_fit_drives_fixed_set_laps_and_the_file_round_trips(small_catalog, tmp_path):
-    rule = GroupRulePolicy.fit(small_catalog, ["oval"], 0.35, duration=8.0, start_index=300)
+    rule = fit_rule(small_catalog, ["oval"], 0.35, duration=8.0, start_index=300)
     st = rule.statistics
     assert st.count.sum(axis=1).tolist() == [400] * 4  # every sample of each 8 s lap is in one group
     assert np.all(st.count > 0) and st.completed.all()

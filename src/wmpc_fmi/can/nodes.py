@@ -27,7 +27,7 @@ import numpy as np
 
 from ..errors import ConfigError, ParameterError
 from ..mpc.controller import StepRecord, StepStatus
-from ..sim.profile import MovingAverageEstimator
+from ..mpc.profile import MovingAverageEstimator
 from ..vehicle import SIM_DT, load_vehicle_params
 from .bus import drain
 from .codec import REASON, Codec, E2eReceiver

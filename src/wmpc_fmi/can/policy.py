@@ -155,9 +155,9 @@ def resolve_policy(spec: str | Path | None, controller, ref, out_dir: str | Path
     elif spec.endswith(".onnx"):
         path, kind, label = Path(spec), "onnx", f"policy {Path(spec).name}"
     elif spec.endswith(".json"):
+        from ..mpc.profile import warn_if_other_profile
         from ..rl.config import EnvOptions
         from ..rl.rule import GroupRulePolicy
-        from ..sim.profile import warn_if_other_profile
 
         rule = GroupRulePolicy.load(spec, catalog)
         label = f"group rule {Path(spec).name} (curve {rule.picks['curve']}, straight {rule.picks['straight']})"
@@ -168,7 +168,7 @@ def resolve_policy(spec: str | Path | None, controller, ref, out_dir: str | Path
         raise ConfigError(f"policy: {spec!r} is not a policy; valid: auto, shipped, untrained, default, "
                           "constant:K or a path to an .onnx or group rule .json file")
     pol = OnnxPolicy(path, catalog=catalog)
-    from ..sim.profile import warn_if_other_profile
+    from ..mpc.profile import warn_if_other_profile
 
     warn_if_other_profile(pol.metadata.get("wmpc.profile"), getattr(controller, "profile", "paper"), label)
     stored = pol.metadata.get("wmpc.catalog_hash")

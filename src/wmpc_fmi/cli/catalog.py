@@ -48,7 +48,7 @@ def _check_lap_args(args: argparse.Namespace) -> None:
 def _certify(args: argparse.Namespace) -> int:
     from ..mobo.certify import CertificationError, CertifyOptions, certify_catalog
     from ..mpc.catalog import Catalog
-    from ..sim.profile import profile_for
+    from ..mpc.profile import profile_for
 
     _check_lap_args(args)
     cat = Catalog.load(args.catalog)

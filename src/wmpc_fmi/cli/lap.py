@@ -95,7 +95,7 @@ def _theta(args):
         cat = Catalog.load(args.catalog)
         k = cat.default if args.set is None else args.set
         if args.profile is None:
-            from ..sim.profile import profile_for
+            from ..mpc.profile import profile_for
 
             args.profile = profile_for(cat).name  # a catalog is safe under the loop it was made under
             args.profile_from_catalog = True

@@ -120,7 +120,7 @@ def _export(args: argparse.Namespace) -> int:
 def _bench(args: argparse.Namespace) -> int:
     """Env throughput in this process (one core): env steps/s and closed-loop sim steps/s."""
     require_extra("rl", "wmpc rl bench")
-    from ..rl.bench import env_throughput
+    from ..bench.rl_env import env_throughput
 
     print(json.dumps(env_throughput(args.steps, tracks=tuple(args.tracks), catalog=args.catalog), indent=1))
     return 0
@@ -129,9 +129,9 @@ def _bench(args: argparse.Namespace) -> int:
 def _rule_inputs(args: argparse.Namespace):
     """The catalog and checked options of ``wmpc rl rule``: bad values exit 2 before any lap is driven."""
     from ..errors import ConfigError
+    from ..mpc.profile import get_profile
     from ..rl.rule import check_weight
     from ..rl.switching import resolve_catalog
-    from ..sim.profile import get_profile
     from ..track import load_track
 
     for w in (args.w if isinstance(args.w, list) else [args.w]):
@@ -152,11 +152,11 @@ def _rule_inputs(args: argparse.Namespace):
 
 
 def _rule_fit(args: argparse.Namespace) -> int:
-    from ..rl.rule import GroupRulePolicy
+    from ..rl.rule_fit import fit_rule
 
     cat = _rule_inputs(args)
-    rule = GroupRulePolicy.fit(cat, args.track, args.w, profile=args.profile, duration=args.duration,
-                               start_index=args.start_index, lookahead=args.lookahead)
+    rule = fit_rule(cat, args.track, args.w, profile=args.profile, duration=args.duration,
+                    start_index=args.start_index, lookahead=args.lookahead)
     path = rule.save(args.output)
     cost = rule.cost()
     print(f"group rule on {', '.join(rule.tracks)} ({rule.profile} profile, w {rule.w:g}): curve -> set "
@@ -168,7 +168,7 @@ def _rule_fit(args: argparse.Namespace) -> int:
 
 def _rule_sweep(args: argparse.Namespace) -> int:
     require_extra("rl", "wmpc rl rule sweep")
-    from ..rl.rule import sweep
+    from ..rl.rule_fit import sweep
 
     cat = _rule_inputs(args)
     out = args.out or str(Path("out") / "rl" / "rule_sweep" / Path(args.eval_track).stem)

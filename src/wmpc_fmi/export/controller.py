@@ -188,7 +188,7 @@ def export_controller(catalog: Catalog | str | Path, out_dir: str | Path, spec: 
         BuildError: a template is missing or out of step with the exporter; the target's cross compiler
             is not installed, or its HPIPM/BLASFEO could not be fetched (the message says how to get them).
     """
-    from ..sim.profile import profile_for, resolve
+    from ..mpc.profile import profile_for, resolve
 
     if not isinstance(catalog, Catalog):
         catalog = Catalog.load(catalog)
@@ -325,9 +325,9 @@ def demo_run(ref, catalog: Catalog, spec: OcpSpec | None = None, *, duration: fl
     package links (the casadi wheel's), so the recording is what the package computes, bit for bit.
     """
     from ..mpc.codegen import build
+    from ..mpc.profile import profile_for, resolve
     from ..mpc.rti import RtiController
     from ..sim import CasadiPlant, ClosedLoop
-    from ..sim.profile import profile_for, resolve
 
     if profile is None and spec is None:
         profile = profile_for(catalog)
@@ -546,7 +546,7 @@ class ExportedController(Controller):
 
 def _profile_from_manifest(path: Path, spec: OcpSpec):
     """The loop profile the package was built for (manifest's ``profile_conditions``, else from its spec)."""
-    from ..sim.profile import LoopProfile, profile_of_spec
+    from ..mpc.profile import LoopProfile, profile_of_spec
 
     try:
         cond = json.loads(path.read_text()).get("profile_conditions") if path.is_file() else None

@@ -34,7 +34,7 @@ class CertifyOptions:
         starts: laps per track, from this many evenly spaced reference points (1: the lap start only).
             A set must pass from every start: RL episodes and a car joining the loop mid-lap start anywhere,
             and a set can fail from a start at speed that a lap from the start line never meets.
-        profile: closed-loop conditions of the laps (:mod:`wmpc_fmi.sim.profile`; default ``paper``).
+        profile: closed-loop conditions of the laps (:mod:`wmpc_fmi.mpc.profile`; default ``paper``).
         start: how the car is placed at a start (:func:`wmpc_fmi.sim.lap.start_state`: ``paper``,
             ``consistent``, ``ideal``; ``None``: the profile's). Mid-track starts want ``consistent`` (the car on
             the reference's own motion): the standing start leaves from mid-curve starts no weight set can
@@ -57,7 +57,7 @@ class CertifyOptions:
     run_in_s: float = 0.0
 
     def __post_init__(self):
-        from ..sim.profile import CHOICES, get_profile
+        from ..mpc.profile import CHOICES, get_profile
 
         if not (isinstance(self.run_in_s, (int, float)) and 0 <= self.run_in_s < 60):
             raise ConfigError(f"certify: --run-in {self.run_in_s!r}; valid: seconds in [0, 60)")
@@ -103,9 +103,9 @@ def _lap_worker(track: str, track_options: tuple, duration, limits: tuple, rows:
     Every set gets a new :class:`~wmpc_fmi.mpc.rti.RtiController` (belt and braces since f0f4dcb made
     ``reset`` complete, see :mod:`wmpc_fmi.mobo.evaluate`), so a set's result does not depend on the order."""
     from ..mpc.codegen import build
+    from ..mpc.profile import get_profile
     from ..mpc.rti import RtiController
     from ..sim import CasadiPlant, StopRule, run_lap
-    from ..sim.profile import get_profile
     from ..track import load_track
     from ..vehicle import SIM_DT
 

@@ -56,7 +56,7 @@ class EvalSettings:
         chunk_steps: steps simulated between checks of the distance covered and of solver failures.
         stop_on_infeasible: skip the remaining segments of θ once one is infeasible (its objectives are
             not used by the objective models anyway); ``False`` drives every segment.
-        profile: the closed-loop conditions (:mod:`wmpc_fmi.sim.profile`; default ``paper``).
+        profile: the closed-loop conditions (:mod:`wmpc_fmi.mpc.profile`; default ``paper``).
         run_in_s: seconds of reference time driven before each segment, unscored: the car is placed that far
             ahead of the segment (with ``start``) and reaches the segment on its own motion, past the start
             transient of a cold NMPC (0: placed at the segment's start).
@@ -81,7 +81,7 @@ class EvalSettings:
     segmentation: str = "project"
 
     def __post_init__(self):
-        from ..sim.profile import CHOICES, get_profile
+        from ..mpc.profile import CHOICES, get_profile
 
         get_profile(self.profile)  # a clear error for an unknown name
         if not (isinstance(self.run_in_s, (int, float)) and 0 <= self.run_in_s < 60):
@@ -232,9 +232,9 @@ class SegmentEvaluator:
 
     def __init__(self, settings: EvalSettings, refs=None):
         from ..mpc.codegen import build
+        from ..mpc.profile import get_profile
         from ..mpc.rti import RtiController
         from ..sim import CasadiPlant, ClosedLoop
-        from ..sim.profile import get_profile
         from ..track import load_track
 
         self.settings = settings

@@ -86,7 +86,7 @@ class OptimizerSettings:
         cached_variance: the classifier's predictive variance from its cached root (gpytorch's
             ``fast_pred_var``, as BoTorch's ``posterior()`` does for the objective GPs); ``False`` refactorises
             its training covariance at every acquisition call (the same values, 1.75x slower at 1000 trials;
-            kept for ``python -m wmpc_fmi.mobo.bench proposal-cost``).
+            kept for ``python -m wmpc_fmi.bench.mobo proposal-cost``).
         max_train: at most this many trials train each model (``None``: all). An exact GP costs O(n^3) to
             fit and O(n^2) a prediction, so above a few hundred trials it dominates a proposal (measured: 37 s
             a batch at 1000 trials against 4 s at 250, docs/mobo.md). The objective models keep the feasible

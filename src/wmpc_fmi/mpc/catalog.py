@@ -108,7 +108,7 @@ class Catalog:
     def profile(self) -> str | None:
         """Name of the loop profile the catalog was made and certified under (``None``: not recorded, e.g. a
         CSV catalog or one made before profiles existed). Using it under another one logs a warning
-        (:func:`wmpc_fmi.sim.profile.warn_if_other_profile`)."""
+        (:func:`wmpc_fmi.mpc.profile.warn_if_other_profile`)."""
         prov = self.provenance or {}
         for where in (prov.get("certification") or {}, prov, (prov.get("config") or {}).get("evaluation") or {}):
             if where.get("profile"):

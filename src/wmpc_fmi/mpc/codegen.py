@@ -96,7 +96,7 @@ def dims_header(spec: OcpSpec) -> str:
 #define WMPC_N_ITER_COLD {N_ITER_COLD}
 #define WMPC_MAX_FALLBACK {max_fallback(spec)} /* steps served from the last plan before the safe stop */
 #define WMPC_THETA_DEFAULT {{{theta}}}
-/* closed-loop options of the loop profile (wmpc_options; see wmpc_fmi.sim.profile) */
+/* closed-loop options of the loop profile (wmpc_options; see wmpc_fmi.mpc.profile) */
 #define WMPC_OPT_WINDOW {opt["window"]} /* {spec.window} */
 #define WMPC_OPT_COMMAND {opt["command"]} /* {spec.command} */
 #define WMPC_OPT_YAW_MOD_2PI {opt["yaw_cost"]} /* {spec.yaw_cost} */

@@ -8,7 +8,7 @@ delta_max`` and ``|delta_dot| <= delta_dot_max``. Hard bounds (optional): jerk a
 
 The options that make the closed loop the authors' or the ideal one (window, command timing, yaw cost,
 Hessian, shifting, hard bounds, braking limit, RK4 steps) are fields of :class:`OcpSpec`, set from a
-:class:`wmpc_fmi.sim.profile.LoopProfile` (``profile.ocp_spec()``).
+:class:`wmpc_fmi.mpc.profile.LoopProfile` (``profile.ocp_spec()``).
 
 θ = [q_xy, q_psi, q_v, r_j, r_w, L1, L2] is a runtime parameter (the weights-varying hook).
 """

@@ -35,7 +35,7 @@ class ReferenceController(Controller):
 
     def __init__(self, spec: OcpSpec | None = None, theta=THETA_EXPERT, solver: str = "ipopt", tol: float = 1e-8,
                  profile=None):
-        from ..sim.profile import resolve
+        from .profile import resolve
 
         super().__init__(theta)
         self.profile, self.spec = resolve(spec, profile)

@@ -78,14 +78,14 @@ class RtiController(Controller):
         spec: OCP options; the library is built (or reused from the cache) for them.
         theta: initial weight set ``(7,)``.
         library: an already built ``libwmpc_rti.so`` (e.g. from an exported package) instead of building.
-        profile: loop profile (name or :class:`~wmpc_fmi.sim.profile.LoopProfile`) whose controller
-            conditions are applied to ``spec`` (default: :data:`~wmpc_fmi.sim.profile.DEFAULT_PROFILE`);
+        profile: loop profile (name or :class:`~wmpc_fmi.mpc.profile.LoopProfile`) whose controller
+            conditions are applied to ``spec`` (default: :data:`~wmpc_fmi.mpc.profile.DEFAULT_PROFILE`);
             ``profile=None`` with an explicit ``spec`` takes the spec as it is.
     """
 
     def __init__(self, spec: OcpSpec | None = None, theta=THETA_EXPERT, library: str | Path | None = None,
                  profile=None):
-        from ..sim.profile import resolve
+        from .profile import resolve
 
         super().__init__(theta)
         self.profile, self.spec = resolve(spec, profile)

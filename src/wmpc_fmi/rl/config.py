@@ -128,7 +128,7 @@ class EnvOptions:
             (docs/rl.md).
         observation: observation layout and bounds.
         reward: reward options.
-        profile: closed-loop conditions of the episodes (:mod:`wmpc_fmi.sim.profile`); ``None``: the one the
+        profile: closed-loop conditions of the episodes (:mod:`wmpc_fmi.mpc.profile`); ``None``: the one the
             catalog was made under, else ``paper``.
         start: how the car is placed at an episode's start point (:func:`wmpc_fmi.sim.lap.start_state`):
             ``paper`` (standing: v_lat = yaw rate = delta = a = 0), ``consistent`` (on the path's own motion,
@@ -149,7 +149,7 @@ class EnvOptions:
     start: str | None = None
 
     def __post_init__(self):
-        from ..sim.profile import CHOICES, PROFILES
+        from ..mpc.profile import CHOICES, PROFILES
 
         problems = []
         if self.profile is not None and self.profile not in PROFILES:

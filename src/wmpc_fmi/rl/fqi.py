@@ -14,7 +14,7 @@ data, each iteration a regression from the previous network's weights. Written h
 library does FQI on a dataset that holds every action's outcome per state (d3rlpy's discrete learners take
 one action per transition); the regression itself is torch's.
 
-The result is a :class:`QPolicy` (greedy in Q) saved as ``q_policy.pt`` with a ``config.yaml`` like a PPO
+The result is a :class:`~wmpc_fmi.rl.q_policy.QPolicy` (greedy in Q) saved as ``q_policy.pt`` with a ``config.yaml`` like a PPO
 run's, so that :func:`~wmpc_fmi.rl.onnx_export.export_onnx` writes it as the same ONNX policy format (the
 Q-values in place of the logits) and ``wmpc rl evaluate`` takes it.
 
@@ -35,7 +35,7 @@ import numpy as np
 from ..errors import ConfigError
 from ..mpc.catalog import Catalog
 from .config import FQI_SECTION, TrainConfig, _plain, check_net_arch
-from .observation import PolicyError, check_observation
+from .q_policy import QPolicy, q_net
 
 logger = logging.getLogger(__name__)
 
@@ -199,17 +199,6 @@ def collect(env, opts: FqiOptions, *, data: Transitions | None = None, out_dir: 
     return out
 
 
-def _q_net(obs_dim: int, n_actions: int, arch: tuple):
-    import torch
-
-    layers, d = [], obs_dim
-    for h in arch:
-        layers += [torch.nn.Linear(d, h), torch.nn.ReLU()]
-        d = h
-    layers.append(torch.nn.Linear(d, n_actions))
-    return torch.nn.Sequential(*layers)
-
-
 def fit(data: Transitions, opts: FqiOptions, *, progress: bool = True):
     """Fitted Q-iteration on ``data``; returns ``(network, history)`` (per iteration: the regression's final
     loss and the mean greedy Q of the visited states)."""
@@ -221,7 +210,7 @@ def fit(data: Transitions, opts: FqiOptions, *, progress: bool = True):
     nxt = torch.as_tensor(data.next_obs.reshape(S * A, -1), dtype=torch.float32)
     r = torch.as_tensor(data.reward, dtype=torch.float32)
     cont = torch.as_tensor(~data.terminated, dtype=torch.float32)
-    net = _q_net(obs.shape[1], A, opts.net_arch)
+    net = q_net(obs.shape[1], A, opts.net_arch)
     optim = torch.optim.Adam(net.parameters(), lr=opts.lr)
     gen = torch.Generator().manual_seed(opts.seed)
     history = []
@@ -255,70 +244,6 @@ def fit(data: Transitions, opts: FqiOptions, *, progress: bool = True):
             history.append({"iteration": k + 1, "loss": float(loss), "mean_greedy_q": float(q.max(dim=1).values.mean()),
                             "greedy_matches_one_step_best": float((q.argmax(dim=1) == r.argmax(dim=1)).float().mean())})
     return net.eval(), history
-
-
-class QPolicy:
-    """Greedy policy of a fitted Q network (takes the normalised observation, like :class:`SB3Policy`).
-
-    Raises:
-        PolicyError: the action count differs from ``catalog``.
-    """
-
-    raw_input = False
-
-    def __init__(self, net, obs_dim: int, n_actions: int, catalog: Catalog | None = None):
-        from .policy import check_action_count
-
-        self.net, self.obs_dim, self.n_actions = net, int(obs_dim), int(n_actions)
-        check_action_count(self.n_actions, catalog, where="QPolicy")
-
-    def save(self, path: Path, meta: dict) -> None:
-        import torch
-
-        torch.save({"state_dict": self.net.state_dict(), "obs_dim": self.obs_dim, "n_actions": self.n_actions,
-                    "net_arch": list(meta["net_arch"]), "meta": meta}, path)
-
-    @classmethod
-    def load(cls, path: str | Path, catalog: Catalog | None = None) -> QPolicy:
-        import torch
-
-        path = Path(path)
-        if not path.is_file():
-            raise PolicyError(f"{path}: no such policy file")
-        try:
-            d = torch.load(path, map_location="cpu", weights_only=True)
-            net = _q_net(int(d["obs_dim"]), int(d["n_actions"]), tuple(d["net_arch"]))
-            net.load_state_dict(d["state_dict"])
-        except (KeyError, RuntimeError, ValueError) as exc:
-            raise PolicyError(f"{path}: not a Q policy of wmpc_fmi.rl.fqi ({exc})") from exc
-        return cls(net.eval(), d["obs_dim"], d["n_actions"], catalog)
-
-    def reset(self) -> None:
-        """Nothing to reset (the policy has no memory)."""
-
-    def scores(self, obs) -> np.ndarray:
-        """Q-values ``(batch, n_actions)`` for normalised observations ``(batch, obs_dim)``."""
-        import torch
-
-        a = check_observation(obs, self.obs_dim, where="QPolicy.scores")
-        with torch.no_grad():
-            return self.net(torch.as_tensor(np.atleast_2d(a), dtype=torch.float32)).numpy()
-
-    def actions(self, obs) -> np.ndarray:
-        return np.argmax(self.scores(obs), axis=1).astype(np.int64)
-
-    def step(self, obs) -> int:
-        a = check_observation(obs, self.obs_dim, where="QPolicy.step")
-        if a.ndim != 1:
-            raise PolicyError(f"QPolicy.step takes one observation ({self.obs_dim},), got {a.shape}; use actions()")
-        return int(self.actions(a[None])[0])
-
-    def score_module(self):
-        """The torch module ``normalised observation -> scores`` (what the ONNX export wraps)."""
-        return self.net
-
-    def close(self) -> None:
-        pass
 
 
 def run(cfg: TrainConfig, catalog: Catalog, opts: FqiOptions, out_dir: str | Path, *, resume: bool = False,

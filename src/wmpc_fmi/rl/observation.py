@@ -11,6 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import WmpcError
+from ..mpc.catalog import Catalog
 from .config import ObservationOptions, RewardOptions
 
 
@@ -47,6 +48,13 @@ def check_observation(obs, size: int, *, where: str = "observation") -> np.ndarr
         raise ObservationError(f"{where}: the observation is not finite: element {at} = {a[first]} "
                                f"({len(bad)} non-finite of {a.size}); a policy does not act on NaN or inf")
     return a
+
+
+def check_action_count(n_actions: int, catalog: Catalog | None, *, where: str = "policy") -> None:
+    """Raise :class:`PolicyError` when a policy's action count differs from the catalog's size."""
+    if catalog is not None and int(n_actions) != len(catalog):
+        raise PolicyError(f"{where}: the policy has {n_actions} actions but the catalog "
+                          f"{catalog.source or ''} has {len(catalog)} sets; train or export it for this catalog")
 
 
 class ReferencePreview:

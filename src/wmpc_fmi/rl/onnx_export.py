@@ -31,7 +31,7 @@ def export_onnx(policy: str | Path | SB3Policy, out: str | Path, *, catalog: Cat
     """Write ``policy`` as an ONNX graph (normalisation, actor, argmax) and check it with ``onnx.checker``.
 
     Args:
-        policy: an :class:`SB3Policy`, a :class:`~wmpc_fmi.rl.fqi.QPolicy` (its Q-values are the logits), or
+        policy: an :class:`SB3Policy`, a :class:`~wmpc_fmi.rl.q_policy.QPolicy` (its Q-values are the logits), or
             the path of a PPO ``.zip`` or a fitted-Q ``.pt``.
         out: the ``.onnx`` file to write.
         catalog: if given, its size must match the action count (and its hash the training run's, where
@@ -54,7 +54,7 @@ def export_onnx(policy: str | Path | SB3Policy, out: str | Path, *, catalog: Cat
 
     if opset < 17:
         raise PolicyError(f"export_onnx: opset {opset} < 17")
-    from .fqi import QPolicy
+    from .q_policy import QPolicy
 
     from_file = not isinstance(policy, (SB3Policy, QPolicy))
     if from_file and Path(policy).suffix == ".pt":

@@ -11,8 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from ..mpc.catalog import Catalog
-from .observation import PolicyError, check_observation
-from .policy import check_action_count
+from .observation import PolicyError, check_action_count, check_observation
 
 
 class OnnxPolicy:

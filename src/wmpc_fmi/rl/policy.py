@@ -13,14 +13,9 @@ from pathlib import Path
 import numpy as np
 
 from ..mpc.catalog import Catalog
-from .observation import PolicyError, check_observation
+from .observation import PolicyError, check_action_count, check_observation
 
-
-def check_action_count(n_actions: int, catalog: Catalog | None, *, where: str = "policy") -> None:
-    """Raise :class:`PolicyError` when a policy's action count differs from the catalog's size."""
-    if catalog is not None and int(n_actions) != len(catalog):
-        raise PolicyError(f"{where}: the policy has {n_actions} actions but the catalog "
-                          f"{catalog.source or ''} has {len(catalog)} sets; train or export it for this catalog")
+__all__ = ["ConstantPolicy", "SB3Policy", "check_action_count", "load_policy", "policy_logits"]
 
 
 def policy_logits(policy, obs):
@@ -126,7 +121,7 @@ class ConstantPolicy:
 
 def load_policy(path: str | Path, catalog: Catalog | None = None):
     """Open a policy file: ``.zip`` (SB3), ``.onnx``, ``.json`` (a group rule, :mod:`wmpc_fmi.rl.rule`) or ``.pt``
-    (a fitted Q network, :mod:`wmpc_fmi.rl.fqi`).
+    (a fitted Q network, :mod:`wmpc_fmi.rl.q_policy`).
 
     Raises:
         PolicyError: unknown suffix, missing file, or an action count (or, where the file stores one, a
@@ -144,7 +139,7 @@ def load_policy(path: str | Path, catalog: Catalog | None = None):
 
         return GroupRulePolicy.load(path, catalog)
     if path.suffix == ".pt":
-        from .fqi import QPolicy
+        from .q_policy import QPolicy
 
         return QPolicy.load(path, catalog)
     raise PolicyError(f"{path}: unknown policy format {path.suffix!r}; valid: .zip (stable-baselines3), .onnx, "

@@ -3,7 +3,8 @@
 At each switching time the rule looks at the reference point that a car on the speed profile reaches
 ``lookahead`` seconds (1 s) after the car's own place, takes that point's segment group by the authors'
 indicator (:func:`~wmpc_fmi.track.segments.paper_groups`: 1 curve, 0 straight) and applies the set picked
-for that group. The picks come from fixed-set laps (every catalog set driven as a nominal NMPC, 110 s from
+for that group. The picks come from fixed-set laps (:mod:`wmpc_fmi.rl.rule_fit` drives them; this module is the runtime
+rule and imports nothing of the evaluation) (every catalog set driven as a nominal NMPC, 110 s from
 point 0 of each *training* track, under the catalog's loop profile): per group, the set with the least mean
 weighted cost ``w lat^2 / 0.2^2 + (1 - w) vel^2 / 0.6^2`` over the samples of that group, pooled over the
 training tracks (DESIGN.md, "MOBO and RL"). A set that leaves the corridor on any training lap is never
@@ -22,7 +23,6 @@ reference, point ``lookahead`` ahead, pick) as :meth:`GroupRulePolicy.group_ahea
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import logging
 import math
@@ -34,7 +34,7 @@ import numpy as np
 
 from ..mpc.catalog import Catalog
 from ..track.segments import CURVE, GROUP_NAMES, STRAIGHT, paper_groups
-from .config import EnvOptions, ObservationOptions
+from .config import ObservationOptions
 from .observation import PolicyError, ReferencePreview
 
 logger = logging.getLogger(__name__)
@@ -99,87 +99,6 @@ class LapStatistics:
             if getattr(stats, name).shape != (n, 2):
                 raise PolicyError(f"{where}.{name}: expected shape ({n}, 2), got {getattr(stats, name).shape}")
         return stats
-
-
-def sample_groups(ref, s) -> np.ndarray:
-    """``(n,)`` int8 group (1 curve, 0 straight) of the reference point at or before each arc length ``s``."""
-    groups = paper_groups(ref.s, ref.psi, ref.v)
-    s = np.asarray(s, float)
-    if ref.closed:
-        s = np.mod(s, float(ref.length))
-    i = np.clip(np.searchsorted(ref.s, s, side="right") - 1, 0, ref.n_points - 1)
-    return groups[i]
-
-
-def _lap_env(catalog: Catalog, track, *, profile, duration: float, start_index: int, env_options, references=None):
-    from .switching import SwitchingLoop
-
-    base = env_options or EnvOptions()
-    opts = dataclasses.replace(base, tracks=(str(track),), random_start=False, start_index=int(start_index),
-                               episode_length=int(math.ceil(duration / base.switching_time)) + 1,
-                               profile=profile if profile is not None else base.profile)
-    return SwitchingLoop(opts, catalog, references=references)
-
-
-def fixed_set_laps(catalog: Catalog, track, *, profile: str | None = None, duration: float = 110.0,
-                   start_index: int = 0, env_options: EnvOptions | None = None) -> tuple[object, list]:
-    """Drive every set of ``catalog`` as a nominal NMPC on ``track`` (the evaluation's loop and start).
-
-    Returns:
-        ``(reference, traces)``: the track's reference and one :class:`~wmpc_fmi.rl.evaluate.RunTrace` per
-        set, named ``set_KK``, kind ``nominal``.
-    """
-    from .evaluate import drive
-    from .policy import ConstantPolicy
-
-    env = _lap_env(catalog, track, profile=profile, duration=duration, start_index=start_index,
-                   env_options=env_options)
-    try:
-        traces = [drive(env, ConstantPolicy(k), name=f"set_{k:02d}", kind="nominal", duration=duration,
-                        start_index=start_index) for k in range(len(catalog))]
-        return env.references[0], traces
-    finally:
-        env.close()
-
-
-def lap_statistics(catalog: Catalog, tracks: Sequence[str], *, profile: str | None = None, duration: float = 110.0,
-                   start_index: int = 0, env_options: EnvOptions | None = None,
-                   traces: Mapping | None = None) -> LapStatistics:
-    """Per-group sample statistics of the fixed-set laps on ``tracks`` (see :class:`LapStatistics`).
-
-    Args:
-        traces: already driven laps ``{track: (reference, traces)}`` (:func:`fixed_set_laps`); the
-            others are driven here.
-    """
-    from ..sim.profile import profile_for
-    from .evaluate import summarize_run
-
-    if not tracks:
-        raise PolicyError("group rule: at least one training track is needed")
-    prof = profile_for(catalog, profile).name
-    n = len(catalog)
-    sums = np.zeros((3, n, 2))  # count, sum lat^2, sum vel^2
-    completed = np.ones(n, bool)
-    laps = {}
-    for track in tracks:
-        if traces is not None and track in traces:
-            ref, runs = traces[track]
-        else:
-            logger.info("group rule: %d fixed-set laps of %.0f s on %s (%s profile)", n, duration, track, prof)
-            ref, runs = fixed_set_laps(catalog, track, profile=prof, duration=duration, start_index=start_index,
-                                       env_options=env_options)
-        laps[str(track)] = [summarize_run(r) for r in runs]
-        for k, tr in enumerate(runs):
-            completed[k] &= bool(tr.completed)
-            g = sample_groups(ref, tr.s)
-            for col, code in enumerate(GROUPS):
-                m = g == code
-                sums[:, k, col] += (np.count_nonzero(m), np.sum(np.square(tr.lat_dev[m])),
-                                    np.sum(np.square(tr.vel_dev[m])))
-    with np.errstate(invalid="ignore", divide="ignore"):
-        lat2, vel2 = sums[1] / sums[0], sums[2] / sums[0]
-    return LapStatistics(tuple(str(t) for t in tracks), prof, float(duration), int(start_index), catalog.content_hash,
-                         sums[0], lat2, vel2, completed, laps)
 
 
 def cost_table(stats: LapStatistics, w: float) -> np.ndarray:
@@ -274,16 +193,6 @@ class GroupRulePolicy:
                               f"given {catalog.content_hash[:12]}… ({catalog.source})")
         return cls(pick_sets(cost_table(stats, w)), n_actions=len(catalog), catalog_hash=catalog.content_hash, w=w,
                    lookahead=lookahead, profile=stats.profile, tracks=stats.tracks, statistics=stats)
-
-    @classmethod
-    def fit(cls, catalog: Catalog, tracks: Sequence[str], w: float, *, profile: str | None = None,
-            duration: float = 110.0, start_index: int = 0, env_options: EnvOptions | None = None,
-            lookahead: float = LOOKAHEAD_S) -> GroupRulePolicy:
-        """Drive the fixed-set laps on ``tracks`` (:func:`lap_statistics`) and pick per group."""
-        check_weight(w)
-        stats = lap_statistics(catalog, tracks, profile=profile, duration=duration, start_index=start_index,
-                               env_options=env_options)
-        return cls.from_statistics(stats, w, catalog, lookahead=lookahead)
 
     def cost(self) -> dict[str, list] | None:
         """The per-group cost table of the picks' weight (``None`` where no statistics or w are known)."""
@@ -391,76 +300,3 @@ class GroupRulePolicy:
                    statistics=stats, source=str(path))
         rule.check_catalog(catalog)
         return rule
-
-
-def sweep(catalog: Catalog, tracks: Sequence[str], eval_track: str, weights: Sequence[float], *,
-          out_dir: str | Path, profile: str | None = None, duration: float = 110.0, start_index: int = 0,
-          env_options: EnvOptions | None = None, lookaheads: Sequence[float] = (LOOKAHEAD_S,)) -> dict:
-    """Fit the rule on ``tracks`` for each ``w`` of ``weights`` and measure it on ``eval_track`` against the
-    catalog's nominal front (the evaluation's reference point, 1.2 x each metric's worst nominal value).
-
-    The fixed-set laps are driven once per track; when ``eval_track`` is a training track its nominal points
-    are those same laps (same start and duration as the evaluation). Rules with the same picks and lookahead
-    share one lap. Several ``lookaheads`` [s] give one rule per (lookahead, w).
-
-    Writes ``results.csv`` (nominal and rule rows), ``sweep.csv`` (one row per rule), ``summary.json`` and
-    ``rule_w<W>.json`` (``rule_w<W>_la<L>.json`` with several lookaheads) per rule into ``out_dir``.
-
-    Returns:
-        The summary dict (``rules``: per w its picks, point and exclusive hypervolume).
-    """
-    import csv
-
-    from .evaluate import drive, front_analysis, summarize_run
-
-    weights = [check_weight(w, "--w") for w in weights]
-    if not weights or not lookaheads:
-        raise PolicyError("sweep: at least one --w and one --lookahead are needed")
-    for la in lookaheads:
-        if not (math.isfinite(la) and la >= 0):
-            raise PolicyError(f"--lookahead {la!r}: must be a finite number of seconds >= 0")
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    cache = {}
-    for track in dict.fromkeys([*tracks, eval_track]):
-        logger.info("sweep: %d fixed-set laps on %s", len(catalog), track)
-        cache[track] = fixed_set_laps(catalog, track, profile=profile, duration=duration, start_index=start_index,
-                                      env_options=env_options)
-    stats = lap_statistics(catalog, tracks, profile=profile, duration=duration, start_index=start_index,
-                           env_options=env_options, traces=cache)
-    ref, nominal = cache[eval_track]
-    rows = [summarize_run(r) for r in nominal]
-    env = _lap_env(catalog, eval_track, profile=stats.profile, duration=duration, start_index=start_index,
-                   env_options=env_options, references=[ref])
-    driven, rules = {}, []
-    try:
-        for la, w in ((la, w) for la in lookaheads for w in weights):
-            rule = GroupRulePolicy.from_statistics(stats, w, catalog, lookahead=la)
-            name = f"rule_w{w:g}" + (f"_la{la:g}" if len(lookaheads) > 1 else "")
-            rule.save(out / f"{name}.json")
-            key = (rule.picks["curve"], rule.picks["straight"], float(la))
-            if key not in driven:
-                logger.info("sweep: w %g lookahead %g s picks %s on %s", w, la, rule.picks, eval_track)
-                driven[key] = summarize_run(drive(env, rule, name=name, kind="rule", duration=duration,
-                                                  start_index=start_index))
-            rows.append({**driven[key], "name": name})
-            rules.append((w, name, rule))
-    finally:
-        env.close()
-    front = front_analysis(rows)
-    summary = {"catalog_hash": catalog.content_hash, "catalog_source": catalog.source, "profile": stats.profile,
-               "tracks": list(tracks), "eval_track": eval_track, "duration_s": duration, "start_index": start_index,
-               "front": front["front"], "ref_point": front["ref_point"], "hv_front": front["hv_front"], "rules": []}
-    for w, name, rule in rules:
-        p = front["policies"][name]
-        summary["rules"].append({"w": w, "lookahead_s": rule.lookahead, "curve": rule.picks["curve"], "straight": rule.picks["straight"],
-                                 **{k: p[k] for k in ("rms_lat_m", "rms_vel_mps", "completed", "exclusive_hv_pct",
-                                                      "dominated_by")}})
-    (out / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
-    for fname, table in (("results.csv", rows), ("sweep.csv", summary["rules"])):
-        with (out / fname).open("w", newline="") as fh:
-            wr = csv.DictWriter(fh, fieldnames=list(table[0]))
-            wr.writeheader()
-            for r in table:
-                wr.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in r.items()})
-    return summary

@@ -21,7 +21,7 @@ import numpy as np
 
 from ..errors import ConfigError
 from ..mpc.catalog import Catalog, expert_catalog
-from ..sim.profile import profile_for
+from ..mpc.profile import profile_for
 from ..track import load_track
 from .config import EnvOptions
 from .observation import Normalisation, PolicyError, ReferencePreview, project, raw_observation

@@ -1,6 +1,6 @@
 """Closed-loop laps: the NMPC drives the plant along a reference at 0.02 s steps.
 
-How the loop is closed is a :class:`~wmpc_fmi.sim.profile.LoopProfile` (default ``paper``, the authors'
+How the loop is closed is a :class:`~wmpc_fmi.mpc.profile.LoopProfile` (default ``paper``, the authors'
 conditions): the NMPC state is the plant state plus the applied acceleration, seen exactly or through the
 profile's moving-average estimate; the plant takes the command's acceleration and steering rate; the
 deviations are the profile's metric (the authors' nearest-point one, or the projection the C driver
@@ -18,10 +18,10 @@ import numpy as np
 
 from ..errors import ConfigError
 from ..mpc.controller import Controller
+from ..mpc.profile import LoopProfile, get_profile
 from ..vehicle import SIM_DT, gg_ratio
 from .metrics import summarize
 from .plant import Plant
-from .profile import LoopProfile, get_profile
 
 #: environment variable with the default loop backend (``auto``, ``c``, ``python``)
 LOOP_BACKEND_ENV = "WMPC_LOOP_BACKEND"

@@ -1,6 +1,6 @@
 import pytest
 
-from wmpc_fmi.export.fmu_bench import bench_fmu_plant
+from wmpc_fmi.bench.fmu_plant import bench_fmu_plant
 
 
 def test_bench_reports_both_plants(monkeypatch, tmp_path_factory):

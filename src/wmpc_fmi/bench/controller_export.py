@@ -1,6 +1,6 @@
 """Step time of the exported C controller next to the in-process RTI controller, in one run.
 
-Run: ``.venv/bin/python -m wmpc_fmi.export.controller_bench [--track monteblanco] [--catalog FILE]``
+Run: ``.venv/bin/python -m wmpc_fmi.bench.controller_export [--track monteblanco] [--catalog FILE]``
 (prints JSON). Three measurements over the same lap: (1) the in-process
 :class:`~wmpc_fmi.mpc.rti.RtiController` in closed loop, (2) the exported package through
 :class:`~wmpc_fmi.export.controller.ExportedController` in closed loop, (3) the package's standalone
@@ -21,12 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..mpc.catalog import Catalog, expert_catalog
-from ..mpc.controller import Controller
-from ..mpc.rti import RtiController
-from ..sim import CasadiPlant, ClosedLoop
-from ..track import load_track, shared_data_dir
-from .controller import (
+from ..export.controller import (
     ExportedController,
     build_package,
     export_controller,
@@ -34,6 +29,11 @@ from .controller import (
     write_reference_csv,
     write_states_csv,
 )
+from ..mpc.catalog import Catalog, expert_catalog
+from ..mpc.controller import Controller
+from ..mpc.rti import RtiController
+from ..sim import CasadiPlant, ClosedLoop
+from ..track import load_track, shared_data_dir
 
 SWITCH_STEPS = 80  # 1.6 s, the RL switching time
 

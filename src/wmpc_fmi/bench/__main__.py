@@ -16,17 +16,17 @@ from pathlib import Path
 
 #: name -> (module, arguments); a module that is not part of the tree is skipped.
 BENCHMARKS = {
-    "nmpc": ("wmpc_fmi.mpc.bench", ["speed"]),
-    "nmpc_blasfeo": ("wmpc_fmi.mpc.bench", ["blasfeo"]),  # wheel vs AVX2 BLASFEO, substeps 1 vs 2
-    "nmpc_substeps": ("wmpc_fmi.mpc.bench", ["substeps"]),  # RK4 steps 1 vs 2 at low speed
-    "nmpc_acados": ("wmpc_fmi.mpc.bench", ["acados"]),  # acados side by side; says why where it is skipped
-    "nmpc_quality": ("wmpc_fmi.mpc.bench", ["quality"]),  # the authors' 26 sets under both loop profiles
-    "loop": ("wmpc_fmi.sim.bench", []),  # the whole closed loop: C loop + AVX2 against the Python loop on the wheel
-    "nmpc_profile": ("wmpc_fmi.mpc.bench", ["profile"]),  # instructions per step; needs valgrind
-    "fmu_plant": ("wmpc_fmi.export.fmu_bench", []),
-    "controller_export": ("wmpc_fmi.export.controller_bench", []),
-    "rl_env": ("wmpc_fmi.rl.bench", []),
-    "mobo": ("wmpc_fmi.mobo.bench", []),
+    "nmpc": ("wmpc_fmi.bench.nmpc", ["speed"]),
+    "nmpc_blasfeo": ("wmpc_fmi.bench.nmpc", ["blasfeo"]),  # wheel vs AVX2 BLASFEO, substeps 1 vs 2
+    "nmpc_substeps": ("wmpc_fmi.bench.nmpc", ["substeps"]),  # RK4 steps 1 vs 2 at low speed
+    "nmpc_acados": ("wmpc_fmi.bench.nmpc_acados", []),  # acados side by side; says why where it is skipped
+    "nmpc_quality": ("wmpc_fmi.bench.nmpc", ["quality"]),  # the authors' 26 sets under both loop profiles
+    "loop": ("wmpc_fmi.bench.loop", []),  # the whole closed loop: C loop + AVX2 against the Python loop on the wheel
+    "nmpc_profile": ("wmpc_fmi.bench.nmpc", ["profile"]),  # instructions per step; needs valgrind
+    "fmu_plant": ("wmpc_fmi.bench.fmu_plant", []),
+    "controller_export": ("wmpc_fmi.bench.controller_export", []),
+    "rl_env": ("wmpc_fmi.bench.rl_env", []),
+    "mobo": ("wmpc_fmi.bench.mobo", []),
 }
 
 

@@ -5,7 +5,7 @@ Writes ``rl_env.json`` into ``--out`` (default ``docs/bench``). Read the ratio r
 numbers: the machine is shared.
 
 Example:
-    python -m wmpc_fmi.rl.bench --env-steps 100 --out docs/bench
+    python -m wmpc_fmi.bench.rl_env --env-steps 100 --out docs/bench
 """
 
 from __future__ import annotations
@@ -22,8 +22,8 @@ import numpy as np
 
 def env_throughput(n_steps: int, tracks=("tech", "flow"), catalog=None, seed: int = 0) -> dict:
     """Env steps (switching intervals) per second with random actions, in this process (one core)."""
-    from .config import EnvOptions
-    from .env import WmpcEnv
+    from ..rl.config import EnvOptions
+    from ..rl.env import WmpcEnv
 
     env = WmpcEnv(EnvOptions(tracks=tuple(tracks)), catalog)
     rng = np.random.default_rng(seed)
@@ -55,11 +55,11 @@ def inference_latency(n_calls: int = 2000, n_actions: int = 26, net_arch=(128, 2
     import torch
     from stable_baselines3 import PPO
 
-    from .config import ObservationOptions, RewardOptions
-    from .observation import Normalisation, observation_bounds
-    from .onnx_export import export_onnx
-    from .onnx_policy import OnnxPolicy
-    from .policy import SB3Policy
+    from ..rl.config import ObservationOptions, RewardOptions
+    from ..rl.observation import Normalisation, observation_bounds
+    from ..rl.onnx_export import export_onnx
+    from ..rl.onnx_policy import OnnxPolicy
+    from ..rl.policy import SB3Policy
 
     torch.set_num_threads(1)
     obs_opts = ObservationOptions()
@@ -84,7 +84,7 @@ def inference_latency(n_calls: int = 2000, n_actions: int = 26, net_arch=(128, 2
                           rng.uniform(0, 1, (n_calls, 1)), rng.uniform(0, 40, (n_calls, obs_opts.n_preview)),
                           rng.uniform(-1, 1, (n_calls, obs_opts.n_preview))], axis=1).astype(np.float32)
     with tempfile.TemporaryDirectory() as tmp:
-        from .config import EnvOptions
+        from ..rl.config import EnvOptions
 
         path = export_onnx(sb3, Path(tmp) / "bench.onnx", env_options=EnvOptions())
         ort = OnnxPolicy(path)

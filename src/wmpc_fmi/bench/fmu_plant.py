@@ -1,6 +1,6 @@
 """Per-step cost of the plant FMU stepped through fmpy, next to the in-process CasADi plant.
 
-Run: ``.venv/bin/python -m wmpc_fmi.export.fmu_bench`` (prints JSON). Numbers are in ``docs/fmu.md``.
+Run: ``.venv/bin/python -m wmpc_fmi.bench.fmu_plant`` (prints JSON). Numbers are in ``docs/fmu.md``.
 """
 
 from __future__ import annotations

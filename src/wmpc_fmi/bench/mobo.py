@@ -1,4 +1,4 @@
-"""``python -m wmpc_fmi.mobo.bench``: cost of one θ evaluation and of one optimiser iteration, and the
+"""``python -m wmpc_fmi.bench.mobo``: cost of one θ evaluation and of one optimiser iteration, and the
 projected wall time of the paper's budget (50 + 400 × 5 evaluations on Monteblanco and Modena) here.
 
 Writes ``<out>/mobo_bench.json``:
@@ -50,7 +50,7 @@ def optimiser_cost(n: int, mode: str = "believer", q: int = 5, settings=None, da
     curve group to use instead of the synthetic trials."""
     import dataclasses
 
-    from .optimizer import MoboOptimizer, OptimizerSettings
+    from ..mobo.optimizer import MoboOptimizer, OptimizerSettings
 
     X, J, feas = data if data is not None else _synthetic(n)
     base = settings if settings is not None else OptimizerSettings()
@@ -67,12 +67,12 @@ def optimiser_cost(n: int, mode: str = "believer", q: int = 5, settings=None, da
 def evaluation_cost(config: str, n_theta: int = 3, thetas=None) -> dict:
     """Wall seconds and steps of evaluating the expert θ and ``n_theta - 1`` Sobol θ under ``config`` (or the
     natural-unit ``thetas`` given; the mean is then over all of them)."""
+    from ..mobo.config import load_config
+    from ..mobo.evaluate import SegmentEvaluator
+    from ..mobo.executor import load_refs
+    from ..mobo.optimizer import sobol_points
+    from ..mobo.run import unnormalize
     from ..mpc.ocp import THETA_EXPERT
-    from .config import load_config
-    from .evaluate import SegmentEvaluator
-    from .executor import load_refs
-    from .optimizer import sobol_points
-    from .run import unnormalize
 
     cfg = load_config(config, smoke=False)
     t0 = time.perf_counter()
@@ -106,7 +106,7 @@ def leg_config(base, overrides: dict):
     """
     import copy
 
-    from .config import config_from_dict
+    from ..mobo.config import config_from_dict
 
     raw = copy.deepcopy({k: v for k, v in base.raw.items() if k != "smoke_test"})
     for key, value in overrides.items():
@@ -133,8 +133,18 @@ def pipeline_ab(run_dir: str | Path, config: str, *, batches: int = 10, rounds: 
     import shutil
     import tempfile
 
-    from .config import load_config
-    from .run import CONFIG, PROPOSALS, STATE, TRIALS, _config_text, hypervolumes, load_trials, read_jsonl, run_mobo
+    from ..mobo.config import load_config
+    from ..mobo.run import (
+        CONFIG,
+        PROPOSALS,
+        STATE,
+        TRIALS,
+        _config_text,
+        hypervolumes,
+        load_trials,
+        read_jsonl,
+        run_mobo,
+    )
 
     base = load_config(config, smoke=False)
     legs = dict(legs or DEFAULT_LEGS)
@@ -187,9 +197,9 @@ def profile_proposal(run_dir: str | Path, config: str, n_trials: int = 1000, top
 
     import torch
 
-    from .config import load_config
-    from .optimizer import MoboOptimizer
-    from .run import data_arrays, load_trials
+    from ..mobo.config import load_config
+    from ..mobo.optimizer import MoboOptimizer
+    from ..mobo.run import data_arrays, load_trials
 
     torch.set_num_threads(1)
     cfg = load_config(config, smoke=False)
@@ -219,9 +229,9 @@ def proposal_cost(run_dir: str | Path, config: str, sizes=(250, 500, 1000), roun
 
     import torch
 
-    from .config import load_config
-    from .optimizer import MoboOptimizer
-    from .run import data_arrays, load_trials
+    from ..mobo.config import load_config
+    from ..mobo.optimizer import MoboOptimizer
+    from ..mobo.run import data_arrays, load_trials
 
     torch.set_num_threads(1)
     cfg = load_config(config, smoke=False)
@@ -262,7 +272,7 @@ def main(argv=None) -> int:
 
         argv = sys.argv[1:]
     if argv[:1] == ["profile-proposal"]:
-        ap = argparse.ArgumentParser(prog="python -m wmpc_fmi.mobo.bench profile-proposal",
+        ap = argparse.ArgumentParser(prog="python -m wmpc_fmi.bench.mobo profile-proposal",
                                      description=profile_proposal.__doc__.splitlines()[0])
         ap.add_argument("--run", type=Path, default=Path("runs/mobo_paper"))
         ap.add_argument("--config", default="training/mobo_paper.yaml")
@@ -271,7 +281,7 @@ def main(argv=None) -> int:
         print(profile_proposal(a.run, a.config, a.trials))
         return 0
     if argv[:1] == ["proposal-cost"]:
-        ap = argparse.ArgumentParser(prog="python -m wmpc_fmi.mobo.bench proposal-cost",
+        ap = argparse.ArgumentParser(prog="python -m wmpc_fmi.bench.mobo proposal-cost",
                                      description=proposal_cost.__doc__.splitlines()[0])
         ap.add_argument("--run", type=Path, default=Path("runs/mobo_paper"))
         ap.add_argument("--config", default="training/mobo_paper.yaml")
@@ -287,7 +297,7 @@ def main(argv=None) -> int:
 
         import yaml
 
-        from .optimizer import OptimizerSettings
+        from ..mobo.optimizer import OptimizerSettings
 
         valid = sorted(f.name for f in fields(OptimizerSettings))
         alt = {}
@@ -310,7 +320,7 @@ def main(argv=None) -> int:
         print(f"wrote {path}")
         return 0
     if argv[:1] == ["pipeline"]:
-        ap = argparse.ArgumentParser(prog="python -m wmpc_fmi.mobo.bench pipeline",
+        ap = argparse.ArgumentParser(prog="python -m wmpc_fmi.bench.mobo pipeline",
                                      description=pipeline_ab.__doc__.splitlines()[0])
         ap.add_argument("--run", type=Path, default=Path("runs/mobo_paper"), help="run to continue (default runs/mobo_paper)")
         ap.add_argument("--config", default="training/mobo_paper.yaml")
@@ -366,8 +376,8 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     import torch
 
-    from .config import load_config
-    from .run import TRIALS, data_arrays, load_trials
+    from ..mobo.config import load_config
+    from ..mobo.run import TRIALS, data_arrays, load_trials
 
     torch.set_num_threads(1)
     args.out.mkdir(parents=True, exist_ok=True)

@@ -37,9 +37,9 @@ import numpy as np
 
 from ..common.build import ACADOS_DEPS_DIR, ACADOS_PACKAGE, cache_dir, digest, patchelf
 from ..errors import ConfigError
-from .bench import cpu_timer, lap_row, lap_theta, pool_rounds, python_lap
-from .controller import Controller, StepRecord, StepStatus
-from .ocp import NU, NX, THETA_EXPERT, OcpSpec, discrete_dynamics, gg_terms
+from ..mpc.controller import Controller, StepRecord, StepStatus
+from ..mpc.ocp import NU, NX, THETA_EXPERT, OcpSpec, discrete_dynamics, gg_terms
+from .nmpc import cpu_timer, lap_row, lap_theta, pool_rounds, python_lap
 
 #: acados variants timed: name -> QP solver (N2 of partial condensing = the project's qp_cond_n2)
 VARIANTS = {"partial": "PARTIAL_CONDENSING_HPIPM", "full": "FULL_CONDENSING_HPIPM"}
@@ -183,7 +183,7 @@ class AcadosController(Controller):
     """
 
     def __init__(self, solver, window_lib, spec: OcpSpec, theta=THETA_EXPERT):
-        from ..sim.profile import profile_of_spec
+        from ..mpc.profile import profile_of_spec
 
         super().__init__(theta)
         self.solver, self.spec, self.lib = solver, spec, window_lib
@@ -194,7 +194,7 @@ class AcadosController(Controller):
         self._reset()
 
     def set_reference(self, ref) -> None:
-        from .rti import _ptr
+        from ..mpc.rti import _ptr
 
         arrays = [np.ascontiguousarray(a, dtype=float) for a in (ref.s, ref.x, ref.y, ref.psi, ref.v)]
         self.lib.wmpc_set_reference(self._ctx, len(arrays[0]), *map(_ptr, arrays), float(ref.length), int(ref.closed))
@@ -215,7 +215,7 @@ class AcadosController(Controller):
         self._a_prev = 0.0
 
     def _step(self, x):
-        from .rti import WmpcInfo, _ptr
+        from ..mpc.rti import WmpcInfo, _ptr
 
         t_py = time.perf_counter_ns()
         sp, s, N = self.spec, self.solver, self.spec.N
@@ -279,9 +279,9 @@ class AcadosController(Controller):
 
 def _worker(library: Path, duration: float, rounds: int, set_index: int) -> dict:
     """Runs in the subprocess: RTI and the acados variants alternating on the same lap."""
+    from ..mpc.rti import RtiController, RtiLibrary
     from ..sim import CasadiPlant, run_lap
     from ..track import load_track
-    from .rti import RtiController, RtiLibrary
 
     spec = OcpSpec()
     theta = lap_theta(set_index)
@@ -325,7 +325,7 @@ def bench_acados(duration: float = 110.0, rounds: int = 3, set_index: int = 0, l
     why = unavailable()
     if why:
         return {"skipped": why}
-    from .codegen import build
+    from ..mpc.codegen import build
 
     lib = library or build(OcpSpec())
     with tempfile.TemporaryDirectory() as tmp:

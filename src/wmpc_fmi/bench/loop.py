@@ -12,7 +12,7 @@ Workloads: a 110 s Monteblanco lap (the authors' set 0), 64 RL environment steps
 steps each) on Monteblanco, and one MOBO evaluation of the paper's problem (every segment of Monteblanco
 and Modena). Needs ``../shared/data``.
 
-Run ``python -m wmpc_fmi.sim.bench --out docs/bench`` (``make bench`` runs it).
+Run ``python -m wmpc_fmi.bench.loop --out docs/bench`` (``make bench`` runs it).
 """
 
 from __future__ import annotations
@@ -43,9 +43,9 @@ def _worker(profile: str) -> dict:
     from ..mpc.rti import RtiController
     from ..rl.config import EnvOptions
     from ..rl.env import WmpcEnv
+    from ..sim.lap import ClosedLoop
+    from ..sim.plant import CasadiPlant
     from ..track import load_track, shared_data_dir
-    from .lap import ClosedLoop
-    from .plant import CasadiPlant
 
     cat = Catalog.load(shared_data_dir() / "reference" / "paper_catalog_F.csv")
     mb = load_track("monteblanco")
@@ -88,7 +88,7 @@ def bench_loop(rounds: int = 3, setups=tuple(SETUPS)) -> dict:
             env = dict(os.environ)
             cfg = SETUPS[name]
             env.update({k: v for k, v in cfg.items() if k.startswith("WMPC_")})
-            code = f"import json; from wmpc_fmi.sim.bench import _worker; print(json.dumps(_worker({cfg['profile']!r})))"
+            code = f"import json; from wmpc_fmi.bench.loop import _worker; print(json.dumps(_worker({cfg['profile']!r})))"
             proc = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
             runs[name].append(json.loads(proc.stdout.strip().splitlines()[-1]))
             print(f"round {r + 1}/{rounds} {name}: " + ", ".join(f"{w} {runs[name][-1][w]:.4g} s" for w in WORKLOADS),

@@ -5,7 +5,7 @@ import json
 import numpy as np
 import pytest
 
-from wmpc_fmi.mpc import acados_bench as A
+from wmpc_fmi.bench import nmpc_acados as A
 from wmpc_fmi.mpc.ocp import THETA_EXPERT
 
 

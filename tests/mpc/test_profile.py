@@ -7,10 +7,10 @@ import pytest
 
 from wmpc_fmi.errors import ConfigError
 from wmpc_fmi.mpc.ocp import THETA_EXPERT
+from wmpc_fmi.mpc.profile import IDEAL, PAPER, LoopProfile, MovingAverageEstimator, get_profile
 from wmpc_fmi.mpc.rti import RtiController
 from wmpc_fmi.sim import CasadiPlant, ClosedLoop
 from wmpc_fmi.sim.lap import nearest_point_deviation, start_state
-from wmpc_fmi.sim.profile import IDEAL, PAPER, LoopProfile, MovingAverageEstimator, get_profile
 from wmpc_fmi.track import load_track
 from wmpc_fmi.track.reference import build_reference
 

@@ -2,8 +2,9 @@
 builds and RK4 substeps against each other, acados side by side, and quality of the authors' 26 weight
 sets against their published per-set results.
 
-Run ``python -m wmpc_fmi.mpc.bench [speed|blasfeo|acados|quality|all] --out docs/bench`` (``make bench``
-runs all). Needs ``../shared/data`` (the authors' track, catalog and results).
+Run ``python -m wmpc_fmi.bench.nmpc [speed|blasfeo|quality|all] --out docs/bench`` (``make bench``
+runs all); acados side by side is ``python -m wmpc_fmi.bench.nmpc_acados --out docs/bench``.
+Needs ``../shared/data`` (the authors' track, catalog and results).
 """
 
 from __future__ import annotations
@@ -20,12 +21,12 @@ import numpy as np
 from tqdm import tqdm
 
 from ..mpc.catalog import Catalog
+from ..mpc.codegen import build
+from ..mpc.ocp import OcpSpec
+from ..mpc.reference import ReferenceController
+from ..mpc.rti import RtiController
 from ..sim import CasadiPlant, ClosedLoop, run_lap
 from ..track import load_track, shared_data_dir
-from .codegen import build
-from .ocp import OcpSpec
-from .reference import ReferenceController
-from .rti import RtiController
 
 
 def _ref_files():
@@ -246,7 +247,7 @@ def bench_profile_speed(duration: float = 110.0, profiles=("paper", "ideal"), ro
                         set_index: int = 0) -> dict:
     """Step time of the RTI under each loop profile on the same Monteblanco lap, laps alternating between
     the profiles (``rounds`` each) so that machine load hits them alike; ratios to the first profile."""
-    from ..sim.profile import get_profile
+    from ..mpc.profile import get_profile
 
     cat_file, _ = _ref_files()
     theta = Catalog.load(cat_file)[set_index]
@@ -300,7 +301,7 @@ def bench_quality(duration: float = 110.0, profile: str = "paper", max_lat_dev: 
     """
     from scipy.stats import spearmanr
 
-    from ..sim.profile import get_profile
+    from ..mpc.profile import get_profile
 
     prof = get_profile(profile)
     cat_file, base_file = _ref_files()
@@ -385,7 +386,7 @@ def bench_profile(seconds: float = 3.0, options: dict | None = None) -> dict:
     opts = options or {}
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "cg.out"
-        code = ("from wmpc_fmi.mpc.bench import _profile_target; "
+        code = ("from wmpc_fmi.bench.nmpc import _profile_target; "
                 f"_profile_target({seconds!r}, {opts!r})")
         subprocess.run(["valgrind", "--tool=callgrind", f"--callgrind-out-file={out}", sys.executable, "-c", code],
                        check=True, capture_output=True)
@@ -412,7 +413,7 @@ def _profile_target(seconds: float, options: dict) -> None:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("what", nargs="?", default="all", choices=("speed", "blasfeo", "substeps", "acados", "quality", "profile", "all"))
+    ap.add_argument("what", nargs="?", default="all", choices=("speed", "blasfeo", "substeps", "quality", "profile", "all"))
     ap.add_argument("--option", action="append", default=[], metavar="NAME=VALUE",
                     help="OcpSpec option for 'profile', e.g. qp_cond_n2=19 (repeatable)")
     ap.add_argument("--out", type=Path, default=Path("docs/bench"))
@@ -422,7 +423,7 @@ def main(argv=None) -> int:
     ap.add_argument("--duration", type=float, default=110.0)
     ap.add_argument("--reference-duration", type=float, default=None,
                     help="shorter reference-solver run (default: the whole lap)")
-    ap.add_argument("--rounds", type=int, default=3, help="laps of each variant for 'blasfeo' and 'acados'")
+    ap.add_argument("--rounds", type=int, default=3, help="laps of each variant for 'blasfeo'")
     args = ap.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
     if args.what in ("speed", "all"):
@@ -460,12 +461,6 @@ def main(argv=None) -> int:
             print(f"speed x{row['speed_factor']:.2f} (v_ref {row['v_ref_min']:.1f}..{row['v_ref_max']:.1f} m/s): " + "; ".join(
                 f"substeps {n}: rms lat {row[f's{n}']['rms_lat_m']:.4f} m, failures {row[f's{n}']['solver_failures']}"
                 for n in (1, 2)))
-    if args.what in ("acados", "all"):
-        from .acados_bench import bench_acados, summary_line
-
-        r = bench_acados(args.duration, args.rounds)
-        (args.out / "nmpc_acados.json").write_text(json.dumps(r, indent=1))
-        print(summary_line(r))
     if args.what == "profile":
         opts = {}
         for kv in args.option:

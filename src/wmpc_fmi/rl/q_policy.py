@@ -1,0 +1,86 @@
+"""The runtime form of a fitted Q policy (:mod:`wmpc_fmi.rl.fqi` learns it): a torch MLP ``Q(s, .)``, greedy
+in Q, with the same ``reset``/``step``/``close`` as the other policies. Loading it needs torch but nothing of
+the training or evaluation code."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from ..mpc.catalog import Catalog
+from .observation import PolicyError, check_action_count, check_observation
+
+
+def q_net(obs_dim: int, n_actions: int, arch: tuple):
+    """The Q network: an MLP ``(obs_dim,) -> (n_actions,)`` with ReLU hidden layers of widths ``arch``."""
+    import torch
+
+    layers, d = [], obs_dim
+    for h in arch:
+        layers += [torch.nn.Linear(d, h), torch.nn.ReLU()]
+        d = h
+    layers.append(torch.nn.Linear(d, n_actions))
+    return torch.nn.Sequential(*layers)
+
+
+class QPolicy:
+    """Greedy policy of a fitted Q network (takes the normalised observation, like :class:`SB3Policy`).
+
+    Raises:
+        PolicyError: the action count differs from ``catalog``.
+    """
+
+    raw_input = False
+
+    def __init__(self, net, obs_dim: int, n_actions: int, catalog: Catalog | None = None):
+        self.net, self.obs_dim, self.n_actions = net, int(obs_dim), int(n_actions)
+        check_action_count(self.n_actions, catalog, where="QPolicy")
+
+    def save(self, path: Path, meta: dict) -> None:
+        import torch
+
+        torch.save({"state_dict": self.net.state_dict(), "obs_dim": self.obs_dim, "n_actions": self.n_actions,
+                    "net_arch": list(meta["net_arch"]), "meta": meta}, path)
+
+    @classmethod
+    def load(cls, path: str | Path, catalog: Catalog | None = None) -> QPolicy:
+        import torch
+
+        path = Path(path)
+        if not path.is_file():
+            raise PolicyError(f"{path}: no such policy file")
+        try:
+            d = torch.load(path, map_location="cpu", weights_only=True)
+            net = q_net(int(d["obs_dim"]), int(d["n_actions"]), tuple(d["net_arch"]))
+            net.load_state_dict(d["state_dict"])
+        except (KeyError, RuntimeError, ValueError) as exc:
+            raise PolicyError(f"{path}: not a Q policy of wmpc_fmi.rl.fqi (wmpc rl fqi) ({exc})") from exc
+        return cls(net.eval(), d["obs_dim"], d["n_actions"], catalog)
+
+    def reset(self) -> None:
+        """Nothing to reset (the policy has no memory)."""
+
+    def scores(self, obs) -> np.ndarray:
+        """Q-values ``(batch, n_actions)`` for normalised observations ``(batch, obs_dim)``."""
+        import torch
+
+        a = check_observation(obs, self.obs_dim, where="QPolicy.scores")
+        with torch.no_grad():
+            return self.net(torch.as_tensor(np.atleast_2d(a), dtype=torch.float32)).numpy()
+
+    def actions(self, obs) -> np.ndarray:
+        return np.argmax(self.scores(obs), axis=1).astype(np.int64)
+
+    def step(self, obs) -> int:
+        a = check_observation(obs, self.obs_dim, where="QPolicy.step")
+        if a.ndim != 1:
+            raise PolicyError(f"QPolicy.step takes one observation ({self.obs_dim},), got {a.shape}; use actions()")
+        return int(self.actions(a[None])[0])
+
+    def score_module(self):
+        """The torch module ``normalised observation -> scores`` (what the ONNX export wraps)."""
+        return self.net
+
+    def close(self) -> None:
+        pass
