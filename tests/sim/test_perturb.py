@@ -110,3 +110,58 @@ def test_nominal_perturbation_is_the_plain_plant_and_the_same_lap():
             loop.reset(0)
             logs.append(loop.run(200))
     np.testing.assert_array_equal(logs[0].x, logs[1].x)
+
+
+def test_delay_compensation_c_loop_equals_python_loop():
+    from wmpc_fmi.mpc.assumptions import ControllerAssumptions
+
+    ref = load_track("oval", usage_lat=0.85, usage_lon=0.85)
+    logs = {}
+    for backend in ("python", "c"):
+        with RtiController(theta=THETA_EXPERT, profile="paper") as c:
+            loop = ClosedLoop(ref, c, perturbed_plant({"delay_s": 0.1}), backend=backend,
+                              assume=ControllerAssumptions(model_delay_s=0.1))
+            loop.reset(0)
+            logs[backend] = loop.run(300)
+    for f in ("x", "x_seen", "cmd", "u_applied", "lat_dev"):
+        np.testing.assert_allclose(getattr(logs["python"], f), getattr(logs["c"], f), rtol=0, atol=1e-9, err_msg=f)
+    log = logs["c"]
+    assert not np.allclose(log.x_seen[10:, :2], log.x[10:, :2], atol=0.5)  # the controller saw a predicted pose
+    with pytest.raises(ConfigError, match="model-delay"):
+        ControllerAssumptions(model_delay_s=-0.1)
+
+
+def test_friction_assumption_scales_model_table_and_reference():
+    from wmpc_fmi.mpc.assumptions import ControllerAssumptions, assumed_vehicle
+    from wmpc_fmi.mpc.ocp import OcpSpec
+
+    v = load_vehicle_params()
+    w = assumed_vehicle(v, 0.5)
+    assert w.tyre.mu_r == pytest.approx(0.5 * v.tyre.mu_r) and w.ggv.ay_max_at(20.0) == pytest.approx(0.5 * v.ggv.ay_max_at(20.0))
+    a = ControllerAssumptions(model_mu_scale=0.5)
+    assert a.spec(OcpSpec()).vehicle.tyre.mu_f == pytest.approx(0.5 * v.tyre.mu_f)
+    assert a.spec(OcpSpec()).digest() != OcpSpec().digest()  # a library of its own
+    slow = load_track("oval", **a.reference_options(v, 0.9))
+    fast = load_track("oval", usage_lat=0.9, usage_lon=0.9)
+    assert slow.lap_time > 1.3 * fast.lap_time
+    assert ControllerAssumptions().reference_options(v, 0.9) == {} and ControllerAssumptions().is_nominal
+    with pytest.raises(ConfigError, match="model-mu-scale"):
+        ControllerAssumptions(model_mu_scale=0.0)
+
+
+def test_lap_cli_perturb_and_assumptions(tmp_path):
+    import json
+
+    from wmpc_fmi.cli import main
+
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("mu_scale: -1\n")
+    assert main(["lap", "--track", "oval", "--perturb", str(bad), "--out", str(tmp_path / "a")]) == 2
+    good = tmp_path / "p.yaml"
+    good.write_text("delay_s: 0.06\n")
+    assert main(["lap", "--track", "oval", "--duration", "3", "--perturb", str(good), "--model-delay", "0.06",
+                 "--out", str(tmp_path / "b")]) == 0
+    s = json.loads((tmp_path / "b" / "summary.json").read_text())
+    assert s["perturbation"]["delay_s"] == {"accel": 0.06, "steer": 0.06} and s["assumptions"]["model_delay_s"] == 0.06
+    assert s["departure"] is None and s["max_gg_applied"] > 0
+    assert main(["lap", "--track", "oval", "--model-delay", "-1", "--out", str(tmp_path / "c")]) == 2

@@ -125,11 +125,23 @@ def _envelope(args: argparse.Namespace) -> int:
     policy = None if args.policy == "none" else args.policy
     opts = EnvelopeOptions(tracks=tuple(args.track or ("monteblanco", "modena")), sets=tuple(args.sets), policy=policy,
                            factors=tuple(args.factors) if args.factors else EnvelopeOptions.factors,
-                           duration=args.duration, starts=args.starts, run_in_s=args.run_in, usage=args.usage)
+                           duration=args.duration, starts=args.starts, run_in_s=args.run_in, usage=args.usage,
+                           model_delay_s=args.model_delay, model_mu_scale=args.model_mu_scale)
     run = EnvelopeRun(cat, opts, args.out)
     import sys
 
     run.command = "wmpc " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+    if args.check:
+        from ..sim.perturb import load_perturbation
+
+        res = run.check(load_perturbation(args.check))
+        for lap in res["laps"]:
+            print(f"{lap['track']:24s} {lap['controller']:8s} rms_lat {lap['rms_lat_m']:.3f} m (nominal "
+                  f"{lap['nominal_rms_lat_m']:.3f} m, x {lap['rms_ratio']:.2f})")
+        print(f"{res['describe']}, model delay {args.model_delay:g} s, model mu x {args.model_mu_scale:g}: every lap in the corridor: {res['holds']} "
+              f"({len(res['departures'])} departures); worst lap rms ratio {res['max_rms_ratio_lap']:.2f} -> "
+              f"{args.out}/check.json")
+        return 0 if res["holds"] else 1
     env = run.run()
     for n, b in env["summary"].items():
         print(f"{n}: holds to {b['holds_to']:g}, fails at {b['fails_at']}")
@@ -230,6 +242,12 @@ def register(subparsers) -> None:
     env.add_argument("--run-in", type=float, default=2.0, help="run-in before a mid-lap start [s] (default 2)")
     env.add_argument("--usage", type=float, default=0.85, help="g-g usage of computed speed profiles (0.85)")
     env.add_argument("--out", default="out/envelope", help="output folder (resumes from its cells.jsonl)")
+    env.add_argument("--model-delay", type=float, default=0.0, metavar="S",
+                     help="actuator delay the controller knows and compensates on the perturbed laps [s] (default 0)")
+    env.add_argument("--model-mu-scale", type=float, default=1.0, metavar="X",
+                     help="friction the controller is built for on the perturbed laps (model, g-g-v, reference) (1)")
+    env.add_argument("--check", metavar="FILE", help="drive only this perturbation file (and the nominal) and compare "
+                     "each lap's rms lateral deviation with the nominal's; exit 1 if a lap leaves the corridor")
     env.add_argument("-o", "--output", help="write the catalog with the envelope in its certification record")
     env.set_defaults(func=_envelope)
     show = sub.add_parser("show", help="print a catalog")

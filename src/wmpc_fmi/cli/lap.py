@@ -47,6 +47,11 @@ def register(sub) -> None:
     p.add_argument("--plant-map", help="YAML mapping your FMU's variables to the controller's signals")
     p.add_argument("--perturb", metavar="FILE",
                    help="plant perturbation file (friction, mass, actuator delay/lag, sensor noise; docs/envelope.md)")
+    p.add_argument("--model-delay", type=float, default=0.0, metavar="S",
+                   help="actuator delay the controller knows and compensates (state predicted over it) [s] (default 0)")
+    p.add_argument("--model-mu-scale", type=float, default=1.0, metavar="X",
+                   help="friction the controller is built for: its model's tyres, its g-g-v constraint and the "
+                        "reference's speed profile scaled by X (a file's own speed recomputed) (default 1)")
     p.add_argument("--usage-lat", type=float, default=None,
                    help="lateral g-g-v usage of computed speed profiles, (0, 1] (default: what --catalog was "
                         "certified with, else 0.9 under the paper loop - its lag needs the authors' margin below "
@@ -108,16 +113,20 @@ def _theta(args):
 
 
 def run(args) -> int:
-    from ..sim import run_lap
+    from ..sim import ClosedLoop
     from ..sim.metrics import describe_where, lap_findings
     from ..sim.perturb import perturbed_plant
     from ..sim.plot import plot_lap
     from ..track import load_track
+    from ..vehicle import SIM_DT
 
     _check_args(args)
     from ..sim.perturb import load_perturbation
 
     perturbation = load_perturbation(args.perturb) if getattr(args, "perturb", None) else None
+    from ..mpc.assumptions import ControllerAssumptions
+
+    assume = ControllerAssumptions(model_delay_s=args.model_delay, model_mu_scale=args.model_mu_scale)
     theta, origin, track_opts = _theta(args)
     if args.profile is None:
         args.profile = "paper"
@@ -128,7 +137,10 @@ def run(args) -> int:
     defaulted = not track_opts
     if defaulted:
         track_opts = dict.fromkeys(("usage_lat", "usage_lon"), DEFAULT_USAGE[args.profile])
-    ref = load_track(args.track, **track_opts)
+    from ..vehicle import load_vehicle_params
+
+    ref = load_track(args.track, **{**track_opts, **assume.reference_options(load_vehicle_params(),
+                                                                             track_opts.get("usage_lat", 0.9))})
     start_index(args.start_index, ref.n_points, ref.name)
     if args.solver == "rti":
         from ..mpc.rti import RtiController as Ctrl
@@ -147,15 +159,22 @@ def run(args) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    with Ctrl(theta=theta, profile=args.profile) as ctrl:
-        log = run_lap(ref, ctrl, plant, duration=args.duration, start_index=args.start_index)
+    spec = None
+    if assume.model_mu_scale != 1.0:
+        from ..mpc.ocp import OcpSpec
+
+        spec = assume.spec(OcpSpec())
+    with Ctrl(spec, theta=theta, profile=args.profile) as ctrl:
+        loop = ClosedLoop(ref, ctrl, plant, args.profile, assume=assume)
+        loop.reset(args.start_index)
+        log = loop.run(loop.profile.n_steps(args.duration, SIM_DT))
     plant.close()
     summary = log.summary(max_lat_dev=args.max_lat_dev)
     findings = lap_findings(log, ref, max_lat_dev=args.max_lat_dev)
     summary["findings"] = findings
     summary["failed"] = any(f["fails"] for f in findings)
     summary.update({"track": ref.name, "solver": args.solver, "plant": plant_name, "theta": [float(v) for v in theta],
-                    "duration_s": args.duration, "track_options": track_opts, "total_wall_s": time.perf_counter() - t0, **origin})
+                    "duration_s": args.duration, "track_options": track_opts, "assumptions": assume.to_dict(), "total_wall_s": time.perf_counter() - t0, **origin})
     (out / "summary.json").write_text(json.dumps(summary, indent=1))
     log.to_npz(out / "log.npz")
     where = (f"set {origin['set']} of {Path(origin['catalog']).name}" if "catalog" in origin

@@ -80,6 +80,11 @@ class EnvelopeOptions:
         corners: fractions of each factor's boundary at which the combined corners are driven.
         complete: drive every cell of a level that fails too (else a level stops at its first departure: its
             verdict is the same, and the bisection costs a fraction).
+        model_delay_s: the actuator delay the controller is told and compensates
+            (:class:`~wmpc_fmi.mpc.assumptions.ControllerAssumptions`) on every perturbed level; the nominal level, the
+            reference of every comparison, is driven by the controller as it is.
+        model_mu_scale: the friction the controller is built for on every perturbed level (its model, its g-g-v
+            constraint and the reference's speed profile; :func:`~wmpc_fmi.mpc.assumptions.assumed_vehicle`).
     """
 
     tracks: tuple = ("monteblanco", "modena")
@@ -93,6 +98,8 @@ class EnvelopeOptions:
     usage: float = 0.85
     corners: tuple = (0.5,)
     complete: bool = False
+    model_delay_s: float = 0.0
+    model_mu_scale: float = 1.0
 
     def __post_init__(self):
         problems = []
@@ -236,9 +243,22 @@ class EnvelopeRun:
         from .switching import SwitchingLoop
 
         o = self.opts
+        from ..mpc.assumptions import ControllerAssumptions
+
+        assume = ControllerAssumptions(o.model_delay_s, o.model_mu_scale)
+        assume = None if assume.is_nominal or p.is_nominal else assume
+        refs = self.refs
+        if assume is not None and assume.model_mu_scale != 1.0:
+            from ..track import load_track
+            from ..vehicle import load_vehicle_params
+
+            if getattr(self, "_refs_assumed", None) is None:
+                self._refs_assumed = [load_track(t, **assume.reference_options(load_vehicle_params(), o.usage))
+                                      for t in o.tracks]
+            refs = self._refs_assumed
         env = SwitchingLoop(EnvOptions(tracks=o.tracks, random_start=False, episode_length=10 ** 6,
                                        max_lat_dev=o.max_lat_dev, usage_lat=o.usage, usage_lon=o.usage),
-                            self.catalog, references=self.refs, perturb=None if p.is_nominal else p)
+                            self.catalog, references=refs, perturb=None if p.is_nominal else p, assume=assume)
         t0 = time.perf_counter()
         cells = []
         nominal_fails = self._nominal_failures()
@@ -272,6 +292,40 @@ class EnvelopeRun:
         h = Perturbation().content_hash
         return {(r["track"], r["controller"], r["start"]) for key, r in self.cache.rows.items()
                 if key[0] == h and not r["in_corridor"]}
+
+    def check(self, p: Perturbation) -> dict:
+        """Every cell under ``p`` and nominally, each perturbed cell's rms lateral deviation against its nominal
+        one's; writes ``check.json``. ``{"holds", "max_rms_ratio", "cells": [...]}``."""
+        self.opts = dataclasses.replace(self.opts, complete=True)
+        self.evaluate(Perturbation(), "nominal")
+        r = self.evaluate(p, p.describe())
+        h0, h1 = Perturbation().content_hash, p.content_hash
+        cells = []
+        for (h, track, c, k), row in sorted(self.cache.rows.items(), key=lambda kv: (kv[0][1], kv[0][2], kv[0][3])):
+            if h != h1:
+                continue
+            nom = self.cache.rows.get((h0, track, c, k))
+            ratio = row["rms_lat_m"] / nom["rms_lat_m"] if nom and nom["rms_lat_m"] else None
+            cells.append({"track": track, "controller": c, "start": k, "in_corridor": row["in_corridor"],
+                          "rms_lat_m": row["rms_lat_m"], "nominal_rms_lat_m": nom["rms_lat_m"] if nom else None,
+                          "rms_ratio": ratio, "max_abs_lat_m": row["max_abs_lat_m"]})
+        ratios = [c["rms_ratio"] for c in cells if c["rms_ratio"] is not None]
+        lap = {}
+        for c in cells:  # per lap (track, controller): rms over its starts' samples, weighted by time driven alike
+            key = (c["track"], c["controller"])
+            lap.setdefault(key, [[], []])
+            lap[key][0].append(c["rms_lat_m"] ** 2)
+            lap[key][1].append(c["nominal_rms_lat_m"] ** 2 if c["nominal_rms_lat_m"] else np.nan)
+        laps = [{"track": t, "controller": c, "rms_lat_m": float(np.sqrt(np.mean(a))),
+                 "nominal_rms_lat_m": float(np.sqrt(np.mean(b))),
+                 "rms_ratio": float(np.sqrt(np.mean(a) / np.mean(b)))} for (t, c), (a, b) in lap.items()]
+        out = {"perturbation": p.to_dict(), "describe": p.describe(), "model_delay_s": self.opts.model_delay_s,
+               "options": _plain(dataclasses.asdict(self.opts)), "holds": r["holds"], "departures": r["departures"],
+               "max_rms_ratio_start": max(ratios) if ratios else None,
+               "max_rms_ratio_lap": max(x["rms_ratio"] for x in laps) if laps else None, "laps": laps, "cells": cells,
+               "command": getattr(self, "command", "")}
+        (self.out / "check.json").write_text(json.dumps(out, indent=1) + "\n")
+        return out
 
     # -- the matrix
     def bisect(self, f: Factor) -> dict:

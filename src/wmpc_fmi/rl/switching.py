@@ -105,12 +105,14 @@ class SwitchingLoop:
     """
 
     def __init__(self, options: EnvOptions | None = None, catalog: Catalog | str | Path | None = None, *,
-                 references=None, perturb=None):
+                 references=None, perturb=None, assume=None):
         from ..sim.perturb import as_perturbation
 
         self.options = options or EnvOptions()
         #: the plant's perturbation (:mod:`wmpc_fmi.sim.perturb`: a Perturbation, mapping or file), or None
         self.perturbation = as_perturbation(perturb)
+        #: what the controller assumes beyond its model (:class:`~wmpc_fmi.mpc.assumptions.ControllerAssumptions`), or None
+        self.assume = assume
         self.catalog = resolve_catalog(catalog)
         certified = self.catalog.track_options
         used = {"usage_lat": self.options.usage_lat, "usage_lon": self.options.usage_lon}
@@ -154,13 +156,18 @@ class SwitchingLoop:
 
         theta = self.catalog[self.catalog.default]
         if self._controller is None:
-            self._controller = RtiController(theta=theta, profile=self.profile)
+            spec = None
+            if self.assume is not None and self.assume.model_mu_scale != 1.0:
+                from ..mpc.ocp import OcpSpec
+
+                spec = self.assume.spec(OcpSpec())
+            self._controller = RtiController(spec, theta=theta, profile=self.profile)
             self._plant = perturbed_plant(self.perturbation)
         else:
             library = self._controller.lib.path
             self._controller.close()
             self._controller = RtiController(self._controller.spec, theta=theta, library=library)
-        self._loop = ClosedLoop(self.references[k], self._controller, self._plant)
+        self._loop = ClosedLoop(self.references[k], self._controller, self._plant, assume=self.assume)
         self._track = k
 
     def _track_index(self, track) -> int:

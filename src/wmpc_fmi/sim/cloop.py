@@ -29,13 +29,14 @@ class WmpcLoopOptions(C.Structure):
                 ("max_lat_dev", C.c_double), ("max_gg_ratio", C.c_double), ("n_ref", C.c_int),
                 ("ref_x", DoublePtr), ("ref_y", DoublePtr), ("ref_v", DoublePtr),
                 ("use_actuator", C.c_int), ("act_steps", C.c_int * 2), ("act_frac", C.c_double * 2),
-                ("act_alpha", C.c_double * 2)]
+                ("act_alpha", C.c_double * 2), ("comp_steps", C.c_int), ("P_model", DoublePtr)]
 
 
 class WmpcLoopState(C.Structure):
     _fields_ = [("x", C.c_double * 7), ("a", C.c_double), ("xc", C.c_double * 8),
                 ("buf", C.c_double * (EST_CAP * 8)), ("n_samples", C.c_long),
-                ("act_buf", C.c_double * (DELAY_CAP * 2)), ("act_head", C.c_int), ("act_y", C.c_double * 2)]
+                ("act_buf", C.c_double * (DELAY_CAP * 2)), ("act_head", C.c_int), ("act_y", C.c_double * 2),
+                ("comp_buf", C.c_double * (DELAY_CAP * 2)), ("comp_head", C.c_int)]
 
 
 def _inner(plant):
@@ -90,7 +91,7 @@ class CLoop:
         profile: the loop profile.
     """
 
-    def __init__(self, ref, controller, plant, profile):
+    def __init__(self, ref, controller, plant, profile, predictor=None):
         from .perturb import PerturbedPlant
 
         self._lib, self._reset, self._run = _symbols(controller.lib.path)
@@ -115,6 +116,10 @@ class CLoop:
             self.opt.act_frac[:] = frac
             self.opt.act_alpha[:] = alpha
             self._noise = plant.noise
+        if predictor is not None and predictor.steps > 0:
+            self._P_model = predictor.P
+            self.opt.comp_steps = predictor.steps
+            self.opt.P_model = as_ptr(self._P_model)
         self.state = WmpcLoopState()
 
     def reset(self, x8: np.ndarray) -> None:

@@ -150,7 +150,7 @@ class ClosedLoop:
     """
 
     def __init__(self, ref, controller: Controller, plant: Plant, profile: str | LoopProfile | None = None,
-                 backend: str | None = None):
+                 backend: str | None = None, assume=None):
         if abs(getattr(plant, "dt", SIM_DT) - SIM_DT) > 1e-12:
             raise ConfigError(f"plant step {plant.dt} s differs from the simulation step {SIM_DT} s")
         self.profile = get_profile(profile if profile is not None else getattr(controller, "profile", None))
@@ -168,6 +168,14 @@ class ClosedLoop:
         from .perturb import PerturbedPlant
 
         self._perturbed = plant if isinstance(plant, PerturbedPlant) else None
+        from ..mpc.assumptions import ControllerAssumptions, DelayPredictor
+
+        #: what the controller assumes beyond its model (:class:`~wmpc_fmi.mpc.assumptions.ControllerAssumptions`;
+        #: the loop does the delay compensation; a friction assumption is the controller's and the reference's,
+        #: built by the caller with ``assume.spec`` and ``assume.reference_options``)
+        self.assume = assume if assume is not None else ControllerAssumptions()
+        self._predictor = (DelayPredictor(self.assume.delay_steps, controller.spec.vehicle)
+                           if self.assume.delay_steps > 0 else None)
         self._estimator = self.profile.estimator()
         self._xc = None  # the state the controller sees next (estimator output)
         from . import cloop
@@ -179,7 +187,7 @@ class ClosedLoop:
         fast = backend != "python" and cloop.available(controller, plant)
         if backend == "c" and not fast:
             raise ConfigError("backend='c' needs an RtiController and the compiled CasadiPlant")
-        self._c = cloop.CLoop(ref, controller, plant, self.profile) if fast else None
+        self._c = cloop.CLoop(ref, controller, plant, self.profile, self._predictor) if fast else None
         self.backend = "c" if fast else "python"
 
     def reset(self, index: int = 0, x0: np.ndarray | None = None, start: str | None = None,
@@ -213,6 +221,8 @@ class ClosedLoop:
         self.a = float(x8[7])
         self.t = 0.0
         self._xc = self._estimator.reset(x8) if self._estimator is not None else None
+        if self._predictor is not None:
+            self._predictor.reset(float(x8[7]))
         if self._c is not None:
             self._c.reset(x8)
         return x8[:7].copy()
@@ -239,12 +249,12 @@ class ClosedLoop:
                             (self.controller.n_steps, self.controller.n_failed), self._perturb_state())
 
     def _perturb_state(self):
-        p = self._perturbed
-        if p is None:
-            return None
+        """The Python-side state of a perturbed plant (actuators, noise generator) and of the delay predictor."""
         import copy
 
-        return (copy.deepcopy(p.actuator), copy.deepcopy(p.noise), p.applied.copy())
+        p, pred = self._perturbed, self._predictor
+        return {"plant": (copy.deepcopy(p.actuator), copy.deepcopy(p.noise), p.applied.copy()) if p is not None else None,
+                "predictor": (pred.buf.copy(), pred.head) if pred is not None else None}
 
     def restore(self, snap: LoopSnapshot) -> None:
         """Return to the state of :meth:`snapshot` (of this loop; a snapshot of another raises SolverError)."""
@@ -257,11 +267,14 @@ class ClosedLoop:
         if self._c is not None:
             self._c.restore(snap.c)
         self.controller.n_steps, self.controller.n_failed = snap.counts
-        if self._perturbed is not None and snap.perturb is not None:
-            act, noise, applied = copy.deepcopy(snap.perturb)
+        saved = snap.perturb or {}
+        if self._perturbed is not None and saved.get("plant") is not None:
+            act, noise, applied = copy.deepcopy(saved["plant"])
             self._perturbed.actuator, self._perturbed.noise, self._perturbed.applied = act, noise, applied
             if self._c is not None:
                 self._c._noise = noise
+        if self._predictor is not None and saved.get("predictor") is not None:
+            self._predictor.buf, self._predictor.head = saved["predictor"][0].copy(), saved["predictor"][1]
 
     def run(self, n_steps: int, stop: StopRule | None = None, theta=None) -> LapLog:
         """Advance ``n_steps`` simulation steps (optionally with a new weight set first)."""
@@ -306,6 +319,7 @@ class ClosedLoop:
         est = self._estimator
         ref = self.ref
         pert = self._perturbed
+        pred = self._predictor
         noise = pert.noise.draw(n) if pert is not None and pert.noise is not None else None
         k = 0
         x8 = np.empty(8)
@@ -313,7 +327,11 @@ class ClosedLoop:
             x8[:7] = x
             x8[7] = self.a
             xs = (x8 if noise is None else x8 + noise[k]) if est is None else self._xc
+            if pred is not None:
+                xs = pred.predict(xs)
             r = self.controller.step(xs)
+            if pred is not None:
+                pred.push(r.cmd)
             X[k] = x
             XS[k] = xs
             U[k] = r.cmd

@@ -25,6 +25,25 @@ void wmpc_loop_reset(wmpc_loop_state *st, const double x8[WMPC_NX]) {
     st->act_head = 0;
     st->act_y[0] = x8[7];
     st->act_y[1] = 0.0;
+    memcpy(st->comp_buf, st->act_buf, sizeof st->comp_buf);
+    st->comp_head = 0;
+}
+
+/* the state comp_steps steps ahead of xs under the commands sent during them (DelayPredictor.predict) */
+static int predict_delay(const wmpc_plant *plant, const wmpc_loop_options *opt, const wmpc_loop_state *st,
+                         const double xs[WMPC_NX], double out[WMPC_NX]) {
+    double x[7], xn[7], derived[6];
+    memcpy(x, xs, 7 * sizeof(double));
+    for (int i = 0; i < opt->comp_steps; i++) {
+        const double *u = st->comp_buf + 2 * ((st->comp_head - opt->comp_steps + i + 2 * WMPC_DELAY_CAP) % WMPC_DELAY_CAP);
+        const double *arg[3] = {x, u, opt->P_model};
+        double *res[2] = {xn, derived};
+        if (plant->step(arg, res, plant->iw, plant->w, 0)) return -1;
+        memcpy(x, xn, 7 * sizeof(double));
+    }
+    memcpy(out, x, 7 * sizeof(double));
+    out[7] = st->comp_buf[2 * ((st->comp_head - 1 + WMPC_DELAY_CAP) % WMPC_DELAY_CAP)];
+    return 0;
 }
 
 /* push cmd; out = what the plant gets now (the same operations as wmpc_fmi.sim.perturb.Actuator.apply) */
@@ -75,6 +94,7 @@ static double gg_ratio_after(const wmpc_loop_state *st) {
 int wmpc_loop_run(wmpc_ctx *ctx, const wmpc_plant *plant, const wmpc_loop_options *opt, wmpc_loop_state *st,
                   int n, const double *NOISE, double *X, double *XS, double *U, double *UA, double *DER, double *REC,
                   int *STATUS, int *stopped, int *ref_end) {
+    if (opt->comp_steps < 0 || opt->comp_steps > WMPC_DELAY_CAP - 3 || (opt->comp_steps > 0 && !opt->P_model)) return -1;
     if (opt->use_actuator && (opt->act_steps[0] < 0 || opt->act_steps[1] < 0 || opt->act_steps[0] > WMPC_DELAY_CAP - 3
                               || opt->act_steps[1] > WMPC_DELAY_CAP - 3)) return -1;
     {
@@ -84,7 +104,7 @@ int wmpc_loop_run(wmpc_ctx *ctx, const wmpc_plant *plant, const wmpc_loop_option
     }
     *stopped = 0;
     *ref_end = 0;
-    double x8[WMPC_NX], xm[WMPC_NX], cmd[2], applied[2], xn[7], derived[6];
+    double x8[WMPC_NX], xm[WMPC_NX], xp[WMPC_NX], cmd[2], applied[2], xn[7], derived[6];
     wmpc_info info;
     int k;
     for (k = 0; k < n; k++) {
@@ -95,11 +115,20 @@ int wmpc_loop_run(wmpc_ctx *ctx, const wmpc_plant *plant, const wmpc_loop_option
             for (int j = 0; j < WMPC_NX; j++) xm[j] = x8[j] + NOISE[(long)k * WMPC_NX + j];
             xs = xm;
         }
+        if (opt->comp_steps > 0) {
+            if (predict_delay(plant, opt, st, xs, xp)) return -1;
+            xs = xp;
+        }
         memcpy(XS + (long)k * WMPC_NX, xs, WMPC_NX * sizeof(double));
         int status = wmpc_step(ctx, xs, cmd, &info);
         memcpy(X + (long)k * 7, st->x, 7 * sizeof(double));
         U[2L * k] = cmd[0];
         U[2L * k + 1] = cmd[1];
+        if (opt->comp_steps > 0) {
+            st->comp_buf[2 * st->comp_head] = cmd[0];
+            st->comp_buf[2 * st->comp_head + 1] = cmd[1];
+            st->comp_head = (st->comp_head + 1) % WMPC_DELAY_CAP;
+        }
         if (opt->use_actuator) {
             actuate(opt, st, cmd, applied);
         } else {

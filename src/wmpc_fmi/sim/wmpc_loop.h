@@ -48,6 +48,11 @@ typedef struct {
     int act_steps[2];
     double act_frac[2];
     double act_alpha[2];
+    /* the controller's delay compensation (wmpc_fmi.mpc.assumptions.DelayPredictor): before each solve the state it
+     * sees is predicted comp_steps steps ahead with the commands it sent during them, through the plant step
+     * at the model's parameters P_model (0: none) */
+    int comp_steps;
+    const double *P_model;
 } wmpc_loop_options;
 
 typedef struct {
@@ -59,6 +64,8 @@ typedef struct {
     double act_buf[WMPC_DELAY_CAP * 2]; /* the last commands (ring) */
     int act_head;                       /* where the next command goes */
     double act_y[2];                    /* lag outputs */
+    double comp_buf[WMPC_DELAY_CAP * 2]; /* the controller's last commands (ring) */
+    int comp_head;
 } wmpc_loop_state;
 
 /* Start: plant at x8[0..6], acceleration x8[7]; the estimator forgets its samples (the first step sees

@@ -1,0 +1,130 @@
+"""What the controller assumes about the plant, apart from the plant itself: a known actuator delay, a given friction.
+
+:class:`ControllerAssumptions` is given to the closed loop beside the controller (``ClosedLoop(...,
+assume=...)``, ``wmpc lap --model-delay S --model-mu-scale X``).
+
+With ``model_mu_scale`` < 1 the controller is built for that friction (:func:`assumed_vehicle`): the NMPC's model
+tyres (Pacejka peak factors) and its g-g-v table (the combined-acceleration constraint) scaled by it, and the
+reference's speed profile computed from the same scaled table (:func:`reference_options`; a file's own speed is
+replaced by the computed one, at the loop profile's usage). With ``model_delay_s`` > 0 the controller compensates the delay as
+automotive MPC does: before each solve, the measured (or estimated) state is predicted over the delay with the
+commands the controller itself sent during it (the ones still in the actuators' pipe), through the vehicle
+model's own plant step at the model's parameters, and the NMPC solves from that predicted state. The state's
+acceleration becomes the last commanded one (the one in force when the new command arrives).
+
+:class:`DelayPredictor` is the Python side; ``wmpc_loop.c`` (``predict_delay``) does the same operations in the C
+loop with a fixed ring in the loop state (no allocation in the step).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import ConfigError
+from ..vehicle import SIM_DT, SIM_SUBSTEPS, VehicleParams, param_vector
+
+#: longest delay the predictor buffers, in steps (C: WMPC_DELAY_CAP)
+DELAY_CAP = 128
+
+
+@dataclass(frozen=True)
+class ControllerAssumptions:
+    """What the controller is told about the plant that its model does not say.
+
+    Attributes:
+        model_delay_s: the actuators' pure delay the controller compensates [s], 0..2.5, rounded to whole 0.02 s
+            steps (0: none).
+        model_mu_scale: the friction factor the controller is built for (1: the model's own).
+
+    Raises:
+        ConfigError: a value that is negative, not finite or beyond the buffer.
+    """
+
+    model_delay_s: float = 0.0
+    model_mu_scale: float = 1.0
+
+    def __post_init__(self):
+        m = self.model_mu_scale
+        if not (isinstance(m, (int, float)) and not isinstance(m, bool) and math.isfinite(m) and 0 < m <= 1.5):
+            raise ConfigError(f"--model-mu-scale {m!r}: valid: a factor in (0, 1.5]")
+        d = self.model_delay_s
+        if not (isinstance(d, (int, float)) and not isinstance(d, bool) and math.isfinite(d)
+                and 0 <= d <= (DELAY_CAP - 3) * SIM_DT):
+            raise ConfigError(f"--model-delay {d!r}: valid: seconds in [0, {(DELAY_CAP - 3) * SIM_DT:g}]")
+
+    @property
+    def delay_steps(self) -> int:
+        return int(round(self.model_delay_s / SIM_DT))
+
+    @property
+    def is_nominal(self) -> bool:
+        return self.delay_steps == 0 and self.model_mu_scale == 1.0
+
+    def to_dict(self) -> dict:
+        return {"model_delay_s": float(self.model_delay_s), "model_mu_scale": float(self.model_mu_scale)}
+
+    def spec(self, base):
+        """The :class:`~wmpc_fmi.mpc.ocp.OcpSpec` ``base`` with :func:`assumed_vehicle` (``base`` at friction 1)."""
+        import dataclasses
+
+        return base if self.model_mu_scale == 1.0 else dataclasses.replace(
+            base, vehicle=assumed_vehicle(base.vehicle, self.model_mu_scale))
+
+    def reference_options(self, vehicle: VehicleParams, usage: float) -> dict:
+        """Keyword arguments of :func:`wmpc_fmi.track.load_track` for a reference at this friction: the scaled
+        vehicle's g-g-v table at ``usage``, a file's own speed regenerated (nothing at friction 1)."""
+        if self.model_mu_scale == 1.0:
+            return {}
+        return {"vehicle": assumed_vehicle(vehicle, self.model_mu_scale), "regenerate_speed": True,
+                "usage_lat": usage, "usage_lon": usage}
+
+
+def assumed_vehicle(vehicle: VehicleParams, mu_scale: float) -> VehicleParams:
+    """``vehicle`` at friction ``mu_scale``: the tyres' peak factors and every g-g-v limit scaled."""
+    import dataclasses
+
+    from ..vehicle.params import GGV
+
+    g = vehicle.ggv
+    ggv = GGV(tuple(g.v), tuple(np.asarray(g.ax_max) * mu_scale), tuple(np.asarray(g.ax_min) * mu_scale),
+              tuple(np.asarray(g.ay_max) * mu_scale))
+    return dataclasses.replace(vehicle.replace(mu_f=vehicle.tyre.mu_f * mu_scale, mu_r=vehicle.tyre.mu_r * mu_scale),
+                               ggv=ggv)
+
+
+class DelayPredictor:
+    """The state predicted over the known delay with the buffered commands (see the module docstring).
+
+    Args:
+        steps: the delay in simulation steps.
+        vehicle: the controller's model parameters.
+    """
+
+    def __init__(self, steps: int, vehicle: VehicleParams, dt: float = SIM_DT, substeps: int = SIM_SUBSTEPS):
+        from ..vehicle.codegen import CompiledPlantStep, build_plant_library
+
+        self.steps = int(steps)
+        self._f = CompiledPlantStep.load(build_plant_library(dt=dt, substeps=substeps))
+        self.P = np.ascontiguousarray(param_vector(vehicle), dtype=float)
+        self.buf = np.zeros((DELAY_CAP, 2))
+        self.head = 0
+
+    def reset(self, a0: float) -> None:
+        self.buf[:, 0] = a0
+        self.buf[:, 1] = 0.0
+        self.head = 0
+
+    def predict(self, x8) -> np.ndarray:
+        """``(8,)`` the state ``steps`` steps ahead of ``x8`` under the commands sent during them."""
+        x = np.array(x8[:7], dtype=float)
+        for i in range(self.steps):
+            u = self.buf[(self.head - self.steps + i + 2 * DELAY_CAP) % DELAY_CAP]
+            x = np.array(self._f(x, u, self.P)[0], dtype=float)
+        return np.append(x, self.buf[(self.head - 1 + DELAY_CAP) % DELAY_CAP, 0])
+
+    def push(self, cmd) -> None:
+        self.buf[self.head] = cmd
+        self.head = (self.head + 1) % DELAY_CAP
