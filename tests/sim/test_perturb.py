@@ -165,3 +165,22 @@ def test_lap_cli_perturb_and_assumptions(tmp_path):
     assert s["perturbation"]["delay_s"] == {"accel": 0.06, "steer": 0.06} and s["assumptions"]["model_delay_s"] == 0.06
     assert s["departure"] is None and s["max_gg_applied"] > 0
     assert main(["lap", "--track", "oval", "--model-delay", "-1", "--out", str(tmp_path / "c")]) == 2
+
+
+def test_plant_fmu_gives_the_same_perturbed_lap():
+    """Friction and mass go into the FMU's parameters, delay, lag and noise sit in front of it: the FMU plant in the
+    Python loop drives the same lap as the compiled plant in the C loop."""
+    pytest.importorskip("fmpy")
+    ref = load_track("oval", usage_lat=0.9, usage_lon=0.9)
+    p = Perturbation.from_dict(FULL)
+    logs = {}
+    for name in ("fmu", "casadi"):
+        with RtiController(theta=THETA_EXPERT, profile="paper") as c:
+            plant = perturbed_plant(p, name)
+            loop = ClosedLoop(ref, c, plant)
+            assert loop.backend == ("python" if name == "fmu" else "c")
+            loop.reset(40)
+            logs[name] = loop.run(200)
+            plant.close()
+    for f in ("x", "cmd", "u_applied", "lat_dev"):
+        np.testing.assert_allclose(logs["fmu"].__dict__[f], logs["casadi"].__dict__[f], rtol=0, atol=1e-9, err_msg=f)
