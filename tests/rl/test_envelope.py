@@ -41,3 +41,16 @@ def test_envelope_options_refuse_bad_values(small_catalog, tmp_path):
     with pytest.raises(ConfigError, match="not in the catalog"):
         EnvelopeRun(small_catalog, EnvelopeOptions(tracks=("oval",), sets=(9,)), tmp_path)
     assert main(["catalog", "envelope", "--track", "oval", "--duration", "-1", "--out", str(tmp_path)]) == 2
+
+
+def test_combine_takes_the_boundary_nearest_the_model():
+    from wmpc_fmi.rl.envelope import combine
+
+    def env(mu, delay):
+        return {"summary": {"mu_scale": {"holds_to": mu[0], "fails_at": mu[1]},
+                            "delay_s": {"holds_to": delay[0], "fails_at": delay[1]}},
+                "options": {"tracks": ["x"]}, "catalog_hash": "h", "corners": [], "nominal_failures": []}
+
+    c = combine({"a": env((0.7, 0.65), (0.1, 0.11)), "b": env((0.8, 0.75), (0.15, None))})
+    assert c["summary"]["mu_scale"] == {"holds_to": 0.8, "fails_at": 0.75, "decided_by": ["b"]}
+    assert c["summary"]["delay_s"] == {"holds_to": 0.1, "fails_at": 0.11, "decided_by": ["a"]}

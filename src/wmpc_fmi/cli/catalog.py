@@ -107,6 +107,9 @@ def _compare(args: argparse.Namespace) -> int:
 
 def _envelope(args: argparse.Namespace) -> int:
     require_extra("rl", "wmpc catalog envelope")
+    from pathlib import Path
+
+    from ..errors import ConfigError
     from ..mpc.catalog import Catalog
     from ..rl.envelope import EnvelopeOptions, EnvelopeRun, store_in_catalog
 
@@ -117,8 +120,6 @@ def _envelope(args: argparse.Namespace) -> int:
 
         cat = default_catalog()
     if args.policy is None:
-        from pathlib import Path
-
         from .. import data
 
         args.policy = str(Path(data.__file__).parent / "policy.onnx")
@@ -127,6 +128,27 @@ def _envelope(args: argparse.Namespace) -> int:
                            factors=tuple(args.factors) if args.factors else EnvelopeOptions.factors,
                            duration=args.duration, starts=args.starts, run_in_s=args.run_in, usage=args.usage,
                            model_delay_s=args.model_delay, model_mu_scale=args.model_mu_scale)
+    if args.combine:
+        from ..rl.envelope import combine
+
+        envs = {}
+        for d in args.combine:
+            f = Path(d) / "envelope.json"
+            if not f.is_file():
+                raise ConfigError(f"--combine {d}: no envelope.json (run the envelope there first)")
+            e = json.loads(f.read_text())
+            if e["catalog_hash"] != cat.content_hash:
+                raise ConfigError(f"--combine {d}: envelope of catalog {e['catalog_hash'][:12]}, not of "
+                                  f"{cat.content_hash[:12]}")
+            envs[Path(d).name] = e
+        env = combine(envs)
+        for n, b in env["summary"].items():
+            print(f"{n}: holds to {b['holds_to']:g}, fails at {b['fails_at']} ({', '.join(b['decided_by'])})")
+        if not args.output:
+            raise ConfigError("--combine needs -o/--output (the catalog to write)")
+        store_in_catalog(cat, env).save(args.output)
+        print(f"wrote {args.output}: the envelope in its certification record")
+        return 0
     run = EnvelopeRun(cat, opts, args.out)
     import sys
 
@@ -246,6 +268,8 @@ def register(subparsers) -> None:
                      help="actuator delay the controller knows and compensates on the perturbed laps [s] (default 0)")
     env.add_argument("--model-mu-scale", type=float, default=1.0, metavar="X",
                      help="friction the controller is built for on the perturbed laps (model, g-g-v, reference) (1)")
+    env.add_argument("--combine", nargs="+", metavar="DIR", help="combine finished envelope folders (one per "
+                     "track) into one envelope and store it in the catalog (-o); drives nothing")
     env.add_argument("--check", metavar="FILE", help="drive only this perturbation file (and the nominal) and compare "
                      "each lap's rms lateral deviation with the nominal's; exit 1 if a lap leaves the corridor")
     env.add_argument("-o", "--output", help="write the catalog with the envelope in its certification record")

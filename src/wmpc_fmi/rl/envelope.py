@@ -441,6 +441,32 @@ def write_report(env: dict, rows: list[dict], out: Path) -> list[Path]:
     return figs
 
 
+def combine(envelopes: dict) -> dict:
+    """One envelope of several runs (e.g. one per track, run side by side): per factor the run whose boundary lies
+    closest to the model's value decides (``holds_to``: every run holds there; ``fails_at``: the nearest failure);
+    each run's own boundaries stay under ``runs``.
+
+    Args:
+        envelopes: ``{name: envelope}`` (each :meth:`EnvelopeRun.run`'s ``envelope.json``).
+    """
+    summary = {}
+    for n in sorted({f for e in envelopes.values() for f in e["summary"]}):
+        nom = FACTORS[n].nominal
+        own = {k: e["summary"][n] for k, e in envelopes.items() if n in e["summary"]}
+        holds = min((b["holds_to"] for b in own.values()), key=lambda v: abs(v - nom))
+        fails = [b["fails_at"] for b in own.values() if b["fails_at"] is not None]
+        summary[n] = {"holds_to": holds, "fails_at": min(fails, key=lambda v: abs(v - nom)) if fails else None,
+                      "decided_by": sorted(k for k, b in own.items() if b["holds_to"] == holds)}
+    first = next(iter(envelopes.values()))
+    return {"summary": summary, "options": {**first["options"], "tracks": sorted(
+        {t for e in envelopes.values() for t in e["options"]["tracks"]})},
+            "catalog_hash": first["catalog_hash"],
+            "corners": [c for e in envelopes.values() for c in e["corners"]],
+            "nominal_failures": [f for e in envelopes.values() for f in e["nominal_failures"]],
+            "runs": {k: {"summary": e["summary"], "command": e.get("command", "")} for k, e in envelopes.items()},
+            "command": "; ".join(e.get("command", "") for e in envelopes.values())}
+
+
 def store_in_catalog(catalog: Catalog, env: dict) -> Catalog:
     """``catalog`` with ``env``'s summary added to its latest certification record (``provenance.certification
     .envelope``; an additive field: the record's other fields and the earlier certifications stay as they are)."""
@@ -448,6 +474,7 @@ def store_in_catalog(catalog: Catalog, env: dict) -> Catalog:
     rec = dict(prov.get("certification") or {})
     rec["envelope"] = {"summary": env["summary"], "options": env["options"], "corners": [
         {k: c[k] for k in ("factors", "fraction", "describe", "holds")} for c in env["corners"]],
-        "nominal_failures": env["nominal_failures"], "command": env.get("command", "")}
+        "nominal_failures": env["nominal_failures"], "command": env.get("command", ""),
+        **({"runs": env["runs"]} if "runs" in env else {})}
     prov["certification"] = rec
     return dataclasses.replace(catalog, provenance=prov)
