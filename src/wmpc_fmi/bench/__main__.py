@@ -27,6 +27,7 @@ BENCHMARKS = {
     "controller_export": ("wmpc_fmi.bench.controller_export", []),
     "rl_env": ("wmpc_fmi.bench.rl_env", []),
     "mobo": ("wmpc_fmi.bench.mobo", []),
+    "perturb": ("wmpc_fmi.bench.perturb", []),  # a perturbed lap against the nominal one, both in the C loop
 }
 
 
@@ -47,7 +48,7 @@ def main(argv=None) -> int:
             print(f"[bench] {name}: valgrind not installed, skipped")
             continue
         cmd = [sys.executable, "-m", module, *extra]
-        if name.startswith("nmpc") or name == "loop":
+        if name.startswith("nmpc") or name in ("loop", "perturb"):
             cmd += ["--out", str(args.out)]
         print(f"[bench] {name}: {' '.join(cmd)}", flush=True)
         t0 = time.perf_counter()
