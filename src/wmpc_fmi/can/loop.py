@@ -170,7 +170,7 @@ def track_options(config: SilConfig, package) -> dict:
 
 
 def run_sil(config: SilConfig, *, fmu, package, out: str | Path | None = None, keep_messages: bool = False,
-            policy=None) -> SilResult:
+            policy=None, controller_fmu=None) -> SilResult:
     """Run one SIL scenario.
 
     Args:
@@ -180,6 +180,9 @@ def run_sil(config: SilConfig, *, fmu, package, out: str | Path | None = None, k
         out: folder for the CAN logs and the untrained policy (``None``: no logs).
         keep_messages: keep every frame in :attr:`SilResult.messages`.
         policy: a :class:`~wmpc_fmi.can.policy.ResolvedPolicy` to use instead of ``config.policy``.
+        controller_fmu: the controller vECU FMU (``wmpc export controller-fmu``, built from ``package``'s
+            catalog) to run as the NMPC_ECU node instead of the package in process (the ``fmu`` backend,
+            :mod:`wmpc_fmi.can.vecu`); the package still gives the loop profile and the policy's catalog.
 
     Raises:
         ConfigError: bad track or policy spec. CanError: the bus cannot be opened. BuildError: no built
@@ -209,6 +212,7 @@ def run_sil(config: SilConfig, *, fmu, package, out: str | Path | None = None, k
     plant = FmuPlant(fmu)
     opened = []
     rec = None
+    cnode = None
     try:
         pol = policy or resolve_policy(config.policy, ctrl, ref, out)
         planner = Planner(ref)
@@ -216,7 +220,20 @@ def run_sil(config: SilConfig, *, fmu, package, out: str | Path | None = None, k
             opened.append(bus_cfg.open())
         w = prof.estimator_windows
         pnode = PlantNode(opened[0], codec, plant, estimator_windows=w[:7] if w is not None else None)
-        cnode = ControllerNode(opened[1], codec, ctrl, planner, config.controller, dt)
+        if controller_fmu is not None:
+            import tempfile
+
+            from ..export.controller import write_reference_csv
+            from .vecu import FmuControllerNode
+
+            ref_dir = Path(out) if out is not None else Path(tempfile.mkdtemp(prefix="wmpc_ref_"))
+            ref_csv = write_reference_csv(ref_dir / "reference.csv", ref)
+            cnode = FmuControllerNode(opened[1], codec, controller_fmu, ref_csv, config.controller, dt)
+            if cnode.hash32 != ctrl.hash32:
+                raise ConfigError(f"{controller_fmu}: catalog hash 0x{cnode.hash32:08x}, the package {package} has "
+                                  f"0x{ctrl.hash32:08x}: build the FMU from the package's catalog")
+        else:
+            cnode = ControllerNode(opened[1], codec, ctrl, planner, config.controller, dt)
         switching = pol.env_options.switching_time if pol.env_options is not None else config.switching_time
         if abs(switching - config.switching_time) > 1e-9:
             log.warning("%s: the policy was trained for a switching time of %g s; the scenario says %g s, "
@@ -310,8 +327,10 @@ def run_sil(config: SilConfig, *, fmu, package, out: str | Path | None = None, k
         lap = lap_log(ref, dt * np.arange(k), X[:k], XS[:k], U[:k], R[:k], status[:k], veh, prof, stopped=stopped,
                       wall=wall)
         trace["t"] = lap.t
-        timing = ctrl.timing()
+        timing = cnode.timing() if controller_fmu is not None else ctrl.timing()
     finally:
+        if controller_fmu is not None and cnode is not None:
+            cnode.fmu.close()
         for b in opened[:3]:
             b.shutdown()
         if rec is not None:
@@ -327,6 +346,7 @@ def run_sil(config: SilConfig, *, fmu, package, out: str | Path | None = None, k
     measured = {name: cnt / sim_s for name, cnt in sorted(rec.frames.items())} if sim_s else {}
     summary.update({
         "scenario": config.name,
+        "backend": "fmu" if controller_fmu is not None else "python",
         "track": ref.name,
         "track_options": topts,
         "sim_s": sim_s,
@@ -354,6 +374,7 @@ def run_sil(config: SilConfig, *, fmu, package, out: str | Path | None = None, k
         "catalog_hash": ctrl_hash(package),
         "saturated_signals": int(codec.saturated),
         "controller_timing": timing,
+        **({"controller_fmu": {"format_errors_sent": cnode.fmu.format_errors}} if controller_fmu is not None else {}),
         "logs": [str(p) for p in paths],
     })
     return SilResult(lap, summary, trace, paths, rec.messages, ref)

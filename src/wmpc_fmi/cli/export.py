@@ -2,6 +2,7 @@
 
     wmpc export controller --catalog FILE -o DIR [--target aarch64-linux-gnu] [--track TRACK]
                            [--demo-seconds 10] [--build]
+    wmpc export controller-fmu [--catalog FILE] -o DIR [--track TRACK] [--profile P] [--no-binary]
 
 ``controller`` writes the NMPC as a C package with the catalog compiled in (see
 ``docs/controller_export.md``); ``--target`` makes its Makefile and CMake toolchain file cross-build for
@@ -34,6 +35,33 @@ def register(subparsers) -> None:
     c.add_argument("--demo-seconds", type=float, default=10.0, help="length of the demo run [s] (default 10)")
     c.add_argument("--build", action="store_true", help="also compile the shared library for Python")
     c.set_defaults(func=_controller)
+    f = sub.add_parser("controller-fmu", help="the NMPC as a virtual ECU: FMI 3.0 FMU with an FMI-LS-BUS CAN terminal",
+                       description="Build WmpcController.fmu: the controller package's C (same templates and "
+                                   "driver as `export controller`, catalog as a const table) behind one CAN "
+                                   "terminal of FMI-LS-BUS 1.0.0, the reference as a resource (docs/vecu.md).")
+    f.add_argument("--catalog", type=Path, default=None,
+                   help="catalog JSON/CSV (default: the catalog the shipped policy was trained for)")
+    f.add_argument("-o", "--out", type=Path, required=True, help="folder for WmpcController.fmu")
+    f.add_argument("--track", default="oval", help="track whose reference is the FMU's resource (default oval)")
+    f.add_argument("--profile", default=None, help="loop profile (default: the catalog's)")
+    f.add_argument("--no-binary", action="store_true", help="a source-only FMU (no binaries/)")
+    f.set_defaults(func=_controller_fmu)
+
+
+def _controller_fmu(args: argparse.Namespace) -> int:
+    from ..export.controller_fmu import ControllerFmuOptions, build_controller_fmu
+    from ..mpc.catalog import Catalog
+    from ..rl.switching import default_catalog
+
+    catalog = Catalog.load(args.catalog) if args.catalog is not None else default_catalog()
+    fmu = build_controller_fmu(catalog, args.out, ControllerFmuOptions(track=args.track, profile=args.profile,
+                                                                       binary=not args.no_binary))
+    from fmpy.validation import validate_fmu
+
+    problems = validate_fmu(str(fmu))
+    print(json.dumps({"fmu": str(fmu), "sets": len(catalog), "catalog_hash": catalog.content_hash,
+                      "track": args.track, "validate_fmu_problems": problems}, indent=2))
+    return 1 if problems else 0
 
 
 def _controller(args: argparse.Namespace) -> int:

@@ -23,6 +23,9 @@ def register(sub) -> None:
         q.add_argument("--duration", type=float, help="override the scenarios' simulated time [s]")
         q.add_argument("--policy", help="override the scenarios' policy (auto, shipped, untrained, default, "
                                         "constant:K, FILE.onnx; a scenario without one: auto)")
+        q.add_argument("--backend", choices=("python", "fmu"), default="python",
+                       help="python (default): the controller package in process; fmu: the controller vECU FMU "
+                            "(FMI 3.0, LS-BUS CAN terminal) on the co-simulation master's bus (docs/vecu.md)")
         q.add_argument("--bus", metavar="INTERFACE[:CHANNEL]",
                        help="override the scenarios' bus, e.g. socketcan:vcan0 (python-can interface names)")
 
@@ -88,6 +91,15 @@ def _check_track(scn) -> None:
                           f"({ref.n_points} points: 0..{ref.n_points - 1})")
 
 
+def _controller_fmu(args, out: Path, pkg: Path):
+    """The controller FMU for ``--backend fmu`` (built from the package's catalog), else ``None``."""
+    if args.backend != "fmu":
+        return None
+    from ..can.artifacts import prepare_controller_fmu
+
+    return prepare_controller_fmu(out, pkg)
+
+
 def run(args) -> int:
     from ..can.artifacts import prepare
     from ..can.scenario import load_scenario, run_scenario
@@ -96,9 +108,10 @@ def run(args) -> int:
     _check_track(scn)  # before the controller is exported and compiled
     out = Path(args.out) if args.out else Path("out/sil") / scn.name
     fmu, pkg = prepare(out, fmu=args.fmu, package=args.controller, catalog=args.catalog)
-    res = run_scenario(scn, fmu=fmu, package=pkg, out=out, plot=not args.no_plot)
+    res = run_scenario(scn, fmu=fmu, package=pkg, out=out, plot=not args.no_plot,
+                       controller_fmu=_controller_fmu(args, out, pkg))
     s = res.summary
-    print(f"{scn.name}: {s['track']} {s['sim_s']:.1f} s, policy: {s['policy']['label']}")
+    print(f"{scn.name}: {s['track']} {s['sim_s']:.1f} s, policy: {s['policy']['label']}, backend: {s['backend']}")
     print(f"  rms lat {s['rms_lat_m']:.3f} m, max lat {s['max_abs_lat_m']:.3f} m, rms vel {s['rms_vel_mps']:.3f} m/s, "
           f"step rate {s['step_rate_hz']:.0f} Hz, bus load {100 * s['bus']['load']['total']:.1f} %")
     print(f"  rejected {s['rejected'] or 0}, fallbacks {s['fallbacks']}, safe stop {s['safe_stop']}, "
@@ -124,7 +137,8 @@ def test(args) -> int:
 
     out = Path(args.out)
     fmu, pkg = prepare(out, fmu=args.fmu, package=args.controller, catalog=args.catalog)
-    results = run_folder(args.folder, fmu=fmu, package=pkg, out=out, overrides=_overrides(args), plot=args.plot)
+    results = run_folder(args.folder, fmu=fmu, package=pkg, out=out, overrides=_overrides(args), plot=args.plot,
+                         controller_fmu=_controller_fmu(args, out, pkg))
     path = junit_xml(results, args.junit or out / "junit.xml")
     n_fail = sum(not r.passed for r in results)
     for r in results:

@@ -1,0 +1,778 @@
+/*
+ * App.c - the motion-control ECU (NMPC_ECU) as an FMI-LS-BUS CAN node: the behaviour of
+ * wmpc_fmi.can.nodes.ControllerNode in C around the exported controller package (wmpc_controller.h, the
+ * same C and catalog table as `wmpc export controller`). fmi3_node.c holds the FMI state machine.
+ *
+ * Each 20 ms step (cycle k = t / 20 ms):
+ *   1. the frames received in Event Mode before the step (LS-BUS CAN transmit operations) are checked in
+ *      arrival order: E2E profile 2 (length, CRC, counter), then WeightSelect's catalog hash and set index;
+ *      rejected frames are counted by reason; a valid WeightSelect selects its set;
+ *   2. a selection older than select_overdue_s is HOLD, older than select_timeout_s falls back to the
+ *      start set (counted);
+ *   3. the vehicle state: assembled once from the three state frames, then extrapolated on the kinematics
+ *      of the single-track model and overwritten by each fresh frame (heading unwrapped against the last);
+ *      a state whose newest fresh frame is older than stale_max_s latches the driver's blind safe stop;
+ *   4. the NMPC steps on [state, a_seen] (a_seen: the commanded acceleration averaged as the loop profile
+ *      says) and the node sends ActuatorCmd, NmpcStatus and NmpcDiag (Tx clock at the end of the step).
+ *
+ * Malformed LS-BUS operations (a length that does not fit, an unknown opcode, a transmit whose length is
+ * not 16 + dataLength) are answered with a Format Error operation and counted. All buffers are fixed
+ * arrays in the App; the step allocates nothing (the reference and the solver are allocated in
+ * App_Instantiate / App_ExitInitializationMode).
+ */
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "config.h"
+#include "fmi3_node.h"
+#include "lsbus_can.h"
+#include "wmpc_controller.h"
+#include "wmpc_csv.h"
+#include "wmpc_messages.h"
+
+#define RX_BINARY_MAX 4096  /* bytes of one Rx_Data (modelDescription maxSize is smaller) */
+#define TX_BINARY_MAX 2048
+#define FRAME_QUEUE 64      /* frames received between two steps */
+#define PATH_MAX_LEN 4096
+
+enum node_state { NODE_NORMAL = 0, NODE_EXTRAPOLATING = 1, NODE_SAFE_STOP = 2, NODE_NO_STATE = 3 };
+enum select_state { SELECT_DEFAULT = 0, SELECT_VALID = 1, SELECT_HOLD = 2, SELECT_FALLBACK = 3 };
+enum cmd_mode { CMD_NMPC = 0, CMD_FALLBACK_PLAN = 1, CMD_SAFE_STOP = 2 };
+#define N_STATE_MSG 3
+
+typedef struct {
+    uint32_t id;
+    uint16_t size;
+    uint8_t data[LSBUS_CAN_MAX_DATA];
+} rx_frame;
+
+struct App {
+    fmi3_node *node;
+    wmpc_controller *ctrl;
+    /* parameters */
+    double select_timeout_s, select_overdue_s, stale_max_s, safe_stop_decel;
+    int32_t start_set;
+    char reference_file[PATH_MAX_LEN];
+    int initialized;
+    /* derived */
+    long stale_max, timeout, overdue;
+    /* bus */
+    uint8_t rx_mem[RX_BINARY_MAX];
+    size_t rx_size;
+    bool rx_clock, rx_set;
+    uint8_t tx_mem[TX_BINARY_MAX];
+    lsbus_buffer tx;
+    bool tx_clock, tx_ticked, tx_read;
+    rx_frame queue[FRAME_QUEUE];
+    int n_queue;
+    wmpc_e2e_rx rx_state[N_STATE_MSG], rx_select;
+    unsigned counter[WMPC_N_MSG];
+    /* node state (ControllerNode) */
+    int has_state, have_part[N_STATE_MSG];
+    wmpc_veh_position part_pos;
+    wmpc_veh_motion part_motion;
+    wmpc_veh_dynamics part_dyn;
+    double xhat[7], x_seen[8];
+    long age[N_STATE_MSG];
+    double a, a_seen, cmd[2];
+    double a_hist[APP_A_WINDOW > 0 ? APP_A_WINDOW : 1];
+    long a_n;
+    long rejected[WMPC_REJECT_N];
+    long fallbacks, selections, extrapolated, safe_stop_cycle, last_select;
+    int safe_stop, select_state, node_state, cmd_mode, has_record, status;
+    wmpc_info info;
+    /* diagnostics */
+    long format_errors, frames_dropped, confirms, tx_errors, frames_received;
+    unsigned saturated;
+    long cycle;
+    double time;
+};
+
+/* ------------------------------------------------------------------ helpers (as in wmpc_fmi.can.nodes) */
+
+static double py_mod(double x, double y) { /* Python's float %: the result has the sign of y */
+    double m = fmod(x, y);
+    if (m != 0.0) {
+        if ((y < 0) != (m < 0)) m += y;
+    } else {
+        m = copysign(0.0, y);
+    }
+    return m;
+}
+
+#define APP_PI 3.141592653589793 /* Python's math.pi, the same double */
+static double wrap_angle(double a) { return py_mod(a + APP_PI, 2.0 * APP_PI) - APP_PI; }
+
+static double resistance_decel(double v) { return APP_DRAG_PER_MASS * v * v + APP_ROLL_DECEL * tanh(v / 0.5); }
+
+static void extrapolate(const double x[7], double a, double delta_dot, double dt, double resistance, double out[7]) {
+    double px = x[0], py = x[1], psi = x[2], v = x[3], vy = x[4], r = x[5], d = x[6];
+    double c = cos(psi), s = sin(psi);
+    out[0] = px + (v * c - vy * s) * dt;
+    out[1] = py + (v * s + vy * c) * dt;
+    out[2] = psi + r * dt;
+    double vn = v + (a - resistance) * dt;
+    out[3] = vn > 0.0 ? vn : 0.0;
+    out[4] = vy;
+    out[5] = r;
+    double dn = d + delta_dot * dt;
+    if (dn < -APP_DELTA_MAX) dn = -APP_DELTA_MAX;
+    out[6] = dn < APP_DELTA_MAX ? dn : APP_DELTA_MAX;
+}
+
+static double a_estimate(App *app, double a) { /* MovingAverageEstimator of one channel, oldest first */
+    if (APP_A_WINDOW <= 0) return a;
+    app->a_hist[app->a_n % APP_A_WINDOW] = a;
+    app->a_n++;
+    long k = app->a_n < APP_A_WINDOW ? app->a_n : APP_A_WINDOW;
+    double s = 0.0;
+    for (long i = app->a_n - k; i < app->a_n; i++) s += app->a_hist[i % APP_A_WINDOW];
+    return s / (double)k;
+}
+
+static long rounded(double x) { return (long)floor(x + 0.5); } /* round() of non-negative Python floats */
+
+/* ------------------------------------------------------------------ lifecycle */
+
+static void node_reset(App *app) {
+    lsbus_buffer_init(&app->tx, app->tx_mem, sizeof(app->tx_mem));
+    app->rx_size = 0;
+    app->rx_clock = app->rx_set = false;
+    app->tx_clock = app->tx_ticked = app->tx_read = false;
+    app->n_queue = 0;
+    wmpc_e2e_rx_init(&app->rx_state[0], WMPC_MSG_VEH_POSITION, 1, 16);
+    wmpc_e2e_rx_init(&app->rx_state[1], WMPC_MSG_VEH_MOTION, 1, 16);
+    wmpc_e2e_rx_init(&app->rx_state[2], WMPC_MSG_VEH_DYNAMICS, 1, 16);
+    wmpc_e2e_rx_init(&app->rx_select, WMPC_MSG_WEIGHT_SELECT, 0, 1000000000L);
+    memset(app->counter, 0, sizeof(app->counter));
+    app->has_state = 0;
+    memset(app->have_part, 0, sizeof(app->have_part));
+    memset(app->xhat, 0, sizeof(app->xhat));
+    memset(app->x_seen, 0, sizeof(app->x_seen));
+    memset(app->age, 0, sizeof(app->age));
+    app->a = app->a_seen = 0.0;
+    app->cmd[0] = app->cmd[1] = 0.0;
+    app->a_n = 0;
+    memset(app->rejected, 0, sizeof(app->rejected));
+    app->fallbacks = app->selections = app->extrapolated = 0;
+    app->safe_stop_cycle = -1;
+    app->last_select = -1;
+    app->safe_stop = 0;
+    app->select_state = SELECT_DEFAULT;
+    app->node_state = NODE_NO_STATE;
+    app->cmd_mode = CMD_NMPC;
+    app->has_record = 0;
+    app->status = WMPC_NAN_STATE;
+    memset(&app->info, 0, sizeof(app->info));
+    app->format_errors = app->frames_dropped = app->confirms = app->tx_errors = app->frames_received = 0;
+    app->saturated = 0;
+    app->cycle = 0;
+    app->time = 0.0;
+}
+
+static void set_defaults(App *app) {
+    app->select_timeout_s = APP_SELECT_TIMEOUT_S;
+    app->select_overdue_s = APP_SELECT_OVERDUE_S;
+    app->stale_max_s = APP_STALE_MAX_S;
+    app->safe_stop_decel = APP_SAFE_STOP_DECEL;
+    app->start_set = wmpc_catalog_default_set();
+    snprintf(app->reference_file, sizeof(app->reference_file), "%s", APP_REFERENCE_FILE);
+    app->initialized = 0;
+}
+
+App *App_Instantiate(fmi3_node *node) {
+    App *app = (App *)calloc(1, sizeof(App));
+    if (!app) return NULL;
+    app->node = node;
+    app->ctrl = wmpc_controller_create();
+    if (!app->ctrl) {
+        free(app);
+        return NULL;
+    }
+    set_defaults(app);
+    node_reset(app);
+    return app;
+}
+
+void App_Free(App *app) {
+    if (!app) return;
+    wmpc_controller_free(app->ctrl);
+    free(app);
+}
+
+fmi3Status App_Reset(App *app) {
+    wmpc_controller *c = wmpc_controller_create();  /* a fresh solver: no reference, default set */
+    if (!c) {
+        fmi3_node_log(app->node, fmi3Error, "fmi3Reset: out of memory");
+        return fmi3Error;
+    }
+    wmpc_controller_free(app->ctrl);
+    app->ctrl = c;
+    set_defaults(app);
+    node_reset(app);
+    return fmi3OK;
+}
+
+static fmi3Status load_reference(App *app) {
+    char path[2 * PATH_MAX_LEN];
+    const char *f = app->reference_file;
+    if (f[0] == '/')
+        snprintf(path, sizeof(path), "%s", f);
+    else
+        snprintf(path, sizeof(path), "%s%s", fmi3_node_resources(app->node), f);
+    wmpc_table t;
+    int rc = wmpc_table_read(path, &t);
+    if (rc != 0) {
+        fmi3_node_log(app->node, fmi3Error, "reference_file '%s': %s", path,
+                      rc == 2 ? "out of memory" : "not readable or not a table of s,x,y,psi,v rows");
+        return fmi3Error;
+    }
+    if (t.n_cols != 5 || t.n_rows < 2) {
+        fmi3_node_log(app->node, fmi3Error, "reference_file '%s': %ld rows of %d columns; expected >= 2 rows of "
+                      "s,x,y,psi,v", path, t.n_rows, t.n_cols);
+        wmpc_table_free(&t);
+        return fmi3Error;
+    }
+    long n = t.n_rows;
+    double *cols = (double *)malloc(sizeof(double) * 5 * (size_t)n);
+    if (!cols) {
+        wmpc_table_free(&t);
+        return fmi3Error;
+    }
+    for (long i = 0; i < n; i++)
+        for (int j = 0; j < 5; j++) cols[j * n + i] = t.data[i * 5 + j];
+    int closed = t.closed > 0;
+    double length = closed ? t.length : cols[n - 1];
+    rc = wmpc_controller_set_reference(app->ctrl, (int)n, cols, cols + n, cols + 2 * n, cols + 3 * n, cols + 4 * n,
+                                       length, closed);
+    free(cols);
+    wmpc_table_free(&t);
+    if (rc != WMPC_OK) {
+        fmi3_node_log(app->node, fmi3Error, "reference_file '%s': rejected by the controller (non-finite values "
+                      "or s not increasing)", path);
+        return fmi3Error;
+    }
+    return fmi3OK;
+}
+
+fmi3Status App_ExitInitializationMode(App *app) {
+    if (app->select_overdue_s > app->select_timeout_s) {
+        fmi3_node_log(app->node, fmi3Error, "select_overdue_s = %g must be <= select_timeout_s = %g",
+                      app->select_overdue_s, app->select_timeout_s);
+        return fmi3Error;
+    }
+    if (load_reference(app) != fmi3OK) return fmi3Error;
+    const double dt = NODE_STEP_SIZE;
+    app->stale_max = rounded(app->stale_max_s / dt);
+    if (app->stale_max < 1) app->stale_max = 1;
+    app->timeout = rounded(app->select_timeout_s / dt);
+    app->overdue = rounded(app->select_overdue_s / dt);
+    /* as ControllerNode.reset: forget the plan, the start set drives */
+    wmpc_controller_reset(app->ctrl);
+    if (wmpc_controller_select(app->ctrl, app->start_set) != WMPC_OK) return fmi3Error;
+    node_reset(app);
+    app->initialized = 1;
+    return fmi3OK;
+}
+
+/* ------------------------------------------------------------------ receiving */
+
+static void format_error(App *app, const lsbus_op *op, const char *why) {
+    app->format_errors++;
+    fmi3_node_log(app->node, fmi3Warning, "Rx_Data: %s operation 0x%04x of %u bytes: %s; answered with a Format "
+                  "Error", lsbus_op_name(op->op_code), (unsigned)op->op_code, (unsigned)op->length, why);
+    if (lsbus_put_format_error(&app->tx, op->op, op->length) != 0) app->frames_dropped++;
+}
+
+static void process_rx(App *app) {
+    size_t pos = 0;
+    lsbus_op op;
+    int rc;
+    while ((rc = lsbus_next(app->rx_mem, app->rx_size, &pos, &op)) != LSBUS_READ_END) {
+        if (rc == LSBUS_READ_MALFORMED) {
+            format_error(app, &op, "its length does not fit the Binary (header of 8 bytes, length >= 8)");
+            break;
+        }
+        switch (op.op_code) {
+        case LSBUS_CAN_OP_CAN_TRANSMIT: {
+            lsbus_can_frame fr;
+            if (lsbus_can_parse_transmit(&op, &fr) != 0) {
+                format_error(app, &op, "length is not 16 + dataLength, or dataLength > 8, or ide/rtr not 0/1");
+                break;
+            }
+            app->frames_received++;
+            if (fr.rtr) break;  /* a remote frame carries no data for this node */
+            if (app->n_queue >= FRAME_QUEUE) {
+                app->frames_dropped++;
+                break;
+            }
+            rx_frame *q = &app->queue[app->n_queue++];
+            q->id = fr.id;
+            q->size = fr.data_length;
+            memcpy(q->data, fr.data, sizeof(q->data));
+            break;
+        }
+        case LSBUS_CAN_OP_CONFIRM: {
+            uint32_t id;
+            if (lsbus_can_parse_id(&op, &id) != 0)
+                format_error(app, &op, "a confirm is 12 bytes");
+            else
+                app->confirms++;
+            break;
+        }
+        case LSBUS_OP_FORMAT_ERROR:
+            fmi3_node_log(app->node, fmi3Warning, "Rx_Data: the bus reports a Format Error for an operation of ours");
+            break;
+        case LSBUS_CAN_OP_CANFD_TRANSMIT:
+        case LSBUS_CAN_OP_CANXL_TRANSMIT:
+        case LSBUS_CAN_OP_ARBITRATION_LOST:
+        case LSBUS_CAN_OP_BUS_ERROR:
+        case LSBUS_CAN_OP_CONFIGURATION:
+        case LSBUS_CAN_OP_STATUS:
+        case LSBUS_CAN_OP_WAKEUP:
+            fmi3_node_log(app->node, fmi3OK, "Rx_Data: %s ignored (a classic CAN node without bus configuration)",
+                          lsbus_op_name(op.op_code));
+            break;
+        default:
+            format_error(app, &op, "unknown opcode");
+            break;
+        }
+    }
+    app->rx_size = 0;
+}
+
+static int state_index(int msg) {
+    return msg == WMPC_MSG_VEH_POSITION ? 0 : msg == WMPC_MSG_VEH_MOTION ? 1 : msg == WMPC_MSG_VEH_DYNAMICS ? 2 : -1;
+}
+
+static void on_select(App *app, const wmpc_weight_select *ws, long k) {
+    if ((uint32_t)ws->catalog_hash != wmpc_catalog_hash32()) {
+        app->rejected[WMPC_REJECT_HASH]++;
+        return;
+    }
+    int idx = (int)ws->set_index;
+    if (idx < 0 || idx >= wmpc_catalog_n_sets() || wmpc_controller_select(app->ctrl, idx) != WMPC_OK) {
+        app->rejected[WMPC_REJECT_RANGE]++;
+        return;
+    }
+    app->selections++;
+    app->last_select = k;
+    app->select_state = SELECT_VALID;
+}
+
+/* step 1: the frames of this cycle; fresh[i] = the newest valid state frame i */
+static void receive(App *app, long k, int fresh[N_STATE_MSG], wmpc_veh_position *pos, wmpc_veh_motion *mot,
+                    wmpc_veh_dynamics *dyn) {
+    for (int i = 0; i < N_STATE_MSG; i++) fresh[i] = 0;
+    for (int q = 0; q < app->n_queue; q++) {
+        const rx_frame *f = &app->queue[q];
+        int msg = wmpc_msg_index(f->id);
+        int si = state_index(msg);
+        wmpc_e2e_rx *rx = si >= 0 ? &app->rx_state[si] : msg == WMPC_MSG_WEIGHT_SELECT ? &app->rx_select : NULL;
+        if (!rx) continue;  /* not a frame this node listens to */
+        int st = wmpc_e2e_check(rx, f->data, f->size, k);
+        if (!WMPC_E2E_STATUS_OK(st)) {
+            app->rejected[wmpc_e2e_reason(st)]++;
+            continue;
+        }
+        if (msg == WMPC_MSG_WEIGHT_SELECT) {
+            wmpc_weight_select ws;
+            if (wmpc_decode_weight_select(f->data, f->size, &ws) == 0) on_select(app, &ws, k);
+        } else if (si == 0) {
+            if (wmpc_decode_veh_position(f->data, f->size, pos) == 0) fresh[0] = 1;
+        } else if (si == 1) {
+            if (wmpc_decode_veh_motion(f->data, f->size, mot) == 0) fresh[1] = 1;
+        } else {
+            if (wmpc_decode_veh_dynamics(f->data, f->size, dyn) == 0) fresh[2] = 1;
+        }
+    }
+    app->n_queue = 0;
+}
+
+/* step 2 */
+static void update_selection(App *app, long k) {
+    if (app->last_select < 0 || app->select_state == SELECT_FALLBACK) return;
+    long age = k - app->last_select;
+    if (age > app->timeout) {
+        wmpc_controller_select(app->ctrl, app->start_set);
+        app->select_state = SELECT_FALLBACK;
+        app->fallbacks++;
+        fmi3_node_log(app->node, fmi3OK, "cycle %ld: no valid weight selection for %.2f s; start set %d", k,
+                      (double)age * NODE_STEP_SIZE, (int)app->start_set);
+    } else if (age > app->overdue) {
+        app->select_state = SELECT_HOLD;
+    }
+}
+
+/* step 3 */
+static void update_state(App *app, const int fresh[N_STATE_MSG], const wmpc_veh_position *p,
+                         const wmpc_veh_motion *m, const wmpc_veh_dynamics *d) {
+    if (!app->has_state) {
+        if (fresh[0]) { app->part_pos = *p; app->have_part[0] = 1; }
+        if (fresh[1]) { app->part_motion = *m; app->have_part[1] = 1; }
+        if (fresh[2]) { app->part_dyn = *d; app->have_part[2] = 1; }
+        if (!(app->have_part[0] && app->have_part[1] && app->have_part[2])) return;
+        double *x = app->xhat;
+        x[0] = app->part_pos.pos_x;
+        x[1] = app->part_pos.pos_y;
+        x[2] = app->part_motion.yaw;
+        x[3] = app->part_motion.v_lon;
+        x[4] = app->part_motion.v_lat;
+        x[5] = app->part_dyn.yaw_rate;
+        x[6] = app->part_dyn.steer_angle;
+        app->has_state = 1;
+        memset(app->age, 0, sizeof(app->age));
+        return;
+    }
+    double x[7];
+    extrapolate(app->xhat, app->a, app->cmd[1], NODE_STEP_SIZE, resistance_decel(app->xhat[3]), x);
+    for (int i = 0; i < N_STATE_MSG; i++) {
+        if (!fresh[i]) {
+            app->age[i]++;
+            continue;
+        }
+        app->age[i] = 0;
+        if (i == 0) {
+            x[0] = p->pos_x;
+            x[1] = p->pos_y;
+        } else if (i == 1) {
+            x[2] = app->xhat[2] + wrap_angle(m->yaw - app->xhat[2]);
+            x[3] = m->v_lon;
+            x[4] = m->v_lat;
+        } else {
+            x[5] = d->yaw_rate;
+            x[6] = d->steer_angle;
+        }
+    }
+    memcpy(app->xhat, x, sizeof(x));
+}
+
+static long stale_cycles(const App *app) {
+    if (!app->has_state) return 255;
+    long m = 0;
+    for (int i = 0; i < N_STATE_MSG; i++)
+        if (app->age[i] > m) m = app->age[i];
+    return m;
+}
+
+static long sat(long v, long hi) { return v < hi ? v : hi; }
+
+static int32_t i32(long v) { return v > 2147483647L ? 2147483647 : (int32_t)v; }
+
+static void send(App *app, int msg, int rc, const uint8_t *frame) {
+    if (rc != 0) {
+        app->tx_errors++;
+        fmi3_node_log(app->node, fmi3Warning, "frame 0x%03x: a value is not finite; not sent",
+                      (unsigned)wmpc_msg_frame_id[msg]);
+        return;
+    }
+    app->counter[msg] = (app->counter[msg] + 1) & 0xFu;
+    if (lsbus_can_put_transmit(&app->tx, wmpc_msg_frame_id[msg], 0, 0, frame, WMPC_FRAME_SIZE) != 0)
+        app->frames_dropped++;
+}
+
+/* step 4's outputs, lowest CAN ID first */
+static void send_outputs(App *app) {
+    uint8_t frame[WMPC_FRAME_SIZE];
+    long stale = stale_cycles(app);
+    int st = app->safe_stop ? WMPC_SAFE_STOP : app->has_record ? app->status : WMPC_NAN_STATE;
+    long rejected = 0;
+    for (int i = 0; i < WMPC_REJECT_N; i++) rejected += app->rejected[i];
+    wmpc_actuator_cmd ac = {(double)app->cmd_mode, app->cmd[0], app->cmd[1]};
+    send(app, WMPC_MSG_ACTUATOR_CMD,
+         wmpc_encode_actuator_cmd(&ac, app->counter[WMPC_MSG_ACTUATOR_CMD], frame, &app->saturated), frame);
+    wmpc_nmpc_status ns = {(double)st, (double)wmpc_controller_active_set(app->ctrl),
+                           app->has_record ? app->info.solve_ms : 0.0, app->has_record ? app->info.lat_dev : 0.0,
+                           app->has_record ? app->info.vel_dev : 0.0};
+    send(app, WMPC_MSG_NMPC_STATUS,
+         wmpc_encode_nmpc_status(&ns, app->counter[WMPC_MSG_NMPC_STATUS], frame, &app->saturated), frame);
+    wmpc_nmpc_diag nd = {(double)app->select_state, (double)app->node_state, (double)sat(rejected, 65535),
+                         (double)sat(app->fallbacks, 255), (double)sat(stale, 255),
+                         app->has_record ? app->info.s : 0.0};
+    send(app, WMPC_MSG_NMPC_DIAG,
+         wmpc_encode_nmpc_diag(&nd, app->counter[WMPC_MSG_NMPC_DIAG], frame, &app->saturated), frame);
+}
+
+fmi3Status App_DoStep(App *app, double t, double h, bool *tx_pending) {
+    if (!app->initialized) {
+        fmi3_node_log(app->node, fmi3Error, "fmi3DoStep: not initialised");
+        return fmi3Error;
+    }
+    long k = rounded(t / NODE_STEP_SIZE);
+    app->cycle = k;
+    int fresh[N_STATE_MSG];
+    wmpc_veh_position pos;
+    wmpc_veh_motion mot;
+    wmpc_veh_dynamics dyn;
+    receive(app, k, fresh, &pos, &mot, &dyn);
+    update_selection(app, k);
+    update_state(app, fresh, &pos, &mot, &dyn);
+    if (!app->has_state) {
+        app->node_state = NODE_NO_STATE;
+        app->cmd[0] = app->cmd[1] = 0.0;
+        app->has_record = 0;
+        app->cmd_mode = CMD_SAFE_STOP;
+    } else {
+        long stale = stale_cycles(app);
+        if (stale > app->stale_max && !app->safe_stop) {
+            app->safe_stop = 1;
+            app->safe_stop_cycle = k;
+            fmi3_node_log(app->node, fmi3Warning, "cycle %ld: vehicle state stale for %ld cycles (bound %ld); safe "
+                          "stop", k, stale, app->stale_max);
+            wmpc_request_safe_stop(wmpc_controller_rti(app->ctrl), 0);  /* blind: the pose is extrapolated */
+        }
+        if (stale > 0) app->extrapolated++;
+        memcpy(app->x_seen, app->xhat, sizeof(app->xhat));
+        app->x_seen[7] = app->a_seen;
+        double cmd[2];
+        app->status = wmpc_controller_step(app->ctrl, app->x_seen, cmd);
+        wmpc_controller_get_info(app->ctrl, &app->info);
+        app->has_record = 1;
+        if (app->safe_stop) {
+            app->node_state = NODE_SAFE_STOP;
+            app->cmd_mode = CMD_SAFE_STOP;
+            double a, steer;
+            if (app->status == WMPC_SAFE_STOP) {
+                a = cmd[0];
+                steer = cmd[1];
+            } else {
+                a = app->a + APP_JERK_MIN * NODE_STEP_SIZE;
+                if (a < -app->safe_stop_decel) a = -app->safe_stop_decel;
+                steer = 0.0;
+            }
+            if (app->xhat[3] <= 0.1) a = steer = 0.0;  /* standing: hold */
+            app->cmd[0] = a;
+            app->cmd[1] = steer;
+        } else {
+            app->node_state = stale > 0 ? NODE_EXTRAPOLATING : NODE_NORMAL;
+            app->cmd_mode = app->status <= WMPC_MAX_ITER ? CMD_NMPC
+                            : app->status == WMPC_SAFE_STOP ? CMD_SAFE_STOP : CMD_FALLBACK_PLAN;
+            app->cmd[0] = cmd[0];
+            app->cmd[1] = cmd[1];
+        }
+    }
+    app->a = app->cmd[0];
+    app->a_seen = a_estimate(app, app->a);
+    send_outputs(app);
+    app->tx_clock = app->tx.size > 0;
+    app->tx_ticked = app->tx_clock;
+    *tx_pending = app->tx_clock;
+    app->time = t + h;
+    return fmi3OK;
+}
+
+fmi3Status App_UpdateDiscreteStates(App *app) {
+    if (app->rx_set) {
+        if (app->rx_clock)
+            process_rx(app);
+        else
+            fmi3_node_log(app->node, fmi3Warning, "Rx_Data was set without Rx_Clock ticking: %zu bytes discarded",
+                          app->rx_size);
+    }
+    app->rx_set = app->rx_clock = false;
+    app->rx_size = 0;
+    return fmi3OK;
+}
+
+void App_EnterStepMode(App *app) {
+    if (app->tx_read) lsbus_buffer_clear(&app->tx);
+    app->tx_read = app->tx_ticked = app->tx_clock = false;
+    if (app->rx_set) App_UpdateDiscreteStates(app);  /* Rx set but no update: still delivered */
+}
+
+/* ------------------------------------------------------------------ variables */
+
+#define UNKNOWN_VR(fn, vr)                                                                       \
+    do {                                                                                         \
+        fmi3_node_log(app->node, fmi3Error, "%s: no variable with valueReference %u of this type", \
+                      fn, (unsigned)(vr));                                                       \
+        return fmi3Error;                                                                        \
+    } while (0)
+
+static fmi3Status set_option(App *app, const char *name, double *field, double value, double lo, double hi) {
+    if (app->initialized) {
+        fmi3_node_log(app->node, fmi3Error, "fmi3SetFloat64 %s: a fixed parameter, set before initialization", name);
+        return fmi3Error;
+    }
+    if (!isfinite(value) || value < lo || value > hi) {
+        fmi3_node_log(app->node, fmi3Error, "fmi3SetFloat64 %s = %g: must be finite and in [%g, %g]; kept %g", name,
+                      value, lo, hi, *field);
+        return fmi3Error;
+    }
+    *field = value;
+    return fmi3OK;
+}
+
+fmi3Status App_SetFloat64(App *app, fmi3ValueReference vr, double value) {
+    switch (vr) {
+    case VR_SELECT_TIMEOUT_S: return set_option(app, "select_timeout_s", &app->select_timeout_s, value, 0.02, 600.0);
+    case VR_SELECT_OVERDUE_S: return set_option(app, "select_overdue_s", &app->select_overdue_s, value, 0.02, 600.0);
+    case VR_STALE_MAX_S: return set_option(app, "stale_max_s", &app->stale_max_s, value, 0.02, 60.0);
+    case VR_SAFE_STOP_DECEL: return set_option(app, "safe_stop_decel", &app->safe_stop_decel, value, 0.1, 15.0);
+    default: UNKNOWN_VR("fmi3SetFloat64", vr);
+    }
+}
+
+fmi3Status App_GetFloat64(App *app, fmi3ValueReference vr, double *v) {
+    const wmpc_info *i = &app->info;
+    switch (vr) {
+    case VR_TIME: *v = app->time; break;
+    case VR_SELECT_TIMEOUT_S: *v = app->select_timeout_s; break;
+    case VR_SELECT_OVERDUE_S: *v = app->select_overdue_s; break;
+    case VR_STALE_MAX_S: *v = app->stale_max_s; break;
+    case VR_SAFE_STOP_DECEL: *v = app->safe_stop_decel; break;
+    case VR_ACCEL_CMD: *v = app->cmd[0]; break;
+    case VR_STEER_RATE_CMD: *v = app->cmd[1]; break;
+    case VR_SOLVE_TIME_MS: *v = app->has_record ? i->solve_ms : 0.0; break;
+    case VR_QP_TIME_MS: *v = app->has_record ? i->qp_ms : 0.0; break;
+    case VR_LAT_DEV: *v = app->has_record ? i->lat_dev : 0.0; break;
+    case VR_VEL_DEV: *v = app->has_record ? i->vel_dev : 0.0; break;
+    case VR_V_REF: *v = app->has_record ? i->v_ref : 0.0; break;
+    case VR_PATH_S: *v = app->has_record ? i->s : 0.0; break;
+    case VR_SOLVE_TIME_MAX_MS: {
+        wmpc_timing tm;
+        wmpc_controller_get_timing(app->ctrl, &tm);
+        *v = tm.max_ms;
+        break;
+    }
+    case VR_SOLVE_TIME_TOTAL_MS: {
+        wmpc_timing tm;
+        wmpc_controller_get_timing(app->ctrl, &tm);
+        *v = tm.total_ms;
+        break;
+    }
+    default:
+        if (vr >= VR_X_SEEN_0 && vr < VR_X_SEEN_0 + 8) {
+            *v = app->x_seen[vr - VR_X_SEEN_0];
+            break;
+        }
+        UNKNOWN_VR("fmi3GetFloat64", vr);
+    }
+    return fmi3OK;
+}
+
+fmi3Status App_SetInt32(App *app, fmi3ValueReference vr, int32_t value) {
+    if (vr != VR_START_SET) UNKNOWN_VR("fmi3SetInt32", vr);
+    if (app->initialized) {
+        fmi3_node_log(app->node, fmi3Error, "fmi3SetInt32 start_set: a fixed parameter, set before initialization");
+        return fmi3Error;
+    }
+    if (value < 0 || value >= wmpc_catalog_n_sets()) {
+        fmi3_node_log(app->node, fmi3Error, "fmi3SetInt32 start_set = %d: the catalog has sets 0..%d; kept %d",
+                      (int)value, wmpc_catalog_n_sets() - 1, (int)app->start_set);
+        return fmi3Error;
+    }
+    app->start_set = value;
+    return fmi3OK;
+}
+
+fmi3Status App_GetInt32(App *app, fmi3ValueReference vr, int32_t *v) {
+    long rej = 0;
+    switch (vr) {
+    case VR_START_SET: *v = app->start_set; break;
+    case VR_SOLVER_STATUS: *v = app->safe_stop ? WMPC_SAFE_STOP : app->has_record ? app->status : WMPC_NAN_STATE; break;
+    case VR_STEP_STATUS: *v = app->has_record ? app->status : -1; break;
+    case VR_QP_ITER: *v = app->has_record ? i32(app->info.qp_iter) : 0; break;
+    case VR_ACTIVE_SET: *v = wmpc_controller_active_set(app->ctrl); break;
+    case VR_NODE_STATE: *v = app->node_state; break;
+    case VR_SELECT_STATE: *v = app->select_state; break;
+    case VR_CMD_MODE: *v = app->cmd_mode; break;
+    case VR_REJECTED_FRAMES:
+        for (int r = 0; r < WMPC_REJECT_N; r++) rej += app->rejected[r];
+        *v = i32(rej);
+        break;
+    case VR_REJECTED_CRC: *v = i32(app->rejected[WMPC_REJECT_CRC]); break;
+    case VR_REJECTED_COUNTER: *v = i32(app->rejected[WMPC_REJECT_COUNTER]); break;
+    case VR_REJECTED_LENGTH: *v = i32(app->rejected[WMPC_REJECT_LENGTH]); break;
+    case VR_REJECTED_HASH: *v = i32(app->rejected[WMPC_REJECT_HASH]); break;
+    case VR_REJECTED_RANGE: *v = i32(app->rejected[WMPC_REJECT_RANGE]); break;
+    case VR_FALLBACKS: *v = i32(app->fallbacks); break;
+    case VR_SELECTIONS: *v = i32(app->selections); break;
+    case VR_EXTRAPOLATED_CYCLES: *v = i32(app->extrapolated); break;
+    case VR_STALE_CYCLES: *v = i32(stale_cycles(app)); break;
+    case VR_SAFE_STOP_CYCLE: *v = i32(app->safe_stop_cycle); break;
+    case VR_FORMAT_ERRORS: *v = i32(app->format_errors); break;
+    case VR_FRAMES_DROPPED: *v = i32(app->frames_dropped + (long)app->tx.dropped); break;
+    case VR_FRAMES_RECEIVED: *v = i32(app->frames_received); break;
+    case VR_SATURATED_SIGNALS: *v = i32((long)app->saturated); break;
+    case VR_NEAR_INDEX: *v = app->has_record ? i32(app->info.near_index) : -1; break;
+    case VR_N_SETS: *v = wmpc_catalog_n_sets(); break;
+    default: UNKNOWN_VR("fmi3GetInt32", vr);
+    }
+    return fmi3OK;
+}
+
+fmi3Status App_GetUInt32(App *app, fmi3ValueReference vr, uint32_t *v) {
+    if (vr != VR_CATALOG_HASH32) UNKNOWN_VR("fmi3GetUInt32", vr);
+    *v = wmpc_catalog_hash32();
+    return fmi3OK;
+}
+
+fmi3Status App_GetBoolean(App *app, fmi3ValueReference vr, bool *v) {
+    switch (vr) {
+    case VR_SAFE_STOP: *v = app->safe_stop; break;
+    case VR_REF_END: *v = app->has_record && app->info.ref_end; break;
+    default: UNKNOWN_VR("fmi3GetBoolean", vr);
+    }
+    return fmi3OK;
+}
+
+fmi3Status App_GetString(App *app, fmi3ValueReference vr, const char **v) {
+    switch (vr) {
+    case VR_REFERENCE_FILE: *v = app->reference_file; break;
+    case VR_CATALOG_HASH: *v = wmpc_catalog_hash(); break;
+    default: UNKNOWN_VR("fmi3GetString", vr);
+    }
+    return fmi3OK;
+}
+
+fmi3Status App_SetString(App *app, fmi3ValueReference vr, const char *value) {
+    if (vr != VR_REFERENCE_FILE) UNKNOWN_VR("fmi3SetString", vr);
+    if (!value || !value[0] || strlen(value) >= sizeof(app->reference_file)) {
+        fmi3_node_log(app->node, fmi3Error, "fmi3SetString reference_file: empty or longer than %zu characters; kept "
+                      "'%s'", sizeof(app->reference_file) - 1, app->reference_file);
+        return fmi3Error;
+    }
+    snprintf(app->reference_file, sizeof(app->reference_file), "%s", value);
+    return fmi3OK;
+}
+
+fmi3Status App_SetBinary(App *app, fmi3ValueReference vr, const uint8_t *value, size_t size) {
+    if (vr != VR_CAN_RX_DATA) UNKNOWN_VR("fmi3SetBinary", vr);
+    if (size > sizeof(app->rx_mem) - app->rx_size || (size && !value)) {
+        fmi3_node_log(app->node, fmi3Error, "fmi3SetBinary CAN.Rx_Data: %zu bytes (room for %zu); refused", size,
+                      sizeof(app->rx_mem) - app->rx_size);
+        return fmi3Error;
+    }
+    if (size) memcpy(app->rx_mem + app->rx_size, value, size);
+    app->rx_size += size;
+    app->rx_set = true;
+    return fmi3OK;
+}
+
+fmi3Status App_GetBinary(App *app, fmi3ValueReference vr, const uint8_t **value, size_t *size) {
+    if (vr != VR_CAN_TX_DATA) UNKNOWN_VR("fmi3GetBinary", vr);
+    if (!app->tx_ticked) {
+        fmi3_node_log(app->node, fmi3Error, "fmi3GetBinary CAN.Tx_Data: Tx_Clock has not ticked in this event");
+        return fmi3Error;
+    }
+    *value = app->tx.mem;
+    *size = app->tx.size;
+    app->tx_read = true;
+    return fmi3OK;
+}
+
+fmi3Status App_SetClock(App *app, fmi3ValueReference vr, bool active) {
+    if (vr != VR_CAN_RX_CLOCK) UNKNOWN_VR("fmi3SetClock (the input clock is CAN.Rx_Clock)", vr);
+    app->rx_clock = app->rx_clock || active;
+    return fmi3OK;
+}
+
+fmi3Status App_GetClock(App *app, fmi3ValueReference vr, bool *active) {
+    if (vr != VR_CAN_TX_CLOCK) UNKNOWN_VR("fmi3GetClock (the output clock is CAN.Tx_Clock)", vr);
+    *active = app->tx_clock;
+    app->tx_clock = false;  /* active once per activation */
+    return fmi3OK;
+}

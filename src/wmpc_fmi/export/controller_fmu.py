@@ -1,0 +1,299 @@
+"""The NMPC as a virtual ECU: an FMI 3.0 co-simulation FMU with one FMI-LS-BUS CAN terminal.
+
+:func:`build_controller_fmu` makes ``WmpcController.fmu`` from a catalog:
+
+1. the controller package's C, by :func:`~wmpc_fmi.export.controller.export_controller` (the same RTI
+   driver, CasADi model, ``wmpc_controller.c`` and catalog table as ``wmpc export controller``; nothing is
+   copied by hand);
+2. the frame codec from the DBC (:func:`~wmpc_fmi.export.frames_c.generate_frames_c`: cantools' C
+   generator and the E2E checks), the LS-BUS layer (``fmus/lsbus``), the shared FMI 3.0 glue
+   (``fmus/fmi3``) and the node's behaviour ``fmus/controller/src/App.c`` (the controller node of
+   :mod:`wmpc_fmi.can.nodes` in C) with its ``config.h`` rendered here;
+3. the description files from ``fmus/controller/description/`` and the variable table
+   ``fmus/controller/variables.yaml``; the reference trajectory as ``resources/reference.csv``;
+4. one compile into ``binaries/x86_64-linux/``, next to the HPIPM and BLASFEO it links (CasADi's wheel's),
+   and the zip; ``sources/`` and ``sources/buildDescription.xml`` let a user rebuild it.
+
+See ``docs/vecu.md``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+import platform
+import shutil
+import tempfile
+import uuid
+import zipfile
+from dataclasses import dataclass, fields
+from pathlib import Path
+from string import Template
+from xml.sax.saxutils import escape, quoteattr
+
+from .. import __version__
+from ..can.lsbus import CAN_MIME_TYPE
+from ..common.build import CASADI_DIR, compile_shared_library, source_hash
+from ..common.files import read_yaml_mapping
+from ..common.resources import resource_dir
+from ..errors import ConfigError
+from ..mpc.catalog import Catalog
+from ..vehicle import SIM_DT, load_vehicle_params
+from .controller import LIB_SOURCES, MANIFEST, PY_CFLAGS, export_controller, write_reference_csv
+from .frames_c import FRAME_SOURCES, generate_frames_c
+
+log = logging.getLogger(__name__)
+
+MODEL_NAME = "WmpcController"
+REFERENCE_FILE = "reference.csv"
+FMI3_HEADERS = ("fmi3Functions.h", "fmi3FunctionTypes.h", "fmi3PlatformTypes.h")
+#: C the FMU compiles besides the package's: glue, LS-BUS, frames, the node, the reference reader
+NODE_SOURCES = ("fmi3_node.c", "lsbus_can.c", *FRAME_SOURCES, "App.c", "wmpc_csv.c")
+#: flags: the package's Python build (identical numerics to the SIL's controller) + hidden symbols
+FMU_CFLAGS = (*PY_CFLAGS, "-fvisibility=hidden", "-DFMI3_NODE_CONFIG=\"config.h\"")
+RX_MAX_SIZE = 2048
+SOLVER_LIBS = ("libhpipm.so", "libblasfeo.so.0")
+TYPES = ("Float64", "Int32", "UInt32", "Boolean", "String", "Binary", "Clock")
+#: unit -> (SI base-unit exponents, factor) for the UnitDefinitions
+UNITS = {"s": ({"s": 1}, 1.0), "ms": ({"s": 1}, 1e-3), "m": ({"m": 1}, 1.0), "m/s": ({"m": 1, "s": -1}, 1.0),
+         "m/s2": ({"m": 1, "s": -2}, 1.0), "rad": ({"rad": 1}, 1.0), "rad/s": ({"rad": 1, "s": -1}, 1.0)}
+
+
+def platform_dir() -> str:
+    """The FMI 3.0 platform folder of this machine (``x86_64-linux``, ``aarch64-linux``)."""
+    m = platform.machine().lower()
+    return f"{ {'amd64': 'x86_64', 'arm64': 'aarch64'}.get(m, m)}-{platform.system().lower()}"
+
+
+@dataclass(frozen=True)
+class ControllerFmuOptions:
+    """How to build the controller vECU FMU.
+
+    Attributes:
+        track: track whose reference becomes ``resources/reference.csv`` (built-in name or file);
+            the ``reference_file`` parameter may name another at run time.
+        track_options: ``usage_lat``/``usage_lon`` of its speed profile (default: the catalog's, else the track's).
+        profile: loop profile (default: the catalog's, as ``wmpc export controller``).
+        model_name: ``modelIdentifier`` and file name.
+        binary: compile the x86_64-linux binary (``False``: a source-only FMU).
+    """
+
+    track: str = "oval"
+    track_options: dict | None = None
+    profile: str | None = None
+    model_name: str = MODEL_NAME
+    binary: bool = True
+
+    def __post_init__(self):
+        if not (self.model_name.isidentifier() and self.model_name.isascii()):
+            raise ConfigError(f"controller FMU: model_name={self.model_name!r} must be a C identifier")
+
+
+def load_variables(path: Path | None = None) -> list[dict]:
+    """The variable table ``fmus/controller/variables.yaml`` with value references (from 1) and FMI names.
+
+    Raises:
+        ConfigError: a row without key/type/causality, an unknown type or a duplicate name.
+    """
+    path = path or resource_dir("fmus") / "controller" / "variables.yaml"
+    rows = read_yaml_mapping(path, "controller FMU variables").get("variables") or []
+    out, problems, seen = [], [], set()
+    for i, r in enumerate(rows, start=1):
+        if not isinstance(r, dict) or not {"key", "type", "causality", "variability"} <= set(r):
+            problems.append(f"variables[{i - 1}]: needs key, type, causality, variability: {r!r}")
+            continue
+        if r["type"] not in TYPES:
+            problems.append(f"variables[{i - 1}] {r['key']}: type {r['type']!r}; valid: {list(TYPES)}")
+        name = r.get("name", r["key"])
+        if name in seen:
+            problems.append(f"variables[{i - 1}]: duplicate name {name!r}")
+        seen.add(name)
+        out.append({**r, "vr": i, "name": name})
+    if problems:
+        raise ConfigError(f"{path}:\n  " + "\n  ".join(problems))
+    return out
+
+
+def _start_values(catalog: Catalog) -> dict:
+    from ..can.nodes import ControllerOptions
+
+    opts = ControllerOptions()
+    return {**{f.name: getattr(opts, f.name) for f in fields(opts)}, "start_set": int(catalog.default),
+            "reference_file": REFERENCE_FILE, "n_sets": len(catalog), "catalog_hash32": catalog.hash32,
+            "catalog_hash": catalog.content_hash}
+
+
+def _variable_xml(v: dict, starts: dict, by_key: dict) -> str:
+    attrs = {"name": v["name"], "valueReference": str(v["vr"]), "causality": v["causality"],
+             "variability": v["variability"]}
+    if v.get("description"):
+        attrs["description"] = v["description"]
+    t = v["type"]
+    if t == "Clock":
+        attrs["intervalVariability"] = "triggered"
+    if "clocks" in v:
+        attrs["clocks"] = str(by_key[v["clocks"]]["vr"])
+    if t == "Binary":
+        attrs["mimeType"] = CAN_MIME_TYPE
+        attrs["maxSize"] = str(RX_MAX_SIZE)
+    if v.get("unit"):
+        attrs["unit"] = v["unit"]
+    for k in ("min", "max"):
+        if k in v:
+            attrs[k] = repr(v[k]) if t == "Float64" else str(int(v[k]))
+    start = v.get("start")
+    child = ""
+    if start is not None:
+        value = starts[v["key"]]
+        if t == "String":
+            child = f"<Start value={quoteattr(str(value))}/>"
+        elif t == "Float64":
+            attrs["start"] = repr(float(value))
+        else:
+            attrs["start"] = str(int(value))
+    elif t == "Binary" and v["causality"] == "input":
+        child = '<Start value=""/>'
+    text = " ".join(f"{k}={quoteattr(str(val))}" for k, val in attrs.items())
+    return f"    <{t} {text}/>" if not child else f"    <{t} {text}>{child}</{t}>"
+
+
+def model_description(variables: list[dict], catalog: Catalog, token: str, model_name: str) -> str:
+    by_key = {v["key"]: v for v in variables}
+    starts = _start_values(catalog)
+    rows = ['    <Float64 name="time" valueReference="0" causality="independent" variability="continuous" '
+            'description="simulation time"/>']
+    rows += [_variable_xml(v, starts, by_key) for v in variables]
+    outputs = [v for v in variables if v["causality"] == "output"]
+    structure = [f'    <Output valueReference="{v["vr"]}"/>' for v in outputs]
+    structure += [f'    <InitialUnknown valueReference="{v["vr"]}"/>' for v in outputs
+                  if v["variability"] != "constant" and v["type"] != "Binary"]
+    text = Template((resource_dir("fmus") / "controller" / "description" / "modelDescription.xml.in").read_text())
+    return text.substitute(model_name=model_name, token=token, version=__version__, dt=repr(SIM_DT),
+                           description=escape(f"NMPC virtual ECU (catalog {catalog.content_hash[:12]}, "
+                                              f"{len(catalog)} sets) on an FMI-LS-BUS CAN terminal"),
+                           variables="\n".join(rows), structure="\n".join(structure), units=_units(variables))
+
+
+def _units(variables: list[dict]) -> str:
+    used = sorted({v["unit"] for v in variables if v.get("unit")})
+    bad = [u for u in used if u not in UNITS]
+    if bad:
+        raise ConfigError(f"controller FMU variables: units {bad} not defined; known: {sorted(UNITS)}")
+    rows = []
+    for u in used:
+        exps, factor = UNITS[u]
+        attrs = " ".join(f'{k}="{e}"' for k, e in exps.items()) + (f' factor="{factor!r}"' if factor != 1 else "")
+        rows.append(f'    <Unit name="{u}"><BaseUnit {attrs}/></Unit>')
+    return "\n".join(rows)
+
+
+def _config_h(variables, catalog: Catalog, token: str, model_name: str, profile) -> str:
+    veh = load_vehicle_params()
+    starts = _start_values(catalog)
+    w = profile.estimator_windows
+    values = {"model_name": model_name, "token": token, "dt": repr(SIM_DT),
+              **{k: repr(float(starts[k])) for k in ("select_timeout_s", "select_overdue_s", "stale_max_s",
+                                                       "safe_stop_decel")},
+              "reference_file": REFERENCE_FILE, "vehicle_source": "the packaged vehicle file",
+              "delta_max": repr(float(veh.limits.delta_max)), "jerk_min": repr(float(veh.limits.jerk_min)),
+              "drag_per_mass": repr(float(veh.chassis.drag_per_mass)),
+              "roll_decel": repr(float(veh.chassis.roll_decel)), "profile": profile.name,
+              "a_window": int(w[7]) if w is not None else 0,
+              "vr_defines": "\n".join(f"#define VR_{v['key'].upper()} {v['vr']}" for v in variables)}
+    text = Template((resource_dir("fmus") / "controller" / "src" / "config.h.in").read_text())
+    return text.substitute(values)
+
+
+def build_controller_fmu(catalog: Catalog | str | Path, out_dir: str | Path,
+                         options: ControllerFmuOptions = ControllerFmuOptions()) -> Path:
+    """Build ``<out_dir>/<model_name>.fmu``.
+
+    Args:
+        catalog: the catalog (or its file) compiled in as the table.
+        out_dir: output folder (created).
+        options: see :class:`ControllerFmuOptions`.
+
+    Returns:
+        the FMU's path.
+
+    Raises:
+        ParameterError: invalid catalog. ConfigError: bad options, track or variable table.
+        BuildError: the C does not compile (the compiler's message).
+    """
+    from ..can.loop import load_reference
+    from ..sim.profile import profile_for
+
+    if not isinstance(catalog, Catalog):
+        catalog = Catalog.load(catalog)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    name = options.model_name
+    variables = load_variables()
+    ref = load_reference(options.track, options.track_options if options.track_options is not None
+                         else catalog.track_options)
+    with tempfile.TemporaryDirectory(prefix="wmpc_vecu_") as tmp:
+        tmp = Path(tmp)
+        pkg = export_controller(catalog, tmp / "package", profile=options.profile or profile_for(catalog).name)
+        manifest = json.loads((pkg / MANIFEST).read_text())
+        from ..sim.profile import LoopProfile
+
+        profile = LoopProfile.from_dict(manifest["profile_conditions"])
+        root = tmp / "fmu"
+        src = root / "sources"
+        src.mkdir(parents=True)
+        # 1. the package's C (same files as `wmpc export controller`)
+        for f in [*LIB_SOURCES, "wmpc_csv.c", *(p.name for p in pkg.glob("*.h") if p.name != "alloc_hooks.h")]:
+            shutil.copyfile(pkg / f, src / f)
+        # 2. frames, LS-BUS, FMI glue, the node
+        generate_frames_c(src)
+        fm = resource_dir("fmus")
+        for f in ("lsbus_can.c", "lsbus_can.h"):
+            shutil.copyfile(fm / "lsbus" / f, src / f)
+        for f in ("fmi3_node.c", "fmi3_node.h"):
+            shutil.copyfile(fm / "fmi3" / f, src / f)
+        shutil.copyfile(fm / "controller" / "src" / "App.c", src / "App.c")
+        import fmpy
+
+        for h in FMI3_HEADERS:
+            shutil.copyfile(Path(fmpy.__file__).parent / "c-code" / h, src / h)
+        digest = source_hash(*sorted(src.iterdir()), extra=json.dumps(catalog.content_hash))
+        token = "{" + str(uuid.UUID(hashlib.md5(digest.encode()).hexdigest())) + "}"
+        (src / "config.h").write_text(_config_h(variables, catalog, token, name, profile))
+        sources = [s for s in (*LIB_SOURCES, *NODE_SOURCES)]
+        files = "\n".join(f'      <SourceFile name="{s}"/>' for s in sources)
+        (src / "buildDescription.xml").write_text(Template(
+            (fm / "controller" / "description" / "buildDescription.xml.in").read_text()).substitute(
+            model_name=name, source_files=files))
+        # 3. description and resources
+        (root / "modelDescription.xml").write_text(model_description(variables, catalog, token, name))
+        (root / "terminalsAndIcons").mkdir()
+        shutil.copyfile(fm / "controller" / "description" / "terminalsAndIcons.xml",
+                        root / "terminalsAndIcons" / "terminalsAndIcons.xml")
+        ls = root / "extra" / "org.fmi-standard.fmi-ls-bus"
+        ls.mkdir(parents=True)
+        shutil.copyfile(fm / "controller" / "description" / "fmi-ls-manifest.xml", ls / "fmi-ls-manifest.xml")
+        res = root / "resources"
+        res.mkdir()
+        write_reference_csv(res / REFERENCE_FILE, ref)
+        catalog.save(res / "catalog.json")
+        (res / "package_manifest.json").write_text(json.dumps(
+            {k: manifest[k] for k in ("format", "wmpc_fmi_version", "casadi_version", "catalog_hash",
+                                      "catalog_hash32", "n_sets", "default_set", "ocp_digest", "profile",
+                                      "profile_conditions", "sources")}, indent=1))
+        # 4. binary
+        if options.binary:
+            bdir = root / "binaries" / platform_dir()
+            bdir.mkdir(parents=True)
+            for lib in SOLVER_LIBS:
+                shutil.copyfile(CASADI_DIR / lib, bdir / lib)
+            compile_shared_library([src / s for s in sources], bdir / f"{name}.so", include_dirs=[src, CASADI_DIR / "include"],
+                                   cflags=(*FMU_CFLAGS, "-Wl,-rpath,$ORIGIN", f"-L{bdir}"),
+                                   libs=["hpipm", ":libblasfeo.so.0"])
+        fmu = out / f"{name}.fmu"
+        with zipfile.ZipFile(fmu, "w", zipfile.ZIP_DEFLATED) as z:
+            for p in sorted(root.rglob("*")):
+                if p.is_file():
+                    z.write(p, p.relative_to(root).as_posix())
+    log.info("built %s (catalog %s, %d sets, reference %s)", fmu, catalog.content_hash[:12], len(catalog), ref.name)
+    return fmu

@@ -1,0 +1,221 @@
+"""The controller vECU FMU (FMI 3.0, FMI-LS-BUS CAN terminal) and the co-simulation master's FMU backend:
+the FMU as built and validated, the same commands as the in-process SIL, and bad input at its boundary."""
+
+from __future__ import annotations
+
+import math
+import struct
+import zipfile
+import xml.etree.ElementTree as ET
+
+import numpy as np
+import pytest
+
+from wmpc_fmi.can import lsbus
+from wmpc_fmi.can.codec import Codec
+from wmpc_fmi.can.loop import run_sil
+from wmpc_fmi.can.scenario import scenario_from_dict
+from wmpc_fmi.can.vecu import Fmu3Node
+from wmpc_fmi.errors import FmuError
+
+BASE = {"track": "oval", "policy": "default", "logs": []}
+
+
+@pytest.fixture(scope="module")
+def ctrl_fmu(sil_package, tmp_path_factory):
+    from wmpc_fmi.can.artifacts import prepare_controller_fmu
+
+    return prepare_controller_fmu(tmp_path_factory.mktemp("vecu"), sil_package)
+
+
+@pytest.fixture(scope="module")
+def reference_csv(tmp_path_factory):
+    from wmpc_fmi.export.controller import write_reference_csv
+    from wmpc_fmi.track import load_track
+
+    return write_reference_csv(tmp_path_factory.mktemp("ref") / "oval.csv", load_track("oval"))
+
+
+@pytest.fixture(scope="module")
+def codec():
+    return Codec()
+
+
+def test_fmu_validates_and_carries_the_ls_bus_terminal(ctrl_fmu):
+    from fmpy.validation import validate_fmu
+
+    assert validate_fmu(str(ctrl_fmu)) == []
+    with zipfile.ZipFile(ctrl_fmu) as z:
+        names = set(z.namelist())
+        md = ET.fromstring(z.read("modelDescription.xml"))
+        term = ET.fromstring(z.read("terminalsAndIcons/terminalsAndIcons.xml"))
+        manifest = ET.fromstring(z.read("extra/org.fmi-standard.fmi-ls-bus/fmi-ls-manifest.xml"))
+    assert {"sources/buildDescription.xml", "sources/App.c", "sources/wmpc_rti.c", "sources/wmpc_catalog.h",
+            "sources/wmpc_vehicle.c", "resources/reference.csv", "binaries/x86_64-linux/WmpcController.so"} <= names
+    assert md.get("fmiVersion") == "3.0" and md.find("CoSimulation").get("hasEventMode") == "true"
+    var = {v.get("name"): v for v in md.find("ModelVariables")}
+    vr = {v.get("valueReference"): v.get("name") for v in var.values()}
+    assert var["CAN.Rx_Clock"].tag == "Clock" and var["CAN.Rx_Clock"].get("causality") == "input"
+    assert var["CAN.Tx_Clock"].get("causality") == "output"
+    assert {var[n].get("intervalVariability") for n in ("CAN.Rx_Clock", "CAN.Tx_Clock")} == {"triggered"}
+    for data, clock in (("CAN.Rx_Data", "CAN.Rx_Clock"), ("CAN.Tx_Data", "CAN.Tx_Clock")):
+        assert var[data].tag == "Binary" and vr[var[data].get("clocks")] == clock
+        assert var[data].get("mimeType") == 'application/org.fmi-standard.fmi-ls-bus.can; version="1.0.0"'
+    t = term.find("Terminals/Terminal")
+    assert (t.get("terminalKind"), t.get("matchingRule")) == ("org.fmi-ls-bus.network-terminal",
+                                                              "org.fmi-ls-bus.transceiver")
+    assert {m.get("memberName") for m in t} == {"Rx_Data", "Tx_Data", "Rx_Clock", "Tx_Clock"}
+    ns = "{http://fmi-standard.org/fmi-ls-manifest}"
+    assert manifest.get(f"{ns}fmi-ls-version") == "1.0.0" and manifest.get("isBusSimulationFMU") == "false"
+
+
+def _run_both(sil_fmu, sil_package, ctrl_fmu, tmp_path, raw):
+    scn = scenario_from_dict({**BASE, **raw}, source="<test>")
+    py = run_sil(scn.config, fmu=sil_fmu, package=sil_package, out=tmp_path / "py")
+    fm = run_sil(scn.config, fmu=sil_fmu, package=sil_package, out=tmp_path / "fmu", controller_fmu=ctrl_fmu)
+    return py, fm
+
+
+def test_fmu_backend_gives_the_same_commands_as_the_in_process_sil(sil_fmu, sil_package, ctrl_fmu, tmp_path):
+    """Same C, same frames: the commands agree to 1e-9 (bit for bit here), under frame loss and bad CRCs too."""
+    py, fm = _run_both(sil_fmu, sil_package, ctrl_fmu, tmp_path, {
+        "name": "loss", "duration": 6.0, "faults": [
+            {"type": "loss", "messages": ["VehPosition", "VehMotion", "VehDynamics"], "rate": 0.2, "start": 1.0,
+             "seed": 1},
+            {"type": "corrupt", "messages": ["VehMotion"], "rate": 0.1, "start": 2.0, "seed": 3}]})
+    assert py.log.cmd.shape == fm.log.cmd.shape
+    assert np.max(np.abs(py.log.cmd - fm.log.cmd)) <= 1e-9
+    assert np.max(np.abs(py.log.x - fm.log.x)) <= 1e-9
+    for key in ("rejected", "fallbacks", "extrapolated_cycles", "safe_stop", "max_stale_cycles", "cycles"):
+        assert py.summary[key] == fm.summary[key], key
+    assert fm.summary["rejected"]["crc"] > 0 and fm.summary["extrapolated_cycles"] > 0
+    assert fm.summary["backend"] == "fmu" and py.summary["backend"] == "python"
+    for key in ("active_set", "node_state", "select_state", "cmd_mode", "stale_cycles"):
+        np.testing.assert_array_equal(py.trace[key], fm.trace[key])
+
+
+def test_fmu_backend_blind_safe_stop_matches(sil_fmu, sil_package, ctrl_fmu, tmp_path):
+    py, fm = _run_both(sil_fmu, sil_package, ctrl_fmu, tmp_path, {
+        "name": "stale", "duration": 6.0,
+        "faults": [{"type": "silence", "messages": ["VehPosition", "VehMotion", "VehDynamics"], "start": 2.0}]})
+    assert fm.summary["safe_stop"] and fm.summary["safe_stop_t"] == py.summary["safe_stop_t"]
+    assert np.max(np.abs(py.log.cmd - fm.log.cmd)) <= 1e-9
+
+
+# ------------------------------------------------------------------ the FMU's boundary
+
+def _node(ctrl_fmu, reference_csv, **params):
+    return Fmu3Node(ctrl_fmu, "test", {"reference_file": str(reference_csv), **params})
+
+
+def _state_frames(codec, counter, x=(0.0, 0.0, 0.0, 10.0, 0.0, 0.0, 0.0)):
+    return [codec.encode("VehPosition", {"PosX": x[0], "PosY": x[1]}, counter),
+            codec.encode("VehMotion", {"Yaw": x[2], "VLon": x[3], "VLat": x[4]}, counter),
+            codec.encode("VehDynamics", {"YawRate": x[5], "SteerAngle": x[6], "AccLat": 0.0}, counter)]
+
+
+def _ops(frames):
+    return b"".join(lsbus.pack_transmit(m.arbitration_id, bytes(m.data)) for m in frames)
+
+
+def test_malformed_operations_get_a_format_error_and_are_counted(ctrl_fmu, reference_csv):
+    node = _node(ctrl_fmu, reference_csv)
+    try:
+        unknown = struct.pack("<II", 0x77, 8)
+        good = lsbus.pack_transmit(0x101, bytes(8))
+        wrong_dlc = good[:14] + struct.pack("<H", 5) + good[16:]   # length 24 but dataLength 5
+        past_end = struct.pack("<II", 0x10, 200) + bytes(8)
+        node.deliver(unknown + wrong_dlc + past_end)
+        ops = node.step(0.0)
+        errors = [lsbus.parse_format_error(o) for o in ops if o.op_code == lsbus.OpCode.FORMAT_ERROR]
+        assert errors == [unknown, wrong_dlc, past_end]
+        assert node.get(["format_errors"]) == [3]
+        assert [o.name for o in ops].count("CAN_TRANSMIT") == 3  # the node's own frames still go out
+    finally:
+        node.close()
+
+
+def test_bad_frames_are_rejected_and_counted_by_reason(ctrl_fmu, reference_csv, codec):
+    node = _node(ctrl_fmu, reference_csv)
+    try:
+        hash32 = node.get(["catalog_hash32"])[0]
+        frames = _state_frames(codec, 0)
+        bad_crc = codec.encode("VehPosition", {"PosX": 1.0, "PosY": 0.0}, 1)
+        bad_crc.data[0] ^= 0x5A
+        short = codec.encode("VehMotion", {"Yaw": 0.0, "VLon": 10.0, "VLat": 0.0}, 1)
+        wrong_hash = codec.encode("WeightSelect", {"PolicyState": 0, "SetIndex": 1, "CatalogHash": hash32 ^ 1}, 0)
+        bad_index = codec.encode("WeightSelect", {"PolicyState": 0, "SetIndex": 250, "CatalogHash": hash32}, 1)
+        node.deliver(_ops(frames) + _ops([bad_crc, wrong_hash, bad_index])
+                     + lsbus.pack_transmit(short.arbitration_id, bytes(short.data)[:7]))
+        node.step(0.0)
+        node.deliver(_ops([frames[0]]))  # the same counter again: a repeated (stale) frame
+        node.step(0.02)
+        got = dict(zip(["rejected_crc", "rejected_length", "rejected_hash", "rejected_range", "rejected_counter",
+                        "rejected_frames", "node_state"],
+                       node.get(["rejected_crc", "rejected_length", "rejected_hash", "rejected_range",
+                                 "rejected_counter", "rejected_frames", "node_state"])))
+        assert got == {"rejected_crc": 1, "rejected_length": 1, "rejected_hash": 1, "rejected_range": 1,
+                       "rejected_counter": 1, "rejected_frames": 5, "node_state": 1}  # repeated: not fresh
+    finally:
+        node.close()
+
+
+def test_bad_parameters_give_fmi3_error_with_a_message_and_keep_the_value(ctrl_fmu):
+    from fmpy import extract, read_model_description
+    from fmpy.fmi1 import FMICallException
+    from fmpy.fmi3 import FMU3Slave
+
+    md = read_model_description(str(ctrl_fmu))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    msgs = []
+    unzip = extract(str(ctrl_fmu))
+    s = FMU3Slave(guid=md.guid, unzipDirectory=unzip, modelIdentifier="WmpcController", instanceName="bad")
+    s.instantiate(eventModeUsed=True, logMessage=lambda env, st, cat, m: msgs.append(m.decode()))
+    try:
+        s.enterInitializationMode()
+        for name, value in (("stale_max_s", math.nan), ("stale_max_s", -1.0), ("safe_stop_decel", 1e9)):
+            before = s.getFloat64([vr[name]])[0]
+            with pytest.raises(FMICallException):
+                s.setFloat64([vr[name]], [value])
+            assert s.getFloat64([vr[name]]) == [before]
+            assert name in msgs[-1] and "must be finite" in msgs[-1]
+        with pytest.raises(FMICallException):
+            s.setInt32([vr["start_set"]], [999])
+        assert "start_set = 999" in msgs[-1]
+        s.setString([vr["reference_file"]], ["/no/such/reference.csv"])
+        with pytest.raises(FMICallException):
+            s.exitInitializationMode()
+        assert "/no/such/reference.csv" in msgs[-1]
+    finally:
+        s.freeInstance()
+
+
+def test_calls_out_of_place_are_refused(ctrl_fmu, reference_csv):
+    node = _node(ctrl_fmu, reference_csv)
+    try:
+        node.deliver(b"")
+        node._call("enterStepMode")
+        node.event_mode = False
+        with pytest.raises(FmuError, match="Event Mode only"):
+            node._call("setBinary", node._rx, [lsbus.pack_confirm(1)])
+        with pytest.raises(FmuError, match="fixed step"):
+            node._call("doStep", 0.0, 0.05)
+        node._call("doStep", 0.0, 0.02)
+        node._call("enterEventMode")
+        assert node._call("getClock", node._tx_clock) == [True]
+        assert node._call("getClock", node._tx_clock) == [False]  # reading the clock resets it
+        node._call("enterStepMode")
+        node._call("doStep", 0.02, 0.02)
+        node._call("enterEventMode")
+        node._call("getBinary", node._tx)
+        node._call("enterStepMode")
+        node._call("enterEventMode")  # a new event without a step: nothing was sent in it
+        with pytest.raises(FmuError, match="Tx_Clock has not ticked"):
+            node._call("getBinary", node._tx)
+    finally:
+        node.close()
+
+
+def test_a_missing_fmu_or_wrong_step_is_a_clear_error(tmp_path):
+    with pytest.raises(FmuError, match="not a readable FMU"):
+        Fmu3Node(tmp_path / "none.fmu")
