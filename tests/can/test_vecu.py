@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import math
 import struct
-import zipfile
 import xml.etree.ElementTree as ET
+import zipfile
 
 import numpy as np
 import pytest
