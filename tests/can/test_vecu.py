@@ -23,9 +23,9 @@ BASE = {"track": "oval", "policy": "default", "logs": []}
 
 @pytest.fixture(scope="module")
 def ctrl_fmu(sil_package, tmp_path_factory):
-    from wmpc_fmi.can.artifacts import prepare_controller_fmu
+    from wmpc_fmi.export.controller_fmu import cached_controller_fmu
 
-    return prepare_controller_fmu(tmp_path_factory.mktemp("vecu"), sil_package)
+    return cached_controller_fmu(tmp_path_factory.mktemp("vecu"), sil_package)
 
 
 @pytest.fixture(scope="module")

@@ -31,29 +31,3 @@ def prepare(out: str | Path, *, fmu: str | Path | None = None, package: str | Pa
         log.info("controller exported with catalog %s (%d sets) to %s", cat.content_hash[:12], len(cat), package)
     return fmu, Path(package)
 
-
-def prepare_controller_fmu(out: str | Path, package: str | Path) -> Path:
-    """The controller vECU FMU of ``package``'s catalog in ``out/controller_fmu`` (built once; rebuilt when the
-    catalog, the FMU's C or its variable table change: a stamp of their hashes decides).
-
-    Raises:
-        BuildError, ConfigError, ParameterError: the FMU cannot be built.
-    """
-    from ..common.build import source_hash
-    from ..common.resources import resource_dir
-    from ..export.controller_fmu import MODEL_NAME, build_controller_fmu
-    from ..mpc.catalog import Catalog
-
-    folder = Path(out) / "controller_fmu"
-    fmu = folder / f"{MODEL_NAME}.fmu"
-    fm = resource_dir("fmus")
-    parts = sorted(p for d in ("controller", "lsbus", "fmi3", "can") for p in (fm / d).rglob("*") if p.is_file())
-    cat = Path(package) / "catalog.json"
-    stamp = source_hash(cat, *parts)
-    mark = folder / "stamp.sha256"
-    if fmu.is_file() and mark.is_file() and mark.read_text() == stamp:
-        return fmu
-    build_controller_fmu(Catalog.load(cat), folder)
-    mark.write_text(stamp)
-    log.info("controller FMU built into %s", fmu)
-    return fmu

@@ -95,9 +95,9 @@ def _controller_fmu(args, out: Path, pkg: Path):
     """The controller FMU for ``--backend fmu`` (built from the package's catalog), else ``None``."""
     if args.backend != "fmu":
         return None
-    from ..can.artifacts import prepare_controller_fmu
+    from ..export.controller_fmu import cached_controller_fmu
 
-    return prepare_controller_fmu(out, pkg)
+    return cached_controller_fmu(out, pkg)
 
 
 def run(args) -> int:

@@ -206,13 +206,16 @@ def _config_h(variables, catalog: Catalog, token: str, model_name: str, profile)
 
 
 def build_controller_fmu(catalog: Catalog | str | Path, out_dir: str | Path,
-                         options: ControllerFmuOptions = ControllerFmuOptions()) -> Path:
+                         options: ControllerFmuOptions = ControllerFmuOptions(), *,
+                         package: str | Path | None = None) -> Path:
     """Build ``<out_dir>/<model_name>.fmu``.
 
     Args:
         catalog: the catalog (or its file) compiled in as the table.
         out_dir: output folder (created).
         options: see :class:`ControllerFmuOptions`.
+        package: a controller package already exported with ``catalog`` (``wmpc export controller``) whose C to
+            use; default: exported here.
 
     Returns:
         the FMU's path.
@@ -222,7 +225,7 @@ def build_controller_fmu(catalog: Catalog | str | Path, out_dir: str | Path,
         BuildError: the C does not compile (the compiler's message).
     """
     from ..can.loop import load_reference
-    from ..sim.profile import profile_for
+    from ..mpc.profile import profile_for
 
     if not isinstance(catalog, Catalog):
         catalog = Catalog.load(catalog)
@@ -234,9 +237,15 @@ def build_controller_fmu(catalog: Catalog | str | Path, out_dir: str | Path,
                          else catalog.track_options)
     with tempfile.TemporaryDirectory(prefix="wmpc_vecu_") as tmp:
         tmp = Path(tmp)
-        pkg = export_controller(catalog, tmp / "package", profile=options.profile or profile_for(catalog).name)
+        if package is None:
+            pkg = export_controller(catalog, tmp / "package", profile=options.profile or profile_for(catalog).name)
+        else:
+            pkg = Path(package)
         manifest = json.loads((pkg / MANIFEST).read_text())
-        from ..sim.profile import LoopProfile
+        if manifest.get("catalog_hash") != catalog.content_hash:
+            raise ConfigError(f"{pkg}: exported with catalog {manifest.get('catalog_hash')}, not "
+                              f"{catalog.content_hash}")
+        from ..mpc.profile import LoopProfile
 
         profile = LoopProfile.from_dict(manifest["profile_conditions"])
         root = tmp / "fmu"
@@ -296,4 +305,26 @@ def build_controller_fmu(catalog: Catalog | str | Path, out_dir: str | Path,
                 if p.is_file():
                     z.write(p, p.relative_to(root).as_posix())
     log.info("built %s (catalog %s, %d sets, reference %s)", fmu, catalog.content_hash[:12], len(catalog), ref.name)
+    return fmu
+
+
+def cached_controller_fmu(out: str | Path, package: str | Path) -> Path:
+    """The controller vECU FMU of ``package``'s catalog in ``out/controller_fmu`` (built once; rebuilt when the
+    catalog, the FMU's C or its variable table change: a stamp of their hashes decides).
+
+    Raises:
+        BuildError, ConfigError, ParameterError: the FMU cannot be built.
+    """
+    folder = Path(out) / "controller_fmu"
+    fmu = folder / f"{MODEL_NAME}.fmu"
+    fm = resource_dir("fmus")
+    parts = sorted(p for d in ("controller", "lsbus", "fmi3", "can") for p in (fm / d).rglob("*") if p.is_file())
+    cat = Path(package) / "catalog.json"
+    stamp = source_hash(cat, Path(package) / MANIFEST, *parts)
+    mark = folder / "stamp.sha256"
+    if fmu.is_file() and mark.is_file() and mark.read_text() == stamp:
+        return fmu
+    build_controller_fmu(Catalog.load(cat), folder, package=package)
+    mark.write_text(stamp)
+    log.info("controller FMU built into %s", fmu)
     return fmu
