@@ -26,6 +26,7 @@ BENCHMARKS = {
     "fmu_plant": ("wmpc_fmi.bench.fmu_plant", []),
     "controller_export": ("wmpc_fmi.bench.controller_export", []),
     "rl_env": ("wmpc_fmi.bench.rl_env", []),
+    "vecu": ("wmpc_fmi.bench.vecu", []),  # controller vECU FMU backend vs the in-process SIL, doStep vs C step
     "mobo": ("wmpc_fmi.bench.mobo", []),
 }
 
@@ -47,7 +48,7 @@ def main(argv=None) -> int:
             print(f"[bench] {name}: valgrind not installed, skipped")
             continue
         cmd = [sys.executable, "-m", module, *extra]
-        if name.startswith("nmpc") or name == "loop":
+        if name.startswith("nmpc") or name in ("loop", "vecu"):
             cmd += ["--out", str(args.out)]
         print(f"[bench] {name}: {' '.join(cmd)}", flush=True)
         t0 = time.perf_counter()

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import logging
 import shutil
+import time
 from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
@@ -64,6 +65,7 @@ class Fmu3Node:
     Attributes:
         vr: variable name -> value reference. messages: the FMU's last log messages ``(status, text)``.
         format_errors: Format Error operations the FMU sent. confirms: confirm operations it sent.
+        dostep_s: wall time of each ``fmi3DoStep`` [s].
 
     Raises:
         FmuError: the FMU cannot be loaded, has no CAN terminal, or refuses a parameter (its message).
@@ -89,6 +91,7 @@ class Fmu3Node:
         self.messages: list[tuple[int, str]] = []
         self.format_errors = 0
         self.confirms = 0
+        self.dostep_s: list[float] = []  # wall time of each fmi3DoStep call [s]
         self._unzip = extract(str(self.path))
         self._slave = None
         try:
@@ -169,7 +172,9 @@ class Fmu3Node:
         if self.event_mode:
             self._call("enterStepMode")
             self.event_mode = False
+        t0 = time.perf_counter()
         event, terminate, _, _ = self._call("doStep", t, self.dt)
+        self.dostep_s.append(time.perf_counter() - t0)
         if not event:
             return []
         self._call("enterEventMode")
@@ -317,11 +322,14 @@ class FmuControllerNode(Node):
         self.n_steps += self.record is not None
 
     def timing(self) -> dict:
-        """Step-time statistics of the NMPC inside the FMU (as ``ExportedController.timing``)."""
+        """Step-time statistics of the NMPC inside the FMU (as ``ExportedController.timing``) and the median wall
+        time of the node's ``fmi3DoStep`` through fmpy."""
         mx, total = self.fmu.get(["solve_time_max_ms", "solve_time_total_ms"])
         n = self.n_steps
+        d = self.fmu.dostep_s
         return {"n_steps": n, "last_ms": self.record.solve_ms if self.record else 0.0, "max_ms": float(mx),
-                "mean_ms": float(total) / n if n else 0.0}
+                "mean_ms": float(total) / n if n else 0.0,
+                "dostep_median_ms": float(np.median(d)) * 1e3 if d else None}
 
     def close(self) -> None:
         self.fmu.close()
