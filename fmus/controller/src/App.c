@@ -31,6 +31,7 @@
 #include "wmpc_controller.h"
 #include "wmpc_csv.h"
 #include "wmpc_messages.h"
+#include "wmpc_node_util.h"
 
 #define RX_BINARY_MAX 4096  /* bytes of one Rx_Data (modelDescription maxSize is smaller) */
 #define TX_BINARY_MAX 2048
@@ -92,18 +93,7 @@ struct App {
 
 /* ------------------------------------------------------------------ helpers (as in wmpc_fmi.can.nodes) */
 
-static double py_mod(double x, double y) { /* Python's float %: the result has the sign of y */
-    double m = fmod(x, y);
-    if (m != 0.0) {
-        if ((y < 0) != (m < 0)) m += y;
-    } else {
-        m = copysign(0.0, y);
-    }
-    return m;
-}
-
-#define APP_PI 3.141592653589793 /* Python's math.pi, the same double */
-static double wrap_angle(double a) { return py_mod(a + APP_PI, 2.0 * APP_PI) - APP_PI; }
+#define wrap_angle wmpc_wrap_angle
 
 static double resistance_decel(double v) { return APP_DRAG_PER_MASS * v * v + APP_ROLL_DECEL * tanh(v / 0.5); }
 

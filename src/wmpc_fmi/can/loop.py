@@ -170,7 +170,7 @@ def track_options(config: SilConfig, package) -> dict:
 
 
 def run_sil(config: SilConfig, *, fmu, package, out: str | Path | None = None, keep_messages: bool = False,
-            policy=None, controller_fmu=None) -> SilResult:
+            policy=None, controller_fmu=None, plant_fmu=None) -> SilResult:
     """Run one SIL scenario.
 
     Args:
@@ -183,6 +183,8 @@ def run_sil(config: SilConfig, *, fmu, package, out: str | Path | None = None, k
         controller_fmu: the controller vECU FMU (``wmpc export controller-fmu``, built from ``package``'s
             catalog) to run as the NMPC_ECU node instead of the package in process (the ``fmu`` backend,
             :mod:`wmpc_fmi.can.vecu`); the package still gives the loop profile and the policy's catalog.
+        plant_fmu: the CAN plant FMU (FMI 3.0, ``VehiclePlantCan.fmu``, built for the package's loop profile) to
+            run as the PLANT node instead of ``fmu`` behind the Python plant node.
 
     Raises:
         ConfigError: bad track or policy spec. CanError: the bus cannot be opened. BuildError: no built
@@ -212,14 +214,19 @@ def run_sil(config: SilConfig, *, fmu, package, out: str | Path | None = None, k
     plant = FmuPlant(fmu)
     opened = []
     rec = None
-    cnode = None
+    cnode = pnode = None
     try:
         pol = policy or resolve_policy(config.policy, ctrl, ref, out)
         planner = Planner(ref)
         for _ in range(4):
             opened.append(bus_cfg.open())
         w = prof.estimator_windows
-        pnode = PlantNode(opened[0], codec, plant, estimator_windows=w[:7] if w is not None else None)
+        if plant_fmu is not None:
+            from .vecu import FmuPlantNode
+
+            pnode = FmuPlantNode(opened[0], codec, plant_fmu)
+        else:
+            pnode = PlantNode(opened[0], codec, plant, estimator_windows=w[:7] if w is not None else None)
         if controller_fmu is not None:
             import tempfile
 
@@ -331,6 +338,8 @@ def run_sil(config: SilConfig, *, fmu, package, out: str | Path | None = None, k
     finally:
         if controller_fmu is not None and cnode is not None:
             cnode.fmu.close()
+        if plant_fmu is not None and pnode is not None and pnode.fmu is not None:
+            pnode.fmu.close()
         for b in opened[:3]:
             b.shutdown()
         if rec is not None:
@@ -347,6 +356,7 @@ def run_sil(config: SilConfig, *, fmu, package, out: str | Path | None = None, k
     summary.update({
         "scenario": config.name,
         "backend": "fmu" if controller_fmu is not None else "python",
+        "plant_backend": "fmu3" if plant_fmu is not None else "fmu2",
         "track": ref.name,
         "track_options": topts,
         "sim_s": sim_s,

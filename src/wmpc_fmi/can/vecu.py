@@ -179,6 +179,10 @@ class Fmu3Node:
             return []
         self._call("enterEventMode")
         self.event_mode = True
+        return self.read_tx()
+
+    def read_tx(self) -> list[lsbus.Operation]:
+        """Event Mode: the operations of ``CAN.Tx_Data`` if ``CAN.Tx_Clock`` ticked (reading it resets it)."""
         if not self._call("getClock", self._tx_clock)[0]:
             return []
         raw = self._call("getBinary", self._tx)[0] or b""
@@ -333,4 +337,73 @@ class FmuControllerNode(Node):
 
     def close(self) -> None:
         self.fmu.close()
+        super().close()
+
+
+#: the CAN plant FMU's variables (``fmus/variables.yaml`` names, as the FMI 2.0 plant)
+PLANT_STATES = ("x", "y", "psi", "v_lon", "v_lat", "r", "delta")
+PLANT_INITIAL = ("x0", "y0", "psi0", "v0", "v_lat0", "r0", "delta0")
+PLANT_APPLIED = ("a_req", "delta_dot")
+PLANT_COUNTERS = ("cmd_missing", "rejected_crc", "rejected_counter", "rejected_length")
+
+
+class FmuPlantNode(Node):
+    """The vehicle as the CAN plant FMU (``VehiclePlantCan.fmu``, FMI 3.0) on the master's bus, in the place of
+    :class:`~wmpc_fmi.can.nodes.PlantNode` (same attributes for the loop).
+
+    The FMU sends its state frames at the end of each step (and at its initial event); the master puts them on
+    the bus at the start of the next cycle (:meth:`send_state`), as the plant node sends the state it reached.
+
+    Args:
+        bus: this node's bus. codec: the DBC codec. fmu: the CAN plant FMU.
+    """
+
+    name = "PLANT"
+
+    def __init__(self, bus, codec, fmu: str | Path):
+        super().__init__(bus, codec)
+        self.path = Path(fmu)
+        self.fmu: Fmu3Node | None = None
+        self.x = np.zeros(7)
+        self.cmd = np.zeros(2)
+        self.cmd_missing = 0
+        self.rejected = Counter()
+        self._pending: list[lsbus.Operation] = []
+
+    def reset(self, x0) -> None:
+        """A fresh instance at state ``x0`` ``(7,)`` (its initial-state parameters); its initial event's frames wait."""
+        if self.fmu is not None:
+            self.fmu.close()
+        x0 = np.asarray(x0, float).reshape(7)
+        self.fmu = Fmu3Node(self.path, "PLANT", dict(zip(PLANT_INITIAL, map(float, x0))))
+        self._pending = self.fmu.read_tx()
+        self.x = np.asarray(self.fmu.get(list(PLANT_STATES)), float)
+
+    def send_state(self, k: int) -> None:
+        """Put the frames the FMU sent at the end of its last step on the bus."""
+        for op in self._pending:
+            if op.op_code == lsbus.OpCode.CAN_TRANSMIT:
+                fr = lsbus.parse_transmit(op)
+                self.transmit(can.Message(arbitration_id=fr.id, data=fr.data, is_extended_id=fr.ide,
+                                          timestamp=self.t))
+                name = self.codec.name_of(fr.id)
+                if name:
+                    self.tx[name] += 1
+        self._pending = []
+
+    def step(self, k: int) -> np.ndarray:
+        """Deliver the cycle's frames, step the FMU; returns the command it applied."""
+        self.fmu.deliver(to_operations(arbitrate(drain(self.bus))))
+        self._pending = self.fmu.step(k * self.fmu.dt)
+        vals = self.fmu.get([*PLANT_STATES, *PLANT_APPLIED, *PLANT_COUNTERS])
+        self.x = np.asarray(vals[:7], float)
+        self.cmd = np.asarray(vals[7:9], float)
+        self.cmd_missing = int(vals[9])
+        self.rejected = Counter({k: int(v) for k, v in zip(("crc", "counter", "length"), vals[10:]) if v})
+        return self.cmd.copy()
+
+    def close(self) -> None:
+        if self.fmu is not None:
+            self.fmu.close()
+            self.fmu = None
         super().close()

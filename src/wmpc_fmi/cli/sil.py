@@ -24,8 +24,9 @@ def register(sub) -> None:
         q.add_argument("--policy", help="override the scenarios' policy (auto, shipped, untrained, default, "
                                         "constant:K, FILE.onnx; a scenario without one: auto)")
         q.add_argument("--backend", choices=("python", "fmu"), default="python",
-                       help="python (default): the controller package in process; fmu: the controller vECU FMU "
-                            "(FMI 3.0, LS-BUS CAN terminal) on the co-simulation master's bus (docs/vecu.md)")
+                       help="python (default): the controller package in process, the plant FMI 2.0 FMU behind the Python "
+                            "plant node; fmu: the controller vECU FMU and the CAN plant FMU (FMI 3.0, LS-BUS CAN "
+                            "terminals) on the co-simulation master's bus (docs/vecu.md)")
         q.add_argument("--bus", metavar="INTERFACE[:CHANNEL]",
                        help="override the scenarios' bus, e.g. socketcan:vcan0 (python-can interface names)")
 
@@ -91,13 +92,17 @@ def _check_track(scn) -> None:
                           f"({ref.n_points} points: 0..{ref.n_points - 1})")
 
 
-def _controller_fmu(args, out: Path, pkg: Path):
-    """The controller FMU for ``--backend fmu`` (built from the package's catalog), else ``None``."""
+def _fmu_backend(args, out: Path, pkg: Path) -> dict:
+    """``--backend fmu``: the controller FMU (from the package's catalog) and the CAN plant FMU (for the package's
+    loop profile), built once into OUT; else nothing."""
     if args.backend != "fmu":
-        return None
+        return {}
+    from ..export.controller import MANIFEST
     from ..export.controller_fmu import cached_controller_fmu
+    from ..export.plant_fmu3 import cached_plant_fmu3
 
-    return cached_controller_fmu(out, pkg)
+    profile = json.loads((pkg / MANIFEST).read_text()).get("profile", "paper")
+    return {"controller_fmu": cached_controller_fmu(out, pkg), "plant_fmu": cached_plant_fmu3(out, profile)}
 
 
 def run(args) -> int:
@@ -109,7 +114,7 @@ def run(args) -> int:
     out = Path(args.out) if args.out else Path("out/sil") / scn.name
     fmu, pkg = prepare(out, fmu=args.fmu, package=args.controller, catalog=args.catalog)
     res = run_scenario(scn, fmu=fmu, package=pkg, out=out, plot=not args.no_plot,
-                       controller_fmu=_controller_fmu(args, out, pkg))
+                       **_fmu_backend(args, out, pkg))
     s = res.summary
     print(f"{scn.name}: {s['track']} {s['sim_s']:.1f} s, policy: {s['policy']['label']}, backend: {s['backend']}")
     print(f"  rms lat {s['rms_lat_m']:.3f} m, max lat {s['max_abs_lat_m']:.3f} m, rms vel {s['rms_vel_mps']:.3f} m/s, "
@@ -138,7 +143,7 @@ def test(args) -> int:
     out = Path(args.out)
     fmu, pkg = prepare(out, fmu=args.fmu, package=args.controller, catalog=args.catalog)
     results = run_folder(args.folder, fmu=fmu, package=pkg, out=out, overrides=_overrides(args), plot=args.plot,
-                         controller_fmu=_controller_fmu(args, out, pkg))
+                         **_fmu_backend(args, out, pkg))
     path = junit_xml(results, args.junit or out / "junit.xml")
     n_fail = sum(not r.passed for r in results)
     for r in results:

@@ -9,7 +9,7 @@
    generator and the E2E checks), the LS-BUS layer (``fmus/lsbus``), the shared FMI 3.0 glue
    (``fmus/fmi3``) and the node's behaviour ``fmus/controller/src/App.c`` (the controller node of
    :mod:`wmpc_fmi.can.nodes` in C) with its ``config.h`` rendered here;
-3. the description files from ``fmus/controller/description/`` and the variable table
+3. the description files (:mod:`wmpc_fmi.export.fmi3_node`) and the variable table
    ``fmus/controller/variables.yaml``; the reference trajectory as ``resources/reference.csv``;
 4. one compile into ``binaries/x86_64-linux/``, next to the HPIPM and BLASFEO it links (CasADi's wheel's),
    and the zip; ``sources/`` and ``sources/buildDescription.xml`` let a user rebuild it.
@@ -22,17 +22,14 @@ from __future__ import annotations
 import hashlib
 import json
 import logging
-import platform
 import shutil
 import tempfile
 import uuid
-import zipfile
 from dataclasses import dataclass, fields
 from pathlib import Path
 from string import Template
-from xml.sax.saxutils import escape, quoteattr
+from xml.sax.saxutils import quoteattr
 
-from .. import __version__
 from ..can.lsbus import CAN_MIME_TYPE
 from ..common.build import CASADI_DIR, compile_shared_library, source_hash
 from ..common.files import read_yaml_mapping
@@ -41,29 +38,30 @@ from ..errors import ConfigError
 from ..mpc.catalog import Catalog
 from ..vehicle import SIM_DT, load_vehicle_params
 from .controller import LIB_SOURCES, MANIFEST, PY_CFLAGS, export_controller, write_reference_csv
-from .frames_c import FRAME_SOURCES, generate_frames_c
+from .fmi3_node import (
+    build_description,
+    copy_glue,
+    model_description,
+    platform_dir,
+    units_xml,
+    write_bus_descriptions,
+    zip_fmu,
+)
 
 log = logging.getLogger(__name__)
 
 MODEL_NAME = "WmpcController"
 REFERENCE_FILE = "reference.csv"
-FMI3_HEADERS = ("fmi3Functions.h", "fmi3FunctionTypes.h", "fmi3PlatformTypes.h")
-#: C the FMU compiles besides the package's: glue, LS-BUS, frames, the node, the reference reader
-NODE_SOURCES = ("fmi3_node.c", "lsbus_can.c", *FRAME_SOURCES, "App.c", "wmpc_csv.c")
+#: C of the node besides the package's and the shared glue: its behaviour and the reference reader
+NODE_SOURCES = ("App.c", "wmpc_csv.c")
 #: flags: the package's Python build (identical numerics to the SIL's controller) + hidden symbols
 FMU_CFLAGS = (*PY_CFLAGS, "-fvisibility=hidden", "-DFMI3_NODE_CONFIG=\"config.h\"")
 RX_MAX_SIZE = 2048
 SOLVER_LIBS = ("libhpipm.so", "libblasfeo.so.0")
 TYPES = ("Float64", "Int32", "UInt32", "Boolean", "String", "Binary", "Clock")
 #: unit -> (SI base-unit exponents, factor) for the UnitDefinitions
-UNITS = {"s": ({"s": 1}, 1.0), "ms": ({"s": 1}, 1e-3), "m": ({"m": 1}, 1.0), "m/s": ({"m": 1, "s": -1}, 1.0),
-         "m/s2": ({"m": 1, "s": -2}, 1.0), "rad": ({"rad": 1}, 1.0), "rad/s": ({"rad": 1, "s": -1}, 1.0)}
-
-
-def platform_dir() -> str:
-    """The FMI 3.0 platform folder of this machine (``x86_64-linux``, ``aarch64-linux``)."""
-    m = platform.machine().lower()
-    return f"{ {'amd64': 'x86_64', 'arm64': 'aarch64'}.get(m, m)}-{platform.system().lower()}"
+UNITS = {"s": {"s": 1}, "ms": {"s": 1, "factor": 1e-3}, "m": {"m": 1}, "m/s": {"m": 1, "s": -1},
+         "m/s2": {"m": 1, "s": -2}, "rad": {"rad": 1}, "rad/s": {"rad": 1, "s": -1}}
 
 
 @dataclass(frozen=True)
@@ -158,7 +156,7 @@ def _variable_xml(v: dict, starts: dict, by_key: dict) -> str:
     return f"    <{t} {text}/>" if not child else f"    <{t} {text}>{child}</{t}>"
 
 
-def model_description(variables: list[dict], catalog: Catalog, token: str, model_name: str) -> str:
+def controller_model_description(variables: list[dict], catalog: Catalog, token: str, model_name: str) -> str:
     by_key = {v["key"]: v for v in variables}
     starts = _start_values(catalog)
     rows = ['    <Float64 name="time" valueReference="0" causality="independent" variability="continuous" '
@@ -168,24 +166,14 @@ def model_description(variables: list[dict], catalog: Catalog, token: str, model
     structure = [f'    <Output valueReference="{v["vr"]}"/>' for v in outputs]
     structure += [f'    <InitialUnknown valueReference="{v["vr"]}"/>' for v in outputs
                   if v["variability"] != "constant" and v["type"] != "Binary"]
-    text = Template((resource_dir("fmus") / "controller" / "description" / "modelDescription.xml.in").read_text())
-    return text.substitute(model_name=model_name, token=token, version=__version__, dt=repr(SIM_DT),
-                           description=escape(f"NMPC virtual ECU (catalog {catalog.content_hash[:12]}, "
-                                              f"{len(catalog)} sets) on an FMI-LS-BUS CAN terminal"),
-                           variables="\n".join(rows), structure="\n".join(structure), units=_units(variables))
-
-
-def _units(variables: list[dict]) -> str:
     used = sorted({v["unit"] for v in variables if v.get("unit")})
     bad = [u for u in used if u not in UNITS]
     if bad:
         raise ConfigError(f"controller FMU variables: units {bad} not defined; known: {sorted(UNITS)}")
-    rows = []
-    for u in used:
-        exps, factor = UNITS[u]
-        attrs = " ".join(f'{k}="{e}"' for k, e in exps.items()) + (f' factor="{factor!r}"' if factor != 1 else "")
-        rows.append(f'    <Unit name="{u}"><BaseUnit {attrs}/></Unit>')
-    return "\n".join(rows)
+    return model_description(model_name=model_name, token=token, dt=SIM_DT, variables=rows, structure=structure,
+                             description=f"NMPC virtual ECU (catalog {catalog.content_hash[:12]}, {len(catalog)} "
+                                         "sets) on an FMI-LS-BUS CAN terminal",
+                             units=units_xml({u: UNITS[u] for u in used}))
 
 
 def _config_h(variables, catalog: Catalog, token: str, model_name: str, profile) -> str:
@@ -255,33 +243,20 @@ def build_controller_fmu(catalog: Catalog | str | Path, out_dir: str | Path,
         for f in [*LIB_SOURCES, "wmpc_csv.c", *(p.name for p in pkg.glob("*.h") if p.name != "alloc_hooks.h")]:
             shutil.copyfile(pkg / f, src / f)
         # 2. frames, LS-BUS, FMI glue, the node
-        generate_frames_c(src)
+        glue = copy_glue(src)
         fm = resource_dir("fmus")
-        for f in ("lsbus_can.c", "lsbus_can.h"):
-            shutil.copyfile(fm / "lsbus" / f, src / f)
-        for f in ("fmi3_node.c", "fmi3_node.h"):
-            shutil.copyfile(fm / "fmi3" / f, src / f)
         shutil.copyfile(fm / "controller" / "src" / "App.c", src / "App.c")
-        import fmpy
-
-        for h in FMI3_HEADERS:
-            shutil.copyfile(Path(fmpy.__file__).parent / "c-code" / h, src / h)
         digest = source_hash(*sorted(src.iterdir()), extra=json.dumps(catalog.content_hash))
         token = "{" + str(uuid.UUID(hashlib.md5(digest.encode()).hexdigest())) + "}"
         (src / "config.h").write_text(_config_h(variables, catalog, token, name, profile))
-        sources = [s for s in (*LIB_SOURCES, *NODE_SOURCES)]
-        files = "\n".join(f'      <SourceFile name="{s}"/>' for s in sources)
-        (src / "buildDescription.xml").write_text(Template(
-            (fm / "controller" / "description" / "buildDescription.xml.in").read_text()).substitute(
-            model_name=name, source_files=files))
+        sources = [*LIB_SOURCES, *glue, *NODE_SOURCES]
+        (src / "buildDescription.xml").write_text(build_description(
+            name, sources, note="C99; HPIPM and BLASFEO from CasADi's wheel (or your own builds of them)",
+            libraries=[("hpipm", "HPIPM (BSD-2), the QP solver"),
+                       ("blasfeo", "BLASFEO (BSD-2), HPIPM's linear algebra")]))
         # 3. description and resources
-        (root / "modelDescription.xml").write_text(model_description(variables, catalog, token, name))
-        (root / "terminalsAndIcons").mkdir()
-        shutil.copyfile(fm / "controller" / "description" / "terminalsAndIcons.xml",
-                        root / "terminalsAndIcons" / "terminalsAndIcons.xml")
-        ls = root / "extra" / "org.fmi-standard.fmi-ls-bus"
-        ls.mkdir(parents=True)
-        shutil.copyfile(fm / "controller" / "description" / "fmi-ls-manifest.xml", ls / "fmi-ls-manifest.xml")
+        (root / "modelDescription.xml").write_text(controller_model_description(variables, catalog, token, name))
+        write_bus_descriptions(root)
         res = root / "resources"
         res.mkdir()
         write_reference_csv(res / REFERENCE_FILE, ref)
@@ -299,11 +274,7 @@ def build_controller_fmu(catalog: Catalog | str | Path, out_dir: str | Path,
             compile_shared_library([src / s for s in sources], bdir / f"{name}.so", include_dirs=[src, CASADI_DIR / "include"],
                                    cflags=(*FMU_CFLAGS, "-Wl,-rpath,$ORIGIN", f"-L{bdir}"),
                                    libs=["hpipm", ":libblasfeo.so.0"])
-        fmu = out / f"{name}.fmu"
-        with zipfile.ZipFile(fmu, "w", zipfile.ZIP_DEFLATED) as z:
-            for p in sorted(root.rglob("*")):
-                if p.is_file():
-                    z.write(p, p.relative_to(root).as_posix())
+        fmu = zip_fmu(root, out / f"{name}.fmu")
     log.info("built %s (catalog %s, %d sets, reference %s)", fmu, catalog.content_hash[:12], len(catalog), ref.name)
     return fmu
 

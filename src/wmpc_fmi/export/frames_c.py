@@ -25,7 +25,7 @@ from ..errors import BuildError
 
 DATABASE_NAME = "wmpc_vehicle"
 #: hand-written C of the codec (``fmus/can/``)
-CODEC_SOURCES = ("wmpc_frames.h", "wmpc_frames.c")
+CODEC_SOURCES = ("wmpc_frames.h", "wmpc_frames.c", "wmpc_node_util.h")
 #: everything a node compiles for its frames
 FRAME_SOURCES = ("wmpc_vehicle.c", "wmpc_frames.c")
 PROTECTION = ("CRC", "Counter")
