@@ -14,6 +14,15 @@ void lsbus_buffer_init(lsbus_buffer *b, uint8_t *mem, size_t capacity) {
 
 void lsbus_buffer_clear(lsbus_buffer *b) { b->size = 0; }
 
+void lsbus_buffer_consume(lsbus_buffer *b, size_t n) {
+    if (n >= b->size) {
+        b->size = 0;
+        return;
+    }
+    memmove(b->mem, b->mem + n, b->size - n);
+    b->size -= n;
+}
+
 /* room for n more bytes: the start of them, or NULL (counted as dropped) */
 static uint8_t *reserve(lsbus_buffer *b, size_t n) {
     if (!b->mem || n > b->capacity - b->size) {

@@ -70,6 +70,8 @@ typedef struct {
 
 void lsbus_buffer_init(lsbus_buffer *b, uint8_t *mem, size_t capacity);
 void lsbus_buffer_clear(lsbus_buffer *b);
+/* Drop the first n bytes (what the importer has read), keeping what was written after them. */
+void lsbus_buffer_consume(lsbus_buffer *b, size_t n);
 
 /* CAN transmit of `n` <= 8 data bytes (none when rtr). 0 or -1 (no room, or n > 8). */
 int lsbus_can_put_transmit(lsbus_buffer *b, uint32_t id, uint8_t ide, uint8_t rtr, const uint8_t *data, uint16_t n);

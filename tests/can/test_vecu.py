@@ -29,6 +29,13 @@ def ctrl_fmu(sil_package, tmp_path_factory):
 
 
 @pytest.fixture(scope="module")
+def plant_fmu(tmp_path_factory):
+    from wmpc_fmi.export.plant_fmu3 import cached_plant_fmu3
+
+    return cached_plant_fmu3(tmp_path_factory.mktemp("plant3"), "paper")
+
+
+@pytest.fixture(scope="module")
 def reference_csv(tmp_path_factory):
     from wmpc_fmi.export.controller import write_reference_csv
     from wmpc_fmi.track import load_track
@@ -69,35 +76,42 @@ def test_fmu_validates_and_carries_the_ls_bus_terminal(ctrl_fmu):
     assert manifest.get(f"{ns}fmi-ls-version") == "1.0.0" and manifest.get("isBusSimulationFMU") == "false"
 
 
-def _run_both(sil_fmu, sil_package, ctrl_fmu, tmp_path, raw):
+def _run_both(sil_fmu, sil_package, tmp_path, raw, **fmus):
     scn = scenario_from_dict({**BASE, **raw}, source="<test>")
     py = run_sil(scn.config, fmu=sil_fmu, package=sil_package, out=tmp_path / "py")
-    fm = run_sil(scn.config, fmu=sil_fmu, package=sil_package, out=tmp_path / "fmu", controller_fmu=ctrl_fmu)
+    fm = run_sil(scn.config, fmu=sil_fmu, package=sil_package, out=tmp_path / "fmu", **fmus)
     return py, fm
 
 
-def test_fmu_backend_gives_the_same_commands_as_the_in_process_sil(sil_fmu, sil_package, ctrl_fmu, tmp_path):
-    """Same C, same frames: the commands agree to 1e-9 (bit for bit here), under frame loss and bad CRCs too."""
-    py, fm = _run_both(sil_fmu, sil_package, ctrl_fmu, tmp_path, {
+def test_fmu_backend_gives_the_same_commands_as_the_in_process_sil(sil_fmu, sil_package, ctrl_fmu, plant_fmu,
+                                                                   tmp_path):
+    """Same C, same frames: controller and plant FMUs give the commands and states of the in-process SIL to
+    1e-9 (bit for bit here), under frame loss and bad CRCs too."""
+    py, fm = _run_both(sil_fmu, sil_package, tmp_path, {
         "name": "loss", "duration": 6.0, "faults": [
             {"type": "loss", "messages": ["VehPosition", "VehMotion", "VehDynamics"], "rate": 0.2, "start": 1.0,
              "seed": 1},
-            {"type": "corrupt", "messages": ["VehMotion"], "rate": 0.1, "start": 2.0, "seed": 3}]})
+            {"type": "corrupt", "messages": ["VehMotion"], "rate": 0.1, "start": 2.0, "seed": 3},
+            {"type": "loss", "messages": ["ActuatorCmd"], "rate": 0.1, "start": 1.0, "seed": 2}]},
+        controller_fmu=ctrl_fmu, plant_fmu=plant_fmu)
     assert py.log.cmd.shape == fm.log.cmd.shape
     assert np.max(np.abs(py.log.cmd - fm.log.cmd)) <= 1e-9
     assert np.max(np.abs(py.log.x - fm.log.x)) <= 1e-9
-    for key in ("rejected", "fallbacks", "extrapolated_cycles", "safe_stop", "max_stale_cycles", "cycles"):
+    for key in ("rejected", "fallbacks", "extrapolated_cycles", "safe_stop", "max_stale_cycles", "cycles", "plant"):
         assert py.summary[key] == fm.summary[key], key
     assert fm.summary["rejected"]["crc"] > 0 and fm.summary["extrapolated_cycles"] > 0
-    assert fm.summary["backend"] == "fmu" and py.summary["backend"] == "python"
+    assert fm.summary["plant"]["cmd_missing"] > 0
+    assert (fm.summary["backend"], fm.summary["plant_backend"]) == ("fmu", "fmu3") and py.summary["backend"] == "python"
     for key in ("active_set", "node_state", "select_state", "cmd_mode", "stale_cycles"):
         np.testing.assert_array_equal(py.trace[key], fm.trace[key])
 
 
 def test_fmu_backend_blind_safe_stop_matches(sil_fmu, sil_package, ctrl_fmu, tmp_path):
-    py, fm = _run_both(sil_fmu, sil_package, ctrl_fmu, tmp_path, {
+    """The controller FMU alone (plant: the FMI 2.0 FMU behind the Python node) through the blind safe stop."""
+    py, fm = _run_both(sil_fmu, sil_package, tmp_path, {
         "name": "stale", "duration": 6.0,
-        "faults": [{"type": "silence", "messages": ["VehPosition", "VehMotion", "VehDynamics"], "start": 2.0}]})
+        "faults": [{"type": "silence", "messages": ["VehPosition", "VehMotion", "VehDynamics"], "start": 2.0}]},
+        controller_fmu=ctrl_fmu)
     assert fm.summary["safe_stop"] and fm.summary["safe_stop_t"] == py.summary["safe_stop_t"]
     assert np.max(np.abs(py.log.cmd - fm.log.cmd)) <= 1e-9
 
@@ -219,3 +233,38 @@ def test_calls_out_of_place_are_refused(ctrl_fmu, reference_csv):
 def test_a_missing_fmu_or_wrong_step_is_a_clear_error(tmp_path):
     with pytest.raises(FmuError, match="not a readable FMU"):
         Fmu3Node(tmp_path / "none.fmu")
+
+
+def test_plant_fmu_validates_and_refuses_bad_parameters_and_frames(plant_fmu, codec):
+    from fmpy.validation import validate_fmu
+
+    assert validate_fmu(str(plant_fmu)) == []
+    with pytest.raises(FmuError, match=r"v0 \[m/s\] = nan: must be finite"):
+        Fmu3Node(plant_fmu, "bad", {"v0": math.nan})
+    with pytest.raises(FmuError, match=r"m \[kg\] = -5: must be finite and in"):
+        Fmu3Node(plant_fmu, "bad", {"m": -5.0})
+    node = Fmu3Node(plant_fmu, "plant", {"v0": 10.0})
+    try:
+        first = node.read_tx()  # the initial event: the state frames of the initial state
+        assert [lsbus.parse_transmit(o).id for o in first] == [0x101, 0x102, 0x103]
+        assert codec.decode(_msg(first[1])).signals["VLon"] == 10.0
+        good = codec.encode("ActuatorCmd", {"CmdMode": 0, "AccelReq": 1.0, "SteerRateReq": 0.0}, 0)
+        bad = codec.encode("ActuatorCmd", {"CmdMode": 0, "AccelReq": -9.0, "SteerRateReq": 0.0}, 1)
+        bad.data[0] ^= 0x5A
+        node.deliver(_ops([good, bad]) + struct.pack("<II", 0x99, 8))
+        ops = node.step(0.0)
+        assert [o.name for o in ops] == ["FORMAT_ERROR", "CAN_TRANSMIT", "CAN_TRANSMIT", "CAN_TRANSMIT"]
+        assert node.get(["a_req", "rejected_crc", "format_errors", "cmd_missing"]) == [1.0, 1, 1, 0]
+        node.step(0.02)  # nothing delivered: the command is held
+        assert node.get(["a_req", "cmd_missing"]) == [1.0, 1]
+        with pytest.raises(FmuError, match="not a parameter"):
+            node.set("a_req", 2.0)
+    finally:
+        node.close()
+
+
+def _msg(op):
+    import can
+
+    fr = lsbus.parse_transmit(op)
+    return can.Message(arbitration_id=fr.id, data=fr.data, is_extended_id=False)

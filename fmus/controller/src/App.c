@@ -65,7 +65,8 @@ struct App {
     bool rx_clock, rx_set;
     uint8_t tx_mem[TX_BINARY_MAX];
     lsbus_buffer tx;
-    bool tx_clock, tx_ticked, tx_read;
+    bool tx_clock, tx_ticked;
+    size_t tx_read; /* bytes of Tx_Data the importer has read (dropped when Step Mode starts) */
     rx_frame queue[FRAME_QUEUE];
     int n_queue;
     wmpc_e2e_rx rx_state[N_STATE_MSG], rx_select;
@@ -130,7 +131,8 @@ static void node_reset(App *app) {
     lsbus_buffer_init(&app->tx, app->tx_mem, sizeof(app->tx_mem));
     app->rx_size = 0;
     app->rx_clock = app->rx_set = false;
-    app->tx_clock = app->tx_ticked = app->tx_read = false;
+    app->tx_clock = app->tx_ticked = false;
+    app->tx_read = 0;
     app->n_queue = 0;
     wmpc_e2e_rx_init(&app->rx_state[0], WMPC_MSG_VEH_POSITION, 1, 16);
     wmpc_e2e_rx_init(&app->rx_state[1], WMPC_MSG_VEH_MOTION, 1, 16);
@@ -567,8 +569,9 @@ fmi3Status App_UpdateDiscreteStates(App *app) {
 }
 
 void App_EnterStepMode(App *app) {
-    if (app->tx_read) lsbus_buffer_clear(&app->tx);
-    app->tx_read = app->tx_ticked = app->tx_clock = false;
+    lsbus_buffer_consume(&app->tx, app->tx_read);
+    app->tx_read = 0;
+    app->tx_ticked = app->tx_clock = false;
     if (app->rx_set) App_UpdateDiscreteStates(app);  /* Rx set but no update: still delivered */
 }
 
@@ -750,7 +753,7 @@ fmi3Status App_GetBinary(App *app, fmi3ValueReference vr, const uint8_t **value,
     }
     *value = app->tx.mem;
     *size = app->tx.size;
-    app->tx_read = true;
+    app->tx_read = app->tx.size;
     return fmi3OK;
 }
 
