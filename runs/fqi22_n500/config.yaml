@@ -53,7 +53,7 @@ ppo:
   - 256
   - 128
 catalog_hash: 2ef896fc462ddc58f927f1f1ede2eca2b6622f6ade5a4284d8d4bd8513d8b820
-catalog_source: /work/main/src/wmpc_fmi/data/catalog_default.json
+catalog_source: wmpc_fmi/data/catalog_default.json
 fqi:
   states: 500
   explore: 0.3

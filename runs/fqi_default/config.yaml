@@ -53,7 +53,7 @@ ppo:
   - 256
   - 128
 catalog_hash: e20e72166f4ed69530fe91cbf79890a95c88dcbe6989c432e6a2822691d176af
-catalog_source: /work/main/src/wmpc_fmi/data/catalog_default.json
+catalog_source: wmpc_fmi/data/catalog_default.json
 fqi:
   states: 2500
   explore: 0.3

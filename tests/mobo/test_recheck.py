@@ -53,3 +53,37 @@ def test_no_trials_to_check(smoke_run, tmp_path):
     (tmp_path / TRIALS).write_text("".join(json.dumps(r) + "\n" for r in rows))
     with pytest.raises(ConfigError, match="no feasible trials"):
         recheck(tmp_path, cfg, n=3)
+
+
+def test_trials_and_summary_carry_the_evaluation_version(smoke_run, tmp_path):
+    from wmpc_fmi.mobo.evaluate import settings_version
+    from wmpc_fmi.mobo.run import SUMMARY
+
+    cfg, run = smoke_run
+    today = settings_version(cfg.evaluation, cfg.track_options)
+    assert {r["eval_version"] for r in read_jsonl(run / TRIALS)} == {today["id"]}
+    assert json.loads((run / SUMMARY).read_text())["evaluation_version"] == today
+    res = recheck(run, cfg, n=2, feasible_only=False)
+    assert res["same_version"] and res["version_differences"] == [] and res["trial_eval_versions"] == {
+        today["id"]: len(read_jsonl(run / TRIALS))}
+    # trials of another day: no id in the trial file, another profile digest in the summary
+    rows = [{k: v for k, v in r.items() if k != "eval_version"} for r in read_jsonl(run / TRIALS)]
+    (tmp_path / TRIALS).write_text("".join(json.dumps(r) + "\n" for r in rows))
+    (tmp_path / SUMMARY).write_text(json.dumps({"evaluation_version": {**today, "profile_digest": "x" * 64}}))
+    old = recheck(tmp_path, cfg, n=2, feasible_only=False)
+    assert not old["same_version"] and old["trial_eval_versions"] == {"None": len(rows)}
+    assert old["version_differences"][0].startswith("profile_digest: recorded xxxx")
+
+
+def test_a_catalog_records_its_runs_evaluation_version_and_no_absolute_path(smoke_run, monkeypatch):
+    from wmpc_fmi.mobo.evaluate import settings_version
+    from wmpc_fmi.mobo.reduce import ReduceOptions, reduce_run
+
+    cfg, run = smoke_run
+    monkeypatch.chdir(run.parent)
+    rows = read_jsonl(run / TRIALS)
+    if not any(r["feasible"] for r in rows):
+        pytest.skip("the smoke run has no feasible trial to reduce")
+    cat, _ = reduce_run(run, ReduceOptions(per_group=2))
+    assert cat.provenance["evaluation_version"] == settings_version(cfg.evaluation, cfg.track_options)
+    assert cat.provenance["run"] == run.name

@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
+from ..common.files import portable_path
 from ..mpc.catalog import Catalog
 from ..mpc.codegen import build
 from ..mpc.ocp import OcpSpec
@@ -140,7 +141,7 @@ def bench_blasfeo(duration: float = 110.0, rounds: int = 3, set_index: int = 0) 
     out = {"track": "monteblanco", "set": set_index, "duration_s": duration, "rounds": rounds,
            "machine": platform.processor() or platform.machine(), "cpus": os.cpu_count(),
            "default_substeps": base.substeps,
-           "auto": {"kind": fast.kind, "target": fast.target, "lib": str(fast.lib), "reason": fast.reason}}
+           "auto": {"kind": fast.kind, "target": fast.target, "lib": portable_path(fast.lib), "reason": fast.reason}}
     builds = {"wheel": "wheel"}
     if fast.kind == "wheel":
         out["skipped_avx2"] = fast.reason

@@ -85,6 +85,9 @@ def _recheck(args: argparse.Namespace) -> int:
     print("median relative change: " + ", ".join(
         f"{g} J0 {d['J0']:+.1%} J1 {d['J1']:+.1%}" for g, d in res["drift"].items())
         + f"; labels changed: {res['labels_changed']} of {res['n']}")
+    print(f"evaluation version today {res['evaluation_version']['id']}; trials by recorded version: "
+          + ", ".join(f"{k}: {v}" for k, v in res["trial_eval_versions"].items())
+          + "".join(f"\n  differs: {d}" for d in res["version_differences"]))
     print("consistent with today's evaluation" if res["consistent"] else
           f"NOT consistent with today's evaluation (tolerance {args.tolerance:.0%}): a resumed run would mix two")
     if args.json:

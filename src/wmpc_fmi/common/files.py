@@ -32,3 +32,41 @@ def read_yaml_mapping(path: str | Path, what: str = "configuration") -> dict:
     if not isinstance(raw, dict):
         raise ConfigError(f"{path}: a {what} is a mapping at the top level, got {type(raw).__name__}")
     return raw
+
+
+def portable_path(path: str | Path | None, base: str | Path | None = None) -> str | None:
+    """``path`` as artefacts record it: never a machine's absolute path.
+
+    A file of the installed package (``wmpc_fmi/data/...``) is written package-relative as
+    ``wmpc_fmi/data/<name>``; any other path relative to ``base`` (default: the working directory, where the
+    command ran). A name that is no path (``"default"``, a built-in track) is returned as it is.
+    """
+    if path is None:
+        return None
+    text = str(path)
+    p = Path(text)
+    if not p.is_absolute():
+        return text
+    import os
+
+    pkg = Path(__file__).resolve().parents[1]
+    try:
+        return (Path("wmpc_fmi") / p.resolve().relative_to(pkg)).as_posix()
+    except ValueError:
+        pass
+    return Path(os.path.relpath(p, Path(base) if base is not None else Path.cwd())).as_posix()
+
+
+def file_sha256(path: str | Path) -> str:
+    """sha256 hex digest of a file's bytes (read in 1 MiB blocks).
+
+    Raises:
+        OSError: the file cannot be read.
+    """
+    import hashlib
+
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()

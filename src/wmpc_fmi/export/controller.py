@@ -36,6 +36,7 @@ from ..common.build import CASADI_DIR, compile_shared_library, source_hash
 from ..common.clib import DoublePtr as _dp
 from ..common.clib import as_ptr as _ptr
 from ..common.clib import bind_library
+from ..common.files import portable_path
 from ..common.resources import resource_dir
 from ..errors import BuildError, ConfigError, ParameterError, SolverError
 from ..mpc.catalog import Catalog
@@ -137,7 +138,7 @@ def template_values(catalog: Catalog, spec: OcpSpec, target: Target | None = Non
     host = host_libraries()
     return {
         "version": __version__,
-        "catalog_source": (catalog.source or "an in-memory catalog").replace("*/", "*_/"),
+        "catalog_source": (portable_path(catalog.source) or "an in-memory catalog").replace("*/", "*_/"),
         "n_sets": len(catalog),
         "default_set": int(catalog.default),
         "catalog_hash": catalog.content_hash,
@@ -225,7 +226,7 @@ def export_controller(catalog: Catalog | str | Path, out_dir: str | Path, spec: 
         "format": "wmpc-controller-package/1",
         "wmpc_fmi_version": __version__,
         "casadi_version": ca.__version__,
-        "catalog_source": catalog.source,
+        "catalog_source": portable_path(catalog.source),
         "catalog_hash": catalog.content_hash,
         "catalog_hash32": catalog.hash32,
         "n_sets": len(catalog),

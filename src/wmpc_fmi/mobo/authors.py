@@ -172,6 +172,10 @@ def main(argv=None) -> int:
     except ParameterError as exc:
         print(f"error: {exc}")
         return 2
+    from ..common.files import file_sha256, portable_path
+
+    res.update({"trials": portable_path(args.trials), "trials_sha256": file_sha256(args.trials),
+                "catalog": portable_path(catalog)})
     args.out.mkdir(parents=True, exist_ok=True)
     path = args.out / "authors_mobo_log.json"
     path.write_text(json.dumps(res, indent=1))

@@ -205,6 +205,7 @@ def certify_catalog(catalog, opts: CertifyOptions, *, command: str = ""):
         ConfigError: no set passes on every track.
     """
     from ..mpc.catalog import Catalog
+    from ..sim.version import evaluation_version
 
     cases = {(t if opts.starts == 1 else f"{t}@{k}"): (t, k) for t, k in opts.cases()}
     results = {name: nominal_laps(catalog.theta, t, duration=opts.duration, track_options=dict(opts.track_options),
@@ -228,6 +229,8 @@ def certify_catalog(catalog, opts: CertifyOptions, *, command: str = ""):
                                                     "track_options": dict(opts.track_options),
                                                     "starts": int(opts.starts), "profile": opts.profile,
                                                     "start": opts.start, "run_in_s": opts.run_in_s,
+                                                    "evaluation_version": evaluation_version(
+                                                        opts.profile, opts.tracks, track_options=dict(opts.track_options)),
                                                     "passed": int(sum(ok)), "failed": int(len(ok) - sum(ok)),
                                                     "command": command}}
     full = Catalog(catalog.theta, catalog.default, catalog.origin, tuple(objectives), prov, tuple(ok), catalog.source)

@@ -107,6 +107,14 @@ class EvalSettings:
             raise ConfigError(f"evaluation.chunk_steps must be >= 1, got {self.chunk_steps}")
 
 
+def settings_version(settings: EvalSettings, track_options=None) -> dict:
+    """The evaluation version (:func:`wmpc_fmi.sim.version.evaluation_version`) of θ evaluations under
+    ``settings`` on its training tracks: what MOBO trial files, summaries and catalogs record."""
+    from ..sim.version import evaluation_version
+
+    return evaluation_version(settings.profile, settings.tracks, track_options=track_options)
+
+
 @dataclass(frozen=True)
 class SegmentTask:
     """One segment to drive.

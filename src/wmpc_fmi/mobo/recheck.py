@@ -31,17 +31,32 @@ def recheck(run_dir: str | Path, cfg: MoboConfig, n: int = 10, feasible_only: bo
 
     Returns:
         ``{"rows": [...], "drift": {group: {"J0": median relative change, "J1": ...}}, "labels_changed": k,
-        "consistent": bool}``; each row holds the trial, its recorded and current J and labels.
+        "consistent": bool, "evaluation_version": today's, "trial_eval_versions": {id: trials},
+        "same_version": bool, "version_differences": [...]}``; each row holds the trial, its recorded and
+        current J and labels. ``consistent`` is the re-evaluation's verdict; the version fields say whether
+        the code and inputs that score a lap changed since the trials were recorded (``"None"``: trials
+        recorded before versions were).
 
     Raises:
         ConfigError: the folder holds no trials, or none that match ``feasible_only``.
     """
     from ..errors import ConfigError
-    from .evaluate import SegmentEvaluator
+    from ..sim.version import compare_versions
+    from .evaluate import SegmentEvaluator, settings_version
     from .executor import load_refs
-    from .run import load_trials
+    from .run import SUMMARY, load_trials
 
     trials = load_trials(run_dir)
+    version = settings_version(cfg.evaluation, cfg.track_options)
+    recorded = {}
+    for t in trials:
+        recorded[str(t.get("eval_version"))] = recorded.get(str(t.get("eval_version")), 0) + 1
+    summary_path = Path(run_dir) / SUMMARY
+    stored = None
+    if summary_path.is_file():
+        import json
+
+        stored = json.loads(summary_path.read_text()).get("evaluation_version")
     pool = [t for t in trials if t["feasible"]] if feasible_only else trials
     if not pool:
         raise ConfigError(f"{run_dir}: no {'feasible ' if feasible_only else ''}trials to evaluate again")
@@ -66,5 +81,7 @@ def recheck(run_dir: str | Path, cfg: MoboConfig, n: int = 10, feasible_only: bo
     changed = sum(r["feasible_recorded"] != r["feasible_now"] for r in rows)
     consistent = changed == 0 and all(not np.isfinite(v) or abs(v) <= tolerance
                                       for d in drift.values() for v in d.values())
-    return {"run": str(run_dir), "n": len(rows), "feasible_only": feasible_only, "tolerance": tolerance,
+    return {"run": str(run_dir), "evaluation_version": version, "trial_eval_versions": recorded,
+            "same_version": set(recorded) == {version["id"]}, "version_differences": compare_versions(stored, version),
+            "n": len(rows), "feasible_only": feasible_only, "tolerance": tolerance,
             "rows": rows, "drift": drift, "labels_changed": int(changed), "consistent": bool(consistent)}

@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..common.files import portable_path
 from ..errors import ConfigError
 from .evaluate import GROUPS, OBJECTIVES
 
@@ -149,6 +150,24 @@ def reduce_trials(trials: list[dict], opts: ReduceOptions = ReduceOptions(), *, 
     return cat, info
 
 
+def run_evaluation_version(run_dir: Path, trials: list[dict]) -> dict:
+    """``{"evaluation_version": ..., "trial_eval_versions": {id: count}}`` of a run folder: the version its
+    ``summary.json`` records when every trial carries that version's id, else ``None`` (trials recorded before
+    versions were, ``"None"`` in the counts, or a run that mixes two evaluations)."""
+    import json
+
+    from .run import SUMMARY
+
+    counts: dict[str, int] = {}
+    for t in trials:
+        counts[str(t.get("eval_version"))] = counts.get(str(t.get("eval_version")), 0) + 1
+    stored = None
+    if (run_dir / SUMMARY).is_file():
+        stored = json.loads((run_dir / SUMMARY).read_text()).get("evaluation_version")
+    same = stored is not None and set(counts) == {stored.get("id")}
+    return {"evaluation_version": stored if same else None, "trial_eval_versions": counts}
+
+
 def reduce_run(run_dir: str | Path, opts: ReduceOptions = ReduceOptions(), *, provenance: dict | None = None):
     """:func:`reduce_trials` on a run folder, with the config and the trial file's SHA-256 in the provenance
     (and ``provenance``, e.g. the command line).
@@ -164,6 +183,6 @@ def reduce_run(run_dir: str | Path, opts: ReduceOptions = ReduceOptions(), *, pr
     trials = load_trials(run_dir)
     cfg_path = run_dir / CONFIG
     config = yaml.safe_load(cfg_path.read_text()) if cfg_path.exists() else None
-    prov = {"run": str(run_dir), "trials_file": TRIALS, "trials_sha256": _sha256(run_dir / TRIALS), "config": config,
-            **(provenance or {})}
+    prov = {"run": portable_path(run_dir), "trials_file": TRIALS, "trials_sha256": _sha256(run_dir / TRIALS),
+            "config": config, **run_evaluation_version(run_dir, trials), **(provenance or {})}
     return reduce_trials(trials, opts, provenance=prov)

@@ -22,6 +22,7 @@ import json
 import logging
 import os
 import time
+from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -320,9 +321,18 @@ def run_mobo(cfg: MoboConfig, run_dir: str | Path, *, resume: bool = False, work
             raise ConfigError(f"{run_dir}: was started with a different configuration ({cfg_path}); "
                               f"resume it with that configuration or choose another --out")
     cfg_path.write_text(text)
+    from .evaluate import settings_version
+
+    version = settings_version(cfg.evaluation, cfg.track_options)
     for p in (trials_path, props_path):
         _repair_tail(p)
     trials = {r["trial"]: r for r in check_trials(read_jsonl(trials_path), trials_path)}
+    others = sorted({str(r.get("eval_version")) for r in trials.values()} - {version["id"]})
+    if others:
+        logger.warning("%s: %d trial(s) were scored under another evaluation version (%s; today's %s): the run "
+                       "mixes two evaluations (wmpc mobo recheck says how far they differ)", run_dir,
+                       sum(str(r.get("eval_version")) in others for r in trials.values()), ", ".join(others),
+                       version["id"])
     proposals = {r["batch"]: r for r in read_jsonl(props_path)}
     bud = cfg.budget
     n_batches = 1 + bud.n_iterations
@@ -436,7 +446,7 @@ def run_mobo(cfg: MoboConfig, run_dir: str | Path, *, resume: bool = False, work
                 j = slot[key]
                 record = {"trial": key, "batch": b, "slot": j, "group": prop["group"], "method": prop["method"],
                           "seed": cfg.seed, "theta": unnormalize(Xb[j], cfg.bounds).tolist(), "x": Xb[j].tolist(),
-                          **rec, "t_run": round(now(), 3)}
+                          **rec, "t_run": round(now(), 3), "eval_version": version["id"]}
                 _append(trials_path, record)
                 trials[key] = record
                 n_session += 1
@@ -454,12 +464,14 @@ def run_mobo(cfg: MoboConfig, run_dir: str | Path, *, resume: bool = False, work
             ex.close()
         if bar is not None:
             bar.close()
-    result = _summarise(cfg, run_dir, [trials[i] for i in sorted(trials)], list(proposals.values()))
+    result = _summarise(cfg, run_dir, [trials[i] for i in sorted(trials)], list(proposals.values()), version)
     return result
 
 
-def _summarise(cfg: MoboConfig, run_dir: Path, trials: list[dict], proposals: list[dict]) -> RunResult:
-    """Write ``summary.json``: hypervolume history and the cost breakdown."""
+def _summarise(cfg: MoboConfig, run_dir: Path, trials: list[dict], proposals: list[dict],
+               version: dict | None = None) -> RunResult:
+    """Write ``summary.json``: hypervolume history, the cost breakdown and the evaluation version (today's, and
+    how many trials carry each version: ``null`` for trials recorded before versions were)."""
     timing = {"fit_objectives": 0.0, "fit_feasibility": 0.0, "acquisition": 0.0, "propose": 0.0, "wait": 0.0}
     n_bo = 0
     for p in proposals:
@@ -488,7 +500,8 @@ def _summarise(cfg: MoboConfig, run_dir: Path, trials: list[dict], proposals: li
                "n_planned": cfg.budget.total, "complete": len(trials) >= cfg.budget.total,
                "feasible_share": float(np.mean([t["feasible"] for t in trials])) if trials else 0.0,
                "hypervolume": hv, "ref_point": {g: list(v) for g, v in cfg.optimizer.ref_point.items()},
-               "timing": timing,
+               "timing": timing, "evaluation_version": version,
+               "trial_eval_versions": dict(Counter(str(t.get("eval_version")) for t in trials)),
                "history": hypervolume_history(trials, cfg.optimizer.ref_point) if trials else {}}
     (run_dir / SUMMARY).write_text(json.dumps(summary, indent=1))
     return RunResult(run_dir, len(trials), hv, timing)

@@ -416,6 +416,21 @@ def load_config(path: str | Path, *, smoke: bool | None = None, **overrides: Any
 FQI_SECTION = "fqi"
 
 
+def run_record(policy_path: str | Path) -> dict:
+    """The raw ``config.yaml`` of the training run a policy file belongs to (next to it or one folder up),
+    with its provenance (``catalog_hash``, ``catalog_source``, ``evaluation_version``); ``{}`` if none.
+
+    Raises:
+        ConfigError: the file found is not a YAML mapping.
+    """
+    p = Path(policy_path).resolve()
+    for folder in (p.parent, p.parent.parent):
+        f = folder / "config.yaml"
+        if f.is_file():
+            return read_yaml_mapping(f, "RL run configuration")
+    return {}
+
+
 def run_config(policy_path: str | Path) -> tuple[EnvOptions | None, str | None]:
     """``(env options, catalog hash)`` of the training run a policy file belongs to.
 
@@ -432,6 +447,7 @@ def run_config(policy_path: str | Path) -> tuple[EnvOptions | None, str | None]:
             raw = read_yaml_mapping(f, "RL run configuration")
             cat_hash = raw.pop("catalog_hash", None)
             raw.pop("catalog_source", None)
+            raw.pop("evaluation_version", None)  # provenance (wmpc_fmi.sim.version), not an option
             raw.pop(FQI_SECTION, None)  # a fitted-Q run's own options (wmpc_fmi.rl.fqi)
             return config_from_dict(raw, source=str(f), smoke=False).env, cat_hash
     return None, None

@@ -21,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..common.files import file_sha256, portable_path
 from ..mpc.catalog import Catalog
 from ..mpc.ocp import THETA_EXPERT
 from ..sim.metrics import deviation_metrics
@@ -31,7 +32,7 @@ from .observation import PolicyError
 from .pareto import dominated_by, exclusive_hypervolume, hypervolume_2d, pareto_mask
 from .policy import ConstantPolicy, SB3Policy, check_action_count, load_policy
 from .reward import mog_reward
-from .switching import SwitchingLoop, resolve_catalog
+from .switching import SwitchingLoop, env_evaluation_version, resolve_catalog
 
 logger = logging.getLogger(__name__)
 
@@ -229,8 +230,11 @@ def evaluate(policy_path: str | Path | Mapping[str, str | Path], *, catalog: Cat
         rows.append({"name": name, "kind": "reported", "rms_lat_m": float(lat), "rms_vel_mps": float(vel),
                      "completed": True})
     summary = front_analysis(rows)
-    summary.update({"track": ref.name, "duration_s": duration, "start_index": start_index, "policy": {k: str(v) for k, v in paths.items()},
-                    "catalog_hash": cat.content_hash, "catalog_size": len(cat), "catalog_source": cat.source,
+    summary.update({"track": ref.name, "duration_s": duration, "start_index": start_index,
+                    "policy": {k: portable_path(v) for k, v in paths.items()},
+                    "policy_sha256": {k: file_sha256(v) for k, v in paths.items() if Path(str(v)).is_file()},
+                    "evaluation_version": env_evaluation_version(opts, cat),
+                    "catalog_hash": cat.content_hash, "catalog_size": len(cat), "catalog_source": portable_path(cat.source),
                     "env_options": _plain(dataclasses.asdict(opts))})
     for r in rows:
         r["exclusive_hv"] = summary["policies"].get(r["name"], {}).get("exclusive_hv", "")

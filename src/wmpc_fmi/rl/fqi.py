@@ -32,10 +32,12 @@ from pathlib import Path
 
 import numpy as np
 
+from ..common.files import portable_path
 from ..errors import ConfigError
 from ..mpc.catalog import Catalog
 from .config import FQI_SECTION, TrainConfig, _plain, check_net_arch
 from .q_policy import QPolicy, q_net
+from .switching import env_evaluation_version
 
 logger = logging.getLogger(__name__)
 
@@ -124,6 +126,17 @@ class Transitions:
         cols = np.asarray(cols, dtype=int)
         return Transitions(self.obs, self.reward[:, cols], self.next_obs[:, cols], self.terminated[:, cols],
                            self.wall_s)
+
+    def digest(self) -> str:
+        """sha256 of the data a fit reads (observations, rewards, next observations, terminations)."""
+        import hashlib
+
+        h = hashlib.sha256()
+        for a in (self.obs, self.reward, self.next_obs, self.terminated):
+            a = np.ascontiguousarray(a)
+            h.update(f"{a.dtype}{a.shape}".encode())
+            h.update(a.tobytes())
+        return h.hexdigest()
 
     def save(self, path: Path) -> None:
         tmp = path.with_suffix(".tmp.npz")
@@ -288,7 +301,8 @@ def run(cfg: TrainConfig, catalog: Catalog, opts: FqiOptions, out_dir: str | Pat
             raise ConfigError(f"{f}: {data.reward.shape[1]} actions, the catalog has {len(catalog)} sets")
         logger.info("resuming from %d states (%.0f s of collection)", data.n_states, data.wall_s)
     (out / "config.yaml").write_text(yaml.safe_dump({**cfg.to_dict(), "catalog_hash": catalog.content_hash,
-                                                     "catalog_source": catalog.source,
+                                                     "catalog_source": portable_path(catalog.source),
+                                                     "evaluation_version": env_evaluation_version(cfg.env, catalog),
                                                      FQI_SECTION: _plain(dataclasses.asdict(opts))}, sort_keys=False))
     if data_from is None and (data is None or data.n_states < opts.states):
         env = WmpcEnv(cfg.env, catalog)
@@ -301,12 +315,16 @@ def run(cfg: TrainConfig, catalog: Catalog, opts: FqiOptions, out_dir: str | Pat
     net, history = fit(data, opts, progress=progress)
     fit_s = time.perf_counter() - t0
     pol = QPolicy(net, data.obs.shape[1], data.reward.shape[1], catalog)
-    meta = {"net_arch": list(opts.net_arch), "catalog_hash": catalog.content_hash, "states": data.n_states}
+    digest = data.digest()
+    meta = {"net_arch": list(opts.net_arch), "catalog_hash": catalog.content_hash, "states": data.n_states,
+            "data_digest": digest}
     pol.save(out / POLICY_FILE, meta)
     summary = {"states": data.n_states, "actions": int(data.reward.shape[1]),
                "intervals_driven": int(data.n_states * data.reward.shape[1]),
                "collect_wall_s": data.wall_s, "fit_wall_s": fit_s, "wall_s": data.wall_s + fit_s,
                "terminated_share": float(data.terminated.mean()), "history": history,
-               "catalog_hash": catalog.content_hash, "policy": str(out / POLICY_FILE)}
+               "catalog_hash": catalog.content_hash, "data_digest": digest,
+               "data_from": portable_path(data_from) if data_from is not None else None,
+               "policy": portable_path(out / POLICY_FILE)}
     (out / "fqi.json").write_text(json.dumps(summary, indent=1))
     return summary

@@ -14,8 +14,9 @@ import logging
 import warnings
 from pathlib import Path
 
+from ..common.files import file_sha256
 from ..mpc.catalog import Catalog
-from .config import EnvOptions, run_config
+from .config import EnvOptions, run_config, run_record
 from .observation import Normalisation, PolicyError
 from .policy import SB3Policy, check_action_count
 
@@ -111,6 +112,12 @@ def export_onnx(policy: str | Path | SB3Policy, out: str | Path, *, catalog: Cat
         meta["wmpc.catalog_hash"] = cat_hash
     # the loop profile of the training episodes (the catalog's unless the options named one)
     meta["wmpc.profile"] = o.profile or (getattr(catalog, "profile", None) if catalog is not None else None) or "paper"
+    # provenance: the file it was exported from and the evaluation version of its training episodes
+    if from_file:
+        meta["wmpc.source_sha256"] = file_sha256(policy)
+        version = run_record(policy).get("evaluation_version")
+        if isinstance(version, dict) and version.get("id"):
+            meta["wmpc.evaluation_version"] = str(version["id"])
     for k, v in meta.items():
         entry = model.metadata_props.add()
         entry.key, entry.value = k, v

@@ -158,8 +158,10 @@ class GroupRulePolicy:
 
     def __init__(self, picks: Mapping[str, int], *, n_actions: int, catalog_hash: str = "", w: float | None = None,
                  lookahead: float = LOOKAHEAD_S, profile: str | None = None, tracks: Sequence[str] = (),
-                 statistics: LapStatistics | None = None, source: str = ""):
+                 statistics: LapStatistics | None = None, source: str = "", evaluation_version: dict | None = None):
         self.source = source
+        #: the evaluation version of the fitting laps (:mod:`wmpc_fmi.sim.version`), ``None`` if not recorded
+        self.evaluation_version = evaluation_version
         where = source or "GroupRulePolicy"
         self.n_actions = int(n_actions)
         self.picks = {}
@@ -186,13 +188,14 @@ class GroupRulePolicy:
     # -- fitting
     @classmethod
     def from_statistics(cls, stats: LapStatistics, w: float, catalog: Catalog, *,
-                        lookahead: float = LOOKAHEAD_S) -> GroupRulePolicy:
+                        lookahead: float = LOOKAHEAD_S, evaluation_version: dict | None = None) -> GroupRulePolicy:
         """The rule whose picks are the argmin of :func:`cost_table` ``(stats, w)``."""
         if stats.catalog_hash != catalog.content_hash:
             raise PolicyError(f"group rule: the lap statistics are of catalog {stats.catalog_hash[:12]}…, "
                               f"given {catalog.content_hash[:12]}… ({catalog.source})")
         return cls(pick_sets(cost_table(stats, w)), n_actions=len(catalog), catalog_hash=catalog.content_hash, w=w,
-                   lookahead=lookahead, profile=stats.profile, tracks=stats.tracks, statistics=stats)
+                   lookahead=lookahead, profile=stats.profile, tracks=stats.tracks, statistics=stats,
+                   evaluation_version=evaluation_version)
 
     def cost(self) -> dict[str, list] | None:
         """The per-group cost table of the picks' weight (``None`` where no statistics or w are known)."""
@@ -254,6 +257,8 @@ class GroupRulePolicy:
              "lat_scale_m": LAT_SCALE, "vel_scale_mps": VEL_SCALE, "catalog_hash": self.catalog_hash,
              "catalog_size": self.n_actions, "profile": self.profile, "tracks": list(self.tracks),
              "group_indicator": "wmpc_fmi.track.segments.paper_groups"}
+        if self.evaluation_version is not None:
+            d["evaluation_version"] = self.evaluation_version
         if self.statistics is not None:
             d["cost"] = self.cost()
             d["statistics"] = self.statistics.to_dict()
@@ -297,6 +302,6 @@ class GroupRulePolicy:
         stats = LapStatistics.from_dict(d["statistics"], where=f"{path}: statistics") if d.get("statistics") else None
         rule = cls(d["picks"], n_actions=size, catalog_hash=d["catalog_hash"], w=d.get("w"),
                    lookahead=d.get("lookahead_s", LOOKAHEAD_S), profile=d.get("profile"), tracks=d.get("tracks", ()),
-                   statistics=stats, source=str(path))
+                   statistics=stats, source=str(path), evaluation_version=d.get("evaluation_version"))
         rule.check_catalog(catalog)
         return rule

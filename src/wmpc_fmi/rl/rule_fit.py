@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..common.files import portable_path
 from ..mpc.catalog import Catalog
 from ..mpc.profile import profile_for
 from ..track.segments import paper_groups
@@ -23,7 +24,7 @@ from .evaluate import drive, front_analysis, summarize_run
 from .observation import PolicyError
 from .policy import ConstantPolicy
 from .rule import GROUPS, LOOKAHEAD_S, GroupRulePolicy, LapStatistics, check_weight
-from .switching import SwitchingLoop
+from .switching import SwitchingLoop, env_evaluation_version
 
 logger = logging.getLogger(__name__)
 
@@ -44,6 +45,12 @@ def _lap_env(catalog: Catalog, track, *, profile, duration: float, start_index: 
                                episode_length=int(math.ceil(duration / base.switching_time)) + 1,
                                profile=profile if profile is not None else base.profile)
     return SwitchingLoop(opts, catalog, references=references)
+
+
+def _version(catalog: Catalog, tracks: Sequence[str], profile: str, env_options: EnvOptions | None) -> dict:
+    """The evaluation version of the fitting laps (the environment's tracks, usage and profile)."""
+    opts = dataclasses.replace(env_options or EnvOptions(), tracks=tuple(str(t) for t in tracks), profile=profile)
+    return env_evaluation_version(opts, catalog)
 
 
 def fixed_set_laps(catalog: Catalog, track, *, profile: str | None = None, duration: float = 110.0,
@@ -109,7 +116,8 @@ def fit_rule(catalog: Catalog, tracks: Sequence[str], w: float, *, profile: str 
     check_weight(w)
     stats = lap_statistics(catalog, tracks, profile=profile, duration=duration, start_index=start_index,
                            env_options=env_options)
-    return GroupRulePolicy.from_statistics(stats, w, catalog, lookahead=lookahead)
+    version = _version(catalog, tracks, stats.profile, env_options)
+    return GroupRulePolicy.from_statistics(stats, w, catalog, lookahead=lookahead, evaluation_version=version)
 
 
 def sweep(catalog: Catalog, tracks: Sequence[str], eval_track: str, weights: Sequence[float], *,
@@ -150,7 +158,8 @@ def sweep(catalog: Catalog, tracks: Sequence[str], eval_track: str, weights: Seq
     driven, rules = {}, []
     try:
         for la, w in ((la, w) for la in lookaheads for w in weights):
-            rule = GroupRulePolicy.from_statistics(stats, w, catalog, lookahead=la)
+            rule = GroupRulePolicy.from_statistics(stats, w, catalog, lookahead=la,
+                                                   evaluation_version=_version(catalog, tracks, stats.profile, env_options))
             name = f"rule_w{w:g}" + (f"_la{la:g}" if len(lookaheads) > 1 else "")
             rule.save(out / f"{name}.json")
             key = (rule.picks["curve"], rule.picks["straight"], float(la))
@@ -163,7 +172,7 @@ def sweep(catalog: Catalog, tracks: Sequence[str], eval_track: str, weights: Seq
     finally:
         env.close()
     front = front_analysis(rows)
-    summary = {"catalog_hash": catalog.content_hash, "catalog_source": catalog.source, "profile": stats.profile,
+    summary = {"catalog_hash": catalog.content_hash, "catalog_source": portable_path(catalog.source), "profile": stats.profile,
                "tracks": list(tracks), "eval_track": eval_track, "duration_s": duration, "start_index": start_index,
                "front": front["front"], "ref_point": front["ref_point"], "hv_front": front["hv_front"], "rules": []}
     for w, name, rule in rules:

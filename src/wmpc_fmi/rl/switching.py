@@ -47,6 +47,16 @@ def default_catalog() -> Catalog:
     return expert_catalog()
 
 
+def env_evaluation_version(opts, catalog: Catalog) -> dict:
+    """The evaluation version (:func:`wmpc_fmi.sim.version.evaluation_version`) of the laps an environment
+    with options ``opts`` (:class:`~wmpc_fmi.rl.config.EnvOptions`) drives on ``catalog``: what a policy
+    trained or evaluated there records."""
+    from ..sim.version import evaluation_version
+
+    usage = {"usage_lat": opts.usage_lat, "usage_lon": opts.usage_lon}
+    return evaluation_version(profile_for(catalog, opts.profile), opts.tracks, track_options=usage)
+
+
 def resolve_catalog(catalog: Catalog | str | Path | None) -> Catalog:
     """A :class:`Catalog` from a catalog, a file path, or ``None`` (:func:`default_catalog`)."""
     if catalog is None:

@@ -25,12 +25,14 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from ..common.files import portable_path
 from ..errors import ConfigError
 from ..mpc.catalog import Catalog
 from .config import TrainConfig
 from .env import WmpcEnv, resolve_catalog
 from .policy import check_action_count
 from .schedule import AdaptiveSchedule
+from .switching import env_evaluation_version
 
 logger = logging.getLogger(__name__)
 
@@ -301,7 +303,8 @@ def train(cfg: TrainConfig, out_dir: str | Path | None = None, *, resume: bool =
     if resume and ckpt is None:
         raise ConfigError(f"--resume: no checkpoint {CHECKPOINT_PREFIX}_*_steps.zip in {out / 'checkpoints'}")
     (out / "config.yaml").write_text(yaml.safe_dump({**cfg.to_dict(), "catalog_hash": catalog.content_hash,
-                                                     "catalog_source": catalog.source}, sort_keys=False))
+                                                     "catalog_source": portable_path(catalog.source),
+                                                     "evaluation_version": env_evaluation_version(cfg.env, catalog)}, sort_keys=False))
     venv = make_vec_env(cfg, catalog)
     eval_env = make_vec_env(cfg, catalog, n_envs=1, seed=cfg.seed + 10_000) if cfg.eval_every else None
     tb = str(out / "tb") if importlib.util.find_spec("tensorboard") else None
