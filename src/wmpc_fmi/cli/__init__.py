@@ -24,6 +24,7 @@ COMMANDS = {
     "catalog": "catalog",
     "rl": "rl",
     "sil": "sil",
+    "pipeline": "pipeline",  # also registers "verify"
 }
 
 

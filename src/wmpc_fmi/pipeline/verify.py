@@ -1,0 +1,211 @@
+"""Whether a set of artefacts belongs together: ``wmpc verify`` (and ``wmpc pipeline verify``).
+
+The artefacts record what made them (hashes, the evaluation version of :mod:`wmpc_fmi.sim.version`); this
+module checks those records against each other and against today's code, in the order the artefacts were
+made, and stops at the first mismatch:
+
+1. ``catalog``: the file loads and its stored content hash matches its sets (:meth:`Catalog.load`).
+2. ``catalog evaluation version``: the version the catalog's run recorded equals today's for the run's
+   evaluation settings (no laps driven; skipped for a catalog made before versions were recorded).
+3. ``certification evaluation version``: the same for the catalog's last certification.
+4. ``catalog run``: where the run folder is at hand (``root / provenance.run``), its trial file has the
+   sha256 the catalog recorded and holds every catalog set as one of its trials (same θ).
+5. ``catalog run rechecks`` (``recheck > 0``): that many of the run's θ evaluated again under today's
+   evaluation give the recorded J (:func:`wmpc_fmi.mobo.recheck.recheck`).
+6. ``policy <file>``: each policy (``.onnx``, rule ``.json``, fitted Q ``.pt``, PPO ``.zip``) indexes this
+   catalog (its stored catalog hash, else its action count).
+7. ``package <dir>``: each exported controller package's manifest carries this catalog's hash.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import WmpcError
+
+logger = logging.getLogger(__name__)
+
+
+class VerifyError(WmpcError, ValueError):
+    """A set of artefacts does not belong together; ``check`` names the first check that failed."""
+
+    def __init__(self, check: str, message: str):
+        super().__init__(f"{check}: {message}")
+        self.check = check
+
+
+@dataclass(frozen=True)
+class Check:
+    """One check's outcome: ``ok`` True (passed), False (failed) or None (skipped, ``detail`` says why)."""
+
+    name: str
+    ok: bool | None
+    detail: str
+
+
+def _fail(checks: list, name: str, detail: str):
+    checks.append(Check(name, False, detail))
+    raise VerifyError(name, detail)
+
+
+def _run_config(catalog):
+    from ..mobo.config import config_from_dict
+
+    raw = catalog.provenance.get("config")
+    if not isinstance(raw, dict):
+        return None
+    # the run's config as it ran (smoke overrides already merged in; "smoke_test" says whether they were)
+    raw = {k: v for k, v in raw.items() if k != "smoke_test"}
+    return config_from_dict(raw, where="catalog provenance.config", smoke=False)
+
+
+def _check_versions(catalog, checks: list) -> None:
+    from ..mobo.evaluate import settings_version
+    from ..sim.version import compare_versions, evaluation_version
+
+    prov = catalog.provenance
+    recorded = prov.get("evaluation_version")
+    if not recorded:
+        checks.append(Check("catalog evaluation version", None,
+                            "not recorded (a catalog made before evaluation versions; --recheck N evaluates its "
+                            "run again)"))
+    else:
+        cfg = _run_config(catalog)
+        if cfg is None:
+            _fail(checks, "catalog evaluation version", "recorded, but the catalog holds no run config to compare")
+        diff = compare_versions(recorded, settings_version(cfg.evaluation, cfg.track_options))
+        if diff:
+            _fail(checks, "catalog evaluation version", f"the run was scored under {recorded.get('id')}, today's "
+                  "evaluation differs: " + "; ".join(diff))
+        checks.append(Check("catalog evaluation version", True, f"{recorded['id']} (today's)"))
+    cert = prov.get("certification") or {}
+    if not cert.get("evaluation_version"):
+        checks.append(Check("certification evaluation version", None,
+                            "not recorded" if cert else "the catalog is not certified"))
+        return
+    now = evaluation_version(cert.get("profile"), cert.get("tracks", ()), track_options=cert.get("track_options"))
+    diff = compare_versions(cert["evaluation_version"], now)
+    if diff:
+        _fail(checks, "certification evaluation version", "certified under "
+              f"{cert['evaluation_version'].get('id')}, today's evaluation differs: " + "; ".join(diff))
+    checks.append(Check("certification evaluation version", True, f"{now['id']} (today's)"))
+
+
+def _check_run(catalog, root: Path, recheck_n: int, checks: list) -> None:
+    from ..common.files import file_sha256
+    from ..mobo.run import TRIALS, load_trials
+
+    prov = catalog.provenance
+    run = prov.get("run")
+    if not run:
+        checks.append(Check("catalog run", None, "the catalog names no MOBO run"))
+        return
+    run_dir = Path(run) if Path(run).is_absolute() else root / run
+    trials_file = run_dir / prov.get("trials_file", TRIALS)
+    if not trials_file.is_file():
+        checks.append(Check("catalog run", None, f"{trials_file} not here (pass --root where the run folder is)"))
+        return
+    want = prov.get("trials_sha256")
+    if want and file_sha256(trials_file) != want:
+        _fail(checks, "catalog run", f"{trials_file} has sha256 {file_sha256(trials_file)[:12]}…, the catalog "
+              f"was reduced from {want[:12]}… (the trial file changed since)")
+    trials = {t["trial"]: t for t in load_trials(run_dir)}
+    for i, obj in enumerate(catalog.objectives):
+        t = trials.get((obj or {}).get("trial"))
+        if t is None or not np.allclose(np.asarray(t["theta"], float), catalog.theta[i], rtol=1e-9, atol=1e-12):
+            _fail(checks, "catalog run", f"set {i} (trial {(obj or {}).get('trial')}) is not a trial of {trials_file}")
+    checks.append(Check("catalog run", True, f"{trials_file}: sha256 as recorded, all {len(catalog)} sets are its trials"))
+    if recheck_n <= 0:
+        return
+    from ..mobo.recheck import recheck
+
+    cfg = _run_config(catalog)
+    if cfg is None:
+        _fail(checks, "catalog run rechecks", "the catalog holds no run config to evaluate with")
+    res = recheck(run_dir, cfg, n=recheck_n)
+    drift = ", ".join(f"{g} J0 {d['J0']:+.1%} J1 {d['J1']:+.1%}" for g, d in res["drift"].items())
+    if not res["consistent"]:
+        _fail(checks, "catalog run rechecks", f"{res['n']} θ of {run_dir} evaluated again differ from the "
+              f"recorded J (median {drift}; labels changed {res['labels_changed']}): the catalog was scored "
+              "under another evaluation")
+    checks.append(Check("catalog run rechecks", True, f"{res['n']} θ evaluated again: {drift}"))
+
+
+def _check_policy(path: Path, catalog, checks: list) -> None:
+    from ..rl.observation import PolicyError
+    from ..rl.policy import load_policy
+
+    name = f"policy {path}"
+    try:
+        pol = load_policy(path, catalog)
+        if path.suffix == ".pt":
+            import torch
+
+            stored = (torch.load(path, map_location="cpu", weights_only=True).get("meta") or {}).get("catalog_hash")
+            if stored and stored != catalog.content_hash:
+                raise PolicyError(f"{path}: fitted on catalog {stored[:12]}…, given {catalog.content_hash[:12]}…")
+    except PolicyError as exc:
+        _fail(checks, name, str(exc))
+    stored = getattr(pol, "catalog_hash", None) or getattr(pol, "metadata", {}).get("wmpc.catalog_hash")
+    checks.append(Check(name, True, f"{pol.n_actions} actions" + (", catalog hash as recorded" if stored else
+                                                                  " (no catalog hash stored: action count only)")))
+    pol.close()
+
+
+def _check_package(path: Path, catalog, checks: list) -> None:
+    from ..export.controller import MANIFEST
+
+    name = f"package {path}"
+    man = path / MANIFEST if path.is_dir() else path
+    if not man.is_file():
+        _fail(checks, name, f"no {MANIFEST} in {path}")
+    try:
+        d = json.loads(man.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        _fail(checks, name, f"{man}: not a JSON manifest ({exc})")
+    if d.get("catalog_hash") != catalog.content_hash:
+        _fail(checks, name, f"{man}: catalog_hash {str(d.get('catalog_hash'))[:12]}…, the catalog is "
+              f"{catalog.content_hash[:12]}…")
+    checks.append(Check(name, True, "manifest carries the catalog's hash"))
+
+
+def verify(catalog_path, *, policies=(), packages=(), root=".", recheck: int = 0) -> list[Check]:
+    """Run the checks of the module docstring in order.
+
+    Args:
+        catalog_path: the catalog file.
+        policies: policy files that must index it.
+        packages: exported controller package folders (or their ``manifest.json``).
+        root: the folder the catalog's provenance paths are relative to (where the run folder is).
+        recheck: θ of the catalog's run to evaluate again (0: no laps).
+
+    Returns:
+        The checks, every one passed or skipped.
+
+    Raises:
+        VerifyError: the first check that failed (``.check`` names it); the checks before it are logged.
+    """
+    from ..mpc.catalog import Catalog
+
+    checks: list[Check] = []
+    try:
+        try:
+            cat = Catalog.load(catalog_path)
+        except (WmpcError, OSError, ValueError) as exc:
+            _fail(checks, "catalog", str(exc))
+        checks.append(Check("catalog", True, f"{catalog_path}: {len(cat)} sets, content hash {cat.content_hash[:12]}…"))
+        _check_versions(cat, checks)
+        _check_run(cat, Path(root), int(recheck), checks)
+        for p in policies:
+            _check_policy(Path(p), cat, checks)
+        for p in packages:
+            _check_package(Path(p), cat, checks)
+    except VerifyError as exc:
+        exc.checks = checks
+        raise
+    return checks
