@@ -75,9 +75,57 @@ def test_criteria():
     assert Criterion("safe_stop", "equals", False).check(summary).passed
     assert not Criterion("safe_stop", "equals", True).check(summary).passed
     assert Criterion("rejected.crc", "min", 3).check(summary).passed
-    assert Criterion("rejected.hash", "max", 0).check(summary).passed  # never counted = 0
+    r = Criterion("rejected.hash", "max", 0).check(summary)  # a leaf the summary lacks fails, never reads as 0
+    assert not r.passed and "not in the summary" in r.text
     assert not Criterion("rejected.hash", "min", 1).check(summary).passed
     assert not Criterion("in_process.rms_lat_m.rel_diff", "abs_max", 0.05).check(summary).passed
     r = Criterion("fallbacks", "max", 0).check(summary)
     assert not r.passed and "not in the summary" in r.text
     assert not Criterion("max_abs_lat_m", "max", 2.0).check({"max_abs_lat_m": float("nan")}).passed
+
+
+@pytest.mark.parametrize("metric, needle", [
+    ("rejected.crcc", "valid under 'rejected': counter, crc, hash, length, range"),
+    ("bus.load.totl", "valid under 'bus.load': ActuatorCmd"),
+    ("plant.no_such_counter", "valid under 'plant': cmd_missing, rejected"),
+    ("policy.rejected.crcc", "valid under 'policy.rejected'"),
+    ("max_lateral", "valid metrics: "),
+    ("bus.load", "is a group, not a value; name one of: bus.load.ActuatorCmd"),
+    ("max_abs_lat_m.x", "'max_abs_lat_m' is a value, not a group"),
+    ("in_process.rms_lat_m.rel_dif", "valid under 'in_process.rms_lat_m': abs_diff, in_process, ok, rel_diff, sil"),
+    ("groups.curvy.rms_lat_m", "valid under 'groups': curve, straight"),
+])
+def test_criteria_are_checked_to_the_leaf(metric, needle):
+    """A typo at any depth is refused at load, naming the valid names there (it used to read as 0 and pass)."""
+    with pytest.raises(ConfigError) as e:
+        scenario_from_dict({"compare_in_process": True, "criteria": {metric: {"max": 1}}}, source="s.yaml")
+    assert f"criteria.{metric}: " in str(e.value) and needle in str(e.value)
+
+
+def test_every_counter_of_the_summary_may_be_named():
+    """The valid leaves come from the SIL summary itself: every rejection reason, message and node."""
+    from wmpc_fmi.can.loop import REJECT_REASONS
+
+    for metric in ("rejected.crc", "rejected.hash", "plant.rejected.counter", "policy.refused_observations",
+                   "bus.load.total", "bus.frames.WeightSelect", "bus.load_by_sender.PLANT", "controller_timing.max_ms",
+                   "groups.curve.rms_lat_m", "solve_ms.p99", "in_process.rms_lat_m.rel_diff", "safe_stop_t"):
+        scenario_from_dict({"compare_in_process": True, "criteria": {metric: {"max": 1}}})
+    assert set(REJECT_REASONS) >= {"crc", "counter", "length", "hash", "range"}
+
+
+def test_a_scenario_file_must_state_its_criteria(tmp_path):
+    f = tmp_path / "s.yaml"
+    for text in ("", "track: oval\n", "track: oval\ncriteria:\n", "track: oval\ncriteria: {}\n"):
+        f.write_text(text)
+        with pytest.raises(ConfigError, match=r"criteria: .*always passes.*'criteria: none'"):
+            load_scenario(f)
+    f.write_text("track: oval\ncriteria: none\n")
+    assert load_scenario(f).criteria == ()
+    f.write_text("track: oval\ncriteria: [max_abs_lat_m]\n")
+    with pytest.raises(ConfigError, match="expected a mapping of metric"):
+        load_scenario(f)
+    for bad, needle in (("{max: .nan}", "must be a finite number"), ("{abs_max: -1}", "must be >= 0"),
+                        ("{max: .inf}", "must be a finite number")):
+        f.write_text(f"track: oval\ncriteria: {{max_abs_lat_m: {bad}}}\n")
+        with pytest.raises(ConfigError, match=needle):
+            load_scenario(f)

@@ -307,13 +307,24 @@ def test_cli_run_names_the_failed_criterion(sil_package, tmp_path, capsys):
     out = capsys.readouterr().out
     assert rc == 1 and "1 criteria failed: max_abs_lat_m" in out and "[PASS] safe_stop" in out
     assert (tmp_path / "o" / "summary.json").is_file() and (tmp_path / "o" / "strict.blf").is_file()
+    # the criteria's template (an empty run through the same summary code) has exactly a real run's leaves
+    from wmpc_fmi.can.scenario import metric_template
+
+    def leaves(d, pre=""):
+        return {x for k, v in d.items() for x in (leaves(v, f"{pre}{k}.") if isinstance(v, dict) and v
+                                                   else [f"{pre}{k}"])}
+
+    real = json.loads((tmp_path / "o" / "summary.json").read_text())
+    real = {k: v for k, v in real.items() if k not in ("criteria", "passed", "description")}
+    tpl = {k: v for k, v in metric_template().items() if not k.startswith("in_process")}
+    assert leaves(real) == leaves(tpl)
     rc = wmpc(["sil", "run", "--scenario", str(f), "--out", str(tmp_path / "o2"), "--controller", str(sil_package),
                "--no-plot", "--bus", "virtual:mychannel", "--duration", "1.0"])
     assert rc == 1 and json.loads((tmp_path / "o2" / "summary.json").read_text())["bus"]["channel"].startswith(
         "mychannel-")
     assert wmpc(["sil", "run", "--scenario", str(f), "--controller", str(sil_package), "--bus", "nonsense"]) == 2
     assert "interface='nonsense' is not a python-can interface" in capsys.readouterr().err
-    f.write_text("track: oval\nduration: -2\n")
+    f.write_text("track: oval\nduration: -2\ncriteria: none\n")
     assert wmpc(["sil", "run", "--scenario", str(f), "--controller", str(sil_package)]) == 2
     assert "duration: -2 must be a number > 0" in capsys.readouterr().err
 

@@ -71,11 +71,11 @@ def test_sil_run_checks_the_track_before_building(tmp_path, capsys, monkeypatch)
 
     monkeypatch.setattr(artifacts, "prepare", never)
     scn = tmp_path / "bad_track.yaml"
-    scn.write_text("track: no_such_track_xyz\nduration: 1.0\npolicy: default\n")
+    scn.write_text("track: no_such_track_xyz\nduration: 1.0\npolicy: default\ncriteria: none\n")
     assert main(["sil", "run", "--scenario", str(scn), "--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err
     assert f"{scn}: track 'no_such_track_xyz'" in err and "not a built-in" in err
-    scn.write_text("track: oval\nstart_index: 999999\nduration: 1.0\npolicy: default\n")
+    scn.write_text("track: oval\nstart_index: 999999\nduration: 1.0\npolicy: default\ncriteria: none\n")
     assert main(["sil", "run", "--scenario", str(scn), "--out", str(tmp_path / "o")]) == 2
     assert f"{scn}: start_index 999999: out of range for track oval" in capsys.readouterr().err
 

@@ -28,7 +28,7 @@ import numpy as np
 from ..errors import ConfigError, WmpcError
 from ..vehicle import SIM_DT
 from .bus import BusConfig, bus_load
-from .codec import Codec
+from .codec import REASON, Codec
 from .faults import Fault, FaultFilter
 from .nodes import ControllerNode, ControllerOptions, Planner, PlantNode, PolicyNode
 from .recorder import Recorder
@@ -321,23 +321,48 @@ def run_sil(config: SilConfig, *, fmu, package, out: str | Path | None = None, k
         plant.close()
         ctrl.close()
 
+    summary = sil_summary(lap, config=config, ref_name=ref.name, topts=topts, k=k, dt=dt, wall=wall,
+                          overruns=overruns, bus_cfg=bus_cfg, rec=rec, codec=codec, cnode=cnode, qnode=qnode,
+                          pnode=pnode, pol=pol, filt=filt, trace=trace, catalog_hash=ctrl_hash(package),
+                          timing=timing, paths=paths)
+    return SilResult(lap, summary, trace, paths, rec.messages, ref)
+
+
+#: every reason a node counts a rejected frame under (``rejected``, ``plant.rejected``, ``policy.rejected``): the
+#: E2E check's (:data:`~wmpc_fmi.can.codec.REASON`) and the nodes' own. The summary lists each of them (0 where
+#: none was rejected), so a SIL criterion may name any; a new reason goes into ``REASON`` or here.
+REJECT_REASONS = tuple(sorted({*REASON.values(), "hash", "range"}))
+
+
+def _reasons(counter) -> dict:
+    return {**dict.fromkeys(REJECT_REASONS, 0), **{str(k): int(v) for k, v in sorted(counter.items())}}
+
+
+def sil_summary(lap, *, config, ref_name, topts, k, dt, wall, overruns, bus_cfg, rec, codec, cnode,
+                qnode, pnode, pol, filt, trace, catalog_hash, timing, paths) -> dict:
+    """The run's ``summary.json``: the lap's (:class:`~wmpc_fmi.sim.lap.LapLog`) metrics and the bus, node and fault statistics.
+
+    The one place the SIL summary is assembled: :func:`summary_template` calls it for an empty run, and SIL
+    criteria are checked against that template's leaves, so a metric added here can be named by a criterion.
+    """
     sim_s = k * dt
-    summary = lap.summary()
     nominal = {m.name: 1000.0 / m.cycle_time for m in codec.dbc.db.messages if m.cycle_time}
-    measured = {name: cnt / sim_s for name, cnt in sorted(rec.frames.items())} if sim_s else {}
+    frames = {**{m.name: 0 for m in codec.dbc.db.messages}, **dict(sorted(rec.frames.items()))}
+    measured = {name: cnt / sim_s for name, cnt in frames.items()} if sim_s else dict.fromkeys(frames, 0.0)
+    summary = lap.summary()
     summary.update({
         "scenario": config.name,
-        "track": ref.name,
+        "track": ref_name,
         "track_options": topts,
         "sim_s": sim_s,
         "cycles": int(k),
         "step_rate_hz": k / wall if wall > 0 else float("nan"),
         "realtime": bool(config.realtime),
         "realtime_overruns": overruns,
-        "bus": {**bus_cfg.to_dict(), "frames": dict(sorted(rec.frames.items())), "frames_total": rec.n,
+        "bus": {**bus_cfg.to_dict(), "frames": frames, "frames_total": rec.n,
                 "load": bus_load(measured, bus_cfg.bitrate), "load_nominal": bus_load(nominal, bus_cfg.bitrate),
                 "load_by_sender": _by_sender(codec, bus_load(measured, bus_cfg.bitrate))},
-        "rejected": dict(sorted(cnode.rejected.items())),
+        "rejected": _reasons(cnode.rejected),
         "rejected_total": int(sum(cnode.rejected.values())),
         "fallbacks": int(cnode.fallbacks),
         "selections": int(cnode.selections),
@@ -347,16 +372,59 @@ def run_sil(config: SilConfig, *, fmu, package, out: str | Path | None = None, k
         "extrapolated_cycles": int(cnode.extrapolated),
         "max_stale_cycles": int(np.max(trace["stale_cycles"])) if k else 0,
         "set_changes": int(np.count_nonzero(np.diff(trace["active_set"]))) if k > 1 else 0,
-        "policy": {**pol.info(), "decisions": len(qnode.decisions), "rejected": dict(qnode.rejected),
+        "policy": {**pol.info(), "decisions": len(qnode.decisions), "rejected": _reasons(qnode.rejected),
                    "refused_observations": int(qnode.refused)},
-        "plant": {"cmd_missing": int(pnode.cmd_missing), "rejected": dict(pnode.rejected)},
+        "plant": {"cmd_missing": int(pnode.cmd_missing), "rejected": _reasons(pnode.rejected)},
         "faults": filt.report(),
-        "catalog_hash": ctrl_hash(package),
+        "catalog_hash": catalog_hash,
         "saturated_signals": int(codec.saturated),
         "controller_timing": timing,
         "logs": [str(p) for p in paths],
     })
-    return SilResult(lap, summary, trace, paths, rec.messages, ref)
+    return summary
+
+
+def summary_template() -> dict:
+    """The summary of an empty run (one cycle, nothing counted): every key a real run's summary has, from
+    :func:`sil_summary` itself. SIL criteria are validated against its leaves before anything is built.
+
+    Dynamic parts (per message, per node, per rejection reason) come from the DBC and
+    :data:`REJECT_REASONS`; the lists (``faults``, ``logs``) are leaves.
+    """
+    from collections import Counter
+    from types import SimpleNamespace
+
+    from ..sim.lap import lap_log
+    from ..sim.profile import get_profile
+    from ..vehicle import load_vehicle_params
+    from .policy import ResolvedPolicy
+
+    z = np.zeros
+    ref = SimpleNamespace(s=z(1), n_points=1, group=np.array(["curve"]))
+    lap = lap_log(ref, z(1), z((1, 7)), z((1, 8)), z((1, 2)), z((1, 6)), z(1, dtype=np.int8), load_vehicle_params(),
+                  get_profile("paper"), stopped=False, wall=0.0)
+    node = _Idle(rejected=Counter(), decisions=[], safe_stop=False, safe_stop_cycle=None)
+    pol = ResolvedPolicy(None, "", "", None, 0)
+    codec = Codec()
+    timing = {"n_steps": 0, "last_ms": 0.0, "max_ms": 0.0, "mean_ms": 0.0, "last_qp_ms": 0.0}  # ExportedController.timing
+    return sil_summary(lap, config=SilConfig(), ref_name="", topts={"usage_lat": 1.0, "usage_lon": 1.0}, k=1, dt=SIM_DT, wall=1.0,
+                       overruns=0, bus_cfg=BusConfig(), rec=_Idle(frames={}, n=0), codec=codec, cnode=node,
+                       qnode=node, pnode=node, pol=pol, filt=FaultFilter((), codec),
+                       trace={"stale_cycles": z(1, int), "active_set": z(1, int)}, catalog_hash=None, timing=timing,
+                       paths=[])
+
+
+class _Idle:
+    """A node of a run where nothing happened: the given attributes, and 0 for any counter not given (so a
+    counter a node gains and :func:`sil_summary` reports is in :func:`summary_template` without an edit here)."""
+
+    def __init__(self, **attrs):
+        self.__dict__.update(attrs)
+
+    def __getattr__(self, name):
+        if name.startswith("__"):
+            raise AttributeError(name)
+        return 0
 
 
 def _stop_metrics(lap, cycle: int | None) -> dict:

@@ -14,8 +14,8 @@ A scenario file (see ``hil_sim/*.yaml``)::
     compare_in_process: false        # also drive the in-process evaluation and report the differences
     faults:
       - {type: loss, messages: [VehPosition, VehMotion, VehDynamics], rate: 0.1, start: 2.0, seed: 1}
-    criteria:
-      max_abs_lat_m: {max: 2.0}      # any summary.json key, dotted for nested ones
+    criteria:                        # required; `criteria: none` for a run with no pass criteria
+      max_abs_lat_m: {max: 2.0}      # any summary.json leaf, dotted for nested ones (checked at load)
       safe_stop: {equals: false}
       extrapolated_cycles: {min: 1}
       in_process.rms_lat_m.rel_diff: {abs_max: 0.05}
@@ -31,6 +31,7 @@ import math
 import time
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field, replace
+from functools import lru_cache
 from pathlib import Path
 
 from ..common.files import read_yaml_mapping
@@ -38,7 +39,7 @@ from ..errors import ConfigError
 from .bus import BusConfig
 from .dbc import REQUIRED
 from .faults import Fault
-from .loop import SilConfig, SilResult, load_reference, run_sil
+from .loop import SilConfig, SilResult, load_reference, run_sil, summary_template
 from .nodes import ControllerOptions
 
 log = logging.getLogger(__name__)
@@ -47,15 +48,45 @@ log = logging.getLogger(__name__)
 SCENARIO_KEYS = {"name", "description", "track", "duration", "laps", "start_index", "policy", "realtime", "bus",
                  "controller", "faults", "criteria", "logs", "compare_in_process", "abort_lat_m", "switching_time",
                  "track_options"}
-#: summary keys a criterion may name (the first part of a dotted key)
-METRIC_ROOTS = {"rms_lat_m", "max_abs_lat_m", "rms_vel_mps", "max_abs_vel_mps", "max_gg_ratio", "steps",
-                "solver_failures", "feasible", "stopped_early", "distance_m", "solve_ms", "qp_iter", "groups",
-                "sim_s", "cycles", "step_rate_hz", "realtime_overruns", "bus", "rejected", "rejected_total",
-                "fallbacks", "selections", "safe_stop", "safe_stop_t", "safe_stop_max_lat_m", "rest_lat_m",
-                "extrapolated_cycles", "max_stale_cycles",
-                "set_changes", "policy", "plant", "saturated_signals", "in_process", "in_process_completed",
-                "track_options", "realtime"}
 OPS = ("max", "min", "equals", "abs_max")
+
+
+#: a scenario that says it has no pass criteria (a run that always passes, on purpose)
+NO_CRITERIA = "none"
+
+
+@lru_cache(maxsize=1)
+def metric_template() -> dict:
+    """Every metric a scenario's criteria may name: the SIL summary of an empty run
+    (:func:`~wmpc_fmi.can.loop.summary_template`, built by the same code as a real run's) with the in-process
+    comparison :func:`run_scenario` adds. Treat as read-only."""
+    from .compare import COMPARED, compare
+
+    tpl = summary_template()
+    one = dict.fromkeys(COMPARED, 1.0)
+    tpl["in_process"] = compare(one, one)
+    tpl["in_process_completed"] = True
+    return tpl
+
+
+def metric_problem(metric: str) -> str | None:
+    """Why ``metric`` (a dotted summary path) names no leaf of :func:`metric_template`, or ``None`` if it does.
+
+    The message lists the valid names at the level where the path leaves the template.
+    """
+    cur = metric_template()
+    parts = str(metric).split(".")
+    for i, part in enumerate(parts):
+        here = ".".join(parts[:i])
+        if not isinstance(cur, dict):
+            return (f"unknown metric {metric!r}: {here!r} is a value, not a group (no {part!r} under it)")
+        if part not in cur:
+            valid = ", ".join(sorted(map(str, cur)))
+            return f"unknown metric {metric!r}; valid {'under ' + repr(here) if here else 'metrics'}: {valid}"
+        cur = cur[part]
+    if isinstance(cur, dict):
+        return f"{metric!r} is a group, not a value; name one of: " + ", ".join(f"{metric}.{k}" for k in sorted(cur))
+    return None
 
 
 @dataclass(frozen=True)
@@ -100,13 +131,12 @@ class CriterionResult:
 
 
 def _lookup(d: dict, path: str):
+    """The value at dotted ``path`` of ``d``, ``None`` where there is none (the summary lists every counter,
+    0 where nothing was counted; a missing leaf fails the criterion, never passes it)."""
     cur = d
-    parts = path.split(".")
-    for i, p in enumerate(parts):
+    for p in path.split("."):
         if isinstance(cur, dict) and p in cur:
             cur = cur[p]
-        elif isinstance(cur, dict) and i == len(parts) - 1 and parts[0] in ("rejected", "plant", "bus"):
-            return 0  # a counter that never counted
         else:
             return None
     return cur
@@ -131,9 +161,11 @@ class Scenario:
 def load_scenario(path: str | Path, **overrides) -> Scenario:
     """Read a scenario YAML file; ``overrides`` replace top-level keys (e.g. ``duration=5``).
 
+    A file must state its pass criteria, or ``criteria: none`` (a file without them would always pass).
+
     Raises:
         ConfigError: unreadable YAML, an unknown key, a bad value, fault or criterion (all listed, with the
-            file and field).
+            file and field), no criteria.
     """
     path = Path(path)
     raw = read_yaml_mapping(path, "scenario")
@@ -142,11 +174,15 @@ def load_scenario(path: str | Path, **overrides) -> Scenario:
         over["bus"] = {**raw["bus"], **over["bus"]}
     raw = {**raw, **over}
     raw.setdefault("name", path.stem)
-    return scenario_from_dict(raw, source=str(path))
+    return scenario_from_dict(raw, source=str(path), require_criteria=True)
 
 
-def scenario_from_dict(raw: dict, source: str = "<scenario>") -> Scenario:
+def scenario_from_dict(raw: dict, source: str = "<scenario>", *, require_criteria: bool = False) -> Scenario:
     """Build a :class:`Scenario` from a mapping (the contents of a scenario file).
+
+    Args:
+        require_criteria: refuse a mapping without ``criteria`` (files: :func:`load_scenario`); ``criteria:
+            none`` says there are none on purpose.
 
     Raises:
         ConfigError: as :func:`load_scenario`.
@@ -167,15 +203,22 @@ def scenario_from_dict(raw: dict, source: str = "<scenario>") -> Scenario:
         except ConfigError as exc:
             problems.append(str(exc))
     criteria = []
-    cr = raw.get("criteria") or {}
-    if not isinstance(cr, dict):
-        problems.append(f"criteria: expected a mapping of metric -> {{max|min|equals|abs_max: value}}, got {cr!r}")
+    cr = raw.get("criteria")
+    if isinstance(cr, str) and cr.strip().lower() == NO_CRITERIA:
+        cr = {}
+    elif cr is None or cr == {}:
+        if require_criteria:
+            problems.append(f"criteria: {cr!r}: a scenario without pass criteria always passes; give criteria "
+                            f"(e.g. max_abs_lat_m: {{max: 2.0}}) or say 'criteria: {NO_CRITERIA}'")
+        cr = {}
+    elif not isinstance(cr, dict):
+        problems.append(f"criteria: expected a mapping of metric -> {{max|min|equals|abs_max: value}} or "
+                        f"'{NO_CRITERIA}', got {cr!r}")
         cr = {}
     for metric, spec in cr.items():
         where = f"criteria.{metric}"
-        root = str(metric).split(".")[0]
-        if root not in METRIC_ROOTS:
-            problems.append(f"{where}: unknown metric {root!r}; valid: {sorted(METRIC_ROOTS)}")
+        if why := metric_problem(str(metric)):
+            problems.append(f"{where}: {why}")
             continue
         if not isinstance(spec, dict) or not spec:
             problems.append(f"{where}: expected {{max|min|equals|abs_max: value}}, got {spec!r}")
@@ -185,6 +228,10 @@ def scenario_from_dict(raw: dict, source: str = "<scenario>") -> Scenario:
                 problems.append(f"{where}: unknown comparison {op!r}; valid: {list(OPS)}")
             elif op != "equals" and (isinstance(lim, bool) or not isinstance(lim, (int, float))):
                 problems.append(f"{where}.{op}: {lim!r} must be a number")
+            elif op != "equals" and not math.isfinite(lim):
+                problems.append(f"{where}.{op}: {lim!r} must be a finite number")
+            elif op == "abs_max" and lim < 0:
+                problems.append(f"{where}.{op}: {lim!r} must be >= 0 (a bound on |value|)")
             else:
                 criteria.append(Criterion(str(metric), op, lim))
     if root_in := [c.metric for c in criteria if c.metric.startswith("in_process")]:
