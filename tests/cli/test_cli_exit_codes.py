@@ -11,13 +11,13 @@ from wmpc_fmi.cli import build_parser, main
 
 
 @pytest.mark.parametrize("argv, needle", [
-    (["--duration", "-5"], "--duration -5.0: must be a finite number of seconds > 0"),
-    (["--duration", "0"], "--duration 0.0: must be"),
+    (["--duration", "-5"], "--duration -5: must be a finite number of seconds > 0 and <= 36000"),
+    (["--duration", "0"], "--duration 0: must be"),
     (["--duration", "nan"], "--duration nan: must be"),
     (["--start-index", "999999"], "--start-index 999999: out of range for track oval (1203 points: 0..1202)"),
-    (["--start-index", "-1"], "--start-index -1: must be >= 0"),
-    (["--usage-lat", "1.5"], "--usage-lat 1.5: must be in (0, 1]"),
-    (["--max-lat-dev", "0"], "--max-lat-dev 0.0: must be"),
+    (["--start-index", "-1"], "--start-index -1: must be an integer >= 0"),
+    (["--usage-lat", "1.5"], "--usage-lat 1.5: must be a finite number > 0 and <= 1"),
+    (["--max-lat-dev", "0"], "--max-lat-dev 0: must be"),
 ])
 def test_lap_bad_values_exit_2(tmp_path, capsys, argv, needle):
     assert main(["lap", "--track", "oval", "--out", str(tmp_path / "o"), *argv]) == 2
@@ -130,12 +130,14 @@ def test_help_names_which_set_profile_and_usage(capsys, cmd, needles):
 @pytest.mark.parametrize("argv, needle", [
     (["catalog", "certify", "c.json", "--track", "oval", "--duration", "inf", "-o", "o.json"], "--duration inf"),
     (["catalog", "compare", "c.json", "--track", "oval", "--duration", "nan"], "--duration nan"),
-    (["catalog", "compare", "c.json", "--track", "oval", "--usage-lon", "0"], "--usage-lon 0.0: must be in (0, 1]"),
-    (["rl", "evaluate", "--policy", "p.zip", "--track", "oval", "--duration", "-5"], "--duration -5.0"),
+    (["catalog", "compare", "c.json", "--track", "oval", "--usage-lon", "0"], "--usage-lon 0: must be a finite number > 0"),
+    (["rl", "evaluate", "--policy", "p.zip", "--track", "oval", "--duration", "-5"], "--duration -5"),
     (["rl", "evaluate", "--policy", "p.zip", "--track", "oval", "--start-index", "-2"], "--start-index -2"),
 ])
 def test_other_commands_refuse_bad_durations_before_work(tmp_path, capsys, monkeypatch, argv, needle):
-    monkeypatch.chdir(tmp_path)  # nothing exists here: the value is refused before any file is read
+    monkeypatch.chdir(tmp_path)  # empty files: the value is refused before any file is read
+    (tmp_path / "c.json").write_text("")
+    (tmp_path / "p.zip").write_text("")
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert needle in err and "Traceback" not in err

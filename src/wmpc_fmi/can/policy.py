@@ -100,11 +100,62 @@ def untrained_onnx(catalog: Catalog, ref, out: str | Path, *, seed: int = 0) -> 
     return path
 
 
-def resolve_policy(spec: str | Path | None, controller, ref, out_dir: str | Path | None = None) -> ResolvedPolicy:
-    """Build the policy named by ``spec`` (see the module docstring) for ``controller``'s catalog.
+#: the policy specs that name no file
+NAMED_POLICIES = ("auto", "shipped", "untrained", "default")
+
+
+def _unhashed(path, allow: bool, where: str) -> None:
+    """An ONNX policy without ``wmpc.catalog_hash`` is refused unless ``allow`` (then a warning)."""
+    msg = (f"{where}: policy {path}: carries no catalog hash (wmpc.catalog_hash), so nothing checks that its "
+           "actions index this controller's catalog (it may select other sets than it was trained for); export "
+           "it with wmpc rl export-onnx --catalog, or pass --allow-unhashed-policy")
+    if not allow:
+        raise ConfigError(msg)
+    log.warning("%s; run anyway (--allow-unhashed-policy)", msg.split("; export")[0])
+
+
+def check_policy_spec(spec, *, allow_unhashed: bool = False, where: str = "policy") -> None:
+    """Check a policy spec as far as it can be without the controller (before anything is built): a known
+    name, ``constant:K`` with an integer K >= 0, or a readable ``.onnx`` policy (with a catalog hash unless
+    ``allow_unhashed``) or group rule ``.json``.
 
     Raises:
-        ConfigError: unknown spec, ``shipped`` without a shipped policy, or a bad ``constant:K``.
+        ConfigError, PolicyError: naming ``where``, the spec and what is valid.
+    """
+    if spec is None or str(spec) in NAMED_POLICIES:
+        return
+    spec = str(spec)
+    if spec.startswith("constant:"):
+        k = spec.split(":", 1)[1]
+        if not (k.isdigit() and k.isascii()):
+            raise ConfigError(f"{where}: policy {spec!r}: expected constant:K with an integer K >= 0")
+        return
+    if spec.endswith(".onnx"):
+        from ..rl.onnx_policy import OnnxPolicy
+
+        pol = OnnxPolicy(spec)
+        if not pol.metadata.get("wmpc.catalog_hash"):
+            _unhashed(spec, allow_unhashed, where)
+        return
+    if spec.endswith(".json"):
+        from ..rl.rule import GroupRulePolicy
+
+        GroupRulePolicy.load(spec)
+        return
+    raise ConfigError(f"{where}: policy {spec!r} is not a policy; valid: {', '.join(NAMED_POLICIES)}, constant:K "
+                      "or a path to an .onnx or group rule .json file")
+
+
+def resolve_policy(spec: str | Path | None, controller, ref, out_dir: str | Path | None = None, *,
+                   allow_unhashed: bool = False) -> ResolvedPolicy:
+    """Build the policy named by ``spec`` (see the module docstring) for ``controller``'s catalog.
+
+    Args:
+        allow_unhashed: run an ONNX file without a catalog hash (else refused: nothing binds it to the catalog).
+
+    Raises:
+        ConfigError: unknown spec, ``shipped`` without a shipped policy, a bad ``constant:K``, or an ONNX file
+            without a catalog hash.
         PolicyError: the ONNX policy does not fit the catalog (action count or catalog hash).
     """
     from ..rl.onnx_policy import OnnxPolicy
@@ -172,6 +223,8 @@ def resolve_policy(spec: str | Path | None, controller, ref, out_dir: str | Path
 
     warn_if_other_profile(pol.metadata.get("wmpc.profile"), getattr(controller, "profile", "paper"), label)
     stored = pol.metadata.get("wmpc.catalog_hash")
+    if not stored:
+        _unhashed(path, allow_unhashed, "policy")
     hash32 = int(stored[:8], 16) if stored else controller.hash32
     return ResolvedPolicy(pol, label, kind, path, hash32, env_options=policy_env_options(pol, ref))
 

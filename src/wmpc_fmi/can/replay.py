@@ -18,16 +18,19 @@ def read_frames(path: str | Path) -> list[can.Message]:
     """Every frame of a log file, in order.
 
     Raises:
-        CanError: missing file or a format python-can cannot read.
+        CanError: missing file, a format python-can cannot read, or no frames.
     """
     path = Path(path)
     if not path.is_file():
         raise CanError(f"{path}: no such CAN log")
     try:
         with can.LogReader(str(path)) as reader:
-            return [m for m in reader if not m.is_error_frame]
-    except (ValueError, OSError, can.CanError) as exc:
-        raise CanError(f"{path}: cannot read it as a CAN log: {exc}") from exc
+            msgs = [m for m in reader if not m.is_error_frame]
+    except Exception as exc:  # noqa: BLE001 - python-can's parsers raise struct, zlib, BLFParseError and bare errors
+        raise CanError(f"{path}: cannot read it as a CAN log ({type(exc).__name__}: {str(exc)[:200]})") from exc
+    if not msgs:
+        raise CanError(f"{path}: no CAN frames in this log")
+    return msgs
 
 
 def read_log(path: str | Path, codec: Codec | None = None) -> dict:

@@ -323,8 +323,10 @@ class ScenarioResult:
 
 
 def run_scenario(scenario: Scenario, *, fmu, package, out: str | Path | None = None, keep_messages: bool = False,
-                 plot: bool = True, policy=None) -> ScenarioResult:
+                 plot: bool = True, policy=None, allow_unhashed_policy: bool = False) -> ScenarioResult:
     """Run ``scenario``, check its criteria and write ``summary.json``, the logs and the figures into ``out``.
+
+    ``allow_unhashed_policy``: run an ONNX policy that carries no catalog hash (refused otherwise).
 
     Raises:
         WmpcError: the run could not start (bus, FMU, controller, policy); criteria failing do not raise.
@@ -338,7 +340,7 @@ def run_scenario(scenario: Scenario, *, fmu, package, out: str | Path | None = N
     if policy is None:
         ref = load_reference(cfg.track, track_options(cfg, package))
         with ExportedController.load(package) as ctrl:
-            policy = resolve_policy(cfg.policy, ctrl, ref, out)
+            policy = resolve_policy(cfg.policy, ctrl, ref, out, allow_unhashed=allow_unhashed_policy)
             catalog = catalog_of(ctrl)
     else:
         catalog = None
@@ -399,7 +401,7 @@ def scenario_files(folder: str | Path) -> list[Path]:
 
 
 def run_folder(folder: str | Path, *, fmu, package, out: str | Path, overrides: dict | None = None,
-               plot: bool = False) -> list[ScenarioResult]:
+               plot: bool = False, allow_unhashed_policy: bool = False) -> list[ScenarioResult]:
     """Run every scenario of ``folder`` (each into ``out/<name>``).
 
     A scenario that cannot be loaded or run becomes a result with ``error`` set (a JUnit error), and the
@@ -419,7 +421,8 @@ def run_folder(folder: str | Path, *, fmu, package, out: str | Path, overrides: 
             results.append(ScenarioResult(dummy, None, {"wall_s": 0.0}, [], {}, error=str(exc)))
             continue
         try:
-            r = run_scenario(scn, fmu=fmu, package=package, out=Path(out) / scn.name, plot=plot)
+            r = run_scenario(scn, fmu=fmu, package=package, out=Path(out) / scn.name, plot=plot,
+                             allow_unhashed_policy=allow_unhashed_policy)
         except WmpcError as exc:
             r = ScenarioResult(scn, None, {}, [], {}, error=f"{type(exc).__name__}: {exc}")
         except Exception as exc:  # noqa: BLE001 - a bug in a run is that test case's error, not the suite's end

@@ -10,9 +10,10 @@ from __future__ import annotations
 import argparse
 import importlib
 import logging
+import re
 import sys
 
-from ..errors import WmpcError
+from ..errors import ConfigError, WmpcError
 
 # sub-command name -> module under wmpc_fmi.cli
 COMMANDS = {
@@ -41,12 +42,36 @@ class DefaultsHelpFormatter(argparse.HelpFormatter):
         return f"{text} (default: %(default)s)"
 
 
+class UsageError(ConfigError):
+    """A command line argparse refuses (a bad option value, a missing or unknown option).
+
+    Attributes:
+        prog: the (sub-)command it was parsing, e.g. ``wmpc lap``.
+    """
+
+    def __init__(self, message: str, prog: str):
+        super().__init__(message)
+        self.prog = prog
+
+
 class WmpcArgumentParser(argparse.ArgumentParser):
-    """The ``wmpc`` parser; its sub-command parsers (same class) use :class:`DefaultsHelpFormatter`."""
+    """The ``wmpc`` parser; its sub-command parsers (same class) use :class:`DefaultsHelpFormatter`.
+
+    A refused command line raises :class:`UsageError` (the CLI's one input error, exit 2), its message
+    ``--flag VALUE: what is wrong; valid: ...`` (the checks of :mod:`wmpc_fmi.cli.checks` give the text).
+    """
 
     def __init__(self, *args, **kwargs):
         kwargs.setdefault("formatter_class", DefaultsHelpFormatter)
         super().__init__(*args, **kwargs)
+
+    def error(self, message: str):
+        m = re.fullmatch(r"argument ([^:]+): (.*)", message, re.S)
+        if m:
+            flags = m[1].split("/")
+            flag = next((f for f in flags if f.startswith("--")), flags[0])
+            message = f"{flag} {m[2]}"
+        raise UsageError(" ".join(message.split()) + f" (see {self.prog} --help)", self.prog)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -66,7 +91,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except UsageError as exc:
+        print(f"{exc.prog}: error: {exc}", file=sys.stderr)
+        return 2
     logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO,
                         format="%(levelname)s %(name)s: %(message)s")
     try:

@@ -7,7 +7,8 @@ import json
 import shlex
 
 from ..common.extras import require_extra
-from .checks import positive_finite, usage_factor
+from ..errors import ConfigError
+from . import checks
 
 
 def _command(args: argparse.Namespace) -> str:
@@ -15,7 +16,7 @@ def _command(args: argparse.Namespace) -> str:
     if args.catalog_command == "reduce":
         parts = ["reduce", args.run, "--per-group", str(args.per_group), "--seed", str(args.seed)]
     else:
-        parts = ["certify", args.catalog]
+        parts = ["certify", str(args.catalog)]
         for t in args.track:
             parts += ["--track", t]
         for flag, v in (("--duration", args.duration), ("--usage-lat", args.usage_lat),
@@ -29,8 +30,12 @@ def _command(args: argparse.Namespace) -> str:
 
 def _reduce(args: argparse.Namespace) -> int:
     require_extra("mobo", "wmpc catalog reduce")
+    from pathlib import Path
+
     from ..mobo.reduce import ReduceOptions, reduce_run
 
+    if not (Path(args.run) / "trials.jsonl").is_file():
+        raise ConfigError(f"{args.run}: no MOBO run here (no trials.jsonl)")
     cat, info = reduce_run(args.run, ReduceOptions(per_group=args.per_group, seed=args.seed),
                            provenance={"reduce_command": _command(args)})
     cat.save(args.output)
@@ -39,10 +44,11 @@ def _reduce(args: argparse.Namespace) -> int:
     return 0
 
 
-def _check_lap_args(args: argparse.Namespace) -> None:
-    positive_finite(args.duration, "--duration", "seconds")
-    usage_factor(args.usage_lat, "--usage-lat")
-    usage_factor(args.usage_lon, "--usage-lon")
+def _check_tracks(args: argparse.Namespace) -> None:
+    """Every --track loads (with the usage factors given), before any lap is driven."""
+    topt = {k: v for k, v in (("usage_lat", args.usage_lat), ("usage_lon", args.usage_lon)) if v is not None}
+    for t in dict.fromkeys(args.track):
+        checks.track(t, **topt)
 
 
 def _certify(args: argparse.Namespace) -> int:
@@ -50,8 +56,8 @@ def _certify(args: argparse.Namespace) -> int:
     from ..mpc.catalog import Catalog
     from ..sim.profile import profile_for
 
-    _check_lap_args(args)
     cat = Catalog.load(args.catalog)
+    _check_tracks(args)
     topt = {k: v for k, v in (("usage_lat", args.usage_lat), ("usage_lon", args.usage_lon)) if v is not None}
     opts = CertifyOptions(tracks=tuple(args.track), duration=args.duration, track_options=topt, workers=args.workers,
                           starts=args.starts, profile=profile_for(cat, args.profile).name, start=args.start,
@@ -77,11 +83,13 @@ def _compare(args: argparse.Namespace) -> int:
     from ..mobo.compare import compare_catalogs
     from ..mpc.catalog import Catalog
 
-    _check_lap_args(args)
     cats = {}
     for spec in args.catalogs:
         name, _, path = spec.rpartition("=")
+        if (name or path) in cats:
+            raise ConfigError(f"catalog {spec!r}: the name {name or path!r} is given twice; use NAME=PATH")
         cats[name or path] = Catalog.load(path)
+    _check_tracks(args)
     topt = {k: v for k, v in (("usage_lat", args.usage_lat), ("usage_lon", args.usage_lon)) if v is not None}
     print(f"loop profile: {args.profile or 'paper'}")
     doc = {"duration_s": args.duration, "tracks": {}}
@@ -136,49 +144,53 @@ def register(subparsers) -> None:
     sub = p.add_subparsers(dest="catalog_command", required=True)
     red = sub.add_parser("reduce", help="Pareto fronts of a MOBO run -> catalog (Algorithm 2)")
     red.add_argument("run", help="MOBO run folder (with trials.jsonl)")
-    red.add_argument("--per-group", type=int, default=15, help="sets per segment group (default 15)")
-    red.add_argument("--seed", type=int, default=0, help="k-means seed (default 0)")
-    red.add_argument("-o", "--output", required=True, help="catalog JSON to write")
+    red.add_argument("--per-group", type=checks.count(hi=1000), default=15, help="sets per segment group (default 15)")
+    red.add_argument("--seed", type=checks.seed, default=0, help="k-means seed, 0..2**32-1 (default 0)")
+    red.add_argument("-o", "--output", required=True, type=checks.out_file(".json", what="catalog"),
+                     help="catalog JSON to write")
     red.set_defaults(func=_reduce)
     cer = sub.add_parser("certify", help="drive every set for a lap on each track; keep the sets that pass")
-    cer.add_argument("catalog", help="catalog JSON or CSV")
+    cer.add_argument("catalog", type=checks.in_file(".json", ".csv", what="catalog"), help="catalog JSON or CSV")
     cer.add_argument("--track", action="append", required=True, help="certification track (repeat)")
-    cer.add_argument("--duration", type=float, help="seconds per lap (default: one lap at reference speed + 2%%)")
-    cer.add_argument("--usage-lat", type=float, help="lateral g-g usage of computed speed profiles (0, 1] "
+    cer.add_argument("--duration", type=checks.duration, help="seconds per lap (default: one lap at reference speed + 2%%)")
+    cer.add_argument("--usage-lat", type=checks.usage, help="lateral g-g usage of computed speed profiles (0, 1] "
                        "(default 1.0, the full limits; tracks with their own speed keep it)")
-    cer.add_argument("--usage-lon", type=float, help="longitudinal g-g usage of computed speed profiles (0, 1] "
+    cer.add_argument("--usage-lon", type=checks.usage, help="longitudinal g-g usage of computed speed profiles (0, 1] "
                        "(default 1.0)")
-    cer.add_argument("--starts", type=int, default=1,
+    cer.add_argument("--starts", type=checks.count(hi=1000), default=1,
                      help="laps per track from this many evenly spaced points (default 1: the lap start)")
-    cer.add_argument("--workers", type=int, default=1, help="processes (default 1)")
+    cer.add_argument("--workers", type=checks.workers, default=1, help="processes (default 1)")
     cer.add_argument("--profile", choices=("paper", "ideal"),
                      help="loop profile of the laps (default: the one the catalog was made under, else paper)")
     cer.add_argument("--start", choices=("paper", "consistent", "ideal"),
                      help="how the car is placed at each start (default: the profile's; 'consistent' on the "
                           "reference's own motion for mid-track starts)")
-    cer.add_argument("--run-in", type=float, default=0.0, metavar="S",
+    cer.add_argument("--run-in", type=checks.number(ge=0, lt=60, unit="seconds"), default=0.0, metavar="S",
                      help="a mid-lap start places the car S s of reference time earlier and checks the g-g limit "
                           "from its start point on (the corridor from the first step), like MOBO's run_in_s "
                           "(default 0)")
-    cer.add_argument("--report", help="also write the full catalog with every set's flags and metrics")
-    cer.add_argument("-o", "--output", required=True, help="safe catalog JSON to write")
+    cer.add_argument("--report", type=checks.out_file(".json", what="catalog"),
+                     help="also write the full catalog with every set's flags and metrics")
+    cer.add_argument("-o", "--output", required=True, type=checks.out_file(".json", what="catalog"),
+                     help="safe catalog JSON to write")
     cer.set_defaults(func=_certify)
     cmp_ = sub.add_parser("compare", help="run each catalog's sets as nominal NMPCs; hypervolume of each front")
     cmp_.add_argument("catalogs", nargs="+", help="catalogs as [NAME=]PATH (JSON or 7-column CSV)")
     cmp_.add_argument("--track", action="append", required=True,
                       help="track of the laps, e.g. monteblanco (repeat: each track is compared on its own)")
-    cmp_.add_argument("--duration", type=float, default=110.0, help="seconds per lap (default 110, the paper's)")
-    cmp_.add_argument("--usage-lat", type=float, help="lateral g-g usage of computed speed profiles (0, 1] "
+    cmp_.add_argument("--duration", type=checks.duration, default=110.0, help="seconds per lap (default 110, the paper's)")
+    cmp_.add_argument("--usage-lat", type=checks.usage, help="lateral g-g usage of computed speed profiles (0, 1] "
                        "(default 1.0, the full limits; tracks with their own speed keep it)")
-    cmp_.add_argument("--usage-lon", type=float, help="longitudinal g-g usage of computed speed profiles (0, 1] "
+    cmp_.add_argument("--usage-lon", type=checks.usage, help="longitudinal g-g usage of computed speed profiles (0, 1] "
                        "(default 1.0)")
-    cmp_.add_argument("--ref-point", type=float, nargs=2, metavar=("LAT", "VEL"),
+    cmp_.add_argument("--ref-point", type=checks.number(gt=0), nargs=2, metavar=("LAT", "VEL"),
                       help="hypervolume reference point (default 1.2 x the worst feasible set)")
-    cmp_.add_argument("--workers", type=int, default=1, help="processes (default 1)")
+    cmp_.add_argument("--workers", type=checks.workers, default=1, help="processes (default 1)")
     cmp_.add_argument("--profile", choices=("paper", "ideal"), help="loop profile of every lap (default: paper)")
-    cmp_.add_argument("--json", help="write every lap's metrics and the hypervolumes to this file")
+    cmp_.add_argument("--json", type=checks.out_file(".json", what="JSON file"),
+                      help="write every lap's metrics and the hypervolumes to this file")
     cmp_.set_defaults(func=_compare)
     show = sub.add_parser("show", help="print a catalog")
-    show.add_argument("catalog", help="catalog JSON or CSV")
+    show.add_argument("catalog", type=checks.in_file(".json", ".csv", what="catalog"), help="catalog JSON or CSV")
     show.add_argument("--json", action="store_true", help="print the JSON")
     show.set_defaults(func=_show)

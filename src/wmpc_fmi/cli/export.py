@@ -16,6 +16,8 @@ import argparse
 import json
 from pathlib import Path
 
+from . import checks
+
 
 def register(subparsers) -> None:
     p = subparsers.add_parser("export", help="export deployable artefacts (the NMPC as a C package)",
@@ -23,37 +25,38 @@ def register(subparsers) -> None:
     sub = p.add_subparsers(dest="export_command", required=True)
     c = sub.add_parser("controller", help="the NMPC as a C package with the catalog as a lookup table")
     c.add_argument("--catalog", type=Path, required=True,
-                   help="catalog JSON or headerless 7-column CSV of θ rows")
-    c.add_argument("-o", "--out", type=Path, required=True, help="package folder to write")
+                   help="catalog JSON or headerless 7-column CSV of θ rows; every set must be certified "
+                        "(wmpc catalog certify) unless --allow-uncertified")
+    c.add_argument("--allow-uncertified", action="store_true",
+                   help="export a catalog with sets that are not certified (failed, never certified, or edited "
+                        "after certification): UNSAFE, the controller may switch to a set no certification lap "
+                        "has checked (it may leave the corridor or the g-g limits); for tests and research only")
+    c.add_argument("-o", "--out", type=checks.out_dir, required=True, help="package folder to write")
     c.add_argument("--target", default="host",
                    help="build target: host (default) or a GNU triple, e.g. aarch64-linux-gnu (cross compiler, "
                         "HPIPM/BLASFEO for it from $HPIPM_DIR/$BLASFEO_DIR or fetched once)")
     c.add_argument("--track", default=None,
                    help="track for demo/ (built-in name, file or shared-data name); omitted: no demo, or for a "
                         "cross --target monteblanco (shared data) or tech")
-    c.add_argument("--demo-seconds", type=float, default=10.0, help="length of the demo run [s] (default 10)")
+    c.add_argument("--demo-seconds", type=checks.number(gt=0, le=600, unit="seconds"), default=10.0, help="length of the demo run [s] (default 10)")
     c.add_argument("--build", action="store_true", help="also compile the shared library for Python")
     c.set_defaults(func=_controller)
 
 
 def _controller(args: argparse.Namespace) -> int:
-    from ..errors import ConfigError
     from ..export.controller import build_package, default_check_track, demo_run, export_controller
     from ..export.controller_target import find_compiler, resolve_target
     from ..mpc.catalog import Catalog
 
-    if args.demo_seconds <= 0:
-        raise ConfigError(f"--demo-seconds {args.demo_seconds}: must be > 0")
     target = resolve_target(args.target)
     if target is not None:
         find_compiler(target)  # before the demo run: a missing cross compiler fails at once
     catalog = Catalog.load(args.catalog)
+    checks.certified_catalog(catalog, args.allow_uncertified, "the exported controller")
     track = args.track or (default_check_track() if target is not None else None)
     demo = None
     if track:
-        from ..track import load_track
-
-        demo = demo_run(load_track(track), catalog, duration=args.demo_seconds)
+        demo = demo_run(checks.track(track), catalog, duration=args.demo_seconds)
     pkg = export_controller(catalog, args.out, demo=demo, target=args.target)
     result = {"package": str(pkg), "target": args.target, "sets": len(catalog),
               "catalog_hash": catalog.content_hash, "demo": track}

@@ -14,6 +14,11 @@ import json
 from pathlib import Path
 
 from ..errors import ConfigError
+from . import checks
+
+#: bytes of generated C per RK4 sub-step (the plant's step is unrolled: 22 kB at 1, 84 kB at 8 sub-steps)
+C_BYTES_PER_SUBSTEP = 8.8e3
+SUBSTEPS_MAX = 100
 
 
 def register(subparsers) -> None:
@@ -22,13 +27,16 @@ def register(subparsers) -> None:
     sub = p.add_subparsers(dest="fmu_command", required=True)
 
     b = sub.add_parser("build", help="generate, compile and zip VehiclePlant.fmu")
-    b.add_argument("-o", "--out", type=Path, default=Path("build/fmu"), help="output folder (default build/fmu)")
-    b.add_argument("--dt", type=float, default=0.02, help="fixed communication step [s] (default 0.02)")
-    b.add_argument("--substeps", type=int, default=4, help="RK4 sub-steps per step (default 4)")
+    b.add_argument("-o", "--out", type=checks.out_dir, default=Path("build/fmu"), help="output folder (default build/fmu)")
+    b.add_argument("--dt", type=checks.number(gt=0, le=1.0, unit="seconds"), default=0.02,
+                   help="fixed communication step [s], in (0, 1] (default 0.02)")
+    b.add_argument("--substeps", default=4, help=f"RK4 sub-steps per step, 1..{SUBSTEPS_MAX} (default 4)",
+                   type=checks.count(hi=SUBSTEPS_MAX, cost=lambda n: f"about {n * C_BYTES_PER_SUBSTEP / 1e6:.3g} MB "
+                                     "of generated C to compile: each sub-step is unrolled"))
     b.add_argument("--name", default=None, help="modelName/modelIdentifier (one variant only; default from variant)")
     b.add_argument("--variant", nargs="+", default=["si"], metavar="VARIANT",
                    help="'si' (SI units), a name under fmus/variants/ (e.g. kmh_deg) or a variant YAML; several allowed")
-    b.add_argument("--vehicle", type=Path, default=None,
+    b.add_argument("--vehicle", type=checks.in_file(".yaml", ".yml", what="vehicle YAML"), default=None,
                    help="vehicle YAML for the parameter start values (default: the packaged research car, "
                         "wmpc_fmi/data/vehicle_edgar.yaml)")
     b.set_defaults(func=_build)
@@ -37,7 +45,7 @@ def register(subparsers) -> None:
                        description="Validate an FMU with fmpy (and a plant mapping against it). Exit code 0: valid; "
                                    "2: not an FMU, validation problems or a mapping that does not fit (each listed).")
     c.add_argument("fmu", type=Path, help="the .fmu file")
-    c.add_argument("--plant-map", type=Path, default=None,
+    c.add_argument("--plant-map", type=checks.in_file(".yaml", ".yml", what="mapping"), default=None,
                    help="mapping YAML to check against the FMU (default: none, the FMU alone)")
     c.set_defaults(func=_check)
 
@@ -49,11 +57,14 @@ def _build(args: argparse.Namespace) -> int:
     if args.name and len(args.variant) > 1:
         raise ConfigError(f"--name needs a single --variant, got {args.variant}")
     vehicle = load_vehicle_params(args.vehicle)
-    built = []
-    for v in args.variant:
-        opts = FmuBuildOptions(dt=args.dt, substeps=args.substeps, model_name=args.name,
-                               variant=None if v == "si" else v)
-        built.append(str(build_fmu(args.out, opts, vehicle)))
+    # every variant's options before the first build
+    options = [FmuBuildOptions(dt=args.dt, substeps=args.substeps, model_name=args.name,
+                               variant=None if v == "si" else v) for v in args.variant]
+    from ..export.fmu import fmu_spec
+
+    for o in options:
+        fmu_spec(vehicle, o)  # the variant file and its mapping onto the model
+    built = [str(build_fmu(args.out, o, vehicle)) for o in options]
     print(json.dumps({"fmus": built}, indent=2))
     return 0
 

@@ -16,7 +16,8 @@ import time
 from pathlib import Path
 
 from ..errors import ConfigError
-from .checks import positive_finite, start_index, usage_factor
+from . import checks
+from .checks import start_index
 
 
 def register(sub) -> None:
@@ -30,11 +31,12 @@ def register(sub) -> None:
     g = p.add_mutually_exclusive_group()
     g.add_argument("--theta", help='weights "q_xy,q_psi,q_v,r_j,r_w,L1,L2" (default: without --theta and '
                                    '--catalog, the expert set ' + _expert_text() + ')')
-    g.add_argument("--catalog", help="catalog JSON or headerless 7-column CSV (default: none, the expert set)")
-    p.add_argument("--set", type=int, default=None, help="set index in --catalog (default: its default set)")
-    p.add_argument("--duration", type=float, default=110.0, help="simulated seconds [s], > 0")
-    p.add_argument("--start-index", type=int, default=0, help="reference point to start from, 0..n_points-1")
-    p.add_argument("--max-lat-dev", type=float, default=2.0,
+    g.add_argument("--catalog", type=checks.in_file(".json", ".csv", what="catalog"), help="catalog JSON or headerless 7-column CSV (default: none, the expert set)")
+    p.add_argument("--set", type=checks.index, default=None, help="set index in --catalog (default: its default set)")
+    p.add_argument("--duration", type=checks.duration, default=110.0,
+                   help=f"simulated seconds [s], in (0, {checks.DURATION_MAX:g}]")
+    p.add_argument("--start-index", type=checks.point_index, default=0, help="reference point to start from, 0..n_points-1")
+    p.add_argument("--max-lat-dev", type=checks.number(gt=0, unit="metres"), default=2.0,
                    help="corridor [m]: a lap whose |lateral deviation| exceeds it exits 1 (default 2.0, the paper's)")
     p.add_argument("--solver", choices=("rti", "reference"), default="rti",
                    help="generated C RTI, or the converged CasADi/Ipopt reference")
@@ -43,14 +45,14 @@ def register(sub) -> None:
                         "authors' loop; ideal: exact state, a + dt jerk, time-resampled window; docs/nmpc.md)")
     p.add_argument("--plant", choices=("casadi", "fmu"), default="casadi",
                    help="in-process plant or the project's plant FMU stepped by fmpy")
-    p.add_argument("--plant-fmu", help="your own FMI 2.0 co-simulation plant FMU (needs --plant-map)")
-    p.add_argument("--plant-map", help="YAML mapping your FMU's variables to the controller's signals")
-    p.add_argument("--usage-lat", type=float, default=None,
+    p.add_argument("--plant-fmu", type=checks.in_file(".fmu", what="FMU"), help="your own FMI 2.0 co-simulation plant FMU (needs --plant-map)")
+    p.add_argument("--plant-map", type=checks.in_file(".yaml", ".yml", what="mapping"), help="YAML mapping your FMU's variables to the controller's signals")
+    p.add_argument("--usage-lat", type=checks.usage, default=None,
                    help="lateral g-g-v usage of computed speed profiles, (0, 1] (default: what --catalog was "
                         "certified with, else 0.9 under the paper loop - its lag needs the authors' margin below "
                         "the limits - and 1.0 under ideal; files with their own speed keep it)")
-    p.add_argument("--usage-lon", type=float, default=None, help="longitudinal usage, as --usage-lat")
-    p.add_argument("--out", default="out/lap", help="output folder")
+    p.add_argument("--usage-lon", type=checks.usage, default=None, help="longitudinal usage, as --usage-lat")
+    p.add_argument("--out", type=checks.out_dir, default="out/lap", help="output folder")
     p.add_argument("--plot", action="store_true", help="write lap.png")
     p.set_defaults(func=run)
 
@@ -59,15 +61,6 @@ def _expert_text() -> str:
     from ..mpc.ocp import THETA_EXPERT
 
     return ",".join(f"{v:g}" for v in THETA_EXPERT)
-
-
-def _check_args(args) -> None:
-    """Refuse bad option values before anything is built (exit 2)."""
-    positive_finite(args.duration, "--duration", "seconds")
-    start_index(args.start_index)
-    positive_finite(args.max_lat_dev, "--max-lat-dev", "metres")
-    usage_factor(args.usage_lat, "--usage-lat")
-    usage_factor(args.usage_lon, "--usage-lon")
 
 
 #: speed-profile usage of computed profiles where nothing else says: the paper loop lags (estimate, node-1
@@ -94,6 +87,8 @@ def _theta(args):
     if args.catalog:
         cat = Catalog.load(args.catalog)
         k = cat.default if args.set is None else args.set
+        if not 0 <= k < len(cat):
+            raise ConfigError(f"--set {k}: {args.catalog} has {len(cat)} sets; valid: 0..{len(cat) - 1}")
         if args.profile is None:
             from ..sim.profile import profile_for
 
@@ -109,9 +104,7 @@ def run(args) -> int:
     from ..sim import make_plant, run_lap
     from ..sim.metrics import describe_where, lap_findings
     from ..sim.plot import plot_lap
-    from ..track import load_track
 
-    _check_args(args)
     theta, origin, track_opts = _theta(args)
     if args.profile is None:
         args.profile = "paper"
@@ -122,8 +115,10 @@ def run(args) -> int:
     defaulted = not track_opts
     if defaulted:
         track_opts = dict.fromkeys(("usage_lat", "usage_lon"), DEFAULT_USAGE[args.profile])
-    ref = load_track(args.track, **track_opts)
+    ref = checks.track(args.track, **track_opts)
     start_index(args.start_index, ref.n_points, ref.name)
+    if (args.plant_fmu is None) != (args.plant_map is None):
+        raise ConfigError("--plant-fmu and --plant-map go together")
     if args.solver == "rti":
         from ..mpc.rti import RtiController as Ctrl
     else:

@@ -7,6 +7,19 @@ import argparse
 from pathlib import Path
 
 from ..common.extras import require_extra
+from . import checks
+
+
+def _run_folder(text: str) -> Path:
+    """A MOBO run folder: one that holds ``trials.jsonl``."""
+    p = Path(text)
+    if not (p / "trials.jsonl").is_file():
+        raise argparse.ArgumentTypeError(f"{text}: no MOBO run here (no trials.jsonl)")
+    return p
+
+
+run_folder = checks._Check("run_folder", _run_folder)
+yaml_file = checks.in_file(".yaml", ".yml", ".json", what="configuration")
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -100,10 +113,12 @@ def register(subparsers) -> None:
                               description="MOBO of θ on per-group segment objectives (paper, section IV).")
     sub = p.add_subparsers(dest="mobo_command", required=True)
     run = sub.add_parser("run", help="run or resume an optimisation")
-    run.add_argument("--config", required=True, help="run configuration YAML, e.g. training/mobo_quick.yaml")
-    run.add_argument("--out", help="run folder (default runs/mobo_<name>)")
-    run.add_argument("--resume", action="store_true", help="continue the run in --out")
-    run.add_argument("--workers", type=int, help="evaluation processes (default: config, else CPU cores)")
+    run.add_argument("--config", required=True, type=yaml_file,
+                     help="run configuration YAML, e.g. training/mobo_quick.yaml")
+    run.add_argument("--out", type=checks.out_dir, help="run folder (default runs/mobo_<name>)")
+    run.add_argument("--resume", action="store_true",
+                     help="continue the run in --out (a folder without a run is an error)")
+    run.add_argument("--workers", type=checks.workers, help="evaluation processes (default: config, else CPU cores)")
     run.add_argument("--executor", choices=("local", "ray"), default="local", help="where evaluations run")
     run.add_argument("--address", help="Ray cluster address (with --executor ray; 'local' for Ray's local mode)")
     run.add_argument("--strategy", choices=("mobo", "sobol"),
@@ -115,31 +130,33 @@ def register(subparsers) -> None:
     run.add_argument("--no-progress", action="store_true", help="no progress bar")
     run.set_defaults(func=_run)
     plot = sub.add_parser("plot", help="figures of a run: both fronts and the hypervolume history")
-    plot.add_argument("run", help="run folder")
-    plot.add_argument("-o", "--output", required=True, help="output prefix, e.g. docs/figures/mobo_quick")
-    plot.add_argument("--catalog", help="catalog JSON whose sets are marked on the fronts")
-    plot.add_argument("--baseline", help="a second run folder (e.g. the Sobol baseline) for the history plots")
+    plot.add_argument("run", type=run_folder, help="run folder")
+    plot.add_argument("-o", "--output", required=True, type=checks.out_file(what="figure prefix"),
+                      help="output prefix, e.g. docs/figures/mobo_quick")
+    plot.add_argument("--catalog", type=checks.in_file(".json", ".csv", what="catalog"),
+                      help="catalog JSON whose sets are marked on the fronts")
+    plot.add_argument("--baseline", type=run_folder, help="a second run folder (e.g. the Sobol baseline) for the history plots")
     plot.set_defaults(func=_plot)
     vs = sub.add_parser("versus", help="hypervolume of a run against a baseline run at equal evaluations and wall time")
-    vs.add_argument("run", help="run folder")
-    vs.add_argument("baseline", help="baseline run folder (e.g. the Sobol run of the same config)")
-    vs.add_argument("--config", required=True, help="the runs' configuration (its reference points are used)")
-    vs.add_argument("--at", type=int, nargs="+", default=[50, 100, 250, 500, 1000, 1500, 2050],
+    vs.add_argument("run", type=run_folder, help="run folder")
+    vs.add_argument("baseline", type=run_folder, help="baseline run folder (e.g. the Sobol run of the same config)")
+    vs.add_argument("--config", required=True, type=yaml_file, help="the runs' configuration (its reference points are used)")
+    vs.add_argument("--at", type=checks.count(hi=10**6), nargs="+", default=[50, 100, 250, 500, 1000, 1500, 2050],
                     help="evaluation counts to compare at (default: 50 100 250 500 1000 1500 2050)")
-    vs.add_argument("--workers", type=int, default=2,
+    vs.add_argument("--workers", type=checks.workers, default=2,
                     help="workers the baseline's evaluation time is spread over for the wall-time rows (default 2)")
     vs.add_argument("--raw-times", action="store_true",
                     help="take the baseline's evaluation times as recorded (default: scaled to the run's load by "
                          "the θ both runs evaluated)")
-    vs.add_argument("--json", help="also write the table as JSON")
+    vs.add_argument("--json", type=checks.out_file(".json", what="JSON file"), help="also write the table as JSON")
     vs.set_defaults(func=_versus)
     rc = sub.add_parser("recheck", help="evaluate a sample of a run's θ again: does the run hold under today's "
                                         "evaluation? (exit 1 if not)")
-    rc.add_argument("run", help="run folder")
-    rc.add_argument("--config", required=True, help="the run's configuration (its evaluation is used)")
-    rc.add_argument("-n", type=int, default=10, help="θ to evaluate, evenly spread over the run (default 10)")
+    rc.add_argument("run", type=run_folder, help="run folder")
+    rc.add_argument("--config", required=True, type=yaml_file, help="the run's configuration (its evaluation is used)")
+    rc.add_argument("-n", type=checks.count(hi=10**5), default=10, help="θ to evaluate, evenly spread over the run (default 10)")
     rc.add_argument("--all", action="store_true", help="draw from all trials, not only the feasible ones")
-    rc.add_argument("--tolerance", type=float, default=0.01,
+    rc.add_argument("--tolerance", type=checks.number(gt=0, le=10), default=0.01,
                     help="relative change of J counted as drift (default 0.01)")
-    rc.add_argument("--json", help="also write the comparison as JSON")
+    rc.add_argument("--json", type=checks.out_file(".json", what="JSON file"), help="also write the comparison as JSON")
     rc.set_defaults(func=_recheck)

@@ -6,11 +6,33 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import logging
 import math
 from pathlib import Path
 
 from ..common.extras import require_extra
-from .checks import positive_finite, start_index
+from ..errors import ConfigError
+from . import checks
+from .checks import start_index
+
+yaml_file = checks.in_file(".yaml", ".yml", ".json", what="configuration")
+catalog_file = checks.in_file(".json", ".csv", what="catalog")
+#: env steps a command may be asked for: 10^9 (PPO at about 5 env steps/s here would take about 6 years)
+STEPS_MAX = 10**9
+#: visited states of fitted Q: each tries every set for one switching interval (80 NMPC steps)
+STATES_MAX = 10**6
+
+
+def _states_cost(n: int) -> str:
+    return (f"{n:.3g} states x every catalog set x 80 closed-loop steps: about {n * 22 * 80 * 0.5e-3 / 86400:.3g} "
+            "days of NMPC for a 22-set catalog")
+
+
+def _check_env_tracks(env) -> None:
+    """Every track of the RL environment loads, here, before any environment worker starts."""
+    from ..rl.switching import load_references
+
+    load_references(env)
 
 
 def _train(args: argparse.Namespace) -> int:
@@ -27,7 +49,11 @@ def _train(args: argparse.Namespace) -> int:
     if args.n_envs:
         cfg = dataclasses.replace(cfg, n_envs=int(args.n_envs))
     if args.catalog:
-        cfg = dataclasses.replace(cfg, catalog=args.catalog)
+        cfg = dataclasses.replace(cfg, catalog=str(args.catalog))
+    from ..rl.switching import resolve_catalog
+
+    resolve_catalog(cfg.catalog)
+    _check_env_tracks(dataclasses.replace(cfg.env, tracks=tuple(args.tracks)) if args.tracks else cfg.env)
     res = train(cfg, args.out, resume=args.resume, tracks=args.tracks, progress_bar=not args.no_progress)
     print(f"trained {res.steps_this_run} steps ({res.num_timesteps} in all) in {res.wall_s:.0f} s: "
           f"{res.env_steps_per_s:.1f} env steps/s, {res.sim_steps_per_s:.0f} sim steps/s over {res.n_envs} env(s)")
@@ -43,9 +69,10 @@ def _fqi(args: argparse.Namespace) -> int:
 
     cfg = load_config(args.config)
     if args.catalog:
-        cfg = dataclasses.replace(cfg, catalog=args.catalog)
+        cfg = dataclasses.replace(cfg, catalog=str(args.catalog))
     if args.tracks:
         cfg = dataclasses.replace(cfg, env=dataclasses.replace(cfg.env, tracks=tuple(args.tracks)))
+    _check_env_tracks(cfg.env)
     opts = FqiOptions(states=args.states, explore=args.explore, gamma=args.gamma if args.gamma is not None else
                       cfg.ppo.gamma, iterations=args.iterations, seed=args.seed if args.seed is not None else cfg.seed,
                       loss=args.loss)
@@ -66,10 +93,11 @@ def _evaluate(args: argparse.Namespace) -> int:
     from ..rl.evaluate import evaluate, evaluate_tracks
     from ..rl.observation import PolicyError
 
-    positive_finite(args.duration, "--duration", "seconds")
-    start_index(args.start_index)
     opts = load_config(args.config, smoke=False).env if args.config else None
     tracks = list(dict.fromkeys(args.track))
+    for name in tracks:
+        ref = checks.track(name)
+        start_index(args.start_index, ref.n_points, ref.name)
     out = args.out or str(Path("out") / "rl" / "eval" / ("+".join(Path(t).stem for t in tracks)))
     policies = {}
     for item in args.policy:
@@ -78,6 +106,8 @@ def _evaluate(args: argparse.Namespace) -> int:
             name, path = ("trained" if len(args.policy) == 1 else Path(item).stem), item
         if name in policies:
             raise PolicyError(f"--policy: name {name!r} given twice; use NAME=PATH")
+        if not Path(path).is_file():
+            raise PolicyError(f"--policy {item!r}: no such policy file {path}")
         policies[name] = path
     reported = {}
     for item in args.reported or []:
@@ -86,10 +116,12 @@ def _evaluate(args: argparse.Namespace) -> int:
             lat, vel = (float(v) for v in vals.split(","))
         except ValueError:
             raise PolicyError(f"--reported {item!r}: expected NAME=RMS_LAT,RMS_VEL (m, m/s)") from None
+        if not (math.isfinite(lat) and math.isfinite(vel) and lat > 0 and vel > 0):
+            raise PolicyError(f"--reported {item!r}: RMS_LAT and RMS_VEL must be finite numbers > 0 (m, m/s)")
         if not sep or not name:
             raise PolicyError(f"--reported {item!r}: expected NAME=RMS_LAT,RMS_VEL (m, m/s)")
         reported[name] = (lat, vel)
-    kw = dict(catalog=args.catalog, duration=args.duration, start_index=args.start_index, seed=args.seed,
+    kw = dict(catalog=args.catalog and str(args.catalog), duration=args.duration, start_index=args.start_index, seed=args.seed,
               env_options=opts, figure_prefix=args.prefix, reported=reported)
     if len(tracks) == 1:
         results = {tracks[0]: evaluate(policies, track=tracks[0], out_dir=out, **kw)}
@@ -107,11 +139,21 @@ def _evaluate(args: argparse.Namespace) -> int:
 def _export(args: argparse.Namespace) -> int:
     require_extra("rl", "wmpc rl export-onnx")
     from ..mpc.catalog import Catalog
-    from ..rl.config import load_config
+    from ..rl.config import load_config, run_config
     from ..rl.onnx_export import export_onnx
+    from ..rl.policy import load_policy
 
     cat = Catalog.load(args.catalog) if args.catalog else None
     opts = load_config(args.config, smoke=False).env if args.config else None
+    load_policy(args.policy, cat)  # a file that is no policy, or one for another catalog, before torch exports
+    if cat is None and run_config(args.policy)[1] is None:
+        if not args.allow_unhashed_policy:
+            raise ConfigError(f"{args.policy}: no catalog to bind the policy to (no --catalog, and no training "
+                              "config.yaml with a catalog_hash beside it): the ONNX file would carry no catalog "
+                              "hash, so a controller with another catalog would run it unchecked, its actions "
+                              "naming other sets; give --catalog, or pass --allow-unhashed-policy")
+        logging.getLogger(__name__).warning("%s: exported without a catalog hash (--allow-unhashed-policy)",
+                                            args.policy)
     path = export_onnx(args.policy, args.output, catalog=cat, env_options=opts, opset=args.opset)
     print(f"wrote {path}")
     return 0
@@ -122,33 +164,27 @@ def _bench(args: argparse.Namespace) -> int:
     require_extra("rl", "wmpc rl bench")
     from ..rl.bench import env_throughput
 
-    print(json.dumps(env_throughput(args.steps, tracks=tuple(args.tracks), catalog=args.catalog), indent=1))
+    for name in args.tracks:
+        checks.track(name, "--tracks")
+    print(json.dumps(env_throughput(args.steps, tracks=tuple(args.tracks), catalog=args.catalog and str(args.catalog)),
+                     indent=1))
     return 0
 
 
 def _rule_inputs(args: argparse.Namespace):
     """The catalog and checked options of ``wmpc rl rule``: bad values exit 2 before any lap is driven."""
-    from ..errors import ConfigError
     from ..rl.rule import check_weight
     from ..rl.switching import resolve_catalog
     from ..sim.profile import get_profile
-    from ..track import load_track
 
     for w in (args.w if isinstance(args.w, list) else [args.w]):
         check_weight(w, "--w")
-    positive_finite(args.duration, "--duration", "seconds")
-    start_index(args.start_index)
-    for la in (args.lookahead if isinstance(args.lookahead, list) else [args.lookahead]):
-        if not (math.isfinite(la) and la >= 0):
-            raise ConfigError(f"--lookahead {la!r}: must be a finite number of seconds >= 0")
     if args.profile is not None:
         get_profile(args.profile)
     for name in [*args.track, *([args.eval_track] if getattr(args, "eval_track", None) else [])]:
-        try:
-            load_track(name)
-        except (ValueError, OSError) as exc:
-            raise ConfigError(f"--track {name!r}: cannot load it: {exc}") from exc
-    return resolve_catalog(args.catalog)
+        ref = checks.track(name)
+        start_index(args.start_index, ref.n_points, ref.name)
+    return resolve_catalog(args.catalog and str(args.catalog))
 
 
 def _rule_fit(args: argparse.Namespace) -> int:
@@ -189,13 +225,13 @@ def register(subparsers) -> None:
     sub = p.add_subparsers(dest="rl_command", required=True)
 
     t = sub.add_parser("train", help="train a PPO policy (SMOKE_TEST=1 for a tiny budget)")
-    t.add_argument("--config", required=True, help="training/rl_*.yaml")
-    t.add_argument("--out", help="output folder (default: the config's out_dir or out/rl/<name>)")
+    t.add_argument("--config", required=True, type=yaml_file, help="training/rl_*.yaml")
+    t.add_argument("--out", type=checks.out_dir, help="output folder (default: the config's out_dir or out/rl/<name>)")
     t.add_argument("--resume", action="store_true", help="continue from the latest checkpoint in --out")
     t.add_argument("--tracks", nargs="+", help="replace the training tracks (e.g. fine-tuning on another track)")
-    t.add_argument("--steps", type=int, help="total env steps to reach (replaces total_timesteps)")
-    t.add_argument("--n-envs", type=int, help="parallel environments (replaces n_envs)")
-    t.add_argument("--catalog", help="catalog file (default: the config's, else the shipped one)")
+    t.add_argument("--steps", type=checks.count(hi=STEPS_MAX), help="total env steps to reach (replaces total_timesteps)")
+    t.add_argument("--n-envs", type=checks.workers, help="parallel environments (replaces n_envs)")
+    t.add_argument("--catalog", type=catalog_file, help="catalog file (default: the config's, else the shipped one)")
     t.add_argument("--no-progress", action="store_true", help="no progress bar")
     t.set_defaults(func=_train)
 
@@ -204,22 +240,23 @@ def register(subparsers) -> None:
                        description="Collect states in the training config's environment, trying every set of the "
                                    "catalog from each, then fit a Q network by fitted Q-iteration; writes "
                                    "q_policy.pt (for rl evaluate and export-onnx), transitions.npz, fqi.json.")
-    f.add_argument("--config", required=True, help="training/rl_*.yaml whose env (tracks, starts, profile) to use")
-    f.add_argument("--catalog", help="catalog file (default: the config's, else the shipped one)")
+    f.add_argument("--config", required=True, type=yaml_file, help="training/rl_*.yaml whose env (tracks, starts, profile) to use")
+    f.add_argument("--catalog", type=catalog_file, help="catalog file (default: the config's, else the shipped one)")
     f.add_argument("--tracks", nargs="+", help="replace the training tracks")
-    f.add_argument("--out", help="output folder (default out/rl/fqi)")
-    f.add_argument("--states", type=int, default=2000, help="visited states to collect (default 2000)")
-    f.add_argument("--explore", type=float, default=0.3,
+    f.add_argument("--out", type=checks.out_dir, help="output folder (default out/rl/fqi)")
+    f.add_argument("--states", type=checks.count(hi=STATES_MAX, cost=_states_cost), default=2000,
+                   help=f"visited states to collect, 1..{STATES_MAX:.0e} (default 2000)")
+    f.add_argument("--explore", type=checks.number(ge=0, le=1), default=0.3,
                    help="probability of carrying on along a random branch, else the one-step best (default 0.3)")
-    f.add_argument("--gamma", type=float, help="discount per interval (default: the config's PPO gamma)")
-    f.add_argument("--iterations", type=int, default=25, help="fitted-Q iterations (default 25)")
-    f.add_argument("--seed", type=int, help="seed (default: the config's)")
+    f.add_argument("--gamma", type=checks.number(ge=0, lt=1), help="discount per interval (default: the config's PPO gamma)")
+    f.add_argument("--iterations", type=checks.count(hi=10000), default=25, help="fitted-Q iterations (default 25)")
+    f.add_argument("--seed", type=checks.seed, help="seed (default: the config's)")
     f.add_argument("--loss", choices=("mse", "balanced"), default="mse",
                    help="regression loss: 'mse' plain (default), 'balanced' weighs the differences between sets as "
                         "much as the state's value")
     f.add_argument("--resume", action="store_true", help="continue collecting from --out's transitions.npz")
-    f.add_argument("--data", help="fit on the first --states states of this transitions.npz (no collection)")
-    f.add_argument("--data-catalog", help="the catalog --data was collected with, where it is a superset of --catalog "
+    f.add_argument("--data", type=checks.in_file(".npz", what="transitions file"), help="fit on the first --states states of this transitions.npz (no collection)")
+    f.add_argument("--data-catalog", type=catalog_file, help="the catalog --data was collected with, where it is a superset of --catalog "
                    "(each set found by its weights)")
     f.add_argument("--no-progress", action="store_true", help="no progress bar")
     f.set_defaults(func=_fqi)
@@ -231,15 +268,15 @@ def register(subparsers) -> None:
     e.add_argument("--policy", required=True, nargs="+", metavar="[NAME=]PATH",
                    help="policy .zip, .onnx, fitted-Q .pt or group rule .json; several (NAME=PATH) share one set of nominal runs; the "
                         "untrained run copies the first .zip's architecture")
-    e.add_argument("--catalog", help="catalog file (default: the shipped one)")
+    e.add_argument("--catalog", type=catalog_file, help="catalog file (default: the shipped one)")
     e.add_argument("--track", required=True, action="extend", nargs="+",
                    help="built-in name, file or shared-data name; several (repeat it or list them): one folder "
                         "each and tracks_summary.md across them (the paper's section VI on several circuits)")
-    e.add_argument("--out", help="output folder (default out/rl/eval/<track>[+<track>...])")
-    e.add_argument("--duration", type=float, default=110.0, help="lap duration [s] (default 110)")
-    e.add_argument("--start-index", type=int, default=0, help="reference point to start on (default 0)")
-    e.add_argument("--seed", type=int, default=0, help="seed of the untrained policy")
-    e.add_argument("--config", help="training config whose env options to use (speed profile, limits); "
+    e.add_argument("--out", type=checks.out_dir, help="output folder (default out/rl/eval/<track>[+<track>...])")
+    e.add_argument("--duration", type=checks.duration, default=110.0, help="lap duration [s] (default 110)")
+    e.add_argument("--start-index", type=checks.point_index, default=0, help="reference point to start on (default 0)")
+    e.add_argument("--seed", type=checks.seed, default=0, help="seed of the untrained policy")
+    e.add_argument("--config", type=yaml_file, help="training config whose env options to use (speed profile, limits); "
                    "default: the run's config.yaml next to the first policy, else the defaults (speed profile "
                    "usage lat/lon 0.85)")
     e.add_argument("--prefix", default="rl_", help="figure file prefix (default rl_)")
@@ -250,12 +287,16 @@ def register(subparsers) -> None:
 
     x = sub.add_parser("export-onnx", help="export a PPO .zip or fitted-Q .pt to ONNX (SI observation in, normalised "
                        "inside; action int64 + logits (or Q-values) out; opset >= 17)")
-    x.add_argument("policy", help="PPO .zip or fitted-Q q_policy.pt")
-    x.add_argument("-o", "--output", required=True, help="the .onnx file")
-    x.add_argument("--catalog", help="check the action count against this catalog and store its hash")
-    x.add_argument("--config", help="training config whose observation options to use "
+    x.add_argument("policy", type=checks.in_file(".zip", ".pt", what="policy"), help="PPO .zip or fitted-Q q_policy.pt")
+    x.add_argument("-o", "--output", required=True, type=checks.out_file(".onnx", what="ONNX file"), help="the .onnx file")
+    x.add_argument("--catalog", type=catalog_file, help="check the action count against this catalog and store its hash")
+    x.add_argument("--config", type=yaml_file, help="training config whose observation options to use "
                    "(default: the run's config.yaml next to the policy)")
-    x.add_argument("--opset", type=int, default=17, help="ONNX opset, >= 17")
+    x.add_argument("--opset", type=checks.count(lo=17, hi=20), default=17, help="ONNX opset, 17..20")
+    x.add_argument("--allow-unhashed-policy", action="store_true",
+                   help="export without a catalog to bind the policy to: UNSAFE, the ONNX file carries no catalog "
+                        "hash, so the SIL and a controller with another catalog run it unchecked (its actions may "
+                        "name other sets, or none)")
     x.set_defaults(func=_export)
 
     r = sub.add_parser("rule", help="the group rule: one set for curves, one for straights, by the road 1 s ahead",
@@ -267,27 +308,28 @@ def register(subparsers) -> None:
                                  ("sweep", _rule_sweep, "fit for several w and measure each on one track "
                                                         "(exclusive hypervolume over the nominal front)")):
         q = rsub.add_parser(name, help=helptext, description=helptext)
-        q.add_argument("--catalog", help="catalog file (default: the shipped one)")
+        q.add_argument("--catalog", type=catalog_file, help="catalog file (default: the shipped one)")
         q.add_argument("--track", required=True, action="extend", nargs="+",
                        help="training track(s); repeat or list several")
         if name == "fit":
-            q.add_argument("--w", type=float, required=True, help="weight of the lateral term, in [0, 1]")
-            q.add_argument("-o", "--output", required=True, help="the rule file (.json)")
-            q.add_argument("--lookahead", type=float, default=1.0, help="seconds ahead of the car [s] (default 1)")
+            q.add_argument("--w", type=checks.number(ge=0, le=1), required=True, help="weight of the lateral term, in [0, 1]")
+            q.add_argument("-o", "--output", required=True, type=checks.out_file(".json", what="rule file"),
+                           help="the rule file (.json)")
+            q.add_argument("--lookahead", type=checks.number(ge=0, le=10, unit="seconds"), default=1.0, help="seconds ahead of the car [s] (default 1)")
         else:
-            q.add_argument("--w", type=float, nargs="+", default=[0.2, 0.35, 0.5, 0.65, 0.8],
+            q.add_argument("--w", type=checks.number(ge=0, le=1), nargs="+", default=[0.2, 0.35, 0.5, 0.65, 0.8],
                            help="weights of the lateral term, each in [0, 1]")
             q.add_argument("--eval-track", required=True, help="track the rules are measured on")
-            q.add_argument("--out", help="output folder (default out/rl/rule_sweep/<eval track>)")
-            q.add_argument("--lookahead", type=float, nargs="+", default=[1.0],
+            q.add_argument("--out", type=checks.out_dir, help="output folder (default out/rl/rule_sweep/<eval track>)")
+            q.add_argument("--lookahead", type=checks.number(ge=0, le=10, unit="seconds"), nargs="+", default=[1.0],
                            help="seconds ahead of the car [s]; several: one rule per (lookahead, w) (default 1)")
         q.add_argument("--profile", help="loop profile (default: the catalog's, else paper)")
-        q.add_argument("--duration", type=float, default=110.0, help="lap duration [s] (default 110)")
-        q.add_argument("--start-index", type=int, default=0, help="reference point the laps start on (default 0)")
+        q.add_argument("--duration", type=checks.duration, default=110.0, help="lap duration [s] (default 110)")
+        q.add_argument("--start-index", type=checks.point_index, default=0, help="reference point the laps start on (default 0)")
         q.set_defaults(func=func)
 
     b = sub.add_parser("bench", help="env throughput on one core (env steps/s, closed-loop sim steps/s)")
-    b.add_argument("--steps", type=int, default=100, help="env steps to time (default 100)")
+    b.add_argument("--steps", type=checks.count(hi=10**6), default=100, help="env steps to time (default 100)")
     b.add_argument("--tracks", nargs="+", default=["tech", "flow"], help="tracks of the environment")
-    b.add_argument("--catalog", help="catalog file (default: the shipped one)")
+    b.add_argument("--catalog", type=catalog_file, help="catalog file (default: the shipped one)")
     b.set_defaults(func=_bench)

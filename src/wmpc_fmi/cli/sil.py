@@ -11,16 +11,24 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from . import checks
+
 
 def register(sub) -> None:
     p = sub.add_parser("sil", help="software-in-the-loop over CAN: run scenarios, test folders, replay logs")
     s = p.add_subparsers(dest="sil_command", required=True)
 
     def common(q):
-        q.add_argument("--fmu", help="plant FMU (default: the project's, built once and cached)")
+        q.add_argument("--fmu", type=checks.in_file(".fmu", what="FMU"),
+                       help="plant FMU (default: the project's, built once and cached)")
         q.add_argument("--controller", help="built controller package (default: export --catalog into OUT/controller)")
-        q.add_argument("--catalog", help="catalog for the exported controller (default: the shipped one)")
-        q.add_argument("--duration", type=float, help="override the scenarios' simulated time [s]")
+        q.add_argument("--catalog", type=checks.in_file(".json", ".csv", what="catalog"),
+                       help="catalog for the exported controller (default: the shipped one)")
+        q.add_argument("--duration", type=checks.duration, help="override the scenarios' simulated time [s]")
+        q.add_argument("--allow-unhashed-policy", action="store_true",
+                       help="run an ONNX policy that carries no catalog hash (wmpc.catalog_hash): UNSAFE, nothing "
+                            "checks that its actions index this controller's catalog; it may select other sets "
+                            "than it was trained for")
         q.add_argument("--policy", help="override the scenarios' policy (auto, shipped, untrained, default, "
                                         "constant:K, FILE.onnx; a scenario without one: auto)")
         q.add_argument("--bus", metavar="INTERFACE[:CHANNEL]",
@@ -34,8 +42,9 @@ def register(sub) -> None:
                                  "'auto': the shipped policy.onnx where it fits). Exit code 0: every criterion "
                                  "passed; 1: some failed (each named); 2: bad input, checked before anything is "
                                  "built.")
-    r.add_argument("--scenario", required=True, help="scenario YAML (see hil_sim/)")
-    r.add_argument("--out", help="output folder (default: out/sil/<scenario name>)")
+    r.add_argument("--scenario", required=True, type=checks.in_file(".yaml", ".yml", what="scenario"),
+                   help="scenario YAML (see hil_sim/)")
+    r.add_argument("--out", type=checks.out_dir, help="output folder (default: out/sil/<scenario name>)")
     r.add_argument("--no-plot", action="store_true", help="skip the figures")
     common(r)
     r.set_defaults(func=run)
@@ -44,19 +53,22 @@ def register(sub) -> None:
                      description="Run every scenario of a folder (defaults as for `wmpc sil run`) and write a "
                                  "JUnit XML report. Exit code 0: all passed; 1: some failed; 2: bad input.")
     t.add_argument("folder", help="folder of scenario YAML files (e.g. hil_sim)")
-    t.add_argument("--out", default="out/sil_test", help="output folder (one subfolder per scenario)")
-    t.add_argument("--junit", help="JUnit XML file (default: OUT/junit.xml)")
+    t.add_argument("--out", type=checks.out_dir, default="out/sil_test",
+                   help="output folder (one subfolder per scenario)")
+    t.add_argument("--junit", type=checks.out_file(".xml", what="JUnit file"),
+                   help="JUnit XML file (default: OUT/junit.xml)")
     t.add_argument("--plot", action="store_true", help="write the figures of each scenario")
     common(t)
     t.set_defaults(func=test)
 
     y = s.add_parser("replay", help="decode a .blf/.asc log with the DBC and plot it")
-    y.add_argument("log", help="CAN log (.blf, .asc)")
-    y.add_argument("--out", help="figure (default: LOG with suffix _replay.png)")
+    y.add_argument("log", type=checks.in_file(".blf", ".asc", what="CAN log"), help="CAN log (.blf, .asc)")
+    y.add_argument("--out", type=checks.image_file, help="figure (default: LOG with suffix _replay.png)")
     y.set_defaults(func=replay)
 
     d = s.add_parser("dbc", help="list the DBC's messages and signals")
-    d.add_argument("--dbc", help="DBC file (default: the shipped wmpc_vehicle.dbc)")
+    d.add_argument("--dbc", type=checks.in_file(".dbc", what="DBC file"),
+                   help="DBC file (default: the shipped wmpc_vehicle.dbc)")
     d.set_defaults(func=dbc)
 
 
@@ -66,6 +78,16 @@ def _overrides(args) -> dict:
         interface, _, channel = args.bus.partition(":")
         out["bus"] = {"interface": interface, **({"channel": channel} if channel else {})}
     return out
+
+
+def _check_inputs(scn, args) -> None:
+    """Everything of a scenario that can be checked without the controller, before it is built: the track and
+    start point, the policy spec and file (an ONNX policy must carry a catalog hash unless
+    ``--allow-unhashed-policy``), the catalog."""
+    from ..can.policy import check_policy_spec
+
+    _check_track(scn)
+    check_policy_spec(scn.config.policy, allow_unhashed=args.allow_unhashed_policy, where=scn.source)
 
 
 def _check_track(scn) -> None:
@@ -88,15 +110,35 @@ def _check_track(scn) -> None:
                           f"({ref.n_points} points: 0..{ref.n_points - 1})")
 
 
+def _check_catalog(args) -> None:
+    """``--catalog`` loads (a bad file is refused before the export), and a built ``--controller`` exists."""
+    from ..errors import ConfigError
+
+    if args.catalog is not None:
+        from ..mpc.catalog import Catalog
+
+        cat = Catalog.load(args.catalog)
+        if cat.uncertified():
+            import logging
+
+            logging.getLogger(__name__).warning("%s: %d of %d sets not certified; the SIL runs them anyway",
+                                                args.catalog, len(cat.uncertified()), len(cat))
+    if args.controller is not None and not (Path(args.controller) / "manifest.json").is_file():
+        raise ConfigError(f"--controller {args.controller}: not a controller package (no manifest.json); "
+                          "write one with wmpc export controller")
+
+
 def run(args) -> int:
     from ..can.artifacts import prepare
     from ..can.scenario import load_scenario, run_scenario
 
     scn = load_scenario(args.scenario, **_overrides(args))
-    _check_track(scn)  # before the controller is exported and compiled
+    _check_inputs(scn, args)  # before the controller is exported and compiled
+    _check_catalog(args)
     out = Path(args.out) if args.out else Path("out/sil") / scn.name
     fmu, pkg = prepare(out, fmu=args.fmu, package=args.controller, catalog=args.catalog)
-    res = run_scenario(scn, fmu=fmu, package=pkg, out=out, plot=not args.no_plot)
+    res = run_scenario(scn, fmu=fmu, package=pkg, out=out, plot=not args.no_plot,
+                       allow_unhashed_policy=args.allow_unhashed_policy)
     s = res.summary
     print(f"{scn.name}: {s['track']} {s['sim_s']:.1f} s, policy: {s['policy']['label']}")
     print(f"  rms lat {s['rms_lat_m']:.3f} m, max lat {s['max_abs_lat_m']:.3f} m, rms vel {s['rms_vel_mps']:.3f} m/s, "
@@ -120,11 +162,18 @@ def run(args) -> int:
 
 def test(args) -> int:
     from ..can.artifacts import prepare
-    from ..can.scenario import junit_xml, run_folder
+    from ..can.scenario import junit_xml, run_folder, scenario_files
 
     out = Path(args.out)
+    scenario_files(args.folder)  # a missing or empty folder before the build
+    if args.policy:
+        from ..can.policy import check_policy_spec
+
+        check_policy_spec(args.policy, allow_unhashed=args.allow_unhashed_policy, where="--policy")
+    _check_catalog(args)
     fmu, pkg = prepare(out, fmu=args.fmu, package=args.controller, catalog=args.catalog)
-    results = run_folder(args.folder, fmu=fmu, package=pkg, out=out, overrides=_overrides(args), plot=args.plot)
+    results = run_folder(args.folder, fmu=fmu, package=pkg, out=out, overrides=_overrides(args), plot=args.plot,
+                         allow_unhashed_policy=args.allow_unhashed_policy)
     path = junit_xml(results, args.junit or out / "junit.xml")
     n_fail = sum(not r.passed for r in results)
     for r in results:

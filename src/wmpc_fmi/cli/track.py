@@ -5,7 +5,8 @@ from __future__ import annotations
 import argparse
 import json
 
-from ..track import list_builtin, load_track, shared_data_dir, shared_tracks
+from ..track import list_builtin, shared_data_dir, shared_tracks
+from . import checks
 
 
 def _list(args: argparse.Namespace) -> int:
@@ -24,7 +25,7 @@ def _list(args: argparse.Namespace) -> int:
 
 
 def _info(args: argparse.Namespace) -> int:
-    ref = load_track(args.track, regenerate_speed=args.regenerate_speed)
+    ref = checks.track(args.track, 'track', regenerate_speed=args.regenerate_speed)
     d = ref.to_dict()
     if args.json:
         d["segment_list"] = [{"group": s.group, "i_start": s.i_start, "i_end": s.i_end, "s_start": round(s.s_start, 3),
@@ -40,7 +41,7 @@ def _info(args: argparse.Namespace) -> int:
 def _plot(args: argparse.Namespace) -> int:
     from ..track.plot import plot_reference
 
-    ref = load_track(args.track, regenerate_speed=args.regenerate_speed)
+    ref = checks.track(args.track, 'track', regenerate_speed=args.regenerate_speed)
     out = plot_reference(ref, args.output)
     print(f"wrote {out}")
     return 0
@@ -66,7 +67,8 @@ def register(subparsers) -> None:
                           description="Plot a track coloured by its reference speed (the file's own, else the "
                                       "computed profile at the full g-g-v limits, usage 1.0).")
     plot.add_argument("track", help="built-in name, file path or shared-data name")
-    plot.add_argument("-o", "--output", required=True, help="output image, e.g. track.png")
+    plot.add_argument("-o", "--output", required=True, type=checks.image_file,
+                      help="output image, e.g. track.png (an extension matplotlib writes: png, pdf, svg, ...)")
     plot.add_argument("--regenerate-speed", action="store_true",
                       help="replace a speed the file carries with the computed profile")
     plot.set_defaults(func=_plot)

@@ -229,7 +229,7 @@ def certify_catalog(catalog, opts: CertifyOptions, *, command: str = ""):
                                                     "starts": int(opts.starts), "profile": opts.profile,
                                                     "start": opts.start, "run_in_s": opts.run_in_s,
                                                     "passed": int(sum(ok)), "failed": int(len(ok) - sum(ok)),
-                                                    "command": command}}
+                                                    "command": command, "catalog_hash": catalog.content_hash}}
     full = Catalog(catalog.theta, catalog.default, catalog.origin, tuple(objectives), prov, tuple(ok), catalog.source)
     keep = [i for i, good in enumerate(ok) if good]
     for i, good in enumerate(ok):

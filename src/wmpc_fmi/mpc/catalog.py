@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import logging
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -20,12 +21,19 @@ from ..errors import ParameterError
 from .ocp import THETA_BOUNDS, THETA_EXPERT, THETA_NAMES, theta_problems
 
 FORMAT = "wmpc-catalog/1"
+logger = logging.getLogger(__name__)
 
 
 def theta_table_hash(theta: np.ndarray) -> str:
     """SHA-256 (hex) of the θ table, rows in order, each value printed with 9 decimals."""
     text = "\n".join(",".join(f"{v:.9f}" for v in row) for row in np.asarray(theta, float))
     return hashlib.sha256(text.encode()).hexdigest()
+
+
+def set_hash(theta_row) -> str:
+    """SHA-256 (hex) of one θ set, as :func:`theta_table_hash` of a one-row table: what a certification of
+    that set is bound to."""
+    return theta_table_hash(np.asarray(theta_row, float).reshape(1, -1))
 
 
 @dataclass(frozen=True)
@@ -38,7 +46,12 @@ class Catalog:
         origin: per set, the segment group it was found for ("curve", "straight", "expert", ...).
         objectives: per set, a dict of objective values (free-form, e.g. J0/J1 per group).
         provenance: where it came from (config, trial file hash, command).
-        certified: per set, True/False/None (None: not certified yet).
+        certified: per set, True/False/None (None: not certified yet, or its certification does not hold:
+            see ``certified_hash``).
+        certified_hash: per set, the :func:`set_hash` of the θ its certification was made with. ``None`` (in
+            code: a catalog certified here) binds each given flag to its set's current θ; a tuple (from a file)
+            is checked, and a set whose hash is missing or differs loads as not certified, the reason in
+            :attr:`integrity`.
     """
 
     theta: np.ndarray
@@ -48,6 +61,9 @@ class Catalog:
     provenance: dict = field(default_factory=dict)
     certified: tuple = ()
     source: str = ""
+    certified_hash: tuple | None = None
+    #: why a set's certification from the file does not hold (set by ``__post_init__``)
+    integrity: tuple = field(default=(), init=False, compare=False, repr=False)
 
     def __post_init__(self):
         th = np.asarray(self.theta, dtype=float)
@@ -59,8 +75,10 @@ class Catalog:
         problems = [f"set {i}: {p}" for i, row in enumerate(th) for p in theta_problems(row)]
         if problems:
             raise ParameterError(f"{where}: " + "; ".join(problems[:20]) + (" ..." if len(problems) > 20 else ""))
-        if not 0 <= int(self.default) < len(th):
-            raise ParameterError(f"{where}: default set {self.default} not in [0, {len(th) - 1}]")
+        if (isinstance(self.default, bool) or not isinstance(self.default, (int, np.integer))
+                or not 0 <= int(self.default) < len(th)):
+            raise ParameterError(f"{where}: default set {self.default!r} must be an integer in [0, {len(th) - 1}]")
+        object.__setattr__(self, "default", int(self.default))
         th.setflags(write=False)
         object.__setattr__(self, "theta", th)
         n = len(th)
@@ -70,6 +88,29 @@ class Catalog:
                 raise ParameterError(f"{where}: '{name}' has {len(val)} entries for {n} sets")
             empty = ("",) * n if name == "origin" else (None,) * n
             object.__setattr__(self, name, val or empty)
+        now = tuple(set_hash(row) for row in th)
+        given = self.certified_hash
+        if given is None:  # certified in code: bound to the sets as they are now
+            given = tuple(h if c is not None else None for h, c in zip(now, self.certified))
+        given = tuple(given)
+        if len(given) != n:
+            raise ParameterError(f"{where}: 'certified_hash' has {len(given)} entries for {n} sets")
+        flags, problems = list(self.certified), []
+        for i, (c, h) in enumerate(zip(self.certified, given)):
+            if c is None:
+                continue
+            if not h:
+                problems.append(f"set {i}: certified: {c!r} but no certified_hash (not bound to its θ)")
+            elif h != now[i]:
+                problems.append(f"set {i}: certified: {c!r} for θ {h[:12]}…, the set is now {now[i][:12]}… "
+                                "(edited after certification)")
+            else:
+                continue
+            flags[i] = None
+        object.__setattr__(self, "certified", tuple(flags))
+        object.__setattr__(self, "certified_hash", tuple(now[i] if flags[i] is not None else None
+                                                          for i in range(n)))
+        object.__setattr__(self, "integrity", tuple(problems))
 
     def __len__(self) -> int:
         return len(self.theta)
@@ -78,6 +119,18 @@ class Catalog:
         if not isinstance(k, (int, np.integer)) or not 0 <= int(k) < len(self):
             raise ParameterError(f"catalog set {k!r} out of range: valid 0..{len(self) - 1}")
         return self.theta[int(k)].copy()
+
+    def uncertified(self) -> list[str]:
+        """Why this catalog is not certified for deployment: one line per set that is not certified and
+        bound to its θ (a failed set, an uncertified one, one edited after certification); ``[]``: every set
+        is. What ``wmpc export controller`` and ``wmpc rl export-onnx`` refuse without ``--allow-uncertified``."""
+        why = {int(p.split(":")[0].split()[1]): p for p in self.integrity}
+        out = []
+        for i, c in enumerate(self.certified):
+            if c is True:
+                continue
+            out.append(why.get(i) or f"set {i}: {'failed certification' if c is False else 'never certified'}")
+        return out
 
     @property
     def content_hash(self) -> str:
@@ -121,7 +174,8 @@ class Catalog:
         default = keep.index(self.default) if self.default in keep else 0
         return Catalog(self.theta[keep], default, tuple(self.origin[i] for i in keep),
                        tuple(self.objectives[i] for i in keep), dict(self.provenance),
-                       tuple(self.certified[i] for i in keep), self.source)
+                       tuple(self.certified[i] for i in keep), self.source,
+                       tuple(self.certified_hash[i] for i in keep))
 
     # -- files
     def to_dict(self) -> dict:
@@ -132,7 +186,9 @@ class Catalog:
             "default": int(self.default),
             "content_hash": self.content_hash,
             "sets": [{"theta": [float(v) for v in row], "origin": self.origin[i], "objectives": self.objectives[i],
-                      "certified": self.certified[i]} for i, row in enumerate(self.theta)],
+                      "certified": self.certified[i],
+                      **({"certified_hash": self.certified_hash[i]} if self.certified[i] is not None else {})}
+                     for i, row in enumerate(self.theta)],
             "provenance": self.provenance,
         }
 
@@ -165,13 +221,16 @@ class Catalog:
             if raw.get("theta_names", list(THETA_NAMES)) != list(THETA_NAMES):
                 raise ParameterError(f"{path}: theta_names {raw.get('theta_names')} differ from {list(THETA_NAMES)}")
             sets = raw["sets"]
-            try:
-                theta = np.array([s["theta"] for s in sets], dtype=float)
-            except (KeyError, TypeError, ValueError) as exc:
-                raise ParameterError(f"{path}: field 'sets[].theta' unreadable: {exc}") from exc
-            cat = cls(theta, int(raw.get("default", 0)), tuple(s.get("origin", "") for s in sets),
+            problems = _file_problems(raw)
+            if problems:
+                raise ParameterError(f"{path}: " + "; ".join(problems[:10]) + (" ..." if len(problems) > 10 else ""))
+            theta = np.array([s["theta"] for s in sets], dtype=float).reshape(-1, 7)
+            cat = cls(theta, raw.get("default", 0), tuple(s.get("origin", "") for s in sets),
                       tuple(s.get("objectives") for s in sets), raw.get("provenance", {}),
-                      tuple(s.get("certified") for s in sets), str(path))
+                      tuple(s.get("certified") for s in sets), str(path),
+                      tuple(s.get("certified_hash") for s in sets))
+            if cat.integrity:
+                logger.warning("%s: %s", path, "; ".join(cat.integrity))
             stored = raw.get("content_hash")
             if stored and stored != cat.content_hash:
                 raise ParameterError(f"{path}: content_hash {stored[:12]}… does not match its sets "
@@ -190,6 +249,38 @@ class Catalog:
                 raise ParameterError(f"{path}:{lineno}: {exc}") from exc
         return cls(np.array(rows, dtype=float).reshape(-1, 7), 0, source=str(path),
                    provenance={"imported_from": str(path)})
+
+
+def _file_problems(raw: dict) -> list[str]:
+    """Type problems of a catalog JSON's fields (field, value and what is valid), before any is used."""
+    out = []
+    sets = raw["sets"]
+    if not isinstance(sets, list) or not sets:
+        return [f"sets = {str(sets)[:60]!r}: must be a non-empty list of {{theta: [7 numbers], ...}}"]
+    for i, s in enumerate(sets):
+        if not isinstance(s, dict):
+            out.append(f"sets[{i}] = {str(s)[:60]!r}: must be a mapping with 'theta'")
+            continue
+        th = s.get("theta")
+        if (not isinstance(th, list) or len(th) != 7
+                or any(isinstance(v, bool) or not isinstance(v, (int, float)) for v in th)):
+            out.append(f"sets[{i}].theta = {str(th)[:80]}: must be 7 numbers {list(THETA_NAMES)}")
+        if s.get("certified") not in (True, False, None):
+            out.append(f"sets[{i}].certified = {s['certified']!r}: must be true, false or null")
+        if not isinstance(s.get("certified_hash", ""), (str, type(None))):
+            out.append(f"sets[{i}].certified_hash = {s['certified_hash']!r}: must be a hex string")
+        if not isinstance(s.get("origin", ""), str):
+            out.append(f"sets[{i}].origin = {s['origin']!r}: must be a string")
+        if not isinstance(s.get("objectives"), (dict, type(None))):
+            out.append(f"sets[{i}].objectives = {str(s['objectives'])[:60]}: must be a mapping or null")
+    d = raw.get("default", 0)
+    if isinstance(d, bool) or not isinstance(d, int):
+        out.append(f"default = {d!r}: must be an integer set index 0..{len(sets) - 1}")
+    if not isinstance(raw.get("provenance", {}), dict):
+        out.append(f"provenance = {str(raw['provenance'])[:60]}: must be a mapping")
+    if not isinstance(raw.get("content_hash", ""), (str, type(None))):
+        out.append(f"content_hash = {raw['content_hash']!r}: must be a hex string")
+    return out
 
 
 def expert_catalog() -> Catalog:

@@ -289,8 +289,9 @@ class QPolicy:
             d = torch.load(path, map_location="cpu", weights_only=True)
             net = _q_net(int(d["obs_dim"]), int(d["n_actions"]), tuple(d["net_arch"]))
             net.load_state_dict(d["state_dict"])
-        except (KeyError, RuntimeError, ValueError) as exc:
-            raise PolicyError(f"{path}: not a Q policy of wmpc_fmi.rl.fqi ({exc})") from exc
+        except Exception as exc:  # noqa: BLE001 - torch.load raises pickle, zip, EOF and bare errors for a bad file
+            raise PolicyError(f"{path}: not a Q policy of wmpc_fmi.rl.fqi "
+                              f"({type(exc).__name__}: {str(exc)[:200]})") from exc
         return cls(net.eval(), d["obs_dim"], d["n_actions"], catalog)
 
     def reset(self) -> None:

@@ -58,7 +58,12 @@ class SB3Policy:
         path = Path(path)
         if not path.is_file():
             raise PolicyError(f"{path}: no such policy file")
-        return cls(PPO.load(path, device="cpu"), catalog)
+        try:
+            model = PPO.load(path, device="cpu")
+        except Exception as exc:  # noqa: BLE001 - SB3 raises zipfile, pickle, torch and bare errors for a bad file
+            raise PolicyError(f"{path}: not a PPO policy saved by stable-baselines3 "
+                              f"({type(exc).__name__}: {str(exc)[:200]})") from exc
+        return cls(model, catalog)
 
     def reset(self) -> None:
         """Nothing to reset (the policy has no memory)."""

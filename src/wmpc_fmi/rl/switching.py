@@ -56,6 +56,22 @@ def resolve_catalog(catalog: Catalog | str | Path | None) -> Catalog:
     return Catalog.load(catalog)
 
 
+def load_references(options) -> list:
+    """The reference of each of ``options.tracks`` (an :class:`~wmpc_fmi.rl.config.EnvOptions`), at its usage
+    factors. Call it in the parent before environment workers start, so a bad track is one error here.
+
+    Raises:
+        ConfigError: a track cannot be loaded (its name and why).
+    """
+    refs = []
+    for name in options.tracks:
+        try:
+            refs.append(load_track(name, usage_lat=options.usage_lat, usage_lon=options.usage_lon))
+        except (ValueError, OSError) as exc:
+            raise ConfigError(f"env.tracks: cannot load track {name!r}: {exc}") from exc
+    return refs
+
+
 def _rms(a: np.ndarray) -> float:
     return float(np.sqrt(np.mean(np.square(a)))) if len(a) else 0.0
 
@@ -115,13 +131,7 @@ class SwitchingLoop:
                            "leave the corridor (docs/rl.md)", used, self.catalog.source or "", certified)
         self.profile = profile_for(self.catalog, self.options.profile)
         if references is None:
-            refs = []
-            for name in self.options.tracks:
-                try:
-                    refs.append(load_track(name, usage_lat=self.options.usage_lat, usage_lon=self.options.usage_lon))
-                except (ValueError, OSError) as exc:
-                    raise ConfigError(f"env.tracks: cannot load track {name!r}: {exc}") from exc
-            references = refs
+            references = load_references(self.options)
         self.references = tuple(references)
         self._previews = tuple(ReferencePreview(r, self.options.observation) for r in self.references)
         self.n_actions = len(self.catalog)

@@ -202,7 +202,18 @@ def make_vec_env(cfg: TrainConfig, catalog: Catalog, *, n_envs: int | None = Non
         return _make
 
     fns = [factory(i) for i in range(n)]
-    venv = SubprocVecEnv(fns, start_method="forkserver") if n > 1 else DummyVecEnv(fns)
+    if n == 1:
+        venv = DummyVecEnv(fns)
+    else:
+        from .switching import load_references
+
+        load_references(opts)  # a bad track is one error here, not one traceback per worker
+        try:
+            venv = SubprocVecEnv(fns, start_method="forkserver")
+        except (EOFError, ConnectionError) as exc:
+            # a worker died building its env: build one here, which raises the worker's own error in this process
+            fns[0]().close()
+            raise ConfigError(f"an environment worker ended while starting ({type(exc).__name__})") from exc
     venv.seed(cfg.seed if seed is None else seed)
     return VecMonitor(venv)
 
