@@ -93,10 +93,13 @@ class Fault:
         msgs = raw.get("messages", raw.get("message"))
         if msgs is None and kind in (FaultKind.WRONG_HASH, FaultKind.BAD_INDEX):
             msgs = ["WeightSelect"]
+        if msgs is not None and not isinstance(msgs, (str, list)):
+            problems.append(f"messages={msgs!r} must be a message name or a list of them")
+            msgs = []
         msgs = [msgs] if isinstance(msgs, str) else list(msgs or [])
         if not msgs:
             problems.append("'messages' must name at least one message")
-        bad = [m for m in msgs if m not in message_names]
+        bad = [m for m in msgs if not isinstance(m, str) or m not in message_names]
         if bad:
             problems.append(f"messages {bad} not in the DBC; valid: {sorted(message_names)}")
         if kind in (FaultKind.WRONG_HASH, FaultKind.BAD_INDEX) and msgs != ["WeightSelect"]:
@@ -120,6 +123,8 @@ class Fault:
             f = cls(kind, tuple(msgs), **kw)
             if not 0.0 <= f.rate <= 1.0:
                 problems.append(f"rate={f.rate} must be in [0, 1]")
+            if not 0 <= f.seed < 2 ** 32:
+                problems.append(f"seed={f.seed} must be an integer in 0..2**32-1 (numpy's seed range)")
             if f.kind == FaultKind.DELAY and not 1 <= f.cycles <= 500:
                 problems.append(f"cycles={f.cycles} must be in 1..500")
             if not (f.start >= 0 and f.end > f.start):

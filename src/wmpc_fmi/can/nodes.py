@@ -84,7 +84,8 @@ class ControllerOptions:
     def __post_init__(self):
         problems = [f"{k}={getattr(self, k)!r} must be a number > 0" for k in
                     ("select_timeout_s", "select_overdue_s", "stale_max_s", "safe_stop_decel")
-                    if not (isinstance(getattr(self, k), (int, float)) and getattr(self, k) > 0)]
+                    if not (isinstance(getattr(self, k), (int, float)) and not isinstance(getattr(self, k), bool)
+                            and math.isfinite(getattr(self, k)) and getattr(self, k) > 0)]
         if not problems and self.select_overdue_s > self.select_timeout_s:
             problems.append(f"select_overdue_s={self.select_overdue_s} must be <= select_timeout_s="
                             f"{self.select_timeout_s}")

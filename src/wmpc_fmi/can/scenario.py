@@ -51,6 +51,9 @@ SCENARIO_KEYS = {"name", "description", "track", "duration", "laps", "start_inde
 OPS = ("max", "min", "equals", "abs_max")
 
 
+#: upper bounds of a scenario's numbers (a run longer than 10 h of simulated time would hold the machine for hours)
+LIMITS = {"duration": 36000.0, "laps": 100.0, "abort_lat_m": 1e3, "switching_time": 60.0}
+
 #: a scenario that says it has no pass criteria (a run that always passes, on purpose)
 NO_CRITERIA = "none"
 
@@ -249,8 +252,11 @@ def scenario_from_dict(raw: dict, source: str = "<scenario>", *, require_criteri
             v = raw[key]
             if v is None and key == "duration":
                 kw[key] = None
-            elif isinstance(v, bool) or not isinstance(v, (int, float)) or not v > 0:
-                problems.append(f"{key}: {v!r} must be a number > 0")
+            elif isinstance(v, bool) or not isinstance(v, (int, float)) or not (math.isfinite(v) and v > 0):
+                problems.append(f"{key}: {v!r} must be a finite number > 0")
+            elif v > LIMITS[key]:
+                problems.append(f"{key}: {v!r} is too long a run; valid: up to {LIMITS[key]:g} "
+                                f"({'simulated seconds, 1.8 M cycles' if key == 'duration' else 'per run'})")
             else:
                 kw[key] = float(v)
     if "laps" in raw and "duration" not in raw:

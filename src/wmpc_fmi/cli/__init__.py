@@ -74,6 +74,15 @@ class WmpcArgumentParser(argparse.ArgumentParser):
         raise UsageError(" ".join(message.split()) + f" (see {self.prog} --help)", self.prog)
 
 
+def one_line(message: str) -> str:
+    """A (multi-line) error message as one line: a validator's list of problems joined with ``;``."""
+    out = ""
+    for line in (s.strip() for s in message.splitlines()):
+        if line:
+            out += (line if not out else (" " if out.endswith(":") else "; ") + line)
+    return out
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = WmpcArgumentParser(prog="wmpc", description=__doc__.splitlines()[0])
     parser.add_argument("-v", "--verbose", action="store_true", help="log at DEBUG level")
@@ -101,7 +110,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return int(args.func(args) or 0)
     except WmpcError as exc:
-        print(f"wmpc {args.command}: error: {exc}", file=sys.stderr)
+        print(f"wmpc {args.command}: error: {one_line(str(exc))}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"wmpc {args.command}: interrupted", file=sys.stderr)

@@ -92,6 +92,14 @@ def count(*, lo: int = 1, hi: int | None = None, cost=None, what: str = "") -> _
     return _Check("count", parse)
 
 
+def size_text(n_bytes: float) -> str:
+    """``880 GB``: a byte count with its unit, for cost messages."""
+    for unit in ("B", "kB", "MB", "GB", "TB"):
+        if n_bytes < 1000 or unit == "TB":
+            return f"{n_bytes:.3g} {unit}"
+        n_bytes /= 1000
+
+
 #: a random seed: an integer in 0..2**32-1 (numpy's and torch's range)
 seed = count(lo=0, hi=SEED_MAX)
 

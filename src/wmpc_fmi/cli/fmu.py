@@ -31,7 +31,7 @@ def register(subparsers) -> None:
     b.add_argument("--dt", type=checks.number(gt=0, le=1.0, unit="seconds"), default=0.02,
                    help="fixed communication step [s], in (0, 1] (default 0.02)")
     b.add_argument("--substeps", default=4, help=f"RK4 sub-steps per step, 1..{SUBSTEPS_MAX} (default 4)",
-                   type=checks.count(hi=SUBSTEPS_MAX, cost=lambda n: f"about {n * C_BYTES_PER_SUBSTEP / 1e6:.3g} MB "
+                   type=checks.count(hi=SUBSTEPS_MAX, cost=lambda n: f"about {checks.size_text(n * C_BYTES_PER_SUBSTEP)} "
                                      "of generated C to compile: each sub-step is unrolled"))
     b.add_argument("--name", default=None, help="modelName/modelIdentifier (one variant only; default from variant)")
     b.add_argument("--variant", nargs="+", default=["si"], metavar="VARIANT",

@@ -121,6 +121,12 @@ def _evaluate(args: argparse.Namespace) -> int:
         if not sep or not name:
             raise PolicyError(f"--reported {item!r}: expected NAME=RMS_LAT,RMS_VEL (m, m/s)")
         reported[name] = (lat, vel)
+    from ..rl.policy import load_policy
+    from ..rl.switching import resolve_catalog
+
+    cat = resolve_catalog(args.catalog and str(args.catalog))
+    for path in policies.values():
+        load_policy(path, cat)  # a file that is no policy, or one for another catalog, before any lap
     kw = dict(catalog=args.catalog and str(args.catalog), duration=args.duration, start_index=args.start_index, seed=args.seed,
               env_options=opts, figure_prefix=args.prefix, reported=reported)
     if len(tracks) == 1:

@@ -312,9 +312,9 @@ def run_mobo(cfg: MoboConfig, run_dir: str | Path, *, resume: bool = False, work
 
     run_dir = Path(run_dir)
     cfg_path, trials_path, props_path = run_dir / CONFIG, run_dir / TRIALS, run_dir / PROPOSALS
-    if resume and not (cfg_path.is_file() and (trials_path.is_file() or props_path.is_file())):
-        raise ConfigError(f"--resume: {run_dir} holds no run to resume (no {CONFIG} with {TRIALS} or {PROPOSALS}); "
-                          "drop --resume to start one there")
+    if resume and not (trials_path.is_file() or props_path.is_file()):  # (a committed run may keep only its trials)
+        raise ConfigError(f"--resume: {run_dir} holds no run to resume (no {TRIALS} or {PROPOSALS}); drop --resume "
+                          "to start one there")
     run_dir.mkdir(parents=True, exist_ok=True)
     text = _config_text(cfg)
     if cfg_path.exists() and (trials_path.exists() or props_path.exists()):

@@ -192,18 +192,53 @@ class VehicleParams:
         return d
 
 
+def _number(value, where: str) -> float:
+    """``value`` as a finite float (YAML 1.1 reads ``1e3`` as a string: a numeric string is taken).
+
+    Raises:
+        ConfigError: ``where`` (file and field), the value and what is valid.
+    """
+    if isinstance(value, bool) or not isinstance(value, (int, float, str)):
+        raise ConfigError(f"{where} = {value!r}: must be a number")
+    try:
+        v = float(value)
+    except ValueError:
+        raise ConfigError(f"{where} = {value!r}: must be a number") from None
+    if not math.isfinite(v):
+        raise ConfigError(f"{where} = {value!r}: must be a finite number")
+    return v
+
+
 def _section(raw: dict, key: str, cls, path) -> object:
     sec = raw.get(key)
     if not isinstance(sec, dict):
-        raise ConfigError(f"{path}: missing section '{key}'")
+        raise ConfigError(f"{path}: missing section '{key}'" if sec is None else
+                          f"{path}: section '{key}' = {str(sec)[:60]!r}: must be a mapping of parameters")
     valid = {f.name for f in dataclasses.fields(cls)}
     unknown = set(sec) - valid
     if unknown:
         raise ConfigError(f"{path}: unknown key(s) {sorted(unknown)} in '{key}'; valid: {sorted(valid)}")
+    missing = {f.name for f in dataclasses.fields(cls) if f.default is dataclasses.MISSING
+               and f.default_factory is dataclasses.MISSING} - set(sec)
+    if missing:
+        raise ConfigError(f"{path}: section '{key}' lacks {sorted(missing)}")
+    values = {k: _number(v, f"{path}: {key}.{k}") for k, v in sec.items()}
     try:
-        return cls(**{k: float(v) for k, v in sec.items()})
-    except TypeError as exc:
-        raise ConfigError(f"{path}: section '{key}': {exc}") from exc
+        return cls(**values)
+    except ConfigError as exc:
+        raise ConfigError(f"{path}: {key}: {exc}") from exc
+
+
+def _ggv_rows(rows, path) -> list:
+    """The ``ggv`` rows as lists of 4 finite numbers (``v, ax_max, ax_min, ay_max``)."""
+    if not isinstance(rows, list) or len(rows) < 2:
+        raise ConfigError(f"{path}: ggv = {str(rows)[:60]}: must be a list of >= 2 rows [v, ax_max, ax_min, ay_max]")
+    out = []
+    for i, row in enumerate(rows):
+        if not isinstance(row, list) or len(row) != 4:
+            raise ConfigError(f"{path}: ggv[{i}] = {row!r}: must be 4 numbers [v, ax_max, ax_min, ay_max]")
+        out.append([_number(v, f"{path}: ggv[{i}][{j}]") for j, v in enumerate(row)])
+    return out
 
 
 def load_vehicle_params(path: str | Path | None = None) -> VehicleParams:
@@ -220,16 +255,20 @@ def load_vehicle_params(path: str | Path | None = None) -> VehicleParams:
             text = Path(path).read_text()
         except OSError as exc:
             raise ConfigError(f"{path}: cannot read vehicle file: {exc}") from exc
-    raw = yaml.safe_load(text)
+    try:
+        raw = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{path}: the vehicle file is not valid YAML: {' '.join(str(exc).split())}") from exc
     if not isinstance(raw, dict):
-        raise ConfigError(f"{path}: expected a mapping at top level")
+        raise ConfigError(f"{path}: expected a mapping at top level, got {type(raw).__name__}")
     unknown = set(raw) - {"name", "chassis", "tyre", "limits", "ggv"}
     if unknown:
-        raise ConfigError(f"{path}: unknown top-level key(s) {sorted(unknown)}")
-    return VehicleParams(
-        name=str(raw.get("name", Path(str(path)).stem)),
-        chassis=_section(raw, "chassis", Chassis, path),
-        tyre=_section(raw, "tyre", Tyre, path),
-        limits=_section(raw, "limits", Limits, path),
-        ggv=GGV.from_rows(raw.get("ggv", [])),
-    )
+        raise ConfigError(f"{path}: unknown top-level key(s) {sorted(unknown)}; valid: chassis, ggv, limits, name, "
+                          "tyre")
+    sections = {key: _section(raw, key, cls, path) for key, cls in (("chassis", Chassis), ("tyre", Tyre),
+                                                                   ("limits", Limits))}
+    try:
+        ggv = GGV.from_rows(_ggv_rows(raw.get("ggv"), path))
+    except ConfigError as exc:
+        raise ConfigError(exc if str(exc).startswith(str(path)) else f"{path}: {exc}") from exc
+    return VehicleParams(name=str(raw.get("name", Path(str(path)).stem)), ggv=ggv, **sections)
