@@ -395,7 +395,7 @@ def summary_template() -> dict:
     from types import SimpleNamespace
 
     from ..sim.lap import lap_log
-    from ..sim.profile import get_profile
+    from ..mpc.profile import get_profile
     from ..vehicle import load_vehicle_params
     from .policy import ResolvedPolicy
 

@@ -54,7 +54,7 @@ def _check_tracks(args: argparse.Namespace) -> None:
 def _certify(args: argparse.Namespace) -> int:
     from ..mobo.certify import CertificationError, CertifyOptions, certify_catalog
     from ..mpc.catalog import Catalog
-    from ..sim.profile import profile_for
+    from ..mpc.profile import profile_for
 
     cat = Catalog.load(args.catalog)
     _check_tracks(args)

@@ -90,7 +90,7 @@ def _theta(args):
         if not 0 <= k < len(cat):
             raise ConfigError(f"--set {k}: {args.catalog} has {len(cat)} sets; valid: 0..{len(cat) - 1}")
         if args.profile is None:
-            from ..sim.profile import profile_for
+            from ..mpc.profile import profile_for
 
             args.profile = profile_for(cat).name  # a catalog is safe under the loop it was made under
             args.profile_from_catalog = True
