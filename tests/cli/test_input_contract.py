@@ -41,7 +41,8 @@ TRIPWIRES = [
     ("wmpc_fmi.rl.evaluate", "evaluate"),
     ("wmpc_fmi.rl.evaluate", "evaluate_tracks"),
     ("wmpc_fmi.rl.onnx_export", "export_onnx"),
-    ("wmpc_fmi.rl.rule", "sweep"),
+    ("wmpc_fmi.rl.rule_fit", "sweep"),
+    ("wmpc_fmi.rl.rule_fit", "fit_rule"),
     ("wmpc_fmi.bench.rl_env", "env_throughput"),
     ("wmpc_fmi.track.plot", "plot_reference"),
 ]

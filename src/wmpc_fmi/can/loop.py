@@ -394,8 +394,8 @@ def summary_template() -> dict:
     from collections import Counter
     from types import SimpleNamespace
 
-    from ..sim.lap import lap_log
     from ..mpc.profile import get_profile
+    from ..sim.lap import lap_log
     from ..vehicle import load_vehicle_params
     from .policy import ResolvedPolicy
 
