@@ -329,7 +329,7 @@ def test_cli_run_names_the_failed_criterion(sil_package, tmp_path, capsys):
     assert "duration: -2 must be a number > 0" in capsys.readouterr().err
 
 
-def test_cli_test_writes_junit(sil_package, tmp_path):
+def test_cli_test_writes_junit(sil_package, tmp_path, capsys):
     d = tmp_path / "scn"
     d.mkdir()
     (d / "a_ok.yaml").write_text("track: oval\nduration: 1.0\npolicy: default\nlogs: []\n"
@@ -338,15 +338,20 @@ def test_cli_test_writes_junit(sil_package, tmp_path):
                                    "criteria: {fallbacks: {min: 1}}\n")
     (d / "c_bad.yaml").write_text("track: oval\nfaults: [{type: nope}]\n")
     junit = tmp_path / "report.xml"
-    rc = wmpc(["sil", "test", str(d), "--out", str(tmp_path / "o"), "--junit", str(junit), "--controller",
-               str(sil_package)])
+    argv = ["sil", "test", str(d), "--out", str(tmp_path / "o"), "--junit", str(junit), "--controller",
+            str(sil_package)]
+    # a bad scenario file is bad input: exit 2 naming it, before any scenario runs (no report)
+    assert wmpc(argv) == 2 and not junit.exists()
+    err = capsys.readouterr().err
+    assert "1 of 3 scenarios invalid" in err and "c_bad.yaml" in err and "not a fault type" in err
+    (d / "c_bad.yaml").unlink()
+    rc = wmpc(argv)
     assert rc == 1
     suite = ET.parse(junit).getroot().find("testsuite")
-    assert (suite.get("tests"), suite.get("failures"), suite.get("errors")) == ("3", "1", "1")
+    assert (suite.get("tests"), suite.get("failures"), suite.get("errors")) == ("2", "1", "0")
     cases = {c.get("name"): c for c in suite.findall("testcase")}
     assert cases["a_ok"].find("failure") is None and cases["a_ok"].find("error") is None
     assert "fallbacks = 0 < min 1" in cases["b_fail"].find("failure").get("message")
-    assert "not a fault type" in cases["c_bad"].find("error").text
     assert (tmp_path / "o" / "a_ok" / "summary.json").is_file()
 
 

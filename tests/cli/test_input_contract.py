@@ -175,7 +175,10 @@ def files(tmp_path_factory):
     (d / "empty_run").mkdir()
     (d / "a_file").write_text("x")
     (d / "scn_dir").mkdir()
-    shutil.copy(d / "scn_nocrit.yaml", d / "scn_dir" / "s.yaml")
+    shutil.copy(d / "scn_ok.yaml", d / "scn_dir" / "s.yaml")
+    (d / "scn_bad_dir").mkdir()
+    for name in ("scn_ok.yaml", "scn_seed.yaml", "scn_nocrit.yaml"):
+        shutil.copy(d / name, d / "scn_bad_dir" / name)
     (d / "empty_dir").mkdir()
     np.savez(d / "tiny.npz", a=np.zeros(1))
     return d
@@ -357,6 +360,9 @@ CASES = [
     (["sil", "test", "{scn_dir}", "--out", "{tmp}/t", "--junit", "{tmp}/j.txt"], "unknown extension '.txt'"),
     (["sil", "test", "{scn_dir}", "--out", "{tmp}/t", "--policy", "{unhashed.onnx}"], "carries no catalog hash"),
     (["sil", "test", "{scn_dir}", "--out", F], "is a file; give a folder"),
+    (["sil", "test", "{scn_bad_dir}", "--out", "{tmp}/t"], "2 of 3 scenarios invalid"),
+    (["sil", "test", "{scn_bad_dir}", "--out", "{tmp}/t"], "seed=-1 must be an integer in 0..2**32-1"),
+    (["sil", "test", "{scn_dir}", "--out", "{tmp}/t", "--duration", "0"], "--duration 0: must be"),
     (["sil", "replay", "{random.blf}"], "random.blf: "),
     (["sil", "replay", "{random2.blf}"], "random2.blf: "),
     (["sil", "replay", "{random.asc}"], "no CAN frames in this log"),
@@ -530,3 +536,107 @@ def test_bad_input_exits_2_with_one_line_and_no_work(argv, needle, files, tmp_pa
     last = err.strip().splitlines()[-1]
     assert last.startswith("wmpc") and ": error: " in last, err
     assert _fill(needle, files, tmp_path) in err, (needle, err)
+
+
+# -- the valid inputs around them still work ------------------------------------------------------------------
+
+VALID = [
+    _LAP + ["--duration", "36000", "--start-index", "0", "--usage-lat", "1", "--usage-lon", "0.01"],
+    _LAP + ["--catalog", CAT, "--set", "21", "--max-lat-dev", "0.5"],
+    _LAP[:3] + ["--out", "{tmp}/a/b/c/new"],
+    _FMU + ["--substeps", "100", "--dt", "1"],
+    _FMU + ["--substeps", "1", "--dt", "1e-4", "--variant", "si", "kmh_deg"],
+    ["track", "plot", "oval", "-o", "{tmp}/t.svg"],
+    ["track", "plot", "oval", "-o", "{tmp}/sub/t.PDF"],
+    ["catalog", "reduce", "runs/mobo_paper_r2", "-o", "{tmp}/c.json", "--seed", "0"],
+    ["catalog", "reduce", "runs/mobo_paper_r2", "-o", "{tmp}/c.json", "--seed", "4294967295"],
+    _CMP + ["--ref-point", "1", "1", "--workers", "256"],
+    _CERT + ["--run-in", "0", "--starts", "1000", "--report", "{tmp}/r.json"],
+    _FQI + ["--states", "1000000", "--seed", "0", "--gamma", "0", "--explore", "1"],
+    _EVAL + ["--start-index", "0", "--seed", "4294967295"],
+    ["rl", "bench", "--steps", "1"],
+    ["rl", "export-onnx", "{random.zip}", "-o", "{tmp}/x/p.onnx", "--opset", "20", "--allow-unhashed-policy"],
+    _FIT + ["--w", "0", "--lookahead", "10"],
+    _SIL + ["{scn_ok.yaml}", "--duration", "0.02", "--allow-unhashed-policy", "--policy", "constant:0"],
+    ["sil", "replay", "{random.blf}", "--out", "{tmp}/r.jpg"],
+    _MOBO + ["--workers", "1"],
+    _EXP + ["--allow-uncertified", "--demo-seconds", "600"],
+]
+
+
+@pytest.mark.parametrize("argv", VALID, ids=[" ".join(a[:2]) for a in VALID])
+def test_valid_values_next_to_the_bad_ones_parse(argv, files, tmp_path, monkeypatch):
+    from pathlib import Path
+
+    from wmpc_fmi.cli import build_parser
+
+    monkeypatch.chdir(Path(__file__).resolve().parents[2])
+    args = build_parser().parse_args([_fill(a, files, tmp_path) for a in argv])
+    assert callable(args.func)
+
+
+def test_valid_runs_around_the_bad_inputs(files, tmp_path, capsys, caplog):
+    """Real runs of valid inputs next to the refused ones: an edited catalog still shows and drives (it is only
+    not certified), an uncertified one exports with --allow-uncertified (saying so), plots take any extension
+    matplotlib writes, a scenario with 'criteria: none' loads."""
+    from wmpc_fmi.can.scenario import load_scenario
+
+    edited = str(files / "cat_edited_nohash.json")
+    assert main(["catalog", "show", edited]) == 0
+    out = capsys.readouterr().out
+    assert " 3  " in out and "None" in out
+    assert main(["track", "plot", "oval", "-o", str(tmp_path / "sub" / "t.svg")]) == 0
+    assert (tmp_path / "sub" / "t.svg").stat().st_size > 1000
+    assert main(["export", "controller", "--catalog", str(files / "cat_uncertified.json"), "-o", str(tmp_path / "p"),
+                 "--allow-uncertified"]) == 0
+    assert (tmp_path / "p" / "manifest.json").is_file()
+    assert "exported anyway (--allow-uncertified)" in caplog.text
+    assert main(["sil", "dbc"]) == 0
+    assert load_scenario(files / "scn_ok.yaml").criteria == ()
+
+
+# -- the patterns of the issue, one test each -----------------------------------------------------------------
+
+def test_rl_tracks_are_checked_in_the_parent_before_env_workers(monkeypatch, files):
+    """An unknown track in an RL config: one ConfigError in this process, no SubprocVecEnv started."""
+    import stable_baselines3.common.vec_env as vec_env
+
+    from wmpc_fmi.errors import ConfigError
+    from wmpc_fmi.rl.config import load_config
+    from wmpc_fmi.rl.train import make_vec_env
+
+    def never(*a, **k):
+        raise AssertionError("env workers were started")
+
+    monkeypatch.setattr(vec_env, "SubprocVecEnv", never)
+    cfg = load_config(files / "rl_badtrack.yaml")
+    with pytest.raises(ConfigError, match="env.tracks: cannot load track 'no_such_track_xyz'"):
+        make_vec_env(cfg, None, n_envs=2)
+
+
+def test_mobo_resume_needs_a_run(tmp_path):
+    from pathlib import Path
+
+    from wmpc_fmi.errors import ConfigError
+    from wmpc_fmi.mobo.config import load_config
+    from wmpc_fmi.mobo.run import run_mobo
+
+    cfg = load_config(Path(__file__).resolve().parents[2] / "training" / "mobo_quick.yaml")
+    for folder in (tmp_path / "missing", tmp_path):
+        with pytest.raises(ConfigError, match="holds no run to resume"):
+            run_mobo(cfg, folder, resume=True, progress=False)
+    assert not (tmp_path / "missing").exists()  # refused before the folder is made
+
+
+def test_upper_bounds_state_the_projected_cost(capsys):
+    assert main(["fmu", "build", "--substeps", "100000000"]) == 2
+    assert "about 880 GB of generated C to compile" in capsys.readouterr().err
+    assert main(["rl", "fqi", "--states", "1000000000000", "--config", "x.yaml"]) == 2
+    err = capsys.readouterr().err
+    assert "1e+12 states x every catalog set x 80 closed-loop steps: about" in err and "days of NMPC" in err
+
+
+def test_one_line_for_a_list_of_problems():
+    from wmpc_fmi.cli import one_line
+
+    assert one_line("f.yaml: invalid scenario:\n  a: 1\n  b: 2\n") == "f.yaml: invalid scenario: a: 1; b: 2"

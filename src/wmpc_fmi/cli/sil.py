@@ -162,14 +162,23 @@ def run(args) -> int:
 
 def test(args) -> int:
     from ..can.artifacts import prepare
-    from ..can.scenario import junit_xml, run_folder, scenario_files
+    from ..can.scenario import junit_xml, load_scenario, run_folder, scenario_files
+    from ..errors import ConfigError, WmpcError
 
     out = Path(args.out)
-    scenario_files(args.folder)  # a missing or empty folder before the build
+    files = scenario_files(args.folder)
     if args.policy:
         from ..can.policy import check_policy_spec
 
         check_policy_spec(args.policy, allow_unhashed=args.allow_unhashed_policy, where="--policy")
+    bad = []
+    for f in files:  # every scenario, before the build: a bad file is bad input (exit 2), not a failed test
+        try:
+            _check_inputs(load_scenario(f, **_overrides(args)), args)
+        except WmpcError as exc:
+            bad.append(str(exc) if str(f) in str(exc) else f"{f}: {exc}")
+    if bad:
+        raise ConfigError(f"{args.folder}: {len(bad)} of {len(files)} scenarios invalid: " + "; ".join(bad))
     _check_catalog(args)
     fmu, pkg = prepare(out, fmu=args.fmu, package=args.controller, catalog=args.catalog)
     results = run_folder(args.folder, fmu=fmu, package=pkg, out=out, overrides=_overrides(args), plot=args.plot,
