@@ -84,6 +84,7 @@ class LocalExecutor:
 
             self._inline = SegmentEvaluator(settings, load_refs(settings, track_options))
         else:
+            load_refs(settings, self.track_options)  # a bad track is one error here, not one per worker
             self._pool = ProcessPoolExecutor(self.workers, initializer=_init_worker,
                                              initargs=(settings, self.track_options, 1, int(nice)))
 
@@ -147,6 +148,7 @@ class RayExecutor:
                 raise ConfigError(f"--executor ray --address {address}: cannot start or reach Ray: {exc}") from exc
             self._owned = True
         n = int(workers or ray.cluster_resources().get("CPU", 1))
+        load_refs(settings, track_options)  # a bad track is one error here, before any actor starts
 
         @ray.remote(num_cpus=1)
         class _Worker:
@@ -173,7 +175,15 @@ class RayExecutor:
             done, _ = ray.wait(list(running), num_returns=1)
             for ref in done:
                 idle.append(running.pop(ref))
-                yield ray.get(ref)
+                try:
+                    result = ray.get(ref)
+                except ray.exceptions.RayTaskError as exc:
+                    # the actor's own exception, raised here as the one error (not Ray's wrapper around it)
+                    cause = getattr(exc, "cause", None)
+                    if isinstance(cause, Exception):
+                        raise cause from None
+                    raise
+                yield result
 
     def close(self) -> None:
         for a in self._actors:
