@@ -307,18 +307,29 @@ def test_cli_run_names_the_failed_criterion(sil_package, tmp_path, capsys):
     out = capsys.readouterr().out
     assert rc == 1 and "1 criteria failed: max_abs_lat_m" in out and "[PASS] safe_stop" in out
     assert (tmp_path / "o" / "summary.json").is_file() and (tmp_path / "o" / "strict.blf").is_file()
+    # the criteria's template (an empty run through the same summary code) has exactly a real run's leaves
+    from wmpc_fmi.can.scenario import metric_template
+
+    def leaves(d, pre=""):
+        return {x for k, v in d.items() for x in (leaves(v, f"{pre}{k}.") if isinstance(v, dict) and v
+                                                   else [f"{pre}{k}"])}
+
+    real = json.loads((tmp_path / "o" / "summary.json").read_text())
+    real = {k: v for k, v in real.items() if k not in ("criteria", "passed", "description")}
+    tpl = {k: v for k, v in metric_template().items() if not k.startswith("in_process")}
+    assert leaves(real) == leaves(tpl)
     rc = wmpc(["sil", "run", "--scenario", str(f), "--out", str(tmp_path / "o2"), "--controller", str(sil_package),
                "--no-plot", "--bus", "virtual:mychannel", "--duration", "1.0"])
     assert rc == 1 and json.loads((tmp_path / "o2" / "summary.json").read_text())["bus"]["channel"].startswith(
         "mychannel-")
     assert wmpc(["sil", "run", "--scenario", str(f), "--controller", str(sil_package), "--bus", "nonsense"]) == 2
     assert "interface='nonsense' is not a python-can interface" in capsys.readouterr().err
-    f.write_text("track: oval\nduration: -2\n")
+    f.write_text("track: oval\nduration: -2\ncriteria: none\n")
     assert wmpc(["sil", "run", "--scenario", str(f), "--controller", str(sil_package)]) == 2
     assert "duration: -2 must be a number > 0" in capsys.readouterr().err
 
 
-def test_cli_test_writes_junit(sil_package, tmp_path):
+def test_cli_test_writes_junit(sil_package, tmp_path, capsys):
     d = tmp_path / "scn"
     d.mkdir()
     (d / "a_ok.yaml").write_text("track: oval\nduration: 1.0\npolicy: default\nlogs: []\n"
@@ -327,15 +338,20 @@ def test_cli_test_writes_junit(sil_package, tmp_path):
                                    "criteria: {fallbacks: {min: 1}}\n")
     (d / "c_bad.yaml").write_text("track: oval\nfaults: [{type: nope}]\n")
     junit = tmp_path / "report.xml"
-    rc = wmpc(["sil", "test", str(d), "--out", str(tmp_path / "o"), "--junit", str(junit), "--controller",
-               str(sil_package)])
+    argv = ["sil", "test", str(d), "--out", str(tmp_path / "o"), "--junit", str(junit), "--controller",
+            str(sil_package)]
+    # a bad scenario file is bad input: exit 2 naming it, before any scenario runs (no report)
+    assert wmpc(argv) == 2 and not junit.exists()
+    err = capsys.readouterr().err
+    assert "1 of 3 scenarios invalid" in err and "c_bad.yaml" in err and "not a fault type" in err
+    (d / "c_bad.yaml").unlink()
+    rc = wmpc(argv)
     assert rc == 1
     suite = ET.parse(junit).getroot().find("testsuite")
-    assert (suite.get("tests"), suite.get("failures"), suite.get("errors")) == ("3", "1", "1")
+    assert (suite.get("tests"), suite.get("failures"), suite.get("errors")) == ("2", "1", "0")
     cases = {c.get("name"): c for c in suite.findall("testcase")}
     assert cases["a_ok"].find("failure") is None and cases["a_ok"].find("error") is None
     assert "fallbacks = 0 < min 1" in cases["b_fail"].find("failure").get("message")
-    assert "not a fault type" in cases["c_bad"].find("error").text
     assert (tmp_path / "o" / "a_ok" / "summary.json").is_file()
 
 
