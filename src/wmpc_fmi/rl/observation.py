@@ -13,6 +13,11 @@ import numpy as np
 from ..errors import WmpcError
 from .config import ObservationOptions, RewardOptions
 
+#: reference speeds below this [m/s] are taken as it when the preview assigns each point its time
+PREVIEW_MIN_SPEED = 0.1
+#: how far along the path [m] from its hint :func:`project` searches for the nearest reference point
+PROJECT_WINDOW_M = 60.0
+
 
 class ObservationError(WmpcError, ValueError):
     """An observation has the wrong shape, dtype or non-finite values."""
@@ -49,6 +54,11 @@ def check_observation(obs, size: int, *, where: str = "observation") -> np.ndarr
     return a
 
 
+def preview_offsets(options: ObservationOptions) -> np.ndarray:
+    """The preview instants ``t_i = i T_la / (n - 1)`` [s] after the car's point, ``(n,)``."""
+    return np.linspace(0.0, options.lookahead, options.n_preview)
+
+
 class ReferencePreview:
     """Reference speed and yaw rate at future instants from a point of the reference.
 
@@ -64,7 +74,7 @@ class ReferencePreview:
     def __init__(self, ref, options: ObservationOptions):
         self.ref = ref
         s = np.asarray(ref.s, float)
-        v = np.maximum(np.asarray(ref.v, float), 0.1)
+        v = np.maximum(np.asarray(ref.v, float), PREVIEW_MIN_SPEED)
         r = np.asarray(ref.yaw_rate, float)
         if ref.closed:
             s = np.append(s, ref.length)
@@ -74,7 +84,7 @@ class ReferencePreview:
         t = np.concatenate([[0.0], np.cumsum(2.0 * ds / (v[:-1] + v[1:]))])
         self._s, self._v, self._r, self._t = s, v, r, t
         self.period = float(t[-1])
-        self.offsets = np.linspace(0.0, options.lookahead, options.n_preview)
+        self.offsets = preview_offsets(options)
 
     def arc_ahead(self, s0: float, dt) -> np.ndarray:
         """Arc length [m] a car on the speed profile reaches ``dt`` seconds (scalar or array) after ``s0``
@@ -94,7 +104,7 @@ class ReferencePreview:
         return np.interp(sk, self._s, self._v), np.interp(sk, self._s, self._r)
 
 
-def project(ref, x: float, y: float, s_hint: float, window: float = 60.0) -> float:
+def project(ref, x: float, y: float, s_hint: float, window: float = PROJECT_WINDOW_M) -> float:
     """Arc length [m] of the projection of ``(x, y)`` on the reference near ``s_hint``.
 
     Only points within ``window`` metres (along the path) of ``s_hint`` are searched, so a path that
