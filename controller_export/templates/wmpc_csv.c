@@ -8,7 +8,7 @@
 #include <stdlib.h>
 #include <string.h>
 
-#define MAX_COLS 16
+#define MAX_COLS 64 /* the policy package's observation files have 23 */
 #define LINE_MAX_LEN 4096
 
 void wmpc_table_free(wmpc_table *t) {

@@ -2,12 +2,14 @@
 
     wmpc export controller --catalog FILE -o DIR [--target aarch64-linux-gnu] [--track TRACK]
                            [--demo-seconds 10] [--build]
+    wmpc export policy [--policy FILE] [--catalog FILE] -o DIR [--track TRACK] [--no-demo] [--build]
 
 ``controller`` writes the NMPC as a C package with the catalog compiled in (see
 ``docs/controller_export.md``); ``--target`` makes its Makefile and CMake toolchain file cross-build for
 the car's ECU (default: this machine); ``--track`` adds a demo reference and a short closed-loop run to
 replay with ``make demo`` and ``make check`` (a cross target gets one by default); ``--build`` also
-compiles the package's shared library for Python.
+compiles the package's shared library for Python. ``policy`` compiles the policy ONNX to a C package with
+its observation builder and reference (see ``docs/policy_c.md``).
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ from pathlib import Path
 
 
 def register(subparsers) -> None:
-    p = subparsers.add_parser("export", help="export deployable artefacts (the NMPC as a C package)",
+    p = subparsers.add_parser("export", help="export deployable artefacts (the NMPC and the policy as C packages)",
                               description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="export_command", required=True)
     c = sub.add_parser("controller", help="the NMPC as a C package with the catalog as a lookup table")
@@ -34,6 +36,18 @@ def register(subparsers) -> None:
     c.add_argument("--demo-seconds", type=float, default=10.0, help="length of the demo run [s] (default 10)")
     c.add_argument("--build", action="store_true", help="also compile the shared library for Python")
     c.set_defaults(func=_controller)
+    q = sub.add_parser("policy", help="the weight-selection policy (its ONNX compiled to C) as a C package")
+    q.add_argument("--policy", type=Path, default=None,
+                   help="policy ONNX (PPO's or fitted Q's export; default: the shipped policy.onnx)")
+    q.add_argument("--catalog", type=Path, default=None,
+                   help="catalog the policy must fit (size and hash); supplies a hash the file lacks")
+    q.add_argument("-o", "--out", type=Path, required=True, help="package folder to write")
+    q.add_argument("--track", default=None,
+                   help="the reference the policy previews (built-in name, file or shared-data name; default "
+                        "monteblanco where the shared data has it, else tech)")
+    q.add_argument("--no-demo", action="store_true", help="leave out demo/ (the recorded runs of make check)")
+    q.add_argument("--build", action="store_true", help="also compile the shared library for Python")
+    q.set_defaults(func=_policy)
 
 
 def _controller(args: argparse.Namespace) -> int:
@@ -57,6 +71,22 @@ def _controller(args: argparse.Namespace) -> int:
     pkg = export_controller(catalog, args.out, demo=demo, target=args.target)
     result = {"package": str(pkg), "target": args.target, "sets": len(catalog),
               "catalog_hash": catalog.content_hash, "demo": track}
+    if args.build:
+        result["library"] = str(build_package(pkg))
+    print(json.dumps(result, indent=2))
+    return 0
+
+
+def _policy(args: argparse.Namespace) -> int:
+    from ..export.policy_package import build_package, export_policy
+    from ..mpc.catalog import Catalog
+
+    catalog = Catalog.load(args.catalog) if args.catalog is not None else None
+    pkg = export_policy(args.policy, args.out, catalog=catalog, track=args.track, demo=not args.no_demo)
+    manifest = json.loads((pkg / "manifest.json").read_text())
+    result = {"package": str(pkg), "onnx": manifest["onnx"]["name"], "learner": manifest["onnx"]["learner"],
+              "sets": manifest["n_actions"], "catalog_hash": manifest["catalog_hash"],
+              "reference": manifest["reference"]["name"], "demo": manifest["demo"]}
     if args.build:
         result["library"] = str(build_package(pkg))
     print(json.dumps(result, indent=2))
