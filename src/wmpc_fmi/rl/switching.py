@@ -47,6 +47,16 @@ def default_catalog() -> Catalog:
     return expert_catalog()
 
 
+def env_evaluation_version(opts, catalog: Catalog) -> dict:
+    """The evaluation version (:func:`wmpc_fmi.sim.version.evaluation_version`) of the laps an environment
+    with options ``opts`` (:class:`~wmpc_fmi.rl.config.EnvOptions`) drives on ``catalog``: what a policy
+    trained or evaluated there records."""
+    from ..sim.version import evaluation_version
+
+    usage = {"usage_lat": opts.usage_lat, "usage_lon": opts.usage_lon}
+    return evaluation_version(profile_for(catalog, opts.profile), opts.tracks, track_options=usage)
+
+
 def resolve_catalog(catalog: Catalog | str | Path | None) -> Catalog:
     """A :class:`Catalog` from a catalog, a file path, or ``None`` (:func:`default_catalog`)."""
     if catalog is None:
@@ -54,6 +64,22 @@ def resolve_catalog(catalog: Catalog | str | Path | None) -> Catalog:
     if isinstance(catalog, Catalog):
         return catalog
     return Catalog.load(catalog)
+
+
+def load_references(options) -> list:
+    """The reference of each of ``options.tracks`` (an :class:`~wmpc_fmi.rl.config.EnvOptions`), at its usage
+    factors. Call it in the parent before environment workers start, so a bad track is one error here.
+
+    Raises:
+        ConfigError: a track cannot be loaded (its name and why).
+    """
+    refs = []
+    for name in options.tracks:
+        try:
+            refs.append(load_track(name, usage_lat=options.usage_lat, usage_lon=options.usage_lon))
+        except (ValueError, OSError) as exc:
+            raise ConfigError(f"env.tracks: cannot load track {name!r}: {exc}") from exc
+    return refs
 
 
 def _rms(a: np.ndarray) -> float:
@@ -115,13 +141,7 @@ class SwitchingLoop:
                            "leave the corridor (docs/rl.md)", used, self.catalog.source or "", certified)
         self.profile = profile_for(self.catalog, self.options.profile)
         if references is None:
-            refs = []
-            for name in self.options.tracks:
-                try:
-                    refs.append(load_track(name, usage_lat=self.options.usage_lat, usage_lon=self.options.usage_lon))
-                except (ValueError, OSError) as exc:
-                    raise ConfigError(f"env.tracks: cannot load track {name!r}: {exc}") from exc
-            references = refs
+            references = load_references(self.options)
         self.references = tuple(references)
         self._previews = tuple(ReferencePreview(r, self.options.observation) for r in self.references)
         self.n_actions = len(self.catalog)
