@@ -352,7 +352,12 @@ def run_sil(config: SilConfig, *, fmu, package, out: str | Path | None = None, k
     summary = sil_summary(lap, config=config, ref_name=ref.name, topts=topts, k=k, dt=dt, wall=wall,
                           overruns=overruns, bus_cfg=bus_cfg, rec=rec, codec=codec, cnode=cnode, qnode=qnode,
                           pnode=pnode, pol=pol, filt=filt, trace=trace, catalog_hash=ctrl_hash(package),
-                          timing=timing, paths=paths)
+                          timing=timing, paths=paths,
+                          backends=("fmu" if controller_fmu is not None else "python",
+                                    "fmu3" if plant_fmu is not None else "fmu2"))
+    if controller_fmu is not None:
+        summary["controller_fmu"] = {"format_errors_sent": cnode.fmu.format_errors,
+                                     "fmu": Path(controller_fmu).name}
     return SilResult(lap, summary, trace, paths, rec.messages, ref)
 
 
@@ -367,11 +372,14 @@ def _reasons(counter) -> dict:
 
 
 def sil_summary(lap, *, config, ref_name, topts, k, dt, wall, overruns, bus_cfg, rec, codec, cnode,
-                qnode, pnode, pol, filt, trace, catalog_hash, timing, paths) -> dict:
+                qnode, pnode, pol, filt, trace, catalog_hash, timing, paths,
+                backends: tuple[str, str] = ("python", "fmu2")) -> dict:
     """The run's ``summary.json``: the lap's (:class:`~wmpc_fmi.sim.lap.LapLog`) metrics and the bus, node and fault statistics.
 
     The one place the SIL summary is assembled: :func:`summary_template` calls it for an empty run, and SIL
     criteria are checked against that template's leaves, so a metric added here can be named by a criterion.
+    ``backends``: the controller's (``python``: the package in process; ``fmu``: the controller vECU FMU) and the
+    plant's (``fmu2``: the FMI 2.0 FMU behind the Python node; ``fmu3``: the CAN plant FMU).
     """
     sim_s = k * dt
     nominal = {m.name: 1000.0 / m.cycle_time for m in codec.dbc.db.messages if m.cycle_time}
@@ -380,8 +388,8 @@ def sil_summary(lap, *, config, ref_name, topts, k, dt, wall, overruns, bus_cfg,
     summary = lap.summary()
     summary.update({
         "scenario": config.name,
-        "backend": "fmu" if controller_fmu is not None else "python",
-        "plant_backend": "fmu3" if plant_fmu is not None else "fmu2",
+        "backend": backends[0],
+        "plant_backend": backends[1],
         "track": ref_name,
         "track_options": topts,
         "sim_s": sim_s,
@@ -409,7 +417,6 @@ def sil_summary(lap, *, config, ref_name, topts, k, dt, wall, overruns, bus_cfg,
         "catalog_hash": catalog_hash,
         "saturated_signals": int(codec.saturated),
         "controller_timing": timing,
-        **({"controller_fmu": {"format_errors_sent": cnode.fmu.format_errors}} if controller_fmu is not None else {}),
         "logs": [str(p) for p in paths],
     })
     return summary
