@@ -2,9 +2,10 @@
 
 Run: ``.venv/bin/python -m wmpc_fmi.bench.vecu [--out docs/bench] [--track monteblanco]`` (prints JSON and
 writes ``vecu.json``). For each case, the same scenario runs on both backends of ``wmpc sil run``, the
-in-process one (``python``: the controller package in this process, the Python controller node) and the
-co-simulation master's (``fmu``: the controller FMU through fmpy's ``FMU3Slave``), alternating
-``--repeat`` times:
+in-process one (``python``: the controller package in this process behind the Python controller node, the
+FMI 2.0 plant FMU behind the Python plant node) and the co-simulation master's (``fmu``: the controller vECU
+FMU and the CAN plant FMU, FMI 3.0, through fmpy's ``FMU3Slave``; the policy node stays Python on both),
+alternating ``--repeat`` times:
 
 - the actuator commands and plant states of the two runs, element by element (the same C on the same
   frames: they should agree to 1e-9), and the RMS lateral and velocity deviations;
@@ -33,16 +34,17 @@ from ..can.loop import run_sil
 from ..can.scenario import load_scenario, scenario_from_dict
 from ..common.resources import source_tree
 from ..export.controller_fmu import cached_controller_fmu
+from ..export.plant_fmu3 import cached_plant_fmu3
 from ..track import shared_data_dir
 
 
-def _case(name, cfg, fmu, pkg, cfmu, out: Path, repeat: int) -> dict:
+def _case(name, cfg, fmu, pkg, fmus: dict, out: Path, repeat: int) -> dict:
     runs = {"python": [], "fmu": []}
     for i in range(repeat):
         for backend in ("python", "fmu") if i % 2 == 0 else ("fmu", "python"):
             t0 = time.perf_counter()
             res = run_sil(cfg, fmu=fmu, package=pkg, out=out / f"{name}_{backend}_{i}",
-                          controller_fmu=cfmu if backend == "fmu" else None)
+                          **(fmus if backend == "fmu" else {}))
             res.summary["wall_total_s"] = time.perf_counter() - t0
             runs[backend].append(res)
     py, fm = runs["python"][0], runs["fmu"][0]
@@ -81,14 +83,15 @@ def main(argv=None) -> int:
     track = args.track or ("monteblanco" if shared_data_dir() is not None else "tech")
     work = Path(tempfile.mkdtemp(prefix="wmpc_bench_vecu_"))
     fmu, pkg = prepare(work)
-    cfmu = cached_controller_fmu(work, pkg)
+    profile = json.loads((pkg / "manifest.json").read_text()).get("profile", "paper")
+    fmus = {"controller_fmu": cached_controller_fmu(work, pkg), "plant_fmu": cached_plant_fmu3(work, profile)}
     root = source_tree() or Path.cwd()
     cases = [("nominal_" + track, scenario_from_dict({"name": f"nominal_{track}", "track": track, "laps": 1,
                                                        "policy": "auto", "logs": []}).config),
              ("frame_loss", load_scenario(root / "hil_sim" / "frame_loss.yaml", logs=[]).config)]
     result = {"machine": platform.machine(), "python": platform.python_version(), "cases": []}
     for name, cfg in cases:
-        c = _case(name, cfg, fmu, pkg, cfmu, work, args.repeat)
+        c = _case(name, cfg, fmu, pkg, fmus, work, args.repeat)
         result["cases"].append(c)
         print(json.dumps(c), flush=True)
     if args.out is not None:
