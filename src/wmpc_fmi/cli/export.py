@@ -3,13 +3,15 @@
     wmpc export controller --catalog FILE -o DIR [--target aarch64-linux-gnu] [--track TRACK]
                            [--demo-seconds 10] [--build]
     wmpc export policy [--policy FILE] [--catalog FILE] -o DIR [--track TRACK] [--no-demo] [--build]
+    wmpc export policy-fmu [--policy FILE] [--catalog FILE] -o DIR [--track TRACK] [--sources-only]
 
 ``controller`` writes the NMPC as a C package with the catalog compiled in (see
 ``docs/controller_export.md``); ``--target`` makes its Makefile and CMake toolchain file cross-build for
 the car's ECU (default: this machine); ``--track`` adds a demo reference and a short closed-loop run to
 replay with ``make demo`` and ``make check`` (a cross target gets one by default); ``--build`` also
 compiles the package's shared library for Python. ``policy`` compiles the policy ONNX to a C package with
-its observation builder and reference (see ``docs/policy_c.md``).
+its observation builder and reference, ``policy-fmu`` builds it as an FMI 3.0 FMU with an FMI-LS-BUS CAN
+terminal (see ``docs/policy_c.md``).
 """
 
 from __future__ import annotations
@@ -48,6 +50,15 @@ def register(subparsers) -> None:
     q.add_argument("--no-demo", action="store_true", help="leave out demo/ (the recorded runs of make check)")
     q.add_argument("--build", action="store_true", help="also compile the shared library for Python")
     q.set_defaults(func=_policy)
+    f = sub.add_parser("policy-fmu", help="the policy as a virtual ECU: FMI 3.0 co-simulation FMU, one FMI-LS-BUS "
+                                          "CAN terminal")
+    f.add_argument("--policy", type=Path, default=None, help="policy ONNX (default: the shipped policy.onnx)")
+    f.add_argument("--catalog", type=Path, default=None, help="catalog the policy must fit (size and hash)")
+    f.add_argument("-o", "--out", type=Path, required=True, help="folder for WmpcPolicy.fmu")
+    f.add_argument("--track", default=None, help="the policy's reference, resources/reference.csv (default as "
+                                                 "`wmpc export policy`)")
+    f.add_argument("--sources-only", action="store_true", help="no binary (sources/ and buildDescription.xml only)")
+    f.set_defaults(func=_policy_fmu)
 
 
 def _controller(args: argparse.Namespace) -> int:
@@ -90,4 +101,15 @@ def _policy(args: argparse.Namespace) -> int:
     if args.build:
         result["library"] = str(build_package(pkg))
     print(json.dumps(result, indent=2))
+    return 0
+
+
+def _policy_fmu(args: argparse.Namespace) -> int:
+    from ..export.policy_fmu import PolicyFmuOptions, build_policy_fmu
+    from ..mpc.catalog import Catalog
+
+    catalog = Catalog.load(args.catalog) if args.catalog is not None else None
+    fmu = build_policy_fmu(args.policy, args.out, PolicyFmuOptions(track=args.track, binary=not args.sources_only),
+                           catalog=catalog)
+    print(json.dumps({"fmu": str(fmu)}, indent=2))
     return 0

@@ -106,10 +106,14 @@ def node_feed(ref, n_cycles: int, *, seed: int = 0, codec=None) -> list[list]:
     return out
 
 
-def python_node_decisions(feed: list[list], policy_path: str | Path, ref, *, codec=None) -> list[tuple[int, dict]]:
+def python_node_decisions(feed: list[list], policy_path: str | Path, ref, *, codec=None):
     """Run the SIL's :class:`~wmpc_fmi.can.nodes.PolicyNode` with the ONNX policy (onnxruntime) on ``feed``
-    (:func:`node_feed`, over python-can's virtual bus) and return its ``WeightSelect`` frames as
-    ``(cycle, signals)``."""
+    (:func:`node_feed`, over python-can's virtual bus).
+
+    Returns:
+        ``(frames, node)``: its ``WeightSelect`` frames as ``(cycle, can.Message)`` and the node (its
+        ``rejected`` counters, ``refused``, ``decisions``).
+    """
     from ..can.bus import BusConfig, drain
     from ..can.codec import Codec
     from ..can.nodes import Planner, PolicyNode
@@ -130,10 +134,8 @@ def python_node_decisions(feed: list[list], policy_path: str | Path, ref, *, cod
             for m in frames:
                 tx.send(m)
             node.step(k)
-            for m in drain(tx):
-                if codec.name_of(m.arbitration_id) == "WeightSelect":
-                    out.append((k, codec.decode(m).signals))
-        return out
+            out += [(k, m) for m in drain(tx) if codec.name_of(m.arbitration_id) == "WeightSelect"]
+        return out, node
     finally:
         tx.shutdown()
         rx.shutdown()
@@ -189,7 +191,10 @@ def write_demo(folder: Path, graph, policy_path: Path, ref, *, n_random: int = D
     _save(folder / "observations.csv", obs.astype(float), names, fmt="%.9g")
     _save(folder / "expected_actions.csv", np.column_stack([actions, logits.astype(float)]),
           "action," + ",".join(f"logit{i}" for i in range(logits.shape[1])), fmt="%.9g")
-    decisions = python_node_decisions(feed, policy_path, ref)
+    from ..can.codec import Codec
+
+    codec = Codec()
+    decisions = [(k, codec.decode(m).signals) for k, m in python_node_decisions(feed, policy_path, ref, codec=codec)[0]]
     _save(folder / "signals.csv", signals, ",".join(SIGNAL_COLUMNS))
     _save(folder / "expected_decisions.csv", np.asarray([[k, d["SetIndex"]] for k, d in decisions], float).reshape(-1, 2),
           "k,set", fmt="%d")
