@@ -207,3 +207,50 @@ def test_not_an_onnx_file(tmp_path):
         read_policy_graph(bad)
     with pytest.raises(PolicyCompileError, match="not a readable ONNX file"):
         read_policy_graph(tmp_path / "missing.onnx")
+
+
+def test_other_supported_ops_match_onnxruntime(tmp_path):
+    """A graph with the ops another exporter writes for the same layers (Sub, Div, MatMul + Add, Sigmoid,
+    Identity, Constant, Gemm with transB=0, alpha and beta): the same answers as onnxruntime."""
+    from onnx import TensorProto, helper, numpy_helper
+
+    rng = np.random.default_rng(7)
+    f32 = np.float32
+
+    def const(name, a):
+        return numpy_helper.from_array(np.asarray(a, f32), name)
+
+    nodes = [
+        helper.make_node("Sub", ["observation", "mean"], ["centred"], name="centre"),
+        helper.make_node("Div", ["centred", "std"], ["z"], name="scale"),
+        helper.make_node("MatMul", ["z", "w1"], ["h1"], name="dense1"),
+        helper.make_node("Add", ["h1", "b1"], ["h1b"], name="bias1"),
+        helper.make_node("Sigmoid", ["h1b"], ["s1"], name="act1"),
+        helper.make_node("Identity", ["s1"], ["s1i"], name="same"),
+        helper.make_node("Constant", [], ["half"], name="half", value=const("half_value", [0.5])),
+        helper.make_node("Mul", ["s1i", "half"], ["s1h"], name="halve"),
+        helper.make_node("Gemm", ["s1h", "w2", "b2"], ["logits"], name="dense2", transB=0, alpha=0.7, beta=2.0),
+        helper.make_node("ArgMax", ["logits"], ["action"], name="pick", axis=1, keepdims=0),
+    ]
+    inits = [const("mean", rng.normal(size=5)), const("std", rng.uniform(0.5, 2, 5)),
+             const("w1", rng.normal(size=(5, 7))), const("b1", rng.normal(size=7)),
+             const("w2", rng.normal(size=(7, 3))), const("b2", rng.normal(size=3))]
+    graph = helper.make_graph(nodes, "other", [helper.make_tensor_value_info("observation", TensorProto.FLOAT, ["batch", 5])],
+                              [helper.make_tensor_value_info("action", TensorProto.INT64, ["batch"]),
+                               helper.make_tensor_value_info("logits", TensorProto.FLOAT, ["batch", 3])], inits)
+    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)])
+    model.ir_version = 8
+    helper.set_model_props(model, {"wmpc.catalog_hash": "ab" * 32, "wmpc.n_actions": "3"})
+    onnx.checker.check_model(model, full_check=True)
+    path = tmp_path / "other.onnx"
+    onnx.save(model, str(path))
+    graph_c = read_policy_graph(path)
+    assert graph_c.ops[:3] == ["Sub", "Div", "MatMul"] and graph_c.n_actions == 3 and graph_c.obs_dim == 5
+    policy = _compiled(path, tmp_path / "c")
+    obs = rng.normal(0, 3, (2000, 5)).astype(np.float32)
+    import onnxruntime as ort
+
+    a_ort, l_ort = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"]).run(None, {"observation": obs})
+    a_c, l_c = policy.run(obs)
+    np.testing.assert_array_equal(a_c, a_ort)
+    assert np.max(np.abs(l_c - l_ort)) <= LOGIT_TOL and len(np.unique(a_ort)) > 1

@@ -25,6 +25,7 @@ BENCHMARKS = {
     "nmpc_profile": ("wmpc_fmi.bench.nmpc", ["profile"]),  # instructions per step; needs valgrind
     "fmu_plant": ("wmpc_fmi.bench.fmu_plant", []),
     "controller_export": ("wmpc_fmi.bench.controller_export", []),
+    "policy_c": ("wmpc_fmi.bench.policy_c", []),  # the policy in C against onnxruntime: agreement, time per decision
     "rl_env": ("wmpc_fmi.bench.rl_env", []),
     "mobo": ("wmpc_fmi.bench.mobo", []),
 }
@@ -47,7 +48,7 @@ def main(argv=None) -> int:
             print(f"[bench] {name}: valgrind not installed, skipped")
             continue
         cmd = [sys.executable, "-m", module, *extra]
-        if name.startswith("nmpc") or name == "loop":
+        if name.startswith("nmpc") or name in ("loop", "policy_c"):
             cmd += ["--out", str(args.out)]
         print(f"[bench] {name}: {' '.join(cmd)}", flush=True)
         t0 = time.perf_counter()

@@ -153,15 +153,17 @@ class _Lowering:
         if name in {o.name for o in self.model.graph.output}:
             self.protected.add(self.canon.get(name, name))
 
-    def table(self, name: str) -> str:
-        """The C name of constant ``name`` (emitted once)."""
-        if name not in self.table_of:
-            cname = "c_" + "".join(ch if ch.isalnum() else "_" for ch in name).strip("_")
+    def table(self, name: str, *, transpose: bool = False) -> str:
+        """The C name of constant ``name`` (emitted once; ``transpose``: a 2-D one as its transpose)."""
+        key = (name, transpose)
+        if key not in self.table_of:
+            cname = "c_" + "".join(ch if ch.isalnum() else "_" for ch in name).strip("_") + ("_t" if transpose else "")
             while cname in self.tables:
                 cname += "_"
-            self.tables[cname] = self.const[name].astype(np.float32)
-            self.table_of[name] = cname
-        return self.table_of[name]
+            value = self.const[name].astype(np.float32)
+            self.tables[cname] = np.ascontiguousarray(value.T) if transpose else value
+            self.table_of[key] = cname
+        return self.table_of[key]
 
     # -- inputs of a node
     def arg(self, node, name: str):
@@ -299,8 +301,9 @@ class _Lowering:
         n_out, k = (w.shape[0], w.shape[1]) if trans_b else (w.shape[1], w.shape[0])
         if k != x.n:
             self.fail(node, f"weight {b!r} of shape {w.shape} (transB={trans_b}) does not take an input of {x.n}")
-        wt = self.table(b)
-        widx = f"{wt}[o * {k} + j]" if trans_b else f"{wt}[j * {n_out} + o]"
+        # the weights as [output][input] rows (an untransposed B is transposed here), so every output is a
+        # dot product over contiguous memory
+        wt = self.table(b) if trans_b else self.table(b, transpose=True)
         bias = ""
         if c is not None:
             if c not in self.const:
@@ -311,9 +314,20 @@ class _Lowering:
         scale = "acc" if alpha == 1.0 else f"{float(alpha)!r} * acc"
         y = self.alloc(n_out)
         self.produced(node.output[0], y)
+        # four partial sums in double: independent chains the compiler can pipeline and vectorise without
+        # reassociating anything (-ffp-contract=off, no fast-math)
         self.emit(node, f"for (int o = 0; o < {n_out}; o++) {{\n"
-                        f"        double acc = 0.0;\n"
-                        f"        for (int j = 0; j < {k}; j++) acc += (double){widx} * (double){x.ref}[j];\n"
+                        f"        const float *w = {wt} + (size_t)o * {k};\n"
+                        f"        double a0 = 0.0, a1 = 0.0, a2 = 0.0, a3 = 0.0;\n"
+                        f"        int j = 0;\n"
+                        f"        for (; j + 4 <= {k}; j += 4) {{\n"
+                        f"            a0 += (double)w[j] * (double){x.ref}[j];\n"
+                        f"            a1 += (double)w[j + 1] * (double){x.ref}[j + 1];\n"
+                        f"            a2 += (double)w[j + 2] * (double){x.ref}[j + 2];\n"
+                        f"            a3 += (double)w[j + 3] * (double){x.ref}[j + 3];\n"
+                        f"        }}\n"
+                        f"        for (; j < {k}; j++) a0 += (double)w[j] * (double){x.ref}[j];\n"
+                        f"        double acc = (a0 + a1) + (a2 + a3);\n"
                         f"        {y.ref}[o] = (float)({scale}{bias});\n"
                         f"    }}")
 
