@@ -10,6 +10,7 @@ import numpy as np
 import onnx
 import pytest
 
+from wmpc_fmi.bench.policy_c import lap_observations as lap_observations_of_the_authors
 from wmpc_fmi.export.policy_c import (
     REFUSED,
     CompiledPolicy,
@@ -18,6 +19,7 @@ from wmpc_fmi.export.policy_c import (
     generate_policy_c,
     read_policy_graph,
 )
+from wmpc_fmi.export.policy_package import random_observations as _random
 from wmpc_fmi.mpc.catalog import Catalog
 from wmpc_fmi.mpc.ocp import THETA_EXPERT
 from wmpc_fmi.rl.observation import ObservationError
@@ -29,42 +31,18 @@ PPO_RUN = ROOT / "runs" / "rl_paper_default" / "policy.onnx"
 LOGIT_TOL = 1e-5
 
 
-def random_observations(n: int, n_preview: int = 10, seed: int = 0) -> np.ndarray:
-    """``(n, 3 + 2 n_preview)`` SI observations over the documented ranges (ObservationOptions: speed
-    [0, 40] m/s, deviations over the reward bounds, yaw rate [-1, 1] rad/s) and past them, so that the
-    graph's clip is exercised."""
-    rng = np.random.default_rng(seed)
-    cols = [rng.uniform(-2, 45, n), rng.uniform(0, 0.6, n), rng.uniform(0, 1.5, n)]
-    cols += [rng.uniform(-2, 45, n) for _ in range(n_preview)] + [rng.uniform(-1.3, 1.3, n) for _ in range(n_preview)]
-    return np.stack(cols, axis=1).astype(np.float32)
+def random_observations(n: int, seed: int = 0) -> np.ndarray:
+    """``(n, 23)`` SI observations over the documented ranges and past them (the graph's clip is exercised)."""
+    return _random(n, 10, seed)
 
 
 @pytest.fixture(scope="module")
 def lap_observations():
-    """Observations along the authors' 26 Monteblanco laps (their per-step logs in the shared data), built
-    as the policy node builds them (rl.observation): every 40th step, deviations of the last 1.6 s."""
-    from wmpc_fmi.rl.config import EnvOptions
-    from wmpc_fmi.rl.observation import ReferencePreview, project, raw_observation
-    from wmpc_fmi.track import load_track, shared_data_dir
-
-    d = shared_data_dir()
-    logs = sorted((d / "reference" / "authors_logs_monteblanco").glob("set_*.npz")) if d else []
-    if not logs:
+    """Observations along the authors' 26 Monteblanco laps, built as the policy node builds them."""
+    obs = lap_observations_of_the_authors()
+    if obs is None:
         pytest.skip("the authors' lap logs are not in the shared data (set WMPC_SHARED_DATA)")
-    ref = load_track("monteblanco")
-    o = EnvOptions()
-    preview = ReferencePreview(ref, o.observation)
-    rows = []
-    for f in logs:
-        log = np.load(f)
-        x, lat, vel = log["plant_x"], log["dev_lat"], log["dev_vel"]
-        s = 0.0
-        for k in range(80, len(lat), 40):
-            s = project(ref, x[k, 0], x[k, 1], s if k > 80 else 0.0, window=60.0 if k > 80 else ref.length)
-            v_prev, r_prev = preview.sample(s)
-            rms_lat, rms_vel = (float(np.sqrt(np.mean(np.square(e[k - 80:k])))) for e in (lat, vel))
-            rows.append(raw_observation(x[k, 3], rms_lat, rms_vel, v_prev, r_prev, o.reward))
-    return np.asarray(rows, np.float32)
+    return obs
 
 
 def _compiled(onnx_path: Path, tmp: Path) -> CompiledPolicy:
