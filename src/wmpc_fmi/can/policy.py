@@ -114,10 +114,11 @@ def _unhashed(path, allow: bool, where: str) -> None:
     log.warning("%s; run anyway (--allow-unhashed-policy)", msg.split("; export")[0])
 
 
-def check_policy_spec(spec, *, allow_unhashed: bool = False, where: str = "policy") -> None:
+def check_policy_spec(spec, *, allow_unhashed: bool = False, where: str = "policy", catalog=None) -> None:
     """Check a policy spec as far as it can be without the controller (before anything is built): a known
     name, ``constant:K`` with an integer K >= 0, or a readable ``.onnx`` policy (with a catalog hash unless
-    ``allow_unhashed``) or group rule ``.json``.
+    ``allow_unhashed``) or group rule ``.json``; given the ``catalog`` the controller will carry, K, the
+    policy's action count and catalog hash against it.
 
     Raises:
         ConfigError, PolicyError: naming ``where``, the spec and what is valid.
@@ -129,18 +130,20 @@ def check_policy_spec(spec, *, allow_unhashed: bool = False, where: str = "polic
         k = spec.split(":", 1)[1]
         if not (k.isdigit() and k.isascii()):
             raise ConfigError(f"{where}: policy {spec!r}: expected constant:K with an integer K >= 0")
+        if catalog is not None and int(k) >= len(catalog):
+            raise ConfigError(f"{where}: policy {spec!r}: K must be in 0..{len(catalog) - 1} (the catalog's sets)")
         return
     if spec.endswith(".onnx"):
         from ..rl.onnx_policy import OnnxPolicy
 
-        pol = OnnxPolicy(spec)
+        pol = OnnxPolicy(spec, catalog=catalog)
         if not pol.metadata.get("wmpc.catalog_hash"):
             _unhashed(spec, allow_unhashed, where)
         return
     if spec.endswith(".json"):
         from ..rl.rule import GroupRulePolicy
 
-        GroupRulePolicy.load(spec)
+        GroupRulePolicy.load(spec, catalog)
         return
     raise ConfigError(f"{where}: policy {spec!r} is not a policy; valid: {', '.join(NAMED_POLICIES)}, constant:K "
                       "or a path to an .onnx or group rule .json file")

@@ -28,6 +28,7 @@ from __future__ import annotations
 import json
 import logging
 import math
+import re
 import time
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field, replace
@@ -36,6 +37,7 @@ from pathlib import Path
 
 from ..common.files import read_yaml_mapping
 from ..errors import ConfigError
+from ..vehicle import SIM_DT
 from .bus import BusConfig
 from .dbc import REQUIRED
 from .faults import Fault
@@ -231,6 +233,9 @@ def scenario_from_dict(raw: dict, source: str = "<scenario>", *, require_criteri
                 problems.append(f"{where}: unknown comparison {op!r}; valid: {list(OPS)}")
             elif op != "equals" and (isinstance(lim, bool) or not isinstance(lim, (int, float))):
                 problems.append(f"{where}.{op}: {lim!r} must be a number")
+            elif op == "equals" and not isinstance(lim, (bool, int, float, str, type(None))):
+                problems.append(f"{where}.equals: {lim!r} must be a single value (true/false, a number or a "
+                                "string)")
             elif op != "equals" and not math.isfinite(lim):
                 problems.append(f"{where}.{op}: {lim!r} must be a finite number")
             elif op == "abs_max" and lim < 0:
@@ -245,6 +250,9 @@ def scenario_from_dict(raw: dict, source: str = "<scenario>", *, require_criteri
         if key in raw:
             if not isinstance(raw[key], str) or not raw[key]:
                 problems.append(f"{key}: {raw[key]!r} must be a non-empty string")
+            elif key == "name" and not re.fullmatch(r"[A-Za-z0-9_][A-Za-z0-9_.-]*", raw[key]):
+                problems.append(f"name: {raw[key]!r} must be a plain file name (letters, digits, _ . -): it names "
+                                "the output folder and the logs")
             else:
                 kw[key] = raw[key]
     for key in ("duration", "laps", "abort_lat_m", "switching_time"):
@@ -254,6 +262,8 @@ def scenario_from_dict(raw: dict, source: str = "<scenario>", *, require_criteri
                 kw[key] = None
             elif isinstance(v, bool) or not isinstance(v, (int, float)) or not (math.isfinite(v) and v > 0):
                 problems.append(f"{key}: {v!r} must be a finite number > 0")
+            elif key == "duration" and v < SIM_DT:
+                problems.append(f"duration: {v!r} is shorter than one {SIM_DT:g} s cycle")
             elif v > LIMITS[key]:
                 problems.append(f"{key}: {v!r} is too long a run; valid: up to {LIMITS[key]:g} "
                                 f"({'simulated seconds, 1.8 M cycles' if key == 'duration' else 'per run'})")

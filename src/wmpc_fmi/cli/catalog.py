@@ -129,7 +129,10 @@ def _show(args: argparse.Namespace) -> int:
         js = obj.get("straight", {})
 
         def fmt(d):
-            return f"{d.get('J0_max_lat_m', float('nan')):.3f}/{d.get('J1_rms_vel_mps', float('nan')):.3f}" if d else "-"
+            if not isinstance(d, dict) or not d:
+                return "-"
+            vals = [d.get("J0_max_lat_m"), d.get("J1_rms_vel_mps")]
+            return "/".join(f"{v:.3f}" if isinstance(v, (int, float)) else "?" for v in vals)
 
         mark = "*" if i == cat.default else " "
         vals = " ".join(f"{v:7.1f}" for v in row)

@@ -37,6 +37,8 @@ def _run(args: argparse.Namespace) -> int:
 
         cfg = dataclasses.replace(cfg, pipeline=True)
     out = Path(args.out) if args.out else Path("runs") / f"mobo_{cfg.name}"
+    for t in cfg.evaluation.tracks:  # before the run folder is written and the workers start
+        checks.track(t, "tracks", **dict(cfg.track_options))
     res = run_mobo(cfg, out, resume=args.resume, workers=args.workers, executor=args.executor, address=args.address,
                    progress=not args.no_progress)
     t = res.timing

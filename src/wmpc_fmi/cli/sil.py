@@ -87,7 +87,22 @@ def _check_inputs(scn, args) -> None:
     from ..can.policy import check_policy_spec
 
     _check_track(scn)
-    check_policy_spec(scn.config.policy, allow_unhashed=args.allow_unhashed_policy, where=scn.source)
+    check_policy_spec(scn.config.policy, allow_unhashed=args.allow_unhashed_policy, where=scn.source,
+                      catalog=_known_catalog(args))
+    bus = scn.config.bus  # a bus that cannot be opened (no such device, no driver) fails here, not after the build
+    if bus.interface != "virtual":
+        bus.open().shutdown()
+
+
+def _known_catalog(args):
+    """The catalog the controller will be exported with (``None`` with a built ``--controller``: read from it
+    after loading)."""
+    if args.controller is not None:
+        return None
+    from ..mpc.catalog import Catalog
+    from ..rl.switching import default_catalog
+
+    return Catalog.load(args.catalog) if args.catalog is not None else default_catalog()
 
 
 def _check_track(scn) -> None:
@@ -170,7 +185,8 @@ def test(args) -> int:
     if args.policy:
         from ..can.policy import check_policy_spec
 
-        check_policy_spec(args.policy, allow_unhashed=args.allow_unhashed_policy, where="--policy")
+        check_policy_spec(args.policy, allow_unhashed=args.allow_unhashed_policy, where="--policy",
+                          catalog=_known_catalog(args))
     bad = []
     for f in files:  # every scenario, before the build: a bad file is bad input (exit 2), not a failed test
         try:

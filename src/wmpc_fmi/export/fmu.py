@@ -257,6 +257,8 @@ def fmu_spec(vehicle: VehicleParams | None = None, options: FmuBuildOptions = Fm
     if problems:
         raise ConfigError("invalid FMU variable table:\n  " + "\n  ".join(problems))
     model_name = options.model_name or variant.get("model_name") or DEFAULT_MODEL_NAME
+    if not (isinstance(model_name, str) and model_name.isidentifier() and model_name.isascii()):
+        raise ConfigError(f"{vpath}: model_name={model_name!r} must be a C identifier")
     description = variant.get("description") or f"wmpc-fmi vehicle plant ({vehicle.name}): dynamic single-track model"
     return FmuSpec(model_name, str(description), vpath.stem if vpath else "si", tuple(variables), units)
 

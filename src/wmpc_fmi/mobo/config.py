@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import copy
 import os
+import re
 import types
 import typing
 from dataclasses import dataclass, field, fields
@@ -68,6 +69,9 @@ class Budget:
             raise ConfigError(f"budget.n_iterations must be >= 0, got {self.n_iterations}")
         if self.batch_size < 1:
             raise ConfigError(f"budget.batch_size must be >= 1, got {self.batch_size}")
+        if self.total > 10**6:
+            raise ConfigError(f"budget: {self.total} evaluations is too many; valid: up to 10**6 (the paper's budget "
+                              "is 2050, about 0.9 h here)")
 
     @property
     def total(self) -> int:
@@ -287,6 +291,9 @@ def config_from_dict(raw: dict, *, where: str = "config", smoke: bool | None = N
     if isinstance(worker_nice, bool) or not isinstance(worker_nice, int) or not 0 <= worker_nice <= 19:
         raise ConfigError(f"{where}: worker_nice={worker_nice!r} must be an integer in 0..19")
     name = str(merged.get("name", Path(where).stem if where != "config" else "mobo"))
+    if not re.fullmatch(r"[A-Za-z0-9_][A-Za-z0-9_.-]*", name):
+        raise ConfigError(f"{where}: name={name!r} must be a plain file name (letters, digits, _ . -): it names the "
+                          "run folder runs/mobo_<name>")
     return MoboConfig(name=name, seed=seed, evaluation=ev, track_options=dict(topt),
                       bounds=_bounds(merged.get("bounds"), where), budget=budget, strategy=strategy, optimizer=opt,
                       workers=workers, pipeline=pipeline, worker_nice=worker_nice,

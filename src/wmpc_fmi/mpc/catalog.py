@@ -276,8 +276,28 @@ def _file_problems(raw: dict) -> list[str]:
     d = raw.get("default", 0)
     if isinstance(d, bool) or not isinstance(d, int):
         out.append(f"default = {d!r}: must be an integer set index 0..{len(sets) - 1}")
-    if not isinstance(raw.get("provenance", {}), dict):
-        out.append(f"provenance = {str(raw['provenance'])[:60]}: must be a mapping")
+    prov = raw.get("provenance", {})
+    if not isinstance(prov, dict):
+        out.append(f"provenance = {str(prov)[:60]}: must be a mapping")
+        prov = {}
+    certs = prov.get("certifications", [])
+    if not isinstance(certs, list):
+        out.append(f"provenance.certifications = {str(certs)[:60]}: must be a list of certification records")
+        certs = []
+    for where, rec in [("provenance.certification", prov.get("certification", {})),
+                       *((f"provenance.certifications[{i}]", c) for i, c in enumerate(certs))]:
+        if not isinstance(rec, dict):
+            out.append(f"{where} = {str(rec)[:60]}: must be a mapping")
+            continue
+        topt = rec.get("track_options") or {}
+        if not isinstance(topt, dict) or any(
+                isinstance(v, bool) or not isinstance(v, (int, float)) or not 0 < v <= 1 for v in topt.values()):
+            out.append(f"{where}.track_options = {str(topt)[:60]}: must map usage_lat/usage_lon to (0, 1]")
+        if not isinstance(rec.get("profile", ""), (str, type(None))):
+            out.append(f"{where}.profile = {rec['profile']!r}: must be a loop profile name")
+    cfg = prov.get("config", {})
+    if not isinstance(cfg, dict):
+        out.append(f"provenance.config = {str(cfg)[:60]}: must be a mapping")
     if not isinstance(raw.get("content_hash", ""), (str, type(None))):
         out.append(f"content_hash = {raw['content_hash']!r}: must be a hex string")
     return out

@@ -11,6 +11,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
+import re
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
@@ -270,6 +271,14 @@ class TrainConfig:
                 problems.append(f"{name}={v!r} must be an integer >= 1")
         if not (isinstance(self.eval_every, int) and self.eval_every >= 0):
             problems.append(f"eval_every={self.eval_every!r} must be an integer >= 0")
+        # bounds on what would hold the machine (processes, years of training) or crash numpy (seed)
+        for name, hi, why in (("n_envs", 256, "processes"), ("total_timesteps", 10**9, "env steps, about 6 years "
+                                                                                 "of PPO at 5 steps/s")):
+            v = getattr(self, name)
+            if isinstance(v, int) and v > hi:
+                problems.append(f"{name}={v!r} is too large; valid: 1..{hi} ({why})")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or not 0 <= self.seed < 2**32:
+            problems.append(f"seed={self.seed!r} must be an integer in 0..2**32-1")
         if problems:
             raise ConfigError("; ".join(problems))
 
@@ -381,6 +390,9 @@ def config_from_dict(raw: dict, *, source: str = "config", smoke: bool | None = 
     for k in ("name", "out_dir", "catalog"):
         if k in top and top[k] is not None and not isinstance(top[k], str):
             problems.append(f"{k}: expected a string, got {top[k]!r}")
+    if isinstance(top.get("name"), str) and not re.fullmatch(r"[A-Za-z0-9_][A-Za-z0-9_.-]*", top["name"]):
+        problems.append(f"name: {top['name']!r} must be a plain file name (letters, digits, _ . -): it names the "
+                        "output folder out/rl/<name>")
     # the top-level fields are checked even when a section failed, so one message lists everything
     cfg = _coerce(TrainConfig, {**top, "env": env or EnvOptions(), "ppo": ppo or PpoOptions()}, "run", problems)
     if problems or cfg is None:
