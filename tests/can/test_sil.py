@@ -63,6 +63,12 @@ def other_set(sil_package):
         return None if c.n_sets == 1 else (c.default_set + 1) % c.n_sets, c.default_set
 
 
+def _counted(reasons: dict) -> dict:
+    """The rejection reasons that counted (the summary lists every reason, 0 where none was rejected)."""
+    assert set(reasons) >= {"counter", "crc", "hash", "length", "range"}
+    return {k: v for k, v in reasons.items() if v}
+
+
 def test_nominal_within_5_percent_of_in_process(nominal, cycles, pkg_profile):
     SilRunner.check(nominal)
     s = nominal.summary
@@ -184,8 +190,8 @@ def test_corrupt_payload_and_checksum_are_rejected(runner):
     _safe(res)
     s = res.summary
     hits = [f["frames"] for f in s["faults"]]
-    assert s["rejected"] == {"crc": hits[0]} and hits[0] > 30
-    assert s["plant"]["rejected"] == {"crc": hits[1]} and s["plant"]["cmd_missing"] == hits[1]
+    assert _counted(s["rejected"]) == {"crc": hits[0]} and hits[0] > 30
+    assert _counted(s["plant"]["rejected"]) == {"crc": hits[1]} and s["plant"]["cmd_missing"] == hits[1]
     assert s["extrapolated_cycles"] == hits[0]
 
 
@@ -198,7 +204,7 @@ def test_bad_or_missing_selection_holds_then_falls_back(runner, other_set, fault
     _safe(res)
     s, tr = res.summary, res.result.trace
     # selections at 0.0 and 1.6 s are valid; 3.2, 4.8, 6.4 s are rejected (or never sent)
-    assert s["selections"] == 2 and s["rejected"] == ({reason: 3} if reason else {})
+    assert s["selections"] == 2 and _counted(s["rejected"]) == ({reason: 3} if reason else {})
     assert s["fallbacks"] == 1
     t_fb = tr["t"][np.argmax(tr["select_state"] == SelectState.FALLBACK)]
     assert t_fb == pytest.approx(1.6 + 3.4 + 0.02, abs=1e-9)  # the timeout after the last valid selection
@@ -239,7 +245,7 @@ def test_short_stale_state_is_extrapolated(runner):
     res = _run(runner, [{"type": "stale", "messages": STATE, "start": 3.0, "end": 3.1}])
     _safe(res)
     s = res.summary
-    assert s["rejected"] == {"counter": 15} and s["max_stale_cycles"] == 5 and s["extrapolated_cycles"] == 5
+    assert _counted(s["rejected"]) == {"counter": 15} and s["max_stale_cycles"] == 5 and s["extrapolated_cycles"] == 5
 
 
 def test_long_stale_state_ends_in_the_safe_stop(runner):
@@ -257,7 +263,7 @@ def test_long_stale_state_ends_in_the_safe_stop(runner):
     assert s["safe_stop_max_lat_m"] == pytest.approx(np.max(np.abs(log.lat_dev[after])), abs=0.05)
     assert np.all(tr["node_state"][after] == NodeState.SAFE_STOP) and np.all(tr["cmd_mode"][after] == 2)
     frozen = int(np.sum(log.t >= 3.0))
-    assert s["rejected"] == {"counter": 3 * frozen}  # every frozen frame, to the end (no resynchronisation)
+    assert _counted(s["rejected"]) == {"counter": 3 * frozen}  # every frozen frame, to the end (no resynchronisation)
     assert np.all(tr["stale_cycles"][log.t >= 3.0] == np.minimum(np.arange(1, frozen + 1), 255))
 
 
@@ -326,7 +332,7 @@ def test_cli_run_names_the_failed_criterion(sil_package, tmp_path, capsys):
     assert "interface='nonsense' is not a python-can interface" in capsys.readouterr().err
     f.write_text("track: oval\nduration: -2\ncriteria: none\n")
     assert wmpc(["sil", "run", "--scenario", str(f), "--controller", str(sil_package)]) == 2
-    assert "duration: -2 must be a number > 0" in capsys.readouterr().err
+    assert "duration: -2 must be a finite number > 0" in capsys.readouterr().err
 
 
 def test_cli_test_writes_junit(sil_package, tmp_path, capsys):

@@ -158,7 +158,7 @@ def run(args) -> int:
     print(f"{scn.name}: {s['track']} {s['sim_s']:.1f} s, policy: {s['policy']['label']}")
     print(f"  rms lat {s['rms_lat_m']:.3f} m, max lat {s['max_abs_lat_m']:.3f} m, rms vel {s['rms_vel_mps']:.3f} m/s, "
           f"step rate {s['step_rate_hz']:.0f} Hz, bus load {100 * s['bus']['load']['total']:.1f} %")
-    print(f"  rejected {s['rejected'] or 0}, fallbacks {s['fallbacks']}, safe stop {s['safe_stop']}, "
+    print(f"  rejected {({k: v for k, v in s['rejected'].items() if v}) or 0}, fallbacks {s['fallbacks']}, safe stop {s['safe_stop']}, "
           f"extrapolated cycles {s['extrapolated_cycles']}")
     if s["safe_stop"]:
         rest = s["rest_lat_m"]
