@@ -91,7 +91,22 @@ def _check_inputs(scn, args) -> None:
     from ..can.policy import check_policy_spec
 
     _check_track(scn)
-    check_policy_spec(scn.config.policy, allow_unhashed=args.allow_unhashed_policy, where=scn.source)
+    check_policy_spec(scn.config.policy, allow_unhashed=args.allow_unhashed_policy, where=scn.source,
+                      catalog=_known_catalog(args))
+    bus = scn.config.bus  # a bus that cannot be opened (no such device, no driver) fails here, not after the build
+    if bus.interface != "virtual":
+        bus.open().shutdown()
+
+
+def _known_catalog(args):
+    """The catalog the controller will be exported with (``None`` with a built ``--controller``: read from it
+    after loading)."""
+    if args.controller is not None:
+        return None
+    from ..mpc.catalog import Catalog
+    from ..rl.switching import default_catalog
+
+    return Catalog.load(args.catalog) if args.catalog is not None else default_catalog()
 
 
 def _check_track(scn) -> None:
@@ -160,7 +175,7 @@ def run(args) -> int:
     print(f"{scn.name}: {s['track']} {s['sim_s']:.1f} s, policy: {s['policy']['label']}, backend: {s['backend']}")
     print(f"  rms lat {s['rms_lat_m']:.3f} m, max lat {s['max_abs_lat_m']:.3f} m, rms vel {s['rms_vel_mps']:.3f} m/s, "
           f"step rate {s['step_rate_hz']:.0f} Hz, bus load {100 * s['bus']['load']['total']:.1f} %")
-    print(f"  rejected {s['rejected'] or 0}, fallbacks {s['fallbacks']}, safe stop {s['safe_stop']}, "
+    print(f"  rejected {({k: v for k, v in s['rejected'].items() if v}) or 0}, fallbacks {s['fallbacks']}, safe stop {s['safe_stop']}, "
           f"extrapolated cycles {s['extrapolated_cycles']}")
     if s["safe_stop"]:
         rest = s["rest_lat_m"]
@@ -187,7 +202,8 @@ def test(args) -> int:
     if args.policy:
         from ..can.policy import check_policy_spec
 
-        check_policy_spec(args.policy, allow_unhashed=args.allow_unhashed_policy, where="--policy")
+        check_policy_spec(args.policy, allow_unhashed=args.allow_unhashed_policy, where="--policy",
+                          catalog=_known_catalog(args))
     bad = []
     for f in files:  # every scenario, before the build: a bad file is bad input (exit 2), not a failed test
         try:
