@@ -63,6 +63,12 @@ def other_set(sil_package):
         return None if c.n_sets == 1 else (c.default_set + 1) % c.n_sets, c.default_set
 
 
+def _counted(reasons: dict) -> dict:
+    """The rejection reasons that counted (the summary lists every reason, 0 where none was rejected)."""
+    assert set(reasons) >= {"counter", "crc", "hash", "length", "range"}
+    return {k: v for k, v in reasons.items() if v}
+
+
 def test_nominal_within_5_percent_of_in_process(nominal, cycles, pkg_profile):
     SilRunner.check(nominal)
     s = nominal.summary
@@ -184,8 +190,8 @@ def test_corrupt_payload_and_checksum_are_rejected(runner):
     _safe(res)
     s = res.summary
     hits = [f["frames"] for f in s["faults"]]
-    assert s["rejected"] == {"crc": hits[0]} and hits[0] > 30
-    assert s["plant"]["rejected"] == {"crc": hits[1]} and s["plant"]["cmd_missing"] == hits[1]
+    assert _counted(s["rejected"]) == {"crc": hits[0]} and hits[0] > 30
+    assert _counted(s["plant"]["rejected"]) == {"crc": hits[1]} and s["plant"]["cmd_missing"] == hits[1]
     assert s["extrapolated_cycles"] == hits[0]
 
 
@@ -198,7 +204,7 @@ def test_bad_or_missing_selection_holds_then_falls_back(runner, other_set, fault
     _safe(res)
     s, tr = res.summary, res.result.trace
     # selections at 0.0 and 1.6 s are valid; 3.2, 4.8, 6.4 s are rejected (or never sent)
-    assert s["selections"] == 2 and s["rejected"] == ({reason: 3} if reason else {})
+    assert s["selections"] == 2 and _counted(s["rejected"]) == ({reason: 3} if reason else {})
     assert s["fallbacks"] == 1
     t_fb = tr["t"][np.argmax(tr["select_state"] == SelectState.FALLBACK)]
     assert t_fb == pytest.approx(1.6 + 3.4 + 0.02, abs=1e-9)  # the timeout after the last valid selection
@@ -239,7 +245,7 @@ def test_short_stale_state_is_extrapolated(runner):
     res = _run(runner, [{"type": "stale", "messages": STATE, "start": 3.0, "end": 3.1}])
     _safe(res)
     s = res.summary
-    assert s["rejected"] == {"counter": 15} and s["max_stale_cycles"] == 5 and s["extrapolated_cycles"] == 5
+    assert _counted(s["rejected"]) == {"counter": 15} and s["max_stale_cycles"] == 5 and s["extrapolated_cycles"] == 5
 
 
 def test_long_stale_state_ends_in_the_safe_stop(runner):
@@ -257,7 +263,7 @@ def test_long_stale_state_ends_in_the_safe_stop(runner):
     assert s["safe_stop_max_lat_m"] == pytest.approx(np.max(np.abs(log.lat_dev[after])), abs=0.05)
     assert np.all(tr["node_state"][after] == NodeState.SAFE_STOP) and np.all(tr["cmd_mode"][after] == 2)
     frozen = int(np.sum(log.t >= 3.0))
-    assert s["rejected"] == {"counter": 3 * frozen}  # every frozen frame, to the end (no resynchronisation)
+    assert _counted(s["rejected"]) == {"counter": 3 * frozen}  # every frozen frame, to the end (no resynchronisation)
     assert np.all(tr["stale_cycles"][log.t >= 3.0] == np.minimum(np.arange(1, frozen + 1), 255))
 
 
@@ -307,18 +313,29 @@ def test_cli_run_names_the_failed_criterion(sil_package, tmp_path, capsys):
     out = capsys.readouterr().out
     assert rc == 1 and "1 criteria failed: max_abs_lat_m" in out and "[PASS] safe_stop" in out
     assert (tmp_path / "o" / "summary.json").is_file() and (tmp_path / "o" / "strict.blf").is_file()
+    # the criteria's template (an empty run through the same summary code) has exactly a real run's leaves
+    from wmpc_fmi.can.scenario import metric_template
+
+    def leaves(d, pre=""):
+        return {x for k, v in d.items() for x in (leaves(v, f"{pre}{k}.") if isinstance(v, dict) and v
+                                                   else [f"{pre}{k}"])}
+
+    real = json.loads((tmp_path / "o" / "summary.json").read_text())
+    real = {k: v for k, v in real.items() if k not in ("criteria", "passed", "description")}
+    tpl = {k: v for k, v in metric_template().items() if not k.startswith("in_process")}
+    assert leaves(real) == leaves(tpl)
     rc = wmpc(["sil", "run", "--scenario", str(f), "--out", str(tmp_path / "o2"), "--controller", str(sil_package),
                "--no-plot", "--bus", "virtual:mychannel", "--duration", "1.0"])
     assert rc == 1 and json.loads((tmp_path / "o2" / "summary.json").read_text())["bus"]["channel"].startswith(
         "mychannel-")
     assert wmpc(["sil", "run", "--scenario", str(f), "--controller", str(sil_package), "--bus", "nonsense"]) == 2
     assert "interface='nonsense' is not a python-can interface" in capsys.readouterr().err
-    f.write_text("track: oval\nduration: -2\n")
+    f.write_text("track: oval\nduration: -2\ncriteria: none\n")
     assert wmpc(["sil", "run", "--scenario", str(f), "--controller", str(sil_package)]) == 2
-    assert "duration: -2 must be a number > 0" in capsys.readouterr().err
+    assert "duration: -2 must be a finite number > 0" in capsys.readouterr().err
 
 
-def test_cli_test_writes_junit(sil_package, tmp_path):
+def test_cli_test_writes_junit(sil_package, tmp_path, capsys):
     d = tmp_path / "scn"
     d.mkdir()
     (d / "a_ok.yaml").write_text("track: oval\nduration: 1.0\npolicy: default\nlogs: []\n"
@@ -327,15 +344,20 @@ def test_cli_test_writes_junit(sil_package, tmp_path):
                                    "criteria: {fallbacks: {min: 1}}\n")
     (d / "c_bad.yaml").write_text("track: oval\nfaults: [{type: nope}]\n")
     junit = tmp_path / "report.xml"
-    rc = wmpc(["sil", "test", str(d), "--out", str(tmp_path / "o"), "--junit", str(junit), "--controller",
-               str(sil_package)])
+    argv = ["sil", "test", str(d), "--out", str(tmp_path / "o"), "--junit", str(junit), "--controller",
+            str(sil_package)]
+    # a bad scenario file is bad input: exit 2 naming it, before any scenario runs (no report)
+    assert wmpc(argv) == 2 and not junit.exists()
+    err = capsys.readouterr().err
+    assert "1 of 3 scenarios invalid" in err and "c_bad.yaml" in err and "not a fault type" in err
+    (d / "c_bad.yaml").unlink()
+    rc = wmpc(argv)
     assert rc == 1
     suite = ET.parse(junit).getroot().find("testsuite")
-    assert (suite.get("tests"), suite.get("failures"), suite.get("errors")) == ("3", "1", "1")
+    assert (suite.get("tests"), suite.get("failures"), suite.get("errors")) == ("2", "1", "0")
     cases = {c.get("name"): c for c in suite.findall("testcase")}
     assert cases["a_ok"].find("failure") is None and cases["a_ok"].find("error") is None
     assert "fallbacks = 0 < min 1" in cases["b_fail"].find("failure").get("message")
-    assert "not a fault type" in cases["c_bad"].find("error").text
     assert (tmp_path / "o" / "a_ok" / "summary.json").is_file()
 
 

@@ -25,7 +25,9 @@ BENCHMARKS = {
     "nmpc_profile": ("wmpc_fmi.bench.nmpc", ["profile"]),  # instructions per step; needs valgrind
     "fmu_plant": ("wmpc_fmi.bench.fmu_plant", []),
     "controller_export": ("wmpc_fmi.bench.controller_export", []),
+    "policy_c": ("wmpc_fmi.bench.policy_c", []),  # the policy in C against onnxruntime: agreement, time per decision
     "rl_env": ("wmpc_fmi.bench.rl_env", []),
+    "vecu": ("wmpc_fmi.bench.vecu", []),  # controller vECU FMU backend vs the in-process SIL, doStep vs C step
     "mobo": ("wmpc_fmi.bench.mobo", []),
     "perturb": ("wmpc_fmi.bench.perturb", []),  # a perturbed lap against the nominal one, both in the C loop
 }
@@ -48,7 +50,7 @@ def main(argv=None) -> int:
             print(f"[bench] {name}: valgrind not installed, skipped")
             continue
         cmd = [sys.executable, "-m", module, *extra]
-        if name.startswith("nmpc") or name in ("loop", "perturb"):
+        if name.startswith("nmpc") or name in ("loop", "vecu", "policy_c", "perturb"):
             cmd += ["--out", str(args.out)]
         print(f"[bench] {name}: {' '.join(cmd)}", flush=True)
         t0 = time.perf_counter()

@@ -30,3 +30,4 @@ def prepare(out: str | Path, *, fmu: str | Path | None = None, package: str | Pa
         build_package(package)
         log.info("controller exported with catalog %s (%d sets) to %s", cat.content_hash[:12], len(cat), package)
     return fmu, Path(package)
+

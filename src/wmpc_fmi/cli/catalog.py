@@ -7,7 +7,8 @@ import json
 import shlex
 
 from ..common.extras import require_extra
-from .checks import positive_finite, usage_factor
+from ..errors import ConfigError
+from . import checks
 
 
 def _command(args: argparse.Namespace) -> str:
@@ -15,7 +16,7 @@ def _command(args: argparse.Namespace) -> str:
     if args.catalog_command == "reduce":
         parts = ["reduce", args.run, "--per-group", str(args.per_group), "--seed", str(args.seed)]
     else:
-        parts = ["certify", args.catalog]
+        parts = ["certify", str(args.catalog)]
         for t in args.track:
             parts += ["--track", t]
         for flag, v in (("--duration", args.duration), ("--usage-lat", args.usage_lat),
@@ -29,8 +30,12 @@ def _command(args: argparse.Namespace) -> str:
 
 def _reduce(args: argparse.Namespace) -> int:
     require_extra("mobo", "wmpc catalog reduce")
+    from pathlib import Path
+
     from ..mobo.reduce import ReduceOptions, reduce_run
 
+    if not (Path(args.run) / "trials.jsonl").is_file():
+        raise ConfigError(f"{args.run}: no MOBO run here (no trials.jsonl)")
     cat, info = reduce_run(args.run, ReduceOptions(per_group=args.per_group, seed=args.seed),
                            provenance={"reduce_command": _command(args)})
     cat.save(args.output)
@@ -39,10 +44,11 @@ def _reduce(args: argparse.Namespace) -> int:
     return 0
 
 
-def _check_lap_args(args: argparse.Namespace) -> None:
-    positive_finite(args.duration, "--duration", "seconds")
-    usage_factor(args.usage_lat, "--usage-lat")
-    usage_factor(args.usage_lon, "--usage-lon")
+def _check_tracks(args: argparse.Namespace) -> None:
+    """Every --track loads (with the usage factors given), before any lap is driven."""
+    topt = {k: v for k, v in (("usage_lat", args.usage_lat), ("usage_lon", args.usage_lon)) if v is not None}
+    for t in dict.fromkeys(args.track):
+        checks.track(t, **topt)
 
 
 def _certify(args: argparse.Namespace) -> int:
@@ -51,8 +57,8 @@ def _certify(args: argparse.Namespace) -> int:
     from ..mpc.profile import profile_for
     from ..sim.perturb import load_perturbation
 
-    _check_lap_args(args)
     cat = Catalog.load(args.catalog)
+    _check_tracks(args)
     topt = {k: v for k, v in (("usage_lat", args.usage_lat), ("usage_lon", args.usage_lon)) if v is not None}
     opts = CertifyOptions(tracks=tuple(args.track), duration=args.duration, track_options=topt, workers=args.workers,
                           starts=args.starts, profile=profile_for(cat, args.profile).name, start=args.start,
@@ -78,11 +84,13 @@ def _compare(args: argparse.Namespace) -> int:
     from ..mobo.compare import compare_catalogs
     from ..mpc.catalog import Catalog
 
-    _check_lap_args(args)
     cats = {}
     for spec in args.catalogs:
         name, _, path = spec.rpartition("=")
+        if (name or path) in cats:
+            raise ConfigError(f"catalog {spec!r}: the name {name or path!r} is given twice; use NAME=PATH")
         cats[name or path] = Catalog.load(path)
+    _check_tracks(args)
     topt = {k: v for k, v in (("usage_lat", args.usage_lat), ("usage_lon", args.usage_lon)) if v is not None}
     print(f"loop profile: {args.profile or 'paper'}")
     doc = {"duration_s": args.duration, "tracks": {}}
@@ -113,7 +121,6 @@ def _envelope(args: argparse.Namespace) -> int:
     from ..mpc.catalog import Catalog
     from ..rl.envelope import EnvelopeOptions, EnvelopeRun, store_in_catalog
 
-    positive_finite(args.duration, "--duration", "seconds")
     cat = Catalog.load(args.catalog) if args.catalog else None
     if cat is None:
         from ..rl.switching import default_catalog
@@ -191,7 +198,10 @@ def _show(args: argparse.Namespace) -> int:
         js = obj.get("straight", {})
 
         def fmt(d):
-            return f"{d.get('J0_max_lat_m', float('nan')):.3f}/{d.get('J1_rms_vel_mps', float('nan')):.3f}" if d else "-"
+            if not isinstance(d, dict) or not d:
+                return "-"
+            vals = [d.get("J0_max_lat_m"), d.get("J1_rms_vel_mps")]
+            return "/".join(f"{v:.3f}" if isinstance(v, (int, float)) else "?" for v in vals)
 
         mark = "*" if i == cat.default else " "
         vals = " ".join(f"{v:7.1f}" for v in row)
@@ -206,75 +216,81 @@ def register(subparsers) -> None:
     sub = p.add_subparsers(dest="catalog_command", required=True)
     red = sub.add_parser("reduce", help="Pareto fronts of a MOBO run -> catalog (Algorithm 2)")
     red.add_argument("run", help="MOBO run folder (with trials.jsonl)")
-    red.add_argument("--per-group", type=int, default=15, help="sets per segment group (default 15)")
-    red.add_argument("--seed", type=int, default=0, help="k-means seed (default 0)")
-    red.add_argument("-o", "--output", required=True, help="catalog JSON to write")
+    red.add_argument("--per-group", type=checks.count(hi=1000), default=15, help="sets per segment group (default 15)")
+    red.add_argument("--seed", type=checks.seed, default=0, help="k-means seed, 0..2**32-1 (default 0)")
+    red.add_argument("-o", "--output", required=True, type=checks.out_file(".json", what="catalog"),
+                     help="catalog JSON to write")
     red.set_defaults(func=_reduce)
     cer = sub.add_parser("certify", help="drive every set for a lap on each track; keep the sets that pass")
-    cer.add_argument("catalog", help="catalog JSON or CSV")
+    cer.add_argument("catalog", type=checks.in_file(".json", ".csv", what="catalog"), help="catalog JSON or CSV")
     cer.add_argument("--track", action="append", required=True, help="certification track (repeat)")
-    cer.add_argument("--duration", type=float, help="seconds per lap (default: one lap at reference speed + 2%%)")
-    cer.add_argument("--usage-lat", type=float, help="lateral g-g usage of computed speed profiles (0, 1] "
+    cer.add_argument("--duration", type=checks.duration, help="seconds per lap (default: one lap at reference speed + 2%%)")
+    cer.add_argument("--usage-lat", type=checks.usage, help="lateral g-g usage of computed speed profiles (0, 1] "
                        "(default 1.0, the full limits; tracks with their own speed keep it)")
-    cer.add_argument("--usage-lon", type=float, help="longitudinal g-g usage of computed speed profiles (0, 1] "
+    cer.add_argument("--usage-lon", type=checks.usage, help="longitudinal g-g usage of computed speed profiles (0, 1] "
                        "(default 1.0)")
-    cer.add_argument("--starts", type=int, default=1,
+    cer.add_argument("--starts", type=checks.count(hi=1000), default=1,
                      help="laps per track from this many evenly spaced points (default 1: the lap start)")
-    cer.add_argument("--workers", type=int, default=1, help="processes (default 1)")
+    cer.add_argument("--workers", type=checks.workers, default=1, help="processes (default 1)")
     cer.add_argument("--profile", choices=("paper", "ideal"),
                      help="loop profile of the laps (default: the one the catalog was made under, else paper)")
     cer.add_argument("--start", choices=("paper", "consistent", "ideal"),
                      help="how the car is placed at each start (default: the profile's; 'consistent' on the "
                           "reference's own motion for mid-track starts)")
-    cer.add_argument("--run-in", type=float, default=0.0, metavar="S",
+    cer.add_argument("--run-in", type=checks.number(ge=0, lt=60, unit="seconds"), default=0.0, metavar="S",
                      help="a mid-lap start places the car S s of reference time earlier and checks the g-g limit "
                           "from its start point on (the corridor from the first step), like MOBO's run_in_s "
                           "(default 0)")
-    cer.add_argument("--perturb", metavar="FILE", help="plant perturbation file (friction, mass, actuator delay/lag, "
+    cer.add_argument("--perturb", type=checks.in_file(".yaml", ".yml", ".json", what="perturbation file"),
+                     metavar="FILE", help="plant perturbation file (friction, mass, actuator delay/lag, "
                      "sensor noise) of every lap, recorded in the certification (docs/envelope.md)")
-    cer.add_argument("--report", help="also write the full catalog with every set's flags and metrics")
-    cer.add_argument("-o", "--output", required=True, help="safe catalog JSON to write")
+    cer.add_argument("--report", type=checks.out_file(".json", what="catalog"),
+                     help="also write the full catalog with every set's flags and metrics")
+    cer.add_argument("-o", "--output", required=True, type=checks.out_file(".json", what="catalog"),
+                     help="safe catalog JSON to write")
     cer.set_defaults(func=_certify)
     cmp_ = sub.add_parser("compare", help="run each catalog's sets as nominal NMPCs; hypervolume of each front")
     cmp_.add_argument("catalogs", nargs="+", help="catalogs as [NAME=]PATH (JSON or 7-column CSV)")
     cmp_.add_argument("--track", action="append", required=True,
                       help="track of the laps, e.g. monteblanco (repeat: each track is compared on its own)")
-    cmp_.add_argument("--duration", type=float, default=110.0, help="seconds per lap (default 110, the paper's)")
-    cmp_.add_argument("--usage-lat", type=float, help="lateral g-g usage of computed speed profiles (0, 1] "
+    cmp_.add_argument("--duration", type=checks.duration, default=110.0, help="seconds per lap (default 110, the paper's)")
+    cmp_.add_argument("--usage-lat", type=checks.usage, help="lateral g-g usage of computed speed profiles (0, 1] "
                        "(default 1.0, the full limits; tracks with their own speed keep it)")
-    cmp_.add_argument("--usage-lon", type=float, help="longitudinal g-g usage of computed speed profiles (0, 1] "
+    cmp_.add_argument("--usage-lon", type=checks.usage, help="longitudinal g-g usage of computed speed profiles (0, 1] "
                        "(default 1.0)")
-    cmp_.add_argument("--ref-point", type=float, nargs=2, metavar=("LAT", "VEL"),
+    cmp_.add_argument("--ref-point", type=checks.number(gt=0), nargs=2, metavar=("LAT", "VEL"),
                       help="hypervolume reference point (default 1.2 x the worst feasible set)")
-    cmp_.add_argument("--workers", type=int, default=1, help="processes (default 1)")
+    cmp_.add_argument("--workers", type=checks.workers, default=1, help="processes (default 1)")
     cmp_.add_argument("--profile", choices=("paper", "ideal"), help="loop profile of every lap (default: paper)")
-    cmp_.add_argument("--json", help="write every lap's metrics and the hypervolumes to this file")
+    cmp_.add_argument("--json", type=checks.out_file(".json", what="JSON file"),
+                      help="write every lap's metrics and the hypervolumes to this file")
     cmp_.set_defaults(func=_compare)
     env = sub.add_parser("envelope", help="how far the plant may differ from the model (friction, delay, lag, mass, "
                          "noise): bisected boundaries, report and plots (docs/envelope.md)")
-    env.add_argument("catalog", nargs="?", help="catalog JSON (default: the shipped one)")
+    env.add_argument("catalog", nargs="?", type=checks.in_file(".json", ".csv", what="catalog"),
+                     help="catalog JSON (default: the shipped one)")
     env.add_argument("--track", action="append", help="track (repeat; default monteblanco and modena)")
     env.add_argument("--sets", type=int, nargs="+", default=[0, 9, 21], help="fixed sets to drive (default 0 9 21)")
     env.add_argument("--policy",
                      help="policy file that switches sets, or 'none' (default: the shipped policy.onnx)")
     env.add_argument("--factors", nargs="+", help="factors to bisect (default: mu_scale delay_s lag_s mass_scale "
                      "noise_scale)")
-    env.add_argument("--duration", type=float, default=110.0, help="seconds of a lap, split over the starts (110)")
-    env.add_argument("--starts", type=int, default=4, help="spread starts per lap (default 4)")
-    env.add_argument("--run-in", type=float, default=2.0, help="run-in before a mid-lap start [s] (default 2)")
-    env.add_argument("--usage", type=float, default=0.85, help="g-g usage of computed speed profiles (0.85)")
-    env.add_argument("--out", default="out/envelope", help="output folder (resumes from its cells.jsonl)")
-    env.add_argument("--model-delay", type=float, default=0.0, metavar="S",
+    env.add_argument("--duration", type=checks.duration, default=110.0, help="seconds of a lap, split over the starts (110)")
+    env.add_argument("--starts", type=checks.count(lo=1, hi=64, what="starts"), default=4, help="spread starts per lap (default 4)")
+    env.add_argument("--run-in", type=checks.number(ge=0, lt=30, unit="seconds"), default=2.0, help="run-in before a mid-lap start [s] (default 2)")
+    env.add_argument("--usage", type=checks.usage, default=0.85, help="g-g usage of computed speed profiles (0.85)")
+    env.add_argument("--out", type=checks.out_dir, default="out/envelope", help="output folder (resumes from its cells.jsonl)")
+    env.add_argument("--model-delay", type=checks.number(ge=0, le=2.5, unit="seconds"), default=0.0, metavar="S",
                      help="actuator delay the controller knows and compensates on the perturbed laps [s] (default 0)")
-    env.add_argument("--model-mu-scale", type=float, default=1.0, metavar="X",
+    env.add_argument("--model-mu-scale", type=checks.number(gt=0, le=1.5), default=1.0, metavar="X",
                      help="friction the controller is built for on the perturbed laps (model, g-g-v, reference) (1)")
     env.add_argument("--combine", nargs="+", metavar="DIR", help="combine finished envelope folders (one per "
                      "track) into one envelope and store it in the catalog (-o); drives nothing")
-    env.add_argument("--check", metavar="FILE", help="drive only this perturbation file (and the nominal) and compare "
+    env.add_argument("--check", metavar="FILE", type=checks.in_file(".yaml", ".yml", ".json", what="perturbation file"), help="drive only this perturbation file (and the nominal) and compare "
                      "each lap's rms lateral deviation with the nominal's; exit 1 if a lap leaves the corridor")
-    env.add_argument("-o", "--output", help="write the catalog with the envelope in its certification record")
+    env.add_argument("-o", "--output", type=checks.out_file(".json", what="catalog"), help="write the catalog with the envelope in its certification record")
     env.set_defaults(func=_envelope)
     show = sub.add_parser("show", help="print a catalog")
-    show.add_argument("catalog", help="catalog JSON or CSV")
+    show.add_argument("catalog", type=checks.in_file(".json", ".csv", what="catalog"), help="catalog JSON or CSV")
     show.add_argument("--json", action="store_true", help="print the JSON")
     show.set_defaults(func=_show)

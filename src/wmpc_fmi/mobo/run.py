@@ -22,6 +22,7 @@ import json
 import logging
 import os
 import time
+from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -302,7 +303,8 @@ def run_mobo(cfg: MoboConfig, run_dir: str | Path, *, resume: bool = False, work
         The :class:`RunResult`.
 
     Raises:
-        ConfigError: the folder holds another run (different config) or, without ``resume``, any run.
+        ConfigError: the folder holds another run (different config) or, without ``resume``, any run; with
+            ``resume``, no run.
     """
     import torch
 
@@ -310,8 +312,11 @@ def run_mobo(cfg: MoboConfig, run_dir: str | Path, *, resume: bool = False, work
     from .optimizer import MoboOptimizer, sobol_points
 
     run_dir = Path(run_dir)
-    run_dir.mkdir(parents=True, exist_ok=True)
     cfg_path, trials_path, props_path = run_dir / CONFIG, run_dir / TRIALS, run_dir / PROPOSALS
+    if resume and not (trials_path.is_file() or props_path.is_file()):  # (a committed run may keep only its trials)
+        raise ConfigError(f"--resume: {run_dir} holds no run to resume (no {TRIALS} or {PROPOSALS}); drop --resume "
+                          "to start one there")
+    run_dir.mkdir(parents=True, exist_ok=True)
     text = _config_text(cfg)
     if cfg_path.exists() and (trials_path.exists() or props_path.exists()):
         if not resume:
@@ -320,9 +325,18 @@ def run_mobo(cfg: MoboConfig, run_dir: str | Path, *, resume: bool = False, work
             raise ConfigError(f"{run_dir}: was started with a different configuration ({cfg_path}); "
                               f"resume it with that configuration or choose another --out")
     cfg_path.write_text(text)
+    from .evaluate import settings_version
+
+    version = settings_version(cfg.evaluation, cfg.track_options)
     for p in (trials_path, props_path):
         _repair_tail(p)
     trials = {r["trial"]: r for r in check_trials(read_jsonl(trials_path), trials_path)}
+    others = sorted({str(r.get("eval_version")) for r in trials.values()} - {version["id"]})
+    if others:
+        logger.warning("%s: %d trial(s) were scored under another evaluation version (%s; today's %s): the run "
+                       "mixes two evaluations (wmpc mobo recheck says how far they differ)", run_dir,
+                       sum(str(r.get("eval_version")) in others for r in trials.values()), ", ".join(others),
+                       version["id"])
     proposals = {r["batch"]: r for r in read_jsonl(props_path)}
     bud = cfg.budget
     n_batches = 1 + bud.n_iterations
@@ -436,7 +450,7 @@ def run_mobo(cfg: MoboConfig, run_dir: str | Path, *, resume: bool = False, work
                 j = slot[key]
                 record = {"trial": key, "batch": b, "slot": j, "group": prop["group"], "method": prop["method"],
                           "seed": cfg.seed, "theta": unnormalize(Xb[j], cfg.bounds).tolist(), "x": Xb[j].tolist(),
-                          **rec, "t_run": round(now(), 3)}
+                          **rec, "t_run": round(now(), 3), "eval_version": version["id"]}
                 _append(trials_path, record)
                 trials[key] = record
                 n_session += 1
@@ -454,12 +468,14 @@ def run_mobo(cfg: MoboConfig, run_dir: str | Path, *, resume: bool = False, work
             ex.close()
         if bar is not None:
             bar.close()
-    result = _summarise(cfg, run_dir, [trials[i] for i in sorted(trials)], list(proposals.values()))
+    result = _summarise(cfg, run_dir, [trials[i] for i in sorted(trials)], list(proposals.values()), version)
     return result
 
 
-def _summarise(cfg: MoboConfig, run_dir: Path, trials: list[dict], proposals: list[dict]) -> RunResult:
-    """Write ``summary.json``: hypervolume history and the cost breakdown."""
+def _summarise(cfg: MoboConfig, run_dir: Path, trials: list[dict], proposals: list[dict],
+               version: dict | None = None) -> RunResult:
+    """Write ``summary.json``: hypervolume history, the cost breakdown and the evaluation version (today's, and
+    how many trials carry each version: ``null`` for trials recorded before versions were)."""
     timing = {"fit_objectives": 0.0, "fit_feasibility": 0.0, "acquisition": 0.0, "propose": 0.0, "wait": 0.0}
     n_bo = 0
     for p in proposals:
@@ -488,7 +504,8 @@ def _summarise(cfg: MoboConfig, run_dir: Path, trials: list[dict], proposals: li
                "n_planned": cfg.budget.total, "complete": len(trials) >= cfg.budget.total,
                "feasible_share": float(np.mean([t["feasible"] for t in trials])) if trials else 0.0,
                "hypervolume": hv, "ref_point": {g: list(v) for g, v in cfg.optimizer.ref_point.items()},
-               "timing": timing,
+               "timing": timing, "evaluation_version": version,
+               "trial_eval_versions": dict(Counter(str(t.get("eval_version")) for t in trials)),
                "history": hypervolume_history(trials, cfg.optimizer.ref_point) if trials else {}}
     (run_dir / SUMMARY).write_text(json.dumps(summary, indent=1))
     return RunResult(run_dir, len(trials), hv, timing)
