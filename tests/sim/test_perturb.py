@@ -184,3 +184,38 @@ def test_plant_fmu_gives_the_same_perturbed_lap():
             plant.close()
     for f in ("x", "cmd", "u_applied", "lat_dev"):
         np.testing.assert_allclose(logs["fmu"].__dict__[f], logs["casadi"].__dict__[f], rtol=0, atol=1e-9, err_msg=f)
+
+
+def test_friction_estimator_finds_the_plants_friction():
+    from wmpc_fmi.mpc.assumptions import FrictionEstimator
+    from wmpc_fmi.sim import CasadiPlant
+
+    v = load_vehicle_params()
+    plant = CasadiPlant(vehicle=Perturbation(mu_f_scale=0.6, mu_r_scale=0.6).vehicle(v))
+    plant.reset(np.array([0, 0, 0, 15.0, 0, 0, 0.0]))
+    xs, cmd = [], []
+    for k in range(150):  # steer in, then hold: a car that corners on a low-friction road
+        u = np.array([0.3, 0.1 if k < 40 else 0.0])
+        xs.append(np.append(plant.x, 0.0))
+        cmd.append(u)
+        plant.step(u)
+    est = FrictionEstimator(v)
+    assert est.estimate() is None
+    est.update(np.array(xs), np.array(cmd))
+    assert est.samples >= 20 and est.estimate() == pytest.approx(0.6)
+
+
+def test_friction_estimate_keeps_the_nominal_lap():
+    """On the model itself the estimate stays at 1: the lap is the one without the estimate, bit for bit."""
+    from wmpc_fmi.mpc.assumptions import ControllerAssumptions
+    from wmpc_fmi.sim import CasadiPlant
+
+    ref = load_track("oval", usage_lat=0.85, usage_lon=0.85)
+    logs = []
+    for est in (False, True):
+        with RtiController(theta=THETA_EXPERT, profile="paper") as c:
+            loop = ClosedLoop(ref, c, CasadiPlant(), assume=ControllerAssumptions(estimate_friction=est))
+            loop.reset(0)
+            logs.append(loop.run(800))
+    assert logs[1].meta["friction_estimates"] == []
+    np.testing.assert_array_equal(logs[0].x, logs[1].x)

@@ -134,7 +134,8 @@ def _envelope(args: argparse.Namespace) -> int:
     opts = EnvelopeOptions(tracks=tuple(args.track or ("monteblanco", "modena")), sets=tuple(args.sets), policy=policy,
                            factors=tuple(args.factors) if args.factors else EnvelopeOptions.factors,
                            duration=args.duration, starts=args.starts, run_in_s=args.run_in, usage=args.usage,
-                           model_delay_s=args.model_delay, model_mu_scale=args.model_mu_scale)
+                           model_delay_s=args.model_delay, model_mu_scale=args.model_mu_scale,
+                           estimate_friction=args.estimate_friction)
     if args.combine:
         from ..rl.envelope import combine
 
@@ -167,7 +168,8 @@ def _envelope(args: argparse.Namespace) -> int:
         for lap in res["laps"]:
             print(f"{lap['track']:24s} {lap['controller']:8s} rms_lat {lap['rms_lat_m']:.3f} m (nominal "
                   f"{lap['nominal_rms_lat_m']:.3f} m, x {lap['rms_ratio']:.2f})")
-        print(f"{res['describe']}, model delay {args.model_delay:g} s, model mu x {args.model_mu_scale:g}: every lap in the corridor: {res['holds']} "
+        print(f"{res['describe']}, model delay {args.model_delay:g} s, model mu x {args.model_mu_scale:g}, friction "
+              f"estimate {'on' if args.estimate_friction else 'off'}: every lap in the corridor: {res['holds']} "
               f"({len(res['departures'])} departures); worst lap rms ratio {res['max_rms_ratio_lap']:.2f} -> "
               f"{args.out}/check.json")
         return 0 if res["holds"] else 1
@@ -284,6 +286,8 @@ def register(subparsers) -> None:
                      help="actuator delay the controller knows and compensates on the perturbed laps [s] (default 0)")
     env.add_argument("--model-mu-scale", type=checks.number(gt=0, le=1.5), default=1.0, metavar="X",
                      help="friction the controller is built for on the perturbed laps (model, g-g-v, reference) (1)")
+    env.add_argument("--estimate-friction", action="store_true",
+                     help="the controller estimates the friction online on the perturbed laps and slows its reference")
     env.add_argument("--combine", nargs="+", metavar="DIR", help="combine finished envelope folders (one per "
                      "track) into one envelope and store it in the catalog (-o); drives nothing")
     env.add_argument("--check", metavar="FILE", type=checks.in_file(".yaml", ".yml", ".json", what="perturbation file"), help="drive only this perturbation file (and the nominal) and compare "

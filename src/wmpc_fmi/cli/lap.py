@@ -54,6 +54,8 @@ def register(sub) -> None:
     p.add_argument("--model-mu-scale", type=checks.number(gt=0, le=1.5), default=1.0, metavar="X",
                    help="friction the controller is built for: its model's tyres, its g-g-v constraint and the "
                         "reference's speed profile scaled by X (a file's own speed recomputed) (default 1)")
+    p.add_argument("--estimate-friction", action="store_true",
+                   help="estimate the friction online from the measured states and slow the reference to it")
     p.add_argument("--usage-lat", type=checks.usage, default=None,
                    help="lateral g-g-v usage of computed speed profiles, (0, 1] (default: what --catalog was "
                         "certified with, else 0.9 under the paper loop - its lag needs the authors' margin below "
@@ -116,7 +118,8 @@ def run(args) -> int:
     from ..vehicle import SIM_DT
 
     perturbation = load_perturbation(args.perturb) if getattr(args, "perturb", None) else None
-    assume = ControllerAssumptions(model_delay_s=args.model_delay, model_mu_scale=args.model_mu_scale)
+    assume = ControllerAssumptions(model_delay_s=args.model_delay, model_mu_scale=args.model_mu_scale,
+                                   estimate_friction=args.estimate_friction)
     theta, origin, track_opts = _theta(args)
     if args.profile is None:
         args.profile = "paper"

@@ -38,6 +38,8 @@ class ControllerAssumptions:
         model_delay_s: the actuators' pure delay the controller compensates [s], 0..2.5, rounded to whole 0.02 s
             steps (0: none).
         model_mu_scale: the friction factor the controller is built for (1: the model's own).
+        estimate_friction: estimate the friction online from the measured states (:class:`FrictionEstimator`) and
+            slow the reference down to it (:func:`friction_reference`), every 1.6 s of the loop.
 
     Raises:
         ConfigError: a value that is negative, not finite or beyond the buffer.
@@ -45,8 +47,11 @@ class ControllerAssumptions:
 
     model_delay_s: float = 0.0
     model_mu_scale: float = 1.0
+    estimate_friction: bool = False
 
     def __post_init__(self):
+        if not isinstance(self.estimate_friction, bool):
+            raise ConfigError(f"estimate_friction={self.estimate_friction!r}: valid: true, false")
         m = self.model_mu_scale
         if not (isinstance(m, (int, float)) and not isinstance(m, bool) and math.isfinite(m) and 0 < m <= 1.5):
             raise ConfigError(f"--model-mu-scale {m!r}: valid: a factor in (0, 1.5]")
@@ -61,10 +66,11 @@ class ControllerAssumptions:
 
     @property
     def is_nominal(self) -> bool:
-        return self.delay_steps == 0 and self.model_mu_scale == 1.0
+        return self.delay_steps == 0 and self.model_mu_scale == 1.0 and not self.estimate_friction
 
     def to_dict(self) -> dict:
-        return {"model_delay_s": float(self.model_delay_s), "model_mu_scale": float(self.model_mu_scale)}
+        return {"model_delay_s": float(self.model_delay_s), "model_mu_scale": float(self.model_mu_scale),
+                "estimate_friction": self.estimate_friction}
 
     def spec(self, base):
         """The :class:`~wmpc_fmi.mpc.ocp.OcpSpec` ``base`` with :func:`assumed_vehicle` (``base`` at friction 1)."""
@@ -128,3 +134,74 @@ class DelayPredictor:
     def push(self, cmd) -> None:
         self.buf[self.head] = cmd
         self.head = (self.head + 1) % DELAY_CAP
+
+
+#: friction factors the online estimate chooses from
+FRICTION_GRID = tuple(round(0.3 + 0.05 * i, 2) for i in range(15))
+
+
+class FrictionEstimator:
+    """An online friction estimate from the measured states, for when the friction is not given.
+
+    Each sample where the car corners (``|v_lon r|`` above ``min_ay``) is predicted one step ahead from the state
+    the controller measured, with the acceleration and steering rate it applied, by the vehicle model at each
+    friction factor of :data:`FRICTION_GRID`; the factor whose predicted change of lateral velocity and yaw rate
+    best matches the measured change over all samples so far is the estimate. In this model friction scales the
+    whole tyre curve (D = mu F_z), so the change shows at every slip angle, not only at the limit.
+
+    Python only, between chunks of the loop (:class:`~wmpc_fmi.sim.lap.ClosedLoop` with ``estimate_friction``).
+    """
+
+    def __init__(self, vehicle: VehicleParams, min_ay: float = 2.0, min_samples: int = 20):
+        from ..vehicle.codegen import CompiledPlantStep, build_plant_library
+
+        self._f = CompiledPlantStep.load(build_plant_library())
+        self._P = [np.ascontiguousarray(param_vector(vehicle.replace(mu_f=vehicle.tyre.mu_f * m,
+                                                                       mu_r=vehicle.tyre.mu_r * m)))
+                   for m in FRICTION_GRID]
+        self.min_ay, self.min_samples = float(min_ay), int(min_samples)
+        self.cost = np.zeros(len(FRICTION_GRID))
+        self.samples = 0
+
+    def reset(self) -> None:
+        self.cost[:] = 0.0
+        self.samples = 0
+
+    def update(self, x_seen, cmd) -> None:
+        """Add the samples of a stretch: ``x_seen`` ``(n, 8)`` the states the controller measured, ``cmd`` ``(n, 2)``
+        its commands (the steering rate; the acceleration is the measured state's)."""
+        xs = np.asarray(x_seen, float)
+        for k in range(len(xs) - 1):
+            x0, x1 = xs[k], xs[k + 1]
+            if not (np.all(np.isfinite(x0)) and np.all(np.isfinite(x1))) or abs(x0[3] * x0[5]) < self.min_ay:
+                continue
+            u = np.array([x1[7], float(cmd[k][1])])
+            d_meas = x1[4:6] - x0[4:6]
+            for i, P in enumerate(self._P):
+                xp = self._f(x0[:7], u, P)[0]
+                d = (np.asarray(xp[4:6]) - x0[4:6]) - d_meas
+                self.cost[i] += d[0] ** 2 + (3.0 * d[1]) ** 2
+            self.samples += 1
+
+    def estimate(self) -> float | None:
+        """The friction factor of the best fit, or ``None`` before ``min_samples`` cornering samples."""
+        if self.samples < self.min_samples:
+            return None
+        return float(FRICTION_GRID[int(np.argmin(self.cost))])
+
+
+def friction_reference(ref, vehicle: VehicleParams, mu_scale: float, usage: float = 0.9):
+    """``ref`` with its speeds no faster than the g-g-v profile of ``vehicle`` at friction ``mu_scale`` (``usage``
+    of it): the path stays, the speed, acceleration and yaw-rate references are recomputed."""
+    import dataclasses
+
+    from ..track.velocity import velocity_profile
+
+    v_lim, _ = velocity_profile(ref.s, ref.kappa, assumed_vehicle(vehicle, mu_scale), closed=ref.closed,
+                                usage_lat=usage, usage_lon=usage, length=ref.length if ref.closed else None)
+    v = np.minimum(ref.v, v_lim)
+    ds = np.diff(np.append(ref.s, ref.length)) if ref.closed else np.diff(ref.s)
+    vn = np.roll(v, -1) if ref.closed else v[1:]
+    a = (vn ** 2 - v[:len(vn)] ** 2) / (2 * np.maximum(ds[:len(vn)], 1e-9))
+    a = a if ref.closed else np.append(a, a[-1] if len(a) else 0.0)
+    return dataclasses.replace(ref, v=v, a=a, yaw_rate=ref.kappa * v)

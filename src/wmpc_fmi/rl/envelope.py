@@ -85,6 +85,8 @@ class EnvelopeOptions:
             reference of every comparison, is driven by the controller as it is.
         model_mu_scale: the friction the controller is built for on every perturbed level (its model, its g-g-v
             constraint and the reference's speed profile; :func:`~wmpc_fmi.mpc.assumptions.assumed_vehicle`).
+        estimate_friction: the controller estimates the friction online on every perturbed level
+            (:class:`~wmpc_fmi.mpc.assumptions.FrictionEstimator`).
     """
 
     tracks: tuple = ("monteblanco", "modena")
@@ -100,6 +102,7 @@ class EnvelopeOptions:
     complete: bool = False
     model_delay_s: float = 0.0
     model_mu_scale: float = 1.0
+    estimate_friction: bool = False
 
     def __post_init__(self):
         problems = []
@@ -245,7 +248,7 @@ class EnvelopeRun:
         o = self.opts
         from ..mpc.assumptions import ControllerAssumptions
 
-        assume = ControllerAssumptions(o.model_delay_s, o.model_mu_scale)
+        assume = ControllerAssumptions(o.model_delay_s, o.model_mu_scale, o.estimate_friction)
         assume = None if assume.is_nominal or p.is_nominal else assume
         refs = self.refs
         if assume is not None and assume.model_mu_scale != 1.0:
@@ -320,6 +323,7 @@ class EnvelopeRun:
                  "nominal_rms_lat_m": float(np.sqrt(np.mean(b))),
                  "rms_ratio": float(np.sqrt(np.mean(a) / np.mean(b)))} for (t, c), (a, b) in lap.items()]
         out = {"perturbation": p.to_dict(), "describe": p.describe(), "model_delay_s": self.opts.model_delay_s,
+               "model_mu_scale": self.opts.model_mu_scale, "estimate_friction": self.opts.estimate_friction,
                "options": _plain(dataclasses.asdict(self.opts)), "holds": r["holds"], "departures": r["departures"],
                "max_rms_ratio_start": max(ratios) if ratios else None,
                "max_rms_ratio_lap": max(x["rms_ratio"] for x in laps) if laps else None, "laps": laps, "cells": cells,

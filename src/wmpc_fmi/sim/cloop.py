@@ -101,7 +101,7 @@ class CLoop:
         b = f._bufs
         self._P = np.ascontiguousarray(inner._P, dtype=float)
         self._plant = WmpcPlant(C.cast(f._fn, C.c_void_p).value, as_ptr(self._P), b["iw"], b["w_p"])
-        self._ref_xyv = [np.ascontiguousarray(a, dtype=float) for a in (ref.x, ref.y, ref.v)]
+        self._ref_xyv = [np.array(a, dtype=float) for a in (ref.x, ref.y, ref.v)]  # copies: set_ref_v writes
         w = profile.estimator_windows
         if w is not None and max(w) > EST_CAP:
             raise SolverError(f"loop profile '{profile.name}': estimator window {max(w)} > {EST_CAP} (C loop)")
@@ -121,6 +121,10 @@ class CLoop:
             self.opt.comp_steps = predictor.steps
             self.opt.P_model = as_ptr(self._P_model)
         self.state = WmpcLoopState()
+
+    def set_ref_v(self, v) -> None:
+        """New reference speeds for the nearest-point metric (same points; in place)."""
+        self._ref_xyv[2][:] = np.asarray(v, dtype=float)
 
     def reset(self, x8: np.ndarray) -> None:
         x8 = np.ascontiguousarray(x8, dtype=float)

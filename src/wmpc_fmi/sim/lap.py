@@ -176,6 +176,10 @@ class ClosedLoop:
         self.assume = assume if assume is not None else ControllerAssumptions()
         self._predictor = (DelayPredictor(self.assume.delay_steps, controller.spec.vehicle)
                            if self.assume.delay_steps > 0 else None)
+        from ..mpc.assumptions import FrictionEstimator
+
+        self._friction = FrictionEstimator(controller.spec.vehicle) if self.assume.estimate_friction else None
+        self._ref0, self._mu_assumed, self._mu_history = ref, 1.0, []
         self._estimator = self.profile.estimator()
         self._xc = None  # the state the controller sees next (estimator output)
         from . import cloop
@@ -223,6 +227,14 @@ class ClosedLoop:
         self._xc = self._estimator.reset(x8) if self._estimator is not None else None
         if self._predictor is not None:
             self._predictor.reset(float(x8[7]))
+        if self._friction is not None:
+            self._friction.reset()
+            self._mu_assumed, self._mu_history = 1.0, []
+            if self.ref is not self._ref0:
+                self.controller.set_reference(self._ref0)
+                self.ref = self._ref0
+                if self._c is not None:
+                    self._c.set_ref_v(self._ref0.v)
         if self._c is not None:
             self._c.reset(x8)
         return x8[:7].copy()
@@ -277,7 +289,41 @@ class ClosedLoop:
             self._predictor.buf, self._predictor.head = saved["predictor"][0].copy(), saved["predictor"][1]
 
     def run(self, n_steps: int, stop: StopRule | None = None, theta=None) -> LapLog:
-        """Advance ``n_steps`` simulation steps (optionally with a new weight set first)."""
+        """Advance ``n_steps`` simulation steps (optionally with a new weight set first).
+
+        With ``assume.estimate_friction`` the steps run in stretches of :data:`ADAPT_STEPS`; after each, the
+        friction estimate takes the stretch's measured states, and where it has dropped by 0.05 or more the
+        controller gets the reference slowed to it (:func:`~wmpc_fmi.mpc.assumptions.friction_reference`)."""
+        if self._friction is None:
+            return self._run_once(n_steps, stop, theta)
+        parts, left = [], int(n_steps)
+        while left > 0:
+            k = min(ADAPT_STEPS, left)
+            log = self._run_once(k, stop, theta if not parts else None)
+            parts.append(log)
+            left -= len(log.t)
+            self._adapt(log)
+            if log.stopped_early or len(log.t) < k:
+                break
+        out = concat_logs(parts)
+        out.meta["friction_estimates"] = list(self._mu_history)
+        return out
+
+    def _adapt(self, log) -> None:
+        from ..mpc.assumptions import friction_reference
+
+        self._friction.update(log.x_seen, log.cmd)
+        mu = self._friction.estimate()
+        if mu is not None and mu <= self._mu_assumed - 0.05 + 1e-9:
+            self._mu_assumed = mu
+            new = friction_reference(self._ref0, self.controller.spec.vehicle, mu, FRICTION_USAGE)
+            self.controller.set_reference(new)
+            self.ref = new
+            if self._c is not None:
+                self._c.set_ref_v(new.v)
+            self._mu_history.append((float(self.t), float(mu)))
+
+    def _run_once(self, n_steps: int, stop: StopRule | None = None, theta=None) -> LapLog:
         if theta is not None:
             self.controller.set_theta(theta)
         n = int(n_steps)
@@ -361,6 +407,23 @@ class ClosedLoop:
         else:
             k = n
         return X[:k], XS[:k], U[:k], UA[:k], D[:k], rec[:k], status[:k], stopped
+
+
+#: steps between two friction estimates (one switching interval, 1.6 s)
+ADAPT_STEPS = 80
+#: g-g-v usage of a reference slowed to an estimated friction (the paper loop's margin)
+FRICTION_USAGE = 0.9
+
+
+def concat_logs(parts: list) -> LapLog:
+    """One :class:`LapLog` of consecutive runs of one loop (times continue; ``stopped_early`` if any was)."""
+    import dataclasses
+
+    arrays = {f.name: np.concatenate([getattr(p, f.name) for p in parts]) for f in dataclasses.fields(LapLog)
+              if isinstance(getattr(parts[0], f.name), np.ndarray)}
+    return LapLog(**arrays, stopped_early=any(p.stopped_early for p in parts), mu_scale=parts[0].mu_scale,
+                  distance=float(sum(p.distance for p in parts)), wall_s=float(sum(p.wall_s for p in parts)),
+                  meta=dict(parts[0].meta))
 
 
 def lap_log(ref, t, X, XS, U, rec, status, vehicle, profile: LoopProfile, *, stopped: bool, wall: float,
