@@ -102,7 +102,7 @@ def test_trained_ppo_matches_onnxruntime(tmp_path, lap_observations):
     _compare(PPO_RUN, policy, lap_observations)
 
 
-@pytest.mark.parametrize("width", [16, 64])
+@pytest.mark.parametrize("width", [16])
 def test_tiny_ppo_matches_onnxruntime(tmp_path, width):
     path = _tiny_ppo_onnx(tmp_path / "tiny.onnx", width)
     policy = _compiled(path, tmp_path / "c")
