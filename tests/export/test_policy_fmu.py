@@ -4,6 +4,7 @@ boundary gets a Format Error or fmi3Error."""
 
 from __future__ import annotations
 
+import shutil
 import zipfile
 from pathlib import Path
 
@@ -35,7 +36,7 @@ class FmuNode:
     def __init__(self, path: Path, *, reference_file: str | None = None):
         md = read_model_description(str(path))
         self.vr = {v.name: v.valueReference for v in md.modelVariables}
-        self.fmu = FMU3Slave(guid=md.guid, unzipDirectory=extract(str(path)),
+        self.fmu = FMU3Slave(guid=md.guid, unzipDirectory=str(path) if Path(path).is_dir() else extract(str(path)),
                              modelIdentifier=md.coSimulation.modelIdentifier, instanceName="policy")
         self.fmu.instantiate(eventModeUsed=True)
         self.fmu.enterInitializationMode(startTime=0.0)
@@ -180,4 +181,24 @@ def test_tx_outside_its_clock_is_refused(fmu):
     assert node.cycle(0, b"") == b""  # no state frames yet: no decision, the Tx clock does not tick
     with pytest.raises(FMICallException):
         node.fmu.getBinary([node.vr["CAN.Tx_Data"]])
+    node.close()
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(shutil.which("cmake") is None, reason="fmpy's source build needs cmake")
+def test_source_fmu_rebuilds_with_fmpy(tmp_path):
+    """A source-only FMU (``--sources-only``) compiled by fmpy's own builder from its buildDescription.xml
+    answers the feed as the Python node does."""
+    from fmpy.build import build_platform_binary
+
+    src_fmu = build_policy_fmu(None, tmp_path, PolicyFmuOptions(track=TRACK, binary=False))
+    assert not any(n.startswith("binaries/") for n in zipfile.ZipFile(src_fmu).namelist())
+    unzipped = Path(extract(str(src_fmu), str(tmp_path / "unzipped"))).resolve()
+    build_platform_binary(str(unzipped))
+    codec = Codec()
+    ref = load_track(TRACK)
+    feed = node_feed(ref, 400, seed=9, codec=codec)
+    py_frames, _ = python_node_decisions(feed, shipped_policy(), ref, codec=codec)
+    c_frames, node = _fmu_frames(unzipped, feed)
+    assert [(k, bytes(m.data)) for k, m in py_frames] == c_frames and len(c_frames) == 5
     node.close()
