@@ -43,6 +43,13 @@
 #ifndef WMPC_QP_COND_N2
 #define WMPC_QP_COND_N2 0 /* 0: solve the sparse OCP-QP; > 0: partial condensing to this many stages */
 #endif
+#ifndef WMPC_QP_X0_ELIM
+#define WMPC_QP_X0_ELIM 1 /* 1: x0 eliminated (stage 0 has no state); 0: x0 as NX equality bounds on stage 0 */
+#endif
+#ifndef WMPC_QP_DROP_FREE_BOUNDS
+#define WMPC_QP_DROP_FREE_BOUNDS 1 /* 1: a disabled hard bound is not in the QP; 0: it is moved to +-NO_BOUND */
+#endif
+#define NX0 (WMPC_QP_X0_ELIM ? 0 : NX) /* states of QP stage 0 */
 
 #define N WMPC_N
 #define NX WMPC_NX
@@ -59,6 +66,10 @@ struct wmpc_ctx {
     struct d_ocp_qp_ipm_arg arg;
     struct d_ocp_qp_ipm_ws ws;
     void *mem_dim, *mem_qp, *mem_sol, *mem_arg, *mem_ws;
+    /* sizes allocated: the larger of the two QP shapes (hard bounds in it or not), so that a change of
+     * options.hard_bounds re-creates the QP in place (no allocation) */
+    size_t sz_qp, sz_sol, sz_ws, sz_qp2, sz_sol2, sz_cond_ws, sz_dim, sz_dim2;
+    int qp_nb; /* hard bounds in the QP's shape (1: jerk and a bounds present, hard or at NO_BOUND) */
     /* partial condensing (WMPC_QP_COND_N2 > 0): the IPM runs on qp2 */
     int cond;
     int block_size[N + 1];
@@ -131,23 +142,27 @@ static double clampd(double v, double lo, double hi) { return v < lo ? lo : (v >
 
 /* ---------------------------------------------------------------- creation */
 
-static void set_dims(struct d_ocp_qp_dim *dim) {
+/* The QP's shape. nb = 1: the jerk and acceleration bounds are in it (hard, or at NO_BOUND without
+ * WMPC_QP_DROP_FREE_BOUNDS); nb = 0: only the steering bounds (soft) and the g-g circle. Constraints of a
+ * stage are ordered [u bounds, x bounds, g-g]: soft ones are delta_dot (u), delta (x) and the g-g row. */
+static void set_dims(struct d_ocp_qp_dim *dim, int nb) {
+    const int nbu = nb ? NU : 1, nbx = nb ? 2 : 1;
     for (int k = 0; k <= N; k++) {
-        d_ocp_qp_dim_set_nx(k, NX, dim);
+        d_ocp_qp_dim_set_nx(k, k == 0 ? NX0 : NX, dim);
         d_ocp_qp_dim_set_nu(k, k < N ? NU : 0, dim);
         if (k == 0) {
-            d_ocp_qp_dim_set_nbx(k, NX, dim);
-            d_ocp_qp_dim_set_nbxe(k, NX, dim); /* x0 as equality bounds */
-            d_ocp_qp_dim_set_nbu(k, NU, dim);
+            d_ocp_qp_dim_set_nbx(k, NX0, dim);
+            d_ocp_qp_dim_set_nbxe(k, NX0, dim); /* x0 as equality bounds, unless eliminated */
+            d_ocp_qp_dim_set_nbu(k, nbu, dim);
             d_ocp_qp_dim_set_ng(k, 0, dim);
             d_ocp_qp_dim_set_ns(k, 1, dim); /* delta_dot */
         } else if (k < N) {
-            d_ocp_qp_dim_set_nbx(k, 2, dim); /* delta (soft), a */
-            d_ocp_qp_dim_set_nbu(k, NU, dim);
+            d_ocp_qp_dim_set_nbx(k, nbx, dim); /* delta (soft), a */
+            d_ocp_qp_dim_set_nbu(k, nbu, dim);
             d_ocp_qp_dim_set_ng(k, 1, dim); /* g-g circle (soft) */
             d_ocp_qp_dim_set_ns(k, 3, dim);
         } else {
-            d_ocp_qp_dim_set_nbx(k, 2, dim);
+            d_ocp_qp_dim_set_nbx(k, nbx, dim);
             d_ocp_qp_dim_set_nbu(k, 0, dim);
             d_ocp_qp_dim_set_ng(k, 1, dim);
             d_ocp_qp_dim_set_ns(k, 2, dim);
@@ -155,29 +170,36 @@ static void set_dims(struct d_ocp_qp_dim *dim) {
     }
 }
 
+/* the shape the options ask for */
+static int qp_nb_of(const wmpc_options *opt) { return opt->hard_bounds || !WMPC_QP_DROP_FREE_BOUNDS; }
+
 /* constant parts of the QP: bound indices, slack indices, masks (hard bounds per options) */
 static void set_static_qp(wmpc_ctx *c) {
     int idxbx0[NX] = {0, 1, 2, 3, 4, 5, 6, 7};
-    int idxbu[NU] = {0, 1};
-    int idxbx[2] = {6, 7};
-    const int hard = c->opt.hard_bounds;
-    /* a disabled hard bound is moved far away (NO_BOUND), not masked: with partial condensing, HPIPM's
-     * bound masks made the QPs of a whole Monteblanco lap fail (measured: set 7 of the authors' catalog) */
+    const int nb = c->qp_nb, hard = c->opt.hard_bounds;
+    /* u bounds [jerk, delta_dot] or [delta_dot]; x bounds [delta, a] or [delta] */
+    int idxbu[NU] = {0, 1}, idxbu1[1] = {1}, idxbx[2] = {6, 7};
+    /* without WMPC_QP_DROP_FREE_BOUNDS a disabled hard bound is moved far away (NO_BOUND), not masked: with
+     * partial condensing, HPIPM's bound masks made the QPs of a whole Monteblanco lap fail (measured: set 7 of
+     * the authors' catalog); with it, the bound is not in the QP at all */
     double lbu[NU] = {hard ? WMPC_JERK_MIN : -NO_BOUND, -WMPC_DELTA_DOT_MAX};
     double ubu[NU] = {hard ? WMPC_JERK_MAX : NO_BOUND, WMPC_DELTA_DOT_MAX};
     double lbx[2] = {-WMPC_DELTA_MAX, hard ? WMPC_A_MIN : -NO_BOUND};
     double ubx[2] = {WMPC_DELTA_MAX, hard ? WMPC_A_MAX : NO_BOUND};
     double zero_mask[1] = {0.0};
+    const int nbu = nb ? NU : 1, nbx = nb ? 2 : 1, ddot = nb ? 1 : 0; /* ddot: delta_dot among the u bounds */
     for (int k = 0; k <= N; k++) {
         if (k < N) {
-            d_ocp_qp_set_idxbu(k, idxbu, &c->qp);
-            d_ocp_qp_set_lbu(k, lbu, &c->qp);
-            d_ocp_qp_set_ubu(k, ubu, &c->qp);
+            d_ocp_qp_set_idxbu(k, nb ? idxbu : idxbu1, &c->qp);
+            d_ocp_qp_set_lbu(k, lbu + (NU - nbu), &c->qp);
+            d_ocp_qp_set_ubu(k, ubu + (NU - nbu), &c->qp);
         }
         if (k == 0) {
-            int idxs[1] = {1};
-            d_ocp_qp_set_idxbx(k, idxbx0, &c->qp);
-            d_ocp_qp_set_idxbxe(k, idxbx0, &c->qp);
+            int idxs[1] = {ddot};
+            if (NX0 > 0) {
+                d_ocp_qp_set_idxbx(k, idxbx0, &c->qp);
+                d_ocp_qp_set_idxbxe(k, idxbx0, &c->qp);
+            }
             d_ocp_qp_set_idxs(k, idxs, &c->qp);
         } else {
             d_ocp_qp_set_idxbx(k, idxbx, &c->qp);
@@ -185,43 +207,49 @@ static void set_static_qp(wmpc_ctx *c) {
             d_ocp_qp_set_ubx(k, ubx, &c->qp);
             d_ocp_qp_set_lg_mask(k, zero_mask, &c->qp);
             if (k < N) {
-                int idxs[3] = {1, 2, 4};
+                int idxs[3] = {ddot, nbu, nbu + nbx}; /* delta_dot, delta, g-g */
                 d_ocp_qp_set_idxs(k, idxs, &c->qp);
             } else {
-                int idxs[2] = {0, 2};
+                int idxs[2] = {0, nbx}; /* delta, g-g */
                 d_ocp_qp_set_idxs(k, idxs, &c->qp);
             }
         }
     }
 }
 
+/* the dimensions of the QP (and of its condensed form) for shape nb */
+static void shape_qp(wmpc_ctx *c, int nb) {
+    c->qp_nb = nb;
+    set_dims(&c->dim, nb);
+    if (c->cond) d_part_cond_qp_compute_dim(&c->dim, c->block_size, &c->dim2);
+}
+
+static size_t max_sz(size_t a, size_t b) { return a > b ? a : b; }
+
+static void hpipm_setup(wmpc_ctx *c);
+
 const char *wmpc_ocp_digest(void) { return WMPC_OCP_DIGEST; }
 
 wmpc_ctx *wmpc_create(void) {
     wmpc_ctx *c = (wmpc_ctx *)calloc(1, sizeof(wmpc_ctx));
     if (!c) return NULL;
-    c->mem_dim = malloc(d_ocp_qp_dim_memsize(N));
+    c->sz_dim = (size_t)d_ocp_qp_dim_memsize(N);
+    c->mem_dim = malloc(c->sz_dim);
     d_ocp_qp_dim_create(N, &c->dim, c->mem_dim);
-    set_dims(&c->dim);
-    c->mem_qp = malloc(d_ocp_qp_memsize(&c->dim));
-    c->mem_sol = malloc(d_ocp_qp_sol_memsize(&c->dim));
-    struct d_ocp_qp_dim *sdim = &c->dim;
     c->cond = WMPC_QP_COND_N2 > 0 && WMPC_QP_COND_N2 < N;
     if (c->cond) {
         int N2 = WMPC_QP_COND_N2;
-        c->mem_dim2 = malloc(d_ocp_qp_dim_memsize(N2));
+        c->sz_dim2 = (size_t)d_ocp_qp_dim_memsize(N2);
+        c->mem_dim2 = malloc(c->sz_dim2);
         d_ocp_qp_dim_create(N2, &c->dim2, c->mem_dim2);
         d_part_cond_qp_compute_block_size(N, N2, c->block_size);
-        d_part_cond_qp_compute_dim(&c->dim, c->block_size, &c->dim2);
-        c->mem_qp2 = malloc(d_ocp_qp_memsize(&c->dim2));
-        c->mem_sol2 = malloc(d_ocp_qp_sol_memsize(&c->dim2));
         c->mem_cond_arg = malloc(d_part_cond_qp_arg_memsize(N2));
         d_part_cond_qp_arg_create(N2, &c->cond_arg, c->mem_cond_arg);
         d_part_cond_qp_arg_set_default(&c->cond_arg);
         d_part_cond_qp_arg_set_comp_dual_sol_ineq(1, &c->cond_arg);
-        c->mem_cond_ws = malloc(d_part_cond_qp_ws_memsize(&c->dim, c->block_size, &c->dim2, &c->cond_arg));
-        sdim = &c->dim2;
     }
+    shape_qp(c, 1);
+    struct d_ocp_qp_dim *sdim = c->cond ? &c->dim2 : &c->dim;
     c->mem_arg = malloc(d_ocp_qp_ipm_arg_memsize(sdim));
     d_ocp_qp_ipm_arg_create(sdim, &c->arg, c->mem_arg);
     d_ocp_qp_ipm_arg_set_default(WMPC_QP_MODE, &c->arg);
@@ -241,13 +269,34 @@ wmpc_ctx *wmpc_create(void) {
         d_ocp_qp_ipm_arg_set_mu0(&mu0, &c->arg);
         d_ocp_qp_ipm_arg_set_pred_corr(&pred_corr, &c->arg);
     }
-    c->mem_ws = malloc(d_ocp_qp_ipm_ws_memsize(sdim, &c->arg));
+    /* memory for the larger of the two shapes */
+    for (int nb = 0; nb <= 1; nb++) {
+        shape_qp(c, nb);
+        c->sz_qp = max_sz(c->sz_qp, (size_t)d_ocp_qp_memsize(&c->dim));
+        c->sz_sol = max_sz(c->sz_sol, (size_t)d_ocp_qp_sol_memsize(&c->dim));
+        c->sz_ws = max_sz(c->sz_ws, (size_t)d_ocp_qp_ipm_ws_memsize(sdim, &c->arg));
+        if (c->cond) {
+            c->sz_qp2 = max_sz(c->sz_qp2, (size_t)d_ocp_qp_memsize(&c->dim2));
+            c->sz_sol2 = max_sz(c->sz_sol2, (size_t)d_ocp_qp_sol_memsize(&c->dim2));
+            c->sz_cond_ws = max_sz(c->sz_cond_ws, (size_t)d_part_cond_qp_ws_memsize(&c->dim, c->block_size,
+                                                                                     &c->dim2, &c->cond_arg));
+        }
+    }
+    c->mem_qp = malloc(c->sz_qp);
+    c->mem_sol = malloc(c->sz_sol);
+    c->mem_ws = malloc(c->sz_ws);
+    if (c->cond) {
+        c->mem_qp2 = malloc(c->sz_qp2);
+        c->mem_sol2 = malloc(c->sz_sol2);
+        c->mem_cond_ws = malloc(c->sz_cond_ws);
+    }
     c->opt.window = WMPC_OPT_WINDOW;
     c->opt.command = WMPC_OPT_COMMAND;
     c->opt.yaw_mod_2pi = WMPC_OPT_YAW_MOD_2PI;
     c->opt.hessian = WMPC_OPT_HESSIAN;
     c->opt.shift = WMPC_OPT_SHIFT;
     c->opt.hard_bounds = WMPC_OPT_HARD_BOUNDS;
+    shape_qp(c, qp_nb_of(&c->opt));
     {
         casadi_int sz_arg = 0, sz_res = 0, sz_iw = 0, sz_w = 0, a, r, i, w;
         wmpc_disc_work(&a, &r, &i, &w);
@@ -313,7 +362,16 @@ int wmpc_set_options(wmpc_ctx *c, const wmpc_options *opt) {
         return WMPC_BAD_ARGUMENT;
     int bounds_changed = opt->hard_bounds != c->opt.hard_bounds;
     c->opt = *opt;
-    if (bounds_changed) set_static_qp(c);
+    if (bounds_changed) {
+        if (qp_nb_of(opt) != c->qp_nb) {
+            /* the QP's shape changes: its structures are re-created in their memory (sized for either shape)
+             * and the IPM starts from zero at the next step; the plan it linearises at stays */
+            shape_qp(c, qp_nb_of(opt));
+            hpipm_setup(c);
+        } else {
+            set_static_qp(c);
+        }
+    }
     c->last_idx = -1;
     return WMPC_OK;
 }
@@ -378,21 +436,21 @@ int wmpc_set_window(wmpc_ctx *c, const double *yref) {
  * solutions, IPM workspace) in its own, zeroed memory; a controller after wmpc_reset is then in exactly
  * the state of a fresh one, whatever a failed run left there (no allocation). */
 static void hpipm_setup(wmpc_ctx *c) {
-    memset(c->mem_qp, 0, d_ocp_qp_memsize(&c->dim));
+    memset(c->mem_qp, 0, c->sz_qp);
     d_ocp_qp_create(&c->dim, &c->qp, c->mem_qp);
-    memset(c->mem_sol, 0, d_ocp_qp_sol_memsize(&c->dim));
+    memset(c->mem_sol, 0, c->sz_sol);
     d_ocp_qp_sol_create(&c->dim, &c->sol, c->mem_sol);
     struct d_ocp_qp_dim *sdim = &c->dim;
     if (c->cond) {
-        memset(c->mem_qp2, 0, d_ocp_qp_memsize(&c->dim2));
+        memset(c->mem_qp2, 0, c->sz_qp2);
         d_ocp_qp_create(&c->dim2, &c->qp2, c->mem_qp2);
-        memset(c->mem_sol2, 0, d_ocp_qp_sol_memsize(&c->dim2));
+        memset(c->mem_sol2, 0, c->sz_sol2);
         d_ocp_qp_sol_create(&c->dim2, &c->sol2, c->mem_sol2);
-        memset(c->mem_cond_ws, 0, d_part_cond_qp_ws_memsize(&c->dim, c->block_size, &c->dim2, &c->cond_arg));
+        memset(c->mem_cond_ws, 0, c->sz_cond_ws);
         d_part_cond_qp_ws_create(&c->dim, c->block_size, &c->dim2, &c->cond_arg, &c->cond_ws, c->mem_cond_ws);
         sdim = &c->dim2;
     }
-    memset(c->mem_ws, 0, d_ocp_qp_ipm_ws_memsize(sdim, &c->arg));
+    memset(c->mem_ws, 0, c->sz_ws);
     d_ocp_qp_ipm_ws_create(sdim, &c->arg, &c->ws, c->mem_ws);
     set_static_qp(c);
 }
@@ -761,8 +819,10 @@ static void build_qp(wmpc_ctx *c, const double x0[NX]) {
             double lg = -1e9;
             d_ocp_qp_set_lg(k, &lg, &c->qp);
         }
-        d_ocp_qp_set_Q(k, c->Q, &c->qp);
-        d_ocp_qp_set_q(k, c->q, &c->qp);
+        if (k > 0 || NX0 > 0) { /* x0 eliminated: stage 0's state cost is a constant */
+            d_ocp_qp_set_Q(k, c->Q, &c->qp);
+            d_ocp_qp_set_q(k, c->q, &c->qp);
+        }
         /* slack penalties */
         {
             int ns = (k == 0) ? 1 : (k < N ? 3 : 2);
@@ -778,7 +838,7 @@ static void build_qp(wmpc_ctx *c, const double x0[NX]) {
             c->R[3] = sc * wu[1] + reg;
             c->r[0] = 0.0; c->r[1] = 0.0;
             d_ocp_qp_set_R(k, c->R, &c->qp);
-            d_ocp_qp_set_S(k, c->S, &c->qp);
+            if (k > 0 || NX0 > 0) d_ocp_qp_set_S(k, c->S, &c->qp); /* S = 0: r takes no S x0 either */
             d_ocp_qp_set_r(k, c->r, &c->qp);
             /* dynamics: x+ = A x + B u + (f - A xbar - B ubar) */
             double xn[NX];
@@ -792,13 +852,18 @@ static void build_qp(wmpc_ctx *c, const double x0[NX]) {
                 for (int j = 0; j < NU; j++) v -= c->B[j * NX + i] * c->ubar[k * NU + j];
                 c->b[i] = v;
             }
-            d_ocp_qp_set_A(k, c->A, &c->qp);
+            /* x0 eliminated (stage 0 has no state): x1 = B u0 + (f - B ubar0) with xbar_0 = x0, so b above
+             * already holds A x0 */
+            if (k > 0 || NX0 > 0) d_ocp_qp_set_A(k, c->A, &c->qp);
+            else for (int i = 0; i < NX; i++) for (int j = 0; j < NX; j++) c->b[i] += c->A[j * NX + i] * xk[j];
             d_ocp_qp_set_B(k, c->B, &c->qp);
             d_ocp_qp_set_b(k, c->b, &c->qp);
         }
     }
-    d_ocp_qp_set_lbx(0, (double *)x0, &c->qp);
-    d_ocp_qp_set_ubx(0, (double *)x0, &c->qp);
+    if (NX0 > 0) {
+        d_ocp_qp_set_lbx(0, (double *)x0, &c->qp);
+        d_ocp_qp_set_ubx(0, (double *)x0, &c->qp);
+    }
 }
 
 /* one SQP iteration; returns 0 on a usable solution */
@@ -821,8 +886,9 @@ static int sqp_iteration(wmpc_ctx *c, const double x0[NX], wmpc_info *info) {
     info->qp_iter += it;
     if (st != 0 && st != 1) return WMPC_QP_FAILED; /* 0 converged, 1 iteration limit */
     double xs[(N + 1) * NX], us[N * NU], mus[N + 1];
+    memcpy(xs, x0, NX * sizeof(double)); /* stage 0's state: x0 (not in the QP when eliminated) */
     for (int k = 0; k <= N; k++) {
-        d_ocp_qp_sol_get_x(k, &c->sol, xs + k * NX);
+        if (k > 0 || NX0 > 0) d_ocp_qp_sol_get_x(k, &c->sol, xs + k * NX);
         if (k < N) d_ocp_qp_sol_get_u(k, &c->sol, us + k * NU);
         mus[k] = 0.0;
         if (k >= 1) d_ocp_qp_sol_get_lam_ug(k, &c->sol, mus + k);
@@ -1086,22 +1152,24 @@ typedef struct {
     size_t size;
 } snap_header;
 
-enum { SNAP_QP, SNAP_SOL, SNAP_WS, SNAP_QP2, SNAP_SOL2, SNAP_COND_WS, SNAP_WIN, SNAP_WYAW, SNAP_NBLOCKS };
+enum { SNAP_QP, SNAP_SOL, SNAP_WS, SNAP_QP2, SNAP_SOL2, SNAP_COND_WS, SNAP_WIN, SNAP_WYAW, SNAP_DIM, SNAP_DIM2,
+       SNAP_NBLOCKS };
 
+/* HPIPM's blocks at their allocated sizes (the QP's shape may differ between snapshot and restore: the
+ * dimension blocks are in the snapshot too) */
 static void snap_blocks(const wmpc_ctx *c, void *blk[SNAP_NBLOCKS], size_t len[SNAP_NBLOCKS]) {
-    const struct d_ocp_qp_dim *sdim = c->cond ? &c->dim2 : &c->dim;
     memset(len, 0, SNAP_NBLOCKS * sizeof(size_t));
-    blk[SNAP_QP] = c->mem_qp; len[SNAP_QP] = d_ocp_qp_memsize((struct d_ocp_qp_dim *)&c->dim);
-    blk[SNAP_SOL] = c->mem_sol; len[SNAP_SOL] = d_ocp_qp_sol_memsize((struct d_ocp_qp_dim *)&c->dim);
-    blk[SNAP_WS] = c->mem_ws;
-    len[SNAP_WS] = d_ocp_qp_ipm_ws_memsize((struct d_ocp_qp_dim *)sdim, (struct d_ocp_qp_ipm_arg *)&c->arg);
+    blk[SNAP_QP] = c->mem_qp; len[SNAP_QP] = c->sz_qp;
+    blk[SNAP_SOL] = c->mem_sol; len[SNAP_SOL] = c->sz_sol;
+    blk[SNAP_WS] = c->mem_ws; len[SNAP_WS] = c->sz_ws;
+    blk[SNAP_DIM] = c->mem_dim; len[SNAP_DIM] = c->sz_dim;
     blk[SNAP_QP2] = c->mem_qp2; blk[SNAP_SOL2] = c->mem_sol2; blk[SNAP_COND_WS] = c->mem_cond_ws;
+    blk[SNAP_DIM2] = c->mem_dim2;
     if (c->cond) {
-        len[SNAP_QP2] = d_ocp_qp_memsize((struct d_ocp_qp_dim *)&c->dim2);
-        len[SNAP_SOL2] = d_ocp_qp_sol_memsize((struct d_ocp_qp_dim *)&c->dim2);
-        len[SNAP_COND_WS] = d_part_cond_qp_ws_memsize((struct d_ocp_qp_dim *)&c->dim, (int *)c->block_size,
-                                                      (struct d_ocp_qp_dim *)&c->dim2,
-                                                      (struct d_part_cond_qp_arg *)&c->cond_arg);
+        len[SNAP_QP2] = c->sz_qp2;
+        len[SNAP_SOL2] = c->sz_sol2;
+        len[SNAP_COND_WS] = c->sz_cond_ws;
+        len[SNAP_DIM2] = c->sz_dim2;
     }
     blk[SNAP_WIN] = c->win; len[SNAP_WIN] = c->win ? (size_t)c->win_cap * sizeof(long) : 0;
     blk[SNAP_WYAW] = c->wyaw; len[SNAP_WYAW] = c->wyaw ? (size_t)c->win_cap * sizeof(double) : 0;

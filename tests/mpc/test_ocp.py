@@ -49,3 +49,36 @@ def test_gg_constraint_matches_metric_and_brakes_on_ax_min():
         np.testing.assert_allclose(jh.ravel(), 2 * phi @ jphi, rtol=1e-9, atol=1e-12)
     # braking at the table's a_x,min is exactly on the circle when driving straight
     assert float(gg_ratio(veh, 20.0, 0.0, -3.5)) == pytest.approx(1.0)
+
+
+@pytest.mark.parametrize("integrator, steps", [("rk4", 3), ("rk4", 1), ("rk2", 2)])
+def test_sensitivity_jacobians_equal_the_unrolled_integrators(integrator, steps):
+    """The Jacobians propagated stage by stage are the derivative of the discrete map itself: equal to
+    ca.jacobian of the unrolled steps (RK4: the plant's own rk4; RK2: the explicit midpoint written out)."""
+    import casadi as ca
+
+    from wmpc_fmi.mpc.ocp import NU, NX, discrete_dynamics
+    from wmpc_fmi.vehicle import prediction_ode
+    from wmpc_fmi.vehicle.model import rk4
+
+    spec = OcpSpec(substeps=steps, integrator=integrator)
+    f = prediction_ode(spec.vehicle)
+    x, u = ca.SX.sym("x", NX), ca.SX.sym("u", NU)
+    if integrator == "rk4":
+        xn = rk4(lambda x_, u_, _p: f(x_, u_), x, u, None, spec.Ts, steps)
+    else:
+        xn, h = x, spec.Ts / steps
+        for _ in range(steps):
+            xn = xn + h * f(xn + h / 2 * f(xn, u), u)
+    ref = ca.Function("ref", [x, u], [xn, ca.jacobian(xn, x), ca.jacobian(xn, u)])
+    disc = discrete_dynamics(spec)
+    assert disc.n_instructions() < ref.n_instructions()
+    rng = np.random.default_rng(1)
+    for v in (3.0, 15.0, 37.0):
+        xv = np.array([10.0, -4.0, 0.7, v, 0.4, 0.3, 0.05, 1.2]) + 0.05 * rng.normal(size=NX)
+        uv = rng.normal(size=NU)
+        for got, want in zip(disc(xv, uv), ref(xv, uv)):
+            got, want = np.array(got), np.array(want)
+            assert np.max(np.abs(got - want)) <= 1e-13 * max(1.0, np.max(np.abs(want)))
+    with pytest.raises(ParameterError, match="integrator"):
+        OcpSpec(integrator="euler")

@@ -97,6 +97,39 @@ def test_infeasible_qp_gives_fallback_not_crash(oval, ctrl):
     assert ctrl.step(x).status.ok
 
 
+def test_hard_bounds_option_reshapes_the_qp_at_run_time(oval):
+    """Without hard bounds the QP holds no jerk/acceleration bound at all (not one moved far away); turning
+    them on with wmpc_set_options re-creates the QP with them, turning them off drops them again, and a
+    snapshot taken in one shape restores into the other."""
+    import ctypes
+
+    from wmpc_fmi.mpc.rti import WmpcOptions
+
+    with RtiController(OcpSpec(hard_bounds=False), profile=None) as c:
+        x, _ = _running(oval, c)
+        bad = x.copy()
+        bad[7] = 30.0
+        snap = c.snapshot()
+        assert c.step(bad).status.ok  # no hard bound: only the soft g-g circle holds the acceleration
+        opts = WmpcOptions.from_spec(c.spec)
+        opts.hard_bounds = 1
+        assert c.lib.wmpc_set_options(c._ctx, ctypes.byref(opts)) == 0
+        assert c.step(x).status.ok
+        assert c.step(bad).status == StepStatus.QP_FAILED  # the hard jerk bound is in the QP now
+        assert c.step(x).status.ok
+        _, us = c.plan()
+        assert np.all(us[:, 0] >= -8.0 - 1e-6) and np.all(us[:, 0] <= 6.0 + 1e-6)
+        c.restore(snap)  # back to the snapshot's options and QP shape
+        got = WmpcOptions()
+        c.lib.wmpc_get_options(c._ctx, ctypes.byref(got))
+        assert got.hard_bounds == 0
+        assert c.step(bad).status.ok
+        assert c.lib.wmpc_set_options(c._ctx, ctypes.byref(opts)) == 0
+        opts.hard_bounds = 0
+        assert c.lib.wmpc_set_options(c._ctx, ctypes.byref(opts)) == 0
+        assert c.step(x).status.ok and c.step(bad).status.ok
+
+
 def test_safe_stop_after_long_outage(oval, ctrl):
     loop = ClosedLoop(oval, ctrl, CasadiPlant())
     loop.reset(0)

@@ -24,7 +24,6 @@ import numpy as np
 
 from ..errors import ParameterError
 from ..vehicle import VehicleParams, gg_ratio_expr, load_vehicle_params, prediction_ode
-from ..vehicle.model import rk4
 
 THETA_NAMES = ("q_xy", "q_psi", "q_v", "r_j", "r_w", "L1", "L2")
 #: MOBO search bounds of θ (DESIGN.md, the paper's section IV).
@@ -43,6 +42,18 @@ OPTION_VALUES = {
     "hessian": ("ggn", "gn"),
     "shift": (True, False),
     "hard_bounds": (True, False),
+    "integrator": ("rk4", "rk2"),
+    "jacobians": ("sensitivity", "unrolled"),
+    "qp_x0": ("eliminate", "bounds"),
+    "qp_free_bounds": ("drop", "far"),
+}
+
+#: explicit Runge-Kutta methods of the prediction model: stage coefficients a_ij, and the weights b_i as
+#: integers over a common denominator (x+ = x + h/den sum w_i k_i, the order of operations of the plant's
+#: :func:`wmpc_fmi.vehicle.model.rk4`)
+BUTCHER = {
+    "rk4": (((), (0.5,), (0.0, 0.5), (0.0, 0.0, 1.0)), (1, 2, 2, 1), 6),
+    "rk2": (((), (0.5,)), (0, 1), 1),  # explicit midpoint
 }
 
 
@@ -89,7 +100,8 @@ class OcpSpec:
     """Options of the OCP, shared by the fast RTI solver and the reference solver.
 
     Attributes:
-        N: shooting intervals. Ts: interval [s] (Tp = N Ts). substeps: RK4 steps per interval.
+        N: shooting intervals. Ts: interval [s] (Tp = N Ts). substeps: integrator steps per interval.
+        integrator: explicit Runge-Kutta method of the prediction, ``"rk4"`` or ``"rk2"`` (explicit midpoint).
         window: reference window, ``"time"`` (from the projection, resampled in time) or ``"planner"``
             (the authors' planner emulator, nodes uniform in point index).
         command: plant acceleration, ``"integrate"`` (a0 + sim_dt jerk_0) or ``"node1"`` (the plan at node 1).
@@ -106,11 +118,18 @@ class OcpSpec:
         qp_*: HPIPM options of the fast solver (mode, iteration limit, tolerance, warm start, partial
             condensing horizon N2, initial barrier mu0, Riccati algorithm (-1: the mode's default), Mehrotra
             predictor-corrector). docs/nmpc.md lists what each measured.
+        jacobians: ``"sensitivity"`` (propagated through the integrator's stages) or ``"unrolled"``
+            (``ca.jacobian`` of the unrolled steps; the formulation before issue 29, same numbers to 4e-16).
+        qp_x0: ``"eliminate"`` (x0 enters through stage 0's dynamics; stage 0 has no state) or ``"bounds"``
+            (NX equality bounds on stage 0, the formulation before issue 29).
+        qp_free_bounds: a disabled hard bound (``hard_bounds=False``) is ``"drop"``-ped from the QP or moved
+            ``"far"`` (to +-1e6, the formulation before issue 29).
     """
 
     N: int = 38
     Ts: float = 0.08
     substeps: int = 2
+    integrator: str = "rk4"
     sim_dt: float = 0.02
     cost_scaling: str = "integral"
     qp_iter_max: int = 50
@@ -128,6 +147,9 @@ class OcpSpec:
     shift: bool = True
     hard_bounds: bool = True
     brake_limit: float | None = None
+    jacobians: str = "sensitivity"
+    qp_x0: str = "eliminate"
+    qp_free_bounds: str = "drop"
     vehicle: VehicleParams = field(default_factory=load_vehicle_params, compare=False, repr=False)
 
     def __post_init__(self):
@@ -150,14 +172,62 @@ class OcpSpec:
         return hashlib.sha256(json.dumps(d, sort_keys=True, default=float).encode()).hexdigest()[:16]
 
 
+def _combine(x, ks, w, den, h):
+    """``x + h/den * sum w_i k_i`` (terms with w_i = 0 left out, w_i = 1 not multiplied)."""
+    acc = None
+    for wi, k in zip(w, ks):
+        if wi:
+            term = k if wi == 1 else wi * k
+            acc = term if acc is None else acc + term
+    return x + (h / den if den != 1 else h) * acc
+
+
 def discrete_dynamics(spec: OcpSpec) -> ca.Function:
-    """``disc(x, u) -> (x_next, A, B)``: RK4 over Ts with the Jacobians (the RTI linearisation)."""
+    """``disc(x, u) -> (x_next, A, B)``: ``spec.substeps`` steps of ``spec.integrator`` over Ts with the
+    Jacobians (the RTI linearisation).
+
+    With ``jacobians="sensitivity"`` the Jacobians are the integrator's own sensitivities, propagated stage
+    by stage alongside the state (``dk_i = f_x(X_i) dX_i + f_u(X_i) [0 I]``, ``S+ = S + h/den sum w_i
+    dk_i``): the exact derivative of the discrete map, equal to ``ca.jacobian`` of the unrolled steps
+    (``"unrolled"``) to round-off, with 0.72x its operations at RK4 x 3 (``tests/mpc/test_ocp.py``).
+    """
     f = prediction_ode(spec.vehicle)
     x = ca.SX.sym("x", NX)
     u = ca.SX.sym("u", NU)
-    xn = rk4(lambda x_, u_, _p: f(x_, u_), x, u, None, spec.Ts, spec.substeps)
-    return ca.Function("wmpc_disc", [x, u], [xn, ca.jacobian(xn, x), ca.jacobian(xn, u)],
-                       ["x", "u"], ["x_next", "A", "B"])
+    a, w, den = BUTCHER[spec.integrator]
+    h = spec.Ts / spec.substeps
+    names = (["x", "u"], ["x_next", "A", "B"])
+    if spec.jacobians == "unrolled":
+        xk = x
+        for _ in range(spec.substeps):
+            ks = []
+            for ai in a:
+                xi = xk
+                for j, aij in enumerate(ai):
+                    if aij:
+                        xi = xi + (h / 2 if aij == 0.5 else h * aij) * ks[j]
+                ks.append(f(xi, u))
+            xk = _combine(xk, ks, w, den, h)
+        return ca.Function("wmpc_disc", [x, u], [xk, ca.jacobian(xk, x), ca.jacobian(xk, u)], *names)
+    fx = f(x, u)
+    f_jac = ca.Function("wmpc_ode_jac", [x, u], [fx, ca.jacobian(fx, x), ca.jacobian(fx, u)])
+    eu = ca.SX.zeros(NX, NX)
+    xk, sens = x, ca.horzcat(ca.SX.eye(NX), ca.SX.zeros(NX, NU))  # d x_k / d [x, u]
+    for _ in range(spec.substeps):
+        ks, dks = [], []
+        for ai in a:
+            xi, si = xk, sens
+            for j, aij in enumerate(ai):
+                if aij:
+                    c = h / 2 if aij == 0.5 else h * aij
+                    xi = xi + c * ks[j]
+                    si = si + c * dks[j]
+            fi, jx, ju = f_jac(xi, u)
+            ks.append(fi)
+            dks.append(ca.mtimes(jx, si) + ca.horzcat(eu, ju))
+        xk = _combine(xk, ks, w, den, h)
+        sens = _combine(sens, dks, w, den, h)
+    return ca.Function("wmpc_disc", [x, u], [xk, sens[:, :NX], sens[:, NX:]], *names)
 
 
 def gg_terms(spec: OcpSpec, x) -> tuple:
