@@ -69,6 +69,7 @@ struct wmpc_ctx {
     /* sizes allocated: the larger of the two QP shapes (hard bounds in it or not), so that a change of
      * options.hard_bounds re-creates the QP in place (no allocation) */
     size_t sz_qp, sz_sol, sz_ws, sz_qp2, sz_sol2, sz_cond_ws, sz_dim, sz_dim2;
+    int dual_ok; /* HPIPM's last solution holds converged multipliers and slacks (a dual warm start may use them) */
     int qp_nb; /* hard bounds in the QP's shape (1: jerk and a bounds present, hard or at NO_BOUND) */
     /* partial condensing (WMPC_QP_COND_N2 > 0): the IPM runs on qp2 */
     int cond;
@@ -268,6 +269,10 @@ wmpc_ctx *wmpc_create(void) {
         d_ocp_qp_ipm_arg_set_tol_comp(&tol, &c->arg);
         d_ocp_qp_ipm_arg_set_mu0(&mu0, &c->arg);
         d_ocp_qp_ipm_arg_set_pred_corr(&pred_corr, &c->arg);
+#ifdef WMPC_QP_WARM_MIN
+        /* dual warm start (warm start 2): the previous multipliers and slacks, each raised to at least this */
+        { double m = WMPC_QP_WARM_MIN; d_ocp_qp_ipm_arg_set_lam0_min(&m, &c->arg); d_ocp_qp_ipm_arg_set_t0_min(&m, &c->arg); }
+#endif
     }
     /* memory for the larger of the two shapes */
     for (int nb = 0; nb <= 1; nb++) {
@@ -368,6 +373,7 @@ int wmpc_set_options(wmpc_ctx *c, const wmpc_options *opt) {
              * and the IPM starts from zero at the next step; the plan it linearises at stays */
             shape_qp(c, qp_nb_of(opt));
             hpipm_setup(c);
+            c->dual_ok = 0;
         } else {
             set_static_qp(c);
         }
@@ -478,6 +484,7 @@ void wmpc_reset(wmpc_ctx *c) {
     c->inject_fail = 0;
     c->cold_mode = WMPC_COLD_MEASURED;
     c->cold_iters = WMPC_N_ITER_COLD;
+    c->dual_ok = 0;
     hpipm_setup(c);
 }
 
@@ -870,6 +877,12 @@ static void build_qp(wmpc_ctx *c, const double x0[NX]) {
 static int sqp_iteration(wmpc_ctx *c, const double x0[NX], wmpc_info *info) {
     memcpy(c->xbar, x0, NX * sizeof(double));
     build_qp(c, x0);
+    {
+        /* warm start 2 reuses the last solution's multipliers and slacks: only those of a converged QP (a
+         * failed one leaves garbage there, and the QPs after it failed too; after a reset there are none) */
+        int warm = WMPC_QP_WARM_START > 1 && !c->dual_ok ? 1 : WMPC_QP_WARM_START;
+        d_ocp_qp_ipm_arg_set_warm_start(&warm, &c->arg);
+    }
     double t = now_ms();
     if (c->cond) {
         d_part_cond_qp_cond(&c->qp, &c->qp2, &c->cond_arg, &c->cond_ws);
@@ -884,6 +897,7 @@ static int sqp_iteration(wmpc_ctx *c, const double x0[NX], wmpc_info *info) {
     d_ocp_qp_ipm_get_iter(&c->ws, &it);
     info->qp_status = st;
     info->qp_iter += it;
+    c->dual_ok = st == 0;
     if (st != 0 && st != 1) return WMPC_QP_FAILED; /* 0 converged, 1 iteration limit */
     double xs[(N + 1) * NX], us[N * NU], mus[N + 1];
     memcpy(xs, x0, NX * sizeof(double)); /* stage 0's state: x0 (not in the QP when eliminated) */
@@ -893,8 +907,10 @@ static int sqp_iteration(wmpc_ctx *c, const double x0[NX], wmpc_info *info) {
         mus[k] = 0.0;
         if (k >= 1) d_ocp_qp_sol_get_lam_ug(k, &c->sol, mus + k);
     }
-    if (!all_finite(xs, (N + 1) * NX) || !all_finite(us, N * NU) || !all_finite(mus, N + 1))
+    if (!all_finite(xs, (N + 1) * NX) || !all_finite(us, N * NU) || !all_finite(mus, N + 1)) {
+        c->dual_ok = 0;
         return WMPC_NAN_SOLUTION;
+    }
     /* a MAX_ITER iterate is where the next step linearises (the RTI keeps converging), but it never drives
      * the car: wmpc_step commands from the last converged plan then */
     memcpy(c->xbar, xs, sizeof(xs));

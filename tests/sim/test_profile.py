@@ -73,10 +73,29 @@ def test_presets_and_bad_values():
     assert LoopProfile.from_dict(PAPER.to_dict()) == PAPER
 
 
+def test_integrator_is_a_condition_and_keys_the_profile():
+    """The integrator (method and steps) is a controller condition: it goes into the OcpSpec, the digest of
+    the profile changes with it, and a record made before it was a condition (``rk4_steps``, RK4 only)
+    still loads as what it was."""
+    old = PAPER.to_dict()
+    del old["integrator"], old["integrator_steps"]
+    old["rk4_steps"] = 3
+    before = LoopProfile.from_dict(old)
+    assert (before.integrator, before.integrator_steps) == ("rk4", 3)
+    assert before.ocp_spec().substeps == 3 and before.ocp_spec().integrator == "rk4"
+    assert before.digest() != PAPER.digest()
+    assert PAPER.with_(name="other").digest() == PAPER.digest()  # the name is not a condition
+    assert PAPER.mismatch(before.ocp_spec()) == ["integrator: controller 'rk4', profile 'rk2'",
+                                                 "substeps: controller 3, profile 2"]
+    with pytest.raises(ConfigError, match="integrator='euler'"):
+        LoopProfile("mine", integrator="euler")
+
+
 def test_profile_sets_the_controller_conditions_and_a_mismatch_is_refused(paper_ctrl):
     spec = paper_ctrl.spec
     assert (spec.window, spec.command, spec.yaw_cost, spec.hessian, spec.shift, spec.hard_bounds,
-            spec.brake_limit, spec.substeps) == ("planner", "node1", "mod2pi", "gn", False, False, 3.5, 3)
+            spec.brake_limit, spec.integrator, spec.substeps) == ("planner", "node1", "mod2pi", "gn", False, False, 3.5,
+                                                                  "rk2", 2)
     with pytest.raises(ConfigError, match="loop profile 'ideal' but the controller was built for profile 'paper'"):
         ClosedLoop(load_track("oval"), paper_ctrl, CasadiPlant(), profile="ideal")
 

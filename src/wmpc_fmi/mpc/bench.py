@@ -410,9 +410,165 @@ def _profile_target(seconds: float, options: dict) -> None:
         run_lap(ref, c, CasadiPlant(), duration=seconds)
 
 
+#: the controller this project shipped before issue 29 (commit a919305): RK4 x 3, Jacobians of the unrolled
+#: steps, x0 as equality bounds, disabled hard bounds moved to +-1e6, warm start 1, tolerance 1e-4, N2 = 10.
+#: Built from these options it drives bit for bit as that commit's library (docs/nmpc.md).
+BASELINE_A919305 = {"integrator": "rk4", "substeps": 3, "jacobians": "unrolled", "qp_x0": "bounds",
+                    "qp_free_bounds": "far", "qp_warm_start": 1, "qp_tol": 1e-4, "qp_cond_n2": 10}
+
+
+def baseline_controller(theta=None) -> RtiController:
+    """The paper-profile controller of commit a919305 (:data:`BASELINE_A919305`), under the default profile's
+    loop conditions with its own integrator."""
+    from ..sim.profile import get_profile
+
+    b = dict(BASELINE_A919305)
+    prof = get_profile(None).with_(name="paper-a919305", integrator=b.pop("integrator"),
+                                   integrator_steps=b.pop("substeps"))
+    c = RtiController(dataclasses.replace(prof.ocp_spec(), **b), theta=_shipped_theta() if theta is None else theta,
+                      profile=None)
+    c.profile = prof
+    return c
+
+
+def _shipped_theta():
+    """The default set of the shipped catalog (``wmpc_fmi/data/catalog_default.json``)."""
+    from importlib import resources
+
+    cat = Catalog.load(str(resources.files("wmpc_fmi.data").joinpath("catalog_default.json")))
+    return cat[cat.default]
+
+
+def _stats(a) -> dict:
+    a = np.asarray(a, float)
+    return {"median": float(np.median(a)), "p99": float(np.percentile(a, 99)), "max": float(a.max())}
+
+
+def bench_shipped(tracks=("monteblanco", "modena"), rounds: int = 3, duration: float | None = None,
+                  quality: bool = True, low_speed: float = 0.35) -> dict:
+    """The controller that ships (default profile, the shipped catalog's default set) against the one of
+    commit a919305 (:func:`baseline_controller`), all in this process.
+
+    - speed: a full lap of each track per round, the two controllers alternating (order reversed every other
+      round); each lap's first (cold, several SQP iterations) step is left out; median, p99 and max of the
+      driver's step time with QP iterations, and the per-step minimum over the rounds (the step's cost with
+      the machine's interference taken out);
+    - quality: the authors' 26 sets on Monteblanco with both (ratios new/old per set and against the
+      authors' published results);
+    - low speed: Monteblanco with its reference at ``low_speed`` x, 60 s, set 0: solver failures of both.
+    """
+    from ..sim.profile import get_profile
+
+    prof = get_profile(None)
+    theta = _shipped_theta()
+    ctrls = {"shipped": RtiController(theta=theta, profile=prof), "baseline": baseline_controller(theta)}
+    out = {"profile": prof.to_dict(), "profile_digest": prof.digest(), "spec_digest": ctrls["shipped"].spec.digest(),
+           "baseline": BASELINE_A919305, "theta": list(map(float, theta)), "rounds": rounds,
+           "machine": platform.processor() or platform.machine(), "cpus": os.cpu_count(), "speed": {}}
+    try:
+        for track in tracks:
+            ref = load_track(track)
+            lap_s = float(np.sum(np.diff(np.r_[ref.s, ref.length if ref.closed else ref.s[-1]])
+                                 / np.maximum(ref.v, 0.5)))
+            dur = duration or lap_s
+            rows = {k: [] for k in ctrls}
+            for r in tqdm(range(rounds), desc=f"{track} laps", unit="round"):
+                for name in (list(ctrls) if r % 2 == 0 else list(ctrls)[::-1]):
+                    c = ctrls[name]
+                    c.set_theta(theta)
+                    load0 = os.getloadavg()[0]
+                    loop = ClosedLoop(ref, c, CasadiPlant())
+                    loop.reset(0)
+                    log = loop.run(loop.profile.n_steps(dur, c.spec.sim_dt))
+                    rows[name].append({"t": np.asarray(log.solve_ms)[1:], "it": np.asarray(log.qp_iter)[1:],
+                                       "summary": {k: log.summary()[k] for k in (*METRICS, "solver_failures", "steps")},
+                                       "load": [load0, os.getloadavg()[0]]})
+            res = {"duration_s": dur}
+            for name, rr in rows.items():
+                n = min(len(x["t"]) for x in rr)
+                res[name] = {"step_ms": _stats(np.concatenate([x["t"] for x in rr])),
+                             "step_ms_min_of_rounds": _stats(np.min([x["t"][:n] for x in rr], axis=0)),
+                             "qp_iter": _stats(np.concatenate([x["it"] for x in rr])),
+                             "lap": rr[0]["summary"], "load": [x["load"] for x in rr]}
+            a, b = res["shipped"], res["baseline"]
+            res["ratio"] = {f"{k}_{q}": a[k][q] / b[k][q] for k in ("step_ms", "step_ms_min_of_rounds")
+                            for q in ("median", "p99", "max")}
+            out["speed"][track] = res
+        if quality:
+            out["quality"] = _quality_pair(ctrls)
+        if low_speed:
+            ref0 = load_track("monteblanco")
+            ref = dataclasses.replace(ref0, v=ref0.v * low_speed)
+            out["low_speed"] = {"factor": low_speed, "duration_s": 60.0}
+            for name, c in ctrls.items():
+                c.set_theta(lap_theta(0))
+                s = run_lap(ref, c, CasadiPlant(), duration=60.0).summary()
+                out["low_speed"][name] = {k: s[k] for k in (*METRICS, "solver_failures")}
+    finally:
+        for c in ctrls.values():
+            c.close()
+    return out
+
+
+def _quality_pair(ctrls: dict) -> dict:
+    """The authors' 26 sets on Monteblanco (110 s) with each controller: per set metrics, new/old ratios, and
+    the shipped one's ratios and rank correlations against the authors' published results."""
+    from scipy.stats import spearmanr
+
+    cat_file, base_file = _ref_files()
+    cat = Catalog.load(cat_file)
+    paper = np.genfromtxt(base_file, delimiter=",", names=True, dtype=None, encoding=None)
+    ref = load_track("monteblanco")
+    keys = ("rms_lat_m", "max_abs_lat_m", "rms_vel_mps")
+    rows = []
+    for k in tqdm(range(len(cat)), desc="26 sets, both controllers", unit="set"):
+        row = {"set": k}
+        for name, c in ctrls.items():
+            c.set_theta(cat[k])
+            s = run_lap(ref, c, CasadiPlant(), duration=110.0).summary()
+            row[name] = {key: s[key] for key in (*keys, "solver_failures")}
+        row["ratio_new_over_old"] = {key: row["shipped"][key] / row["baseline"][key] for key in keys}
+        row["ratio_to_paper"] = {key: row["shipped"][key] / float(paper[key][k]) for key in keys}
+        rows.append(row)
+    out = {"rows": rows}
+    for key in keys:
+        r = np.array([x["ratio_new_over_old"][key] for x in rows])
+        p = np.array([x["ratio_to_paper"][key] for x in rows])
+        out[key] = {"new_over_old_min": float(r.min()), "new_over_old_max": float(r.max()),
+                    "to_paper_min": float(p.min()), "to_paper_max": float(p.max()),
+                    "spearman_to_paper": float(spearmanr([x["shipped"][key] for x in rows], paper[key]).statistic)}
+    out["failures"] = {name: int(sum(x[name]["solver_failures"] for x in rows)) for name in ctrls}
+    return out
+
+
+def _print_shipped(r: dict) -> None:
+    for track, t in r["speed"].items():
+        for name in ("shipped", "baseline"):
+            v = t[name]
+            print(f"{track:<12} {name:<9} step median {v['step_ms']['median']:.3f} p99 {v['step_ms']['p99']:.3f} "
+                  f"max {v['step_ms']['max']:.3f} ms (min of rounds: median {v['step_ms_min_of_rounds']['median']:.3f} "
+                  f"p99 {v['step_ms_min_of_rounds']['p99']:.3f}); QP iterations median {v['qp_iter']['median']:.0f} "
+                  f"p99 {v['qp_iter']['p99']:.0f} max {v['qp_iter']['max']:.0f}; rms lat {v['lap']['rms_lat_m']:.4f} m")
+        q = t["ratio"]
+        print(f"{track:<12} shipped/baseline: median {q['step_ms_median']:.3f}x p99 {q['step_ms_p99']:.3f}x "
+              f"(min of rounds: median {q['step_ms_min_of_rounds_median']:.3f}x p99 {q['step_ms_min_of_rounds_p99']:.3f}x)")
+    if "quality" in r:
+        q = r["quality"]
+        for key in ("rms_lat_m", "max_abs_lat_m", "rms_vel_mps"):
+            v = q[key]
+            print(f"26 sets {key:<14} new/old {v['new_over_old_min']:.4f}..{v['new_over_old_max']:.4f}; to the paper "
+                  f"{v['to_paper_min']:.3f}..{v['to_paper_max']:.3f} (Spearman {v['spearman_to_paper']:.3f})")
+        print(f"26 sets solver failures: {q['failures']}")
+    if "low_speed" in r:
+        ls = r["low_speed"]
+        print(f"reference x{ls['factor']}: solver failures shipped {ls['shipped']['solver_failures']}, baseline "
+              f"{ls['baseline']['solver_failures']}; rms lat {ls['shipped']['rms_lat_m']:.4f} / {ls['baseline']['rms_lat_m']:.4f} m")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("what", nargs="?", default="all", choices=("speed", "blasfeo", "substeps", "acados", "quality", "profile", "all"))
+    ap.add_argument("what", nargs="?", default="all",
+                    choices=("shipped", "speed", "blasfeo", "substeps", "acados", "quality", "profile", "all"))
     ap.add_argument("--option", action="append", default=[], metavar="NAME=VALUE",
                     help="OcpSpec option for 'profile', e.g. qp_cond_n2=19 (repeatable)")
     ap.add_argument("--out", type=Path, default=Path("docs/bench"))
@@ -425,6 +581,10 @@ def main(argv=None) -> int:
     ap.add_argument("--rounds", type=int, default=3, help="laps of each variant for 'blasfeo' and 'acados'")
     args = ap.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
+    if args.what in ("shipped", "all"):
+        r = bench_shipped(rounds=args.rounds)
+        (args.out / "nmpc_shipped.json").write_text(json.dumps(r, indent=1))
+        _print_shipped(r)
     if args.what in ("speed", "all"):
         names = tuple(args.profile or ("paper", "ideal"))
         if len(names) > 1:

@@ -92,6 +92,7 @@ def dims_header(spec: OcpSpec) -> str:
 #define WMPC_QP_COND_N2 {spec.qp_cond_n2}
 #define WMPC_QP_MU0 {spec.qp_mu0:.17g}
 #define WMPC_QP_PRED_CORR {int(spec.qp_pred_corr)}
+{f"#define WMPC_QP_WARM_MIN {spec.qp_warm_min:.17g}" if spec.qp_warm_min is not None else "/* WMPC_QP_WARM_MIN: HPIPM's default */"}
 #define WMPC_QP_X0_ELIM {int(spec.qp_x0 == "eliminate")} /* {spec.qp_x0} */
 #define WMPC_QP_DROP_FREE_BOUNDS {int(spec.qp_free_bounds == "drop")} /* {spec.qp_free_bounds} */
 {f"#define WMPC_QP_RIC_ALG {spec.qp_ric_alg}" if spec.qp_ric_alg >= 0 else "/* WMPC_QP_RIC_ALG: HPIPM's default for the mode */"}

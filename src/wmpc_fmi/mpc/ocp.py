@@ -133,13 +133,14 @@ class OcpSpec:
     sim_dt: float = 0.02
     cost_scaling: str = "integral"
     qp_iter_max: int = 50
-    qp_tol: float = 1e-4
+    qp_tol: float = 1e-3
     qp_mode: str = "SPEED_ABS"
-    qp_warm_start: int = 1
-    qp_cond_n2: int = 10
+    qp_warm_start: int = 2
+    qp_cond_n2: int = 6
     qp_mu0: float = 100.0
     qp_ric_alg: int = -1
     qp_pred_corr: int = 1
+    qp_warm_min: float | None = None
     window: str = "time"
     command: str = "integrate"
     yaw_cost: str = "unwrapped"

@@ -11,7 +11,7 @@ presets exist:
 - ``ideal``: exact state, ``a + dt jerk``, time-resampled window, projection metric, GGN RTI with shift.
 
 Conditions that belong to the controller (window, command timing, yaw cost, Hessian, shift, hard bounds,
-braking limit, RK4 steps) become fields of the :class:`~wmpc_fmi.mpc.ocp.OcpSpec` (``ocp_spec()``), and
+braking limit, integrator and its steps) become fields of the :class:`~wmpc_fmi.mpc.ocp.OcpSpec` (``ocp_spec()``), and
 so options compiled into the C driver and recorded in an exported package's manifest. The others
 (estimation, metric, start, step count) are the loop's: :class:`~wmpc_fmi.sim.lap.ClosedLoop`, the C
 loop, the SIL's plant node and the metrics read them from here.
@@ -20,6 +20,8 @@ loop, the SIL's plant node and the metrics read them from here.
 from __future__ import annotations
 
 import dataclasses
+import hashlib
+import json
 import logging
 import math
 from dataclasses import dataclass
@@ -36,13 +38,18 @@ STATE_NAMES = ("x", "y", "psi", "v_lon", "v_lat", "yaw_rate", "delta", "a")
 
 #: valid values of each choice field (the controller's are the OcpSpec's)
 CHOICES = {
-    **{k: OPTION_VALUES[k] for k in ("window", "command", "yaw_cost", "hessian")},
+    **{k: OPTION_VALUES[k] for k in ("window", "command", "yaw_cost", "hessian", "integrator")},
     "metric": ("projection", "nearest"),
     "start": ("ideal", "paper", "consistent"),
     "step_count": ("round", "authors"),
     "gg_label": ("ratio", "norm"),
 }
-CONTROLLER_FIELDS = ("window", "command", "yaw_cost", "hessian", "shift", "hard_bounds", "brake_limit", "rk4_steps")
+CONTROLLER_FIELDS = ("window", "command", "yaw_cost", "hessian", "shift", "hard_bounds", "brake_limit", "integrator",
+                     "integrator_steps")
+#: the OcpSpec field of each controller condition (the others have the same name)
+_SPEC_FIELD = {"integrator_steps": "substeps"}
+#: conditions renamed since records were made: a record with the old key loads as the new one
+_RENAMED = {"rk4_steps": "integrator_steps"}
 
 
 @dataclass(frozen=True)
@@ -63,7 +70,10 @@ class LoopProfile:
         shift: shift the previous plan one controller period before linearising (else reuse it as it is).
         hard_bounds: jerk and acceleration bounds hard (else only the soft g-g circle bounds them).
         brake_limit: constant braking limit of the g-g circle [m/s^2], or ``None`` for the g-g-v table.
-        rk4_steps: RK4 steps per prediction interval.
+        integrator: explicit Runge-Kutta method of the prediction model, ``"rk4"`` or ``"rk2"`` (explicit
+            midpoint).
+        integrator_steps: its steps per prediction interval (``rk4_steps`` in records made before the
+            integrator was a condition, which were all RK4).
         metric: deviations ``"nearest"`` (the authors': the state after step i in the car's frame against
             the reference point nearest before step i) or ``"projection"`` (signed, at the projection
             before the step).
@@ -87,7 +97,8 @@ class LoopProfile:
     shift: bool = True
     hard_bounds: bool = True
     brake_limit: float | None = None
-    rk4_steps: int = 2
+    integrator: str = "rk4"
+    integrator_steps: int = 2
     metric: str = "projection"
     start: str = "ideal"
     step_count: str = "round"
@@ -103,8 +114,8 @@ class LoopProfile:
                 problems.append(f"{key}={getattr(self, key)!r} (valid: true, false)")
         if self.brake_limit is not None and not (isinstance(self.brake_limit, (int, float)) and self.brake_limit > 0):
             problems.append(f"brake_limit={self.brake_limit!r} (valid: a number > 0, or null for the g-g-v table)")
-        if not (isinstance(self.rk4_steps, int) and 1 <= self.rk4_steps <= 10):
-            problems.append(f"rk4_steps={self.rk4_steps!r} (valid: an integer 1..10)")
+        if not (isinstance(self.integrator_steps, int) and 1 <= self.integrator_steps <= 10):
+            problems.append(f"integrator_steps={self.integrator_steps!r} (valid: an integer 1..10)")
         w = self.estimator_windows
         if w is not None:
             if not (isinstance(w, tuple) and len(w) == len(STATE_NAMES)
@@ -120,16 +131,21 @@ class LoopProfile:
         from ..mpc.ocp import OcpSpec
 
         base = base or OcpSpec()
-        return dataclasses.replace(base, window=self.window, command=self.command, yaw_cost=self.yaw_cost,
-                                   hessian=self.hessian, shift=self.shift, hard_bounds=self.hard_bounds,
-                                   brake_limit=self.brake_limit, substeps=self.rk4_steps)
+        return dataclasses.replace(base, **{_SPEC_FIELD.get(k, k): getattr(self, k) for k in CONTROLLER_FIELDS})
 
     def mismatch(self, spec) -> list[str]:
         """The controller conditions in which ``spec`` (an OcpSpec) differs from this profile."""
         want = self.ocp_spec(spec)
+        fields = [_SPEC_FIELD.get(k, k) for k in CONTROLLER_FIELDS]
         return [f"{k}: controller {getattr(spec, k)!r}, profile {getattr(want, k)!r}"
-                for k in ("window", "command", "yaw_cost", "hessian", "shift", "hard_bounds", "brake_limit", "substeps")
-                if getattr(spec, k) != getattr(want, k)]
+                for k in fields if getattr(spec, k) != getattr(want, k)]
+
+    def digest(self) -> str:
+        """Hash of every condition (the name aside) and of the controller they make (the OcpSpec digest: model,
+        integrator, QP formulation and options): whatever is keyed on it re-keys when any of them changes."""
+        d = {k: v for k, v in self.to_dict().items() if k != "name"}
+        d["ocp"] = self.ocp_spec().digest()
+        return hashlib.sha256(json.dumps(d, sort_keys=True, default=float).encode()).hexdigest()[:16]
 
     def n_steps(self, duration: float, dt: float) -> int:
         """Steps of a run of ``duration`` seconds."""
@@ -158,10 +174,14 @@ class LoopProfile:
         if not isinstance(d, dict):
             raise ConfigError(f"{where}: expected a mapping of profile conditions, got {d!r}")
         known = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(d) - known)
+        unknown = sorted(set(d) - known - set(_RENAMED))
         if unknown:
             raise ConfigError(f"{where}: unknown condition(s) {', '.join(unknown)}; valid: {', '.join(sorted(known))}")
         d = dict(d)
+        for old, new in _RENAMED.items():
+            if old in d and new not in d:
+                d[new] = d.pop(old)
+                d.setdefault("integrator", "rk4")  # the only integrator before it was a condition
         d.setdefault("name", "custom")
         if isinstance(d.get("estimator_windows"), list):
             d["estimator_windows"] = tuple(d["estimator_windows"])
@@ -179,7 +199,8 @@ PAPER_ESTIMATOR_WINDOWS = (1, 1, 4, 2, 2, 3, 4, 2)
 
 PAPER = LoopProfile(
     name="paper", window="planner", command="node1", estimator_windows=PAPER_ESTIMATOR_WINDOWS,
-    yaw_cost="mod2pi", hessian="gn", shift=False, hard_bounds=False, brake_limit=3.5, rk4_steps=3,
+    yaw_cost="mod2pi", hessian="gn", shift=False, hard_bounds=False, brake_limit=3.5, integrator="rk2",
+    integrator_steps=2,
     metric="nearest", start="paper", step_count="authors", gg_label="norm")
 IDEAL = LoopProfile(name="ideal")
 PROFILES = {"paper": PAPER, "ideal": IDEAL}
@@ -258,9 +279,7 @@ def profile_of_spec(spec) -> LoopProfile:
     for p in PROFILES.values():
         if not p.mismatch(spec):
             return p
-    return IDEAL.with_(name="custom", window=spec.window, command=spec.command, yaw_cost=spec.yaw_cost,
-                       hessian=spec.hessian, shift=spec.shift, hard_bounds=spec.hard_bounds,
-                       brake_limit=spec.brake_limit, rk4_steps=spec.substeps)
+    return IDEAL.with_(name="custom", **{k: getattr(spec, _SPEC_FIELD.get(k, k)) for k in CONTROLLER_FIELDS})
 
 
 def resolve(spec=None, profile=None):
