@@ -25,14 +25,17 @@ def test_weights_follow_theta():
 @pytest.mark.slow
 @pytest.mark.skipif(A.unavailable() is not None, reason=str(A.unavailable()))
 def test_acados_laps_match_the_project_rti(tmp_path, monkeypatch):
-    """Short Monteblanco lap in the worker: acados (both condensings) tracks like the project's RTI."""
+    """Short Monteblanco lap in the worker: acados (both condensings) on the shipped controller's OCP tracks
+    like the project's RTI."""
     pytest.importorskip("wmpc_fmi.track").shared_data_dir() or pytest.skip("needs ../shared/data")
     r = A.bench_acados(duration=20.0, rounds=1)
     assert "skipped" not in r, r.get("skipped")
     for name in A.VARIANTS:
         a = r[f"acados_{name}"]
         assert a["solver_failures"] == 0
+        # the shipped OCP (paper profile): QP tolerance 1e-3, x0 as acados' bounds, the cold plans differ
+        # slightly (acados' heading straight from the window): within 1.3 % on 20 s of Monteblanco
         for k, v in a["metric_ratio_over_rti"].items():
-            assert v == pytest.approx(1.0, abs=2e-3), (name, k)
+            assert v == pytest.approx(1.0, abs=0.02), (name, k)
         assert a["median_ms"] > 0 and a["python_step_median_ms"] > a["median_ms"]
     json.dumps(r)

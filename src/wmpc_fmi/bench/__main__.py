@@ -16,6 +16,9 @@ from pathlib import Path
 
 #: name -> (module, arguments); a module that is not part of the tree is skipped.
 BENCHMARKS = {
+    # the controller that ships (default profile, shipped catalog's default set) against a919305's, laps of
+    # Monteblanco and Modena, the 26 sets and 0.35x speed (issue 29)
+    "nmpc_shipped": ("wmpc_fmi.bench.nmpc", ["shipped"]),
     "nmpc": ("wmpc_fmi.bench.nmpc", ["speed"]),
     "nmpc_blasfeo": ("wmpc_fmi.bench.nmpc", ["blasfeo"]),  # wheel vs AVX2 BLASFEO, substeps 1 vs 2
     "nmpc_substeps": ("wmpc_fmi.bench.nmpc", ["substeps"]),  # RK4 steps 1 vs 2 at low speed

@@ -227,12 +227,12 @@ def bench_speed(duration: float = 110.0, reference_duration: float | None = None
     theta = Catalog.load(cat_file)[set_index]
     ref = load_track("monteblanco")
     out = {"track": ref.name, "set": set_index, "duration_s": duration, "machine": platform.processor() or platform.machine()}
-    with RtiController(OcpSpec(), theta=theta) as c:
+    with RtiController(theta=theta) as c:  # the default profile's controller, the one that ships
         t0 = time.perf_counter()
         log = run_lap(ref, c, CasadiPlant(), duration=duration)
         out["rti"] = log.summary() | {"lap_wall_s": time.perf_counter() - t0}
     rd = duration if reference_duration is None else reference_duration
-    with ReferenceController(OcpSpec(), theta=theta) as c:
+    with ReferenceController(theta=theta) as c:
         t0 = time.perf_counter()
         log_ref = run_lap(ref, c, CasadiPlant(), duration=rd)
         out["reference"] = log_ref.summary() | {"lap_wall_s": time.perf_counter() - t0, "duration_s": rd}
@@ -364,13 +364,16 @@ def plot_quality(results: dict, path: Path) -> Path:
 
 
 #: functions whose inclusive instruction counts make the profile (callgrind symbol -> label)
-PROFILE_PARTS = {"ffi_call": "step (all)", "d_ocp_qp_ipm_solve": "QP interior point (HPIPM)",
-                 "d_part_cond_qp_cond": "partial condensing",
+PROFILE_PARTS = {"wmpc_step": "step (all)", "d_ocp_qp_ipm_solve": "QP interior point (HPIPM)",
+                 "d_part_cond_qp_cond": "partial condensing", "d_part_cond_qp_expand_sol": "expanding the solution",
                  "wmpc_disc": "model + Jacobians (CasADi C)"}
 
 
-def bench_profile(seconds: float = 3.0, options: dict | None = None) -> dict:
-    """Instructions per NMPC step, split by part, counted by valgrind's callgrind.
+def bench_profile(seconds: float = 3.0, options: dict | None = None, which: str = "shipped") -> dict:
+    """Instructions per NMPC step, split by part, counted by valgrind's callgrind: the controller that ships
+    (``which="shipped"``: default profile, the shipped catalog's default set) or a919305's (``"baseline"``),
+    with ``options`` (OcpSpec fields) changed. "rest" is the step less the parts (reference window, cost and
+    g-g, bookkeeping). Each lap's first (cold) step is in the count: 1 of ``seconds / 0.02``.
 
     Instruction counts do not depend on what else the machine is doing, so this is the figure to compare
     solver options by on a loaded machine (time follows roughly, but SIMD and cache effects are not seen).
@@ -387,7 +390,7 @@ def bench_profile(seconds: float = 3.0, options: dict | None = None) -> dict:
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "cg.out"
         code = ("from wmpc_fmi.bench.nmpc import _profile_target; "
-                f"_profile_target({seconds!r}, {opts!r})")
+                f"_profile_target({seconds!r}, {opts!r}, {which!r})")
         subprocess.run(["valgrind", "--tool=callgrind", f"--callgrind-out-file={out}", sys.executable, "-c", code],
                        check=True, capture_output=True)
         text = subprocess.run(["callgrind_annotate", "--inclusive=yes", str(out)], check=True, capture_output=True,
@@ -399,15 +402,23 @@ def bench_profile(seconds: float = 3.0, options: dict | None = None) -> dict:
         if m and m.group(2) in PROFILE_PARTS and PROFILE_PARTS[m.group(2)] not in parts:
             parts[PROFILE_PARTS[m.group(2)]] = int(m.group(1).replace(",", "")) / steps
     total = parts.get("step (all)", float("nan"))
-    return {"steps": steps, "options": opts, "instructions_per_step": parts,
+    parts["rest"] = total - sum(v for k, v in parts.items() if k != "step (all)")
+    return {"steps": steps, "controller": which, "options": opts, "instructions_per_step": parts,
             "share": {k: v / total for k, v in parts.items()}}
 
 
-def _profile_target(seconds: float, options: dict) -> None:
-    import dataclasses
-
+def _profile_target(seconds: float, options: dict, which: str = "shipped") -> None:
     ref = load_track("monteblanco")
-    with RtiController(dataclasses.replace(OcpSpec(), **options)) as c:
+    if which == "baseline":
+        c = baseline_controller()
+    else:
+        c = RtiController(theta=_shipped_theta())
+    if options:
+        prof = c.profile
+        c.close()
+        c = RtiController(dataclasses.replace(c.spec, **options), theta=_shipped_theta(), profile=None)
+        c.profile = prof
+    with c:
         run_lap(ref, c, CasadiPlant(), duration=seconds)
 
 
@@ -626,11 +637,15 @@ def main(argv=None) -> int:
         for kv in args.option:
             k, _, v = kv.partition("=")
             opts[k] = type(getattr(OcpSpec(), k))(v)
-        p = bench_profile(options=opts)
+        p = {w: bench_profile(seconds=6.0, options=opts if w == "shipped" else None, which=w)
+             for w in ("shipped", "baseline")}
+        p["ratio_shipped_over_baseline"] = {k: v / p["baseline"]["instructions_per_step"][k]
+                                            for k, v in p["shipped"]["instructions_per_step"].items()}
         tag = "_".join(f"{k}-{v}" for k, v in opts.items())
         (args.out / f"nmpc_profile{'_' + tag if tag else ''}.json").write_text(json.dumps(p, indent=1))
-        for k, v in p["instructions_per_step"].items():
-            print(f"{k:<40} {v / 1e6:7.3f} M instructions/step  {100 * p['share'][k]:5.1f} %")
+        for w in ("shipped", "baseline"):
+            for k, v in p[w]["instructions_per_step"].items():
+                print(f"{w:<9} {k:<32} {v / 1e6:7.3f} M instructions/step  {100 * p[w]['share'][k]:5.1f} %")
     if args.what in ("quality", "all"):
         results = {}
         for name in args.profile or ["paper", "ideal"]:

@@ -10,14 +10,18 @@ project's RTI library (built by the main process, HPIPM and BLASFEO under soname
 :func:`wmpc_fmi.common.build.solver_libs`) is loaded before acados, and the laps alternate
 RTI / acados partial condensing / acados full condensing.
 
-The OCP (:func:`acados_ocp`) is :mod:`wmpc_fmi.mpc.ocp`'s: the same discrete RK4 dynamics (``DISCRETE``
-integrator on :func:`~wmpc_fmi.mpc.ocp.discrete_dynamics`), NLS cost on ``y = [x, y, psi, v, jerk,
-delta_dot]`` with ``W`` from θ (acados scales stage cost and slack penalties by Ts, as the project's
-``cost_scaling="integral"`` does), terminal cost on ``[x, y, psi, v]``, the g-g circle as a
-convex-over-nonlinear (``BGP``) constraint so that acados' Gauss-Newton Hessian carries the same
-``2 mu J_phi' J_phi`` curvature as the project's driver, soft δ and δ̇ bounds, hard jerk and acceleration
-bounds; SQP_RTI, HPIPM ``SPEED_ABS``, QP tolerance 1e-4. The reference window is the project's
-(``wmpc_reference_window`` of the RTI library), so both track the same targets.
+The OCP (:func:`acados_ocp`) is :mod:`wmpc_fmi.mpc.ocp`'s for the controller that ships (the default loop
+profile's, :func:`shipped_spec`): the same discrete dynamics (``DISCRETE`` integrator on
+:func:`~wmpc_fmi.mpc.ocp.discrete_dynamics`: the profile's integrator), NLS cost on ``y = [x, y, psi, v,
+jerk, delta_dot]`` with ``W`` from θ (acados scales stage cost and slack penalties by Ts, as the project's
+``cost_scaling="integral"`` does), terminal cost on ``[x, y, psi, v]``, the soft g-g circle (``BGH``, its
+curvature left out of the Gauss-Newton Hessian, as the driver's ``hessian="gn"``; under ``"ggn"`` a
+convex-over-nonlinear ``BGP`` constraint that keeps ``2 mu J_phi' J_phi``), soft δ and δ̇ bounds, hard jerk
+and acceleration bounds only where the profile has them; the yaw cost mod 2π as the driver's (the window's
+yaw moved by the 2π multiple of each node's linearisation point), the plan reused or shifted and the
+acceleration command from node 1 or integrated, as the profile says; SQP_RTI, HPIPM with the spec's mode,
+tolerance, warm start and N2. The reference window is the project's (``wmpc_reference_window`` of the RTI
+library), so both track the same targets.
 """
 
 from __future__ import annotations
@@ -44,10 +48,18 @@ from .nmpc import cpu_timer, lap_row, lap_theta, pool_rounds, python_lap
 #: acados variants timed: name -> QP solver (N2 of partial condensing = the project's qp_cond_n2)
 VARIANTS = {"partial": "PARTIAL_CONDENSING_HPIPM", "full": "FULL_CONDENSING_HPIPM"}
 ACADOS_INSTALL = ACADOS_DEPS_DIR / "acados" / "install"
-#: the controller conditions the acados OCP and controller here implement (the ``ideal`` loop profile's)
-IDEAL_CONDITIONS = {"window": "time", "command": "integrate", "yaw_cost": "unwrapped", "hessian": "ggn",
-                    "shift": True, "hard_bounds": True}
+#: the controller conditions the acados OCP and controller here implement: each of the ``ideal`` and the
+#: ``paper`` loop profile's (the window is the project's, from the RTI library, either way)
+CONDITIONS = {"command": ("integrate", "node1"), "yaw_cost": ("unwrapped", "mod2pi"), "hessian": ("ggn", "gn"),
+              "shift": (True, False), "hard_bounds": (True, False)}
 _SRC = Path(__file__).resolve().parents[2]
+
+
+def shipped_spec() -> OcpSpec:
+    """The OCP of the controller that ships: the default loop profile's."""
+    from ..mpc.profile import get_profile
+
+    return get_profile(None).ocp_spec()
 
 
 def unavailable() -> str | None:
@@ -82,9 +94,9 @@ def acados_ocp(spec: OcpSpec, qp_solver: str, theta=THETA_EXPERT):
     import casadi as ca
     from acados_template import AcadosModel, AcadosOcp
 
-    other = {k: getattr(spec, k) for k, v in IDEAL_CONDITIONS.items() if getattr(spec, k) != v}
+    other = {k: getattr(spec, k) for k, v in CONDITIONS.items() if getattr(spec, k) not in v}
     if other:
-        raise ConfigError(f"acados side by side is the ideal profile's OCP; this spec has {other}")
+        raise ConfigError(f"acados side by side implements {CONDITIONS}; this spec has {other}")
     lim = spec.vehicle.limits
     x, u = ca.SX.sym("x", NX), ca.SX.sym("u", NU)
     model = AcadosModel()
@@ -93,14 +105,19 @@ def acados_ocp(spec: OcpSpec, qp_solver: str, theta=THETA_EXPERT):
     model.disc_dyn_expr = discrete_dynamics(spec)(x, u)[0]
     model.cost_y_expr = ca.vertcat(x[:4], u)
     model.cost_y_expr_e = x[:4]
-    # g-g circle h = phi(r(x)) = r1^2 + r2^2 <= 1: convex-over-nonlinear, Gauss-Newton keeps phi's curvature
-    r = ca.SX.sym("r", 2)
-    model.con_r_in_phi = r
-    model.con_phi_expr = ca.sumsqr(r)
-    model.con_r_expr = ca.vertcat(*gg_terms(spec, x))
-    model.con_r_in_phi_e = r
-    model.con_phi_expr_e = ca.sumsqr(r)
-    model.con_r_expr_e = ca.vertcat(*gg_terms(spec, x))
+    ggn = spec.hessian == "ggn"
+    if ggn:
+        # g-g circle h = phi(r(x)) = r1^2 + r2^2 <= 1: convex-over-nonlinear, Gauss-Newton keeps phi's curvature
+        r = ca.SX.sym("r", 2)
+        model.con_r_in_phi = r
+        model.con_phi_expr = ca.sumsqr(r)
+        model.con_r_expr = ca.vertcat(*gg_terms(spec, x))
+        model.con_r_in_phi_e = r
+        model.con_phi_expr_e = ca.sumsqr(r)
+        model.con_r_expr_e = ca.vertcat(*gg_terms(spec, x))
+    else:
+        # plain Gauss-Newton: a nonlinear constraint whose curvature the Hessian leaves out, as the driver's "gn"
+        model.con_h_expr = model.con_h_expr_e = ca.sumsqr(ca.vertcat(*gg_terms(spec, x)))
 
     ocp = AcadosOcp()
     ocp.model = model
@@ -111,19 +128,32 @@ def acados_ocp(spec: OcpSpec, qp_solver: str, theta=THETA_EXPERT):
     ocp.cost.W, ocp.cost.W_e = W, We
     ocp.cost.yref, ocp.cost.yref_e = np.zeros(6), np.zeros(4)
     c = ocp.constraints
-    c.constr_type = c.constr_type_e = "BGP"
+    c.constr_type = c.constr_type_e = "BGP" if ggn else "BGH"
     c.x0 = np.zeros(NX)
-    c.idxbu = np.array([0, 1])
-    c.lbu = np.array([lim.jerk_min, -lim.delta_dot_max])
-    c.ubu = np.array([lim.jerk_max, lim.delta_dot_max])
-    c.idxsbu = np.array([1])  # delta_dot soft
-    c.idxbx = c.idxbx_e = np.array([6, 7])
-    c.lbx = c.lbx_e = np.array([-lim.delta_max, lim.a_min])
-    c.ubx = c.ubx_e = np.array([lim.delta_max, lim.a_max])
-    c.idxsbx = c.idxsbx_e = np.array([0])  # delta soft, acceleration hard
-    c.lphi, c.uphi = np.array([-1e9]), np.array([1.0])
-    c.lphi_e, c.uphi_e = np.array([-1e9]), np.array([1.0])
-    c.idxsphi = c.idxsphi_e = np.array([0])
+    if spec.hard_bounds:
+        c.idxbu = np.array([0, 1])
+        c.lbu = np.array([lim.jerk_min, -lim.delta_dot_max])
+        c.ubu = np.array([lim.jerk_max, lim.delta_dot_max])
+        c.idxsbu = np.array([1])  # delta_dot soft
+        c.idxbx = c.idxbx_e = np.array([6, 7])
+        c.lbx = c.lbx_e = np.array([-lim.delta_max, lim.a_min])
+        c.ubx = c.ubx_e = np.array([lim.delta_max, lim.a_max])
+    else:  # only the soft steering bounds (and the soft g-g circle)
+        c.idxbu = np.array([1])
+        c.lbu, c.ubu = np.array([-lim.delta_dot_max]), np.array([lim.delta_dot_max])
+        c.idxsbu = np.array([0])
+        c.idxbx = c.idxbx_e = np.array([6])
+        c.lbx = c.lbx_e = np.array([-lim.delta_max])
+        c.ubx = c.ubx_e = np.array([lim.delta_max])
+    c.idxsbx = c.idxsbx_e = np.array([0])  # delta soft (acceleration hard where bounded)
+    if ggn:
+        c.lphi, c.uphi = np.array([-1e9]), np.array([1.0])
+        c.lphi_e, c.uphi_e = np.array([-1e9]), np.array([1.0])
+        c.idxsphi = c.idxsphi_e = np.array([0])
+    else:
+        c.lh, c.uh = np.array([-1e9]), np.array([1.0])
+        c.lh_e, c.uh_e = np.array([-1e9]), np.array([1.0])
+        c.idxsh = c.idxsh_e = np.array([0])
     L1, L2 = float(theta[5]), float(theta[6])
     ns, ns_e = 3, 2
     ocp.cost.zl = ocp.cost.zu = np.full(ns, L1)
@@ -224,6 +254,11 @@ class AcadosController(Controller):
         xx = np.ascontiguousarray(x)
         if self.lib.wmpc_reference_window(self._ctx, _ptr(xx), _ptr(yref), C.byref(info)) != 0:
             return StepRecord(np.array([0.0, 0.0]), StepStatus.NO_REFERENCE, 0, 0.0, np.nan, np.nan, np.nan, np.nan)
+        if sp.yaw_cost == "mod2pi" and self._have_plan:
+            # the driver's yaw cost: psi against the window's yaw in [0, 2pi) moved by the 2pi multiple of the
+            # node's linearisation point (the plan as it stands)
+            for k in range(N + 1):
+                yref[k, 2] += 2 * np.pi * np.floor(float(s.get(k, "x")[2]) / (2 * np.pi))
         for k in range(N):
             s.set(k, "yref", np.concatenate([yref[k], (0.0, 0.0)]))
         s.set(N, "yref", yref[N])
@@ -239,7 +274,7 @@ class AcadosController(Controller):
                 if k < N:
                     s.set(k, "u", np.zeros(NU))
             iters = 5
-        else:
+        elif sp.shift:
             frac = sp.sim_dt / sp.Ts
             X = np.array([s.get(k, "x") for k in range(N + 1)])
             U = np.array([s.get(k, "u") for k in range(N)])
@@ -266,10 +301,12 @@ class AcadosController(Controller):
         self._have_plan = True
         lim = sp.vehicle.limits
         a0 = float(x[7])
-        cmd = np.array([np.clip(a0 + sp.sim_dt * u0[0], lim.a_min, lim.a_max),
+        a_cmd = float(s.get(1, "x")[7]) if sp.command == "node1" else a0 + sp.sim_dt * u0[0]
+        cmd = np.array([np.clip(a_cmd, lim.a_min, lim.a_max),
                         np.clip(u0[1], -lim.delta_dot_max, lim.delta_dot_max)])
         self.times.append((t_tot, (time.perf_counter_ns() - t_py) * 1e-6, cpu))
-        return StepRecord(cmd, st, qp_iter, t_tot, info.s, info.lat_dev, info.vel_dev, info.v_ref, bool(info.ref_end))
+        return StepRecord(cmd, st, qp_iter, t_tot, info.s, info.lat_dev, info.vel_dev, info.v_ref, bool(info.ref_end),
+                          info.near_index)
 
     def close(self):
         if self._ctx:
@@ -282,9 +319,10 @@ def _worker(library: Path, duration: float, rounds: int, set_index: int) -> dict
     from ..mpc.rti import RtiController, RtiLibrary
     from ..sim import CasadiPlant, run_lap
     from ..track import load_track
+    from .nmpc import _shipped_theta
 
-    spec = OcpSpec()
-    theta = lap_theta(set_index)
+    spec = shipped_spec()
+    theta = _shipped_theta() if set_index < 0 else lap_theta(set_index)
     rti = RtiController(spec, theta=theta, library=library)  # before acados: its own HPIPM/BLASFEO sonames
     rti_cpu = cpu_timer(rti)
     window = RtiLibrary(library)
@@ -317,7 +355,7 @@ def _worker(library: Path, duration: float, rounds: int, set_index: int) -> dict
     return {"rounds": rows, "dims": {"ns": int(ctrls["acados_partial"].solver.acados_ocp.dims.ns)}}
 
 
-def bench_acados(duration: float = 110.0, rounds: int = 3, set_index: int = 0, library: Path | None = None) -> dict:
+def bench_acados(duration: float = 110.0, rounds: int = 3, set_index: int = -1, library: Path | None = None) -> dict:
     """The project's RTI and acados (partial and full condensing HPIPM) on the same Monteblanco lap, one run.
 
     Returns a dict with ``skipped`` (the reason) where acados cannot be set up here.
@@ -327,10 +365,10 @@ def bench_acados(duration: float = 110.0, rounds: int = 3, set_index: int = 0, l
         return {"skipped": why}
     from ..mpc.codegen import build
 
-    lib = library or build(OcpSpec())
+    lib = library or build(shipped_spec())
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "acados.json"
-        cmd = [sys.executable, "-m", __name__, "--worker", "--library", str(lib), "--duration", str(duration),
+        cmd = [sys.executable, "-m", "wmpc_fmi.bench.nmpc_acados", "--worker", "--library", str(lib), "--duration", str(duration),
                "--rounds", str(rounds), "--set", str(set_index), "--json", str(out)]
         proc = subprocess.run(cmd, env=worker_env(), capture_output=True, text=True)
         if proc.returncode != 0 or not out.is_file():
@@ -357,7 +395,7 @@ def main(argv=None) -> int:
     ap.add_argument("--json", type=Path, help=argparse.SUPPRESS)
     ap.add_argument("--duration", type=float, default=110.0)
     ap.add_argument("--rounds", type=int, default=3)
-    ap.add_argument("--set", type=int, default=0)
+    ap.add_argument("--set", type=int, default=-1, help="set of the authors' catalog (default -1: the shipped catalog's default set)")
     ap.add_argument("--out", type=Path, default=Path("docs/bench"))
     args = ap.parse_args(argv)
     if args.worker:
