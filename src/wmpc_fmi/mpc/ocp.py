@@ -119,7 +119,7 @@ class OcpSpec:
             condensing horizon N2, initial barrier mu0, Riccati algorithm (-1: the mode's default), Mehrotra
             predictor-corrector). docs/nmpc.md lists what each measured.
         jacobians: ``"sensitivity"`` (propagated through the integrator's stages) or ``"unrolled"``
-            (``ca.jacobian`` of the unrolled steps; the formulation before issue 29, same numbers to 4e-16).
+            (``ca.jacobian`` of the unrolled steps; the formulation before issue 29, same numbers to 1e-15).
         qp_x0: ``"eliminate"`` (x0 enters through stage 0's dynamics; stage 0 has no state) or ``"bounds"``
             (NX equality bounds on stage 0, the formulation before issue 29).
         qp_free_bounds: a disabled hard bound (``hard_bounds=False``) is ``"drop"``-ped from the QP or moved
@@ -190,7 +190,7 @@ def discrete_dynamics(spec: OcpSpec) -> ca.Function:
     With ``jacobians="sensitivity"`` the Jacobians are the integrator's own sensitivities, propagated stage
     by stage alongside the state (``dk_i = f_x(X_i) dX_i + f_u(X_i) [0 I]``, ``S+ = S + h/den sum w_i
     dk_i``): the exact derivative of the discrete map, equal to ``ca.jacobian`` of the unrolled steps
-    (``"unrolled"``) to round-off, with 0.72x its operations at RK4 x 3 (``tests/mpc/test_ocp.py``).
+    (``"unrolled"``) to round-off (1e-15), with 0.69x its operations at RK4 x 3 (``tests/mpc/test_ocp.py``).
     """
     f = prediction_ode(spec.vehicle)
     x = ca.SX.sym("x", NX)
