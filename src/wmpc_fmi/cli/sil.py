@@ -11,18 +11,30 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from . import checks
+
 
 def register(sub) -> None:
     p = sub.add_parser("sil", help="software-in-the-loop over CAN: run scenarios, test folders, replay logs")
     s = p.add_subparsers(dest="sil_command", required=True)
 
     def common(q):
-        q.add_argument("--fmu", help="plant FMU (default: the project's, built once and cached)")
+        q.add_argument("--fmu", type=checks.in_file(".fmu", what="FMU"),
+                       help="plant FMU (default: the project's, built once and cached)")
         q.add_argument("--controller", help="built controller package (default: export --catalog into OUT/controller)")
-        q.add_argument("--catalog", help="catalog for the exported controller (default: the shipped one)")
-        q.add_argument("--duration", type=float, help="override the scenarios' simulated time [s]")
+        q.add_argument("--catalog", type=checks.in_file(".json", ".csv", what="catalog"),
+                       help="catalog for the exported controller (default: the shipped one)")
+        q.add_argument("--duration", type=checks.duration, help="override the scenarios' simulated time [s]")
+        q.add_argument("--allow-unhashed-policy", action="store_true",
+                       help="run an ONNX policy that carries no catalog hash (wmpc.catalog_hash): UNSAFE, nothing "
+                            "checks that its actions index this controller's catalog; it may select other sets "
+                            "than it was trained for")
         q.add_argument("--policy", help="override the scenarios' policy (auto, shipped, untrained, default, "
                                         "constant:K, FILE.onnx; a scenario without one: auto)")
+        q.add_argument("--backend", choices=("python", "fmu"), default="python",
+                       help="python (default): the controller package in process, the plant FMI 2.0 FMU behind the Python "
+                            "plant node; fmu: the controller vECU FMU and the CAN plant FMU (FMI 3.0, LS-BUS CAN "
+                            "terminals) on the co-simulation master's bus (docs/vecu.md)")
         q.add_argument("--bus", metavar="INTERFACE[:CHANNEL]",
                        help="override the scenarios' bus, e.g. socketcan:vcan0 (python-can interface names)")
 
@@ -34,8 +46,9 @@ def register(sub) -> None:
                                  "'auto': the shipped policy.onnx where it fits). Exit code 0: every criterion "
                                  "passed; 1: some failed (each named); 2: bad input, checked before anything is "
                                  "built.")
-    r.add_argument("--scenario", required=True, help="scenario YAML (see hil_sim/)")
-    r.add_argument("--out", help="output folder (default: out/sil/<scenario name>)")
+    r.add_argument("--scenario", required=True, type=checks.in_file(".yaml", ".yml", what="scenario"),
+                   help="scenario YAML (see hil_sim/)")
+    r.add_argument("--out", type=checks.out_dir, help="output folder (default: out/sil/<scenario name>)")
     r.add_argument("--no-plot", action="store_true", help="skip the figures")
     common(r)
     r.set_defaults(func=run)
@@ -44,19 +57,22 @@ def register(sub) -> None:
                      description="Run every scenario of a folder (defaults as for `wmpc sil run`) and write a "
                                  "JUnit XML report. Exit code 0: all passed; 1: some failed; 2: bad input.")
     t.add_argument("folder", help="folder of scenario YAML files (e.g. hil_sim)")
-    t.add_argument("--out", default="out/sil_test", help="output folder (one subfolder per scenario)")
-    t.add_argument("--junit", help="JUnit XML file (default: OUT/junit.xml)")
+    t.add_argument("--out", type=checks.out_dir, default="out/sil_test",
+                   help="output folder (one subfolder per scenario)")
+    t.add_argument("--junit", type=checks.out_file(".xml", what="JUnit file"),
+                   help="JUnit XML file (default: OUT/junit.xml)")
     t.add_argument("--plot", action="store_true", help="write the figures of each scenario")
     common(t)
     t.set_defaults(func=test)
 
     y = s.add_parser("replay", help="decode a .blf/.asc log with the DBC and plot it")
-    y.add_argument("log", help="CAN log (.blf, .asc)")
-    y.add_argument("--out", help="figure (default: LOG with suffix _replay.png)")
+    y.add_argument("log", type=checks.in_file(".blf", ".asc", what="CAN log"), help="CAN log (.blf, .asc)")
+    y.add_argument("--out", type=checks.image_file, help="figure (default: LOG with suffix _replay.png)")
     y.set_defaults(func=replay)
 
     d = s.add_parser("dbc", help="list the DBC's messages and signals")
-    d.add_argument("--dbc", help="DBC file (default: the shipped wmpc_vehicle.dbc)")
+    d.add_argument("--dbc", type=checks.in_file(".dbc", what="DBC file"),
+                   help="DBC file (default: the shipped wmpc_vehicle.dbc)")
     d.set_defaults(func=dbc)
 
 
@@ -66,6 +82,31 @@ def _overrides(args) -> dict:
         interface, _, channel = args.bus.partition(":")
         out["bus"] = {"interface": interface, **({"channel": channel} if channel else {})}
     return out
+
+
+def _check_inputs(scn, args) -> None:
+    """Everything of a scenario that can be checked without the controller, before it is built: the track and
+    start point, the policy spec and file (an ONNX policy must carry a catalog hash unless
+    ``--allow-unhashed-policy``), the catalog."""
+    from ..can.policy import check_policy_spec
+
+    _check_track(scn)
+    check_policy_spec(scn.config.policy, allow_unhashed=args.allow_unhashed_policy, where=scn.source,
+                      catalog=_known_catalog(args))
+    bus = scn.config.bus  # a bus that cannot be opened (no such device, no driver) fails here, not after the build
+    if bus.interface != "virtual":
+        bus.open().shutdown()
+
+
+def _known_catalog(args):
+    """The catalog the controller will be exported with (``None`` with a built ``--controller``: read from it
+    after loading)."""
+    if args.controller is not None:
+        return None
+    from ..mpc.catalog import Catalog
+    from ..rl.switching import default_catalog
+
+    return Catalog.load(args.catalog) if args.catalog is not None else default_catalog()
 
 
 def _check_track(scn) -> None:
@@ -88,20 +129,53 @@ def _check_track(scn) -> None:
                           f"({ref.n_points} points: 0..{ref.n_points - 1})")
 
 
+def _fmu_backend(args, out: Path, pkg: Path) -> dict:
+    """``--backend fmu``: the controller FMU (from the package's catalog) and the CAN plant FMU (for the package's
+    loop profile), built once into OUT; else nothing."""
+    if args.backend != "fmu":
+        return {}
+    from ..export.controller import MANIFEST
+    from ..export.controller_fmu import cached_controller_fmu
+    from ..export.plant_fmu3 import cached_plant_fmu3
+
+    profile = json.loads((pkg / MANIFEST).read_text()).get("profile", "paper")
+    return {"controller_fmu": cached_controller_fmu(out, pkg), "plant_fmu": cached_plant_fmu3(out, profile)}
+
+
+def _check_catalog(args) -> None:
+    """``--catalog`` loads (a bad file is refused before the export), and a built ``--controller`` exists."""
+    from ..errors import ConfigError
+
+    if args.catalog is not None:
+        from ..mpc.catalog import Catalog
+
+        cat = Catalog.load(args.catalog)
+        if cat.uncertified():
+            import logging
+
+            logging.getLogger(__name__).warning("%s: %d of %d sets not certified; the SIL runs them anyway",
+                                                args.catalog, len(cat.uncertified()), len(cat))
+    if args.controller is not None and not (Path(args.controller) / "manifest.json").is_file():
+        raise ConfigError(f"--controller {args.controller}: not a controller package (no manifest.json); "
+                          "write one with wmpc export controller")
+
+
 def run(args) -> int:
     from ..can.artifacts import prepare
     from ..can.scenario import load_scenario, run_scenario
 
     scn = load_scenario(args.scenario, **_overrides(args))
-    _check_track(scn)  # before the controller is exported and compiled
+    _check_inputs(scn, args)  # before the controller is exported and compiled
+    _check_catalog(args)
     out = Path(args.out) if args.out else Path("out/sil") / scn.name
     fmu, pkg = prepare(out, fmu=args.fmu, package=args.controller, catalog=args.catalog)
-    res = run_scenario(scn, fmu=fmu, package=pkg, out=out, plot=not args.no_plot)
+    res = run_scenario(scn, fmu=fmu, package=pkg, out=out, plot=not args.no_plot,
+                       allow_unhashed_policy=args.allow_unhashed_policy, **_fmu_backend(args, out, pkg))
     s = res.summary
-    print(f"{scn.name}: {s['track']} {s['sim_s']:.1f} s, policy: {s['policy']['label']}")
+    print(f"{scn.name}: {s['track']} {s['sim_s']:.1f} s, policy: {s['policy']['label']}, backend: {s['backend']}")
     print(f"  rms lat {s['rms_lat_m']:.3f} m, max lat {s['max_abs_lat_m']:.3f} m, rms vel {s['rms_vel_mps']:.3f} m/s, "
           f"step rate {s['step_rate_hz']:.0f} Hz, bus load {100 * s['bus']['load']['total']:.1f} %")
-    print(f"  rejected {s['rejected'] or 0}, fallbacks {s['fallbacks']}, safe stop {s['safe_stop']}, "
+    print(f"  rejected {({k: v for k, v in s['rejected'].items() if v}) or 0}, fallbacks {s['fallbacks']}, safe stop {s['safe_stop']}, "
           f"extrapolated cycles {s['extrapolated_cycles']}")
     if s["safe_stop"]:
         rest = s["rest_lat_m"]
@@ -120,11 +194,28 @@ def run(args) -> int:
 
 def test(args) -> int:
     from ..can.artifacts import prepare
-    from ..can.scenario import junit_xml, run_folder
+    from ..can.scenario import junit_xml, load_scenario, run_folder, scenario_files
+    from ..errors import ConfigError, WmpcError
 
     out = Path(args.out)
+    files = scenario_files(args.folder)
+    if args.policy:
+        from ..can.policy import check_policy_spec
+
+        check_policy_spec(args.policy, allow_unhashed=args.allow_unhashed_policy, where="--policy",
+                          catalog=_known_catalog(args))
+    bad = []
+    for f in files:  # every scenario, before the build: a bad file is bad input (exit 2), not a failed test
+        try:
+            _check_inputs(load_scenario(f, **_overrides(args)), args)
+        except WmpcError as exc:
+            bad.append(str(exc) if str(f) in str(exc) else f"{f}: {exc}")
+    if bad:
+        raise ConfigError(f"{args.folder}: {len(bad)} of {len(files)} scenarios invalid: " + "; ".join(bad))
+    _check_catalog(args)
     fmu, pkg = prepare(out, fmu=args.fmu, package=args.controller, catalog=args.catalog)
-    results = run_folder(args.folder, fmu=fmu, package=pkg, out=out, overrides=_overrides(args), plot=args.plot)
+    results = run_folder(args.folder, fmu=fmu, package=pkg, out=out, overrides=_overrides(args), plot=args.plot,
+                         allow_unhashed_policy=args.allow_unhashed_policy, **_fmu_backend(args, out, pkg))
     path = junit_xml(results, args.junit or out / "junit.xml")
     n_fail = sum(not r.passed for r in results)
     for r in results:

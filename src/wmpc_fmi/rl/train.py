@@ -25,12 +25,14 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from ..common.files import portable_path
 from ..errors import ConfigError
 from ..mpc.catalog import Catalog
 from .config import TrainConfig
 from .env import WmpcEnv, resolve_catalog
 from .policy import check_action_count
 from .schedule import AdaptiveSchedule
+from .switching import env_evaluation_version
 
 logger = logging.getLogger(__name__)
 
@@ -202,7 +204,18 @@ def make_vec_env(cfg: TrainConfig, catalog: Catalog, *, n_envs: int | None = Non
         return _make
 
     fns = [factory(i) for i in range(n)]
-    venv = SubprocVecEnv(fns, start_method="forkserver") if n > 1 else DummyVecEnv(fns)
+    if n == 1:
+        venv = DummyVecEnv(fns)
+    else:
+        from .switching import load_references
+
+        load_references(opts)  # a bad track is one error here, not one traceback per worker
+        try:
+            venv = SubprocVecEnv(fns, start_method="forkserver")
+        except (EOFError, ConnectionError) as exc:
+            # a worker died building its env: build one here, which raises the worker's own error in this process
+            fns[0]().close()
+            raise ConfigError(f"an environment worker ended while starting ({type(exc).__name__})") from exc
     venv.seed(cfg.seed if seed is None else seed)
     return VecMonitor(venv)
 
@@ -301,7 +314,8 @@ def train(cfg: TrainConfig, out_dir: str | Path | None = None, *, resume: bool =
     if resume and ckpt is None:
         raise ConfigError(f"--resume: no checkpoint {CHECKPOINT_PREFIX}_*_steps.zip in {out / 'checkpoints'}")
     (out / "config.yaml").write_text(yaml.safe_dump({**cfg.to_dict(), "catalog_hash": catalog.content_hash,
-                                                     "catalog_source": catalog.source}, sort_keys=False))
+                                                     "catalog_source": portable_path(catalog.source),
+                                                     "evaluation_version": env_evaluation_version(cfg.env, catalog)}, sort_keys=False))
     venv = make_vec_env(cfg, catalog)
     eval_env = make_vec_env(cfg, catalog, n_envs=1, seed=cfg.seed + 10_000) if cfg.eval_every else None
     tb = str(out / "tb") if importlib.util.find_spec("tensorboard") else None
