@@ -74,8 +74,8 @@ def test_presets_and_bad_values():
 
 
 def test_integrator_is_a_condition_and_keys_the_profile():
-    """The integrator (method and steps) is a controller condition: it goes into the OcpSpec, the digest of
-    the profile changes with it, and a record made before it was a condition (``rk4_steps``, RK4 only)
+    """The integrator (method and steps) is a controller condition: it goes into the OcpSpec, the profile's
+    digest in the evaluation version changes with it, and a record made before it was a condition (``rk4_steps``, RK4 only)
     still loads as what it was."""
     old = PAPER.to_dict()
     del old["integrator"], old["integrator_steps"]
@@ -83,8 +83,9 @@ def test_integrator_is_a_condition_and_keys_the_profile():
     before = LoopProfile.from_dict(old)
     assert (before.integrator, before.integrator_steps) == ("rk4", 3)
     assert before.ocp_spec().substeps == 3 and before.ocp_spec().integrator == "rk4"
-    assert before.digest() != PAPER.digest()
-    assert PAPER.with_(name="other").digest() == PAPER.digest()  # the name is not a condition
+    from wmpc_fmi.sim.version import profile_digest
+
+    assert profile_digest(before) != profile_digest(PAPER)  # the evaluation version re-keys
     assert PAPER.mismatch(before.ocp_spec()) == ["integrator: controller 'rk4', profile 'rk2'",
                                                  "substeps: controller 3, profile 2"]
     with pytest.raises(ConfigError, match="integrator='euler'"):

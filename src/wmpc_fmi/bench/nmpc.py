@@ -475,7 +475,9 @@ def bench_shipped(tracks=("monteblanco", "modena"), rounds: int = 3, duration: f
     prof = get_profile(None)
     theta = _shipped_theta()
     ctrls = {"shipped": RtiController(theta=theta, profile=prof), "baseline": baseline_controller(theta)}
-    out = {"profile": prof.to_dict(), "profile_digest": prof.digest(), "spec_digest": ctrls["shipped"].spec.digest(),
+    from ..sim.version import profile_digest
+
+    out = {"profile": prof.to_dict(), "profile_digest": profile_digest(prof), "spec_digest": ctrls["shipped"].spec.digest(),
            "baseline": BASELINE_A919305, "theta": list(map(float, theta)), "rounds": rounds,
            "machine": platform.processor() or platform.machine(), "cpus": os.cpu_count(), "speed": {}}
     try:

@@ -20,8 +20,6 @@ loop, the SIL's plant node and the metrics read them from here.
 from __future__ import annotations
 
 import dataclasses
-import hashlib
-import json
 import logging
 import math
 from dataclasses import dataclass
@@ -139,13 +137,6 @@ class LoopProfile:
         fields = [_SPEC_FIELD.get(k, k) for k in CONTROLLER_FIELDS]
         return [f"{k}: controller {getattr(spec, k)!r}, profile {getattr(want, k)!r}"
                 for k in fields if getattr(spec, k) != getattr(want, k)]
-
-    def digest(self) -> str:
-        """Hash of every condition (the name aside) and of the controller they make (the OcpSpec digest: model,
-        integrator, QP formulation and options): whatever is keyed on it re-keys when any of them changes."""
-        d = {k: v for k, v in self.to_dict().items() if k != "name"}
-        d["ocp"] = self.ocp_spec().digest()
-        return hashlib.sha256(json.dumps(d, sort_keys=True, default=float).encode()).hexdigest()[:16]
 
     def n_steps(self, duration: float, dt: float) -> int:
         """Steps of a run of ``duration`` seconds."""
