@@ -170,7 +170,7 @@ def track_options(config: SilConfig, package) -> dict:
 
 
 def run_sil(config: SilConfig, *, fmu, package, out: str | Path | None = None, keep_messages: bool = False,
-            policy=None) -> SilResult:
+            policy=None, controller_fmu=None, plant_fmu=None) -> SilResult:
     """Run one SIL scenario.
 
     Args:
@@ -180,6 +180,11 @@ def run_sil(config: SilConfig, *, fmu, package, out: str | Path | None = None, k
         out: folder for the CAN logs and the untrained policy (``None``: no logs).
         keep_messages: keep every frame in :attr:`SilResult.messages`.
         policy: a :class:`~wmpc_fmi.can.policy.ResolvedPolicy` to use instead of ``config.policy``.
+        controller_fmu: the controller vECU FMU (``wmpc export controller-fmu``, built from ``package``'s
+            catalog) to run as the NMPC_ECU node instead of the package in process (the ``fmu`` backend,
+            :mod:`wmpc_fmi.can.vecu`); the package still gives the loop profile and the policy's catalog.
+        plant_fmu: the CAN plant FMU (FMI 3.0, ``VehiclePlantCan.fmu``, built for the package's loop profile) to
+            run as the PLANT node instead of ``fmu`` behind the Python plant node.
 
     Raises:
         ConfigError: bad track or policy spec. CanError: the bus cannot be opened. BuildError: no built
@@ -209,14 +214,33 @@ def run_sil(config: SilConfig, *, fmu, package, out: str | Path | None = None, k
     plant = FmuPlant(fmu)
     opened = []
     rec = None
+    cnode = pnode = None
     try:
         pol = policy or resolve_policy(config.policy, ctrl, ref, out)
         planner = Planner(ref)
         for _ in range(4):
             opened.append(bus_cfg.open())
         w = prof.estimator_windows
-        pnode = PlantNode(opened[0], codec, plant, estimator_windows=w[:7] if w is not None else None)
-        cnode = ControllerNode(opened[1], codec, ctrl, planner, config.controller, dt)
+        if plant_fmu is not None:
+            from .vecu import FmuPlantNode
+
+            pnode = FmuPlantNode(opened[0], codec, plant_fmu)
+        else:
+            pnode = PlantNode(opened[0], codec, plant, estimator_windows=w[:7] if w is not None else None)
+        if controller_fmu is not None:
+            import tempfile
+
+            from ..export.controller import write_reference_csv
+            from .vecu import FmuControllerNode
+
+            ref_dir = Path(out) if out is not None else Path(tempfile.mkdtemp(prefix="wmpc_ref_"))
+            ref_csv = write_reference_csv(ref_dir / "reference.csv", ref)
+            cnode = FmuControllerNode(opened[1], codec, controller_fmu, ref_csv, config.controller, dt)
+            if cnode.hash32 != ctrl.hash32:
+                raise ConfigError(f"{controller_fmu}: catalog hash 0x{cnode.hash32:08x}, the package {package} has "
+                                  f"0x{ctrl.hash32:08x}: build the FMU from the package's catalog")
+        else:
+            cnode = ControllerNode(opened[1], codec, ctrl, planner, config.controller, dt)
         switching = pol.env_options.switching_time if pol.env_options is not None else config.switching_time
         if abs(switching - config.switching_time) > 1e-9:
             log.warning("%s: the policy was trained for a switching time of %g s; the scenario says %g s, "
@@ -310,8 +334,12 @@ def run_sil(config: SilConfig, *, fmu, package, out: str | Path | None = None, k
         lap = lap_log(ref, dt * np.arange(k), X[:k], XS[:k], U[:k], R[:k], status[:k], veh, prof, stopped=stopped,
                       wall=wall)
         trace["t"] = lap.t
-        timing = ctrl.timing()
+        timing = cnode.timing() if controller_fmu is not None else ctrl.timing()
     finally:
+        if controller_fmu is not None and cnode is not None:
+            cnode.fmu.close()
+        if plant_fmu is not None and pnode is not None and pnode.fmu is not None:
+            pnode.fmu.close()
         for b in opened[:3]:
             b.shutdown()
         if rec is not None:
@@ -324,7 +352,12 @@ def run_sil(config: SilConfig, *, fmu, package, out: str | Path | None = None, k
     summary = sil_summary(lap, config=config, ref_name=ref.name, topts=topts, k=k, dt=dt, wall=wall,
                           overruns=overruns, bus_cfg=bus_cfg, rec=rec, codec=codec, cnode=cnode, qnode=qnode,
                           pnode=pnode, pol=pol, filt=filt, trace=trace, catalog_hash=ctrl_hash(package),
-                          timing=timing, paths=paths)
+                          timing=timing, paths=paths,
+                          backends=("fmu" if controller_fmu is not None else "python",
+                                    "fmu3" if plant_fmu is not None else "fmu2"))
+    if controller_fmu is not None:
+        summary["controller_fmu"] = {"format_errors_sent": cnode.fmu.format_errors,
+                                     "fmu": Path(controller_fmu).name}
     return SilResult(lap, summary, trace, paths, rec.messages, ref)
 
 
@@ -339,11 +372,14 @@ def _reasons(counter) -> dict:
 
 
 def sil_summary(lap, *, config, ref_name, topts, k, dt, wall, overruns, bus_cfg, rec, codec, cnode,
-                qnode, pnode, pol, filt, trace, catalog_hash, timing, paths) -> dict:
+                qnode, pnode, pol, filt, trace, catalog_hash, timing, paths,
+                backends: tuple[str, str] = ("python", "fmu2")) -> dict:
     """The run's ``summary.json``: the lap's (:class:`~wmpc_fmi.sim.lap.LapLog`) metrics and the bus, node and fault statistics.
 
     The one place the SIL summary is assembled: :func:`summary_template` calls it for an empty run, and SIL
     criteria are checked against that template's leaves, so a metric added here can be named by a criterion.
+    ``backends``: the controller's (``python``: the package in process; ``fmu``: the controller vECU FMU) and the
+    plant's (``fmu2``: the FMI 2.0 FMU behind the Python node; ``fmu3``: the CAN plant FMU).
     """
     sim_s = k * dt
     nominal = {m.name: 1000.0 / m.cycle_time for m in codec.dbc.db.messages if m.cycle_time}
@@ -352,6 +388,8 @@ def sil_summary(lap, *, config, ref_name, topts, k, dt, wall, overruns, bus_cfg,
     summary = lap.summary()
     summary.update({
         "scenario": config.name,
+        "backend": backends[0],
+        "plant_backend": backends[1],
         "track": ref_name,
         "track_options": topts,
         "sim_s": sim_s,

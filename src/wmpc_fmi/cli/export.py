@@ -2,6 +2,7 @@
 
     wmpc export controller --catalog FILE -o DIR [--target aarch64-linux-gnu] [--track TRACK]
                            [--demo-seconds 10] [--build]
+    wmpc export controller-fmu [--catalog FILE] -o DIR [--track TRACK] [--profile P] [--no-binary]
     wmpc export policy [--policy FILE] [--catalog FILE] -o DIR [--track TRACK] [--no-demo] [--build]
     wmpc export policy-fmu [--policy FILE] [--catalog FILE] -o DIR [--track TRACK] [--sources-only]
 
@@ -57,15 +58,46 @@ def register(subparsers) -> None:
     q.add_argument("--no-demo", action="store_true", help="leave out demo/ (the recorded runs of make check)")
     q.add_argument("--build", action="store_true", help="also compile the shared library for Python")
     q.set_defaults(func=_policy)
-    f = sub.add_parser("policy-fmu", help="the policy as a virtual ECU: FMI 3.0 co-simulation FMU, one FMI-LS-BUS "
+    f = sub.add_parser("controller-fmu", help="the NMPC as a virtual ECU: FMI 3.0 FMU with an FMI-LS-BUS CAN terminal",
+                       description="Build WmpcController.fmu: the controller package's C (same templates and "
+                                   "driver as `export controller`, catalog as a const table) behind one CAN "
+                                   "terminal of FMI-LS-BUS 1.0.0, the reference as a resource (docs/vecu.md).")
+    f.add_argument("--catalog", type=checks.in_file(".json", ".csv", what="catalog"), default=None,
+                   help="catalog JSON/CSV (default: the catalog the shipped policy was trained for)")
+    f.add_argument("--allow-uncertified", action="store_true",
+                   help="build with a catalog whose sets are not all certified (UNSAFE: see `wmpc export controller`)")
+    f.add_argument("-o", "--out", type=checks.out_dir, required=True, help="folder for WmpcController.fmu")
+    f.add_argument("--track", default="oval", help="track whose reference is the FMU's resource (default oval)")
+    f.add_argument("--profile", default=None, help="loop profile (default: the catalog's)")
+    f.add_argument("--no-binary", action="store_true", help="a source-only FMU (no binaries/)")
+    f.set_defaults(func=_controller_fmu)
+    pf = sub.add_parser("policy-fmu", help="the policy as a virtual ECU: FMI 3.0 co-simulation FMU, one FMI-LS-BUS "
                                           "CAN terminal")
-    f.add_argument("--policy", type=Path, default=None, help="policy ONNX (default: the shipped policy.onnx)")
-    f.add_argument("--catalog", type=Path, default=None, help="catalog the policy must fit (size and hash)")
-    f.add_argument("-o", "--out", type=Path, required=True, help="folder for WmpcPolicy.fmu")
-    f.add_argument("--track", default=None, help="the policy's reference, resources/reference.csv (default as "
+    pf.add_argument("--policy", type=Path, default=None, help="policy ONNX (default: the shipped policy.onnx)")
+    pf.add_argument("--catalog", type=Path, default=None, help="catalog the policy must fit (size and hash)")
+    pf.add_argument("-o", "--out", type=Path, required=True, help="folder for WmpcPolicy.fmu")
+    pf.add_argument("--track", default=None, help="the policy's reference, resources/reference.csv (default as "
                                                  "`wmpc export policy`)")
-    f.add_argument("--sources-only", action="store_true", help="no binary (sources/ and buildDescription.xml only)")
-    f.set_defaults(func=_policy_fmu)
+    pf.add_argument("--sources-only", action="store_true", help="no binary (sources/ and buildDescription.xml only)")
+    pf.set_defaults(func=_policy_fmu)
+
+
+def _controller_fmu(args: argparse.Namespace) -> int:
+    from ..export.controller_fmu import ControllerFmuOptions, build_controller_fmu
+    from ..mpc.catalog import Catalog
+    from ..rl.switching import default_catalog
+
+    catalog = Catalog.load(args.catalog) if args.catalog is not None else default_catalog()
+    checks.certified_catalog(catalog, args.allow_uncertified, "the controller FMU")
+    checks.track(args.track)
+    fmu = build_controller_fmu(catalog, args.out, ControllerFmuOptions(track=args.track, profile=args.profile,
+                                                                       binary=not args.no_binary))
+    from fmpy.validation import validate_fmu
+
+    problems = validate_fmu(str(fmu))
+    print(json.dumps({"fmu": str(fmu), "sets": len(catalog), "catalog_hash": catalog.content_hash,
+                      "track": args.track, "validate_fmu_problems": problems}, indent=2))
+    return 1 if problems else 0
 
 
 def _controller(args: argparse.Namespace) -> int:

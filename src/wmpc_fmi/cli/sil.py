@@ -31,6 +31,10 @@ def register(sub) -> None:
                             "than it was trained for")
         q.add_argument("--policy", help="override the scenarios' policy (auto, shipped, untrained, default, "
                                         "constant:K, FILE.onnx; a scenario without one: auto)")
+        q.add_argument("--backend", choices=("python", "fmu"), default="python",
+                       help="python (default): the controller package in process, the plant FMI 2.0 FMU behind the Python "
+                            "plant node; fmu: the controller vECU FMU and the CAN plant FMU (FMI 3.0, LS-BUS CAN "
+                            "terminals) on the co-simulation master's bus (docs/vecu.md)")
         q.add_argument("--bus", metavar="INTERFACE[:CHANNEL]",
                        help="override the scenarios' bus, e.g. socketcan:vcan0 (python-can interface names)")
 
@@ -87,7 +91,22 @@ def _check_inputs(scn, args) -> None:
     from ..can.policy import check_policy_spec
 
     _check_track(scn)
-    check_policy_spec(scn.config.policy, allow_unhashed=args.allow_unhashed_policy, where=scn.source)
+    check_policy_spec(scn.config.policy, allow_unhashed=args.allow_unhashed_policy, where=scn.source,
+                      catalog=_known_catalog(args))
+    bus = scn.config.bus  # a bus that cannot be opened (no such device, no driver) fails here, not after the build
+    if bus.interface != "virtual":
+        bus.open().shutdown()
+
+
+def _known_catalog(args):
+    """The catalog the controller will be exported with (``None`` with a built ``--controller``: read from it
+    after loading)."""
+    if args.controller is not None:
+        return None
+    from ..mpc.catalog import Catalog
+    from ..rl.switching import default_catalog
+
+    return Catalog.load(args.catalog) if args.catalog is not None else default_catalog()
 
 
 def _check_track(scn) -> None:
@@ -108,6 +127,19 @@ def _check_track(scn) -> None:
     if cfg.start_index >= ref.n_points:
         raise ConfigError(f"{scn.source}: start_index {cfg.start_index}: out of range for track {ref.name} "
                           f"({ref.n_points} points: 0..{ref.n_points - 1})")
+
+
+def _fmu_backend(args, out: Path, pkg: Path) -> dict:
+    """``--backend fmu``: the controller FMU (from the package's catalog) and the CAN plant FMU (for the package's
+    loop profile), built once into OUT; else nothing."""
+    if args.backend != "fmu":
+        return {}
+    from ..export.controller import MANIFEST
+    from ..export.controller_fmu import cached_controller_fmu
+    from ..export.plant_fmu3 import cached_plant_fmu3
+
+    profile = json.loads((pkg / MANIFEST).read_text()).get("profile", "paper")
+    return {"controller_fmu": cached_controller_fmu(out, pkg), "plant_fmu": cached_plant_fmu3(out, profile)}
 
 
 def _check_catalog(args) -> None:
@@ -138,12 +170,12 @@ def run(args) -> int:
     out = Path(args.out) if args.out else Path("out/sil") / scn.name
     fmu, pkg = prepare(out, fmu=args.fmu, package=args.controller, catalog=args.catalog)
     res = run_scenario(scn, fmu=fmu, package=pkg, out=out, plot=not args.no_plot,
-                       allow_unhashed_policy=args.allow_unhashed_policy)
+                       allow_unhashed_policy=args.allow_unhashed_policy, **_fmu_backend(args, out, pkg))
     s = res.summary
-    print(f"{scn.name}: {s['track']} {s['sim_s']:.1f} s, policy: {s['policy']['label']}")
+    print(f"{scn.name}: {s['track']} {s['sim_s']:.1f} s, policy: {s['policy']['label']}, backend: {s['backend']}")
     print(f"  rms lat {s['rms_lat_m']:.3f} m, max lat {s['max_abs_lat_m']:.3f} m, rms vel {s['rms_vel_mps']:.3f} m/s, "
           f"step rate {s['step_rate_hz']:.0f} Hz, bus load {100 * s['bus']['load']['total']:.1f} %")
-    print(f"  rejected {s['rejected'] or 0}, fallbacks {s['fallbacks']}, safe stop {s['safe_stop']}, "
+    print(f"  rejected {({k: v for k, v in s['rejected'].items() if v}) or 0}, fallbacks {s['fallbacks']}, safe stop {s['safe_stop']}, "
           f"extrapolated cycles {s['extrapolated_cycles']}")
     if s["safe_stop"]:
         rest = s["rest_lat_m"]
@@ -170,7 +202,8 @@ def test(args) -> int:
     if args.policy:
         from ..can.policy import check_policy_spec
 
-        check_policy_spec(args.policy, allow_unhashed=args.allow_unhashed_policy, where="--policy")
+        check_policy_spec(args.policy, allow_unhashed=args.allow_unhashed_policy, where="--policy",
+                          catalog=_known_catalog(args))
     bad = []
     for f in files:  # every scenario, before the build: a bad file is bad input (exit 2), not a failed test
         try:
@@ -182,7 +215,7 @@ def test(args) -> int:
     _check_catalog(args)
     fmu, pkg = prepare(out, fmu=args.fmu, package=args.controller, catalog=args.catalog)
     results = run_folder(args.folder, fmu=fmu, package=pkg, out=out, overrides=_overrides(args), plot=args.plot,
-                         allow_unhashed_policy=args.allow_unhashed_policy)
+                         allow_unhashed_policy=args.allow_unhashed_policy, **_fmu_backend(args, out, pkg))
     path = junit_xml(results, args.junit or out / "junit.xml")
     n_fail = sum(not r.passed for r in results)
     for r in results:
