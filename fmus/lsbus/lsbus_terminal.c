@@ -10,21 +10,14 @@ void lsbus_terminal_reset(lsbus_terminal *t, fmi3_node *node) {
     lsbus_buffer_init(&t->tx, t->tx_mem, sizeof(t->tx_mem));
     t->rx_size = 0;
     t->rx_clock = t->rx_set = false;
-    t->tx_clock = t->tx_ticked = t->tx_read = false;
+    t->tx_clock = t->tx_ticked = false;
+    t->tx_read = 0;
     t->n_queue = 0;
     t->format_errors = t->frames_dropped = t->confirms = t->frames_received = 0;
 }
 
-/* a Tx buffer the importer has read is emptied before anything new goes in (not at the read: the importer
- * holds the pointer until its next call) */
-static void tx_fresh(lsbus_terminal *t) {
-    if (t->tx_read) lsbus_buffer_clear(&t->tx);
-    t->tx_read = false;
-}
-
 static void format_error(lsbus_terminal *t, const lsbus_op *op, const char *why) {
     t->format_errors++;
-    tx_fresh(t);
     fmi3_node_log(t->node, fmi3Warning, "Rx_Data: %s operation 0x%04x of %u bytes: %s; answered with a Format "
                   "Error", lsbus_op_name(op->op_code), (unsigned)op->op_code, (unsigned)op->length, why);
     (void)lsbus_put_format_error(&t->tx, op->op, op->length); /* no room: counted in tx.dropped */
@@ -108,7 +101,7 @@ fmi3Status lsbus_terminal_get_tx(lsbus_terminal *t, const uint8_t **value, size_
     }
     *value = t->tx.mem;
     *size = t->tx.size;
-    t->tx_read = true;
+    t->tx_read = t->tx.size;
     return fmi3OK;
 }
 
@@ -131,7 +124,8 @@ void lsbus_terminal_update(lsbus_terminal *t) {
 }
 
 void lsbus_terminal_enter_step_mode(lsbus_terminal *t) {
-    tx_fresh(t);
+    lsbus_buffer_consume(&t->tx, t->tx_read); /* what was written after the read stays */
+    t->tx_read = 0;
     t->tx_ticked = t->tx_clock = false;
     if (t->rx_set) lsbus_terminal_update(t);
 }

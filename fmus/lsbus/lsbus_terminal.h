@@ -9,8 +9,8 @@
  * counted; confirms are counted; the other CAN operations a classic node without bus configuration does not
  * use are logged and ignored by name. Frames the App sends during a step go into the Tx buffer (and the
  * Format Errors of an update in Event Mode, sent with the next step's); the Tx clock ticks at the end of a
- * step that sent something, reading it resets it, and a buffer the importer has read is emptied before
- * anything new is written into it.
+ * step that sent something, reading it resets it, and what the importer has read is dropped when Step Mode
+ * starts (what was written after the read, a Format Error of the next update, stays).
  *
  * Everything is a fixed array in the struct: nothing here allocates.
  */
@@ -45,7 +45,8 @@ typedef struct {
     bool rx_clock, rx_set;
     uint8_t tx_mem[LSBUS_TERMINAL_TX_MAX];
     lsbus_buffer tx;
-    bool tx_clock, tx_ticked, tx_read;
+    bool tx_clock, tx_ticked;
+    size_t tx_read; /* bytes of Tx_Data the importer has read (dropped when Step Mode starts) */
     lsbus_rx_frame queue[LSBUS_TERMINAL_QUEUE];
     int n_queue;
     long format_errors, frames_dropped, confirms, frames_received;
@@ -64,7 +65,7 @@ fmi3Status lsbus_terminal_get_tx(lsbus_terminal *t, const uint8_t **value, size_
 bool lsbus_terminal_get_tx_clock(lsbus_terminal *t);
 /* fmi3UpdateDiscreteStates: the Rx operations set with an active Rx clock are walked (frames queued). */
 void lsbus_terminal_update(lsbus_terminal *t);
-/* fmi3EnterStepMode: a read Tx buffer is cleared; Rx set without an update is still delivered. */
+/* fmi3EnterStepMode: the Tx bytes read are dropped; Rx set without an update is still delivered. */
 void lsbus_terminal_enter_step_mode(lsbus_terminal *t);
 
 /* A CAN transmit of one frame into the Tx buffer: 0, or -1 (no room: counted in tx.dropped). */
