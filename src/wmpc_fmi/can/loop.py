@@ -170,7 +170,7 @@ def track_options(config: SilConfig, package) -> dict:
 
 
 def run_sil(config: SilConfig, *, fmu, package, out: str | Path | None = None, keep_messages: bool = False,
-            policy=None, controller_fmu=None, plant_fmu=None) -> SilResult:
+            policy=None, controller_fmu=None, plant_fmu=None, policy_fmu=None) -> SilResult:
     """Run one SIL scenario.
 
     Args:
@@ -185,6 +185,9 @@ def run_sil(config: SilConfig, *, fmu, package, out: str | Path | None = None, k
             :mod:`wmpc_fmi.can.vecu`); the package still gives the loop profile and the policy's catalog.
         plant_fmu: the CAN plant FMU (FMI 3.0, ``VehiclePlantCan.fmu``, built for the package's loop profile) to
             run as the PLANT node instead of ``fmu`` behind the Python plant node.
+        policy_fmu: the policy vECU FMU (``wmpc export policy-fmu``, built from the ONNX the scenario's policy
+            resolves to) to run as the POLICY_ECU node instead of the Python policy node
+            (:mod:`wmpc_fmi.can.vecu_policy`); it previews the scenario's reference.
 
     Raises:
         ConfigError: bad track or policy spec. CanError: the bus cannot be opened. BuildError: no built
@@ -214,7 +217,7 @@ def run_sil(config: SilConfig, *, fmu, package, out: str | Path | None = None, k
     plant = FmuPlant(fmu)
     opened = []
     rec = None
-    cnode = pnode = None
+    cnode = pnode = qnode = None
     try:
         pol = policy or resolve_policy(config.policy, ctrl, ref, out)
         planner = Planner(ref)
@@ -245,9 +248,19 @@ def run_sil(config: SilConfig, *, fmu, package, out: str | Path | None = None, k
         if abs(switching - config.switching_time) > 1e-9:
             log.warning("%s: the policy was trained for a switching time of %g s; the scenario says %g s, "
                         "the policy's is used", config.name, switching, config.switching_time)
-        qnode = PolicyNode(opened[2], codec, pol.policy, planner, pol.hash32,
-                           switch_cycles=int(round(switching / dt)), env_options=pol.env_options,
-                           default_only=pol.default_only)
+        if policy_fmu is not None:
+            import tempfile
+
+            from .vecu_policy import FmuPolicyNode, write_policy_reference_csv
+
+            ref_dir = Path(out) if out is not None else Path(tempfile.mkdtemp(prefix="wmpc_ref_"))
+            qnode = FmuPolicyNode(opened[2], codec, policy_fmu,
+                                  write_policy_reference_csv(ref_dir / "policy_reference.csv", ref), dt)
+            qnode.check_policy(pol.path, pol.hash32)
+        else:
+            qnode = PolicyNode(opened[2], codec, pol.policy, planner, pol.hash32,
+                               switch_cycles=int(round(switching / dt)), env_options=pol.env_options,
+                               default_only=pol.default_only)
         paths = [out / f"{config.name}.{ext}" for ext in config.logs] if out is not None else []
         base = math.floor(time.time()) if not config.realtime else 0.0
         rec = Recorder(opened[3], paths, codec=codec, base_time=base, keep=keep_messages)
@@ -340,6 +353,8 @@ def run_sil(config: SilConfig, *, fmu, package, out: str | Path | None = None, k
             cnode.fmu.close()
         if plant_fmu is not None and pnode is not None and pnode.fmu is not None:
             pnode.fmu.close()
+        if policy_fmu is not None and qnode is not None:
+            qnode.fmu.close()
         for b in opened[:3]:
             b.shutdown()
         if rec is not None:
@@ -358,6 +373,10 @@ def run_sil(config: SilConfig, *, fmu, package, out: str | Path | None = None, k
     if controller_fmu is not None:
         summary["controller_fmu"] = {"format_errors_sent": cnode.fmu.format_errors,
                                      "fmu": Path(controller_fmu).name}
+    if policy_fmu is not None:
+        d = qnode.fmu.dostep_s
+        summary["policy_fmu"] = {"fmu": Path(policy_fmu).name, "format_errors_sent": qnode.fmu.format_errors,
+                                 "steps": len(d), "dostep_median_ms": float(np.median(d)) * 1e3 if d else None}
     return SilResult(lap, summary, trace, paths, rec.messages, ref)
 
 

@@ -18,6 +18,7 @@ from types import SimpleNamespace
 
 import numpy as np
 
+from ..can.vecu_policy import REFERENCE_COLUMNS, write_policy_reference_csv  # noqa: F401 - re-exported
 from ..common.clib import DoublePtr, bind_library
 from ..errors import TrackFormatError
 from ..rl.observation import PREVIEW_MIN_SPEED, PROJECT_WINDOW_M, preview_offsets
@@ -26,7 +27,8 @@ from ..vehicle import SIM_DT
 CONFIG_HEADER = "wmpc_policy_config.h"
 #: the hand-written observation sources copied into a package
 OBS_FILES = ("wmpc_policy_obs.h", "wmpc_policy_obs.c")
-REFERENCE_COLUMNS = ("s", "x", "y", "v", "yaw_rate")
+#: the policy's copy of the reference (one writer, beside the SIL node that hands it to the FMU)
+write_reference_csv = write_policy_reference_csv
 
 
 def policy_options(metadata: dict, track_name: str = "policy"):
@@ -73,17 +75,6 @@ def write_config_header(out_dir: str | Path, metadata: dict, obs_dim: int, onnx_
     path = Path(out_dir) / CONFIG_HEADER
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(render_template(CONFIG_HEADER + ".in", observation_values(metadata, obs_dim, onnx_name)))
-    return path
-
-
-def write_reference_csv(path: str | Path, ref) -> Path:
-    """The policy's copy of the reference: ``s,x,y,v,yaw_rate`` rows (``%.17g``: the same doubles) after a
-    ``# reference NAME: closed=C length=L`` line (what ``wmpc_csv.c`` reads)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    table = np.column_stack([ref.s, ref.x, ref.y, ref.v, ref.yaw_rate])
-    header = f"# reference {ref.name}: closed={int(ref.closed)} length={float(ref.length)!r}\n" + ",".join(REFERENCE_COLUMNS)
-    np.savetxt(path, table, delimiter=",", fmt="%.17g", header=header, comments="")
     return path
 
 

@@ -1,0 +1,46 @@
+"""The policy vECU FMU as the SIL's POLICY_ECU node (``run_sil(policy_fmu=...)``): the same decisions, counters
+and closed loop as the Python policy node with onnxruntime, faults on the bus included."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from wmpc_fmi.can.loop import run_sil
+from wmpc_fmi.can.scenario import scenario_from_dict
+from wmpc_fmi.errors import ConfigError
+
+ROOT = Path(__file__).resolve().parents[2]
+PPO_RUN = ROOT / "runs" / "rl_paper_default" / "policy.onnx"
+
+
+@pytest.fixture(scope="module")
+def policy_fmu(tmp_path_factory):
+    from wmpc_fmi.export.policy_fmu import PolicyFmuOptions, build_policy_fmu
+
+    return build_policy_fmu(None, tmp_path_factory.mktemp("policy_fmu"), PolicyFmuOptions(track="oval"))
+
+
+def test_policy_fmu_node_runs_the_loop_like_the_python_node(sil_fmu, sil_package, policy_fmu, tmp_path):
+    scn = scenario_from_dict({
+        "name": "policy_fmu", "track": "oval", "policy": "shipped", "duration": 8.0, "logs": [], "faults": [
+            {"type": "loss", "messages": ["NmpcStatus", "VehPosition"], "rate": 0.2, "start": 0.5, "seed": 5},
+            {"type": "corrupt", "messages": ["NmpcDiag"], "rate": 0.1, "start": 1.0, "seed": 6}]}, source="<test>")
+    py = run_sil(scn.config, fmu=sil_fmu, package=sil_package, out=tmp_path / "py")
+    fm = run_sil(scn.config, fmu=sil_fmu, package=sil_package, out=tmp_path / "fmu", policy_fmu=policy_fmu)
+    assert "policy_fmu" not in py.summary and fm.summary["policy_fmu"]["steps"] == fm.summary["cycles"] > 390
+    assert py.summary["policy"] == fm.summary["policy"]
+    assert fm.summary["policy"]["decisions"] == 5 and fm.summary["policy"]["rejected"]["crc"] > 0
+    np.testing.assert_array_equal(py.trace["active_set"], fm.trace["active_set"])
+    assert len(set(fm.trace["active_set"])) > 1  # the policy switched sets
+    assert np.max(np.abs(py.log.cmd - fm.log.cmd)) <= 1e-9 and np.max(np.abs(py.log.x - fm.log.x)) <= 1e-9
+
+
+@pytest.mark.skipif(not PPO_RUN.is_file(), reason="runs/rl_paper_default/policy.onnx not in this tree")
+def test_a_policy_fmu_of_another_onnx_is_refused(sil_fmu, sil_package, policy_fmu, tmp_path):
+    scn = scenario_from_dict({"name": "other", "track": "oval", "policy": str(PPO_RUN), "duration": 0.1,
+                              "logs": []}, source="<test>")
+    with pytest.raises(ConfigError, match="built from another ONNX than"):
+        run_sil(scn.config, fmu=sil_fmu, package=sil_package, out=tmp_path, policy_fmu=policy_fmu)
