@@ -44,3 +44,30 @@ def test_a_policy_fmu_of_another_onnx_is_refused(sil_fmu, sil_package, policy_fm
                               "logs": []}, source="<test>")
     with pytest.raises(ConfigError, match="built from another ONNX than"):
         run_sil(scn.config, fmu=sil_fmu, package=sil_package, out=tmp_path, policy_fmu=policy_fmu)
+
+
+@pytest.mark.slow
+def test_sil_run_fmu_backend_runs_all_three_fmus(sil_fmu, sil_package, tmp_path):
+    """``wmpc sil run --backend fmu`` on a scenario with the shipped ONNX policy: controller, plant and policy
+    FMUs on the master's bus, the scenario's criteria pass."""
+    import json
+
+    from wmpc_fmi.cli import main
+
+    scn = tmp_path / "short.yaml"
+    scn.write_text("name: short\ntrack: oval\npolicy: shipped\nduration: 4.0\nlogs: []\n"
+                   "criteria:\n  max_abs_lat_m: {max: 2.0}\n  policy.decisions: {min: 3}\n")
+    assert main(["sil", "run", "--scenario", str(scn), "--backend", "fmu", "--out", str(tmp_path / "out"), "--no-plot",
+                 "--fmu", str(sil_fmu), "--controller", str(sil_package)]) == 0
+    s = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert (s["backend"], s["plant_backend"]) == ("fmu", "fmu3")
+    assert s["policy_fmu"]["fmu"] == "WmpcPolicy.fmu" and s["policy"]["decisions"] == 3
+
+
+def test_non_onnx_policies_stay_python(sil_fmu, sil_package, tmp_path):
+    from wmpc_fmi.export.policy_fmu import policy_fmu_for
+
+    scn = scenario_from_dict({"name": "d", "track": "oval", "policy": "default", "duration": 1.0, "logs": []},
+                             source="<test>")
+    res = run_sil(scn.config, fmu=sil_fmu, package=sil_package, out=tmp_path, policy_fmu=policy_fmu_for(tmp_path))
+    assert "policy_fmu" not in res.summary and not (tmp_path / "policy_fmu").exists()

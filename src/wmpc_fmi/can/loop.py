@@ -187,7 +187,9 @@ def run_sil(config: SilConfig, *, fmu, package, out: str | Path | None = None, k
             run as the PLANT node instead of ``fmu`` behind the Python plant node.
         policy_fmu: the policy vECU FMU (``wmpc export policy-fmu``, built from the ONNX the scenario's policy
             resolves to) to run as the POLICY_ECU node instead of the Python policy node
-            (:mod:`wmpc_fmi.can.vecu_policy`); it previews the scenario's reference.
+            (:mod:`wmpc_fmi.can.vecu_policy`); it previews the scenario's reference. Or a function of the
+            resolved policy giving that FMU, or ``None`` to keep the Python node
+            (:func:`wmpc_fmi.export.policy_fmu.policy_fmu_for`).
 
     Raises:
         ConfigError: bad track or policy spec. CanError: the bus cannot be opened. BuildError: no built
@@ -248,6 +250,8 @@ def run_sil(config: SilConfig, *, fmu, package, out: str | Path | None = None, k
         if abs(switching - config.switching_time) > 1e-9:
             log.warning("%s: the policy was trained for a switching time of %g s; the scenario says %g s, "
                         "the policy's is used", config.name, switching, config.switching_time)
+        if callable(policy_fmu):
+            policy_fmu = policy_fmu(pol)
         if policy_fmu is not None:
             import tempfile
 

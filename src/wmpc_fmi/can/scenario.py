@@ -340,7 +340,7 @@ class ScenarioResult:
 
 def run_scenario(scenario: Scenario, *, fmu, package, out: str | Path | None = None, keep_messages: bool = False,
                  plot: bool = True, policy=None, allow_unhashed_policy: bool = False, controller_fmu=None,
-                 plant_fmu=None) -> ScenarioResult:
+                 plant_fmu=None, policy_fmu=None) -> ScenarioResult:
     """Run ``scenario``, check its criteria and write ``summary.json``, the logs and the figures into ``out``.
 
     ``allow_unhashed_policy``: run an ONNX policy that carries no catalog hash (refused otherwise).
@@ -362,7 +362,7 @@ def run_scenario(scenario: Scenario, *, fmu, package, out: str | Path | None = N
     else:
         catalog = None
     res = run_sil(cfg, fmu=fmu, package=package, out=out, keep_messages=keep_messages, policy=policy,
-                  controller_fmu=controller_fmu, plant_fmu=plant_fmu)
+                  controller_fmu=controller_fmu, plant_fmu=plant_fmu, policy_fmu=policy_fmu)
     summary = res.summary
     summary["description"] = scenario.description
     if scenario.compare_in_process:
@@ -420,11 +420,11 @@ def scenario_files(folder: str | Path) -> list[Path]:
 
 def run_folder(folder: str | Path, *, fmu, package, out: str | Path, overrides: dict | None = None,
                plot: bool = False, allow_unhashed_policy: bool = False, controller_fmu=None,
-               plant_fmu=None) -> list[ScenarioResult]:
+               plant_fmu=None, policy_fmu=None) -> list[ScenarioResult]:
     """Run every scenario of ``folder`` (each into ``out/<name>``).
 
     A scenario that cannot be loaded or run becomes a result with ``error`` set (a JUnit error), and the
-    next one runs, as a test runner does. ``controller_fmu``, ``plant_fmu``: the ``fmu`` backend (see :func:`run_sil`).
+    next one runs, as a test runner does. ``controller_fmu``, ``plant_fmu``, ``policy_fmu``: the ``fmu`` backend (see :func:`run_sil`).
     """
     import traceback
 
@@ -442,7 +442,7 @@ def run_folder(folder: str | Path, *, fmu, package, out: str | Path, overrides: 
         try:
             r = run_scenario(scn, fmu=fmu, package=package, out=Path(out) / scn.name, plot=plot,
                              allow_unhashed_policy=allow_unhashed_policy, controller_fmu=controller_fmu,
-                             plant_fmu=plant_fmu)
+                             plant_fmu=plant_fmu, policy_fmu=policy_fmu)
         except WmpcError as exc:
             r = ScenarioResult(scn, None, {}, [], {}, error=f"{type(exc).__name__}: {exc}")
         except Exception as exc:  # noqa: BLE001 - a bug in a run is that test case's error, not the suite's end

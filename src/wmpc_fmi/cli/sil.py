@@ -33,8 +33,9 @@ def register(sub) -> None:
                                         "constant:K, FILE.onnx; a scenario without one: auto)")
         q.add_argument("--backend", choices=("python", "fmu"), default="python",
                        help="python (default): the controller package in process, the plant FMI 2.0 FMU behind the Python "
-                            "plant node; fmu: the controller vECU FMU and the CAN plant FMU (FMI 3.0, LS-BUS CAN "
-                            "terminals) on the co-simulation master's bus (docs/vecu.md)")
+                            "plant node; fmu: the controller vECU FMU, the CAN plant FMU and, for an ONNX policy, the "
+                            "policy vECU FMU (FMI 3.0, LS-BUS CAN terminals) on the co-simulation master's bus "
+                            "(docs/vecu.md, docs/policy_c.md)")
         q.add_argument("--bus", metavar="INTERFACE[:CHANNEL]",
                        help="override the scenarios' bus, e.g. socketcan:vcan0 (python-can interface names)")
 
@@ -130,16 +131,19 @@ def _check_track(scn) -> None:
 
 
 def _fmu_backend(args, out: Path, pkg: Path) -> dict:
-    """``--backend fmu``: the controller FMU (from the package's catalog) and the CAN plant FMU (for the package's
-    loop profile), built once into OUT; else nothing."""
+    """``--backend fmu``: the controller FMU (from the package's catalog), the CAN plant FMU (for the package's
+    loop profile) and, for a scenario whose policy is an ONNX file, the policy FMU, built once into OUT; else
+    nothing."""
     if args.backend != "fmu":
         return {}
     from ..export.controller import MANIFEST
     from ..export.controller_fmu import cached_controller_fmu
     from ..export.plant_fmu3 import cached_plant_fmu3
+    from ..export.policy_fmu import policy_fmu_for
 
     profile = json.loads((pkg / MANIFEST).read_text()).get("profile", "paper")
-    return {"controller_fmu": cached_controller_fmu(out, pkg), "plant_fmu": cached_plant_fmu3(out, profile)}
+    return {"controller_fmu": cached_controller_fmu(out, pkg), "plant_fmu": cached_plant_fmu3(out, profile),
+            "policy_fmu": policy_fmu_for(out)}  # an ONNX policy runs as its vECU FMU
 
 
 def _check_catalog(args) -> None:

@@ -173,3 +173,41 @@ def build_policy_fmu(policy: str | Path | None, out_dir: str | Path,
     log.info("built %s (%s, catalog %s, reference %s)", fmu, manifest["onnx"]["name"], manifest["catalog_hash"][:12],
              manifest["reference"]["name"])
     return fmu
+
+
+def cached_policy_fmu(out: str | Path, policy: str | Path | None = None) -> Path:
+    """The policy vECU FMU of ``policy`` (default: the shipped one) in ``out/policy_fmu/<ONNX hash>/`` (built
+    once; rebuilt when the ONNX, the FMU's C or its variable table change: a stamp of their hashes decides).
+
+    Raises:
+        PolicyCompileError, BuildError, ConfigError: the FMU cannot be built.
+    """
+    from .controller import template_dir
+    from .policy_package import shipped_policy
+
+    onnx = Path(policy) if policy is not None else shipped_policy()
+    fm = resource_dir("fmus")
+    parts = sorted(p for d in ("policy", "lsbus", "fmi3", "can") for p in (fm / d).rglob("*") if p.is_file())
+    parts += sorted(p for p in template_dir().iterdir() if p.name.startswith(("wmpc_policy", "wmpc_csv")))
+    stamp = source_hash(onnx, *parts)
+    folder = Path(out) / "policy_fmu" / stamp[:12]
+    fmu = folder / f"{MODEL_NAME}.fmu"
+    mark = folder / "stamp.sha256"
+    if fmu.is_file() and mark.is_file() and mark.read_text() == stamp:
+        return fmu
+    build_policy_fmu(onnx, folder, PolicyFmuOptions(track="oval"))  # the run passes its own reference_file
+    mark.write_text(stamp)
+    log.info("policy FMU built into %s", fmu)
+    return fmu
+
+
+def policy_fmu_for(out: str | Path):
+    """For ``run_sil(policy_fmu=...)``: a function of the resolved policy that gives its vECU FMU (built once
+    into ``out``) where the policy is an ONNX file, else ``None`` (a group rule, the default or a constant set
+    stays the Python node: the FMU compiles networks)."""
+
+    def fmu_of(resolved) -> Path | None:
+        path = getattr(resolved, "path", None)
+        return cached_policy_fmu(out, path) if path is not None and Path(path).suffix == ".onnx" else None
+
+    return fmu_of
