@@ -18,9 +18,10 @@ PPO_RUN = ROOT / "runs" / "rl_paper_default" / "policy.onnx"
 
 @pytest.fixture(scope="module")
 def policy_fmu(tmp_path_factory):
-    from wmpc_fmi.export.policy_fmu import PolicyFmuOptions, build_policy_fmu
+    from wmpc_fmi.export.policy_fmu import cached_policy_fmu
 
-    return build_policy_fmu(None, tmp_path_factory.mktemp("policy_fmu"), PolicyFmuOptions(track="oval"))
+    # built once per test session (tests/export/test_policy_fmu.py uses the same)
+    return cached_policy_fmu(tmp_path_factory.getbasetemp() / "policy_fmu_cache")
 
 
 def test_policy_fmu_node_runs_the_loop_like_the_python_node(sil_fmu, sil_package, policy_fmu, tmp_path):

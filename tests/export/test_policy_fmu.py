@@ -21,12 +21,15 @@ from wmpc_fmi.vehicle import SIM_DT
 
 ROOT = Path(__file__).resolve().parents[2]
 PPO_RUN = ROOT / "runs" / "rl_paper_default" / "policy.onnx"
-TRACK = "tech"
+TRACK = "oval"
 
 
 @pytest.fixture(scope="module")
 def fmu(tmp_path_factory):
-    return build_policy_fmu(None, tmp_path_factory.mktemp("policy_fmu"), PolicyFmuOptions(track=TRACK))
+    from wmpc_fmi.export.policy_fmu import cached_policy_fmu
+
+    # built once per test session (tests/can/test_vecu_policy.py uses the same); its reference is the oval's
+    return cached_policy_fmu(tmp_path_factory.getbasetemp() / "policy_fmu_cache")
 
 
 class FmuNode:
