@@ -374,7 +374,7 @@ def bench_acados(duration: float = 110.0, rounds: int = 3, set_index: int = -1, 
         if proc.returncode != 0 or not out.is_file():
             return {"skipped": f"acados worker failed (exit {proc.returncode}): {proc.stderr.strip()[-1500:]}"}
         raw = json.loads(out.read_text())
-    res = {"duration_s": duration, "rounds": rounds, "set": set_index, "rti_library": str(lib),
+    res = {"duration_s": duration, "rounds": rounds, "set": set_index, "rti_library": f"{lib.parent.name}/{lib.name}",
            "blasfeo": (lib.parent / "blasfeo.txt").read_text().split("\n")[:2] if (lib.parent / "blasfeo.txt").exists()
            else None, "acados_package": ACADOS_PACKAGE}
     res.update({name: pool_rounds(rows) for name, rows in raw["rounds"].items()})
