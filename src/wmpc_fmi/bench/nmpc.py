@@ -366,7 +366,7 @@ def plot_quality(results: dict, path: Path) -> Path:
 
 #: functions whose inclusive instruction counts make the profile (callgrind symbol -> label)
 PROFILE_PARTS = {"wmpc_step": "step (all)", "d_ocp_qp_ipm_solve": "QP interior point (HPIPM)",
-                 "d_part_cond_qp_cond": "partial condensing", "d_part_cond_qp_expand_sol": "expanding the solution",
+                 "d_part_cond_qp_cond": "partial condensing",
                  "wmpc_disc": "model + Jacobians (CasADi C)"}
 
 
