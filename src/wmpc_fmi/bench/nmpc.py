@@ -593,12 +593,15 @@ def main(argv=None) -> int:
     ap.add_argument("--duration", type=float, default=110.0)
     ap.add_argument("--reference-duration", type=float, default=None,
                     help="shorter reference-solver run (default: the whole lap)")
-    ap.add_argument("--rounds", type=int, default=3, help="laps of each variant for 'blasfeo'")
+    ap.add_argument("--rounds", type=int, default=3, help="laps of each variant for 'blasfeo' and 'shipped'")
+    ap.add_argument("--speed-only", action="store_true",
+                    help="'shipped': only the timed laps (not the 26 sets and the low-speed lap)")
     args = ap.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
     if args.what in ("shipped", "all"):
-        r = bench_shipped(rounds=args.rounds)
-        (args.out / "nmpc_shipped.json").write_text(json.dumps(r, indent=1))
+        r = bench_shipped(rounds=args.rounds, quality=not args.speed_only, low_speed=0 if args.speed_only else 0.35)
+        name = "nmpc_shipped_speed.json" if args.speed_only else "nmpc_shipped.json"
+        (args.out / name).write_text(json.dumps(r, indent=1))
         _print_shipped(r)
     if args.what in ("speed", "all"):
         names = tuple(args.profile or ("paper", "ideal"))
