@@ -73,14 +73,17 @@ def test_presets_and_bad_values():
     assert LoopProfile.from_dict(PAPER.to_dict()) == PAPER
 
 
-def test_integrator_is_a_condition_and_keys_the_profile():
+def test_integrator_is_a_condition_and_keys_the_profile(caplog):
     """The integrator (method and steps) is a controller condition: it goes into the OcpSpec, the profile's
     digest in the evaluation version changes with it, and a record made before it was a condition (``rk4_steps``, RK4 only)
     still loads as what it was."""
     old = PAPER.to_dict()
     del old["integrator"], old["integrator_steps"]
     old["rk4_steps"] = 3
-    before = LoopProfile.from_dict(old)
+    with caplog.at_level("WARNING"):
+        before = LoopProfile.from_dict(old, where="catalog.json")
+    assert "catalog.json: profile 'paper' as recorded differs from today's 'paper': integrator 'rk4' (today 'rk2'), " \
+           "integrator_steps 3 (today 2)" in caplog.text
     assert (before.integrator, before.integrator_steps) == ("rk4", 3)
     assert before.ocp_spec().substeps == 3 and before.ocp_spec().integrator == "rk4"
     from wmpc_fmi.sim.version import profile_digest

@@ -176,7 +176,15 @@ class LoopProfile:
         d.setdefault("name", "custom")
         if isinstance(d.get("estimator_windows"), list):
             d["estimator_windows"] = tuple(d["estimator_windows"])
-        return cls(**d)
+        prof = cls(**d)
+        preset = PROFILES.get(prof.name)
+        if preset is not None and prof != preset:
+            # e.g. a record of 'paper' made before issue 29 (RK4 x 3): loads as what it was, not as today's preset
+            diff = [f"{f.name} {getattr(prof, f.name)!r} (today {getattr(preset, f.name)!r})"
+                    for f in dataclasses.fields(cls) if getattr(prof, f.name) != getattr(preset, f.name)]
+            log.warning("%s: profile '%s' as recorded differs from today's '%s': %s", where, prof.name, prof.name,
+                        ", ".join(diff))
+        return prof
 
     def with_(self, **changes) -> LoopProfile:
         """A copy with some conditions changed (named ``<name>+<changes>`` unless ``name`` is given)."""
