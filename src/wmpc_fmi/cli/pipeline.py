@@ -48,8 +48,58 @@ def add_verify_arguments(p: argparse.ArgumentParser) -> None:
                    help="θ of the catalog's MOBO run to evaluate again under today's evaluation (0: no laps)")
 
 
+def _run(args: argparse.Namespace) -> int:
+    import time
+
+    from ..pipeline.runner import run_pipeline
+    from ..pipeline.stages import build_stages
+
+    stages, out, _ = build_stages(args.file)
+    t0 = time.perf_counter()
+    outcome = run_pipeline(stages, out, only=args.only, progress=print)
+    ran = [o.name for o in outcome if o.status != "skipped"]
+    print(f"pipeline {args.file}: {len(outcome)} stages in {time.perf_counter() - t0:.1f} s; ran: "
+          f"{', '.join(ran) or 'none (all current)'}; report: {out / 'report' / 'report.md'}")
+    return 0
+
+
+def _pipeline_verify(args: argparse.Namespace) -> int:
+    from ..pipeline.runner import read_lock
+    from ..pipeline.stages import build_stages
+    from ..pipeline.verify import VerifyError, verify
+
+    _, out, _ = build_stages(args.file)
+    st = read_lock(out)["stages"]
+    try:
+        catalog = out / st["certify"]["outputs"]["catalog"]["path"]
+        policies = [out / st["export"]["outputs"]["onnx"]["path"], out / st["rule"]["outputs"]["rule"]["path"]]
+    except KeyError as exc:
+        print(f"verify: {out}: stage output {exc} not recorded; run the pipeline first")
+        return 1
+    try:
+        checks = verify(catalog, policies=policies, root=out, recheck=args.recheck)
+    except VerifyError as exc:
+        _print_checks(exc.checks)
+        print(f"verify: the artefacts do not belong together: {exc}")
+        return 1
+    _print_checks(checks)
+    return 0
+
+
 def register(subparsers) -> None:
-    """Add ``wmpc verify``."""
+    """Add ``wmpc pipeline`` and ``wmpc verify``."""
+    pp = subparsers.add_parser("pipeline", help="from a pipeline file to catalog, policy, exports and a report",
+                               description="Run a pipeline file (training/pipeline_*.yaml): each stage is keyed by "
+                                           "the hashes of its inputs and skipped while current.")
+    sub = pp.add_subparsers(dest="pipeline_command", required=True)
+    r = sub.add_parser("run", help="run the stages that are not current")
+    r.add_argument("file", help="pipeline file, e.g. training/pipeline_quick.yaml")
+    r.add_argument("--only", action="append", help="run this stage and what it needs, nothing after (repeatable)")
+    r.set_defaults(func=_run)
+    v = sub.add_parser("verify", help="check that the pipeline's artefacts belong together")
+    v.add_argument("file", help="pipeline file")
+    v.add_argument("--recheck", type=int, default=0, help="θ of the MOBO run to evaluate again (0: no laps)")
+    v.set_defaults(func=_pipeline_verify)
     p = subparsers.add_parser("verify", help="check that a catalog, its policies and packages belong together",
                               description=__doc__.splitlines()[0])
     add_verify_arguments(p)

@@ -1,0 +1,369 @@
+"""The stages of ``wmpc pipeline run``, built from a pipeline file (``training/pipeline_*.yaml``).
+
+Order: ``mobo`` (run, or adopt an existing run's trial file after a recheck) -> ``reduce`` (Algorithm 2) ->
+``certify`` (laps from spread starts with run-in) -> ``rule`` (the group rule on the certified catalog) ->
+``learn`` (fitted Q or PPO) -> ``export`` (ONNX, optionally the C package) -> ``evaluate`` (policy, rule,
+untrained net and every set from N starts per track) -> ``report``. Each stage calls the library function the
+matching ``wmpc`` command calls; the file's sections are those functions' options. Paths in the file are
+relative to the file; every artefact records paths relative to the pipeline's output folder.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import json
+import logging
+import shutil
+from pathlib import Path
+
+from ..common.files import read_yaml_mapping
+from ..errors import ConfigError
+from .runner import Stage, StageContext
+
+logger = logging.getLogger(__name__)
+
+SECTIONS = ("name", "out", "mobo", "reduce", "certify", "rule", "learn", "export", "evaluate", "report")
+
+
+def deep_merge(base: dict, over: dict) -> dict:
+    """``base`` with ``over``'s keys replaced, mappings merged key by key (neither is changed)."""
+    out = copy.deepcopy(base)
+    for k, v in (over or {}).items():
+        out[k] = deep_merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else copy.deepcopy(v)
+    return out
+
+
+def _section(raw: dict, name: str, where: str, allowed: tuple) -> dict:
+    sec = raw.get(name) or {}
+    if not isinstance(sec, dict):
+        raise ConfigError(f"{where}: {name} must be a mapping, got {sec!r}")
+    unknown = sorted(set(sec) - set(allowed))
+    if unknown:
+        raise ConfigError(f"{where}: {name}: unknown key(s) {unknown}; valid: {list(allowed)}")
+    return sec
+
+
+def _file_config(sec: dict, base: Path, where: str) -> dict:
+    """A section's ``file`` (relative to the pipeline file) with its ``override`` merged in."""
+    if "file" not in sec:
+        raise ConfigError(f"{where}: 'file' missing (a configuration file relative to the pipeline file)")
+    path = (base / sec["file"]).resolve()
+    return deep_merge(read_yaml_mapping(path, f"configuration of {where}"), sec.get("override") or {})
+
+
+def _rel(path: Path, root: Path) -> str:
+    return Path(path).resolve().relative_to(Path(root).resolve()).as_posix()
+
+
+def _json(path: Path, obj) -> Path:
+    path.write_text(json.dumps(obj, indent=1, default=float) + "\n")
+    return path
+
+
+def build_stages(pipeline_file: str | Path) -> tuple[list[Stage], Path, dict]:
+    """The stages of a pipeline file, its output folder and the raw file.
+
+    Raises:
+        ConfigError: an unknown section or key, a missing file, a bad value (named with file and field).
+    """
+    from ..mobo.evaluate import settings_version
+    from ..mpc.profile import profile_for
+    from ..sim.version import evaluation_version
+
+    pipeline_file = Path(pipeline_file)
+    where = str(pipeline_file)
+    raw = read_yaml_mapping(pipeline_file, "pipeline file")
+    unknown = sorted(set(raw) - set(SECTIONS))
+    if unknown:
+        raise ConfigError(f"{where}: unknown section(s) {unknown}; valid: {list(SECTIONS)}")
+    base = pipeline_file.resolve().parent
+    out = (base / raw.get("out", f"../runs/pipeline_{raw.get('name', pipeline_file.stem)}")).resolve()
+    stages: list[Stage] = []
+
+    # 1. MOBO
+    sec = _section(raw, "mobo", where, ("file", "override", "workers", "run", "recheck"))
+    mobo_raw = _file_config(sec, base, f"{where}: mobo")
+    mobo_raw.pop("smoke", None)
+    mcfg = _LightMobo(mobo_raw, f"{where}: mobo")
+    mversion = settings_version(mcfg.evaluation, mcfg.track_options)
+    workers = int(sec.get("workers", mobo_raw.get("workers") or 1))
+    adopt = sec.get("run")
+    if adopt is not None:
+        adopt = (base / adopt).resolve()
+        if not (adopt / "trials.jsonl").is_file():
+            raise ConfigError(f"{where}: mobo.run = {sec['run']!r}: no trials.jsonl in {adopt}")
+        from ..common.files import file_sha256
+
+        params = {"adopt_trials_sha256": file_sha256(adopt / "trials.jsonl"), "config": mobo_raw,
+                  "recheck": int(sec.get("recheck", 10))}
+        stages.append(Stage("mobo", _adopt_run(mcfg.full, adopt, int(sec.get("recheck", 10)), mversion), params,
+                            evaluation=mversion))
+    else:
+        stages.append(Stage("mobo", _run_mobo(mcfg.full, workers), {"config": mobo_raw}, evaluation=mversion,
+                            resumable=True))
+
+    # 2. reduce
+    sec = _section(raw, "reduce", where, ("per_group", "seed"))
+    stages.append(Stage("reduce", _reduce(int(sec.get("per_group", 15)), int(sec.get("seed", 0))), dict(sec),
+                        ("mobo",)))
+
+    # 3. certify
+    from ..mobo.certify import CertifyOptions
+
+    sec = _section(raw, "certify", where, ("tracks", "duration", "starts", "start", "run_in_s", "track_options",
+                                           "workers", "profile", "max_lat_dev", "max_gg_ratio"))
+    try:
+        copts = CertifyOptions(tracks=tuple(sec.get("tracks", mcfg.evaluation.tracks)), duration=sec.get("duration"),
+                               max_lat_dev=float(sec.get("max_lat_dev", 2.0)),
+                               max_gg_ratio=float(sec.get("max_gg_ratio", 1.02)),
+                               track_options=tuple(sorted((sec.get("track_options") or mcfg.track_options).items())),
+                               workers=int(sec.get("workers", workers)), starts=int(sec.get("starts", 1)),
+                               profile=sec.get("profile", mcfg.evaluation.profile), start=sec.get("start"),
+                               run_in_s=float(sec.get("run_in_s", 0.0)))
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"{where}: certify: {exc}") from exc
+    cparams = {k: v for k, v in dataclasses.asdict(copts).items() if k != "workers"}
+    cversion = evaluation_version(copts.profile, copts.tracks, track_options=dict(copts.track_options))
+    stages.append(Stage("certify", _certify(copts), cparams, ("reduce",), cversion))
+
+    # 4. learn (the RL environment's settings come from the learner's file)
+    from ..rl.config import config_from_dict as rl_config
+
+    sec = _section(raw, "learn", where, ("learner", "file", "override", "fqi"))
+    learner = sec.get("learner", "fqi")
+    if learner not in ("fqi", "ppo"):
+        raise ConfigError(f"{where}: learn.learner = {learner!r}; valid: fqi, ppo")
+    rl_raw = _file_config(sec, base, f"{where}: learn")
+    rl_raw.pop("smoke", None)
+    rcfg = rl_config({**rl_raw, "catalog": None}, source=f"{where}: learn", smoke=False)
+    env = rcfg.env
+    eversion = evaluation_version(profile_for(None, env.profile), env.tracks,
+                                  track_options={"usage_lat": env.usage_lat, "usage_lon": env.usage_lon})
+
+    # 4a. the group rule on the certified catalog (the baseline of the evaluation)
+    rsec = _section(raw, "rule", where, ("w", "duration", "tracks"))
+    rule_tracks = tuple(rsec.get("tracks", env.tracks))
+    rversion = evaluation_version(profile_for(None, env.profile), rule_tracks,
+                                  track_options={"usage_lat": env.usage_lat, "usage_lon": env.usage_lon})
+    stages.append(Stage("rule", _rule(rule_tracks, float(rsec.get("w", 0.35)), float(rsec.get("duration", 110.0)),
+                                      env), {**rsec, "env": _plain_env(env)}, ("certify",), rversion))
+    if learner == "fqi":
+        from ..rl.fqi import FqiOptions
+
+        fq = sec.get("fqi") or {}
+        try:
+            fopts = FqiOptions(**{k: (tuple(v) if isinstance(v, list) else v) for k, v in fq.items()})
+        except TypeError as exc:
+            raise ConfigError(f"{where}: learn.fqi: {exc}") from exc
+        lparams = {"learner": "fqi", "config": rl_raw, "fqi": dataclasses.asdict(fopts)}
+        stages.append(Stage("learn", _fqi(rl_raw, fopts, where), lparams, ("certify",), eversion, resumable=True))
+    else:
+        stages.append(Stage("learn", _ppo(rl_raw, where), {"learner": "ppo", "config": rl_raw}, ("certify",),
+                            eversion, resumable=True))
+
+    # 5. export
+    sec = _section(raw, "export", where, ("onnx", "controller"))
+    stages.append(Stage("export", _export(bool(sec.get("controller", False))), dict(sec), ("certify", "learn")))
+
+    # 6. evaluate
+    sec = _section(raw, "evaluate", where, ("tracks", "starts", "duration", "run_in_s"))
+    etracks = tuple(sec.get("tracks", env.tracks))
+    eopts = dataclasses.replace(env, tracks=etracks)
+    vversion = evaluation_version(profile_for(None, env.profile), etracks,
+                                  track_options={"usage_lat": env.usage_lat, "usage_lon": env.usage_lon})
+    stages.append(Stage("evaluate", _evaluate(eopts, int(sec.get("starts", 1)), float(sec.get("duration", 110.0))),
+                        {**sec, "env": _plain_env(eopts)}, ("certify", "rule", "export"), vversion))
+
+    # 7. report
+    stages.append(Stage("report", _report(pipeline_file), {"format": 1},
+                        ("mobo", "reduce", "certify", "rule", "learn", "export", "evaluate")))
+    return stages, out, raw
+
+
+class _LightMobo:
+    """What the stage keys need of a MOBO configuration (its evaluation settings and track options), read
+    without importing the optimiser (torch): a rerun whose stages are all current stays quick. ``full()``
+    checks and builds the whole :class:`~wmpc_fmi.mobo.config.MoboConfig` when a stage runs."""
+
+    def __init__(self, raw: dict, where: str):
+        from ..mobo.evaluate import EvalSettings
+
+        self.raw, self.where = raw, where
+        tracks = raw.get("tracks")
+        if not tracks or not isinstance(tracks, (list, tuple)):
+            raise ConfigError(f"{where}: 'tracks' must be a non-empty list of track names, got {tracks!r}")
+        ev = raw.get("evaluation") or {}
+        if not isinstance(ev, dict):
+            raise ConfigError(f"{where}: evaluation must be a mapping, got {ev!r}")
+        try:
+            self.evaluation = EvalSettings(**{**ev, "tracks": tuple(tracks)})
+        except TypeError as exc:
+            raise ConfigError(f"{where}: evaluation: {exc}") from exc
+        self.track_options = dict(raw.get("track_options") or {})
+
+    def full(self):
+        from ..mobo.config import config_from_dict
+
+        return config_from_dict(self.raw, where=self.where, smoke=False)
+
+
+def _plain_env(env) -> dict:
+    from ..rl.config import _plain
+
+    return _plain(dataclasses.asdict(env))
+
+
+# -- the stage functions (closures over their options)
+
+def _run_mobo(make_cfg, workers: int):
+    def run(ctx: StageContext):
+        from ..mobo.run import CONFIG, SUMMARY, TRIALS, run_mobo
+
+        run_mobo(make_cfg(), ctx.out, resume=ctx.resume, workers=workers, progress=False)
+        return {"trials": TRIALS, "summary": SUMMARY, "config": CONFIG}
+
+    return run
+
+
+def _adopt_run(make_cfg, src: Path, n_recheck: int, version: dict):
+    """Take an existing run's trial file: evaluate ``n_recheck`` of its θ again, and only if they hold under
+    today's evaluation stamp the copy's trials with today's evaluation version (else the stage fails)."""
+
+    def run(ctx: StageContext):
+        import yaml
+
+        from ..mobo.recheck import recheck
+        from ..mobo.run import CONFIG, SUMMARY, TRIALS, read_jsonl
+
+        cfg = make_cfg()
+        shutil.copyfile(src / TRIALS, ctx.out / TRIALS)
+        (ctx.out / CONFIG).write_text(yaml.safe_dump(cfg.raw, sort_keys=True))
+        res = recheck(ctx.out, cfg, n=n_recheck) if n_recheck > 0 else None
+        if res is not None and not res["consistent"]:
+            drift = ", ".join(f"{g} J0 {d['J0']:+.1%} J1 {d['J1']:+.1%}" for g, d in res["drift"].items())
+            raise ConfigError(f"mobo.run {src}: {res['n']} of its θ evaluated again differ from the recorded J "
+                              f"({drift}; labels changed {res['labels_changed']}): not today's evaluation")
+        rows = read_jsonl(ctx.out / TRIALS)
+        stamp = version["id"] if res is not None else None
+        (ctx.out / TRIALS).write_text("".join(json.dumps({**r, "eval_version": stamp}) + "\n" for r in rows))
+        _json(ctx.out / SUMMARY, {"name": cfg.name, "n_trials": len(rows), "adopted_from": src.name,
+                                  "recheck": {k: res[k] for k in ("n", "drift", "labels_changed", "consistent")}
+                                  if res else None, "evaluation_version": version if res is not None else None})
+        return {"trials": TRIALS, "summary": SUMMARY, "config": CONFIG}
+
+    return run
+
+
+def _reduce(per_group: int, seed: int):
+    def run(ctx: StageContext):
+        from ..mobo.plots import plot_run
+        from ..mobo.reduce import ReduceOptions, reduce_run
+
+        mobo_dir = ctx.inputs["mobo"]["trials"].parent
+        cat, info = reduce_run(mobo_dir, ReduceOptions(per_group=per_group, seed=seed),
+                               provenance={"run": _rel(mobo_dir, ctx.root),
+                                           "reduce_command": f"wmpc pipeline run (reduce: per_group {per_group}, "
+                                                             f"seed {seed})"})
+        cat.save(ctx.out / "catalog.json")
+        _json(ctx.out / "fronts.json", info)
+        figs = plot_run(mobo_dir, ctx.out / "mobo", catalog=ctx.out / "catalog.json")
+        return {"catalog": "catalog.json", "fronts": "fronts.json", **{Path(f).stem: f for f in figs}}
+
+    return run
+
+
+def _certify(opts):
+    def run(ctx: StageContext):
+        from ..mobo.certify import certify_catalog
+        from ..mpc.catalog import Catalog
+
+        cat = Catalog.load(ctx.inputs["reduce"]["catalog"])
+        full, safe = certify_catalog(cat, opts, command="wmpc pipeline run (certify)")
+        full.save(ctx.out / "certified_full.json")
+        safe.save(ctx.out / "catalog.json")
+        return {"catalog": "catalog.json", "full": "certified_full.json"}
+
+    return run
+
+
+def _rule(tracks, w: float, duration: float, env):
+    def run(ctx: StageContext):
+        from ..mpc.catalog import Catalog
+        from ..rl.rule_fit import fit_rule
+
+        cat = Catalog.load(ctx.inputs["certify"]["catalog"])
+        rule = fit_rule(cat, tracks, w, duration=duration, env_options=env)
+        rule.save(ctx.out / "rule.json")
+        return {"rule": "rule.json"}
+
+    return run
+
+
+def _rl_config(raw: dict, catalog: Path, where: str):
+    from ..rl.config import config_from_dict
+
+    return config_from_dict({**raw, "catalog": str(catalog)}, source=f"{where}: learn", smoke=False)
+
+
+def _fqi(raw: dict, opts, where: str):
+    def run(ctx: StageContext):
+        from ..mpc.catalog import Catalog
+        from ..rl.fqi import DATA_FILE, POLICY_FILE
+        from ..rl.fqi import run as fqi_run
+
+        path = ctx.inputs["certify"]["catalog"]
+        fqi_run(_rl_config(raw, path, where), Catalog.load(path), opts, ctx.out, resume=ctx.resume, progress=False)
+        return {"policy": POLICY_FILE, "config": "config.yaml", "summary": "fqi.json", "data": DATA_FILE}
+
+    return run
+
+
+def _ppo(raw: dict, where: str):
+    def run(ctx: StageContext):
+        from ..rl.train import train
+
+        res = train(_rl_config(raw, ctx.inputs["certify"]["catalog"], where), ctx.out, resume=ctx.resume,
+                    progress_bar=False)
+        return {"policy": res.model_path, "config": "config.yaml"}
+
+    return run
+
+
+def _export(controller: bool):
+    def run(ctx: StageContext):
+        from ..mpc.catalog import Catalog
+        from ..rl.onnx_export import export_onnx
+
+        cat = Catalog.load(ctx.inputs["certify"]["catalog"])
+        export_onnx(ctx.inputs["learn"]["policy"], ctx.out / "policy.onnx", catalog=cat)
+        outs = {"onnx": "policy.onnx"}
+        if controller:
+            from ..export.controller import MANIFEST, export_controller
+
+            pkg = export_controller(cat, ctx.out / "controller")
+            outs["controller_manifest"] = Path(pkg) / MANIFEST
+        return outs
+
+    return run
+
+
+def _evaluate(env, starts: int, duration: float):
+    def run(ctx: StageContext):
+        from .evaluation import evaluate_starts
+
+        res = evaluate_starts({"policy": ctx.inputs["export"]["onnx"], "rule": ctx.inputs["rule"]["rule"]},
+                              ctx.inputs["certify"]["catalog"], env, starts=starts, duration=duration,
+                              out_dir=ctx.out)
+        return {"evaluation": res}
+
+    return run
+
+
+def _report(pipeline_file: Path):
+    def run(ctx: StageContext):
+        from .report import write_report
+
+        return {"report": write_report(ctx.root, ctx.out, pipeline_file)}
+
+    return run
