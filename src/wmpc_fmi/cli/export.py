@@ -2,12 +2,17 @@
 
     wmpc export controller --catalog FILE -o DIR [--target aarch64-linux-gnu] [--track TRACK]
                            [--demo-seconds 10] [--build]
+    wmpc export controller-fmu [--catalog FILE] -o DIR [--track TRACK] [--profile P] [--no-binary]
+    wmpc export policy [--policy FILE] [--catalog FILE] -o DIR [--track TRACK] [--no-demo] [--build]
+    wmpc export policy-fmu [--policy FILE] [--catalog FILE] -o DIR [--track TRACK] [--sources-only]
 
 ``controller`` writes the NMPC as a C package with the catalog compiled in (see
 ``docs/controller_export.md``); ``--target`` makes its Makefile and CMake toolchain file cross-build for
 the car's ECU (default: this machine); ``--track`` adds a demo reference and a short closed-loop run to
 replay with ``make demo`` and ``make check`` (a cross target gets one by default); ``--build`` also
-compiles the package's shared library for Python.
+compiles the package's shared library for Python. ``policy`` compiles the policy ONNX to a C package with
+its observation builder and reference, ``policy-fmu`` builds it as an FMI 3.0 FMU with an FMI-LS-BUS CAN
+terminal (see ``docs/policy_c.md``).
 """
 
 from __future__ import annotations
@@ -16,48 +21,130 @@ import argparse
 import json
 from pathlib import Path
 
+from . import checks
+
 
 def register(subparsers) -> None:
-    p = subparsers.add_parser("export", help="export deployable artefacts (the NMPC as a C package)",
+    p = subparsers.add_parser("export", help="export deployable artefacts (the NMPC and the policy as C packages)",
                               description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="export_command", required=True)
     c = sub.add_parser("controller", help="the NMPC as a C package with the catalog as a lookup table")
     c.add_argument("--catalog", type=Path, required=True,
-                   help="catalog JSON or headerless 7-column CSV of θ rows")
-    c.add_argument("-o", "--out", type=Path, required=True, help="package folder to write")
+                   help="catalog JSON or headerless 7-column CSV of θ rows; every set must be certified "
+                        "(wmpc catalog certify) unless --allow-uncertified")
+    c.add_argument("--allow-uncertified", action="store_true",
+                   help="export a catalog with sets that are not certified (failed, never certified, or edited "
+                        "after certification): UNSAFE, the controller may switch to a set no certification lap "
+                        "has checked (it may leave the corridor or the g-g limits); for tests and research only")
+    c.add_argument("-o", "--out", type=checks.out_dir, required=True, help="package folder to write")
     c.add_argument("--target", default="host",
                    help="build target: host (default) or a GNU triple, e.g. aarch64-linux-gnu (cross compiler, "
                         "HPIPM/BLASFEO for it from $HPIPM_DIR/$BLASFEO_DIR or fetched once)")
     c.add_argument("--track", default=None,
                    help="track for demo/ (built-in name, file or shared-data name); omitted: no demo, or for a "
                         "cross --target monteblanco (shared data) or tech")
-    c.add_argument("--demo-seconds", type=float, default=10.0, help="length of the demo run [s] (default 10)")
+    c.add_argument("--demo-seconds", type=checks.number(gt=0, le=600, unit="seconds"), default=10.0, help="length of the demo run [s] (default 10)")
     c.add_argument("--build", action="store_true", help="also compile the shared library for Python")
     c.set_defaults(func=_controller)
+    q = sub.add_parser("policy", help="the weight-selection policy (its ONNX compiled to C) as a C package")
+    q.add_argument("--policy", type=Path, default=None,
+                   help="policy ONNX (PPO's or fitted Q's export; default: the shipped policy.onnx)")
+    q.add_argument("--catalog", type=Path, default=None,
+                   help="catalog the policy must fit (size and hash); supplies a hash the file lacks")
+    q.add_argument("-o", "--out", type=Path, required=True, help="package folder to write")
+    q.add_argument("--track", default=None,
+                   help="the reference the policy previews (built-in name, file or shared-data name; default "
+                        "monteblanco where the shared data has it, else tech)")
+    q.add_argument("--no-demo", action="store_true", help="leave out demo/ (the recorded runs of make check)")
+    q.add_argument("--build", action="store_true", help="also compile the shared library for Python")
+    q.set_defaults(func=_policy)
+    f = sub.add_parser("controller-fmu", help="the NMPC as a virtual ECU: FMI 3.0 FMU with an FMI-LS-BUS CAN terminal",
+                       description="Build WmpcController.fmu: the controller package's C (same templates and "
+                                   "driver as `export controller`, catalog as a const table) behind one CAN "
+                                   "terminal of FMI-LS-BUS 1.0.0, the reference as a resource (docs/vecu.md).")
+    f.add_argument("--catalog", type=checks.in_file(".json", ".csv", what="catalog"), default=None,
+                   help="catalog JSON/CSV (default: the catalog the shipped policy was trained for)")
+    f.add_argument("--allow-uncertified", action="store_true",
+                   help="build with a catalog whose sets are not all certified (UNSAFE: see `wmpc export controller`)")
+    f.add_argument("-o", "--out", type=checks.out_dir, required=True, help="folder for WmpcController.fmu")
+    f.add_argument("--track", default="oval", help="track whose reference is the FMU's resource (default oval)")
+    f.add_argument("--profile", default=None, help="loop profile (default: the catalog's)")
+    f.add_argument("--no-binary", action="store_true", help="a source-only FMU (no binaries/)")
+    f.set_defaults(func=_controller_fmu)
+    pf = sub.add_parser("policy-fmu", help="the policy as a virtual ECU: FMI 3.0 co-simulation FMU, one FMI-LS-BUS "
+                                          "CAN terminal")
+    pf.add_argument("--policy", type=Path, default=None, help="policy ONNX (default: the shipped policy.onnx)")
+    pf.add_argument("--catalog", type=Path, default=None, help="catalog the policy must fit (size and hash)")
+    pf.add_argument("-o", "--out", type=Path, required=True, help="folder for WmpcPolicy.fmu")
+    pf.add_argument("--track", default=None, help="the policy's reference, resources/reference.csv (default as "
+                                                 "`wmpc export policy`)")
+    pf.add_argument("--sources-only", action="store_true", help="no binary (sources/ and buildDescription.xml only)")
+    pf.set_defaults(func=_policy_fmu)
+
+
+def _controller_fmu(args: argparse.Namespace) -> int:
+    from ..export.controller_fmu import ControllerFmuOptions, build_controller_fmu
+    from ..mpc.catalog import Catalog
+    from ..rl.switching import default_catalog
+
+    catalog = Catalog.load(args.catalog) if args.catalog is not None else default_catalog()
+    checks.certified_catalog(catalog, args.allow_uncertified, "the controller FMU")
+    checks.track(args.track)
+    fmu = build_controller_fmu(catalog, args.out, ControllerFmuOptions(track=args.track, profile=args.profile,
+                                                                       binary=not args.no_binary))
+    from fmpy.validation import validate_fmu
+
+    problems = validate_fmu(str(fmu))
+    print(json.dumps({"fmu": str(fmu), "sets": len(catalog), "catalog_hash": catalog.content_hash,
+                      "track": args.track, "validate_fmu_problems": problems}, indent=2))
+    return 1 if problems else 0
 
 
 def _controller(args: argparse.Namespace) -> int:
-    from ..errors import ConfigError
     from ..export.controller import build_package, default_check_track, demo_run, export_controller
     from ..export.controller_target import find_compiler, resolve_target
     from ..mpc.catalog import Catalog
 
-    if args.demo_seconds <= 0:
-        raise ConfigError(f"--demo-seconds {args.demo_seconds}: must be > 0")
     target = resolve_target(args.target)
     if target is not None:
         find_compiler(target)  # before the demo run: a missing cross compiler fails at once
     catalog = Catalog.load(args.catalog)
+    checks.certified_catalog(catalog, args.allow_uncertified, "the exported controller")
     track = args.track or (default_check_track() if target is not None else None)
     demo = None
     if track:
-        from ..track import load_track
-
-        demo = demo_run(load_track(track), catalog, duration=args.demo_seconds)
+        demo = demo_run(checks.track(track), catalog, duration=args.demo_seconds)
     pkg = export_controller(catalog, args.out, demo=demo, target=args.target)
     result = {"package": str(pkg), "target": args.target, "sets": len(catalog),
               "catalog_hash": catalog.content_hash, "demo": track}
     if args.build:
         result["library"] = str(build_package(pkg))
     print(json.dumps(result, indent=2))
+    return 0
+
+
+def _policy(args: argparse.Namespace) -> int:
+    from ..export.policy_package import build_package, export_policy
+    from ..mpc.catalog import Catalog
+
+    catalog = Catalog.load(args.catalog) if args.catalog is not None else None
+    pkg = export_policy(args.policy, args.out, catalog=catalog, track=args.track, demo=not args.no_demo)
+    manifest = json.loads((pkg / "manifest.json").read_text())
+    result = {"package": str(pkg), "onnx": manifest["onnx"]["name"], "learner": manifest["onnx"]["learner"],
+              "sets": manifest["n_actions"], "catalog_hash": manifest["catalog_hash"],
+              "reference": manifest["reference"]["name"], "demo": manifest["demo"]}
+    if args.build:
+        result["library"] = str(build_package(pkg))
+    print(json.dumps(result, indent=2))
+    return 0
+
+
+def _policy_fmu(args: argparse.Namespace) -> int:
+    from ..export.policy_fmu import PolicyFmuOptions, build_policy_fmu
+    from ..mpc.catalog import Catalog
+
+    catalog = Catalog.load(args.catalog) if args.catalog is not None else None
+    fmu = build_policy_fmu(args.policy, args.out, PolicyFmuOptions(track=args.track, binary=not args.sources_only),
+                           catalog=catalog)
+    print(json.dumps({"fmu": str(fmu)}, indent=2))
     return 0

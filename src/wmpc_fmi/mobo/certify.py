@@ -232,7 +232,7 @@ def certify_catalog(catalog, opts: CertifyOptions, *, command: str = ""):
                                                     "evaluation_version": evaluation_version(
                                                         opts.profile, opts.tracks, track_options=dict(opts.track_options)),
                                                     "passed": int(sum(ok)), "failed": int(len(ok) - sum(ok)),
-                                                    "command": command}}
+                                                    "command": command, "catalog_hash": catalog.content_hash}}
     full = Catalog(catalog.theta, catalog.default, catalog.origin, tuple(objectives), prov, tuple(ok), catalog.source)
     keep = [i for i, good in enumerate(ok) if good]
     for i, good in enumerate(ok):
