@@ -94,6 +94,8 @@ def _evaluate(args: argparse.Namespace) -> int:
     from ..rl.observation import PolicyError
 
     opts = load_config(args.config, smoke=False).env if args.config else None
+    if args.starts < 1:
+        raise PolicyError(f"--starts {args.starts}: must be an integer >= 1")
     tracks = list(dict.fromkeys(args.track))
     for name in tracks:
         ref = checks.track(name)
@@ -129,6 +131,24 @@ def _evaluate(args: argparse.Namespace) -> int:
         load_policy(path, cat)  # a file that is no policy, or one for another catalog, before any lap
     kw = dict(catalog=args.catalog and str(args.catalog), duration=args.duration, start_index=args.start_index, seed=args.seed,
               env_options=opts, figure_prefix=args.prefix, reported=reported)
+    if args.starts > 1:
+        import dataclasses
+        import json
+
+        from ..rl.config import EnvOptions
+        from ..rl.spread import evaluate_starts
+
+        env = dataclasses.replace(opts or EnvOptions(), tracks=tuple(tracks))
+        path = evaluate_starts(policies, cat, env, starts=args.starts, duration=args.duration, out_dir=out,
+                               seed=args.seed)
+        res = json.loads(Path(path).read_text())
+        for track, r in res["tracks"].items():
+            print(f"{track}: exclusive HV over {res['starts']} spread starts, mean [95 % bootstrap interval]")
+            for name, m in {**r["exclusive_hv_pct"], **r["paired_differences"]}.items():
+                iv = "no interval (< 3 starts)" if m["low"] is None else f"[{m['low']:+.2f}, {m['high']:+.2f}]"
+                print(f"  {name:22s} {m['mean']:+.2f} % {iv}")
+        print(f"wrote {path} and {Path(out) / 'evaluation_intervals.png'}")
+        return 0
     if len(tracks) == 1:
         results = {tracks[0]: evaluate(policies, track=tracks[0], out_dir=out, **kw)}
     else:
@@ -281,6 +301,10 @@ def register(subparsers) -> None:
     e.add_argument("--out", type=checks.out_dir, help="output folder (default out/rl/eval/<track>[+<track>...])")
     e.add_argument("--duration", type=checks.duration, default=110.0, help="lap duration [s] (default 110)")
     e.add_argument("--start-index", type=checks.point_index, default=0, help="reference point to start on (default 0)")
+    e.add_argument("--starts", type=int, default=1,
+                   help="laps from this many spread starts per track (as certification places them), with the mean "
+                        "and bootstrap 95 %% interval of each policy's exclusive hypervolume and of the paired "
+                        "differences to a policy named 'rule' and to the untrained net (default 1: --start-index)")
     e.add_argument("--seed", type=checks.seed, default=0, help="seed of the untrained policy")
     e.add_argument("--config", type=yaml_file, help="training config whose env options to use (speed profile, limits); "
                    "default: the run's config.yaml next to the first policy, else the defaults (speed profile "

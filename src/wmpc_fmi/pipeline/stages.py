@@ -350,7 +350,7 @@ def _export(controller: bool):
 
 def _evaluate(env, starts: int, duration: float):
     def run(ctx: StageContext):
-        from .evaluation import evaluate_starts
+        from ..rl.spread import evaluate_starts
 
         res = evaluate_starts({"policy": ctx.inputs["export"]["onnx"], "rule": ctx.inputs["rule"]["rule"]},
                               ctx.inputs["certify"]["catalog"], env, starts=starts, duration=duration,

@@ -1,4 +1,5 @@
-"""The pipeline's evaluation: each policy from N spread starts per track, with intervals across starts.
+"""Evaluation with error bars: each policy from N spread starts per track, with intervals across starts
+(``wmpc rl evaluate --starts N`` and the pipeline's ``evaluate`` stage).
 
 Per track and start (``start_index(ref, k, N)`` of :mod:`wmpc_fmi.mobo.certify`, the points certification
 drives from), :func:`wmpc_fmi.rl.evaluate.evaluate` drives the policies, the untrained net and every catalog
@@ -37,7 +38,8 @@ def mean_interval(x, *, seed: int = 0) -> dict:
     return out
 
 
-def evaluate_starts(policies: dict, catalog_path, env, *, starts: int, duration: float, out_dir) -> Path:
+def evaluate_starts(policies: dict, catalog_path, env, *, starts: int, duration: float, out_dir,
+                    seed: int = 0) -> Path:
     """Evaluate ``policies`` (``{name: file}``; a ``"rule"`` entry is the group rule baseline) on every track
     of ``env.tracks`` from ``starts`` spread starts; write ``evaluation.json`` and a plot into ``out_dir``.
 
@@ -48,11 +50,11 @@ def evaluate_starts(policies: dict, catalog_path, env, *, starts: int, duration:
 
     from ..mobo.certify import start_index
     from ..mpc.catalog import Catalog
-    from ..rl.evaluate import evaluate
     from ..track import load_track
+    from .evaluate import evaluate
 
     out = Path(out_dir)
-    cat = Catalog.load(catalog_path)
+    cat = catalog_path if isinstance(catalog_path, Catalog) else Catalog.load(catalog_path)
     result = {"starts": int(starts), "duration_s": float(duration), "catalog_hash": cat.content_hash,
               "policies": list(policies), "tracks": {}}
     for track in env.tracks:
@@ -62,7 +64,7 @@ def evaluate_starts(policies: dict, catalog_path, env, *, starts: int, duration:
             i = start_index(ref, k, int(starts))
             s = evaluate(dict(policies), catalog=cat, track=track, out_dir=out / Path(str(track)).stem / f"start_{i}",
                          duration=duration, start_index=i, env_options=dataclasses.replace(env, tracks=(track,)),
-                         figures=False)
+                         figures=False, seed=seed)
             pct = {n: p["exclusive_hv_pct"] for n, p in s["policies"].items()}
             rows.append({"start_index": i, "exclusive_hv_pct": pct,
                          "completed": {n: p["completed"] for n, p in s["policies"].items()}})
