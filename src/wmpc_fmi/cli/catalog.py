@@ -61,7 +61,7 @@ def _certify(args: argparse.Namespace) -> int:
     topt = {k: v for k, v in (("usage_lat", args.usage_lat), ("usage_lon", args.usage_lon)) if v is not None}
     opts = CertifyOptions(tracks=tuple(args.track), duration=args.duration, track_options=topt, workers=args.workers,
                           starts=args.starts, profile=profile_for(cat, args.profile).name, start=args.start,
-                          run_in_s=args.run_in)
+                          run_in_s=args.run_in, executor=args.executor, address=args.address)
     try:
         full, safe = certify_catalog(cat, opts, command=_command(args))
     except CertificationError as exc:
@@ -163,6 +163,9 @@ def register(subparsers) -> None:
     cer.add_argument("--starts", type=checks.count(hi=1000), default=1,
                      help="laps per track from this many evenly spaced points (default 1: the lap start)")
     cer.add_argument("--workers", type=checks.workers, default=1, help="processes (default 1)")
+    cer.add_argument("--executor", choices=("local", "ray"), default="local",
+                     help="where the laps run: local processes or a Ray cluster (the same results)")
+    cer.add_argument("--address", help="Ray cluster address (with --executor ray; default: a Ray on this machine)")
     cer.add_argument("--profile", choices=("paper", "ideal"),
                      help="loop profile of the laps (default: the one the catalog was made under, else paper)")
     cer.add_argument("--start", choices=("paper", "consistent", "ideal"),

@@ -43,6 +43,9 @@ class CertifyOptions:
             there unlabelled for the g-g limit (the lateral corridor is checked from the first step), as MOBO's
             ``evaluation.run_in_s`` does for segments: a car placed at the limit mid-corner meets a start-up
             transient that no lap meets. The start line keeps the profile's start.
+        executor: where the laps run, ``"local"`` (``workers`` processes) or ``"ray"`` (one task per set and
+            start on the cluster at ``address``); the results are the same.
+        address: Ray cluster address (``None``/``"local"``: a single-node Ray on this machine).
     """
 
     tracks: tuple = ("tech", "flow", "oval")
@@ -55,9 +58,15 @@ class CertifyOptions:
     profile: str = "paper"
     start: str | None = None
     run_in_s: float = 0.0
+    executor: str = "local"
+    address: str | None = None
 
     def __post_init__(self):
         from ..mpc.profile import CHOICES, get_profile
+        from .executor import EXECUTORS
+
+        if self.executor not in EXECUTORS:
+            raise ConfigError(f"certify: --executor {self.executor!r}; valid: {', '.join(sorted(EXECUTORS))}")
 
         if not (isinstance(self.run_in_s, (int, float)) and 0 <= self.run_in_s < 60):
             raise ConfigError(f"certify: --run-in {self.run_in_s!r}; valid: seconds in [0, 60)")
@@ -147,7 +156,7 @@ def _lap_worker(track: str, track_options: tuple, duration, limits: tuple, rows:
 def nominal_laps(theta: np.ndarray, track: str, *, duration: float | None = 110.0, track_options: dict | None = None,
                  max_lat_dev: float = 2.0, max_gg_ratio: float = 1.02, workers: int = 1,
                  start: tuple[int, int] = (0, 1), profile: str = "paper", start_mode: str | None = None,
-                 run_in_s: float = 0.0) -> list[dict]:
+                 run_in_s: float = 0.0, executor: str = "local", address: str | None = None) -> list[dict]:
     """Drive each weight set of ``theta`` ``(n, 7)`` as a nominal NMPC from the start of ``track``.
 
     Args:
@@ -162,6 +171,8 @@ def nominal_laps(theta: np.ndarray, track: str, *, duration: float | None = 110.
         profile: loop profile name (default ``paper``).
         start_mode: how the car is placed (:attr:`CertifyOptions.start`; ``None``: the profile's).
         run_in_s: unlabelled run-in before a mid-lap start (:attr:`CertifyOptions.run_in_s`).
+        executor: ``"local"`` (processes) or ``"ray"`` (one task per set, :func:`~wmpc_fmi.mobo.executor.map_calls`).
+        address: the Ray cluster (with ``executor="ray"``).
 
     Returns:
         One metrics dict per set (rms_lat_m, max_abs_lat_m, rms_vel_mps, max_gg_ratio, feasible, ...).
@@ -175,6 +186,13 @@ def nominal_laps(theta: np.ndarray, track: str, *, duration: float | None = 110.
     topt = tuple(sorted((track_options or {}).items()))
     limits = (float(max_lat_dev), float(max_gg_ratio))
     workers = max(1, min(int(workers), len(rows)))
+    if executor != "local":
+        from .executor import map_calls
+
+        args = (topt, duration, limits)
+        parts = map_calls(_lap_worker, [(track, *args, [r], start, profile, start_mode, run_in_s) for r in rows],
+                          executor=executor, workers=workers, address=address)
+        return [p[0] for p in parts]
     if workers == 1:
         return _lap_worker(track, topt, duration, limits, rows, start, profile, start_mode, run_in_s)
     chunks = [rows[i::workers] for i in range(workers)]
@@ -211,7 +229,7 @@ def certify_catalog(catalog, opts: CertifyOptions, *, command: str = ""):
     results = {name: nominal_laps(catalog.theta, t, duration=opts.duration, track_options=dict(opts.track_options),
                                   max_lat_dev=opts.max_lat_dev, max_gg_ratio=opts.max_gg_ratio, workers=opts.workers,
                                   start=(k, opts.starts), profile=opts.profile, start_mode=opts.start,
-                                  run_in_s=opts.run_in_s)
+                                  run_in_s=opts.run_in_s, executor=opts.executor, address=opts.address)
                for name, (t, k) in cases.items()}
     # a set failed by an earlier certification of this catalog stays failed; its records are kept
     ok = [all(results[c][i]["feasible"] for c in cases) and catalog.certified[i] is not False

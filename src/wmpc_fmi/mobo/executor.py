@@ -194,6 +194,57 @@ class RayExecutor:
             self._owned = False
 
 
+def map_calls(fn, calls: list[tuple], *, executor: str = "local", workers: int = 1,
+              address: str | None = None) -> list:
+    """``[fn(*args) for args in calls]``, run on ``executor``: lap work other than MOBO's θ evaluations
+    (certification, evaluation matrices) goes through here, so ``--executor ray`` reaches it too.
+
+    ``local``: in this process (``workers`` 1) or a pool of ``workers`` processes; ``ray``: one Ray task per
+    call (one CPU each) on the cluster at ``address`` (``None``/``"local"``: a single-node instance on this
+    machine with ``workers`` CPUs, shut down afterwards). ``fn`` must be a module-level function. The results
+    are those of ``fn`` whatever runs it.
+
+    Raises:
+        ConfigError: unknown executor, Ray missing or unreachable. Whatever ``fn`` raises (the original error).
+    """
+    if executor not in EXECUTORS:
+        raise ConfigError(f"executor {executor!r} unknown; valid: {sorted(EXECUTORS)}")
+    if executor == "local":
+        if int(workers) <= 1 or len(calls) <= 1:
+            return [fn(*a) for a in calls]
+        with ProcessPoolExecutor(min(int(workers), len(calls))) as pool:
+            futures = [pool.submit(fn, *a) for a in calls]
+            return [f.result() for f in futures]
+    try:
+        import ray
+    except ImportError as exc:
+        raise ConfigError("--executor ray needs Ray, which is not installed: pip install 'wmpc-fmi[ray]'") from exc
+    owned = False
+    if not ray.is_initialized():
+        kw = {"include_dashboard": False, "log_to_driver": False}
+        try:
+            if address in (None, "local"):
+                ray.init(num_cpus=int(workers or os.cpu_count() or 1), **kw)
+            else:
+                ray.init(address=address, **kw)
+        except (ConnectionError, RuntimeError, ValueError) as exc:
+            raise ConfigError(f"--executor ray --address {address}: cannot start or reach Ray: {exc}") from exc
+        owned = True
+    try:
+        task = ray.remote(num_cpus=1)(fn)
+        refs = [task.remote(*a) for a in calls]
+        try:
+            return ray.get(refs)
+        except ray.exceptions.RayTaskError as exc:
+            cause = getattr(exc, "cause", None)
+            if isinstance(cause, Exception):
+                raise cause from None
+            raise
+    finally:
+        if owned:
+            ray.shutdown()
+
+
 def make_executor(name: str, settings: EvalSettings, track_options: dict, *, workers: int | None = None,
                   address: str | None = None, nice: int = 0):
     """Build the executor ``name`` (see :data:`EXECUTORS`).

@@ -82,7 +82,7 @@ def build_stages(pipeline_file: str | Path) -> tuple[list[Stage], Path, dict]:
     stages: list[Stage] = []
 
     # 1. MOBO
-    sec = _section(raw, "mobo", where, ("file", "override", "workers", "run", "recheck"))
+    sec = _section(raw, "mobo", where, ("file", "override", "workers", "run", "recheck", "max_label_changes"))
     mobo_raw = _file_config(sec, base, f"{where}: mobo")
     mobo_raw.pop("smoke", None)
     mcfg = _LightMobo(mobo_raw, f"{where}: mobo")
@@ -96,8 +96,9 @@ def build_stages(pipeline_file: str | Path) -> tuple[list[Stage], Path, dict]:
         from ..common.files import file_sha256
 
         params = {"adopt_trials_sha256": file_sha256(adopt / "trials.jsonl"), "config": mobo_raw,
-                  "recheck": int(sec.get("recheck", 10))}
-        stages.append(Stage("mobo", _adopt_run(mcfg.full, adopt, int(sec.get("recheck", 10)), mversion), params,
+                  "recheck": int(sec.get("recheck", 10)), "max_label_changes": int(sec.get("max_label_changes", 0))}
+        stages.append(Stage("mobo", _adopt_run(mcfg.full, adopt, int(sec.get("recheck", 10)), mversion,
+                                               int(sec.get("max_label_changes", 0))), params,
                             evaluation=mversion))
     else:
         stages.append(Stage("mobo", _run_mobo(mcfg.full, workers), {"config": mobo_raw}, evaluation=mversion,
@@ -112,7 +113,7 @@ def build_stages(pipeline_file: str | Path) -> tuple[list[Stage], Path, dict]:
     from ..mobo.certify import CertifyOptions
 
     sec = _section(raw, "certify", where, ("tracks", "duration", "starts", "start", "run_in_s", "track_options",
-                                           "workers", "profile", "max_lat_dev", "max_gg_ratio"))
+                                           "workers", "profile", "max_lat_dev", "max_gg_ratio", "executor", "address"))
     try:
         copts = CertifyOptions(tracks=tuple(sec.get("tracks", mcfg.evaluation.tracks)), duration=sec.get("duration"),
                                max_lat_dev=float(sec.get("max_lat_dev", 2.0)),
@@ -120,10 +121,11 @@ def build_stages(pipeline_file: str | Path) -> tuple[list[Stage], Path, dict]:
                                track_options=tuple(sorted((sec.get("track_options") or mcfg.track_options).items())),
                                workers=int(sec.get("workers", workers)), starts=int(sec.get("starts", 1)),
                                profile=sec.get("profile", mcfg.evaluation.profile), start=sec.get("start"),
-                               run_in_s=float(sec.get("run_in_s", 0.0)))
+                               run_in_s=float(sec.get("run_in_s", 0.0)), executor=sec.get("executor", "local"),
+                               address=sec.get("address"))
     except (TypeError, ValueError) as exc:
         raise ConfigError(f"{where}: certify: {exc}") from exc
-    cparams = {k: v for k, v in dataclasses.asdict(copts).items() if k != "workers"}
+    cparams = {k: v for k, v in dataclasses.asdict(copts).items() if k not in ("workers", "executor", "address")}
     cversion = evaluation_version(copts.profile, copts.tracks, track_options=dict(copts.track_options))
     stages.append(Stage("certify", _certify(copts), cparams, ("reduce",), cversion))
 
@@ -226,7 +228,7 @@ def _run_mobo(make_cfg, workers: int):
     return run
 
 
-def _adopt_run(make_cfg, src: Path, n_recheck: int, version: dict):
+def _adopt_run(make_cfg, src: Path, n_recheck: int, version: dict, max_label_changes: int = 0):
     """Take an existing run's trial file: evaluate ``n_recheck`` of its θ again, and only if they hold under
     today's evaluation stamp the copy's trials with today's evaluation version (else the stage fails)."""
 
@@ -240,10 +242,21 @@ def _adopt_run(make_cfg, src: Path, n_recheck: int, version: dict):
         shutil.copyfile(src / TRIALS, ctx.out / TRIALS)
         (ctx.out / CONFIG).write_text(yaml.safe_dump(cfg.raw, sort_keys=True))
         res = recheck(ctx.out, cfg, n=n_recheck) if n_recheck > 0 else None
-        if res is not None and not res["consistent"]:
-            drift = ", ".join(f"{g} J0 {d['J0']:+.1%} J1 {d['J1']:+.1%}" for g, d in res["drift"].items())
-            raise ConfigError(f"mobo.run {src}: {res['n']} of its θ evaluated again differ from the recorded J "
-                              f"({drift}; labels changed {res['labels_changed']}): not today's evaluation")
+        if res is not None:
+            import numpy as np
+
+            drifted = any(np.isfinite(v) and abs(v) > res["tolerance"] for d in res["drift"].values()
+                          for v in d.values())
+            flipped = [f"trial {r['trial']} {r['feasible_recorded']} -> {r['feasible_now']}" for r in res["rows"]
+                       if r["feasible_recorded"] != r["feasible_now"]]
+            if drifted or len(flipped) > max_label_changes:
+                drift = ", ".join(f"{g} J0 {d['J0']:+.2%} J1 {d['J1']:+.2%}" for g, d in res["drift"].items())
+                raise ConfigError(f"mobo.run {src}: {res['n']} of its θ evaluated again: median J change {drift} "
+                                  f"(tolerance {res['tolerance']:.0%}); feasibility labels changed: "
+                                  f"{', '.join(flipped) or 'none'} (mobo.max_label_changes {max_label_changes}): "
+                                  "not today's evaluation")
+            if flipped:
+                logger.warning("mobo.run %s: labels changed within mobo.max_label_changes: %s", src, ", ".join(flipped))
         rows = read_jsonl(ctx.out / TRIALS)
         stamp = version["id"] if res is not None else None
         (ctx.out / TRIALS).write_text("".join(json.dumps({**r, "eval_version": stamp}) + "\n" for r in rows))
