@@ -45,6 +45,8 @@ TRIPWIRES = [
     ("wmpc_fmi.rl.rule_fit", "fit_rule"),
     ("wmpc_fmi.bench.rl_env", "env_throughput"),
     ("wmpc_fmi.track.plot", "plot_reference"),
+    ("wmpc_fmi.export.policy_package", "generate_policy_c"),
+    ("wmpc_fmi.export.controller_fmu", "build_controller_fmu"),
 ]
 
 
@@ -327,6 +329,25 @@ CASES = [
     (["export", "controller", "--catalog", CAT, "-o", NF], "is a file, not a folder"),
     (_EXP + ["--track", "no_such_track_xyz"], "--track 'no_such_track_xyz': cannot load it"),
     (["export", "controller", "-o", "{tmp}/p"], "the following arguments are required: --catalog"),
+    # --- wmpc export policy / policy-fmu / controller-fmu, wmpc verify
+    (["export", "policy", "--policy", "missing.onnx", "-o", "{tmp}/pp"], "--policy missing.onnx: no such policy"),
+    (["export", "policy", "--policy", "{random.zip}", "-o", "{tmp}/pp"], "not a policy: valid extensions .onnx"),
+    (["export", "policy", "--policy", "{random.onnx}", "-o", "{tmp}/pp"], "random.onnx"),
+    (["export", "policy", "--policy", "{unhashed.onnx}", "-o", "{tmp}/pp"], "catalog_hash"),
+    (["export", "policy", "-o", F], "is a file; give a folder"),
+    (["export", "policy", "-o", "{tmp}/pp", "--track", "no_such_track_xyz"], "cannot load it"),
+    (["export", "policy", "-o", "{tmp}/pp", "--catalog", "{cat_default_str.json}"], "default = 'abc'"),
+    (["export", "policy-fmu", "--policy", "missing.onnx", "-o", "{tmp}/pf"], "no such policy"),
+    (["export", "policy-fmu", "-o", NF], "is a file, not a folder"),
+    (["export", "policy-fmu", "-o", "{tmp}/pf", "--track", "no_such_track_xyz"], "cannot load it"),
+    (["export", "controller-fmu", "--catalog", "{cat_uncertified.json}", "-o", "{tmp}/cf"], "not certified"),
+    (["export", "controller-fmu", "--catalog", "missing.json", "-o", "{tmp}/cf"], "no such catalog"),
+    (["export", "controller-fmu", "-o", "{tmp}/cf", "--track", "no_such_track_xyz"], "cannot load it"),
+    (["verify", "--catalog", "missing.json"], "--catalog missing.json: no such catalog"),
+    (["verify", "--policy", "missing.onnx"], "--policy missing.onnx: no such policy"),
+    (["verify", "--recheck", "-1"], "--recheck -1: must be an integer >= 0"),
+    (["verify", "--recheck", "1000000"], "--recheck 1000000: too large"),
+    (_SIL + ["{scn_ok.yaml}", "--backend", "c"], "--backend invalid choice: 'c'"),
     # --- wmpc sil
     (_SIL + ["{scn_empty.yaml}"], "criteria: None: a scenario without pass criteria always passes"),
     (_SIL + ["{scn_nocrit.yaml}"], "say 'criteria: none'"),
@@ -555,7 +576,8 @@ def test_the_table_is_large_and_covers_every_command():
                 ("export", "controller"), ("sil", "run"), ("sil", "test"), ("sil", "replay"), ("sil", "dbc"),
                 ("catalog", "show"), ("catalog", "reduce"), ("catalog", "certify"), ("catalog", "compare"),
                 ("mobo", "run"), ("mobo", "plot"), ("mobo", "versus"), ("mobo", "recheck"), ("rl", "train"),
-                ("rl", "fqi"), ("rl", "evaluate"), ("rl", "export-onnx"), ("rl", "rule"), ("rl", "bench")):
+                ("rl", "fqi"), ("rl", "evaluate"), ("rl", "export-onnx"), ("rl", "rule"), ("rl", "bench"),
+                ("export", "policy"), ("export", "policy-fmu"), ("export", "controller-fmu"), ("verify",)):
         assert any(c[:len(cmd)] == cmd for c in commands), cmd
 
 

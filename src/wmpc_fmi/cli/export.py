@@ -47,11 +47,11 @@ def register(subparsers) -> None:
     c.add_argument("--build", action="store_true", help="also compile the shared library for Python")
     c.set_defaults(func=_controller)
     q = sub.add_parser("policy", help="the weight-selection policy (its ONNX compiled to C) as a C package")
-    q.add_argument("--policy", type=Path, default=None,
+    q.add_argument("--policy", type=checks.in_file(".onnx", what="policy"), default=None,
                    help="policy ONNX (PPO's or fitted Q's export; default: the shipped policy.onnx)")
-    q.add_argument("--catalog", type=Path, default=None,
+    q.add_argument("--catalog", type=checks.in_file(".json", ".csv", what="catalog"), default=None,
                    help="catalog the policy must fit (size and hash); supplies a hash the file lacks")
-    q.add_argument("-o", "--out", type=Path, required=True, help="package folder to write")
+    q.add_argument("-o", "--out", type=checks.out_dir, required=True, help="package folder to write")
     q.add_argument("--track", default=None,
                    help="the reference the policy previews (built-in name, file or shared-data name; default "
                         "monteblanco where the shared data has it, else tech)")
@@ -73,9 +73,9 @@ def register(subparsers) -> None:
     f.set_defaults(func=_controller_fmu)
     pf = sub.add_parser("policy-fmu", help="the policy as a virtual ECU: FMI 3.0 co-simulation FMU, one FMI-LS-BUS "
                                           "CAN terminal")
-    pf.add_argument("--policy", type=Path, default=None, help="policy ONNX (default: the shipped policy.onnx)")
-    pf.add_argument("--catalog", type=Path, default=None, help="catalog the policy must fit (size and hash)")
-    pf.add_argument("-o", "--out", type=Path, required=True, help="folder for WmpcPolicy.fmu")
+    pf.add_argument("--policy", type=checks.in_file(".onnx", what="policy"), default=None, help="policy ONNX (default: the shipped policy.onnx)")
+    pf.add_argument("--catalog", type=checks.in_file(".json", ".csv", what="catalog"), default=None, help="catalog the policy must fit (size and hash)")
+    pf.add_argument("-o", "--out", type=checks.out_dir, required=True, help="folder for WmpcPolicy.fmu")
     pf.add_argument("--track", default=None, help="the policy's reference, resources/reference.csv (default as "
                                                  "`wmpc export policy`)")
     pf.add_argument("--sources-only", action="store_true", help="no binary (sources/ and buildDescription.xml only)")
@@ -128,6 +128,8 @@ def _policy(args: argparse.Namespace) -> int:
     from ..mpc.catalog import Catalog
 
     catalog = Catalog.load(args.catalog) if args.catalog is not None else None
+    if args.track is not None:
+        checks.track(args.track)
     pkg = export_policy(args.policy, args.out, catalog=catalog, track=args.track, demo=not args.no_demo)
     manifest = json.loads((pkg / "manifest.json").read_text())
     result = {"package": str(pkg), "onnx": manifest["onnx"]["name"], "learner": manifest["onnx"]["learner"],
@@ -144,6 +146,8 @@ def _policy_fmu(args: argparse.Namespace) -> int:
     from ..mpc.catalog import Catalog
 
     catalog = Catalog.load(args.catalog) if args.catalog is not None else None
+    if args.track is not None:
+        checks.track(args.track)
     fmu = build_policy_fmu(args.policy, args.out, PolicyFmuOptions(track=args.track, binary=not args.sources_only),
                            catalog=catalog)
     print(json.dumps({"fmu": str(fmu)}, indent=2))

@@ -6,6 +6,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from . import checks
+
 
 def shipped_artefacts() -> tuple[Path, list[Path]]:
     """The shipped catalog and the policies shipped with it (``wmpc_fmi/data``)."""
@@ -40,11 +42,12 @@ def _verify(args: argparse.Namespace) -> int:
 
 
 def add_verify_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--catalog", help="catalog file (default: the shipped catalog and its shipped policies)")
-    p.add_argument("--policy", action="append", help="policy file that must index the catalog (repeatable)")
+    p.add_argument("--catalog", type=checks.in_file(".json", ".csv", what="catalog"), help="catalog file (default: the shipped catalog and its shipped policies)")
+    p.add_argument("--policy", action="append", type=checks.in_file(".onnx", ".json", ".zip", ".pt", what="policy"),
+                   help="policy file that must index the catalog (repeatable)")
     p.add_argument("--package", action="append", help="exported controller package folder (repeatable)")
     p.add_argument("--root", default=".", help="folder the catalog's provenance paths are relative to")
-    p.add_argument("--recheck", type=int, default=0,
+    p.add_argument("--recheck", type=checks.count(lo=0, hi=10**4), default=0,
                    help="θ of the catalog's MOBO run to evaluate again under today's evaluation (0: no laps)")
 
 
