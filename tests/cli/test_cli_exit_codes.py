@@ -11,7 +11,7 @@ from wmpc_fmi.cli import build_parser, main
 
 
 @pytest.mark.parametrize("argv, needle", [
-    (["--duration", "-5"], "--duration -5: must be a finite number of seconds > 0 and <= 36000"),
+    (["--duration", "-5"], "--duration -5: must be a finite number of seconds >= 0.02 and <= 36000"),
     (["--duration", "0"], "--duration 0: must be"),
     (["--duration", "nan"], "--duration nan: must be"),
     (["--start-index", "999999"], "--start-index 999999: out of range for track oval (1203 points: 0..1202)"),

@@ -182,6 +182,12 @@ def files(tmp_path_factory):
     for name, body in text.items():
         (d / name).write_text(body)
     (d / "random.onnx").write_bytes(b"\x08\x07garbage")
+    for name in ("bin.yaml", "bin.json", "bin.csv", "bin_vehicle.yaml", "bin_map.yaml", "bin_config.yaml",
+                 "bin_track.csv"):
+        (d / name).write_bytes(b"\xff\xfe\x00garbage\x80\x81")  # not UTF-8
+    (d / "deep.json").write_text("[" * 100000 + "]" * 100000)
+    (d / "deep_track.json").write_text("[" * 100000 + "]" * 100000)
+    (d / "deep.yaml").write_text("a: " + "[" * 10000 + "]" * 10000 + "\n")
     (d / "random2.blf").write_bytes(np.random.default_rng(0).bytes(4096))
     import onnx
 
@@ -222,11 +228,11 @@ _FIT = ["rl", "rule", "fit", "--track", "oval", "--w", "0.5", "-o", "{tmp}/r.jso
 
 CASES = [
     # --- wmpc lap: numbers
-    (_LAP + ["--duration", "-5"], "--duration -5: must be a finite number of seconds > 0"),
+    (_LAP + ["--duration", "-5"], "--duration -5: must be a finite number of seconds >= 0.02"),
     (_LAP + ["--duration", "0"], "--duration 0: must be"),
     (_LAP + ["--duration", "nan"], "--duration nan: must be"),
     (_LAP + ["--duration", "inf"], "--duration inf: must be"),
-    (_LAP + ["--duration", "1e9"], "--duration 1e9: must be a finite number of seconds > 0 and <= 36000"),
+    (_LAP + ["--duration", "1e9"], "--duration 1e9: must be a finite number of seconds >= 0.02 and <= 36000"),
     (_LAP + ["--duration", "ten"], "--duration ten: not a number"),
     (_LAP + ["--duration", ""], "--duration : not a number"),
     (_LAP + ["--start-index", "-1"], "--start-index -1: must be an integer >= 0"),
@@ -428,6 +434,21 @@ CASES = [
     (_FMU + ["--variant", "{variant_name.yaml}"], "model_name=5 must be a C identifier"),
     (["catalog", "show", "{cat_prov_usage.json}"], "provenance.certification.track_options"),
     (["catalog", "show", "{cat_prov_certs.json}"], "provenance.certifications = x: must be a list"),
+    # --- files that are not text, or nested to exhaust the parser
+    (_SIL + ["{bin.yaml}"], "cannot read the scenario: 'utf-8' codec can't decode"),
+    (_SIL + ["{deep.yaml}"], "the scenario is nested too deeply"),
+    (_LAP + ["--catalog", "{bin.json}"], "cannot read catalog: 'utf-8' codec"),
+    (_LAP + ["--catalog", "{bin.csv}"], "cannot read catalog"),
+    (_LAP + ["--catalog", "{deep.json}"], "nested too deeply to be a catalog"),
+    (_FMU + ["--vehicle", "{bin_vehicle.yaml}"], "cannot read vehicle file"),
+    (["lap", "--track", "{bin_track.csv}"], "bin_track.csv"),
+    (["lap", "--track", "{deep_track.json}"], "nested too deeply to be a track file"),
+    (_LAP + ["--plant-fmu", "{random.fmu}", "--plant-map", "{bin_map.yaml}"], "bin_map.yaml"),
+    (["mobo", "run", "--config", "{bin_config.yaml}"], "cannot read the"),
+    (["rl", "train", "--config", "{bin_config.yaml}"], "cannot read the"),
+    (_LAP + ["--duration", "1e-300"], "--duration 1e-300: must be a finite number of seconds >= 0.02"),
+    (["track", "plot", "oval", "-o", "/proc/wmpc_x.png"], "cannot write into /proc"),
+    (_LAP[:3] + ["--out", "/proc/wmpc_lap"], "cannot write into /proc"),
     # --- wmpc catalog
     (["catalog", "show", "{cat_default_float.json}"], "default = 2.7: must be an integer"),
     (["catalog", "show", "{cat_default_str.json}"], "default = 'abc'"),

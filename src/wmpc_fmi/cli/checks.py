@@ -106,8 +106,8 @@ seed = count(lo=0, hi=SEED_MAX)
 #: the longest simulated run a command takes [s]: 10 h, 1.8 M closed-loop steps (about 15 min of NMPC here)
 DURATION_MAX = 36000.0
 
-#: a simulated duration [s]: finite, > 0, at most :data:`DURATION_MAX`
-duration = number(gt=0, le=DURATION_MAX, unit="seconds")
+#: a simulated duration [s]: at least one 0.02 s step, at most :data:`DURATION_MAX`
+duration = number(ge=0.02, le=DURATION_MAX, unit="seconds")
 
 #: a speed-profile usage factor of the g-g-v limits, in (0, 1]
 usage = number(gt=0, le=1)
@@ -148,8 +148,22 @@ def _writable_parent(text, p: Path) -> None:
     anc = anc if str(anc) else Path(".")
     if not anc.is_dir():
         _fail(text, f"{anc} is a file, not a folder")
-    if not os.access(anc, os.W_OK | os.X_OK):
-        _fail(text, f"cannot write into {anc} (read-only or permission denied)")
+    _probe(text, anc)
+
+
+def _probe(text, folder: Path) -> None:
+    """``folder`` takes a new file: a temporary one is created and removed (``os.access`` says yes to root on
+    ``/proc`` and to a full or read-only-mounted disk's folders alike)."""
+    import tempfile
+
+    if not os.access(folder, os.W_OK | os.X_OK):
+        _fail(text, f"cannot write into {folder} (permission denied)")
+    try:
+        fd, name = tempfile.mkstemp(dir=folder, prefix=".wmpc-write-check-")
+    except OSError as exc:
+        _fail(text, f"cannot write into {folder} ({exc.strerror or exc})")
+    os.close(fd)
+    os.unlink(name)
 
 
 def _out_dir(text):
@@ -157,8 +171,7 @@ def _out_dir(text):
     if p.exists() and not p.is_dir():
         _fail(text, "is a file; give a folder to write into")
     if p.is_dir():
-        if not os.access(p, os.W_OK | os.X_OK):
-            _fail(text, "cannot write into this folder (read-only or permission denied)")
+        _probe(text, p)
     else:
         _writable_parent(text, p)
     return p

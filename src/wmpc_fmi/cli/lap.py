@@ -34,7 +34,7 @@ def register(sub) -> None:
     g.add_argument("--catalog", type=checks.in_file(".json", ".csv", what="catalog"), help="catalog JSON or headerless 7-column CSV (default: none, the expert set)")
     p.add_argument("--set", type=checks.index, default=None, help="set index in --catalog (default: its default set)")
     p.add_argument("--duration", type=checks.duration, default=110.0,
-                   help=f"simulated seconds [s], in (0, {checks.DURATION_MAX:g}]")
+                   help=f"simulated seconds [s], in [0.02, {checks.DURATION_MAX:g}] (one step at least)")
     p.add_argument("--start-index", type=checks.point_index, default=0, help="reference point to start from, 0..n_points-1")
     p.add_argument("--max-lat-dev", type=checks.number(gt=0, unit="metres"), default=2.0,
                    help="corridor [m]: a lap whose |lateral deviation| exceeds it exits 1 (default 2.0, the paper's)")
@@ -119,6 +119,10 @@ def run(args) -> int:
     start_index(args.start_index, ref.n_points, ref.name)
     if (args.plant_fmu is None) != (args.plant_map is None):
         raise ConfigError("--plant-fmu and --plant-map go together")
+    if args.plant_map is not None:
+        from ..sim.fmu_plant import PlantMapping
+
+        PlantMapping.load(args.plant_map)  # the mapping file before the FMU is loaded
     if args.solver == "rti":
         from ..mpc.rti import RtiController as Ctrl
     else:

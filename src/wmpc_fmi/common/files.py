@@ -21,12 +21,14 @@ def read_yaml_mapping(path: str | Path, what: str = "configuration") -> dict:
         text = path.read_text()
     except FileNotFoundError:
         raise ConfigError(f"{path}: cannot read the {what}: no such file") from None
-    except OSError as exc:
+    except (OSError, UnicodeDecodeError) as exc:
         raise ConfigError(f"{path}: cannot read the {what}: {exc}") from exc
     try:
         raw = yaml.safe_load(text)
     except yaml.YAMLError as exc:
-        raise ConfigError(f"{path}: the {what} is not valid YAML: {exc}") from exc
+        raise ConfigError(f"{path}: the {what} is not valid YAML: {' '.join(str(exc).split())}") from exc
+    except RecursionError:
+        raise ConfigError(f"{path}: the {what} is nested too deeply to be a {what}") from None
     if raw is None:
         return {}
     if not isinstance(raw, dict):

@@ -209,13 +209,15 @@ class Catalog:
         path = Path(path)
         try:
             text = path.read_text()
-        except OSError as exc:
+        except (OSError, UnicodeDecodeError) as exc:
             raise ParameterError(f"{path}: cannot read catalog: {exc}") from exc
         if path.suffix.lower() == ".json":
             try:
                 raw = json.loads(text)
             except json.JSONDecodeError as exc:
                 raise ParameterError(f"{path}: not valid JSON: {exc}") from exc
+            except RecursionError:
+                raise ParameterError(f"{path}: nested too deeply to be a catalog") from None
             if not isinstance(raw, dict) or "sets" not in raw:
                 raise ParameterError(f"{path}: missing field 'sets' (format {FORMAT})")
             if raw.get("theta_names", list(THETA_NAMES)) != list(THETA_NAMES):

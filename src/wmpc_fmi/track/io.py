@@ -267,6 +267,8 @@ def _read_json(path: Path) -> dict:
         raise TrackFormatError(f"{path}: cannot read: {exc}") from exc
     except json.JSONDecodeError as exc:
         raise TrackFormatError(f"{path}: not valid JSON: {exc}") from exc
+    except RecursionError:
+        raise TrackFormatError(f"{path}: nested too deeply to be a track file") from None
     if not isinstance(raw, dict):
         raise TrackFormatError(f"{path}: expected a JSON object with keys pos_x, pos_y[, ref_v, ...]")
     return raw

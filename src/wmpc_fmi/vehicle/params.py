@@ -253,12 +253,14 @@ def load_vehicle_params(path: str | Path | None = None) -> VehicleParams:
     else:
         try:
             text = Path(path).read_text()
-        except OSError as exc:
+        except (OSError, UnicodeDecodeError) as exc:
             raise ConfigError(f"{path}: cannot read vehicle file: {exc}") from exc
     try:
         raw = yaml.safe_load(text)
     except yaml.YAMLError as exc:
         raise ConfigError(f"{path}: the vehicle file is not valid YAML: {' '.join(str(exc).split())}") from exc
+    except RecursionError:
+        raise ConfigError(f"{path}: nested too deeply to be a vehicle file") from None
     if not isinstance(raw, dict):
         raise ConfigError(f"{path}: expected a mapping at top level, got {type(raw).__name__}")
     unknown = set(raw) - {"name", "chassis", "tyre", "limits", "ggv"}
