@@ -88,7 +88,7 @@ def _theta(args):
         cat = Catalog.load(args.catalog)
         k = cat.default if args.set is None else args.set
         if not 0 <= k < len(cat):
-            raise ConfigError(f"--set {k}: {args.catalog} has {len(cat)} sets; valid: 0..{len(cat) - 1}")
+            raise ConfigError(f"--set {k}: out of range for {args.catalog} ({len(cat)} sets: 0..{len(cat) - 1})")
         if args.profile is None:
             from ..mpc.profile import profile_for
 
