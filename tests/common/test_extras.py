@@ -76,7 +76,7 @@ def test_require_extra(monkeypatch):
 
 @pytest.mark.parametrize("argv, extra", [
     (["rl", "train", "--config", "training/rl_quick.yaml"], "rl"),
-    (["rl", "export-onnx", "x.zip", "-o", "x.onnx"], "rl"),
+    (["rl", "export-onnx", "runs/rl_paper_default/final_model.zip", "-o", "out/x.onnx"], "rl"),  # a policy that exists
     (["mobo", "run", "--config", "training/mobo_quick.yaml"], "mobo"),
     (["catalog", "reduce", "runs/x", "-o", "c.json"], "mobo"),
     (["mobo", "run", "--config", "training/mobo_quick.yaml", "--executor", "ray"], "ray"),
