@@ -103,7 +103,7 @@ def size_text(n_bytes: float) -> str:
 #: a random seed: an integer in 0..2**32-1 (numpy's and torch's range)
 seed = count(lo=0, hi=SEED_MAX)
 
-#: the longest simulated run a command takes [s]: 10 h, 1.8 M closed-loop steps (about 15 min of NMPC here)
+#: the longest simulated run a command takes [s]: 10 h, 1.8 M closed-loop steps (about 1 h here at 2.1 ms a step)
 DURATION_MAX = 36000.0
 
 #: a simulated duration [s]: at least one 0.02 s step, at most :data:`DURATION_MAX`

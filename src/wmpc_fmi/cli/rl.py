@@ -17,15 +17,18 @@ from .checks import start_index
 
 yaml_file = checks.in_file(".yaml", ".yml", ".json", what="configuration")
 catalog_file = checks.in_file(".json", ".csv", what="catalog")
-#: env steps a command may be asked for: 10^9 (PPO at about 5 env steps/s here would take about 6 years)
+#: the wall time of one closed-loop step here [s]: 2.1 ms (`wmpc lap --track oval --duration 20`: 999 steps in
+#: 2.10 s, docs/input_contract.md); an env step is 80 of them
+STEP_S = 2.1e-3
+#: env steps a command may be asked for: 10^9 (about 5 years of PPO at 80 closed-loop steps per env step)
 STEPS_MAX = 10**9
-#: visited states of fitted Q: each tries every set for one switching interval (80 NMPC steps)
+#: visited states of fitted Q: each tries every set for one switching interval (80 closed-loop steps)
 STATES_MAX = 10**6
 
 
 def _states_cost(n: int) -> str:
-    return (f"{n:.3g} states x every catalog set x 80 closed-loop steps: about {n * 22 * 80 * 0.5e-3 / 86400:.3g} "
-            "days of NMPC for a 22-set catalog")
+    return (f"{n:.3g} states x every catalog set x 80 closed-loop steps: about "
+            f"{n * 22 * 80 * STEP_S / 86400:.3g} days of NMPC for a 22-set catalog")
 
 
 def _check_env_tracks(env) -> None:
