@@ -228,12 +228,12 @@ def bench_speed(duration: float = 110.0, reference_duration: float | None = None
     theta = Catalog.load(cat_file)[set_index]
     ref = load_track("monteblanco")
     out = {"track": ref.name, "set": set_index, "duration_s": duration, "machine": platform.processor() or platform.machine()}
-    with RtiController(OcpSpec(), theta=theta) as c:
+    with RtiController(theta=theta) as c:  # the default profile's controller, the one that ships
         t0 = time.perf_counter()
         log = run_lap(ref, c, CasadiPlant(), duration=duration)
         out["rti"] = log.summary() | {"lap_wall_s": time.perf_counter() - t0}
     rd = duration if reference_duration is None else reference_duration
-    with ReferenceController(OcpSpec(), theta=theta) as c:
+    with ReferenceController(theta=theta) as c:
         t0 = time.perf_counter()
         log_ref = run_lap(ref, c, CasadiPlant(), duration=rd)
         out["reference"] = log_ref.summary() | {"lap_wall_s": time.perf_counter() - t0, "duration_s": rd}
@@ -365,13 +365,16 @@ def plot_quality(results: dict, path: Path) -> Path:
 
 
 #: functions whose inclusive instruction counts make the profile (callgrind symbol -> label)
-PROFILE_PARTS = {"ffi_call": "step (all)", "d_ocp_qp_ipm_solve": "QP interior point (HPIPM)",
+PROFILE_PARTS = {"wmpc_step": "step (all)", "d_ocp_qp_ipm_solve": "QP interior point (HPIPM)",
                  "d_part_cond_qp_cond": "partial condensing",
                  "wmpc_disc": "model + Jacobians (CasADi C)"}
 
 
-def bench_profile(seconds: float = 3.0, options: dict | None = None) -> dict:
-    """Instructions per NMPC step, split by part, counted by valgrind's callgrind.
+def bench_profile(seconds: float = 3.0, options: dict | None = None, which: str = "shipped") -> dict:
+    """Instructions per NMPC step, split by part, counted by valgrind's callgrind: the controller that ships
+    (``which="shipped"``: default profile, the shipped catalog's default set) or a919305's (``"baseline"``),
+    with ``options`` (OcpSpec fields) changed. "rest" is the step less the parts (reference window, cost and
+    g-g, bookkeeping). Each lap's first (cold) step is in the count: 1 of ``seconds / 0.02``.
 
     Instruction counts do not depend on what else the machine is doing, so this is the figure to compare
     solver options by on a loaded machine (time follows roughly, but SIMD and cache effects are not seen).
@@ -388,7 +391,7 @@ def bench_profile(seconds: float = 3.0, options: dict | None = None) -> dict:
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "cg.out"
         code = ("from wmpc_fmi.bench.nmpc import _profile_target; "
-                f"_profile_target({seconds!r}, {opts!r})")
+                f"_profile_target({seconds!r}, {opts!r}, {which!r})")
         subprocess.run(["valgrind", "--tool=callgrind", f"--callgrind-out-file={out}", sys.executable, "-c", code],
                        check=True, capture_output=True)
         text = subprocess.run(["callgrind_annotate", "--inclusive=yes", str(out)], check=True, capture_output=True,
@@ -400,21 +403,187 @@ def bench_profile(seconds: float = 3.0, options: dict | None = None) -> dict:
         if m and m.group(2) in PROFILE_PARTS and PROFILE_PARTS[m.group(2)] not in parts:
             parts[PROFILE_PARTS[m.group(2)]] = int(m.group(1).replace(",", "")) / steps
     total = parts.get("step (all)", float("nan"))
-    return {"steps": steps, "options": opts, "instructions_per_step": parts,
+    parts["rest"] = total - sum(v for k, v in parts.items() if k != "step (all)")
+    return {"steps": steps, "controller": which, "options": opts, "instructions_per_step": parts,
             "share": {k: v / total for k, v in parts.items()}}
 
 
-def _profile_target(seconds: float, options: dict) -> None:
-    import dataclasses
-
+def _profile_target(seconds: float, options: dict, which: str = "shipped") -> None:
     ref = load_track("monteblanco")
-    with RtiController(dataclasses.replace(OcpSpec(), **options)) as c:
+    if which == "baseline":
+        c = baseline_controller()
+    else:
+        c = RtiController(theta=_shipped_theta())
+    if options:
+        prof = c.profile
+        c.close()
+        c = RtiController(dataclasses.replace(c.spec, **options), theta=_shipped_theta(), profile=None)
+        c.profile = prof
+    with c:
         run_lap(ref, c, CasadiPlant(), duration=seconds)
+
+
+#: the controller this project shipped before issue 29 (commit a919305): RK4 x 3, Jacobians of the unrolled
+#: steps, x0 as equality bounds, disabled hard bounds moved to +-1e6, warm start 1, tolerance 1e-4, N2 = 10.
+#: Built from these options it drives bit for bit as that commit's library (docs/nmpc.md).
+BASELINE_A919305 = {"integrator": "rk4", "substeps": 3, "jacobians": "unrolled", "qp_x0": "bounds",
+                    "qp_free_bounds": "far", "qp_warm_start": 1, "qp_tol": 1e-4, "qp_cond_n2": 10}
+
+
+def baseline_controller(theta=None) -> RtiController:
+    """The paper-profile controller of commit a919305 (:data:`BASELINE_A919305`), under the default profile's
+    loop conditions with its own integrator."""
+    from ..mpc.profile import get_profile
+
+    b = dict(BASELINE_A919305)
+    prof = get_profile(None).with_(name="paper-a919305", integrator=b.pop("integrator"),
+                                   integrator_steps=b.pop("substeps"))
+    c = RtiController(dataclasses.replace(prof.ocp_spec(), **b), theta=_shipped_theta() if theta is None else theta,
+                      profile=None)
+    c.profile = prof
+    return c
+
+
+def _shipped_theta():
+    """The default set of the shipped catalog (``wmpc_fmi/data/catalog_default.json``)."""
+    from importlib import resources
+
+    cat = Catalog.load(str(resources.files("wmpc_fmi.data").joinpath("catalog_default.json")))
+    return cat[cat.default]
+
+
+def _stats(a) -> dict:
+    a = np.asarray(a, float)
+    return {"median": float(np.median(a)), "p99": float(np.percentile(a, 99)), "max": float(a.max())}
+
+
+def bench_shipped(tracks=("monteblanco", "modena"), rounds: int = 3, duration: float | None = None,
+                  quality: bool = True, low_speed: float = 0.35) -> dict:
+    """The controller that ships (default profile, the shipped catalog's default set) against the one of
+    commit a919305 (:func:`baseline_controller`), all in this process.
+
+    - speed: a full lap of each track per round, the two controllers alternating (order reversed every other
+      round); each lap's first (cold, several SQP iterations) step is left out; median, p99 and max of the
+      driver's step time with QP iterations, and the per-step minimum over the rounds (the step's cost with
+      the machine's interference taken out);
+    - quality: the authors' 26 sets on Monteblanco with both (ratios new/old per set and against the
+      authors' published results);
+    - low speed: Monteblanco with its reference at ``low_speed`` x, 60 s, set 0: solver failures of both.
+    """
+    from ..mpc.profile import get_profile
+
+    prof = get_profile(None)
+    theta = _shipped_theta()
+    ctrls = {"shipped": RtiController(theta=theta, profile=prof), "baseline": baseline_controller(theta)}
+    from ..sim.version import profile_digest
+
+    out = {"profile": prof.to_dict(), "profile_digest": profile_digest(prof), "spec_digest": ctrls["shipped"].spec.digest(),
+           "baseline": BASELINE_A919305, "theta": list(map(float, theta)), "rounds": rounds,
+           "machine": platform.processor() or platform.machine(), "cpus": os.cpu_count(), "speed": {}}
+    try:
+        for track in tracks:
+            ref = load_track(track)
+            lap_s = float(np.sum(np.diff(np.r_[ref.s, ref.length if ref.closed else ref.s[-1]])
+                                 / np.maximum(ref.v, 0.5)))
+            dur = duration or lap_s
+            rows = {k: [] for k in ctrls}
+            for r in tqdm(range(rounds), desc=f"{track} laps", unit="round"):
+                for name in (list(ctrls) if r % 2 == 0 else list(ctrls)[::-1]):
+                    c = ctrls[name]
+                    c.set_theta(theta)
+                    load0 = os.getloadavg()[0]
+                    loop = ClosedLoop(ref, c, CasadiPlant())
+                    loop.reset(0)
+                    log = loop.run(loop.profile.n_steps(dur, c.spec.sim_dt))
+                    rows[name].append({"t": np.asarray(log.solve_ms)[1:], "it": np.asarray(log.qp_iter)[1:],
+                                       "summary": {k: log.summary()[k] for k in (*METRICS, "solver_failures", "steps")},
+                                       "load": [load0, os.getloadavg()[0]]})
+            res = {"duration_s": dur}
+            for name, rr in rows.items():
+                n = min(len(x["t"]) for x in rr)
+                res[name] = {"step_ms": _stats(np.concatenate([x["t"] for x in rr])),
+                             "step_ms_min_of_rounds": _stats(np.min([x["t"][:n] for x in rr], axis=0)),
+                             "qp_iter": _stats(np.concatenate([x["it"] for x in rr])),
+                             "lap": rr[0]["summary"], "load": [x["load"] for x in rr]}
+            a, b = res["shipped"], res["baseline"]
+            res["ratio"] = {f"{k}_{q}": a[k][q] / b[k][q] for k in ("step_ms", "step_ms_min_of_rounds")
+                            for q in ("median", "p99", "max")}
+            out["speed"][track] = res
+        if quality:
+            out["quality"] = _quality_pair(ctrls)
+        if low_speed:
+            ref0 = load_track("monteblanco")
+            ref = dataclasses.replace(ref0, v=ref0.v * low_speed)
+            out["low_speed"] = {"factor": low_speed, "duration_s": 60.0}
+            for name, c in ctrls.items():
+                c.set_theta(lap_theta(0))
+                s = run_lap(ref, c, CasadiPlant(), duration=60.0).summary()
+                out["low_speed"][name] = {k: s[k] for k in (*METRICS, "solver_failures")}
+    finally:
+        for c in ctrls.values():
+            c.close()
+    return out
+
+
+def _quality_pair(ctrls: dict) -> dict:
+    """The authors' 26 sets on Monteblanco (110 s) with each controller: per set metrics, new/old ratios, and
+    the shipped one's ratios and rank correlations against the authors' published results."""
+    from scipy.stats import spearmanr
+
+    cat_file, base_file = _ref_files()
+    cat = Catalog.load(cat_file)
+    paper = np.genfromtxt(base_file, delimiter=",", names=True, dtype=None, encoding=None)
+    ref = load_track("monteblanco")
+    keys = ("rms_lat_m", "max_abs_lat_m", "rms_vel_mps")
+    rows = []
+    for k in tqdm(range(len(cat)), desc="26 sets, both controllers", unit="set"):
+        row = {"set": k}
+        for name, c in ctrls.items():
+            c.set_theta(cat[k])
+            s = run_lap(ref, c, CasadiPlant(), duration=110.0).summary()
+            row[name] = {key: s[key] for key in (*keys, "solver_failures")}
+        row["ratio_new_over_old"] = {key: row["shipped"][key] / row["baseline"][key] for key in keys}
+        row["ratio_to_paper"] = {key: row["shipped"][key] / float(paper[key][k]) for key in keys}
+        rows.append(row)
+    out = {"rows": rows}
+    for key in keys:
+        r = np.array([x["ratio_new_over_old"][key] for x in rows])
+        p = np.array([x["ratio_to_paper"][key] for x in rows])
+        out[key] = {"new_over_old_min": float(r.min()), "new_over_old_max": float(r.max()),
+                    "to_paper_min": float(p.min()), "to_paper_max": float(p.max()),
+                    "spearman_to_paper": float(spearmanr([x["shipped"][key] for x in rows], paper[key]).statistic)}
+    out["failures"] = {name: int(sum(x[name]["solver_failures"] for x in rows)) for name in ctrls}
+    return out
+
+
+def _print_shipped(r: dict) -> None:
+    for track, t in r["speed"].items():
+        for name in ("shipped", "baseline"):
+            v = t[name]
+            print(f"{track:<12} {name:<9} step median {v['step_ms']['median']:.3f} p99 {v['step_ms']['p99']:.3f} "
+                  f"max {v['step_ms']['max']:.3f} ms (min of rounds: median {v['step_ms_min_of_rounds']['median']:.3f} "
+                  f"p99 {v['step_ms_min_of_rounds']['p99']:.3f}); QP iterations median {v['qp_iter']['median']:.0f} "
+                  f"p99 {v['qp_iter']['p99']:.0f} max {v['qp_iter']['max']:.0f}; rms lat {v['lap']['rms_lat_m']:.4f} m")
+        q = t["ratio"]
+        print(f"{track:<12} shipped/baseline: median {q['step_ms_median']:.3f}x p99 {q['step_ms_p99']:.3f}x "
+              f"(min of rounds: median {q['step_ms_min_of_rounds_median']:.3f}x p99 {q['step_ms_min_of_rounds_p99']:.3f}x)")
+    if "quality" in r:
+        q = r["quality"]
+        for key in ("rms_lat_m", "max_abs_lat_m", "rms_vel_mps"):
+            v = q[key]
+            print(f"26 sets {key:<14} new/old {v['new_over_old_min']:.4f}..{v['new_over_old_max']:.4f}; to the paper "
+                  f"{v['to_paper_min']:.3f}..{v['to_paper_max']:.3f} (Spearman {v['spearman_to_paper']:.3f})")
+        print(f"26 sets solver failures: {q['failures']}")
+    if "low_speed" in r:
+        ls = r["low_speed"]
+        print(f"reference x{ls['factor']}: solver failures shipped {ls['shipped']['solver_failures']}, baseline "
+              f"{ls['baseline']['solver_failures']}; rms lat {ls['shipped']['rms_lat_m']:.4f} / {ls['baseline']['rms_lat_m']:.4f} m")
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("what", nargs="?", default="all", choices=("speed", "blasfeo", "substeps", "quality", "profile", "all"))
+    ap.add_argument("what", nargs="?", default="all",
+                    choices=("shipped", "speed", "blasfeo", "substeps", "quality", "profile", "all"))
     ap.add_argument("--option", action="append", default=[], metavar="NAME=VALUE",
                     help="OcpSpec option for 'profile', e.g. qp_cond_n2=19 (repeatable)")
     ap.add_argument("--out", type=Path, default=Path("docs/bench"))
@@ -424,9 +593,16 @@ def main(argv=None) -> int:
     ap.add_argument("--duration", type=float, default=110.0)
     ap.add_argument("--reference-duration", type=float, default=None,
                     help="shorter reference-solver run (default: the whole lap)")
-    ap.add_argument("--rounds", type=int, default=3, help="laps of each variant for 'blasfeo'")
+    ap.add_argument("--rounds", type=int, default=3, help="laps of each variant for 'blasfeo' and 'shipped'")
+    ap.add_argument("--speed-only", action="store_true",
+                    help="'shipped': only the timed laps (not the 26 sets and the low-speed lap)")
     args = ap.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
+    if args.what in ("shipped", "all"):
+        r = bench_shipped(rounds=args.rounds, quality=not args.speed_only, low_speed=0 if args.speed_only else 0.35)
+        name = "nmpc_shipped_speed.json" if args.speed_only else "nmpc_shipped.json"
+        (args.out / name).write_text(json.dumps(r, indent=1))
+        _print_shipped(r)
     if args.what in ("speed", "all"):
         names = tuple(args.profile or ("paper", "ideal"))
         if len(names) > 1:
@@ -467,11 +643,15 @@ def main(argv=None) -> int:
         for kv in args.option:
             k, _, v = kv.partition("=")
             opts[k] = type(getattr(OcpSpec(), k))(v)
-        p = bench_profile(options=opts)
+        p = {w: bench_profile(seconds=6.0, options=opts if w == "shipped" else None, which=w)
+             for w in ("shipped", "baseline")}
+        p["ratio_shipped_over_baseline"] = {k: v / p["baseline"]["instructions_per_step"][k]
+                                            for k, v in p["shipped"]["instructions_per_step"].items()}
         tag = "_".join(f"{k}-{v}" for k, v in opts.items())
         (args.out / f"nmpc_profile{'_' + tag if tag else ''}.json").write_text(json.dumps(p, indent=1))
-        for k, v in p["instructions_per_step"].items():
-            print(f"{k:<40} {v / 1e6:7.3f} M instructions/step  {100 * p['share'][k]:5.1f} %")
+        for w in ("shipped", "baseline"):
+            for k, v in p[w]["instructions_per_step"].items():
+                print(f"{w:<9} {k:<32} {v / 1e6:7.3f} M instructions/step  {100 * p[w]['share'][k]:5.1f} %")
     if args.what in ("quality", "all"):
         results = {}
         for name in args.profile or ["paper", "ideal"]:
