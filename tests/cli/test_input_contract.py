@@ -47,6 +47,7 @@ TRIPWIRES = [
     ("wmpc_fmi.track.plot", "plot_reference"),
     ("wmpc_fmi.export.policy_package", "generate_policy_c"),
     ("wmpc_fmi.export.controller_fmu", "build_controller_fmu"),
+    ("wmpc_fmi.rl.envelope", "EnvelopeRun"),
 ]
 
 
@@ -107,6 +108,11 @@ def files(tmp_path_factory):
         "cat_nan.csv": "nan,1,15,4,300,1000,1000\n",
         "cat_words.csv": "a,b,c,d,e,f,g\n",
         # scenarios
+        # plant perturbations (docs/envelope.md)
+        "pert_neg.yaml": "delay_s: -0.1\n",
+        "pert_nan.yaml": "noise: {pos_m: .nan}\n",
+        "pert_mu0.yaml": "mu_scale: 0\n",
+        "pert_key.yaml": "delay: 0.1\n",
         "scn_empty.yaml": "",
         "scn_nocrit.yaml": "track: oval\nduration: 1.0\npolicy: default\n",
         "scn_ok.yaml": "track: oval\nduration: 1.0\npolicy: default\ncriteria: none\n",
@@ -226,7 +232,22 @@ _EXP = ["export", "controller", "--catalog", CAT, "-o", "{tmp}/pkg"]
 _MOBO = ["mobo", "run", "--config", "training/mobo_quick.yaml", "--out", "{tmp}/mobo"]
 _FIT = ["rl", "rule", "fit", "--track", "oval", "--w", "0.5", "-o", "{tmp}/r.json"]
 
+_ENV = ["catalog", "envelope", "--track", "oval", "--out", "{tmp}/env"]
+
 CASES = [
+    # --- plant perturbations and controller assumptions (docs/envelope.md)
+    (_LAP + ["--perturb", "{pert_neg.yaml}"], "perturbation: delay_s.accel=-0.1"),
+    (_LAP + ["--perturb", "{pert_nan.yaml}"], "noise.pos_m=nan"),
+    (_LAP + ["--perturb", "{pert_mu0.yaml}"], "mu_f_scale=0"),
+    (_LAP + ["--perturb", "{pert_key.yaml}"], "unknown key(s) ['delay']"),
+    (_LAP + ["--perturb", "{tmp}/no_such.yaml"], "--perturb"),
+    (_LAP + ["--model-delay", "-1"], "--model-delay -1: must be"),
+    (_LAP + ["--model-mu-scale", "0"], "--model-mu-scale 0: must be"),
+    (_CERT + ["--perturb", "{pert_neg.yaml}"], "delay_s.accel=-0.1"),
+    (_ENV + ["--check", "{pert_nan.yaml}"], "noise.pos_m=nan"),
+    (_ENV + ["--duration", "-1"], "--duration -1: must be"),
+    (_ENV + ["--starts", "0"], "--starts 0: must be"),
+    (_ENV + ["--model-delay", "nan"], "--model-delay nan: must be"),
     # --- wmpc lap: numbers
     (_LAP + ["--duration", "-5"], "--duration -5: must be a finite number of seconds >= 0.02"),
     (_LAP + ["--duration", "0"], "--duration 0: must be"),

@@ -122,6 +122,9 @@ def _envelope(args: argparse.Namespace) -> int:
     from ..mpc.catalog import Catalog
     from ..rl.envelope import EnvelopeOptions, EnvelopeRun, store_in_catalog
 
+    from ..sim.perturb import load_perturbation
+
+    check = load_perturbation(args.check) if args.check else None  # before anything is driven
     cat = Catalog.load(args.catalog) if args.catalog else None
     if cat is None:
         from ..rl.switching import default_catalog
@@ -162,10 +165,8 @@ def _envelope(args: argparse.Namespace) -> int:
     import sys
 
     run.command = "wmpc " + " ".join(shlex.quote(a) for a in sys.argv[1:])
-    if args.check:
-        from ..sim.perturb import load_perturbation
-
-        res = run.check(load_perturbation(args.check))
+    if check is not None:
+        res = run.check(check)
         for lap in res["laps"]:
             print(f"{lap['track']:24s} {lap['controller']:8s} rms_lat {lap['rms_lat_m']:.3f} m (nominal "
                   f"{lap['nominal_rms_lat_m']:.3f} m, x {lap['rms_ratio']:.2f})")
