@@ -121,7 +121,6 @@ def _envelope(args: argparse.Namespace) -> int:
     from ..errors import ConfigError
     from ..mpc.catalog import Catalog
     from ..rl.envelope import EnvelopeOptions, EnvelopeRun, store_in_catalog
-
     from ..sim.perturb import load_perturbation
 
     check = load_perturbation(args.check) if args.check else None  # before anything is driven
