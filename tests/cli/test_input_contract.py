@@ -353,6 +353,13 @@ CASES = [
     (["verify", "--policy", "missing.onnx"], "--policy missing.onnx: no such policy"),
     (["verify", "--recheck", "-1"], "--recheck -1: must be an integer >= 0"),
     (["verify", "--recheck", "1000000"], "--recheck 1000000: too large"),
+    (["pipeline", "run", "missing.yaml"], "file missing.yaml: no such pipeline file"),
+    (["pipeline", "run", "{random.pt}"], "not a pipeline file: valid extensions .yaml, .yml"),
+    (["pipeline", "verify", "missing.yaml"], "no such pipeline file"),
+    (["pipeline", "verify", "{scn_ok.yaml}", "--recheck", "-3"], "--recheck -3: must be an integer >= 0"),
+    (_EVAL + ["--starts", "0"], "--starts 0: must be an integer >= 1"),
+    (_EVAL + ["--starts", "100000"], "--starts 100000: too large"),
+    (_CERT + ["--executor", "slurm"], "invalid choice: 'slurm'"),
     (_SIL + ["{scn_ok.yaml}", "--backend", "c"], "--backend invalid choice: 'c'"),
     # --- wmpc sil
     (_SIL + ["{scn_empty.yaml}"], "criteria: None: a scenario without pass criteria always passes"),
@@ -598,7 +605,8 @@ def test_the_table_is_large_and_covers_every_command():
                 ("catalog", "show"), ("catalog", "reduce"), ("catalog", "certify"), ("catalog", "compare"),
                 ("mobo", "run"), ("mobo", "plot"), ("mobo", "versus"), ("mobo", "recheck"), ("rl", "train"),
                 ("rl", "fqi"), ("rl", "evaluate"), ("rl", "export-onnx"), ("rl", "rule"), ("rl", "bench"),
-                ("export", "policy"), ("export", "policy-fmu"), ("export", "controller-fmu"), ("verify",)):
+                ("export", "policy"), ("export", "policy-fmu"), ("export", "controller-fmu"), ("verify",),
+                ("pipeline", "run"), ("pipeline", "verify")):
         assert any(c[:len(cmd)] == cmd for c in commands), cmd
 
 

@@ -96,12 +96,13 @@ def register(subparsers) -> None:
                                            "the hashes of its inputs and skipped while current.")
     sub = pp.add_subparsers(dest="pipeline_command", required=True)
     r = sub.add_parser("run", help="run the stages that are not current")
-    r.add_argument("file", help="pipeline file, e.g. training/pipeline_quick.yaml")
+    r.add_argument("file", type=checks.in_file(".yaml", ".yml", what="pipeline file"),
+                   help="pipeline file, e.g. training/pipeline_quick.yaml")
     r.add_argument("--only", action="append", help="run this stage and what it needs, nothing after (repeatable)")
     r.set_defaults(func=_run)
     v = sub.add_parser("verify", help="check that the pipeline's artefacts belong together")
-    v.add_argument("file", help="pipeline file")
-    v.add_argument("--recheck", type=int, default=0, help="θ of the MOBO run to evaluate again (0: no laps)")
+    v.add_argument("file", type=checks.in_file(".yaml", ".yml", what="pipeline file"), help="pipeline file")
+    v.add_argument("--recheck", type=checks.count(lo=0, hi=10**4), default=0, help="θ of the MOBO run to evaluate again (0: no laps)")
     v.set_defaults(func=_pipeline_verify)
     p = subparsers.add_parser("verify", help="check that a catalog, its policies and packages belong together",
                               description=__doc__.splitlines()[0])

@@ -304,7 +304,7 @@ def register(subparsers) -> None:
     e.add_argument("--out", type=checks.out_dir, help="output folder (default out/rl/eval/<track>[+<track>...])")
     e.add_argument("--duration", type=checks.duration, default=110.0, help="lap duration [s] (default 110)")
     e.add_argument("--start-index", type=checks.point_index, default=0, help="reference point to start on (default 0)")
-    e.add_argument("--starts", type=int, default=1,
+    e.add_argument("--starts", type=checks.count(hi=1000), default=1,
                    help="laps from this many spread starts per track (as certification places them), with the mean "
                         "and bootstrap 95 %% interval of each policy's exclusive hypervolume and of the paired "
                         "differences to a policy named 'rule' and to the untrained net (default 1: --start-index)")
