@@ -147,9 +147,20 @@ def _fmu_backend(args, out: Path, pkg: Path) -> dict:
 
 
 def _check_catalog(args) -> None:
-    """``--catalog`` loads (a bad file is refused before the export), and a built ``--controller`` exists."""
-    from ..errors import ConfigError
+    """``--catalog`` loads (a bad file is refused before the export), a built ``--controller`` exists (and is not
+    given beside ``--catalog``, which it would silently override), ``--fmu`` is an FMU."""
+    from ..errors import ConfigError, FmuError
 
+    if args.catalog is not None and args.controller is not None:
+        raise ConfigError(f"--catalog {args.catalog} and --controller {args.controller}: a built controller carries "
+                          "its own catalog; give one of them")
+    if args.fmu is not None:
+        from fmpy import read_model_description
+
+        try:
+            read_model_description(str(args.fmu))
+        except Exception as exc:  # noqa: BLE001 - fmpy raises zipfile/XML/bare errors for a file that is no FMU
+            raise FmuError(f"--fmu {args.fmu}: not a readable FMU ({type(exc).__name__}: {str(exc)[:200]})") from exc
     if args.catalog is not None:
         from ..mpc.catalog import Catalog
 
@@ -168,9 +179,9 @@ def run(args) -> int:
     from ..can.artifacts import prepare
     from ..can.scenario import load_scenario, run_scenario
 
+    _check_catalog(args)
     scn = load_scenario(args.scenario, **_overrides(args))
     _check_inputs(scn, args)  # before the controller is exported and compiled
-    _check_catalog(args)
     out = Path(args.out) if args.out else Path("out/sil") / scn.name
     fmu, pkg = prepare(out, fmu=args.fmu, package=args.controller, catalog=args.catalog)
     res = run_scenario(scn, fmu=fmu, package=pkg, out=out, plot=not args.no_plot,
@@ -203,6 +214,7 @@ def test(args) -> int:
 
     out = Path(args.out)
     files = scenario_files(args.folder)
+    _check_catalog(args)
     if args.policy:
         from ..can.policy import check_policy_spec
 
@@ -216,7 +228,6 @@ def test(args) -> int:
             bad.append(str(exc) if str(f) in str(exc) else f"{f}: {exc}")
     if bad:
         raise ConfigError(f"{args.folder}: {len(bad)} of {len(files)} scenarios invalid: " + "; ".join(bad))
-    _check_catalog(args)
     fmu, pkg = prepare(out, fmu=args.fmu, package=args.controller, catalog=args.catalog)
     results = run_folder(args.folder, fmu=fmu, package=pkg, out=out, overrides=_overrides(args), plot=args.plot,
                          allow_unhashed_policy=args.allow_unhashed_policy, **_fmu_backend(args, out, pkg))
