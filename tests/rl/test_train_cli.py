@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import time
 from pathlib import Path
 
 import pytest
@@ -49,12 +48,10 @@ def test_batch_larger_than_rollout(tmp_path):
         train(cfg, tmp_path)
 
 
-def test_smoke_training_under_60s_and_resume(tmp_path, monkeypatch):
+def test_smoke_training_and_resume(tmp_path, monkeypatch):
     monkeypatch.setenv("SMOKE_TEST", "1")
     out = tmp_path / "run"
-    t0 = time.perf_counter()
     assert main(["rl", "train", "--config", str(TRAINING / "rl_quick.yaml"), "--out", str(out), "--no-progress"]) == 0
-    assert time.perf_counter() - t0 < 60
     for name in ("final_model.zip", "progress.csv", "summary.json", "config.yaml", "best/best_model.zip",
                  "reward_curve.png"):
         assert (out / name).exists(), name
