@@ -268,3 +268,31 @@ def _msg(op):
 
     fr = lsbus.parse_transmit(op)
     return can.Message(arbitration_id=fr.id, data=fr.data, is_extended_id=False)
+
+
+@pytest.mark.slow
+def test_controller_fmu_cross_built_for_aarch64(sil_package, tmp_path):
+    """binaries/aarch64-linux as `wmpc export controller --target` builds the package (cross compiler, the
+    target's HPIPM/BLASFEO): an AArch64 shared object exporting the FMI 3.0 functions, next to its solver libraries."""
+    import shutil
+    import subprocess
+
+    from wmpc_fmi.export.controller_fmu import ControllerFmuOptions, build_controller_fmu
+    from wmpc_fmi.mpc.catalog import Catalog
+
+    if shutil.which("aarch64-linux-gnu-gcc") is None or shutil.which("aarch64-linux-gnu-nm") is None:
+        pytest.skip("no aarch64 cross toolchain (apt-get install gcc-aarch64-linux-gnu libc6-dev-arm64-cross)")
+    fmu = build_controller_fmu(Catalog.load(sil_package / "catalog.json"), tmp_path,
+                               ControllerFmuOptions(binary=False, targets=("aarch64-linux-gnu",)), package=sil_package)
+    with zipfile.ZipFile(fmu) as z:
+        names = set(z.namelist())
+        z.extractall(tmp_path / "x")
+    assert {"binaries/aarch64-linux/WmpcController.so", "binaries/aarch64-linux/libhpipm.so",
+            "binaries/aarch64-linux/libblasfeo.so.0"} <= names
+    so = tmp_path / "x" / "binaries" / "aarch64-linux" / "WmpcController.so"
+    assert so.read_bytes()[18:20] == (183).to_bytes(2, "little")  # ELF e_machine EM_AARCH64
+    syms = subprocess.run(["aarch64-linux-gnu-nm", "-D", "--defined-only", str(so)], capture_output=True,
+                          text=True, check=True).stdout
+    exported = {line.split()[-1] for line in syms.splitlines() if " T " in line}
+    assert {"fmi3InstantiateCoSimulation", "fmi3DoStep", "fmi3SetBinary", "fmi3GetClock"} <= exported
+    assert not any(s.startswith("wmpc_") for s in exported)  # the controller's own symbols stay hidden

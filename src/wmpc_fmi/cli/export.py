@@ -67,7 +67,9 @@ def register(subparsers) -> None:
     f.add_argument("-o", "--out", type=checks.out_dir, required=True, help="folder for WmpcController.fmu")
     f.add_argument("--track", default="oval", help="track whose reference is the FMU's resource (default oval)")
     f.add_argument("--profile", default=None, help="loop profile (default: the catalog's)")
-    f.add_argument("--no-binary", action="store_true", help="a source-only FMU (no binaries/)")
+    f.add_argument("--no-binary", action="store_true", help="no binary for this machine (sources/ only, or --target's)")
+    f.add_argument("--target", action="append", default=[], metavar="TRIPLE",
+                   help="also cross-build binaries/ for this target, e.g. aarch64-linux-gnu (repeatable)")
     f.set_defaults(func=_controller_fmu)
 
 
@@ -80,7 +82,8 @@ def _controller_fmu(args: argparse.Namespace) -> int:
     checks.certified_catalog(catalog, args.allow_uncertified, "the controller FMU")
     checks.track(args.track)
     fmu = build_controller_fmu(catalog, args.out, ControllerFmuOptions(track=args.track, profile=args.profile,
-                                                                       binary=not args.no_binary))
+                                                                       binary=not args.no_binary,
+                                                                       targets=tuple(args.target)))
     from fmpy.validation import validate_fmu
 
     problems = validate_fmu(str(fmu))

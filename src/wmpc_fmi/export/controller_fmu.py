@@ -74,7 +74,9 @@ class ControllerFmuOptions:
         track_options: ``usage_lat``/``usage_lon`` of its speed profile (default: the catalog's, else the track's).
         profile: loop profile (default: the catalog's, as ``wmpc export controller``).
         model_name: ``modelIdentifier`` and file name.
-        binary: compile the x86_64-linux binary (``False``: a source-only FMU).
+        binary: compile the binary for this machine (``False``: a source-only FMU).
+        targets: cross targets to build binaries for as well (``"aarch64-linux-gnu"``: ``binaries/aarch64-linux``,
+            with the cross compiler and the target's HPIPM/BLASFEO as ``wmpc export controller --target`` uses).
     """
 
     track: str = "oval"
@@ -82,10 +84,16 @@ class ControllerFmuOptions:
     profile: str | None = None
     model_name: str = MODEL_NAME
     binary: bool = True
+    targets: tuple[str, ...] = ()
 
     def __post_init__(self):
         if not (self.model_name.isidentifier() and self.model_name.isascii()):
             raise ConfigError(f"controller FMU: model_name={self.model_name!r} must be a C identifier")
+        from .controller_target import TARGETS
+
+        bad = [t for t in self.targets if t not in TARGETS]
+        if bad:
+            raise ConfigError(f"controller FMU: targets {bad} unknown; valid: {sorted(TARGETS)}")
 
 
 def load_variables(path: Path | None = None) -> list[dict]:
@@ -265,18 +273,32 @@ def build_controller_fmu(catalog: Catalog | str | Path, out_dir: str | Path,
             {k: manifest[k] for k in ("format", "wmpc_fmi_version", "casadi_version", "catalog_hash",
                                       "catalog_hash32", "n_sets", "default_set", "ocp_digest", "profile",
                                       "profile_conditions", "sources")}, indent=1))
-        # 4. binary
+        # 4. binaries: this machine's, and each cross target's
         if options.binary:
-            bdir = root / "binaries" / platform_dir()
-            bdir.mkdir(parents=True)
-            for lib in SOLVER_LIBS:
-                shutil.copyfile(CASADI_DIR / lib, bdir / lib)
-            compile_shared_library([src / s for s in sources], bdir / f"{name}.so", include_dirs=[src, CASADI_DIR / "include"],
-                                   cflags=(*FMU_CFLAGS, "-Wl,-rpath,$ORIGIN", f"-L{bdir}"),
-                                   libs=["hpipm", ":libblasfeo.so.0"])
+            _compile(src, sources, root / "binaries" / platform_dir(), name, CASADI_DIR, CASADI_DIR / "include")
+        for triple in options.targets:
+            from .controller_target import find_compiler, resolve_target, target_libraries
+
+            tgt = resolve_target(triple)
+            find_compiler(tgt)  # a clear error naming the Debian packages when it is missing
+            libs = target_libraries(tgt)
+            lib_dir = libs.hpipm_dir / "lib" if (libs.hpipm_dir / "lib").is_dir() else libs.hpipm_dir
+            _compile(src, sources, root / "binaries" / f"{triple.split('-')[0]}-linux", name, lib_dir,
+                     libs.hpipm_dir / "include", cc=tgt.cc)
         fmu = zip_fmu(root, out / f"{name}.fmu")
     log.info("built %s (catalog %s, %d sets, reference %s)", fmu, catalog.content_hash[:12], len(catalog), ref.name)
     return fmu
+
+
+def _compile(src: Path, sources: list[str], bdir: Path, name: str, lib_dir: Path, include: Path,
+             cc: str | None = None) -> Path:
+    """``bdir/<name>.so`` beside the HPIPM and BLASFEO it links (found through ``$ORIGIN``)."""
+    bdir.mkdir(parents=True, exist_ok=True)
+    for lib in SOLVER_LIBS:
+        shutil.copyfile(lib_dir / lib, bdir / lib)
+    return compile_shared_library([src / s for s in sources], bdir / f"{name}.so", include_dirs=[src, include],
+                                  cflags=(*FMU_CFLAGS, "-Wl,-rpath,$ORIGIN", f"-L{bdir}"),
+                                  libs=["hpipm", ":libblasfeo.so.0"], cc=cc)
 
 
 def cached_controller_fmu(out: str | Path, package: str | Path) -> Path:
