@@ -296,3 +296,52 @@ def test_controller_fmu_cross_built_for_aarch64(sil_package, tmp_path):
     exported = {line.split()[-1] for line in syms.splitlines() if " T " in line}
     assert {"fmi3InstantiateCoSimulation", "fmi3DoStep", "fmi3SetBinary", "fmi3GetClock"} <= exported
     assert not any(s.startswith("wmpc_") for s in exported)  # the controller's own symbols stay hidden
+
+
+ALLOC_SCRIPT = r"""
+import ctypes, sys
+from wmpc_fmi.can.codec import Codec
+from wmpc_fmi.can.vecu import Fmu3Node, to_operations
+count = ctypes.CDLL(None).fmu_alloc_count
+count.restype = ctypes.c_long
+codec = Codec()
+ctrl = Fmu3Node(sys.argv[1], "c", {"reference_file": sys.argv[3]})
+plant = Fmu3Node(sys.argv[2], "p", {"v0": 10.0})
+at_setup = count()
+frames = plant.read_tx()
+from wmpc_fmi.can import lsbus
+import can
+msgs = lambda ops: [can.Message(arbitration_id=lsbus.parse_transmit(o).id, data=lsbus.parse_transmit(o).data)
+                    for o in ops if o.op_code == lsbus.OpCode.CAN_TRANSMIT]
+before = count()
+for k in range(150):
+    ctrl.deliver(to_operations(msgs(frames)))
+    out = ctrl.step(k * 0.02)
+    plant.deliver(to_operations(msgs(out)))
+    frames = plant.step(k * 0.02)
+import json
+print(json.dumps([at_setup, count() - before, ctrl.get(["qp_iter", "node_state"])]))
+"""
+
+
+def test_the_fmus_allocate_nothing_in_the_steps(ctrl_fmu, plant_fmu, reference_csv, tmp_path):
+    """Allocations from inside the FMU binaries and their solver libraries, counted by an LD_PRELOAD allocator:
+    some at instantiation (the check can count), none over 150 cycles of controller and plant."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from wmpc_fmi.common.build import compile_shared_library
+
+    hook = compile_shared_library([Path(__file__).parent / "data" / "fmu_alloc_count.c"], tmp_path / "count.so",
+                                  cflags=("-O2", "-fPIC", "-Wall"), libs=["dl"])
+    env = {**os.environ, "LD_PRELOAD": str(hook)}
+    res = subprocess.run([sys.executable, "-c", ALLOC_SCRIPT, str(ctrl_fmu), str(plant_fmu), str(reference_csv)],
+                         capture_output=True, text=True, env=env, timeout=300)
+    assert res.returncode == 0, res.stderr[-2000:]
+    import json
+
+    at_setup, in_steps, (qp_iter, node_state) = json.loads(res.stdout.strip().splitlines()[-1])
+    assert at_setup > 0 and node_state == 0 and qp_iter > 0
+    assert in_steps == 0
