@@ -74,12 +74,39 @@ def _case(name, cfg, fmu, pkg, fmus: dict, out: Path, repeat: int) -> dict:
     return out_case
 
 
+def compare_folders(python_dir: Path, fmu_dir: Path) -> list[dict]:
+    """Per scenario of two ``wmpc sil test`` output folders (``--backend python`` and ``--backend fmu``): passed,
+    RMS and max lateral deviation, rejected frames, fallbacks and safe stop on each backend."""
+    rows = []
+    for sp in sorted(Path(python_dir).glob("*/summary.json")):
+        sf = Path(fmu_dir) / sp.parent.name / "summary.json"
+        if not sf.is_file():
+            continue
+        a, b = json.loads(sp.read_text()), json.loads(sf.read_text())
+        rows.append({"scenario": sp.parent.name, **{f"{k}_{tag}": s.get(k) for tag, s in (("python", a), ("fmu", b))
+                                                     for k in ("passed", "rms_lat_m", "max_abs_lat_m",
+                                                               "rejected_total", "fallbacks", "safe_stop")},
+                     "backend_fmu": (b.get("backend"), b.get("plant_backend")),
+                     "same_rms_lat": a.get("rms_lat_m") == b.get("rms_lat_m")})
+    return rows
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--compare", nargs=2, type=Path, metavar=("PYTHON_OUT", "FMU_OUT"),
+                    help="only compare two `wmpc sil test` output folders (python and fmu backends) and print a table")
     ap.add_argument("--out", type=Path, default=None, help="write vecu.json here (e.g. docs/bench)")
     ap.add_argument("--track", default=None, help="track of the nominal case (default monteblanco, else tech)")
     ap.add_argument("--repeat", type=int, default=2, help="runs per backend, alternating (default 2)")
     args = ap.parse_args(argv)
+    if args.compare:
+        rows = compare_folders(*args.compare)
+        for r in rows:
+            print(json.dumps(r))
+        if args.out is not None:
+            args.out.mkdir(parents=True, exist_ok=True)
+            (args.out / "vecu_scenarios.json").write_text(json.dumps(rows, indent=1))
+        return 0 if rows and all(r["passed_fmu"] for r in rows) else 1
     track = args.track or ("monteblanco" if shared_data_dir() is not None else "tech")
     work = Path(tempfile.mkdtemp(prefix="wmpc_bench_vecu_"))
     fmu, pkg = prepare(work)

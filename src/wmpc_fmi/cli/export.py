@@ -81,6 +81,10 @@ def _controller_fmu(args: argparse.Namespace) -> int:
     catalog = Catalog.load(args.catalog) if args.catalog is not None else default_catalog()
     checks.certified_catalog(catalog, args.allow_uncertified, "the controller FMU")
     checks.track(args.track)
+    from ..export.controller_target import find_compiler, resolve_target
+
+    for t in args.target:
+        find_compiler(resolve_target(t))  # an unknown target or a missing cross compiler fails before the build
     fmu = build_controller_fmu(catalog, args.out, ControllerFmuOptions(track=args.track, profile=args.profile,
                                                                        binary=not args.no_binary,
                                                                        targets=tuple(args.target)))
