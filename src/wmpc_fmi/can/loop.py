@@ -214,7 +214,7 @@ def run_sil(config: SilConfig, *, fmu, package, out: str | Path | None = None, k
     plant = FmuPlant(fmu)
     opened = []
     rec = None
-    cnode = pnode = None
+    cnode = pnode = ref_tmp = None
     try:
         pol = policy or resolve_policy(config.policy, ctrl, ref, out)
         planner = Planner(ref)
@@ -233,8 +233,9 @@ def run_sil(config: SilConfig, *, fmu, package, out: str | Path | None = None, k
             from ..export.controller import write_reference_csv
             from .vecu import FmuControllerNode
 
-            ref_dir = Path(out) if out is not None else Path(tempfile.mkdtemp(prefix="wmpc_ref_"))
-            ref_csv = write_reference_csv(ref_dir / "reference.csv", ref)
+            if out is None:
+                ref_tmp = Path(tempfile.mkdtemp(prefix="wmpc_ref_"))
+            ref_csv = write_reference_csv((Path(out) if out is not None else ref_tmp) / "reference.csv", ref)
             cnode = FmuControllerNode(opened[1], codec, controller_fmu, ref_csv, config.controller, dt)
             if cnode.hash32 != ctrl.hash32:
                 raise ConfigError(f"{controller_fmu}: catalog hash 0x{cnode.hash32:08x}, the package {package} has "
@@ -340,6 +341,10 @@ def run_sil(config: SilConfig, *, fmu, package, out: str | Path | None = None, k
             cnode.fmu.close()
         if plant_fmu is not None and pnode is not None and pnode.fmu is not None:
             pnode.fmu.close()
+        if ref_tmp is not None:
+            import shutil
+
+            shutil.rmtree(ref_tmp, ignore_errors=True)
         for b in opened[:3]:
             b.shutdown()
         if rec is not None:
