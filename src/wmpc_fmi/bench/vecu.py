@@ -9,7 +9,8 @@ alternating ``--repeat`` times:
 
 - the actuator commands and plant states of the two runs, element by element (the same C on the same
   frames: they should agree to 1e-9), and the RMS lateral and velocity deviations;
-- cycles per second of the whole loop on each backend and their ratio (median over the repeats);
+- cycles per second of the whole loop on each backend and their ratio (median over the repeats), also with
+  the controller FMU alone (``fmu_controller``: the plant the FMI 2.0 FMU behind the Python node);
 - the controller's ``fmi3DoStep`` median (the node's whole cycle inside the FMU, through fmpy) against the
   NMPC step of the C package in the in-process run (``solve_ms``, the wall time of ``wmpc_step``), and the
   NMPC step inside the FMU (the same ``solve_ms``).
@@ -39,12 +40,12 @@ from ..track import shared_data_dir
 
 
 def _case(name, cfg, fmu, pkg, fmus: dict, out: Path, repeat: int) -> dict:
-    runs = {"python": [], "fmu": []}
+    kw = {"python": {}, "fmu": fmus, "fmu_controller": {"controller_fmu": fmus["controller_fmu"]}}
+    runs = {b: [] for b in kw}
     for i in range(repeat):
-        for backend in ("python", "fmu") if i % 2 == 0 else ("fmu", "python"):
+        for backend in list(kw) if i % 2 == 0 else list(kw)[::-1]:
             t0 = time.perf_counter()
-            res = run_sil(cfg, fmu=fmu, package=pkg, out=out / f"{name}_{backend}_{i}",
-                          **(fmus if backend == "fmu" else {}))
+            res = run_sil(cfg, fmu=fmu, package=pkg, out=out / f"{name}_{backend}_{i}", **kw[backend])
             res.summary["wall_total_s"] = time.perf_counter() - t0
             runs[backend].append(res)
     py, fm = runs["python"][0], runs["fmu"][0]
@@ -61,6 +62,7 @@ def _case(name, cfg, fmu, pkg, fmus: dict, out: Path, repeat: int) -> dict:
         "max_abs_lat_m": {"python": py.summary["max_abs_lat_m"], "fmu": fm.summary["max_abs_lat_m"]},
         "rejected": {"python": py.summary["rejected"], "fmu": fm.summary["rejected"]},
         "cycles_per_s": rate, "fmu_over_python_rate": rate["fmu"] / rate["python"],
+        "fmu_controller_over_python_rate": rate["fmu_controller"] / rate["python"],
         "repeat": repeat,
     }
     out_case["rms_lat_rel_diff"] = (fm.summary["rms_lat_m"] - py.summary["rms_lat_m"]) / py.summary["rms_lat_m"]
