@@ -48,6 +48,8 @@ TRIPWIRES = [
     ("wmpc_fmi.rl.rule_fit", "fit_rule"),
     ("wmpc_fmi.bench.rl_env", "env_throughput"),
     ("wmpc_fmi.track.plot", "plot_reference"),
+    ("wmpc_fmi.export.policy_package", "generate_policy_c"),
+    ("wmpc_fmi.export.controller_fmu", "build_controller_fmu"),
 ]
 
 
@@ -161,10 +163,34 @@ def files(tmp_path_factory):
         "mobo_bad.yaml": "name: t\nbudgett: {}\n",
         "track_bad.csv": "# x_m,y_m,w_tr_right_m,w_tr_left_m\n0,0,4,4\n1,nan,4,4\n",
         "map_bad.yaml": "inputs: [\n",
+        "scn_name.yaml": "name: ../../evil\ntrack: oval\ncriteria: none\n",
+        "scn_socketcan.yaml": "track: oval\ncriteria: none\nbus: {interface: socketcan, channel: nonexist0}\n",
+        "scn_equals.yaml": "track: oval\ncriteria: {safe_stop: {equals: [1]}}\n",
+        "scn_short.yaml": "track: oval\ncriteria: none\nduration: 0.001\n",
+        "scn_const_big.yaml": "track: oval\ncriteria: none\npolicy: constant:999\n",
+        "rl_envs.yaml": "name: t\nn_envs: 100000\n",
+        "rl_steps.yaml": "name: t\ntotal_timesteps: 1000000000000000\n",
+        "rl_seed.yaml": "name: t\nseed: -1\n",
+        "rl_name.yaml": "name: ../evil\n",
+        "mobo_budget.yaml": "name: t\ntracks: [oval]\nbudget: {n_initial: 1000000000}\n",
+        "mobo_seed.yaml": "name: t\ntracks: [oval]\nseed: -1\n",
+        "mobo_name.yaml": "name: ../../evil\ntracks: [oval]\n",
+        "mobo_track.yaml": "name: t\ntracks: [oval, no_such_track_xyz]\n",
+        "variant_name.yaml": "model_name: 5\n",
+        "cat_prov_usage.json": json.dumps({"sets": [{"theta": [5, 1, 15, 4, 300, 1000, 1000]}],
+                                          "provenance": {"certification": {"track_options": {"usage_lat": "x"}}}}),
+        "cat_prov_certs.json": json.dumps({"sets": [{"theta": [5, 1, 15, 4, 300, 1000, 1000]}],
+                                          "provenance": {"certifications": "x"}}),
     }
     for name, body in text.items():
         (d / name).write_text(body)
     (d / "random.onnx").write_bytes(b"\x08\x07garbage")
+    for name in ("bin.yaml", "bin.json", "bin.csv", "bin_vehicle.yaml", "bin_map.yaml", "bin_config.yaml",
+                 "bin_track.csv"):
+        (d / name).write_bytes(b"\xff\xfe\x00garbage\x80\x81")  # not UTF-8
+    (d / "deep.json").write_text("[" * 100000 + "]" * 100000)
+    (d / "deep_track.json").write_text("[" * 100000 + "]" * 100000)
+    (d / "deep.yaml").write_text("a: " + "[" * 10000 + "]" * 10000 + "\n")
     (d / "random2.blf").write_bytes(np.random.default_rng(0).bytes(4096))
     import onnx
 
@@ -205,11 +231,11 @@ _FIT = ["rl", "rule", "fit", "--track", "oval", "--w", "0.5", "-o", "{tmp}/r.jso
 
 CASES = [
     # --- wmpc lap: numbers
-    (_LAP + ["--duration", "-5"], "--duration -5: must be a finite number of seconds > 0"),
+    (_LAP + ["--duration", "-5"], "--duration -5: must be a finite number of seconds >= 0.02"),
     (_LAP + ["--duration", "0"], "--duration 0: must be"),
     (_LAP + ["--duration", "nan"], "--duration nan: must be"),
     (_LAP + ["--duration", "inf"], "--duration inf: must be"),
-    (_LAP + ["--duration", "1e9"], "--duration 1e9: must be a finite number of seconds > 0 and <= 36000"),
+    (_LAP + ["--duration", "1e9"], "--duration 1e9: must be a finite number of seconds >= 0.02 and <= 36000"),
     (_LAP + ["--duration", "ten"], "--duration ten: not a number"),
     (_LAP + ["--duration", ""], "--duration : not a number"),
     (_LAP + ["--start-index", "-1"], "--start-index -1: must be an integer >= 0"),
@@ -312,15 +338,27 @@ CASES = [
     (["export", "controller", "--catalog", CAT, "-o", NF], "is a file, not a folder"),
     (_EXP + ["--track", "no_such_track_xyz"], "--track 'no_such_track_xyz': cannot load it"),
     (["export", "controller", "-o", "{tmp}/p"], "the following arguments are required: --catalog"),
-    # --- wmpc export controller-fmu
+    # --- wmpc export policy / policy-fmu / controller-fmu, wmpc verify
+    (["export", "policy", "--policy", "missing.onnx", "-o", "{tmp}/pp"], "--policy missing.onnx: no such policy"),
+    (["export", "policy", "--policy", "{random.zip}", "-o", "{tmp}/pp"], "not a policy: valid extensions .onnx"),
+    (["export", "policy", "--policy", "{random.onnx}", "-o", "{tmp}/pp"], "random.onnx"),
+    (["export", "policy", "--policy", "{unhashed.onnx}", "-o", "{tmp}/pp"], "catalog_hash"),
+    (["export", "policy", "-o", F], "is a file; give a folder"),
+    (["export", "policy", "-o", "{tmp}/pp", "--track", "no_such_track_xyz"], "cannot load it"),
+    (["export", "policy", "-o", "{tmp}/pp", "--catalog", "{cat_default_str.json}"], "default = 'abc'"),
+    (["export", "policy-fmu", "--policy", "missing.onnx", "-o", "{tmp}/pf"], "no such policy"),
+    (["export", "policy-fmu", "-o", NF], "is a file, not a folder"),
+    (["export", "policy-fmu", "-o", "{tmp}/pf", "--track", "no_such_track_xyz"], "cannot load it"),
+    (["export", "controller-fmu", "--catalog", "{cat_uncertified.json}", "-o", "{tmp}/cf"], "not certified"),
+    (["export", "controller-fmu", "--catalog", "missing.json", "-o", "{tmp}/cf"], "no such catalog"),
+    (["export", "controller-fmu", "-o", "{tmp}/cf", "--track", "no_such_track_xyz"], "cannot load it"),
+    (["verify", "--catalog", "missing.json"], "--catalog missing.json: no such catalog"),
+    (["verify", "--policy", "missing.onnx"], "--policy missing.onnx: no such policy"),
+    (["verify", "--recheck", "-1"], "--recheck -1: must be an integer >= 0"),
+    (["verify", "--recheck", "1000000"], "--recheck 1000000: too large"),
+    (_SIL + ["{scn_ok.yaml}", "--backend", "c"], "--backend invalid choice: 'c'"),
     (["export", "controller-fmu", "-o", "{tmp}/f", "--target", "sparc"], "--target 'sparc': unknown"),
-    (["export", "controller-fmu", "-o", "{tmp}/f", "--track", "no_such_track_xyz"],
-     "--track 'no_such_track_xyz': cannot load it"),
-    (["export", "controller-fmu", "-o", "{tmp}/f", "--catalog", "missing.json"], "--catalog missing.json: no such catalog"),
-    (["export", "controller-fmu", "--catalog", "{cat_uncertified.json}", "-o", "{tmp}/f"],
-     "1 of 1 sets not certified (set 0: never certified)"),
     (["export", "controller-fmu", "-o", F], "is a file; give a folder"),
-    (_SIL + ["{scn_ok.yaml}", "--backend", "c++"], "invalid choice: 'c++'"),
     # --- wmpc sil
     (_SIL + ["{scn_empty.yaml}"], "criteria: None: a scenario without pass criteria always passes"),
     (_SIL + ["{scn_nocrit.yaml}"], "say 'criteria: none'"),
@@ -362,7 +400,9 @@ CASES = [
     (_SIL + ["{scn_ok.yaml}", "--fmu", "missing.fmu"], "--fmu missing.fmu: no such FMU"),
     (["sil", "run", "--scenario", "{scn_seed.yaml}", "--out", F], "is a file; give a folder"),
     (["sil", "run", "--scenario", "{scn_policy_unhashed.yaml}", "--out", "{tmp}/s", "--catalog", "{cat_6col.csv}"],
-     "carries no catalog hash"),
+     "expected 7 columns"),
+    (["sil", "run", "--scenario", "{scn_policy_unhashed.yaml}", "--out", "{tmp}/s", "--catalog", "{cat_forged.json}"],
+     "OnnxPolicy(unhashed.onnx): the policy has 22 actions"),
     (["sil", "run", "--scenario", "{scn_policy_const.yaml}".replace("const", "const"), "--out", "{tmp}/s",
       "--policy", "default", "--catalog", "{cat_6col.csv}"], "expected 7 columns"),
     (["sil", "run", "--scenario", "{scn_ok.yaml}", "--out", "{tmp}/s", "--policy", "default",
@@ -382,6 +422,38 @@ CASES = [
     (["sil", "replay", "{random.pt}"], "not a CAN log: valid extensions .blf, .asc"),
     (["sil", "replay", "{random.blf}", "--out", "{tmp}/r.docx"], "unknown extension '.docx'"),
     (["sil", "dbc", "--dbc", "missing.dbc"], "no such DBC file"),
+    # --- hostile files found by a sweep outside the table
+    (_SIL + ["{scn_name.yaml}"], "name: '../../evil' must be a plain file name"),
+    (_SIL + ["{scn_socketcan.yaml}"], "cannot open bus socketcan:nonexist0"),
+    (_SIL + ["{scn_equals.yaml}"], "equals: [1] must be a single value"),
+    (_SIL + ["{scn_short.yaml}"], "duration: 0.001 is shorter than one 0.02 s cycle"),
+    (_SIL + ["{scn_const_big.yaml}"], "policy 'constant:999': K must be in 0..21"),
+    (["rl", "train", "--config", "{rl_envs.yaml}"], "n_envs=100000 is too large; valid: 1..256"),
+    (["rl", "train", "--config", "{rl_steps.yaml}"], "total_timesteps=1000000000000000 is too large"),
+    (["rl", "train", "--config", "{rl_seed.yaml}"], "seed=-1 must be an integer in 0..2**32-1"),
+    (["rl", "train", "--config", "{rl_name.yaml}"], "name: '../evil' must be a plain file name"),
+    (["mobo", "run", "--config", "{mobo_budget.yaml}"], "evaluations is too many; valid: up to 10**6"),
+    (["mobo", "run", "--config", "{mobo_seed.yaml}"], "seed=-1 must be a non-negative integer"),
+    (["mobo", "run", "--config", "{mobo_name.yaml}"], "name='../../evil' must be a plain file name"),
+    (["mobo", "run", "--config", "{mobo_track.yaml}", "--out", "{tmp}/m"], "tracks 'no_such_track_xyz': cannot load"),
+    (_FMU + ["--variant", "{variant_name.yaml}"], "model_name=5 must be a C identifier"),
+    (["catalog", "show", "{cat_prov_usage.json}"], "provenance.certification.track_options"),
+    (["catalog", "show", "{cat_prov_certs.json}"], "provenance.certifications = x: must be a list"),
+    # --- files that are not text, or nested to exhaust the parser
+    (_SIL + ["{bin.yaml}"], "cannot read the scenario: 'utf-8' codec can't decode"),
+    (_SIL + ["{deep.yaml}"], "the scenario is nested too deeply"),
+    (_LAP + ["--catalog", "{bin.json}"], "cannot read catalog: 'utf-8' codec"),
+    (_LAP + ["--catalog", "{bin.csv}"], "cannot read catalog"),
+    (_LAP + ["--catalog", "{deep.json}"], "nested too deeply to be a catalog"),
+    (_FMU + ["--vehicle", "{bin_vehicle.yaml}"], "cannot read vehicle file"),
+    (["lap", "--track", "{bin_track.csv}"], "bin_track.csv"),
+    (["lap", "--track", "{deep_track.json}"], "nested too deeply to be a track file"),
+    (_LAP + ["--plant-fmu", "{random.fmu}", "--plant-map", "{bin_map.yaml}"], "bin_map.yaml"),
+    (["mobo", "run", "--config", "{bin_config.yaml}"], "cannot read the"),
+    (["rl", "train", "--config", "{bin_config.yaml}"], "cannot read the"),
+    (_LAP + ["--duration", "1e-300"], "--duration 1e-300: must be a finite number of seconds >= 0.02"),
+    (["track", "plot", "oval", "-o", "/proc/wmpc_x.png"], "cannot write into /proc"),
+    (_LAP[:3] + ["--out", "/proc/wmpc_lap"], "cannot write into /proc"),
     # --- wmpc catalog
     (["catalog", "show", "{cat_default_float.json}"], "default = 2.7: must be an integer"),
     (["catalog", "show", "{cat_default_str.json}"], "default = 'abc'"),
@@ -530,7 +602,8 @@ def test_the_table_is_large_and_covers_every_command():
                 ("export", "controller"), ("sil", "run"), ("sil", "test"), ("sil", "replay"), ("sil", "dbc"),
                 ("catalog", "show"), ("catalog", "reduce"), ("catalog", "certify"), ("catalog", "compare"),
                 ("mobo", "run"), ("mobo", "plot"), ("mobo", "versus"), ("mobo", "recheck"), ("rl", "train"),
-                ("rl", "fqi"), ("rl", "evaluate"), ("rl", "export-onnx"), ("rl", "rule"), ("rl", "bench")):
+                ("rl", "fqi"), ("rl", "evaluate"), ("rl", "export-onnx"), ("rl", "rule"), ("rl", "bench"),
+                ("export", "policy"), ("export", "policy-fmu"), ("export", "controller-fmu"), ("verify",)):
         assert any(c[:len(cmd)] == cmd for c in commands), cmd
 
 

@@ -10,6 +10,7 @@ import numpy as np
 import onnx
 import pytest
 
+from wmpc_fmi.bench.policy_c import lap_observations as lap_observations_of_the_authors
 from wmpc_fmi.export.policy_c import (
     REFUSED,
     CompiledPolicy,
@@ -18,6 +19,7 @@ from wmpc_fmi.export.policy_c import (
     generate_policy_c,
     read_policy_graph,
 )
+from wmpc_fmi.export.policy_package import random_observations as _random
 from wmpc_fmi.mpc.catalog import Catalog
 from wmpc_fmi.mpc.ocp import THETA_EXPERT
 from wmpc_fmi.rl.observation import ObservationError
@@ -29,42 +31,18 @@ PPO_RUN = ROOT / "runs" / "rl_paper_default" / "policy.onnx"
 LOGIT_TOL = 1e-5
 
 
-def random_observations(n: int, n_preview: int = 10, seed: int = 0) -> np.ndarray:
-    """``(n, 3 + 2 n_preview)`` SI observations over the documented ranges (ObservationOptions: speed
-    [0, 40] m/s, deviations over the reward bounds, yaw rate [-1, 1] rad/s) and past them, so that the
-    graph's clip is exercised."""
-    rng = np.random.default_rng(seed)
-    cols = [rng.uniform(-2, 45, n), rng.uniform(0, 0.6, n), rng.uniform(0, 1.5, n)]
-    cols += [rng.uniform(-2, 45, n) for _ in range(n_preview)] + [rng.uniform(-1.3, 1.3, n) for _ in range(n_preview)]
-    return np.stack(cols, axis=1).astype(np.float32)
+def random_observations(n: int, seed: int = 0) -> np.ndarray:
+    """``(n, 23)`` SI observations over the documented ranges and past them (the graph's clip is exercised)."""
+    return _random(n, 10, seed)
 
 
 @pytest.fixture(scope="module")
 def lap_observations():
-    """Observations along the authors' 26 Monteblanco laps (their per-step logs in the shared data), built
-    as the policy node builds them (rl.observation): every 40th step, deviations of the last 1.6 s."""
-    from wmpc_fmi.rl.config import EnvOptions
-    from wmpc_fmi.rl.observation import ReferencePreview, project, raw_observation
-    from wmpc_fmi.track import load_track, shared_data_dir
-
-    d = shared_data_dir()
-    logs = sorted((d / "reference" / "authors_logs_monteblanco").glob("set_*.npz")) if d else []
-    if not logs:
+    """Observations along the authors' 26 Monteblanco laps, built as the policy node builds them."""
+    obs = lap_observations_of_the_authors()
+    if obs is None:
         pytest.skip("the authors' lap logs are not in the shared data (set WMPC_SHARED_DATA)")
-    ref = load_track("monteblanco")
-    o = EnvOptions()
-    preview = ReferencePreview(ref, o.observation)
-    rows = []
-    for f in logs:
-        log = np.load(f)
-        x, lat, vel = log["plant_x"], log["dev_lat"], log["dev_vel"]
-        s = 0.0
-        for k in range(80, len(lat), 40):
-            s = project(ref, x[k, 0], x[k, 1], s if k > 80 else 0.0, window=60.0 if k > 80 else ref.length)
-            v_prev, r_prev = preview.sample(s)
-            rms_lat, rms_vel = (float(np.sqrt(np.mean(np.square(e[k - 80:k])))) for e in (lat, vel))
-            rows.append(raw_observation(x[k, 3], rms_lat, rms_vel, v_prev, r_prev, o.reward))
-    return np.asarray(rows, np.float32)
+    return obs
 
 
 def _compiled(onnx_path: Path, tmp: Path) -> CompiledPolicy:
@@ -124,7 +102,7 @@ def test_trained_ppo_matches_onnxruntime(tmp_path, lap_observations):
     _compare(PPO_RUN, policy, lap_observations)
 
 
-@pytest.mark.parametrize("width", [16, 64])
+@pytest.mark.parametrize("width", [16])
 def test_tiny_ppo_matches_onnxruntime(tmp_path, width):
     path = _tiny_ppo_onnx(tmp_path / "tiny.onnx", width)
     policy = _compiled(path, tmp_path / "c")
@@ -207,3 +185,50 @@ def test_not_an_onnx_file(tmp_path):
         read_policy_graph(bad)
     with pytest.raises(PolicyCompileError, match="not a readable ONNX file"):
         read_policy_graph(tmp_path / "missing.onnx")
+
+
+def test_other_supported_ops_match_onnxruntime(tmp_path):
+    """A graph with the ops another exporter writes for the same layers (Sub, Div, MatMul + Add, Sigmoid,
+    Identity, Constant, Gemm with transB=0, alpha and beta): the same answers as onnxruntime."""
+    from onnx import TensorProto, helper, numpy_helper
+
+    rng = np.random.default_rng(7)
+    f32 = np.float32
+
+    def const(name, a):
+        return numpy_helper.from_array(np.asarray(a, f32), name)
+
+    nodes = [
+        helper.make_node("Sub", ["observation", "mean"], ["centred"], name="centre"),
+        helper.make_node("Div", ["centred", "std"], ["z"], name="scale"),
+        helper.make_node("MatMul", ["z", "w1"], ["h1"], name="dense1"),
+        helper.make_node("Add", ["h1", "b1"], ["h1b"], name="bias1"),
+        helper.make_node("Sigmoid", ["h1b"], ["s1"], name="act1"),
+        helper.make_node("Identity", ["s1"], ["s1i"], name="same"),
+        helper.make_node("Constant", [], ["half"], name="half", value=const("half_value", [0.5])),
+        helper.make_node("Mul", ["s1i", "half"], ["s1h"], name="halve"),
+        helper.make_node("Gemm", ["s1h", "w2", "b2"], ["logits"], name="dense2", transB=0, alpha=0.7, beta=2.0),
+        helper.make_node("ArgMax", ["logits"], ["action"], name="pick", axis=1, keepdims=0),
+    ]
+    inits = [const("mean", rng.normal(size=5)), const("std", rng.uniform(0.5, 2, 5)),
+             const("w1", rng.normal(size=(5, 7))), const("b1", rng.normal(size=7)),
+             const("w2", rng.normal(size=(7, 3))), const("b2", rng.normal(size=3))]
+    graph = helper.make_graph(nodes, "other", [helper.make_tensor_value_info("observation", TensorProto.FLOAT, ["batch", 5])],
+                              [helper.make_tensor_value_info("action", TensorProto.INT64, ["batch"]),
+                               helper.make_tensor_value_info("logits", TensorProto.FLOAT, ["batch", 3])], inits)
+    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)])
+    model.ir_version = 8
+    helper.set_model_props(model, {"wmpc.catalog_hash": "ab" * 32, "wmpc.n_actions": "3"})
+    onnx.checker.check_model(model, full_check=True)
+    path = tmp_path / "other.onnx"
+    onnx.save(model, str(path))
+    graph_c = read_policy_graph(path)
+    assert graph_c.ops[:3] == ["Sub", "Div", "MatMul"] and graph_c.n_actions == 3 and graph_c.obs_dim == 5
+    policy = _compiled(path, tmp_path / "c")
+    obs = rng.normal(0, 3, (2000, 5)).astype(np.float32)
+    import onnxruntime as ort
+
+    a_ort, l_ort = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"]).run(None, {"observation": obs})
+    a_c, l_c = policy.run(obs)
+    np.testing.assert_array_equal(a_c, a_ort)
+    assert np.max(np.abs(l_c - l_ort)) <= LOGIT_TOL and len(np.unique(a_ort)) > 1

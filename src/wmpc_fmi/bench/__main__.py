@@ -16,6 +16,9 @@ from pathlib import Path
 
 #: name -> (module, arguments); a module that is not part of the tree is skipped.
 BENCHMARKS = {
+    # the controller that ships (default profile, shipped catalog's default set) against a919305's, laps of
+    # Monteblanco and Modena, the 26 sets and 0.35x speed (issue 29)
+    "nmpc_shipped": ("wmpc_fmi.bench.nmpc", ["shipped"]),
     "nmpc": ("wmpc_fmi.bench.nmpc", ["speed"]),
     "nmpc_blasfeo": ("wmpc_fmi.bench.nmpc", ["blasfeo"]),  # wheel vs AVX2 BLASFEO, substeps 1 vs 2
     "nmpc_substeps": ("wmpc_fmi.bench.nmpc", ["substeps"]),  # RK4 steps 1 vs 2 at low speed
@@ -25,6 +28,7 @@ BENCHMARKS = {
     "nmpc_profile": ("wmpc_fmi.bench.nmpc", ["profile"]),  # instructions per step; needs valgrind
     "fmu_plant": ("wmpc_fmi.bench.fmu_plant", []),
     "controller_export": ("wmpc_fmi.bench.controller_export", []),
+    "policy_c": ("wmpc_fmi.bench.policy_c", []),  # the policy in C against onnxruntime: agreement, time per decision
     "rl_env": ("wmpc_fmi.bench.rl_env", []),
     "vecu": ("wmpc_fmi.bench.vecu", []),  # controller vECU FMU backend vs the in-process SIL, doStep vs C step
     "mobo": ("wmpc_fmi.bench.mobo", []),
@@ -48,7 +52,7 @@ def main(argv=None) -> int:
             print(f"[bench] {name}: valgrind not installed, skipped")
             continue
         cmd = [sys.executable, "-m", module, *extra]
-        if name.startswith("nmpc") or name in ("loop", "vecu"):
+        if name.startswith("nmpc") or name in ("loop", "vecu", "policy_c"):
             cmd += ["--out", str(args.out)]
         print(f"[bench] {name}: {' '.join(cmd)}", flush=True)
         t0 = time.perf_counter()

@@ -4,13 +4,15 @@
                            [--demo-seconds 10] [--build]
     wmpc export controller-fmu [--catalog FILE] -o DIR [--track TRACK] [--profile P] [--no-binary]
     wmpc export policy [--policy FILE] [--catalog FILE] -o DIR [--track TRACK] [--no-demo] [--build]
+    wmpc export policy-fmu [--policy FILE] [--catalog FILE] -o DIR [--track TRACK] [--sources-only]
 
 ``controller`` writes the NMPC as a C package with the catalog compiled in (see
 ``docs/controller_export.md``); ``--target`` makes its Makefile and CMake toolchain file cross-build for
 the car's ECU (default: this machine); ``--track`` adds a demo reference and a short closed-loop run to
 replay with ``make demo`` and ``make check`` (a cross target gets one by default); ``--build`` also
 compiles the package's shared library for Python. ``policy`` compiles the policy ONNX to a C package with
-its observation builder and reference (see ``docs/policy_c.md``).
+its observation builder and reference, ``policy-fmu`` builds it as an FMI 3.0 FMU with an FMI-LS-BUS CAN
+terminal (see ``docs/policy_c.md``).
 """
 
 from __future__ import annotations
@@ -45,11 +47,11 @@ def register(subparsers) -> None:
     c.add_argument("--build", action="store_true", help="also compile the shared library for Python")
     c.set_defaults(func=_controller)
     q = sub.add_parser("policy", help="the weight-selection policy (its ONNX compiled to C) as a C package")
-    q.add_argument("--policy", type=Path, default=None,
+    q.add_argument("--policy", type=checks.in_file(".onnx", what="policy"), default=None,
                    help="policy ONNX (PPO's or fitted Q's export; default: the shipped policy.onnx)")
-    q.add_argument("--catalog", type=Path, default=None,
+    q.add_argument("--catalog", type=checks.in_file(".json", ".csv", what="catalog"), default=None,
                    help="catalog the policy must fit (size and hash); supplies a hash the file lacks")
-    q.add_argument("-o", "--out", type=Path, required=True, help="package folder to write")
+    q.add_argument("-o", "--out", type=checks.out_dir, required=True, help="package folder to write")
     q.add_argument("--track", default=None,
                    help="the reference the policy previews (built-in name, file or shared-data name; default "
                         "monteblanco where the shared data has it, else tech)")
@@ -71,6 +73,15 @@ def register(subparsers) -> None:
     f.add_argument("--target", action="append", default=[], metavar="TRIPLE",
                    help="also cross-build binaries/ for this target, e.g. aarch64-linux-gnu (repeatable)")
     f.set_defaults(func=_controller_fmu)
+    pf = sub.add_parser("policy-fmu", help="the policy as a virtual ECU: FMI 3.0 co-simulation FMU, one FMI-LS-BUS "
+                                          "CAN terminal")
+    pf.add_argument("--policy", type=checks.in_file(".onnx", what="policy"), default=None, help="policy ONNX (default: the shipped policy.onnx)")
+    pf.add_argument("--catalog", type=checks.in_file(".json", ".csv", what="catalog"), default=None, help="catalog the policy must fit (size and hash)")
+    pf.add_argument("-o", "--out", type=checks.out_dir, required=True, help="folder for WmpcPolicy.fmu")
+    pf.add_argument("--track", default=None, help="the policy's reference, resources/reference.csv (default as "
+                                                 "`wmpc export policy`)")
+    pf.add_argument("--sources-only", action="store_true", help="no binary (sources/ and buildDescription.xml only)")
+    pf.set_defaults(func=_policy_fmu)
 
 
 def _controller_fmu(args: argparse.Namespace) -> int:
@@ -124,6 +135,8 @@ def _policy(args: argparse.Namespace) -> int:
     from ..mpc.catalog import Catalog
 
     catalog = Catalog.load(args.catalog) if args.catalog is not None else None
+    if args.track is not None:
+        checks.track(args.track)
     pkg = export_policy(args.policy, args.out, catalog=catalog, track=args.track, demo=not args.no_demo)
     manifest = json.loads((pkg / "manifest.json").read_text())
     result = {"package": str(pkg), "onnx": manifest["onnx"]["name"], "learner": manifest["onnx"]["learner"],
@@ -132,4 +145,17 @@ def _policy(args: argparse.Namespace) -> int:
     if args.build:
         result["library"] = str(build_package(pkg))
     print(json.dumps(result, indent=2))
+    return 0
+
+
+def _policy_fmu(args: argparse.Namespace) -> int:
+    from ..export.policy_fmu import PolicyFmuOptions, build_policy_fmu
+    from ..mpc.catalog import Catalog
+
+    catalog = Catalog.load(args.catalog) if args.catalog is not None else None
+    if args.track is not None:
+        checks.track(args.track)
+    fmu = build_policy_fmu(args.policy, args.out, PolicyFmuOptions(track=args.track, binary=not args.sources_only),
+                           catalog=catalog)
+    print(json.dumps({"fmu": str(fmu)}, indent=2))
     return 0
