@@ -15,9 +15,8 @@
  *   4. the NMPC steps on [state, a_seen] (a_seen: the commanded acceleration averaged as the loop profile
  *      says) and the node sends ActuatorCmd, NmpcStatus and NmpcDiag (Tx clock at the end of the step).
  *
- * Malformed LS-BUS operations (a length that does not fit, an unknown opcode, a transmit whose length is
- * not 16 + dataLength) are answered with a Format Error operation and counted. All buffers are fixed
- * arrays in the App; the step allocates nothing (the reference and the solver are allocated in
+ * The CAN terminal (Rx/Tx Binaries and clocks, Format Errors for malformed operations) is lsbus_terminal.c,
+ * shared with the other node FMUs. All buffers are fixed arrays in the App; the step allocates nothing (the reference and the solver are allocated in
  * App_Instantiate / App_ExitInitializationMode).
  */
 #include <math.h>
@@ -28,26 +27,18 @@
 #include "config.h"
 #include "fmi3_node.h"
 #include "lsbus_can.h"
+#include "lsbus_terminal.h"
 #include "wmpc_controller.h"
 #include "wmpc_csv.h"
 #include "wmpc_messages.h"
 #include "wmpc_node_util.h"
 
-#define RX_BINARY_MAX 4096  /* bytes of one Rx_Data (modelDescription maxSize is smaller) */
-#define TX_BINARY_MAX 2048
-#define FRAME_QUEUE 64      /* frames received between two steps */
 #define PATH_MAX_LEN 4096
 
 enum node_state { NODE_NORMAL = 0, NODE_EXTRAPOLATING = 1, NODE_SAFE_STOP = 2, NODE_NO_STATE = 3 };
 enum select_state { SELECT_DEFAULT = 0, SELECT_VALID = 1, SELECT_HOLD = 2, SELECT_FALLBACK = 3 };
 enum cmd_mode { CMD_NMPC = 0, CMD_FALLBACK_PLAN = 1, CMD_SAFE_STOP = 2 };
 #define N_STATE_MSG 3
-
-typedef struct {
-    uint32_t id;
-    uint16_t size;
-    uint8_t data[LSBUS_CAN_MAX_DATA];
-} rx_frame;
 
 struct App {
     fmi3_node *node;
@@ -60,15 +51,7 @@ struct App {
     /* derived */
     long stale_max, timeout, overdue;
     /* bus */
-    uint8_t rx_mem[RX_BINARY_MAX];
-    size_t rx_size;
-    bool rx_clock, rx_set;
-    uint8_t tx_mem[TX_BINARY_MAX];
-    lsbus_buffer tx;
-    bool tx_clock, tx_ticked;
-    size_t tx_read; /* bytes of Tx_Data the importer has read (dropped when Step Mode starts) */
-    rx_frame queue[FRAME_QUEUE];
-    int n_queue;
+    lsbus_terminal term;
     wmpc_e2e_rx rx_state[N_STATE_MSG], rx_select;
     unsigned counter[WMPC_N_MSG];
     /* node state (ControllerNode) */
@@ -86,7 +69,7 @@ struct App {
     int safe_stop, select_state, node_state, cmd_mode, has_record, status;
     wmpc_info info;
     /* diagnostics */
-    long format_errors, frames_dropped, confirms, tx_errors, frames_received;
+    long tx_errors;
     unsigned saturated;
     long cycle;
     double time;
@@ -128,12 +111,7 @@ static long rounded(double x) { return (long)floor(x + 0.5); } /* round() of non
 /* ------------------------------------------------------------------ lifecycle */
 
 static void node_reset(App *app) {
-    lsbus_buffer_init(&app->tx, app->tx_mem, sizeof(app->tx_mem));
-    app->rx_size = 0;
-    app->rx_clock = app->rx_set = false;
-    app->tx_clock = app->tx_ticked = false;
-    app->tx_read = 0;
-    app->n_queue = 0;
+    lsbus_terminal_reset(&app->term, app->node);
     wmpc_e2e_rx_init(&app->rx_state[0], WMPC_MSG_VEH_POSITION, 1, 16);
     wmpc_e2e_rx_init(&app->rx_state[1], WMPC_MSG_VEH_MOTION, 1, 16);
     wmpc_e2e_rx_init(&app->rx_state[2], WMPC_MSG_VEH_DYNAMICS, 1, 16);
@@ -158,7 +136,7 @@ static void node_reset(App *app) {
     app->has_record = 0;
     app->status = WMPC_NAN_STATE;
     memset(&app->info, 0, sizeof(app->info));
-    app->format_errors = app->frames_dropped = app->confirms = app->tx_errors = app->frames_received = 0;
+    app->tx_errors = 0;
     app->saturated = 0;
     app->cycle = 0;
     app->time = 0.0;
@@ -271,70 +249,6 @@ fmi3Status App_ExitInitializationMode(App *app) {
 
 /* ------------------------------------------------------------------ receiving */
 
-static void format_error(App *app, const lsbus_op *op, const char *why) {
-    app->format_errors++;
-    fmi3_node_log(app->node, fmi3Warning, "Rx_Data: %s operation 0x%04x of %u bytes: %s; answered with a Format "
-                  "Error", lsbus_op_name(op->op_code), (unsigned)op->op_code, (unsigned)op->length, why);
-    if (lsbus_put_format_error(&app->tx, op->op, op->length) != 0) app->frames_dropped++;
-}
-
-static void process_rx(App *app) {
-    size_t pos = 0;
-    lsbus_op op;
-    int rc;
-    while ((rc = lsbus_next(app->rx_mem, app->rx_size, &pos, &op)) != LSBUS_READ_END) {
-        if (rc == LSBUS_READ_MALFORMED) {
-            format_error(app, &op, "its length does not fit the Binary (header of 8 bytes, length >= 8)");
-            break;
-        }
-        switch (op.op_code) {
-        case LSBUS_CAN_OP_CAN_TRANSMIT: {
-            lsbus_can_frame fr;
-            if (lsbus_can_parse_transmit(&op, &fr) != 0) {
-                format_error(app, &op, "length is not 16 + dataLength, or dataLength > 8, or ide/rtr not 0/1");
-                break;
-            }
-            app->frames_received++;
-            if (fr.rtr) break;  /* a remote frame carries no data for this node */
-            if (app->n_queue >= FRAME_QUEUE) {
-                app->frames_dropped++;
-                break;
-            }
-            rx_frame *q = &app->queue[app->n_queue++];
-            q->id = fr.id;
-            q->size = fr.data_length;
-            memcpy(q->data, fr.data, sizeof(q->data));
-            break;
-        }
-        case LSBUS_CAN_OP_CONFIRM: {
-            uint32_t id;
-            if (lsbus_can_parse_id(&op, &id) != 0)
-                format_error(app, &op, "a confirm is 12 bytes");
-            else
-                app->confirms++;
-            break;
-        }
-        case LSBUS_OP_FORMAT_ERROR:
-            fmi3_node_log(app->node, fmi3Warning, "Rx_Data: the bus reports a Format Error for an operation of ours");
-            break;
-        case LSBUS_CAN_OP_CANFD_TRANSMIT:
-        case LSBUS_CAN_OP_CANXL_TRANSMIT:
-        case LSBUS_CAN_OP_ARBITRATION_LOST:
-        case LSBUS_CAN_OP_BUS_ERROR:
-        case LSBUS_CAN_OP_CONFIGURATION:
-        case LSBUS_CAN_OP_STATUS:
-        case LSBUS_CAN_OP_WAKEUP:
-            fmi3_node_log(app->node, fmi3OK, "Rx_Data: %s ignored (a classic CAN node without bus configuration)",
-                          lsbus_op_name(op.op_code));
-            break;
-        default:
-            format_error(app, &op, "unknown opcode");
-            break;
-        }
-    }
-    app->rx_size = 0;
-}
-
 static int state_index(int msg) {
     return msg == WMPC_MSG_VEH_POSITION ? 0 : msg == WMPC_MSG_VEH_MOTION ? 1 : msg == WMPC_MSG_VEH_DYNAMICS ? 2 : -1;
 }
@@ -358,8 +272,8 @@ static void on_select(App *app, const wmpc_weight_select *ws, long k) {
 static void receive(App *app, long k, int fresh[N_STATE_MSG], wmpc_veh_position *pos, wmpc_veh_motion *mot,
                     wmpc_veh_dynamics *dyn) {
     for (int i = 0; i < N_STATE_MSG; i++) fresh[i] = 0;
-    for (int q = 0; q < app->n_queue; q++) {
-        const rx_frame *f = &app->queue[q];
+    for (int q = 0; q < app->term.n_queue; q++) {
+        const lsbus_rx_frame *f = &app->term.queue[q];
         int msg = wmpc_msg_index(f->id);
         int si = state_index(msg);
         wmpc_e2e_rx *rx = si >= 0 ? &app->rx_state[si] : msg == WMPC_MSG_WEIGHT_SELECT ? &app->rx_select : NULL;
@@ -380,7 +294,7 @@ static void receive(App *app, long k, int fresh[N_STATE_MSG], wmpc_veh_position 
             if (wmpc_decode_veh_dynamics(f->data, f->size, dyn) == 0) fresh[2] = 1;
         }
     }
-    app->n_queue = 0;
+    app->term.n_queue = 0;
 }
 
 /* step 2 */
@@ -461,8 +375,7 @@ static void send(App *app, int msg, int rc, const uint8_t *frame) {
         return;
     }
     app->counter[msg] = (app->counter[msg] + 1) & 0xFu;
-    if (lsbus_can_put_transmit(&app->tx, wmpc_msg_frame_id[msg], 0, 0, frame, WMPC_FRAME_SIZE) != 0)
-        app->frames_dropped++;
+    lsbus_terminal_send(&app->term, wmpc_msg_frame_id[msg], frame, WMPC_FRAME_SIZE);  /* no room: counted */
 }
 
 /* step 4's outputs, lowest CAN ID first */
@@ -548,32 +461,17 @@ fmi3Status App_DoStep(App *app, double t, double h, bool *tx_pending) {
     app->a = app->cmd[0];
     app->a_seen = a_estimate(app, app->a);
     send_outputs(app);
-    app->tx_clock = app->tx.size > 0;
-    app->tx_ticked = app->tx_clock;
-    *tx_pending = app->tx_clock;
+    *tx_pending = lsbus_terminal_end_step(&app->term);
     app->time = t + h;
     return fmi3OK;
 }
 
 fmi3Status App_UpdateDiscreteStates(App *app) {
-    if (app->rx_set) {
-        if (app->rx_clock)
-            process_rx(app);
-        else
-            fmi3_node_log(app->node, fmi3Warning, "Rx_Data was set without Rx_Clock ticking: %zu bytes discarded",
-                          app->rx_size);
-    }
-    app->rx_set = app->rx_clock = false;
-    app->rx_size = 0;
+    lsbus_terminal_update(&app->term);
     return fmi3OK;
 }
 
-void App_EnterStepMode(App *app) {
-    lsbus_buffer_consume(&app->tx, app->tx_read);
-    app->tx_read = 0;
-    app->tx_ticked = app->tx_clock = false;
-    if (app->rx_set) App_UpdateDiscreteStates(app);  /* Rx set but no update: still delivered */
-}
+void App_EnterStepMode(App *app) { lsbus_terminal_enter_step_mode(&app->term); }
 
 /* ------------------------------------------------------------------ variables */
 
@@ -686,9 +584,9 @@ fmi3Status App_GetInt32(App *app, fmi3ValueReference vr, int32_t *v) {
     case VR_EXTRAPOLATED_CYCLES: *v = i32(app->extrapolated); break;
     case VR_STALE_CYCLES: *v = i32(stale_cycles(app)); break;
     case VR_SAFE_STOP_CYCLE: *v = i32(app->safe_stop_cycle); break;
-    case VR_FORMAT_ERRORS: *v = i32(app->format_errors); break;
-    case VR_FRAMES_DROPPED: *v = i32(app->frames_dropped + (long)app->tx.dropped); break;
-    case VR_FRAMES_RECEIVED: *v = i32(app->frames_received); break;
+    case VR_FORMAT_ERRORS: *v = i32(app->term.format_errors); break;
+    case VR_FRAMES_DROPPED: *v = i32(lsbus_terminal_dropped(&app->term)); break;
+    case VR_FRAMES_RECEIVED: *v = i32(app->term.frames_received); break;
     case VR_SATURATED_SIGNALS: *v = i32((long)app->saturated); break;
     case VR_NEAR_INDEX: *v = app->has_record ? i32(app->info.near_index) : -1; break;
     case VR_N_SETS: *v = wmpc_catalog_n_sets(); break;
@@ -734,38 +632,22 @@ fmi3Status App_SetString(App *app, fmi3ValueReference vr, const char *value) {
 
 fmi3Status App_SetBinary(App *app, fmi3ValueReference vr, const uint8_t *value, size_t size) {
     if (vr != VR_CAN_RX_DATA) UNKNOWN_VR("fmi3SetBinary", vr);
-    if (size > sizeof(app->rx_mem) - app->rx_size || (size && !value)) {
-        fmi3_node_log(app->node, fmi3Error, "fmi3SetBinary CAN.Rx_Data: %zu bytes (room for %zu); refused", size,
-                      sizeof(app->rx_mem) - app->rx_size);
-        return fmi3Error;
-    }
-    if (size) memcpy(app->rx_mem + app->rx_size, value, size);
-    app->rx_size += size;
-    app->rx_set = true;
-    return fmi3OK;
+    return lsbus_terminal_set_rx(&app->term, value, size, "CAN.Rx_Data");
 }
 
 fmi3Status App_GetBinary(App *app, fmi3ValueReference vr, const uint8_t **value, size_t *size) {
     if (vr != VR_CAN_TX_DATA) UNKNOWN_VR("fmi3GetBinary", vr);
-    if (!app->tx_ticked) {
-        fmi3_node_log(app->node, fmi3Error, "fmi3GetBinary CAN.Tx_Data: Tx_Clock has not ticked in this event");
-        return fmi3Error;
-    }
-    *value = app->tx.mem;
-    *size = app->tx.size;
-    app->tx_read = app->tx.size;
-    return fmi3OK;
+    return lsbus_terminal_get_tx(&app->term, value, size, "CAN.Tx_Data");
 }
 
 fmi3Status App_SetClock(App *app, fmi3ValueReference vr, bool active) {
     if (vr != VR_CAN_RX_CLOCK) UNKNOWN_VR("fmi3SetClock (the input clock is CAN.Rx_Clock)", vr);
-    app->rx_clock = app->rx_clock || active;
+    lsbus_terminal_set_rx_clock(&app->term, active);
     return fmi3OK;
 }
 
 fmi3Status App_GetClock(App *app, fmi3ValueReference vr, bool *active) {
     if (vr != VR_CAN_TX_CLOCK) UNKNOWN_VR("fmi3GetClock (the output clock is CAN.Tx_Clock)", vr);
-    *active = app->tx_clock;
-    app->tx_clock = false;  /* active once per activation */
+    *active = lsbus_terminal_get_tx_clock(&app->term); /* active once per activation */
     return fmi3OK;
 }

@@ -11,7 +11,7 @@
  * states after each step the loop profile prescribes, or the state itself - goes out in the three state
  * frames at the end of the step.
  *
- * Malformed LS-BUS operations are answered with a Format Error and counted. All buffers are fixed arrays;
+ * The CAN terminal (Rx/Tx, Format Errors for malformed operations) is lsbus_terminal.c. All buffers are fixed arrays;
  * the generated functions' work arrays are allocated in App_Instantiate; the step allocates nothing.
  */
 #include <float.h>
@@ -23,21 +23,13 @@
 #include "fmi3_node.h"
 #include "fmu_config.h"
 #include "lsbus_can.h"
+#include "lsbus_terminal.h"
 #include "config.h"
 #include "wmpc_messages.h"
 #include "wmpc_node_util.h"
 #include PLANT_STEP_HEADER
 
-#define RX_BINARY_MAX 4096
-#define TX_BINARY_MAX 1024
-#define FRAME_QUEUE 64
 #define EST_MAX 64
-
-typedef struct {
-    uint32_t id;
-    uint16_t size;
-    uint8_t data[LSBUS_CAN_MAX_DATA];
-} rx_frame;
 
 struct App {
     fmi3_node *node;
@@ -54,18 +46,10 @@ struct App {
     long est_n;
     double xs[FMU_NX];
     /* bus */
-    uint8_t rx_mem[RX_BINARY_MAX];
-    size_t rx_size;
-    bool rx_clock, rx_set;
-    uint8_t tx_mem[TX_BINARY_MAX];
-    lsbus_buffer tx;
-    bool tx_clock, tx_ticked;
-    size_t tx_read; /* bytes of Tx_Data the importer has read (dropped when Step Mode starts) */
-    rx_frame queue[FRAME_QUEUE];
-    int n_queue;
+    lsbus_terminal term;
     wmpc_e2e_rx rx_cmd;
     unsigned counter[WMPC_N_MSG];
-    long cmd_missing, rejected[WMPC_REJECT_N], format_errors, frames_dropped, tx_errors, steps;
+    long cmd_missing, rejected[WMPC_REJECT_N], tx_errors, steps;
     unsigned saturated;
 };
 
@@ -104,15 +88,10 @@ static void estimate(App *app) { /* add the state after a step; xs = the average
 }
 
 static void node_reset(App *app) {
-    lsbus_buffer_init(&app->tx, app->tx_mem, sizeof(app->tx_mem));
-    app->rx_size = 0;
-    app->rx_clock = app->rx_set = false;
-    app->tx_clock = app->tx_ticked = false;
-    app->tx_read = 0;
-    app->n_queue = 0;
+    lsbus_terminal_reset(&app->term, app->node);
     wmpc_e2e_rx_init(&app->rx_cmd, WMPC_MSG_ACTUATOR_CMD, 1, 16);
     memset(app->counter, 0, sizeof(app->counter));
-    app->cmd_missing = app->format_errors = app->frames_dropped = app->tx_errors = app->steps = 0;
+    app->cmd_missing = app->tx_errors = app->steps = 0;
     memset(app->rejected, 0, sizeof(app->rejected));
     app->saturated = 0;
     app->est_n = 0;
@@ -165,8 +144,7 @@ static void send(App *app, int msg, int rc, const uint8_t *frame) {
         return;
     }
     app->counter[msg] = (app->counter[msg] + 1) & 0xFu;
-    if (lsbus_can_put_transmit(&app->tx, wmpc_msg_frame_id[msg], 0, 0, frame, WMPC_FRAME_SIZE) != 0)
-        app->frames_dropped++;
+    lsbus_terminal_send(&app->term, wmpc_msg_frame_id[msg], frame, WMPC_FRAME_SIZE);  /* no room: counted */
 }
 
 static void send_state(App *app) { /* PlantNode.send_state: the estimate, a_lat from the plant */
@@ -181,7 +159,6 @@ static void send_state(App *app) { /* PlantNode.send_state: the estimate, a_lat 
     wmpc_veh_dynamics d = {x[5], x[6], a_lat};
     send(app, WMPC_MSG_VEH_DYNAMICS,
          wmpc_encode_veh_dynamics(&d, app->counter[WMPC_MSG_VEH_DYNAMICS], f, &app->saturated), f);
-    app->tx_clock = app->tx_ticked = app->tx.size > 0;
 }
 
 fmi3Status App_ExitInitializationMode(App *app) {
@@ -192,71 +169,12 @@ fmi3Status App_ExitInitializationMode(App *app) {
     if (eval_derived(app) != 0) return fmi3Error;
     memcpy(app->xs, app->v + FMU_VR_X, sizeof(app->xs));  /* the estimator's reset: the state itself */
     app->initialized = 1;
-    send_state(app);  /* the initial event: the first state frames */
+    send_state(app);  /* the initial event: the first state frames (Tx_Clock ticks in this Event Mode) */
+    lsbus_terminal_end_step(&app->term);
     return fmi3OK;
 }
 
 /* ------------------------------------------------------------------ receiving (as the controller node) */
-
-static void format_error(App *app, const lsbus_op *op, const char *why) {
-    app->format_errors++;
-    fmi3_node_log(app->node, fmi3Warning, "Rx_Data: %s operation 0x%04x of %u bytes: %s; answered with a Format "
-                  "Error", lsbus_op_name(op->op_code), (unsigned)op->op_code, (unsigned)op->length, why);
-    if (lsbus_put_format_error(&app->tx, op->op, op->length) != 0) app->frames_dropped++;
-}
-
-static void process_rx(App *app) {
-    size_t pos = 0;
-    lsbus_op op;
-    int rc;
-    while ((rc = lsbus_next(app->rx_mem, app->rx_size, &pos, &op)) != LSBUS_READ_END) {
-        if (rc == LSBUS_READ_MALFORMED) {
-            format_error(app, &op, "its length does not fit the Binary (header of 8 bytes, length >= 8)");
-            break;
-        }
-        switch (op.op_code) {
-        case LSBUS_CAN_OP_CAN_TRANSMIT: {
-            lsbus_can_frame fr;
-            if (lsbus_can_parse_transmit(&op, &fr) != 0) {
-                format_error(app, &op, "length is not 16 + dataLength, or dataLength > 8, or ide/rtr not 0/1");
-                break;
-            }
-            if (fr.rtr) break;
-            if (app->n_queue >= FRAME_QUEUE) {
-                app->frames_dropped++;
-                break;
-            }
-            rx_frame *q = &app->queue[app->n_queue++];
-            q->id = fr.id;
-            q->size = fr.data_length;
-            memcpy(q->data, fr.data, sizeof(q->data));
-            break;
-        }
-        case LSBUS_CAN_OP_CONFIRM: {
-            uint32_t id;
-            if (lsbus_can_parse_id(&op, &id) != 0) format_error(app, &op, "a confirm is 12 bytes");
-            break;
-        }
-        case LSBUS_OP_FORMAT_ERROR:
-            fmi3_node_log(app->node, fmi3Warning, "Rx_Data: the bus reports a Format Error for an operation of ours");
-            break;
-        case LSBUS_CAN_OP_CANFD_TRANSMIT:
-        case LSBUS_CAN_OP_CANXL_TRANSMIT:
-        case LSBUS_CAN_OP_ARBITRATION_LOST:
-        case LSBUS_CAN_OP_BUS_ERROR:
-        case LSBUS_CAN_OP_CONFIGURATION:
-        case LSBUS_CAN_OP_STATUS:
-        case LSBUS_CAN_OP_WAKEUP:
-            fmi3_node_log(app->node, fmi3OK, "Rx_Data: %s ignored (a classic CAN node without bus configuration)",
-                          lsbus_op_name(op.op_code));
-            break;
-        default:
-            format_error(app, &op, "unknown opcode");
-            break;
-        }
-    }
-    app->rx_size = 0;
-}
 
 fmi3Status App_DoStep(App *app, double t, double h, bool *tx_pending) {
     if (!app->initialized) {
@@ -266,8 +184,8 @@ fmi3Status App_DoStep(App *app, double t, double h, bool *tx_pending) {
     long k = (long)floor(t / NODE_STEP_SIZE + 0.5);
     /* 1. the newest valid command (PlantNode.step) */
     int got = 0;
-    for (int q = 0; q < app->n_queue; q++) {
-        const rx_frame *f = &app->queue[q];
+    for (int q = 0; q < app->term.n_queue; q++) {
+        const lsbus_rx_frame *f = &app->term.queue[q];
         if (wmpc_msg_index(f->id) != WMPC_MSG_ACTUATOR_CMD) continue;
         int st = wmpc_e2e_check(&app->rx_cmd, f->data, f->size, k);
         if (!WMPC_E2E_STATUS_OK(st)) {
@@ -280,7 +198,7 @@ fmi3Status App_DoStep(App *app, double t, double h, bool *tx_pending) {
         app->v[FMU_VR_U + 1] = c.steer_rate_req;
         got = 1;
     }
-    app->n_queue = 0;
+    app->term.n_queue = 0;
     if (!got) app->cmd_missing++;
     /* 2. one plant step */
     double *v = app->v;
@@ -301,32 +219,17 @@ fmi3Status App_DoStep(App *app, double t, double h, bool *tx_pending) {
     v[0] = t + h;
     /* 3. the estimate goes out */
     estimate(app);
-    lsbus_buffer_consume(&app->tx, app->tx_read);
-    app->tx_read = 0;
     send_state(app);
-    *tx_pending = app->tx_clock;
+    *tx_pending = lsbus_terminal_end_step(&app->term);
     return fmi3OK;
 }
 
 fmi3Status App_UpdateDiscreteStates(App *app) {
-    if (app->rx_set) {
-        if (app->rx_clock)
-            process_rx(app);
-        else
-            fmi3_node_log(app->node, fmi3Warning, "Rx_Data was set without Rx_Clock ticking: %zu bytes discarded",
-                          app->rx_size);
-    }
-    app->rx_set = app->rx_clock = false;
-    app->rx_size = 0;
+    lsbus_terminal_update(&app->term);
     return fmi3OK;
 }
 
-void App_EnterStepMode(App *app) {
-    lsbus_buffer_consume(&app->tx, app->tx_read);
-    app->tx_read = 0;
-    app->tx_ticked = app->tx_clock = false;
-    if (app->rx_set) App_UpdateDiscreteStates(app);
-}
+void App_EnterStepMode(App *app) { lsbus_terminal_enter_step_mode(&app->term); }
 
 /* ------------------------------------------------------------------ variables */
 
@@ -373,8 +276,8 @@ fmi3Status App_GetInt32(App *app, fmi3ValueReference vr, int32_t *v) {
     case VR_REJECTED_CRC: x = app->rejected[WMPC_REJECT_CRC]; break;
     case VR_REJECTED_COUNTER: x = app->rejected[WMPC_REJECT_COUNTER]; break;
     case VR_REJECTED_LENGTH: x = app->rejected[WMPC_REJECT_LENGTH]; break;
-    case VR_FORMAT_ERRORS: x = app->format_errors; break;
-    case VR_FRAMES_DROPPED: x = app->frames_dropped + (long)app->tx.dropped; break;
+    case VR_FORMAT_ERRORS: x = app->term.format_errors; break;
+    case VR_FRAMES_DROPPED: x = lsbus_terminal_dropped(&app->term); break;
     case VR_SATURATED_SIGNALS: x = (long)app->saturated; break;
     default: UNKNOWN_VR("fmi3GetInt32", vr);
     }
@@ -409,38 +312,22 @@ fmi3Status App_SetString(App *app, fmi3ValueReference vr, const char *value) {
 
 fmi3Status App_SetBinary(App *app, fmi3ValueReference vr, const uint8_t *value, size_t size) {
     if (vr != VR_CAN_RX_DATA) UNKNOWN_VR("fmi3SetBinary", vr);
-    if (size > sizeof(app->rx_mem) - app->rx_size || (size && !value)) {
-        fmi3_node_log(app->node, fmi3Error, "fmi3SetBinary CAN.Rx_Data: %zu bytes (room for %zu); refused", size,
-                      sizeof(app->rx_mem) - app->rx_size);
-        return fmi3Error;
-    }
-    if (size) memcpy(app->rx_mem + app->rx_size, value, size);
-    app->rx_size += size;
-    app->rx_set = true;
-    return fmi3OK;
+    return lsbus_terminal_set_rx(&app->term, value, size, "CAN.Rx_Data");
 }
 
 fmi3Status App_GetBinary(App *app, fmi3ValueReference vr, const uint8_t **value, size_t *size) {
     if (vr != VR_CAN_TX_DATA) UNKNOWN_VR("fmi3GetBinary", vr);
-    if (!app->tx_ticked) {
-        fmi3_node_log(app->node, fmi3Error, "fmi3GetBinary CAN.Tx_Data: Tx_Clock has not ticked in this event");
-        return fmi3Error;
-    }
-    *value = app->tx.mem;
-    *size = app->tx.size;
-    app->tx_read = app->tx.size;
-    return fmi3OK;
+    return lsbus_terminal_get_tx(&app->term, value, size, "CAN.Tx_Data");
 }
 
 fmi3Status App_SetClock(App *app, fmi3ValueReference vr, bool active) {
     if (vr != VR_CAN_RX_CLOCK) UNKNOWN_VR("fmi3SetClock (the input clock is CAN.Rx_Clock)", vr);
-    app->rx_clock = app->rx_clock || active;
+    lsbus_terminal_set_rx_clock(&app->term, active);
     return fmi3OK;
 }
 
 fmi3Status App_GetClock(App *app, fmi3ValueReference vr, bool *active) {
     if (vr != VR_CAN_TX_CLOCK) UNKNOWN_VR("fmi3GetClock (the output clock is CAN.Tx_Clock)", vr);
-    *active = app->tx_clock;
-    app->tx_clock = false;
+    *active = lsbus_terminal_get_tx_clock(&app->term); /* active once per activation */
     return fmi3OK;
 }

@@ -52,8 +52,8 @@ log = logging.getLogger(__name__)
 
 MODEL_NAME = "WmpcController"
 REFERENCE_FILE = "reference.csv"
-#: C of the node besides the package's and the shared glue: its behaviour and the reference reader
-NODE_SOURCES = ("App.c", "wmpc_csv.c")
+#: C of the node besides the package's and the shared glue: the CAN terminal, its behaviour, the reference reader
+NODE_SOURCES = ("lsbus_terminal.c", "App.c", "wmpc_csv.c")
 #: flags: the package's Python build (identical numerics to the SIL's controller) + hidden symbols
 FMU_CFLAGS = (*PY_CFLAGS, "-fvisibility=hidden", "-DFMI3_NODE_CONFIG=\"config.h\"")
 RX_MAX_SIZE = 2048
@@ -253,6 +253,8 @@ def build_controller_fmu(catalog: Catalog | str | Path, out_dir: str | Path,
         # 2. frames, LS-BUS, FMI glue, the node
         glue = copy_glue(src)
         fm = resource_dir("fmus")
+        for f in ("lsbus_terminal.c", "lsbus_terminal.h"):
+            shutil.copyfile(fm / "lsbus" / f, src / f)
         shutil.copyfile(fm / "controller" / "src" / "App.c", src / "App.c")
         digest = source_hash(*sorted(src.iterdir()), extra=json.dumps(catalog.content_hash))
         token = "{" + str(uuid.UUID(hashlib.md5(digest.encode()).hexdigest())) + "}"

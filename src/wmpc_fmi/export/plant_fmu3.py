@@ -123,8 +123,10 @@ def build_plant_fmu3(out_dir: str | Path, options: PlantFmu3Options = PlantFmu3O
         src = root / "sources"
         generate_plant_c(src, dt=SIM_DT, substeps=SIM_SUBSTEPS, name=STEP_NAME)
         glue = copy_glue(src)
+        for f in ("lsbus_terminal.c", "lsbus_terminal.h"):
+            shutil.copyfile(resource_dir("fmus") / "lsbus" / f, src / f)
         shutil.copyfile(resource_dir("fmus") / "plant3" / "src" / "App.c", src / "App.c")
-        sources = [f"{STEP_NAME}.c", *glue, "App.c"]
+        sources = [f"{STEP_NAME}.c", *glue, "lsbus_terminal.c", "App.c"]
         digest = source_hash(*sorted(src.iterdir()), extra=repr((prof.name, name)))
         token = "{" + str(uuid.UUID(hashlib.md5(digest.encode()).hexdigest())) + "}"
         (src / "fmu_config.h").write_text(render_fmu_config(spec, token, SIM_DT))
