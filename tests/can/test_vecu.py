@@ -345,3 +345,39 @@ def test_the_fmus_allocate_nothing_in_the_steps(ctrl_fmu, plant_fmu, reference_c
     at_setup, in_steps, (qp_iter, node_state) = json.loads(res.stdout.strip().splitlines()[-1])
     assert at_setup > 0 and node_state == 0 and qp_iter > 0
     assert in_steps == 0
+
+
+def test_fmi2_signal_controller_closes_the_loop_with_the_fmi2_plant_in_an_ssp1(sil_package, sil_fmu, tmp_path):
+    """The same node at signal level (FMI 2.0, DBC signals as Reals) and the FMI 2.0 plant FMU in an SSP 1.0
+    run by fmpy.ssp (Jacobi steps: one cycle more delay than the bus loop): 20 s on the oval, on the path."""
+    from fmpy.ssp.simulation import simulate_ssp
+    from fmpy.ssp.ssd import read_ssd, read_ssv
+    from fmpy.validation import validate_fmu
+
+    from wmpc_fmi.can.loop import true_deviation
+    from wmpc_fmi.export.controller_fmu import ControllerFmuOptions, build_controller_fmu
+    from wmpc_fmi.export.ssp import write_signal_loop_ssp
+    from wmpc_fmi.mpc.catalog import Catalog
+    from wmpc_fmi.mpc.profile import get_profile
+    from wmpc_fmi.sim.lap import start_state
+    from wmpc_fmi.track import load_track
+    from wmpc_fmi.vehicle import load_vehicle_params
+
+    cat = Catalog.load(sil_package / "catalog.json")
+    ctrl = build_controller_fmu(cat, tmp_path, ControllerFmuOptions(fmi_version=2, model_name="WmpcControllerSignals"),
+                                package=sil_package)
+    assert validate_fmu(str(ctrl)) == []
+    ref = load_track("oval", **cat.track_options)
+    x = start_state(ref, 0, get_profile("paper").start, load_vehicle_params())[:7]
+    x0 = dict(zip(("x0", "y0", "psi0", "v0", "v_lat0", "r0", "delta0"), map(float, x)))
+    ssp = str(write_signal_loop_ssp(tmp_path / "loop.ssp", sil_fmu, ctrl, x0))
+    read_ssd(ssp, validate=True)  # SystemStructure.ssd against fmpy's SSP 1.0 schema
+    res = simulate_ssp(ssp, stop_time=20.0, step_size=0.02, parameter_set=read_ssv(ssp, resource="resources/start.ssv"))
+    assert len(res) >= 1000 and abs(res["plant.x"][0] - x[0]) < 1.0  # the start set by the parameter set
+    s, lat = float(ref.s[0]), []
+    for r in res:
+        s, d, _, _ = true_deviation(ref, r["plant.x"], r["plant.y"], r["plant.v_lon"], s)
+        lat.append(d)
+    assert np.max(np.abs(lat)) < 2.0
+    assert s > 400.0  # it drove (24 m/s for 20 s)
+    assert set(res["controller.NodeState"]) == {0.0} and set(res["controller.StepStatus"]) <= {0.0, 1.0}

@@ -32,6 +32,7 @@ TRIPWIRES = [
     ("wmpc_fmi.export.controller_fmu", "build_controller_fmu"),
     ("wmpc_fmi.export.controller_fmu", "cached_controller_fmu"),
     ("wmpc_fmi.export.plant_fmu3", "cached_plant_fmu3"),
+    ("wmpc_fmi.export.ssp", "write_signal_loop_ssp"),
     ("wmpc_fmi.mobo.executor", "make_executor"),
     ("wmpc_fmi.mobo.run", "versus"),
     ("wmpc_fmi.mobo.recheck", "recheck"),
@@ -359,6 +360,10 @@ CASES = [
     (_SIL + ["{scn_ok.yaml}", "--backend", "c"], "--backend invalid choice: 'c'"),
     (["export", "controller-fmu", "-o", "{tmp}/f", "--target", "sparc"], "--target 'sparc': unknown"),
     (["export", "controller-fmu", "-o", F], "is a file; give a folder"),
+    (["export", "loop-ssp", "-o", "{tmp}/loop.txt"], ".ssp"),
+    (["export", "loop-ssp", "-o", "{tmp}/loop.ssp", "--track", "no_such_track_xyz"],
+     "--track 'no_such_track_xyz': cannot load it"),
+    (["export", "loop-ssp", "-o", "{tmp}/loop.ssp", "--start-index", "999999"], "out of range"),
     # --- wmpc sil
     (_SIL + ["{scn_empty.yaml}"], "criteria: None: a scenario without pass criteria always passes"),
     (_SIL + ["{scn_nocrit.yaml}"], "say 'criteria: none'"),

@@ -72,7 +72,18 @@ def register(subparsers) -> None:
     f.add_argument("--no-binary", action="store_true", help="no binary for this machine (sources/ only, or --target's)")
     f.add_argument("--target", action="append", default=[], metavar="TRIPLE",
                    help="also cross-build binaries/ for this target, e.g. aarch64-linux-gnu (repeatable)")
+    f.add_argument("--fmi-version", type=int, choices=(2, 3), default=3,
+                   help="3 (default): the FMI-LS-BUS CAN node; 2: the same node at signal level (DBC signals as Reals)")
     f.set_defaults(func=_controller_fmu)
+    g = sub.add_parser("loop-ssp", help="the signal-level loop as an SSP 1.0: FMI 2.0 plant + FMI 2.0 NMPC vECU",
+                       description="Write an SSP 1.0 package (SystemStructure.ssd, the FMUs under resources/, the "
+                                   "start state as resources/start.ssv) that fmpy.ssp runs (docs/vecu.md).")
+    g.add_argument("--catalog", type=checks.in_file(".json", ".csv", what="catalog"), default=None,
+                   help="catalog (default: the catalog the shipped policy was trained for)")
+    g.add_argument("--track", default="oval", help="track of the reference and the start state (default oval)")
+    g.add_argument("--start-index", type=checks.count(lo=0), default=0, help="reference point to start on (default 0)")
+    g.add_argument("-o", "--out", type=checks.out_file(".ssp", what="SSP"), required=True, help="the .ssp to write")
+    g.set_defaults(func=_loop_ssp)
     pf = sub.add_parser("policy-fmu", help="the policy as a virtual ECU: FMI 3.0 co-simulation FMU, one FMI-LS-BUS "
                                           "CAN terminal")
     pf.add_argument("--policy", type=checks.in_file(".onnx", what="policy"), default=None, help="policy ONNX (default: the shipped policy.onnx)")
@@ -98,13 +109,45 @@ def _controller_fmu(args: argparse.Namespace) -> int:
         find_compiler(resolve_target(t))  # an unknown target or a missing cross compiler fails before the build
     fmu = build_controller_fmu(catalog, args.out, ControllerFmuOptions(track=args.track, profile=args.profile,
                                                                        binary=not args.no_binary,
-                                                                       targets=tuple(args.target)))
+                                                                       targets=tuple(args.target),
+                                                                       fmi_version=args.fmi_version,
+                                                                       model_name="WmpcController" if
+                                                                       args.fmi_version == 3 else
+                                                                       "WmpcControllerSignals"))
     from fmpy.validation import validate_fmu
 
     problems = validate_fmu(str(fmu))
     print(json.dumps({"fmu": str(fmu), "sets": len(catalog), "catalog_hash": catalog.content_hash,
                       "track": args.track, "validate_fmu_problems": problems}, indent=2))
     return 1 if problems else 0
+
+
+def _loop_ssp(args: argparse.Namespace) -> int:
+    import tempfile
+
+    from ..export.controller_fmu import ControllerFmuOptions, build_controller_fmu
+    from ..export.fmu import cached_fmu
+    from ..export.ssp import write_signal_loop_ssp
+    from ..mpc.catalog import Catalog
+    from ..mpc.profile import profile_for
+    from ..rl.switching import default_catalog
+    from ..sim.lap import start_state
+    from ..vehicle import load_vehicle_params
+
+    catalog = Catalog.load(args.catalog) if args.catalog is not None else default_catalog()
+    ref = checks.track(args.track, **catalog.track_options)
+    checks.start_index(args.start_index, ref.n_points, args.track)
+    x = start_state(ref, args.start_index, profile_for(catalog).start, load_vehicle_params())[:7]
+    x0 = dict(zip(("x0", "y0", "psi0", "v0", "v_lat0", "r0", "delta0"), map(float, x)))
+    with tempfile.TemporaryDirectory(prefix="wmpc_loop_ssp_") as tmp:
+        ctrl = build_controller_fmu(catalog, tmp, ControllerFmuOptions(
+            track=args.track, fmi_version=2, model_name="WmpcControllerSignals"))
+        ssp = write_signal_loop_ssp(args.out, cached_fmu(), ctrl, x0)
+    print(json.dumps({"ssp": str(ssp), "track": args.track, "start_index": args.start_index, "x0": x0,
+                      "run": "python -c \"from fmpy.ssp.simulation import simulate_ssp; from fmpy.ssp.ssd import "
+                             "read_ssv; simulate_ssp(SSP, stop_time=20, step_size=0.02, parameter_set=read_ssv(SSP, "
+                             "resource='resources/start.ssv'))\""}, indent=2))
+    return 0
 
 
 def _controller(args: argparse.Namespace) -> int:

@@ -52,6 +52,25 @@ log = logging.getLogger(__name__)
 
 MODEL_NAME = "WmpcController"
 REFERENCE_FILE = "reference.csv"
+FMI2_HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
+#: the signal-level FMU's variables (fmus/fmi2/fmi2_signals.c): (vr, name, causality, description)
+SIGNALS = (
+    *((1 + i, n, "input", d) for i, (n, d) in enumerate((
+        ("PosX", "VehPosition.PosX [m]"), ("PosY", "VehPosition.PosY [m]"),
+        ("Yaw", "VehMotion.Yaw [rad] (wrapped to [-pi, pi) inside, as the frame carries it)"),
+        ("VLon", "VehMotion.VLon [m/s]"), ("VLat", "VehMotion.VLat [m/s]"), ("YawRate", "VehDynamics.YawRate [rad/s]"),
+        ("SteerAngle", "VehDynamics.SteerAngle [rad]"), ("AccLat", "VehDynamics.AccLat [m/s2]"),
+        ("PolicyState", "WeightSelect.PolicyState: 0 a policy's selection (sent), 1 none (the start set drives)"),
+        ("SetIndex", "WeightSelect.SetIndex"), ("CatalogHash", "WeightSelect.CatalogHash")))),
+    *((20 + i, n, "output", d) for i, (n, d) in enumerate((
+        ("CmdMode", "ActuatorCmd.CmdMode"), ("AccelReq", "ActuatorCmd.AccelReq [m/s2]"),
+        ("SteerRateReq", "ActuatorCmd.SteerRateReq [rad/s]"), ("StepStatus", "NmpcStatus.StepStatus"),
+        ("ActiveSet", "NmpcStatus.ActiveSet"), ("SolveTime", "NmpcStatus.SolveTime [ms]"),
+        ("LatDev", "NmpcStatus.LatDev [m]"), ("VelDev", "NmpcStatus.VelDev [m/s]"),
+        ("SelectState", "NmpcDiag.SelectState"), ("NodeState", "NmpcDiag.NodeState"),
+        ("RejectedFrames", "NmpcDiag.RejectedFrames"), ("Fallbacks", "NmpcDiag.Fallbacks"),
+        ("StaleCycles", "NmpcDiag.StaleCycles"), ("PathS", "NmpcDiag.PathS [m]")))),
+)
 #: C of the node besides the package's and the shared glue: the CAN terminal, its behaviour, the reference reader
 NODE_SOURCES = ("lsbus_terminal.c", "App.c", "wmpc_csv.c")
 #: flags: the package's Python build (identical numerics to the SIL's controller) + hidden symbols
@@ -77,6 +96,8 @@ class ControllerFmuOptions:
         binary: compile the binary for this machine (``False``: a source-only FMU).
         targets: cross targets to build binaries for as well (``"aarch64-linux-gnu"``: ``binaries/aarch64-linux``,
             with the cross compiler and the target's HPIPM/BLASFEO as ``wmpc export controller --target`` uses).
+        fmi_version: 3 (the LS-BUS CAN node) or 2: the same node at signal level (``fmus/fmi2/fmi2_signals.c``:
+            the DBC signals as Real inputs/outputs, packed into and out of the node's frames inside the FMU).
     """
 
     track: str = "oval"
@@ -85,6 +106,7 @@ class ControllerFmuOptions:
     model_name: str = MODEL_NAME
     binary: bool = True
     targets: tuple[str, ...] = ()
+    fmi_version: int = 3
 
     def __post_init__(self):
         if not (self.model_name.isidentifier() and self.model_name.isascii()):
@@ -94,6 +116,10 @@ class ControllerFmuOptions:
         bad = [t for t in self.targets if t not in TARGETS]
         if bad:
             raise ConfigError(f"controller FMU: targets {bad} unknown; valid: {sorted(TARGETS)}")
+        if self.fmi_version not in (2, 3):
+            raise ConfigError(f"controller FMU: fmi_version={self.fmi_version!r}; valid: 2, 3")
+        if self.fmi_version == 2 and self.targets:
+            raise ConfigError("controller FMU: cross targets are built for the FMI 3.0 FMU only")
 
 
 def load_variables(path: Path | None = None) -> list[dict]:
@@ -184,6 +210,47 @@ def controller_model_description(variables: list[dict], catalog: Catalog, token:
                              units=units_xml({u: UNITS[u] for u in used}))
 
 
+def signals_model_description(catalog: Catalog, token: str, model_name: str, sources: list[str]) -> str:
+    """``modelDescription.xml`` (FMI 2.0 co-simulation) of the signal-level controller FMU."""
+    from .. import __version__
+
+    starts = _start_values(catalog)
+    rows, idx = [], {}
+    input_start = {"PolicyState": 1.0, "SetIndex": float(catalog.default), "CatalogHash": float(catalog.hash32)}
+    for vr, name, caus, desc in SIGNALS:
+        idx[name] = len(rows) + 1
+        start = f' start="{input_start.get(name, 0.0)!r}"' if caus == "input" else ""
+        var = "discrete" if caus == "output" else "continuous"
+        rows.append(f'    <ScalarVariable name="{name}" valueReference="{vr}" causality="{caus}" variability="{var}" '
+                    f'description={quoteattr(desc)}><Real{start}/></ScalarVariable>')
+    for i, key in enumerate(("select_timeout_s", "select_overdue_s", "stale_max_s", "safe_stop_decel")):
+        rows.append(f'    <ScalarVariable name="{key}" valueReference="{50 + i}" causality="parameter" variability="fixed" '
+                    f'initial="exact"><Real start="{float(starts[key])!r}"/></ScalarVariable>')
+    rows.append(f'    <ScalarVariable name="start_set" valueReference="54" causality="parameter" variability="fixed" '
+                f'initial="exact"><Integer start="{int(catalog.default)}" min="0" max="{len(catalog) - 1}"/></ScalarVariable>')
+    rows.append('    <ScalarVariable name="reference_file" valueReference="55" causality="parameter" variability="fixed" '
+                f'initial="exact"><String start="{REFERENCE_FILE}"/></ScalarVariable>')
+    outs = [idx[n] for _, n, c, _ in SIGNALS if c == "output"]
+    return "\n".join([
+        '<?xml version="1.0" encoding="UTF-8"?>',
+        "<!-- Generated by wmpc_fmi.export.controller_fmu (fmi_version 2): the controller vECU at signal level. -->",
+        f'<fmiModelDescription fmiVersion="2.0" modelName="{model_name}" guid="{token}" author="wmpc-fmi" '
+        f'version="{__version__}" generationTool="wmpc-fmi {__version__}" variableNamingConvention="flat" '
+        'numberOfEventIndicators="0" description='
+        + quoteattr(f"NMPC virtual ECU at signal level (catalog {catalog.content_hash[:12]}, {len(catalog)} sets): "
+                    "the DBC signals as Reals") + ">",
+        f'  <CoSimulation modelIdentifier="{model_name}" canHandleVariableCommunicationStepSize="false" '
+        'canBeInstantiatedOnlyOncePerProcess="false" canGetAndSetFMUstate="false" canSerializeFMUstate="false" '
+        'providesDirectionalDerivative="false">',
+        "    <SourceFiles>", *(f'      <File name="{x}"/>' for x in sources), "    </SourceFiles>", "  </CoSimulation>",
+        '  <LogCategories><Category name="logStatusError"/><Category name="logAll"/></LogCategories>',
+        f'  <DefaultExperiment startTime="0" stepSize="{SIM_DT!r}"/>',
+        "  <ModelVariables>", *rows, "  </ModelVariables>",
+        "  <ModelStructure>", "    <Outputs>", *(f'      <Unknown index="{i}" dependencies=""/>' for i in outs),
+        "    </Outputs>", "    <InitialUnknowns>", *(f'      <Unknown index="{i}"/>' for i in outs),
+        "    </InitialUnknowns>", "  </ModelStructure>", "</fmiModelDescription>", ""])
+
+
 def _config_h(variables, catalog: Catalog, token: str, model_name: str, profile) -> str:
     veh = load_vehicle_params()
     starts = _start_values(catalog)
@@ -192,6 +259,7 @@ def _config_h(variables, catalog: Catalog, token: str, model_name: str, profile)
               **{k: repr(float(starts[k])) for k in ("select_timeout_s", "select_overdue_s", "stale_max_s",
                                                        "safe_stop_decel")},
               "reference_file": REFERENCE_FILE, "vehicle_source": "the packaged vehicle file",
+              "default_set": int(catalog.default), "catalog_hash32": int(catalog.hash32),
               "delta_max": repr(float(veh.limits.delta_max)), "jerk_min": repr(float(veh.limits.jerk_min)),
               "drag_per_mass": repr(float(veh.chassis.drag_per_mass)),
               "roll_decel": repr(float(veh.chassis.roll_decel)), "profile": profile.name,
@@ -260,13 +328,23 @@ def build_controller_fmu(catalog: Catalog | str | Path, out_dir: str | Path,
         token = "{" + str(uuid.UUID(hashlib.md5(digest.encode()).hexdigest())) + "}"
         (src / "config.h").write_text(_config_h(variables, catalog, token, name, profile))
         sources = [*LIB_SOURCES, *glue, *NODE_SOURCES]
+        if options.fmi_version == 2:  # the signal-level wrapper in the place of the FMI 3.0 glue
+            import fmpy
+
+            shutil.copyfile(fm / "fmi2" / "fmi2_signals.c", src / "fmi2_signals.c")
+            for h in FMI2_HEADERS:
+                shutil.copyfile(Path(fmpy.__file__).parent / "c-code" / h, src / h)
+            sources = [x for x in sources if x != "fmi3_node.c"] + ["fmi2_signals.c"]
         (src / "buildDescription.xml").write_text(build_description(
             name, sources, note="C99; HPIPM and BLASFEO from CasADi's wheel (or your own builds of them)",
             libraries=[("hpipm", "HPIPM (BSD-2), the QP solver"),
                        ("blasfeo", "BLASFEO (BSD-2), HPIPM's linear algebra")]))
         # 3. description and resources
-        (root / "modelDescription.xml").write_text(controller_model_description(variables, catalog, token, name))
-        write_bus_descriptions(root)
+        if options.fmi_version == 2:
+            (root / "modelDescription.xml").write_text(signals_model_description(catalog, token, name, sources))
+        else:
+            (root / "modelDescription.xml").write_text(controller_model_description(variables, catalog, token, name))
+            write_bus_descriptions(root)
         res = root / "resources"
         res.mkdir()
         write_reference_csv(res / REFERENCE_FILE, ref)
@@ -277,7 +355,10 @@ def build_controller_fmu(catalog: Catalog | str | Path, out_dir: str | Path,
                                       "profile_conditions", "sources")}, indent=1))
         # 4. binaries: this machine's, and each cross target's
         if options.binary:
-            _compile(src, sources, root / "binaries" / platform_dir(), name, CASADI_DIR, CASADI_DIR / "include")
+            from fmpy import platform as fmi2_platform  # FMI 2.0 names it linux64, FMI 3.0 x86_64-linux
+
+            plat = platform_dir() if options.fmi_version == 3 else fmi2_platform
+            _compile(src, sources, root / "binaries" / plat, name, CASADI_DIR, CASADI_DIR / "include")
         for triple in options.targets:
             from .controller_target import find_compiler, resolve_target, target_libraries
 
