@@ -381,3 +381,25 @@ def test_fmi2_signal_controller_closes_the_loop_with_the_fmi2_plant_in_an_ssp1(s
     assert np.max(np.abs(lat)) < 2.0
     assert s > 400.0  # it drove (24 m/s for 20 s)
     assert set(res["controller.NodeState"]) == {0.0} and set(res["controller.StepStatus"]) <= {0.0, 1.0}
+    # bad input at the signal FMU's boundary: a NaN signal is refused, the last value kept
+    from fmpy import extract, read_model_description
+    from fmpy.fmi1 import FMICallException
+    from fmpy.fmi2 import FMU2Slave
+
+    md = read_model_description(str(ctrl))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    s2 = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(ctrl)), modelIdentifier="WmpcControllerSignals",
+                   instanceName="c2")
+    s2.instantiate(loggingOn=True, callbacks=None)
+    try:
+        s2.setupExperiment(startTime=0.0)
+        s2.enterInitializationMode()
+        s2.exitInitializationMode()
+        s2.setReal([vr["VLon"]], [12.0])
+        with pytest.raises(FMICallException):
+            s2.setReal([vr["VLon"]], [math.nan])
+        assert s2.getReal([vr["VLon"]]) == [12.0]
+        with pytest.raises(FMICallException):
+            s2.doStep(0.0, 0.05)  # the fixed 20 ms step only
+    finally:
+        s2.freeInstance()
