@@ -390,7 +390,20 @@ def test_fmi2_signal_controller_closes_the_loop_with_the_fmi2_plant_in_an_ssp1(s
     vr = {v.name: v.valueReference for v in md.modelVariables}
     s2 = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(ctrl)), modelIdentifier="WmpcControllerSignals",
                    instanceName="c2")
-    s2.instantiate(loggingOn=True, callbacks=None)
+    from fmpy import calloc, free
+    from fmpy.fmi2 import (
+        fmi2CallbackAllocateMemoryTYPE,
+        fmi2CallbackFreeMemoryTYPE,
+        fmi2CallbackFunctions,
+        fmi2CallbackLoggerTYPE,
+    )
+
+    msgs = []
+    cb = fmi2CallbackFunctions()
+    cb.logger = fmi2CallbackLoggerTYPE(lambda env, name, st, cat, m: msgs.append(m.decode()))
+    cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+    cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+    s2.instantiate(callbacks=cb)
     try:
         s2.setupExperiment(startTime=0.0)
         s2.enterInitializationMode()
@@ -399,6 +412,7 @@ def test_fmi2_signal_controller_closes_the_loop_with_the_fmi2_plant_in_an_ssp1(s
         with pytest.raises(FMICallException):
             s2.setReal([vr["VLon"]], [math.nan])
         assert s2.getReal([vr["VLon"]]) == [12.0]
+        assert "is not finite; kept 12" in msgs[-1]
         with pytest.raises(FMICallException):
             s2.doStep(0.0, 0.05)  # the fixed 20 ms step only
     finally:
