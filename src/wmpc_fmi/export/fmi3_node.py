@@ -35,21 +35,22 @@ def platform_dir() -> str:
     return f"{ {'amd64': 'x86_64', 'arm64': 'aarch64'}.get(m, m)}-{platform.system().lower()}"
 
 
-def copy_glue(src: Path) -> list[str]:
-    """Copy the FMI 3.0 glue, the LS-BUS layer, fmpy's FMI 3.0 headers and the generated frame codec into
-    ``src``; returns the C files to compile."""
+def copy_glue(src: Path, *, frames: bool = True) -> list[str]:
+    """Copy the FMI 3.0 glue, the LS-BUS layer, fmpy's FMI 3.0 headers and (``frames``) the generated frame
+    codec into ``src``; returns the C files to compile (the bus-simulation FMU reads no frame: no codec)."""
     import fmpy
 
     fm = resource_dir("fmus")
     src.mkdir(parents=True, exist_ok=True)
-    generate_frames_c(src)
+    if frames:
+        generate_frames_c(src)
     for f in ("lsbus_can.c", "lsbus_can.h"):
         shutil.copyfile(fm / "lsbus" / f, src / f)
     for f in ("fmi3_node.c", "fmi3_node.h"):
         shutil.copyfile(fm / "fmi3" / f, src / f)
     for h in FMI3_HEADERS:
         shutil.copyfile(Path(fmpy.__file__).parent / "c-code" / h, src / h)
-    return list(GLUE_SOURCES)
+    return list(GLUE_SOURCES) if frames else ["fmi3_node.c", "lsbus_can.c"]
 
 
 def units_xml(units: dict[str, dict]) -> str:
