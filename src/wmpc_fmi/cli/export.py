@@ -83,6 +83,18 @@ def register(subparsers) -> None:
     g.add_argument("--track", default="oval", help="track of the reference and the start state (default oval)")
     g.add_argument("--start-index", type=checks.count(lo=0), default=0, help="reference point to start on (default 0)")
     g.add_argument("-o", "--out", type=checks.out_file(".ssp", what="SSP"), required=True, help="the .ssp to write")
+    g.add_argument("--ssp-version", type=int, choices=(1, 2), default=1,
+                   help="1 (default): the signal-level loop above; 2: the bus loop of a SIL scenario (plant, policy "
+                        "and NMPC vECUs, FMI 3.0 LS-BUS nodes, on the bus-simulation FMU), validated (docs/vecu.md)")
+    g.add_argument("--scenario", type=checks.in_file(".yaml", ".yml", what="scenario"), default=None,
+                   help="SSP 2.0: the SIL scenario whose track, start and policy the loop takes (default "
+                        "hil_sim/nominal.yaml)")
+    g.add_argument("--work", type=checks.out_dir, default=None,
+                   help="SSP 2.0: folder for the FMUs built on the way (default out/loop_ssp)")
+    g.add_argument("--container", type=checks.out_file(".fmu", what="container FMU"), default=None,
+                   help="SSP 2.0: also assemble it as one container FMU with fmu-manipulation-toolbox")
+    g.add_argument("--run", type=checks.number(gt=0, le=36000, unit="s"), default=None, metavar="SECONDS",
+                   help="with --container: run it for SECONDS with fmpy.simulate_fmu and print the deviations")
     g.set_defaults(func=_loop_ssp)
     pf = sub.add_parser("policy-fmu", help="the policy as a virtual ECU: FMI 3.0 co-simulation FMU, one FMI-LS-BUS "
                                           "CAN terminal")
@@ -122,8 +134,48 @@ def _controller_fmu(args: argparse.Namespace) -> int:
     return 1 if problems else 0
 
 
+def _loop_ssp2(args: argparse.Namespace) -> int:
+    """``loop-ssp --ssp-version 2``: the scenario's bus loop as an SSP 2.0 (and a container FMU, and a run)."""
+    import shutil
+
+    from ..errors import ConfigError
+    from ..export.loop_container import build_container, run_container, scenario_loop, write_scenario_ssp
+    from ..export.ssp import check_ssp2
+
+    if args.run is not None and args.container is None:
+        raise ConfigError("--run needs --container (the container FMU to run)")
+    scenario = args.scenario or Path("hil_sim/nominal.yaml")
+    if not Path(scenario).is_file():
+        raise ConfigError(f"--scenario {scenario}: no such file")
+    setup = scenario_loop(scenario, args.work or Path("out/loop_ssp"))
+    ssp = write_scenario_ssp(setup, args.out, stop_time=args.run or 60.0)
+    problems = check_ssp2(ssp)
+    report = {"ssp": str(ssp), "scenario": setup.scenario, "x0": setup.x0, "check_problems": problems}
+    if args.container is not None and not problems:
+        import tempfile
+
+        with tempfile.TemporaryDirectory(prefix="wmpc_container_") as tmp:
+            fmu = build_container(ssp, tmp, setup.x0)
+            Path(args.container).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(fmu, args.container)
+        report["container"] = str(args.container)
+        if args.run is not None:
+            report["run"] = run_container(args.container, args.run, setup)
+    print(json.dumps(report, indent=2))
+    return 1 if problems else 0
+
+
 def _loop_ssp(args: argparse.Namespace) -> int:
     import tempfile
+
+    if args.ssp_version == 2:
+        return _loop_ssp2(args)
+    given = [f for f, v in (("--scenario", args.scenario), ("--work", args.work), ("--container", args.container),
+                            ("--run", args.run)) if v is not None]
+    if given:
+        from ..errors import ConfigError
+
+        raise ConfigError(f"{', '.join(given)}: options of --ssp-version 2 (the bus loop)")
 
     from ..export.controller_fmu import ControllerFmuOptions, build_controller_fmu
     from ..export.fmu import cached_fmu
