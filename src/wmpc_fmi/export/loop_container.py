@@ -63,8 +63,9 @@ def with_reference(fmu: Path, csv: Path, out: Path) -> Path:
     return out
 
 
-def scenario_loop(scenario: str | Path, out: str | Path) -> LoopSetup:
-    """Build the node FMUs and the bus FMU of ``scenario`` into ``out`` (cached as the master caches them).
+def scenario_loop(scenario: str | Path, out: str | Path, *, package: str | Path | None = None) -> LoopSetup:
+    """Build the node FMUs and the bus FMU of ``scenario`` into ``out`` (cached as the master caches them);
+    ``package``: a built controller package (default: exported into ``out`` as ``wmpc sil run`` does).
 
     Raises:
         ConfigError: a scenario whose policy is not an ONNX file (the loop needs the policy vECU FMU), bad input.
@@ -95,7 +96,7 @@ def scenario_loop(scenario: str | Path, out: str | Path) -> LoopSetup:
         raise ConfigError(f"{scn.source}: policy {spec!r}: the container loop runs the policy vECU FMU, built from "
                           "an ONNX file (auto, shipped or FILE.onnx)")
     out = Path(out)
-    _, pkg = prepare(out)
+    _, pkg = prepare(out, package=package)
     manifest = json.loads((pkg / MANIFEST).read_text())
     ref = load_reference(cfg.track, track_options(cfg, pkg))
     x = start_state(ref, cfg.start_index, get_profile(manifest.get("profile", "paper")).start,
