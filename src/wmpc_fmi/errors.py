@@ -65,3 +65,13 @@ class MissingExtraError(WmpcError, ImportError):
         super().__init__(message)
         self.extra = extra
         self.missing = tuple(missing)
+
+
+class SecocError(CanError):
+    """SecOC cannot authenticate or verify: an unknown profile, a frame of the wrong length, or a freshness
+    value that is exhausted (the key must be renewed)."""
+
+
+class SecocKeyError(SecocError, ConfigError):
+    """A SecOC key file is missing or malformed, or a key is not 16 bytes (AES-128). The message names the
+    file and the field."""
