@@ -34,8 +34,12 @@ def test_dbc_loads_with_every_message_and_e2e():
     assert v.bitrate == 500_000
     for name in REQUIRED:
         m = v.message(name)
-        assert m.length == 8 and not m.is_extended_frame
+        secured = name in ("ActuatorCmd", "WeightSelect")
+        assert (m.length, m.is_fd) == ((12, True) if secured else (8, False)) and not m.is_extended_frame
         assert len(set(v.e2e[name].data_ids)) == 16
+    assert {n: (s.profile.name, s.data_id, s.frame_bytes) for n, s in v.secoc.items()} == {
+        "ActuatorCmd": ("P01", 0x110, 12), "WeightSelect": ("P01", 0x130, 12)}
+    assert v.data_bitrate == 2_000_000
     assert v.message("WeightSelect").cycle_time == 1600
     assert all(v.message(n).cycle_time == 20 for n in REQUIRED if n != "WeightSelect")
 
@@ -55,6 +59,71 @@ def test_bad_dbc_lists_every_problem(tmp_path):
     (tmp_path / "junk.dbc").write_text("this is not a dbc\n")
     with pytest.raises(CanError, match="junk.dbc"):
         load_dbc(tmp_path / "junk.dbc")
+
+
+def test_secoc_attributes_survive_a_cantools_round_trip_and_are_checked(tmp_path):
+    import cantools
+
+    v = load_dbc()
+    again = tmp_path / "again.dbc"
+    again.write_text(v.db.as_dbc_string())
+    w = load_dbc(again)  # cantools keeps the SecOC attributes, the FD frame format and the comments
+    assert w.secoc == v.secoc and w.data_bitrate == v.data_bitrate
+    assert "SecOC" in w.message("ActuatorCmd").get_signal_by_name("SecOC_MAC").comment
+    db = cantools.database.load_file(str(again))
+    assert db.get_message_by_name("WeightSelect").is_fd
+    text = DBC_PATH.read_text()
+    bad = tmp_path / "bad.dbc"
+    bad.write_text(text.replace('BA_ "SecOC_Profile" BO_ 304 "P01";', 'BA_ "SecOC_Profile" BO_ 304 "P03";')
+                   .replace('BA_ "SecOC_Profile" BO_ 272 "P01";', ""))
+    with pytest.raises(CanError) as e:
+        load_dbc(bad)
+    msg = str(e.value)
+    assert "ActuatorCmd: attribute SecOC_Profile missing" in msg
+    assert "WeightSelect: signal SecOC_FV must be 71|4@0+ for SecOC P03" in msg
+    # a P03 layout (4-bit FV, 28-bit MAC) loads
+    p03 = text.replace('BA_ "SecOC_Profile" BO_ 304 "P01";', 'BA_ "SecOC_Profile" BO_ 304 "P03";').replace(
+        ' SG_ SecOC_FV : 71|8@0+ (1,0) [0|255] "" NMPC_ECU\n SG_ SecOC_MAC : 79|24@0+ (1,0) [0|16777215] "" NMPC_ECU',
+        ' SG_ SecOC_FV : 71|4@0+ (1,0) [0|15] "" NMPC_ECU\n SG_ SecOC_MAC : 67|28@0+ (1,0) [0|268435455] "" NMPC_ECU')
+    bad.write_text(p03)
+    assert load_dbc(bad).secoc["WeightSelect"].profile.name == "P03"
+
+
+@pytest.mark.parametrize("profile_name", ["P01", "P03"])
+def test_e2e_and_secoc_compose(tmp_path, profile_name):
+    from wmpc_fmi.can.secoc import SecocReceiver, SecocSender
+
+    path = DBC_PATH
+    if profile_name == "P03":
+        path = tmp_path / "p03.dbc"
+        path.write_text(DBC_PATH.read_text().replace('BA_ "SecOC_Profile" BO_ 272 "P01";', 'BA_ "SecOC_Profile" BO_ 272 "P03";')
+                        .replace(' SG_ SecOC_FV : 71|8@0+ (1,0) [0|255] "" PLANT\n SG_ SecOC_MAC : 79|24@0+ (1,0) [0|16777215] "" PLANT',
+                                 ' SG_ SecOC_FV : 71|4@0+ (1,0) [0|15] "" PLANT\n SG_ SecOC_MAC : 67|28@0+ (1,0) [0|268435455] "" PLANT'))
+    codec = Codec(str(path))
+    spec = codec.secured["ActuatorCmd"]
+    assert spec.profile.name == profile_name
+    key = bytes(range(16))
+    tx = SecocSender(spec, key)
+    rx = E2eReceiver(codec, "ActuatorCmd", secoc=SecocReceiver(spec, key))
+    sig = {"CmdMode": 0, "AccelReq": 1.25, "SteerRateReq": -0.05}
+    frames = [codec.encode("ActuatorCmd", sig, c, secoc=tx) for c in range(20)]
+    m = frames[0]
+    assert m.is_fd and m.bitrate_switch and len(m.data) == 12
+    assert check_profile2_crc(bytes(m.data[:8]), codec.dbc.e2e["ActuatorCmd"].data_ids[0])
+    assert codec.decode(m).signals == pytest.approx(sig, abs=1e-4)
+    assert "SecOC_MAC" not in codec.decode(m).signals
+    assert rx.check(frames[0], 0).status == E2eStatus.INITIAL
+    for k in range(1, 5):
+        assert rx.check(frames[k], k).status == E2eStatus.OK
+    assert rx.check(frames[2], 5).status == E2eStatus.SECOC_FRESHNESS  # a replay: valid CRC and counter window
+    forged = codec.encode("ActuatorCmd", {**sig, "AccelReq": 2.5}, 5)  # valid E2E, no key: zero trailer
+    forged.data[8:] = frames[5].data[8:]  # even with the authentic frame's trailer
+    assert rx.check(forged, 5).status == E2eStatus.SECOC_MAC
+    assert rx.check(frames[5], 5).status == E2eStatus.OK
+    unsecured = codec.encode("ActuatorCmd", sig, 6)
+    assert unsecured.data[8:] == bytes(4)  # SecOC off: trailer zero, never verifies
+    assert rx.check(unsecured, 6).status == E2eStatus.SECOC_MAC
+    assert E2eReceiver(codec, "ActuatorCmd").check(unsecured, 6).status.ok  # a receiver with SecOC off takes it
 
 
 def test_roundtrip_within_resolution(codec):
@@ -86,7 +155,7 @@ def test_saturation_and_bad_values(codec):
 def test_crc_is_autosar_profile2(codec):
     for c in range(16):
         m = codec.encode("WeightSelect", {"PolicyState": 0, "SetIndex": c, "CatalogHash": 0x12345678}, c)
-        data = bytes(m.data)
+        data = bytes(m.data[:8])  # the authentic PDU (the SecOC trailer follows)
         assert data[1] & 0xF == c
         did = codec.dbc.e2e["WeightSelect"].data_ids[c]
         assert data[0] == crc8_h2f(data[1:] + bytes([did]))

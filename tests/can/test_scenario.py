@@ -9,22 +9,42 @@ from wmpc_fmi.errors import ConfigError
 
 HIL_SIM = Path(__file__).resolve().parents[2] / "hil_sim"
 FAULT_TYPES = {"loss", "delay", "corrupt", "wrong_hash", "bad_index", "silence", "stale"}
+ATTACK_TYPES = {"spoof", "replay", "wrong_key", "brute_force", "flood", "compromised_policy"}
 
 
 def test_every_shipped_scenario_loads_and_the_fault_kinds_are_covered():
     files = scenario_files(HIL_SIM)
-    kinds = set()
+    kinds, attacks = set(), set()
     for f in files:
         s = load_scenario(f)
         assert s.name == f.stem and s.criteria, f
         kinds |= {fault.kind.value for fault in s.config.faults}
-        assert any(c.metric == "safe_stop" for c in s.criteria), f
+        attacks |= {a.kind.value for a in s.config.attacks}
+        assert any(c.metric in ("safe_stop", "stopped_early") for c in s.criteria), f
+        if s.config.attacks and s.config.secoc.enabled:  # every attack scenario checks what was accepted
+            assert any(c.metric in ("attack_frames_accepted", "rejected_total") for c in s.criteria), f
     assert kinds == FAULT_TYPES
+    assert attacks == ATTACK_TYPES
     targets = {fl.target for f in files for fl in load_scenario(f).config.faults if fl.kind.value == "corrupt"}
     assert targets == {"payload", "checksum"}
     nominal = load_scenario(HIL_SIM / "nominal.yaml")
     assert nominal.compare_in_process and not nominal.config.faults
     assert load_scenario(HIL_SIM / "nominal.yaml", duration=5.0).config.duration == 5.0
+
+
+def test_bad_attack_and_secoc_entries_are_reported_with_the_field():
+    with pytest.raises(ConfigError) as e:
+        scenario_from_dict({"attacks": [{"type": "jam"}, {"type": "flood", "load": 1.5, "messages": ["VehPosition"]},
+                                        {"type": "replay", "delay": 0.0, "colour": 1}],
+                            "secoc": {"enabled": "yes", "attempts": 0},
+                            "criteria": {"nominal.rms_lat_m.rel_diff": {"abs_max": 0.01}}})
+    msg = str(e.value)
+    for part in ("attacks[0].type: 'jam' is not an attack type", "attacks[1]: messages ['VehPosition']",
+                 "load=1.5 must be in (0, 1]", "attacks[2]: unknown keys ['colour']", "delay=0.0",
+                 "secoc: enabled='yes' must be true or false", "attempts=0", "need compare_nominal: true"):
+        assert part in msg, msg
+    with pytest.raises(ConfigError, match="secoc: unknown keys"):
+        scenario_from_dict({"secoc": {"key": "k.json"}})
 
 
 def test_bad_scenario_reports_every_problem_with_file_and_field(tmp_path):

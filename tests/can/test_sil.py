@@ -104,7 +104,10 @@ def test_frames_and_bus_load(nominal, cycles):
     assert load["VehPosition"] == pytest.approx(50 * 135 / 500_000)
     assert load["total"] == pytest.approx(nominal_load["total"], rel=0.01) and load["total"] < 0.5
     by = s["bus"]["load_by_sender"]
-    assert by["PLANT"] == pytest.approx(3 * load["VehPosition"]) and by["NMPC_ECU"] == pytest.approx(0.0405)
+    # ActuatorCmd is a 12-byte CAN FD frame (SecOC): 34 arbitration bits at 500 kbit/s, 153 data bits at 2 Mbit/s
+    assert load["ActuatorCmd"] == pytest.approx(50 * (34 / 500_000 + 153 / 2_000_000))
+    assert by["PLANT"] == pytest.approx(3 * load["VehPosition"])
+    assert by["NMPC_ECU"] == pytest.approx(2 * 0.0135 + load["ActuatorCmd"])
     assert by["POLICY_ECU"] == pytest.approx(load["WeightSelect"]) and max(by.values()) < 0.5
     assert Path(s["logs"][0]).suffix == ".blf" and all(Path(p).is_file() for p in s["logs"])
     assert {Path(p).name for p in nominal.files["figures"]} == {"lap.png", "timeline.png"}

@@ -1,9 +1,13 @@
 """The vehicle interface as a DBC (``wmpc_fmi/data/wmpc_vehicle.dbc``), loaded and checked with cantools.
 
-Nodes ``PLANT``, ``NMPC_ECU`` and ``POLICY_ECU``; every message is 8 bytes, classic CAN, 11-bit IDs,
-little-endian signals, and protected by AUTOSAR E2E profile 2 (CRC8 in byte 0, alive counter in the low
-nibble of byte 1, a 16-entry data-ID list in the message attribute ``E2E_DataIDList``). See ``docs/sil.md``
-for the signal table.
+Nodes ``PLANT``, ``NMPC_ECU`` and ``POLICY_ECU``; 11-bit IDs, little-endian signals; every message's first
+8 bytes (its authentic PDU) are protected by AUTOSAR E2E profile 2 (CRC8 in byte 0, alive counter in the low
+nibble of byte 1, a 16-entry data-ID list in the message attribute ``E2E_DataIDList``). The safety-relevant
+messages (``ActuatorCmd``, ``WeightSelect``) are also authenticated with AUTOSAR SecOC
+(:mod:`wmpc_fmi.can.secoc`): message attributes ``SecOC_Profile`` (``P01``/``P03``) and ``SecOC_DataId``, the
+trailer as the signals ``SecOC_FV`` and ``SecOC_MAC`` (big-endian, bytes 8..11), so those frames are CAN FD
+(``VFrameFormat`` ``StandardCAN_FD``, 12 bytes; the bus attribute ``BaudrateCANFD`` is the data-phase rate);
+the others stay classic 8-byte frames. See ``docs/sil.md`` for the signal table and why CAN FD.
 """
 
 from __future__ import annotations
@@ -12,7 +16,9 @@ from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 
-from ..errors import CanError
+from ..errors import CanError, SecocError
+from .secoc import SecocSpec
+from .secoc import profile as secoc_profile
 
 #: the shipped DBC
 DBC_PATH = Path(str(resources.files("wmpc_fmi.data").joinpath("wmpc_vehicle.dbc")))
@@ -30,6 +36,10 @@ REQUIRED = {
 #: the three frames that make up one vehicle state
 STATE_MESSAGES = ("VehPosition", "VehMotion", "VehDynamics")
 NODES = ("PLANT", "NMPC_ECU", "POLICY_ECU")
+#: the messages that must be authenticated (SecOC) in a wmpc vehicle DBC
+SECURED = ("ActuatorCmd", "WeightSelect")
+#: length of the E2E-protected authentic PDU of every message [bytes]
+AUTHENTIC_BYTES = 8
 
 
 @dataclass(frozen=True)
@@ -54,12 +64,16 @@ class VehicleDbc:
         path: where it was loaded from.
         e2e: message name -> :class:`E2eSpec`.
         bitrate: the ``Baudrate`` attribute [bit/s].
+        secoc: secured message name -> :class:`~wmpc_fmi.can.secoc.SecocSpec`.
+        data_bitrate: the ``BaudrateCANFD`` attribute: data-phase rate of the CAN FD frames [bit/s].
     """
 
     db: object
     path: Path
     e2e: dict
     bitrate: int
+    secoc: dict = None
+    data_bitrate: int = 2_000_000
 
     def message(self, name: str):
         """The cantools ``Message`` called ``name``.
@@ -101,7 +115,7 @@ def load_dbc(path: str | Path | None = None) -> VehicleDbc:
     except Exception as exc:  # noqa: BLE001 - cantools raises its own untyped parse errors
         raise CanError(f"{path}: not a valid DBC: {exc}") from exc
     problems = []
-    e2e = {}
+    e2e, secoc = {}, {}
     names = {m.name: m for m in db.messages}
     for name, signals in REQUIRED.items():
         msg = names.get(name)
@@ -112,8 +126,7 @@ def load_dbc(path: str | Path | None = None) -> VehicleDbc:
         for sig in ("CRC", "Counter", *signals):
             if sig not in have:
                 problems.append(f"message {name}: signal {sig} missing")
-        if msg.length != 8:
-            problems.append(f"message {name}: length {msg.length}, expected 8")
+        problems += _check_secoc(msg, secoc)
         crc, ctr = msg.get_signal_by_name("CRC") if "CRC" in have else None, \
             msg.get_signal_by_name("Counter") if "Counter" in have else None
         if crc is not None and (crc.start, crc.length) != (0, 8):
@@ -139,5 +152,48 @@ def load_dbc(path: str | Path | None = None) -> VehicleDbc:
         problems.append(f"nodes {missing_nodes} missing")
     if problems:
         raise CanError(f"{path}: not a wmpc vehicle DBC:\n  " + "\n  ".join(problems))
-    rate = db.dbc.attributes.get("Baudrate") if db.dbc is not None else None
-    return VehicleDbc(db, path, e2e, int(rate.value) if rate is not None else 500_000)
+    attrs = db.dbc.attributes if db.dbc is not None else {}
+    rate, fd_rate = attrs.get("Baudrate"), attrs.get("BaudrateCANFD")
+    return VehicleDbc(db, path, e2e, int(rate.value) if rate is not None else 500_000, secoc,
+                      int(fd_rate.value) if fd_rate is not None else 2_000_000)
+
+
+def _check_secoc(msg, secoc: dict) -> list[str]:
+    """Problems of ``msg``'s length, frame format and SecOC attributes/trailer signals; fills ``secoc``."""
+    name = msg.name
+    prof_name = _attr(msg, "SecOC_Profile", "") or ""
+    if not prof_name:
+        if name in SECURED:
+            return [f"message {name}: attribute SecOC_Profile missing (it must be authenticated: P01 or P03)"]
+        if msg.length != AUTHENTIC_BYTES:
+            return [f"message {name}: length {msg.length}, expected {AUTHENTIC_BYTES} (not secured)"]
+        return []
+    try:
+        prof = secoc_profile(prof_name)
+    except SecocError as exc:
+        return [f"message {name}: attribute SecOC_Profile: {exc}"]
+    problems = []
+    did = _attr(msg, "SecOC_DataId", None)
+    if not isinstance(did, int) or not 0 <= did <= 0xFFFF:
+        problems.append(f"message {name}: attribute SecOC_DataId must be 0..65535, is {did!r}")
+    spec = SecocSpec(prof, int(did or 0), AUTHENTIC_BYTES)
+    if msg.length != spec.frame_bytes:
+        problems.append(f"message {name}: length {msg.length}, expected {spec.frame_bytes} "
+                        f"({AUTHENTIC_BYTES} authentic + {prof.trailer_bytes} SecOC {prof.name})")
+    if msg.length > 8 and not msg.is_fd:
+        problems.append(f"message {name}: {msg.length} bytes need CAN FD (attribute VFrameFormat StandardCAN_FD)")
+    # the trailer: big-endian, FV (tx bits) from bit 7 of byte 8, then the MAC (cantools numbers the MSB)
+    want = {"SecOC_FV": (8 * AUTHENTIC_BYTES + 7, prof.fv_tx_bits),
+            "SecOC_MAC": (8 * AUTHENTIC_BYTES + 7 - prof.fv_tx_bits if prof.fv_tx_bits % 8
+                          else 8 * (AUTHENTIC_BYTES + prof.fv_tx_bits // 8) + 7, prof.mac_bits)}
+    have = {s.name: s for s in msg.signals}
+    for sig, (start, length) in want.items():
+        s = have.get(sig)
+        if s is None:
+            problems.append(f"message {name}: signal {sig} missing (SecOC {prof.name} trailer)")
+        elif (s.start, s.length, s.byte_order) != (start, length, "big_endian"):
+            problems.append(f"message {name}: signal {sig} must be {start}|{length}@0+ for SecOC {prof.name}, is "
+                            f"{s.start}|{s.length} {s.byte_order}")
+    if not problems:
+        secoc[name] = spec
+    return problems

@@ -136,20 +136,29 @@ class Fault:
         return self.start <= t < self.end
 
 
+def _copy(msg: can.Message, data, timestamp: float) -> can.Message:
+    """``msg`` with other ``data`` (frame format kept)."""
+    return can.Message(arbitration_id=msg.arbitration_id, data=bytearray(data), is_extended_id=False,
+                       timestamp=timestamp, is_fd=msg.is_fd, bitrate_switch=msg.bitrate_switch)
+
+
 class FaultFilter:
     """Applies :class:`Fault` s to the frames of all senders (one filter per run).
 
     Args:
         faults: the faults, applied in order.
         codec: to re-encode frames (wrong_hash, bad_index) and to name frame IDs.
+        secoc: the run's SecOC provisioning: a sender-side fault (wrong_hash, bad_index) on a secured message is
+            the sending ECU's own, so its frame is re-authenticated with the sender's key and freshness value.
 
     Attributes:
         hits: fault index -> frames it acted on.
     """
 
-    def __init__(self, faults, codec: Codec):
+    def __init__(self, faults, codec: Codec, secoc=None):
         self.faults = tuple(faults)
         self.codec = codec
+        self.secoc = secoc
         self._rng = [np.random.default_rng(f.seed) for f in self.faults]
         self._held: list[tuple[int, int, object, can.Message]] = []  # (due cycle, order, bus, msg)
         self._order = 0
@@ -184,24 +193,22 @@ class FaultFilter:
                     else:
                         bit = int(self._rng[i].integers(8, 64))
                         data[bit // 8] ^= 1 << (bit % 8)
-                    msg = can.Message(arbitration_id=msg.arbitration_id, data=data, is_extended_id=False,
-                                      timestamp=msg.timestamp)
+                    msg = _copy(msg, data, msg.timestamp)
                     self.hits[i] += 1
             elif kind == FaultKind.WRONG_HASH:
                 fr = self.codec.decode(msg)
                 value = f.value if f.value is not None else int(fr.signals["CatalogHash"]) ^ 0xFFFFFFFF
-                msg = self.codec.reseal(msg, CatalogHash=value)
+                msg = self.codec.reseal(msg, self._sender(name), CatalogHash=value)
                 self.hits[i] += 1
             elif kind == FaultKind.BAD_INDEX:
-                msg = self.codec.reseal(msg, SetIndex=255 if f.value is None else f.value)
+                msg = self.codec.reseal(msg, self._sender(name), SetIndex=255 if f.value is None else f.value)
                 self.hits[i] += 1
             elif kind == FaultKind.STALE:
                 old = self._frozen.get((i, name))
                 if old is None:
                     self.hits[i] += 1
                     return
-                msg = can.Message(arbitration_id=old.arbitration_id, data=bytearray(old.data), is_extended_id=False,
-                                  timestamp=msg.timestamp)
+                msg = _copy(old, old.data, msg.timestamp)
                 self.hits[i] += 1
         if delay:
             self._order += 1
@@ -214,6 +221,9 @@ class FaultFilter:
                 for h in sorted(mine, key=lambda h: h[:2]):
                     bus.send(h[3])
         bus.send(msg)
+
+    def _sender(self, name: str):
+        return self.secoc.sender(name) if self.secoc is not None else None
 
     def release(self, k: int) -> None:
         """Send the held frames due by cycle ``k`` (in the order they were sent)."""

@@ -20,7 +20,7 @@ import logging
 import math
 import time
 import uuid
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -32,6 +32,7 @@ from .codec import Codec
 from .faults import Fault, FaultFilter
 from .nodes import ControllerNode, ControllerOptions, Planner, PlantNode, PolicyNode
 from .recorder import Recorder
+from .secoc import SecocConfig, SecocSession
 
 log = logging.getLogger(__name__)
 
@@ -56,6 +57,8 @@ class SilConfig:
         switching_time: policy period [s] (paper: 1.6 s).
         track_options: ``usage_lat``/``usage_lon`` of the track's speed profile, or ``"catalog"``: the track
             options the controller's catalog was certified with (its provenance), else the defaults.
+        secoc: SecOC of the secured messages (on by default; off is unsafe, see :class:`~wmpc_fmi.can.secoc.SecocConfig`).
+        attacks: attacker nodes on the bus (:mod:`wmpc_fmi.can.attacks`).
     """
 
     name: str = "sil"
@@ -72,6 +75,8 @@ class SilConfig:
     abort_lat_m: float = 10.0
     switching_time: float = 1.6
     track_options: object = "catalog"
+    secoc: SecocConfig = field(default_factory=SecocConfig)
+    attacks: tuple = ()
 
     def __post_init__(self):
         problems = []
@@ -199,10 +204,13 @@ def run_sil(config: SilConfig, *, fmu, package, out: str | Path | None = None, k
     dt = SIM_DT
     duration = config.duration if config.duration is not None else config.laps * ref.lap_time
     codec = Codec()
+    secoc = SecocSession(config.secoc, codec.secured)  # before anything is built: a bad key file fails at once
+    if not secoc.enabled:
+        log.warning("%s: SecOC is off - any node on the bus can send ActuatorCmd and WeightSelect (unsafe)",
+                    config.name)
     bus_cfg = config.bus
     if bus_cfg.interface == "virtual":  # a channel of its own, so concurrent runs never share frames
-        bus_cfg = BusConfig(bus_cfg.interface, f"{bus_cfg.channel}-{uuid.uuid4().hex[:8]}", bus_cfg.bitrate,
-                            bus_cfg.settle_s, bus_cfg.options)
+        bus_cfg = replace(bus_cfg, channel=f"{bus_cfg.channel}-{uuid.uuid4().hex[:8]}")
     ctrl = ExportedController.load(package)
     prof = ctrl.profile  # the loop profile the package was built for decides the SIL's conditions too
     n = prof.n_steps(duration, dt)
@@ -212,25 +220,31 @@ def run_sil(config: SilConfig, *, fmu, package, out: str | Path | None = None, k
     try:
         pol = policy or resolve_policy(config.policy, ctrl, ref, out)
         planner = Planner(ref)
-        for _ in range(4):
+        for _ in range(5 if config.attacks else 4):
             opened.append(bus_cfg.open())
         w = prof.estimator_windows
-        pnode = PlantNode(opened[0], codec, plant, estimator_windows=w[:7] if w is not None else None)
-        cnode = ControllerNode(opened[1], codec, ctrl, planner, config.controller, dt)
+        pnode = PlantNode(opened[0], codec, plant, estimator_windows=w[:7] if w is not None else None, secoc=secoc)
+        cnode = ControllerNode(opened[1], codec, ctrl, planner, config.controller, dt, secoc=secoc)
         switching = pol.env_options.switching_time if pol.env_options is not None else config.switching_time
         if abs(switching - config.switching_time) > 1e-9:
             log.warning("%s: the policy was trained for a switching time of %g s; the scenario says %g s, "
                         "the policy's is used", config.name, switching, config.switching_time)
         qnode = PolicyNode(opened[2], codec, pol.policy, planner, pol.hash32,
                            switch_cycles=int(round(switching / dt)), env_options=pol.env_options,
-                           default_only=pol.default_only)
+                           default_only=pol.default_only, secoc=secoc)
         paths = [out / f"{config.name}.{ext}" for ext in config.logs] if out is not None else []
         base = math.floor(time.time()) if not config.realtime else 0.0
         rec = Recorder(opened[3], paths, codec=codec, base_time=base, keep=keep_messages)
-        filt = FaultFilter(config.faults, codec)
+        filt = FaultFilter(config.faults, codec, secoc)
         clock = {"k": 0, "t": 0.0}
+        attacker = _attacker(config, codec, opened, bus_cfg, dt, ctrl, secoc, qnode, package)
         for node in (pnode, cnode, qnode):
-            node.transmit = (lambda m, b=node.bus: filt.process(m, b, clock["k"], clock["t"]))
+            if attacker is None:
+                node.transmit = (lambda m, b=node.bus: filt.process(m, b, clock["k"], clock["t"]))
+            else:  # the flood's arbitration decides first which frames get bus time
+                node.transmit = (lambda m, b=node.bus: attacker.transmit(
+                    m, lambda mm: filt.process(mm, b, clock["k"], clock["t"]), clock["k"]))
+                node.on_accept = attacker.on_accept
         veh = load_vehicle_params()
         x0 = start_state(ref, config.start_index, prof.start, veh)[:7]
         pnode.reset(x0)
@@ -261,9 +275,13 @@ def run_sil(config: SilConfig, *, fmu, package, out: str | Path | None = None, k
             if settle:
                 time.sleep(settle)
             qnode.step(k)
+            if attacker is not None:
+                attacker.inject(k, "policy")
             if settle:
                 time.sleep(settle)
             cnode.step(k)
+            if attacker is not None:
+                attacker.inject(k, "controller")
             if settle:
                 time.sleep(settle)
             X[k] = pnode.x
@@ -312,7 +330,7 @@ def run_sil(config: SilConfig, *, fmu, package, out: str | Path | None = None, k
         trace["t"] = lap.t
         timing = ctrl.timing()
     finally:
-        for b in opened[:3]:
+        for b in opened[:3] + opened[4:]:
             b.shutdown()
         if rec is not None:
             rec.close()
@@ -325,6 +343,11 @@ def run_sil(config: SilConfig, *, fmu, package, out: str | Path | None = None, k
     summary = lap.summary()
     nominal = {m.name: 1000.0 / m.cycle_time for m in codec.dbc.db.messages if m.cycle_time}
     measured = {name: cnt / sim_s for name, cnt in sorted(rec.frames.items())} if sim_s else {}
+    sizes = {m.name: (m.length, bool(m.is_fd)) for m in codec.dbc.db.messages}
+
+    def load(rates):
+        return bus_load(rates, bus_cfg.bitrate, sizes=sizes, data_bitrate=bus_cfg.data_bitrate)
+
     summary.update({
         "scenario": config.name,
         "track": ref.name,
@@ -335,8 +358,7 @@ def run_sil(config: SilConfig, *, fmu, package, out: str | Path | None = None, k
         "realtime": bool(config.realtime),
         "realtime_overruns": overruns,
         "bus": {**bus_cfg.to_dict(), "frames": dict(sorted(rec.frames.items())), "frames_total": rec.n,
-                "load": bus_load(measured, bus_cfg.bitrate), "load_nominal": bus_load(nominal, bus_cfg.bitrate),
-                "load_by_sender": _by_sender(codec, bus_load(measured, bus_cfg.bitrate))},
+                "load": load(measured), "load_nominal": load(nominal), "load_by_sender": _by_sender(codec, load(measured))},
         "rejected": dict(sorted(cnode.rejected.items())),
         "rejected_total": int(sum(cnode.rejected.values())),
         "fallbacks": int(cnode.fallbacks),
@@ -349,14 +371,93 @@ def run_sil(config: SilConfig, *, fmu, package, out: str | Path | None = None, k
         "set_changes": int(np.count_nonzero(np.diff(trace["active_set"]))) if k > 1 else 0,
         "policy": {**pol.info(), "decisions": len(qnode.decisions), "rejected": dict(qnode.rejected),
                    "refused_observations": int(qnode.refused)},
-        "plant": {"cmd_missing": int(pnode.cmd_missing), "rejected": dict(pnode.rejected)},
+        "plant": {"cmd_missing": int(pnode.cmd_missing), "rejected": dict(sorted(pnode.rejected.items())),
+                  "cmd_timeout_t": pnode.cmd_timeout_cycle * dt if pnode.cmd_timeout_cycle is not None else None,
+                  "cmd_fallback_cycles": int(pnode.cmd_fallback_cycles)},
+        "secoc": {**secoc.info(), "rejected": {
+            node: {r: int(n) for r, n in sorted(counts.items()) if r.startswith("secoc_")}
+            for node, counts in (("NMPC_ECU", cnode.rejected), ("PLANT", pnode.rejected), ("POLICY_ECU", qnode.rejected))}},
         "faults": filt.report(),
+        **_attack_summary(attacker, qnode, ctrl, ref),
         "catalog_hash": ctrl_hash(package),
         "saturated_signals": int(codec.saturated),
         "controller_timing": timing,
         "logs": [str(p) for p in paths],
     })
     return SilResult(lap, summary, trace, paths, rec.messages, ref)
+
+
+def package_catalog(package, ctrl):
+    """The catalog of a controller package with its certification records (``catalog.json`` of the package when
+    its content hash is the compiled-in one, else the compiled-in table alone)."""
+    from ..mpc.catalog import Catalog
+    from .policy import catalog_of
+
+    try:
+        cat = Catalog.load(Path(package) / "catalog.json")
+        if cat.content_hash == ctrl.catalog_hash:
+            return cat
+    except WmpcError:
+        pass
+    return catalog_of(ctrl)
+
+
+def _attacker(config, codec, opened, bus_cfg, dt, ctrl, secoc, qnode, package):
+    """The run's :class:`~wmpc_fmi.can.attacks.Attacker` (``None`` without attacks); a ``compromised_policy``
+    attack takes over the policy node inside its window."""
+    if not config.attacks:
+        return None
+    from .attacks import AdversarialPolicy, Attacker, AttackKind
+
+    cat = package_catalog(package, ctrl)
+    att = Attacker(config.attacks, codec, opened[4], bitrate=bus_cfg.bitrate, data_bitrate=bus_cfg.data_bitrate,
+                   dt=dt, catalog=cat, secoc=secoc)
+    att.catalog = cat
+    for i, a in enumerate(config.attacks):
+        if a.kind == AttackKind.COMPROMISED_POLICY:
+            qnode.policy = _Compromised(qnode.policy, AdversarialPolicy(att.worst, att.far), a, i, att, qnode)
+    return att
+
+
+class _Compromised:
+    """The policy ECU taken over inside the attack's window: the adversarial choice, sent with the ECU's key."""
+
+    def __init__(self, policy, adversary, attack, index, attacker, node):
+        self._policy, self._adv, self._attack, self._i, self._att, self._node = \
+            policy, adversary, attack, index, attacker, node
+
+    def __getattr__(self, name):
+        return getattr(self._policy, name)
+
+    def reset(self):
+        self._adv.reset()
+        if hasattr(self._policy, "reset"):
+            self._policy.reset()
+
+    def step(self, obs) -> int:
+        if not self._attack.active(self._att.t):
+            return self._policy.step(obs)
+        self._att.sent[self._i] += 1  # an authentic frame follows: accepted by design
+        self._att.accepted[self._i] += 1
+        return self._adv.step(obs)
+
+
+def _attack_summary(attacker, qnode, ctrl, ref) -> dict:
+    if attacker is None:
+        return {}
+    from .attacks import AttackKind, catalog_bound
+
+    rep = attacker.report()
+    out = {"attacks": rep,
+           "attack_frames_sent": int(sum(r["frames_sent"] for r in rep)),
+           "attack_frames_accepted": int(sum(r["frames_accepted"] for r in rep
+                                             if r["type"] != AttackKind.COMPROMISED_POLICY.value)),
+           "lost_arbitration": dict(sorted(attacker.lost.items())),
+           # chance that a forged trailer was accepted at least once by luck (brute force and spoof tries)
+           "attack_forgery_probability": float(sum(r.get("forgery_probability") or 0.0 for r in rep))}
+    if any(a.kind == AttackKind.COMPROMISED_POLICY for a in attacker.attacks):
+        out["catalog_bound"] = catalog_bound(attacker.catalog, ref.name)
+    return out
 
 
 def _stop_metrics(lap, cycle: int | None) -> dict:

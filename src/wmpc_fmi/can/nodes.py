@@ -128,21 +128,33 @@ class Planner:
 
 
 class Node:
-    """Base of the nodes: a bus, the codec and per-message transmit counters."""
+    """Base of the nodes: a bus, the codec, per-message transmit counters and the SecOC provisioning.
+
+    ``secoc`` (a :class:`~wmpc_fmi.can.secoc.SecocSession`, ``None``: SecOC off) authenticates the secured
+    messages this node sends and gives its receivers of secured messages their verifier.
+    """
 
     name = "NODE"
 
-    def __init__(self, bus, codec: Codec):
+    def __init__(self, bus, codec: Codec, secoc=None):
         self.bus, self.codec = bus, codec
+        self.secoc = secoc
         self._counter = Counter()
         self.tx = Counter()
         self.transmit = bus.send  # the loop may put a fault filter in between
+        self.on_accept = None  # the loop's tap: called with (message name, can.Message, cycle) for accepted frames
         self.t = 0.0
+
+    def receiver(self, message: str, **kw) -> E2eReceiver:
+        """The E2E (and, for a secured message with SecOC on, SecOC) receiver of one stream."""
+        sec = self.secoc.receiver(self.name, message) if self.secoc is not None else None
+        return E2eReceiver(self.codec, message, secoc=sec, **kw)
 
     def send(self, message: str, signals: dict) -> None:
         c = self._counter[message]
         self._counter[message] = (c + 1) & 0xF
-        self.transmit(self.codec.encode(message, signals, c, timestamp=self.t))
+        sec = self.secoc.sender(message) if self.secoc is not None else None
+        self.transmit(self.codec.encode(message, signals, c, timestamp=self.t, secoc=sec))
         self.tx[message] += 1
 
     def valid_frames(self, k: int):
@@ -159,6 +171,8 @@ class Node:
             if not fr.status.ok:
                 self.rejected[REASON[fr.status]] += 1
                 continue
+            if self.on_accept is not None:
+                self.on_accept(name, msg, k)
             yield name, fr.signals
 
     def close(self) -> None:
@@ -170,7 +184,11 @@ class PlantNode(Node):
 
     Sends ``VehPosition``, ``VehMotion`` and ``VehDynamics`` (one counter value per cycle) and steps the
     plant with the newest valid ``ActuatorCmd``; without one in a cycle it holds the last command
-    (counted in :attr:`cmd_missing`).
+    (counted in :attr:`cmd_missing`). Without a valid command for more than ``cmd_timeout_s`` the actuators
+    take their own safe state (the actuator ECUs' reaction, ``docs/sil.md``): the acceleration ramps at the
+    jerk limit to ``-stop_decel`` and on to standstill, the steering angle is held (steering rate 0), until a
+    valid command arrives again; the first time is :attr:`cmd_timeout_cycle`, the cycles in
+    :attr:`cmd_fallback_cycles`.
 
     The state it sends is the vehicle's state estimate: under a loop profile with state estimation (the
     paper's), the moving average of the plant states after each step, as a car's estimator lags; else
@@ -181,20 +199,32 @@ class PlantNode(Node):
         codec: the DBC codec.
         plant: an :class:`~wmpc_fmi.sim.fmu_plant.FmuPlant` (or any plant with reset/step).
         estimator_windows: moving-average windows of the 7 plant states (``None``: the exact state).
+        secoc: SecOC provisioning (``None``: off).
+        cmd_timeout_s: hold the last valid command this long, then the actuators' safe state [s].
+        stop_decel: deceleration of the actuators' safe state [m/s^2].
+        dt: cycle time [s].
     """
 
     name = "PLANT"
 
-    def __init__(self, bus, codec: Codec, plant, estimator_windows=None):
-        super().__init__(bus, codec)
+    def __init__(self, bus, codec: Codec, plant, estimator_windows=None, secoc=None, *, cmd_timeout_s: float = 0.1,
+                 stop_decel: float = 3.0, dt: float = SIM_DT):
+        super().__init__(bus, codec, secoc)
         self.plant = plant
         self.estimator = MovingAverageEstimator(estimator_windows) if estimator_windows is not None else None
         self.xs = np.zeros(7)
-        self.rx = E2eReceiver(codec, "ActuatorCmd")
+        self.rx = self.receiver("ActuatorCmd")
         self.cmd = np.zeros(2)
         self.cmd_missing = 0
         self.rejected = Counter()
         self.x = np.zeros(7)
+        self.dt = float(dt)
+        self.cmd_timeout = max(1, int(round(cmd_timeout_s / self.dt)))
+        self.stop_decel = float(stop_decel)
+        self.jerk_min = float(load_vehicle_params().limits.jerk_min)
+        self.cmd_age = 0
+        self.cmd_timeout_cycle: int | None = None
+        self.cmd_fallback_cycles = 0
 
     def reset(self, x0) -> None:
         self.plant.reset(np.asarray(x0, float))
@@ -202,6 +232,9 @@ class PlantNode(Node):
         self.xs = self.estimator.reset(self.x) if self.estimator is not None else self.x
         self.cmd[:] = 0.0
         self.rx.reset()
+        self.cmd_age = 0
+        self.cmd_timeout_cycle = None
+        self.cmd_fallback_cycles = 0
 
     def send_state(self, k: int) -> None:
         x = self.xs
@@ -221,10 +254,23 @@ class PlantNode(Node):
             if not fr.status.ok:
                 self.rejected[REASON[fr.status]] += 1
                 continue
+            if self.on_accept is not None:
+                self.on_accept("ActuatorCmd", msg, k)
             self.cmd[:] = (fr.signals["AccelReq"], fr.signals["SteerRateReq"])
             got = True
         if not got:
             self.cmd_missing += 1
+            self.cmd_age += 1
+            if self.cmd_age > self.cmd_timeout:  # the actuators' safe state
+                if self.cmd_timeout_cycle is None:
+                    self.cmd_timeout_cycle = k
+                    log.warning("cycle %d: no valid ActuatorCmd for %d cycles; actuators brake, steering held",
+                                k, self.cmd_age)
+                self.cmd_fallback_cycles += 1
+                a = max(float(self.cmd[0]) + self.jerk_min * self.dt, -self.stop_decel)
+                self.cmd[:] = (0.0 if self.x[3] <= 0.1 else a, 0.0)
+        else:
+            self.cmd_age = 0
         applied = self.cmd.copy()
         self.x = np.asarray(self.plant.step(applied), float).copy()
         self.xs = self.estimator.update(self.x) if self.estimator is not None else self.x
@@ -241,9 +287,11 @@ class ControllerNode(Node):
         planner: holds the reference.
         options: fault handling.
         dt: cycle time [s].
+        secoc: SecOC provisioning (``None``: off).
 
     Attributes:
-        rejected: rejected frames by reason (``crc``, ``counter``, ``length``, ``hash``, ``range``).
+        rejected: rejected frames by reason (``crc``, ``counter``, ``length``, ``secoc_mac``,
+            ``secoc_freshness``, ``hash``, ``range``).
         fallbacks: times the node fell back to the default set.
         safe_stop: the safe stop is latched.
         extrapolated: cycles driven on an extrapolated (partly stale) state.
@@ -253,8 +301,8 @@ class ControllerNode(Node):
     name = "NMPC_ECU"
 
     def __init__(self, bus, codec: Codec, controller, planner: Planner, options: ControllerOptions | None = None,
-                 dt: float = SIM_DT):
-        super().__init__(bus, codec)
+                 dt: float = SIM_DT, secoc=None):
+        super().__init__(bus, codec, secoc)
         self.ctrl = controller
         # the NMPC's acceleration state: the commanded acceleration, averaged as the loop profile says
         prof = getattr(controller, "profile", None)
@@ -268,8 +316,8 @@ class ControllerNode(Node):
         self.delta_max = float(veh.limits.delta_max)
         self.chassis = veh.chassis
         self.jerk_min = float(veh.limits.jerk_min)
-        self.rx = {m: E2eReceiver(codec, m) for m in STATE_MESSAGES}
-        self.rx["WeightSelect"] = E2eReceiver(codec, "WeightSelect", cyclic=False, resync_cycles=10 ** 9)
+        self.rx = {m: self.receiver(m) for m in STATE_MESSAGES}
+        self.rx["WeightSelect"] = self.receiver("WeightSelect", cyclic=False, resync_cycles=10 ** 9)
         self.stale_max = max(1, int(round(self.options.stale_max_s / self.dt)))
         self.timeout = int(round(self.options.select_timeout_s / self.dt))
         self.overdue = int(round(self.options.select_overdue_s / self.dt))
@@ -461,13 +509,14 @@ class PolicyNode(Node):
         switch_cycles: cycles per switching time (80 = 1.6 s).
         env_options: observation and reward options (their bounds normalise the observation).
         default_only: the policy is the default set, not a trained policy (``PolicyState`` 1).
+        secoc: SecOC provisioning (``None``: off); the policy ECU authenticates ``WeightSelect``.
     """
 
     name = "POLICY_ECU"
 
     def __init__(self, bus, codec: Codec, policy, planner: Planner, catalog_hash32: int, *, switch_cycles: int = 80,
-                 env_options=None, default_only: bool = False):
-        super().__init__(bus, codec)
+                 env_options=None, default_only: bool = False, secoc=None):
+        super().__init__(bus, codec, secoc)
         from ..rl.config import EnvOptions
         from ..rl.observation import ReferencePreview
 
@@ -478,7 +527,7 @@ class PolicyNode(Node):
         self.env_options = env_options or EnvOptions(tracks=(planner.reference.name,))
         self.preview = ReferencePreview(planner.reference, self.env_options.observation)
         self.default_only = default_only
-        self.rx = {m: E2eReceiver(codec, m) for m in ("VehPosition", "VehMotion", "NmpcStatus", "NmpcDiag")}
+        self.rx = {m: self.receiver(m) for m in ("VehPosition", "VehMotion", "NmpcStatus", "NmpcDiag")}
         self.reset()
 
     def reset(self) -> None:

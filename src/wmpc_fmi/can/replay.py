@@ -54,7 +54,7 @@ def read_log(path: str | Path, codec: Codec | None = None) -> dict:
             continue
         frames[name] += 1
         data = bytes(m.data)
-        if len(data) != 8 or codec.crc(name, data) != data[0]:
+        if len(data) != codec.length(name) or codec.crc(name, data) != data[0]:
             crc_bad[name] += 1
             continue
         fr = codec.decode(m)

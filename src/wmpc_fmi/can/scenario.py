@@ -11,6 +11,7 @@ A scenario file (see ``hil_sim/*.yaml``)::
     policy: auto                     # auto | shipped | untrained | default | constant:K | file.onnx | rule.json
     bus: {interface: virtual, channel: wmpc_sil, bitrate: 500000}
     controller: {select_timeout_s: 3.4, stale_max_s: 0.2}
+    secoc: {enabled: true, keys: null, attempts: 1}   # keys: a key file; null: random keys for this run
     compare_in_process: false        # also drive the in-process evaluation and report the differences
     faults:
       - {type: loss, messages: [VehPosition, VehMotion, VehDynamics], rate: 0.1, start: 2.0, seed: 1}
@@ -19,6 +20,9 @@ A scenario file (see ``hil_sim/*.yaml``)::
       safe_stop: {equals: false}
       extrapolated_cycles: {min: 1}
       in_process.rms_lat_m.rel_diff: {abs_max: 0.05}
+    attacks:                         # an attacker node on the bus (wmpc_fmi.can.attacks)
+      - {type: spoof, messages: [ActuatorCmd, WeightSelect], start: 2.0}
+    compare_nominal: true            # also run it without attacks and faults: nominal.<metric>.rel_diff
 
 Every problem of a file is reported at once with the file and field (:class:`~wmpc_fmi.errors.ConfigError`).
 """
@@ -35,18 +39,20 @@ from pathlib import Path
 
 from ..common.files import read_yaml_mapping
 from ..errors import ConfigError
+from .attacks import Attack
 from .bus import BusConfig
 from .dbc import REQUIRED
 from .faults import Fault
 from .loop import SilConfig, SilResult, load_reference, run_sil
 from .nodes import ControllerOptions
+from .secoc import SecocConfig
 
 log = logging.getLogger(__name__)
 
 #: top-level keys of a scenario file
 SCENARIO_KEYS = {"name", "description", "track", "duration", "laps", "start_index", "policy", "realtime", "bus",
                  "controller", "faults", "criteria", "logs", "compare_in_process", "abort_lat_m", "switching_time",
-                 "track_options"}
+                 "track_options", "secoc", "attacks", "compare_nominal"}
 #: summary keys a criterion may name (the first part of a dotted key)
 METRIC_ROOTS = {"rms_lat_m", "max_abs_lat_m", "rms_vel_mps", "max_abs_vel_mps", "max_gg_ratio", "steps",
                 "solver_failures", "feasible", "stopped_early", "distance_m", "solve_ms", "qp_iter", "groups",
@@ -54,7 +60,9 @@ METRIC_ROOTS = {"rms_lat_m", "max_abs_lat_m", "rms_vel_mps", "max_abs_vel_mps", 
                 "fallbacks", "selections", "safe_stop", "safe_stop_t", "safe_stop_max_lat_m", "rest_lat_m",
                 "extrapolated_cycles", "max_stale_cycles",
                 "set_changes", "policy", "plant", "saturated_signals", "in_process", "in_process_completed",
-                "track_options", "realtime"}
+                "track_options", "realtime", "secoc", "attacks", "attack_frames_sent", "attack_frames_accepted",
+                "attack_forgery_probability",
+                "lost_arbitration", "catalog_bound", "nominal"}
 OPS = ("max", "min", "equals", "abs_max")
 
 
@@ -105,7 +113,8 @@ def _lookup(d: dict, path: str):
     for i, p in enumerate(parts):
         if isinstance(cur, dict) and p in cur:
             cur = cur[p]
-        elif isinstance(cur, dict) and i == len(parts) - 1 and parts[0] in ("rejected", "plant", "bus"):
+        elif isinstance(cur, dict) and i == len(parts) - 1 and parts[0] in ("rejected", "plant", "bus", "secoc",
+                                                                                     "lost_arbitration"):
             return 0  # a counter that never counted
         else:
             return None
@@ -122,6 +131,7 @@ class Scenario:
     source: str = ""
     compare_in_process: bool = False
     raw: dict = field(default_factory=dict)
+    compare_nominal: bool = False
 
     @property
     def name(self) -> str:
@@ -166,6 +176,16 @@ def scenario_from_dict(raw: dict, source: str = "<scenario>") -> Scenario:
             faults.append(Fault.from_dict(f, f"faults[{i}]", names))
         except ConfigError as exc:
             problems.append(str(exc))
+    attacks = []
+    al = raw.get("attacks") or []
+    if not isinstance(al, list):
+        problems.append(f"attacks: expected a list, got {al!r}")
+        al = []
+    for i, a in enumerate(al):
+        try:
+            attacks.append(Attack.from_dict(a, f"attacks[{i}]"))
+        except ConfigError as exc:
+            problems.append(str(exc))
     criteria = []
     cr = raw.get("criteria") or {}
     if not isinstance(cr, dict):
@@ -190,6 +210,9 @@ def scenario_from_dict(raw: dict, source: str = "<scenario>") -> Scenario:
     if root_in := [c.metric for c in criteria if c.metric.startswith("in_process")]:
         if not raw.get("compare_in_process"):
             problems.append(f"criteria {root_in} need compare_in_process: true")
+    if root_nom := [c.metric for c in criteria if c.metric.startswith("nominal")]:
+        if not raw.get("compare_nominal"):
+            problems.append(f"criteria {root_nom} need compare_nominal: true")
     kw = {}
     for key in ("name", "track", "policy"):
         if key in raw:
@@ -213,7 +236,7 @@ def scenario_from_dict(raw: dict, source: str = "<scenario>") -> Scenario:
             problems.append(f"start_index: {raw['start_index']!r} must be an integer >= 0")
         else:
             kw["start_index"] = raw["start_index"]
-    for key in ("realtime", "compare_in_process"):
+    for key in ("realtime", "compare_in_process", "compare_nominal"):
         if key in raw and not isinstance(raw[key], bool):
             problems.append(f"{key}: {raw[key]!r} must be true or false")
     if "realtime" in raw and isinstance(raw["realtime"], bool):
@@ -228,6 +251,10 @@ def scenario_from_dict(raw: dict, source: str = "<scenario>") -> Scenario:
             kw["logs"] = tuple(lg)
     try:
         kw["bus"] = BusConfig.from_dict(raw.get("bus"))
+    except ConfigError as exc:
+        problems.append(str(exc))
+    try:
+        kw["secoc"] = SecocConfig.from_dict(raw.get("secoc"))
     except ConfigError as exc:
         problems.append(str(exc))
     ctl = raw.get("controller") or {}
@@ -245,13 +272,13 @@ def scenario_from_dict(raw: dict, source: str = "<scenario>") -> Scenario:
                 problems.append(str(exc))
     if not problems:
         try:
-            cfg = SilConfig(faults=tuple(faults), **kw)
+            cfg = SilConfig(faults=tuple(faults), attacks=tuple(attacks), **kw)
         except ConfigError as exc:
             problems.append(str(exc))
     if problems:
         raise ConfigError(f"{source}: invalid scenario:\n  " + "\n  ".join(problems))
     return Scenario(cfg, tuple(criteria), str(raw.get("description", "")), source,
-                    bool(raw.get("compare_in_process", False)), dict(raw))
+                    bool(raw.get("compare_in_process", False)), dict(raw), bool(raw.get("compare_nominal", False)))
 
 
 @dataclass
@@ -308,6 +335,8 @@ def run_scenario(scenario: Scenario, *, fmu, package, out: str | Path | None = N
                                start_index=cfg.start_index, env_options=policy.env_options, profile=prof)
         summary["in_process"] = compare(summary, m)
         summary["in_process_completed"] = bool(m["completed"])
+    if scenario.compare_nominal:
+        summary["nominal"] = nominal_comparison(scenario, summary, fmu=fmu, package=package, policy=policy)
     checks = [c.check(summary) for c in scenario.criteria]
     summary["criteria"] = [{"metric": c.criterion.metric, "op": c.criterion.op, "limit": c.criterion.limit,
                             "value": c.value, "passed": c.passed, "text": c.text} for c in checks]
@@ -322,6 +351,23 @@ def run_scenario(scenario: Scenario, *, fmu, package, out: str | Path | None = N
             files["figures"] = [str(p) for p in plot_sil(res, out, title=f"SIL {cfg.name}: {summary['track']}",
                                                           faults=cfg.faults)]
     return ScenarioResult(scenario, res, summary, checks, files)
+
+
+#: the metrics ``compare_nominal`` reports
+NOMINAL_METRICS = ("rms_lat_m", "max_abs_lat_m", "rms_vel_mps", "max_abs_vel_mps")
+
+
+def nominal_comparison(scenario: Scenario, summary: dict, *, fmu, package, policy) -> dict:
+    """The scenario once more without its attacks and faults (same track, duration, policy, SecOC): per metric of
+    :data:`NOMINAL_METRICS` ``{"value", "nominal", "rel_diff"}``, and ``completed`` (the nominal run's lap)."""
+    cfg = replace(scenario.config, name=f"{scenario.name}_nominal", attacks=(), faults=(), logs=())
+    nom = run_sil(cfg, fmu=fmu, package=package, out=None, policy=policy).summary
+    out = {}
+    for m in NOMINAL_METRICS:
+        v, n = float(summary[m]), float(nom[m])
+        out[m] = {"value": v, "nominal": n, "rel_diff": (v - n) / n if n else (0.0 if v == n else math.inf)}
+    out["completed"] = not nom["stopped_early"] and not nom["safe_stop"]
+    return out
 
 
 def _json_default(o):

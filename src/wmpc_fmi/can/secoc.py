@@ -279,6 +279,7 @@ class SecocSender:
         self.spec, self.freshness_bits = spec, int(freshness_bits)
         self._cmac = CMAC(algorithms.AES(key))
         self.fv = int(start)
+        self.sent = 0
         self.max_fv = (1 << self.freshness_bits) - 1
 
     def _tag(self, data: bytes) -> bytes:
@@ -299,8 +300,20 @@ class SecocSender:
             raise SecocError(f"SecOC data ID {s.data_id}: freshness value exhausted at {self.fv} "
                              f"(2^{self.freshness_bits} - 1); renew the key before sending more frames")
         self.fv += 1
+        self.sent += 1
+        return self._secure(pdu)
+
+    def _secure(self, pdu: bytes) -> bytes:
+        s = self.spec
         tag = self._tag(mac_input(s, pdu, self.fv, self.freshness_bits))
         return bytes(pdu) + pack_trailer(s, self.fv, truncate_mac(tag, s.profile.mac_bits))
+
+    def reauthenticate(self, pdu: bytes) -> bytes:
+        """The last frame again with another authentic ``pdu`` and the same freshness value (fault injection of
+        a sending ECU that computes wrong values: its frames stay authentic)."""
+        if len(pdu) != self.spec.authentic_bytes or self.fv == 0:
+            raise SecocError(f"SecOC data ID {self.spec.data_id}: nothing sent yet or a PDU of {len(pdu)} bytes")
+        return self._secure(pdu)
 
 
 class SecocReceiver:
@@ -356,3 +369,107 @@ class SecocReceiver:
         if old >= 1 and self._ok(pdu, old, mac):
             return SecocStatus.FRESHNESS, pdu
         return SecocStatus.MAC, pdu
+
+
+@dataclass(frozen=True)
+class SecocConfig:
+    """The ``secoc:`` block of a SIL scenario.
+
+    Attributes:
+        enabled: authenticate and verify the secured messages (default). ``False`` is an **unsafe** choice: the
+            trailer stays zero and nothing is verified, so any node on the bus can command the car.
+        keys: key file (format in the module docstring); ``None``: random keys for this run only (the ECUs
+            are provisioned at start, nothing is written, the logs cannot be verified afterwards).
+        attempts: freshness candidates per frame (resynchronisation window ``attempts * 2**fv_tx_bits - 1``).
+    """
+
+    enabled: bool = True
+    keys: str | None = None
+    attempts: int = 1
+
+    def __post_init__(self):
+        problems = []
+        if not isinstance(self.enabled, bool):
+            problems.append(f"enabled={self.enabled!r} must be true or false")
+        if self.keys is not None and not (isinstance(self.keys, str) and self.keys):
+            problems.append(f"keys={self.keys!r} must be a key file path")
+        if isinstance(self.attempts, bool) or not isinstance(self.attempts, int) or not 1 <= self.attempts <= 16:
+            problems.append(f"attempts={self.attempts!r} must be an integer in 1..16")
+        if problems:
+            from ..errors import ConfigError
+
+            raise ConfigError("secoc: " + "; ".join(problems))
+
+    @classmethod
+    def from_dict(cls, raw, where: str = "secoc") -> SecocConfig:
+        """From a scenario's ``secoc:`` mapping (``enabled``, ``keys``, ``attempts``).
+
+        Raises:
+            ConfigError: not a mapping, an unknown key or a bad value.
+        """
+        from ..errors import ConfigError
+
+        if raw is None:
+            return cls()
+        if not isinstance(raw, dict):
+            raise ConfigError(f"{where}: expected a mapping (enabled, keys, attempts), got {raw!r}")
+        bad = set(raw) - {"enabled", "keys", "attempts"}
+        if bad:
+            raise ConfigError(f"{where}: unknown keys {sorted(bad)}; valid: ['attempts', 'enabled', 'keys']")
+        return cls(**raw)
+
+
+class SecocSession:
+    """The SecOC provisioning of one run: the keys of the DBC's secured messages, one sender per sent stream and
+    one receiver per receiving node and stream.
+
+    Args:
+        config: the scenario's settings.
+        specs: secured message name -> :class:`SecocSpec` (the codec's ``secured``).
+
+    Raises:
+        SecocKeyError: the key file is missing or malformed, or lacks a key for a secured message.
+    """
+
+    def __init__(self, config: SecocConfig, specs: dict):
+        self.config, self.specs = config, dict(specs)
+        if config.keys is not None:
+            self.keys = load_keys(config.keys)
+            for name in self.specs:
+                self.keys.key(name)
+        else:
+            self.keys = SecocKeys.random(self.specs)
+        self.senders: dict = {}
+        self.receivers: dict = {}
+
+    @property
+    def enabled(self) -> bool:
+        return self.config.enabled
+
+    def sender(self, name: str) -> SecocSender | None:
+        """The sender of stream ``name`` (``None`` if it is not secured or SecOC is off)."""
+        if not self.enabled or name not in self.specs:
+            return None
+        if name not in self.senders:
+            self.senders[name] = SecocSender(self.specs[name], self.keys.key(name), self.keys.freshness_bits)
+        return self.senders[name]
+
+    def receiver(self, node: str, name: str) -> SecocReceiver | None:
+        """A receiver of stream ``name`` for ``node`` (``None`` if it is not secured or SecOC is off)."""
+        if not self.enabled or name not in self.specs:
+            return None
+        r = SecocReceiver(self.specs[name], self.keys.key(name), self.keys.freshness_bits,
+                          attempts=self.config.attempts)
+        self.receivers[(node, name)] = r
+        return r
+
+    def info(self) -> dict:
+        """The summary's ``secoc`` entry (no key material)."""
+        return {"enabled": self.enabled,
+                "keys": "ephemeral" if self.config.keys is None else Path(self.config.keys).name,
+                "attempts": self.config.attempts, "freshness_bits": self.keys.freshness_bits,
+                "messages": {n: {"profile": s.profile.name, "title": s.profile.title, "mac_bits": s.profile.mac_bits,
+                                 "fv_tx_bits": s.profile.fv_tx_bits, "data_id": s.data_id}
+                             for n, s in sorted(self.specs.items())},
+                "authenticated": {n: s.sent for n, s in sorted(self.senders.items())},
+                "verified": {f"{node}.{n}": r.verified for (node, n), r in sorted(self.receivers.items())}}
