@@ -54,7 +54,8 @@ RENDERED = {"wmpc_catalog.h.in": "wmpc_catalog.h", "Makefile.in": "Makefile",
 TOOLCHAIN_TEMPLATE = "toolchain.cmake.in"
 #: files copied as they are: the API, the replay and compare tools with their CSV reader, the allocation check
 COPIED = ("wmpc_controller.h", "wmpc_controller.c", "main.c", "compare.c", "wmpc_csv.h", "wmpc_csv.c",
-          "alloc_check.c", "alloc_hooks.h", "alloc_hooks.c", "libm_check.c")
+          "alloc_check.c", "alloc_hooks.h", "alloc_hooks.c", "libm_check.c", "wmpc_secoc.h", "wmpc_secoc.c",
+          "secoc_check.c")
 #: sources of the package library, in link order
 LIB_SOURCES = ("wmpc_model.c", "wmpc_rti.c", "wmpc_controller.c")
 LIB_NAME = "libwmpc_controller_py.so"
