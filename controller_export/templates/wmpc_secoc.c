@@ -138,6 +138,10 @@ int wmpc_secoc_verify(wmpc_secoc *s, const uint8_t *frame, size_t frame_len) {
     return WMPC_SECOC_MAC;
 }
 
+int wmpc_secoc_verify_hook(void *stream, const uint8_t *frame, size_t frame_len) {
+    return wmpc_secoc_verify((wmpc_secoc *)stream, frame, frame_len);
+}
+
 uint64_t wmpc_secoc_freshness(const wmpc_secoc *s) { return s ? s->fv : 0; }
 
 void wmpc_secoc_set_freshness(wmpc_secoc *s, uint64_t fv) {

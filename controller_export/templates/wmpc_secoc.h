@@ -68,6 +68,9 @@ int wmpc_secoc_protect(wmpc_secoc *s, const uint8_t *pdu, uint8_t *frame);
 /* Receiver: verify a received frame of frame_len bytes; WMPC_SECOC_OK advances the freshness value. */
 int wmpc_secoc_verify(wmpc_secoc *s, const uint8_t *frame, size_t frame_len);
 
+/* wmpc_secoc_verify with the stream as a void pointer: the verification hook of wmpc_frames.h's receivers */
+int wmpc_secoc_verify_hook(void *stream, const uint8_t *frame, size_t frame_len);
+
 /* Sender: the last freshness value used; receiver: the last accepted one. */
 uint64_t wmpc_secoc_freshness(const wmpc_secoc *s);
 /* Set it (a freshness value manager restoring its counter, e.g. from non-volatile memory). */

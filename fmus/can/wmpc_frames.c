@@ -13,6 +13,8 @@ int wmpc_e2e_reason(int status) {
     case WMPC_E2E_WRONG_SEQUENCE: return WMPC_REJECT_COUNTER;
     case WMPC_E2E_WRONG_CRC: return WMPC_REJECT_CRC;
     case WMPC_E2E_WRONG_LENGTH: return WMPC_REJECT_LENGTH;
+    case WMPC_E2E_SECOC_MAC: return WMPC_REJECT_SECOC_MAC;
+    case WMPC_E2E_SECOC_FRESHNESS: return WMPC_REJECT_SECOC_FRESHNESS;
     default: return -1;
     }
 }
@@ -45,6 +47,8 @@ void wmpc_e2e_rx_init(wmpc_e2e_rx *rx, int msg, int cyclic, long resync_cycles) 
     rx->msg = msg;
     rx->cyclic = cyclic;
     rx->resync_cycles = resync_cycles;
+    rx->verify = NULL;
+    rx->verify_ctx = NULL;
     wmpc_e2e_rx_reset(rx);
 }
 
@@ -54,8 +58,14 @@ void wmpc_e2e_rx_reset(wmpc_e2e_rx *rx) {
 }
 
 int wmpc_e2e_check(wmpc_e2e_rx *rx, const uint8_t *data, size_t size, long cycle) {
-    if (size != WMPC_FRAME_SIZE) return WMPC_E2E_WRONG_LENGTH;
+    if (size != wmpc_msg_size[rx->msg]) return WMPC_E2E_WRONG_LENGTH;
     if (wmpc_e2e_crc(rx->msg, data) != data[0]) return WMPC_E2E_WRONG_CRC;
+    if (rx->verify) {
+        int v = rx->verify(rx->verify_ctx, data, size);
+        if (v == 1) return WMPC_E2E_WRONG_LENGTH;
+        if (v == 3) return WMPC_E2E_SECOC_FRESHNESS;
+        if (v != 0) return WMPC_E2E_SECOC_MAC;
+    }
     int c = data[1] & 0xF;
     int st;
     if (rx->last_counter >= 0 && c == rx->last_counter) {

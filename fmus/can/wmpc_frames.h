@@ -14,9 +14,11 @@
  * Sender: the physical values are saturated to their DBC range (counted), encoded (round to nearest),
  * packed, the 4-bit counter goes into the low nibble of byte 1 and the CRC8 (polynomial 0x2F, start and
  * final XOR 0xFF, over bytes 1..7 and the data ID the counter selects) into byte 0.
- * Receiver (wmpc_e2e_check): length, CRC, then the counter step against the last accepted frame - the
- * same rules as wmpc_fmi.can.codec.E2eReceiver. Rejected frames never change the receiver.
- * Keep the frame codec here (one place), so that a security layer (SecOC) goes in once for every node.
+ * Receiver (wmpc_e2e_check): length, CRC, the stream's verification hook (SecOC, for a secured message: set
+ * rx->verify to wmpc_secoc_verify and rx->verify_ctx to the stream's wmpc_secoc), then the counter step
+ * against the last accepted frame - the same rules and order as wmpc_fmi.can.codec.E2eReceiver. Rejected
+ * frames never change the receiver. The E2E part covers the authentic PDU (the first WMPC_FRAME_SIZE bytes);
+ * a secured message's frame is wmpc_msg_size[msg] bytes with its SecOC trailer (wmpc_secoc.h).
  */
 #ifndef WMPC_FRAMES_H
 #define WMPC_FRAMES_H
@@ -38,7 +40,9 @@ enum wmpc_e2e_status {
     WMPC_E2E_REPEATED = 3,
     WMPC_E2E_WRONG_SEQUENCE = 4,
     WMPC_E2E_WRONG_CRC = 5,
-    WMPC_E2E_WRONG_LENGTH = 6
+    WMPC_E2E_WRONG_LENGTH = 6,
+    WMPC_E2E_SECOC_MAC = 7,      /* the verification hook: the MAC does not verify */
+    WMPC_E2E_SECOC_FRESHNESS = 8 /* the verification hook: authentic but not fresh (replayed) */
 };
 #define WMPC_E2E_STATUS_OK(s) ((s) <= WMPC_E2E_INITIAL)
 
@@ -49,7 +53,9 @@ enum wmpc_reject_reason {
     WMPC_REJECT_LENGTH = 2,
     WMPC_REJECT_HASH = 3,
     WMPC_REJECT_RANGE = 4,
-    WMPC_REJECT_N = 5
+    WMPC_REJECT_SECOC_MAC = 5,
+    WMPC_REJECT_SECOC_FRESHNESS = 6,
+    WMPC_REJECT_N = 7
 };
 /* the reason of a failed status (-1 for an accepted one) */
 int wmpc_e2e_reason(int status);
@@ -69,8 +75,13 @@ typedef struct {
     long resync_cycles;  /* after this many cycles without an accepted frame any new counter is INITIAL */
     int last_counter;    /* -1: none accepted yet */
     long last_cycle;
+    /* SecOC of a secured message (NULL: not verified): returns 0 (authentic and fresh), 1 (length), 2 (MAC),
+     * 3 (freshness), as wmpc_secoc_verify does; it keeps its own freshness state */
+    int (*verify)(void *ctx, const uint8_t *frame, size_t size);
+    void *verify_ctx;
 } wmpc_e2e_rx;
 
+/* a receiver without a verification hook (set rx->verify / rx->verify_ctx after it for a secured message) */
 void wmpc_e2e_rx_init(wmpc_e2e_rx *rx, int msg, int cyclic, long resync_cycles);
 void wmpc_e2e_rx_reset(wmpc_e2e_rx *rx);
 /* Check a frame received in `cycle`; an accepted one (WMPC_E2E_STATUS_OK) updates the receiver. */

@@ -7,7 +7,10 @@ Writes into a source folder:
 - ``wmpc_frames_dbc.h``: message indices and frame IDs, the E2E data-ID lists and counter steps;
 - ``wmpc_messages.h``: per message a struct of physical values with ``wmpc_encode_<msg>()`` (saturated to the DBC range, packed,
   sealed with counter and CRC) and ``wmpc_decode_<msg>()``;
-- ``wmpc_frames.h/.c`` (copied from ``fmus/can/``): the profile-2 CRC, sealing and receiver check.
+- ``wmpc_frames.h/.c`` (copied from ``fmus/can/``): the profile-2 CRC, sealing and receiver check;
+- ``wmpc_secoc.h/.c`` (copied from ``controller_export/templates/``): SecOC of the secured messages (OpenSSL
+  libcrypto's CMAC): a node authenticates their frames after ``wmpc_encode_<msg>()`` and gives its receivers
+  ``wmpc_secoc_verify`` as their verification hook (``wmpc_e2e_rx.verify``).
 
 Python's :class:`~wmpc_fmi.can.codec.Codec` is the same codec on the Python side; the tests hold the two
 to the same bytes.
@@ -26,9 +29,12 @@ from ..errors import BuildError
 DATABASE_NAME = "wmpc_vehicle"
 #: hand-written C of the codec (``fmus/can/``)
 CODEC_SOURCES = ("wmpc_frames.h", "wmpc_frames.c")
-#: everything a node compiles for its frames
+#: the SecOC module (shared with the controller package)
+SECOC_SOURCES = ("wmpc_secoc.h", "wmpc_secoc.c")
+#: everything a node compiles for its frames (plus ``wmpc_secoc.c``, linked with libcrypto, for the secured ones)
 FRAME_SOURCES = ("wmpc_vehicle.c", "wmpc_frames.c")
-PROTECTION = ("CRC", "Counter")
+#: signals the codec fills itself (E2E and the SecOC trailer), not physical values
+PROTECTION = ("CRC", "Counter", "SecOC_FV", "SecOC_MAC")
 
 
 def snake(name: str) -> str:
@@ -59,11 +65,25 @@ def frames_header(dbc: VehicleDbc) -> str:
         f"{Path(dbc.path).name} (sha256 {digest[:16]}): do not edit. */",
         "#ifndef WMPC_FRAMES_DBC_H", "#define WMPC_FRAMES_DBC_H", "",
         "#include <stdint.h>", "",
-        f'#define WMPC_DBC_SHA256 "{digest}"', "#define WMPC_FRAME_SIZE 8", f"#define WMPC_N_MSG {len(msgs)}", "",
+        f'#define WMPC_DBC_SHA256 "{digest}"',
+        "/* the authentic PDU (E2E-protected) of every message; secured messages add the SecOC trailer */",
+        "#define WMPC_FRAME_SIZE 8", f"#define WMPC_MAX_FRAME_SIZE {max(m.length for m in msgs)}",
+        f"#define WMPC_N_MSG {len(msgs)}", "",
     ]
     for i, m in enumerate(msgs):
         out.append(f"#define WMPC_MSG_{snake(m.name).upper()} {i} /* {m.name}, 0x{m.frame_id:03x} */")
+    sec = dbc.secoc or {}
     out += ["", f"static const uint32_t wmpc_msg_frame_id[WMPC_N_MSG] = {{{', '.join(str(m.frame_id) for m in msgs)}}};",
+            "/* frame length [bytes] and CAN FD of each message */",
+            f"static const uint8_t wmpc_msg_size[WMPC_N_MSG] = {{{', '.join(str(m.length) for m in msgs)}}};",
+            f"static const uint8_t wmpc_msg_fd[WMPC_N_MSG] = {{{', '.join(str(int(bool(m.is_fd))) for m in msgs)}}};",
+            "/* SecOC (0 bits: not secured): data ID, MAC and transmitted freshness lengths */",
+            f"static const uint16_t wmpc_msg_secoc_data_id[WMPC_N_MSG] = "
+            f"{{{', '.join(str(sec[m.name].data_id if m.name in sec else 0) for m in msgs)}}};",
+            f"static const uint8_t wmpc_msg_secoc_mac_bits[WMPC_N_MSG] = "
+            f"{{{', '.join(str(sec[m.name].profile.mac_bits if m.name in sec else 0) for m in msgs)}}};",
+            f"static const uint8_t wmpc_msg_secoc_fv_tx_bits[WMPC_N_MSG] = "
+            f"{{{', '.join(str(sec[m.name].profile.fv_tx_bits if m.name in sec else 0) for m in msgs)}}};",
             f"static const uint8_t wmpc_msg_max_delta[WMPC_N_MSG] = "
             f"{{{', '.join(str(dbc.e2e[m.name].max_delta) if m.name in dbc.e2e else '15' for m in msgs)}}};",
             "static const uint8_t wmpc_msg_data_ids[WMPC_N_MSG][16] = {"]
@@ -95,9 +115,12 @@ def messages_header(dbc: VehicleDbc) -> str:
         out += [f"    double {snake(g.name)}; /* {g.name} [{g.unit or '-'}] */" for g in sigs]
         out.append(f"}} wmpc_{s};")
         out.append("")
-        out.append(f"/* pack {m.name} with alive counter `counter`; -1 when a value is not finite */")
+        n = m.length
+        trailer = " (SecOC trailer zero: authenticate with wmpc_secoc_protect)" if m.name in (dbc.secoc or {}) else ""
+        out.append(f"/* pack {m.name} ({n} bytes) with alive counter `counter`{trailer}; -1 when a value is not "
+                   "finite */")
         out.append(f"static inline int wmpc_encode_{s}(const wmpc_{s} *v, unsigned counter, "
-                   f"uint8_t out[WMPC_FRAME_SIZE], unsigned *saturated) {{")
+                   f"uint8_t out[{n}], unsigned *saturated) {{")
         out.append(f"    struct {DATABASE_NAME}_{s}_t m;")
         out.append(f"    {DATABASE_NAME}_{s}_init(&m);")
         out.append("    double x;")
@@ -108,7 +131,7 @@ def messages_header(dbc: VehicleDbc) -> str:
             out.append(f"    m.{f} = {DATABASE_NAME}_{s}_{f}_encode(x);")
         out.append("    m.counter = (uint8_t)(counter & 0xFu);")
         out.append("    m.crc = 0;")
-        out.append(f"    if ({DATABASE_NAME}_{s}_pack(out, &m, WMPC_FRAME_SIZE) != WMPC_FRAME_SIZE) return -1;")
+        out.append(f"    if ({DATABASE_NAME}_{s}_pack(out, &m, {n}) != {n}) return -1;")
         pad = _padding(m)
         out += [f"    out[{i}] |= 0x{b:02x}u; /* unused bits are 1, as cantools pads */" for i, b in enumerate(pad) if b]
         out.append(f"    wmpc_e2e_seal(WMPC_MSG_{s.upper()}, out, counter);")
@@ -154,9 +177,11 @@ def generate_frames_c(out_dir: str | Path, dbc: VehicleDbc | str | Path | None =
     files[2].write_text(frames_header(dbc))
     files[3].write_text(messages_header(dbc))
     src = resource_dir("fmus") / "can"
-    for name in CODEC_SOURCES:
-        if not (src / name).is_file():
-            raise BuildError(f"{src / name}: missing (the frame codec's C)")
-        shutil.copyfile(src / name, out / name)
-        files.append(out / name)
+    tpl = resource_dir("controller_export") / "templates"
+    for folder, names in ((src, CODEC_SOURCES), (tpl, SECOC_SOURCES)):
+        for name in names:
+            if not (folder / name).is_file():
+                raise BuildError(f"{folder / name}: missing (the frame codec's C)")
+            shutil.copyfile(folder / name, out / name)
+            files.append(out / name)
     return files
