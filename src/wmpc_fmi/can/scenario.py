@@ -150,6 +150,8 @@ def load_scenario(path: str | Path, **overrides) -> Scenario:
     over = {k: v for k, v in overrides.items() if v is not None}
     if isinstance(over.get("bus"), dict) and isinstance(raw.get("bus"), dict):
         over["bus"] = {**raw["bus"], **over["bus"]}
+    if isinstance(over.get("secoc"), dict) and isinstance(raw.get("secoc"), dict):
+        over["secoc"] = {**raw["secoc"], **over["secoc"]}
     raw = {**raw, **over}
     raw.setdefault("name", path.stem)
     return scenario_from_dict(raw, source=str(path))

@@ -4,6 +4,7 @@
 - ``wmpc sil test DIR [--junit FILE]``: every scenario of a folder, with a JUnit XML report; exits 1 if any fails.
 - ``wmpc sil replay LOG [--out PNG]``: decode a ``.blf``/``.asc`` log with the DBC and plot it.
 - ``wmpc sil dbc``: the DBC's messages and signals.
+- ``wmpc sil keygen FILE``: a SecOC key file with random AES-128 keys for the secured messages (mode 0600).
 """
 
 from __future__ import annotations
@@ -25,6 +26,9 @@ def register(sub) -> None:
                                         "constant:K, FILE.onnx; a scenario without one: auto)")
         q.add_argument("--bus", metavar="INTERFACE[:CHANNEL]",
                        help="override the scenarios' bus, e.g. socketcan:vcan0 (python-can interface names)")
+        q.add_argument("--secoc-keys", metavar="FILE",
+                       help="SecOC key file (wmpc sil keygen FILE writes one; default: the scenario's secoc.keys, "
+                            "else random keys for the run only)")
 
     r = s.add_parser("run", help="run one scenario file and check its criteria",
                      description="Run one scenario file and check its criteria. Defaults: the controller is "
@@ -55,6 +59,12 @@ def register(sub) -> None:
     y.add_argument("--out", help="figure (default: LOG with suffix _replay.png)")
     y.set_defaults(func=replay)
 
+    k = s.add_parser("keygen", help="write a SecOC key file with random AES-128 keys (format: docs/sil.md)")
+    k.add_argument("file", help="key file to write (JSON, mode 0600; keep it out of the repository)")
+    k.add_argument("--freshness-bits", type=int, default=64, help="full freshness value length (8..64, default 64)")
+    k.add_argument("--force", action="store_true", help="overwrite an existing file")
+    k.set_defaults(func=keygen)
+
     d = s.add_parser("dbc", help="list the DBC's messages and signals")
     d.add_argument("--dbc", help="DBC file (default: the shipped wmpc_vehicle.dbc)")
     d.set_defaults(func=dbc)
@@ -65,6 +75,11 @@ def _overrides(args) -> dict:
     if args.bus:
         interface, _, channel = args.bus.partition(":")
         out["bus"] = {"interface": interface, **({"channel": channel} if channel else {})}
+    if getattr(args, "secoc_keys", None):
+        from ..can.secoc import load_keys
+
+        load_keys(args.secoc_keys)  # a missing or malformed file fails here, before anything is built
+        out["secoc"] = {"keys": args.secoc_keys}
     return out
 
 
@@ -143,6 +158,23 @@ def replay(args) -> int:
     print(json.dumps({"frames": d["frames"], "crc_errors": d["crc_errors"], "unknown": d["unknown"],
                       "duration_s": round(d["duration_s"], 3)}, indent=1))
     print(f"-> {out}")
+    return 0
+
+
+def keygen(args) -> int:
+    from ..can.codec import Codec
+    from ..can.secoc import SecocKeys
+    from ..errors import ConfigError
+
+    path = Path(args.file)
+    if path.exists() and not args.force:
+        raise ConfigError(f"{path}: exists; pass --force to overwrite it")
+    fb = args.freshness_bits
+    if not (8 <= fb <= 64 and fb % 8 == 0):
+        raise ConfigError(f"--freshness-bits {fb}: must be 8, 16, ..., 64")
+    names = sorted(Codec().secured)
+    SecocKeys.random(names, fb).save(path)
+    print(f"SecOC keys for {', '.join(names)} -> {path} (mode 0600; give it with --secoc-keys {path})")
     return 0
 
 
