@@ -154,33 +154,36 @@ static int alloc_and_timing(long n_steps) {
 #endif
     uint8_t pdu[8] = {0}, frame[16], cmd_pdu[8] = {0}, cmd_frame[16];
     int rejected = 0, worst = 0;
-    double t_plain = 0.0, t_sec = 0.0;
-    long n_plain = 0, n_sec = 0;
+    double t_plain = 0.0, t_sec = 0.0, t_calls = 0.0;
+    long n_plain = 0, n_sec = 0, warm = n_steps / 4;
     for (long k = 0; k < n_steps; k++) {
         double th = speed * dt * (double)k / radius, cmd[2];
         double x0[WMPC_NX] = {radius * cos(th), radius * sin(th), th + 1.5707963267948966, speed, 0.0,
                               speed / radius, 0.0, 0.0};
         int secured = (k / 50) % 2 == 1; /* alternate blocks of 50 steps: without, with SecOC */
         pdu[2] = (uint8_t)((k / 20) % wmpc_catalog_n_sets());
-        double t_a = now_us();
+        double t_a = now_us(), t_c = 0.0;
         if (secured) {
             /* one WeightSelect verified every step (the policy sends one per 80: this is the upper bound) */
             if (wmpc_secoc_protect(ws_tx, pdu, frame) != WMPC_SECOC_OK) return 1;
             if (wmpc_secoc_verify(ws_rx, frame, 12) == WMPC_SECOC_OK) wmpc_controller_select(c, pdu[2]);
             else rejected++;
+            t_c += now_us() - t_a;
         } else if (k % 20 == 0) {
             wmpc_controller_select(c, pdu[2]);
         }
         int st = wmpc_controller_step(c, x0, cmd);
         if (st > worst) worst = st;
+        double t_p = now_us();
         if (secured) {
             cmd_pdu[2] = (uint8_t)k;
             if (wmpc_secoc_protect(cmd_tx, cmd_pdu, cmd_frame) != WMPC_SECOC_OK) return 1;
         }
         double t_b = now_us();
+        t_c += secured ? t_b - t_p : 0.0;
         if (secured && wmpc_secoc_verify(cmd_rx, cmd_frame, 12) != WMPC_SECOC_OK) rejected++;
-        if (k >= 100) { /* after the warm-up */
-            if (secured) t_sec += t_b - t_a, n_sec++;
+        if (k >= warm) { /* after the warm-up */
+            if (secured) t_sec += t_b - t_a, t_calls += t_c, n_sec++;
             else t_plain += t_b - t_a, n_plain++;
         }
     }
@@ -214,8 +217,9 @@ static int alloc_and_timing(long n_steps) {
     printf("secoc_check: cmac: %.3f us per frame (AES-128 CMAC of 18 bytes, %s)\n", cmac_us,
            OpenSSL_version(OPENSSL_VERSION));
     printf("secoc_check: step: %.2f us without SecOC, %.2f us with (verify WeightSelect every step, authenticate "
-           "ActuatorCmd), %ld + %ld steps alternating; rejected %d, worst status %d\n",
-           n_plain ? t_plain / n_plain : 0.0, n_sec ? t_sec / n_sec : 0.0, n_plain, n_sec, rejected, worst);
+           "ActuatorCmd), %ld + %ld steps alternating; the SecOC calls %.3f us of it; rejected %d, worst status %d\n",
+           n_plain ? t_plain / n_plain : 0.0, n_sec ? t_sec / n_sec : 0.0, n_plain, n_sec,
+           n_sec ? t_calls / n_sec : 0.0, rejected, worst);
     wmpc_secoc_free(ws_tx);
     wmpc_secoc_free(ws_rx);
     wmpc_secoc_free(cmd_tx);

@@ -196,3 +196,25 @@ def test_makefile_names_a_missing_cross_compiler_and_emulator(catalog_file, tmp_
     proc = subprocess.run(["make", "check", "EMULATOR=qemu-nonexistent -L /x"], cwd=pkg, capture_output=True,
                           text=True)
     assert proc.returncode == 2 and "qemu-nonexistent not found; install it with:" in proc.stderr
+
+
+def test_cross_secoc_check_under_qemu(cross_package, tmp_path):
+    """SecOC on the ECU target: the aarch64 build (OpenSSL's aarch64 libcrypto, linked statically) passes RFC 4493,
+    verifies the Python-made frames with the Python verdicts and allocates nothing in the period, under qemu."""
+    from test_controller_secoc import libcrypto_a, write_frames
+
+    if libcrypto_a(TRIPLE) is None:
+        pytest.skip(f"needs OpenSSL's libcrypto.a for {TRIPLE} (dpkg --add-architecture arm64; "
+                    "apt-get install libssl-dev:arm64)")
+    pkg = cross_package[0]
+    frames = tmp_path / "frames.txt"
+    want = write_frames(frames)
+    proc = subprocess.run(["make", "-s", "secoc-check", f"SECOC_FRAMES={frames}", "ALLOC_STEPS=100"], cwd=pkg,
+                          capture_output=True, text=True)
+    out = proc.stdout + proc.stderr
+    assert proc.returncode == 0, out[-4000:]
+    assert elf_machine(pkg / "secoc_check") == EM_AARCH64
+    assert "secoc_check: 4/4 RFC 4493 vectors pass" in out
+    assert f"secoc_check: {len(want)} frames verified, {len(want)} with the expected status" in out
+    assert re.search(r"alloc: \d+ allocations while setting up .*, 0 during 100 steps with SecOC \(0 frees\)", out)
+    assert "qemu-aarch64 emulating aarch64-linux-gnu" in out
