@@ -39,8 +39,60 @@ def test_secoc_is_on_by_default_and_every_secured_frame_verifies(runner):
     assert s["bus"]["frames"]["ActuatorCmd"] == n and s["rejected_total"] == 0 and not s["plant"]["rejected"]
 
 
-def test_frames_of_the_sil_log_verify_with_the_run_time_key_file(runner, keyfile):
-    res = runner.run({**BASE, "logs": ["blf"], "secoc": {"keys": str(keyfile)}})
+@pytest.fixture(scope="module")
+def logged(runner, keyfile):
+    """A run with the key file, its BLF log written."""
+    return runner.run({**BASE, "logs": ["blf"], "secoc": {"keys": str(keyfile)}})
+
+
+def test_frames_of_the_sil_log_verify_in_c(logged, keyfile, tmp_path):
+    """The log's secured frames verify in the C module (wmpc_secoc.c on libcrypto) as they do in Python."""
+    import ctypes as C
+    from pathlib import Path
+
+    import can
+    from wmpc_fmi.common.build import compile_shared_library
+    from wmpc_fmi.common.resources import resource_dir
+
+    if not any(Path(d, "libcrypto.so").exists() for d in ("/usr/lib/x86_64-linux-gnu", "/usr/lib64", "/usr/lib")):
+        pytest.skip("needs OpenSSL libcrypto (apt-get install libssl-dev)")
+    tpl = resource_dir("controller_export") / "templates"
+    lib = compile_shared_library([tpl / "wmpc_secoc.c"], tmp_path / "libsecoc.so", include_dirs=[tpl],
+                                 cflags=("-O2", "-fPIC", "-std=c99", "-Wall", "-Werror"), libs=["crypto"])
+    c = C.CDLL(str(lib))
+    c.wmpc_secoc_create.restype = C.c_void_p
+    c.wmpc_secoc_create.argtypes = [C.c_void_p, C.c_char_p]
+    c.wmpc_secoc_verify.argtypes = [C.c_void_p, C.c_char_p, C.c_size_t]
+    c.wmpc_secoc_free.argtypes = [C.c_void_p]
+
+    class Spec(C.Structure):
+        _fields_ = [("data_id", C.c_uint16), ("mac_bits", C.c_uint8), ("fv_tx_bits", C.c_uint8),
+                    ("authentic_bytes", C.c_uint8), ("freshness_bits", C.c_uint8), ("attempts", C.c_uint8)]
+
+    keys, codec = load_keys(keyfile), Codec()
+    streams = {}
+    for n, s in codec.secured.items():
+        spec = Spec(s.data_id, s.profile.mac_bits, s.profile.fv_tx_bits, 8, keys.freshness_bits, 1)
+        streams[n] = c.wmpc_secoc_create(C.byref(spec), keys.key(n))
+    counts = dict.fromkeys(streams, 0)
+    last = None
+    try:
+        with can.BLFReader(logged.summary["logs"][0]) as reader:
+            for msg in reader:
+                name = codec.name_of(msg.arbitration_id)
+                if name in streams:
+                    assert c.wmpc_secoc_verify(streams[name], bytes(msg.data), len(msg.data)) == 0, name
+                    counts[name] += 1
+                    last = bytes(msg.data) if name == "ActuatorCmd" else last
+        assert c.wmpc_secoc_verify(streams["ActuatorCmd"], last, len(last)) == 3  # the log replayed: not fresh
+    finally:
+        for s in streams.values():
+            c.wmpc_secoc_free(s)
+    assert counts["ActuatorCmd"] == logged.summary["cycles"] and counts["WeightSelect"] >= 2
+
+
+def test_frames_of_the_sil_log_verify_with_the_run_time_key_file(logged, keyfile):
+    res = logged
     assert res.summary["secoc"]["keys"] == keyfile.name
     log = read_log(res.summary["logs"][0])
     assert log["crc_errors"] == {}
