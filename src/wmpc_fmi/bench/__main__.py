@@ -27,6 +27,7 @@ BENCHMARKS = {
     "controller_export": ("wmpc_fmi.bench.controller_export", []),
     "rl_env": ("wmpc_fmi.bench.rl_env", []),
     "mobo": ("wmpc_fmi.bench.mobo", []),
+    "secoc": ("wmpc_fmi.bench.secoc", []),  # CMAC per frame (Python, C), bus load, step and SIL cycle with/without
 }
 
 
@@ -47,7 +48,7 @@ def main(argv=None) -> int:
             print(f"[bench] {name}: valgrind not installed, skipped")
             continue
         cmd = [sys.executable, "-m", module, *extra]
-        if name.startswith("nmpc") or name == "loop":
+        if name.startswith("nmpc") or name in ("loop", "secoc"):
             cmd += ["--out", str(args.out)]
         print(f"[bench] {name}: {' '.join(cmd)}", flush=True)
         t0 = time.perf_counter()
