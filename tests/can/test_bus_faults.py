@@ -170,3 +170,18 @@ def test_fault_defaults():
     f = Fault.from_dict({"type": "bad_index", "start": 1}, "f", NAMES)
     assert f.messages == ("WeightSelect",) and f.value is None and math.isinf(f.end) and f.active(1.0)
     assert not f.active(0.99)
+
+
+def test_can_fd_frame_time_and_mixed_bus_load():
+    from wmpc_fmi.can.bus import bus_load, fd_frame_bits, frame_time
+
+    # 12 data bytes: arbitration SOF..BRS 17 + CRC delimiter..IFS 13 + 4 stuff bits; data phase ESI, DLC, 96 data
+    # bits, stuff count 4, CRC-17, 6 fixed and 25 dynamic stuff bits
+    assert fd_frame_bits(12) == (34, 153)
+    assert fd_frame_bits(12, worst_case=False) == (30, 128)
+    assert fd_frame_bits(20)[1] == fd_frame_bits(16)[1] + 32 + 4 + 1 + 8  # 4 bytes more, CRC-21 above 16 bytes
+    assert frame_time(12, 500_000, fd=True, data_bitrate=2_000_000) == pytest.approx(34 / 5e5 + 153 / 2e6)
+    assert frame_time(12, 500_000, fd=True) > frame_time(8, 500_000)  # without bit-rate switch FD costs more
+    load = bus_load({"A": 50.0, "B": 50.0}, 500_000, sizes={"A": (12, True)}, data_bitrate=2_000_000)
+    assert load["B"] == pytest.approx(50 * 135 / 500_000) and load["A"] == pytest.approx(50 * 144.5e-6)
+    assert load["total"] == pytest.approx(load["A"] + load["B"])
