@@ -138,6 +138,22 @@ int wmpc_secoc_verify(wmpc_secoc *s, const uint8_t *frame, size_t frame_len) {
     return WMPC_SECOC_MAC;
 }
 
+static int nibble(char c) {
+    return c >= '0' && c <= '9' ? c - '0' : c >= 'a' && c <= 'f' ? c - 'a' + 10 : c >= 'A' && c <= 'F' ? c - 'A' + 10 : -1;
+}
+
+int wmpc_secoc_key_from_hex(const char *hex, uint8_t key[WMPC_SECOC_KEY_BYTES]) {
+    uint8_t k[WMPC_SECOC_KEY_BYTES];
+    if (!hex || !key || strlen(hex) != 2 * WMPC_SECOC_KEY_BYTES) return -1;
+    for (int i = 0; i < WMPC_SECOC_KEY_BYTES; i++) {
+        int hi = nibble(hex[2 * i]), lo = nibble(hex[2 * i + 1]);
+        if (hi < 0 || lo < 0) return -1;
+        k[i] = (uint8_t)(hi << 4 | lo);
+    }
+    memcpy(key, k, sizeof k);
+    return 0;
+}
+
 int wmpc_secoc_verify_hook(void *stream, const uint8_t *frame, size_t frame_len) {
     return wmpc_secoc_verify((wmpc_secoc *)stream, frame, frame_len);
 }

@@ -68,6 +68,9 @@ int wmpc_secoc_protect(wmpc_secoc *s, const uint8_t *pdu, uint8_t *frame);
 /* Receiver: verify a received frame of frame_len bytes; WMPC_SECOC_OK advances the freshness value. */
 int wmpc_secoc_verify(wmpc_secoc *s, const uint8_t *frame, size_t frame_len);
 
+/* key[16] from 32 hex digits (either case): 0, or -1 when `hex` is anything else (key untouched) */
+int wmpc_secoc_key_from_hex(const char *hex, uint8_t key[WMPC_SECOC_KEY_BYTES]);
+
 /* wmpc_secoc_verify with the stream as a void pointer: the verification hook of wmpc_frames.h's receivers */
 int wmpc_secoc_verify_hook(void *stream, const uint8_t *frame, size_t frame_len);
 

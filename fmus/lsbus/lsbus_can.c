@@ -14,6 +14,15 @@ void lsbus_buffer_init(lsbus_buffer *b, uint8_t *mem, size_t capacity) {
 
 void lsbus_buffer_clear(lsbus_buffer *b) { b->size = 0; }
 
+void lsbus_buffer_consume(lsbus_buffer *b, size_t n) {
+    if (n >= b->size) {
+        b->size = 0;
+        return;
+    }
+    memmove(b->mem, b->mem + n, b->size - n);
+    b->size -= n;
+}
+
 /* room for n more bytes: the start of them, or NULL (counted as dropped) */
 static uint8_t *reserve(lsbus_buffer *b, size_t n) {
     if (!b->mem || n > b->capacity - b->size) {
@@ -42,6 +51,28 @@ int lsbus_can_put_transmit(lsbus_buffer *b, uint32_t id, uint8_t ide, uint8_t rt
     lsbus_set_u16(p + 14, n);
     if (n) memcpy(p + 16, data, n);
     return 0;
+}
+
+static int fd_length(uint16_t n) { return n <= 8 || n == 12 || n == 16 || n == 20 || n == 24 || n == 32 || n == 48 || n == 64; }
+
+int lsbus_can_put_fd_transmit(lsbus_buffer *b, uint32_t id, uint8_t ide, uint8_t brs, uint8_t esi, const uint8_t *data,
+                              uint16_t n) {
+    if (!fd_length(n) || (n && !data)) return -1;
+    uint8_t *p = reserve(b, LSBUS_CANFD_TRANSMIT_SIZE + n);
+    if (!p) return -1;
+    put_header(p, LSBUS_CAN_OP_CANFD_TRANSMIT, LSBUS_CANFD_TRANSMIT_SIZE + n);
+    lsbus_set_u32(p + 8, id);
+    p[12] = ide;
+    p[13] = brs;
+    p[14] = esi;
+    lsbus_set_u16(p + 15, n);
+    if (n) memcpy(p + 17, data, n);
+    return 0;
+}
+
+int lsbus_can_put_frame(lsbus_buffer *b, uint32_t id, const uint8_t *data, uint16_t n) {
+    return n > LSBUS_CAN_MAX_DATA ? lsbus_can_put_fd_transmit(b, id, 0, 1, 0, data, n)
+                                  : lsbus_can_put_transmit(b, id, 0, 0, data, n);
 }
 
 int lsbus_can_put_confirm(lsbus_buffer *b, uint32_t id) {
@@ -97,10 +128,35 @@ int lsbus_can_parse_transmit(const lsbus_op *op, lsbus_can_frame *frame) {
     frame->id = lsbus_get_u32(p + 8);
     frame->ide = ide;
     frame->rtr = rtr;
+    frame->fd = frame->brs = frame->esi = 0;
     frame->data_length = n;
     memset(frame->data, 0, sizeof(frame->data));
     if (n) memcpy(frame->data, p + 16, n);
     return 0;
+}
+
+int lsbus_can_parse_fd_transmit(const lsbus_op *op, lsbus_can_frame *frame) {
+    if (op->op_code != LSBUS_CAN_OP_CANFD_TRANSMIT || op->length < LSBUS_CANFD_TRANSMIT_SIZE) return -1;
+    const uint8_t *p = op->op;
+    uint16_t n = lsbus_get_u16(p + 15);
+    uint8_t ide = p[12], brs = p[13], esi = p[14];
+    if (op->length != LSBUS_CANFD_TRANSMIT_SIZE + (uint32_t)n || !fd_length(n) || ide > 1 || brs > 1 || esi > 1)
+        return -1;
+    frame->id = lsbus_get_u32(p + 8);
+    frame->ide = ide;
+    frame->rtr = 0;
+    frame->fd = 1;
+    frame->brs = brs;
+    frame->esi = esi;
+    frame->data_length = n;
+    memset(frame->data, 0, sizeof(frame->data));
+    if (n) memcpy(frame->data, p + 17, n);
+    return 0;
+}
+
+int lsbus_can_parse_frame(const lsbus_op *op, lsbus_can_frame *frame) {
+    return op->op_code == LSBUS_CAN_OP_CANFD_TRANSMIT ? lsbus_can_parse_fd_transmit(op, frame)
+                                                      : lsbus_can_parse_transmit(op, frame);
 }
 
 int lsbus_can_parse_id(const lsbus_op *op, uint32_t *id) {

@@ -55,6 +55,8 @@ extern "C" {
 #define LSBUS_CAN_WAKEUP_SIZE 8u
 #define LSBUS_FORMAT_ERROR_SIZE 10u      /* + dataLength */
 #define LSBUS_CAN_MAX_DATA 8u            /* classic CAN */
+#define LSBUS_CANFD_TRANSMIT_SIZE 17u    /* + dataLength: id, ide, brs, esi, dataLength */
+#define LSBUS_CANFD_MAX_DATA 64u
 
 /* the MIME type of the terminal's Binaries (both ends of a connection carry the same string) */
 #define LSBUS_CAN_MIME_TYPE "application/org.fmi-standard.fmi-ls-bus.can; version=\"1.0.0\""
@@ -70,9 +72,16 @@ typedef struct {
 
 void lsbus_buffer_init(lsbus_buffer *b, uint8_t *mem, size_t capacity);
 void lsbus_buffer_clear(lsbus_buffer *b);
+/* Drop the first n bytes (what the importer has read), keeping what was written after them. */
+void lsbus_buffer_consume(lsbus_buffer *b, size_t n);
 
 /* CAN transmit of `n` <= 8 data bytes (none when rtr). 0 or -1 (no room, or n > 8). */
 int lsbus_can_put_transmit(lsbus_buffer *b, uint32_t id, uint8_t ide, uint8_t rtr, const uint8_t *data, uint16_t n);
+/* CAN FD transmit of `n` data bytes (a CAN FD length: 0..8, 12, 16, 20, 24, 32, 48, 64). 0 or -1. */
+int lsbus_can_put_fd_transmit(lsbus_buffer *b, uint32_t id, uint8_t ide, uint8_t brs, uint8_t esi, const uint8_t *data,
+                              uint16_t n);
+/* A frame of a standard-ID message: CAN FD (bit-rate switch) when it is longer than 8 bytes, else classic. */
+int lsbus_can_put_frame(lsbus_buffer *b, uint32_t id, const uint8_t *data, uint16_t n);
 int lsbus_can_put_confirm(lsbus_buffer *b, uint32_t id);
 /* Format error carrying (up to what fits in 65535 bytes of) the faulty operation's bytes. */
 int lsbus_put_format_error(lsbus_buffer *b, const uint8_t *op, size_t n);
@@ -94,18 +103,24 @@ enum lsbus_read {
 /* Next operation of buf[0..size) from *pos; advances *pos past it. */
 int lsbus_next(const uint8_t *buf, size_t size, size_t *pos, lsbus_op *op);
 
-/* A classic CAN frame of a transmit operation. */
+/* The frame of a CAN or CAN FD transmit operation. */
 typedef struct {
     uint32_t id;
     uint8_t ide;
     uint8_t rtr;
+    uint8_t fd, brs, esi; /* CAN FD transmit, its bit-rate switch and error state indicator */
     uint16_t data_length;
-    uint8_t data[LSBUS_CAN_MAX_DATA];
+    uint8_t data[LSBUS_CANFD_MAX_DATA];
 } lsbus_can_frame;
 
 /* Fields of a CAN transmit operation: 0, or -1 when its length is not 16 + dataLength, dataLength > 8,
  * an rtr frame carries data, or ide/rtr are not 0/1 (frame untouched). */
 int lsbus_can_parse_transmit(const lsbus_op *op, lsbus_can_frame *frame);
+/* Fields of a CAN FD transmit operation: 0, or -1 when its length is not 17 + dataLength, dataLength is no CAN FD
+ * length, or ide/brs/esi are not 0/1. */
+int lsbus_can_parse_fd_transmit(const lsbus_op *op, lsbus_can_frame *frame);
+/* lsbus_can_parse_transmit or lsbus_can_parse_fd_transmit by the operation's code. */
+int lsbus_can_parse_frame(const lsbus_op *op, lsbus_can_frame *frame);
 /* id of a confirm or arbitration-lost operation: 0, or -1 when its length is not 12. */
 int lsbus_can_parse_id(const lsbus_op *op, uint32_t *id);
 

@@ -28,7 +28,7 @@ from ..errors import BuildError
 
 DATABASE_NAME = "wmpc_vehicle"
 #: hand-written C of the codec (``fmus/can/``)
-CODEC_SOURCES = ("wmpc_frames.h", "wmpc_frames.c")
+CODEC_SOURCES = ("wmpc_frames.h", "wmpc_frames.c", "wmpc_node_util.h")
 #: the SecOC module (shared with the controller package)
 SECOC_SOURCES = ("wmpc_secoc.h", "wmpc_secoc.c")
 #: everything a node compiles for its frames (plus ``wmpc_secoc.c``, linked with libcrypto, for the secured ones)
