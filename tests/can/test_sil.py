@@ -325,7 +325,7 @@ def test_cli_run_names_the_failed_criterion(sil_package, tmp_path, capsys):
 
     real = json.loads((tmp_path / "o" / "summary.json").read_text())
     real = {k: v for k, v in real.items() if k not in ("criteria", "passed", "description")}
-    tpl = {k: v for k, v in metric_template().items() if not k.startswith("in_process")}
+    tpl = {k: v for k, v in metric_template().items() if not k.startswith(("in_process", "nominal"))}
     assert leaves(real) == leaves(tpl)
     rc = wmpc(["sil", "run", "--scenario", str(f), "--out", str(tmp_path / "o2"), "--controller", str(sil_package),
                "--no-plot", "--bus", "virtual:mychannel", "--duration", "1.0"])

@@ -35,8 +35,8 @@ def test_secoc_is_on_by_default_and_every_secured_frame_verifies(runner):
     assert {m: v["profile"] for m, v in sec["messages"].items()} == {"ActuatorCmd": "P01", "WeightSelect": "P01"}
     n = s["cycles"]
     assert sec["authenticated"] == {"ActuatorCmd": n, "WeightSelect": s["policy"]["decisions"]}
-    assert sec["verified"] == {"PLANT.ActuatorCmd": n, "NMPC_ECU.WeightSelect": s["policy"]["decisions"]}
-    assert s["bus"]["frames"]["ActuatorCmd"] == n and s["rejected_total"] == 0 and not s["plant"]["rejected"]
+    assert sec["verified"] == {"PLANT": {"ActuatorCmd": n}, "NMPC_ECU": {"WeightSelect": s["policy"]["decisions"]}}
+    assert s["bus"]["frames"]["ActuatorCmd"] == n and s["rejected_total"] == 0 and not any(s["plant"]["rejected"].values())
 
 
 @pytest.fixture(scope="module")
@@ -138,10 +138,10 @@ def test_secoc_off_still_runs_and_the_same_spoof_then_takes_the_car(runner):
     on = runner.run({**BASE, "attacks": attack}).summary
     off = runner.run({**BASE, "attacks": attack, "secoc": {"enabled": False}, "abort_lat_m": 50.0}).summary
     assert on["attack_frames_accepted"] == 0 and not off["secoc"]["enabled"]
-    assert off["attack_frames_accepted"] > 50 and off["secoc"]["rejected"]["PLANT"] == {}
+    assert off["attack_frames_accepted"] > 50 and not any(off["secoc"]["rejected"]["PLANT"].values())
     assert off["max_abs_lat_m"] > 3 * on["max_abs_lat_m"] + 1.0  # the forged steering rate drives it off the path
     plain = runner.run({**BASE, "secoc": {"enabled": False}}).summary  # unsafe but a valid configuration
-    assert plain["secoc"]["authenticated"] == {} and plain["rejected_total"] == 0
+    assert plain["secoc"]["authenticated"] == {"ActuatorCmd": 0, "WeightSelect": 0} and plain["rejected_total"] == 0
     assert math.isclose(plain["rms_lat_m"], runner.run(BASE).summary["rms_lat_m"], rel_tol=0.0, abs_tol=1e-12)
 
 
@@ -152,7 +152,7 @@ def test_flood_saturation_loses_every_frame_and_the_actuators_take_their_safe_st
     assert s["plant"]["cmd_timeout_t"] == pytest.approx(1.1)  # held 0.1 s (5 cycles), then its own safe state
     assert s["safe_stop"] and s["safe_stop_t"] == pytest.approx(1.2)  # the controller's stale-state bound
     partial = runner.run({**BASE, "duration": 3.0, "attacks": [{"type": "flood", "load": 0.9, "start": 1.0}]}).summary
-    assert partial["lost_arbitration"] == {} and not partial["safe_stop"] and partial["attack_frames_sent"] > 5000
+    assert not any(partial["lost_arbitration"].values()) and not partial["safe_stop"] and partial["attack_frames_sent"] > 5000
 
 
 def test_compromised_policy_frames_are_authentic_and_the_catalog_bounds_them(runner):

@@ -209,7 +209,7 @@ def run_sil(config: SilConfig, *, fmu, package, out: str | Path | None = None, k
     dt = SIM_DT
     duration = config.duration if config.duration is not None else config.laps * ref.lap_time
     codec = Codec()
-    secoc = SecocSession(config.secoc, codec.secured)  # before anything is built: a bad key file fails at once
+    secoc = SecocSession(config.secoc, codec.secured, receivers_of(codec))  # a bad key file fails here, first
     if not secoc.enabled:
         log.warning("%s: SecOC is off - any node on the bus can send ActuatorCmd and WeightSelect (unsafe)",
                     config.name)
@@ -413,7 +413,7 @@ def sil_summary(lap, *, config, ref_name, topts, k, dt, wall, overruns, bus_cfg,
     def load(rates):
         return bus_load(rates, bus_cfg.bitrate, sizes=sizes, data_bitrate=bus_cfg.data_bitrate)
 
-    secoc = secoc if secoc is not None else SecocSession(SecocConfig(), codec.secured)
+    secoc = secoc if secoc is not None else SecocSession(SecocConfig(), codec.secured, receivers_of(codec))
     timeout = getattr(pnode, "cmd_timeout_cycle", None)
     summary = lap.summary()
     summary.update({
@@ -455,6 +455,11 @@ def sil_summary(lap, *, config, ref_name, topts, k, dt, wall, overruns, bus_cfg,
         "logs": [str(p) for p in paths],
     })
     return summary
+
+
+def receivers_of(codec) -> dict:
+    """Message name -> the nodes that receive it (the receivers of its signals in the DBC)."""
+    return {m.name: sorted({r for s in m.signals for r in s.receivers}) for m in codec.dbc.db.messages}
 
 
 def package_catalog(package, ctrl):

@@ -426,13 +426,15 @@ class SecocSession:
     Args:
         config: the scenario's settings.
         specs: secured message name -> :class:`SecocSpec` (the codec's ``secured``).
+        receivers: secured message name -> the nodes that receive it (the DBC's), for the summary's counters.
 
     Raises:
         SecocKeyError: the key file is missing or malformed, or lacks a key for a secured message.
     """
 
-    def __init__(self, config: SecocConfig, specs: dict):
+    def __init__(self, config: SecocConfig, specs: dict, receivers: dict | None = None):
         self.config, self.specs = config, dict(specs)
+        self.receiving = {n: tuple(sorted((receivers or {}).get(n, ()))) for n in self.specs}
         if config.keys is not None:
             self.keys = load_keys(config.keys)
             for name in self.specs:
@@ -471,5 +473,7 @@ class SecocSession:
                 "messages": {n: {"profile": s.profile.name, "title": s.profile.title, "mac_bits": s.profile.mac_bits,
                                  "fv_tx_bits": s.profile.fv_tx_bits, "data_id": s.data_id}
                              for n, s in sorted(self.specs.items())},
-                "authenticated": {n: s.sent for n, s in sorted(self.senders.items())},
-                "verified": {f"{node}.{n}": r.verified for (node, n), r in sorted(self.receivers.items())}}
+                "authenticated": {n: self.senders[n].sent if n in self.senders else 0 for n in sorted(self.specs)},
+                "verified": {node: {n: self.receivers[(node, n)].verified if (node, n) in self.receivers else 0
+                                    for n in sorted(self.specs) if node in self.receiving[n]}
+                             for node in sorted({x for v in self.receiving.values() for x in v})}}
