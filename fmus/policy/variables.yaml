@@ -14,6 +14,8 @@ variables:
      description: "triggered output clock: ticks at the end of a step that sent something"}
   - {key: reference_file, type: String, causality: parameter, variability: fixed, start: reference,
      description: "the policy's reference (s,x,y,v,yaw_rate CSV): a file in resources/ or an absolute path"}
+  - {key: secoc_key_weight_select, type: String, causality: parameter, variability: fixed, start: secoc_off,
+     description: "SecOC AES-128 key of WeightSelect (32 hex digits; empty: not authenticated, unsafe)"}
   - {key: set_index, type: Int32, causality: output, variability: discrete,
      description: "WeightSelect.SetIndex last sent (-1 before the first decision)"}
   - {key: decisions, type: Int32, causality: output, variability: discrete, description: "decisions of the policy so far"}
