@@ -59,6 +59,8 @@ class SilConfig:
             options the controller's catalog was certified with (its provenance), else the defaults.
         secoc: SecOC of the secured messages (on by default; off is unsafe, see :class:`~wmpc_fmi.can.secoc.SecocConfig`).
         attacks: attacker nodes on the bus (:mod:`wmpc_fmi.can.attacks`).
+        perturb: the plant's perturbation (:mod:`wmpc_fmi.sim.perturb`: friction and mass into the FMU's parameters,
+            actuator delay and lag and measurement noise in the plant node), or ``None``.
     """
 
     name: str = "sil"
@@ -77,8 +79,12 @@ class SilConfig:
     track_options: object = "catalog"
     secoc: SecocConfig = field(default_factory=SecocConfig)
     attacks: tuple = ()
+    perturb: object = None
 
     def __post_init__(self):
+        from ..sim.perturb import as_perturbation
+
+        object.__setattr__(self, "perturb", as_perturbation(self.perturb))
         problems = []
         to = self.track_options
         if to != "catalog" and not (isinstance(to, dict) and set(to) <= {"usage_lat", "usage_lon"} and all(
@@ -224,7 +230,12 @@ def run_sil(config: SilConfig, *, fmu, package, out: str | Path | None = None, k
     ctrl = ExportedController.load(package)
     prof = ctrl.profile  # the loop profile the package was built for decides the SIL's conditions too
     n = prof.n_steps(duration, dt)
-    plant = FmuPlant(fmu)
+    if config.perturb is not None:
+        from ..sim.perturb import PerturbedPlant
+
+        plant = PerturbedPlant(config.perturb, FmuPlant(fmu, vehicle=config.perturb.vehicle(load_vehicle_params())))
+    else:
+        plant = FmuPlant(fmu)
     opened = []
     rec = None
     cnode = pnode = qnode = None
@@ -297,6 +308,8 @@ def run_sil(config: SilConfig, *, fmu, package, out: str | Path | None = None, k
         X = np.empty((n, 7))
         XS = np.full((n, 8), np.nan)
         U = np.empty((n, 2))
+        UA = np.empty((n, 2))
+        D = np.full((n, 6), np.nan)
         R = np.zeros((n, 6))  # true s, lat, vel, v_ref; controller solve_ms, qp_iter
         C = np.zeros((n, 2))  # the controller's lat, vel (of the state it decoded)
         s_hint = float(ref.s[config.start_index % ref.n_points])
@@ -327,7 +340,9 @@ def run_sil(config: SilConfig, *, fmu, package, out: str | Path | None = None, k
             if settle:
                 time.sleep(settle)
             X[k] = pnode.x
-            U[k] = pnode.step(k)
+            UA[k] = pnode.step(k)
+            U[k] = pnode.cmd
+            D[k] = pnode.plant.derived if getattr(pnode.plant, "derived", None) is not None else np.nan
             r = cnode.record
             if r is not None:
                 C[k] = (r.lat_dev, r.vel_dev)
@@ -368,7 +383,7 @@ def run_sil(config: SilConfig, *, fmu, package, out: str | Path | None = None, k
         trace = {key: v[:k] for key, v in tr.items()}
         trace["lat_dev_ctrl"], trace["vel_dev_ctrl"] = C[:k, 0].copy(), C[:k, 1].copy()
         lap = lap_log(ref, dt * np.arange(k), X[:k], XS[:k], U[:k], R[:k], status[:k], veh, prof, stopped=stopped,
-                      wall=wall)
+                      wall=wall, u_applied=UA[:k], derived=D[:k], perturbation=config.perturb)
         trace["t"] = lap.t
         timing = cnode.timing() if controller_fmu is not None else ctrl.timing()
     finally:

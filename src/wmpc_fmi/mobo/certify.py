@@ -46,6 +46,8 @@ class CertifyOptions:
         executor: where the laps run, ``"local"`` (``workers`` processes) or ``"ray"`` (one task per set and
             start on the cluster at ``address``); the results are the same.
         address: Ray cluster address (``None``/``"local"``: a single-node Ray on this machine).
+        perturb: the plant's perturbation (:class:`~wmpc_fmi.sim.perturb.Perturbation`, a mapping or a file; ``None``:
+            the plant is the model), recorded in the certification record.
     """
 
     tracks: tuple = ("tech", "flow", "oval")
@@ -60,11 +62,14 @@ class CertifyOptions:
     run_in_s: float = 0.0
     executor: str = "local"
     address: str | None = None
+    perturb: object = None
 
     def __post_init__(self):
         from ..mpc.profile import CHOICES, get_profile
+        from ..sim.perturb import as_perturbation
         from .executor import EXECUTORS
 
+        object.__setattr__(self, "perturb", as_perturbation(self.perturb))
         if self.executor not in EXECUTORS:
             raise ConfigError(f"certify: --executor {self.executor!r}; valid: {', '.join(sorted(EXECUTORS))}")
 
@@ -106,7 +111,8 @@ def _tail(log, k: int):
 
 
 def _lap_worker(track: str, track_options: tuple, duration, limits: tuple, rows: list, start: tuple = (0, 1),
-                profile: str = "paper", start_mode: str | None = None, run_in_s: float = 0.0) -> list[dict]:
+                profile: str = "paper", start_mode: str | None = None, run_in_s: float = 0.0,
+                perturb=None) -> list[dict]:
     """Drive each θ of ``rows`` for ``duration`` s from the start of ``track`` (one process's share).
 
     Every set gets a new :class:`~wmpc_fmi.mpc.rti.RtiController` (belt and braces since f0f4dcb made
@@ -114,14 +120,16 @@ def _lap_worker(track: str, track_options: tuple, duration, limits: tuple, rows:
     from ..mpc.codegen import build
     from ..mpc.profile import get_profile
     from ..mpc.rti import RtiController
-    from ..sim import CasadiPlant, StopRule, run_lap
+    from ..sim import StopRule, run_lap
+    from ..sim.perturb import perturbed_plant
     from ..track import load_track
     from ..vehicle import SIM_DT
 
     ref = load_track(track, **dict(track_options))
     prof = get_profile(profile)
-    if "plant" not in _PLANT:
-        _PLANT["plant"] = CasadiPlant()
+    key = ("plant", perturb.content_hash if perturb is not None else None)
+    if key not in _PLANT:
+        _PLANT[key] = perturbed_plant(perturb)
     if ("library", prof.name) not in _PLANT:
         _PLANT[("library", prof.name)] = build(prof.ocp_spec())  # once per process, as in SegmentEvaluator
     T = float(duration) if duration is not None else 1.02 * ref.lap_time
@@ -132,7 +140,7 @@ def _lap_worker(track: str, track_options: tuple, duration, limits: tuple, rows:
     for theta in rows:
         ctrl = RtiController(theta=theta, library=_PLANT[("library", prof.name)], profile=prof)
         try:
-            log = run_lap(ref, ctrl, _PLANT["plant"], duration=T + k_run * SIM_DT, start_index=i_drive,
+            log = run_lap(ref, ctrl, _PLANT[key], duration=T + k_run * SIM_DT, start_index=i_drive,
                           stop=StopRule(max_lat_dev=limits[0], max_gg_ratio=None if k_run else limits[1]),
                           start=start_mode)
         finally:
@@ -156,7 +164,8 @@ def _lap_worker(track: str, track_options: tuple, duration, limits: tuple, rows:
 def nominal_laps(theta: np.ndarray, track: str, *, duration: float | None = 110.0, track_options: dict | None = None,
                  max_lat_dev: float = 2.0, max_gg_ratio: float = 1.02, workers: int = 1,
                  start: tuple[int, int] = (0, 1), profile: str = "paper", start_mode: str | None = None,
-                 run_in_s: float = 0.0, executor: str = "local", address: str | None = None) -> list[dict]:
+                 run_in_s: float = 0.0, executor: str = "local", address: str | None = None,
+                 perturb=None) -> list[dict]:
     """Drive each weight set of ``theta`` ``(n, 7)`` as a nominal NMPC from the start of ``track``.
 
     Args:
@@ -173,6 +182,7 @@ def nominal_laps(theta: np.ndarray, track: str, *, duration: float | None = 110.
         run_in_s: unlabelled run-in before a mid-lap start (:attr:`CertifyOptions.run_in_s`).
         executor: ``"local"`` (processes) or ``"ray"`` (one task per set, :func:`~wmpc_fmi.mobo.executor.map_calls`).
         address: the Ray cluster (with ``executor="ray"``).
+        perturb: the plant's perturbation (:mod:`wmpc_fmi.sim.perturb`; ``None``: the plant is the model).
 
     Returns:
         One metrics dict per set (rms_lat_m, max_abs_lat_m, rms_vel_mps, max_gg_ratio, feasible, ...).
@@ -181,7 +191,9 @@ def nominal_laps(theta: np.ndarray, track: str, *, duration: float | None = 110.
         TrackFormatError: the track cannot be loaded. ParameterError: a θ out of bounds.
     """
     from ..mpc.ocp import validate_theta
+    from ..sim.perturb import as_perturbation
 
+    perturb = as_perturbation(perturb)
     rows = [validate_theta(t, where=f"set {i}") for i, t in enumerate(np.asarray(theta, float).reshape(-1, 7))]
     topt = tuple(sorted((track_options or {}).items()))
     limits = (float(max_lat_dev), float(max_gg_ratio))
@@ -190,16 +202,16 @@ def nominal_laps(theta: np.ndarray, track: str, *, duration: float | None = 110.
         from .executor import map_calls
 
         args = (topt, duration, limits)
-        parts = map_calls(_lap_worker, [(track, *args, [r], start, profile, start_mode, run_in_s) for r in rows],
+        parts = map_calls(_lap_worker, [(track, *args, [r], start, profile, start_mode, run_in_s, perturb) for r in rows],
                           executor=executor, workers=workers, address=address)
         return [p[0] for p in parts]
     if workers == 1:
-        return _lap_worker(track, topt, duration, limits, rows, start, profile, start_mode, run_in_s)
+        return _lap_worker(track, topt, duration, limits, rows, start, profile, start_mode, run_in_s, perturb)
     chunks = [rows[i::workers] for i in range(workers)]
     with ProcessPoolExecutor(workers) as pool:
         parts = list(pool.map(_lap_worker, [track] * workers, [topt] * workers, [duration] * workers,
                               [limits] * workers, chunks, [start] * workers, [profile] * workers,
-                              [start_mode] * workers, [run_in_s] * workers))
+                              [start_mode] * workers, [run_in_s] * workers, [perturb] * workers))
     out = [None] * len(rows)
     for w, part in enumerate(parts):
         for j, rec in enumerate(part):
@@ -229,7 +241,8 @@ def certify_catalog(catalog, opts: CertifyOptions, *, command: str = ""):
     results = {name: nominal_laps(catalog.theta, t, duration=opts.duration, track_options=dict(opts.track_options),
                                   max_lat_dev=opts.max_lat_dev, max_gg_ratio=opts.max_gg_ratio, workers=opts.workers,
                                   start=(k, opts.starts), profile=opts.profile, start_mode=opts.start,
-                                  run_in_s=opts.run_in_s, executor=opts.executor, address=opts.address)
+                                  run_in_s=opts.run_in_s, executor=opts.executor, address=opts.address,
+                                  perturb=opts.perturb)
                for name, (t, k) in cases.items()}
     # a set failed by an earlier certification of this catalog stays failed; its records are kept
     ok = [all(results[c][i]["feasible"] for c in cases) and catalog.certified[i] is not False
@@ -247,6 +260,8 @@ def certify_catalog(catalog, opts: CertifyOptions, *, command: str = ""):
                                                     "track_options": dict(opts.track_options),
                                                     "starts": int(opts.starts), "profile": opts.profile,
                                                     "start": opts.start, "run_in_s": opts.run_in_s,
+                                                    **({"perturbation": opts.perturb.to_dict()}
+                                                       if opts.perturb is not None else {}),
                                                     "evaluation_version": evaluation_version(
                                                         opts.profile, opts.tracks, track_options=dict(opts.track_options)),
                                                     "passed": int(sum(ok)), "failed": int(len(ok) - sum(ok)),
