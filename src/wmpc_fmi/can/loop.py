@@ -238,7 +238,7 @@ def run_sil(config: SilConfig, *, fmu, package, out: str | Path | None = None, k
         plant = FmuPlant(fmu)
     opened = []
     rec = None
-    cnode = pnode = qnode = None
+    cnode = pnode = qnode = ref_tmp = None
     try:
         pol = policy or resolve_policy(config.policy, ctrl, ref, out)
         planner = Planner(ref)
@@ -258,8 +258,9 @@ def run_sil(config: SilConfig, *, fmu, package, out: str | Path | None = None, k
             from ..export.controller import write_reference_csv
             from .vecu import FmuControllerNode
 
-            ref_dir = Path(out) if out is not None else Path(tempfile.mkdtemp(prefix="wmpc_ref_"))
-            ref_csv = write_reference_csv(ref_dir / "reference.csv", ref)
+            if out is None:
+                ref_tmp = Path(tempfile.mkdtemp(prefix="wmpc_ref_"))
+            ref_csv = write_reference_csv((Path(out) if out is not None else ref_tmp) / "reference.csv", ref)
             cnode = FmuControllerNode(opened[1], codec, controller_fmu, ref_csv, config.controller, dt, secoc=secoc)
             if cnode.hash32 != ctrl.hash32:
                 raise ConfigError(f"{controller_fmu}: catalog hash 0x{cnode.hash32:08x}, the package {package} has "
@@ -342,7 +343,8 @@ def run_sil(config: SilConfig, *, fmu, package, out: str | Path | None = None, k
             X[k] = pnode.x
             UA[k] = pnode.step(k)
             U[k] = pnode.cmd
-            D[k] = pnode.plant.derived if getattr(pnode.plant, "derived", None) is not None else np.nan
+            derived = getattr(getattr(pnode, "plant", None), "derived", None)  # the CAN plant FMU has none
+            D[k] = derived if derived is not None else np.nan
             r = cnode.record
             if r is not None:
                 C[k] = (r.lat_dev, r.vel_dev)
@@ -391,6 +393,10 @@ def run_sil(config: SilConfig, *, fmu, package, out: str | Path | None = None, k
             cnode.fmu.close()
         if plant_fmu is not None and pnode is not None and pnode.fmu is not None:
             pnode.fmu.close()
+        if ref_tmp is not None:
+            import shutil
+
+            shutil.rmtree(ref_tmp, ignore_errors=True)
         if policy_fmu is not None and qnode is not None:
             qnode.fmu.close()
         for b in opened[:3] + opened[4:]:
