@@ -32,6 +32,7 @@ BENCHMARKS = {
     "rl_env": ("wmpc_fmi.bench.rl_env", []),
     "vecu": ("wmpc_fmi.bench.vecu", []),  # controller vECU FMU backend vs the in-process SIL, doStep vs C step
     "mobo": ("wmpc_fmi.bench.mobo", []),
+    "certify_executor": ("wmpc_fmi.bench.certify_executor", []),  # laps/s with 1 and 2 workers, local and Ray
 }
 
 
