@@ -1,18 +1,19 @@
-# The shipped artefacts rebuilt (issue 25, item 5): the catalog from the paper-budget MOBO run under today's
-# evaluation (runs/mobo_paper_r2, adopted after 10 of its θ are evaluated again and hold), certified from
-# 9 spread starts with run-in, the group rule and a fitted-Q policy on that catalog, evaluated from 8 spread
-# starts per training track, exported (ONNX and the C package). Needs ../shared/data (Monteblanco, Modena).
-#   wmpc pipeline run training/pipeline_paper.yaml     # about 1 h on an idle 2-core machine (docs/pipeline.md)
-#   wmpc pipeline verify training/pipeline_paper.yaml
+# The shipped artefacts rebuilt (issue 25, item 5): a fresh MOBO run of the paper's budget under today's
+# evaluation (training/mobo_paper.yaml, 2050 evaluations), reduced, certified from 9 spread starts with
+# run-in, the group rule and a fitted-Q policy on that catalog, evaluated from 8 spread starts per training
+# track, exported (ONNX and the C package). Needs ../shared/data (Monteblanco, Modena).
+#   nice -n 10 wmpc pipeline run training/pipeline_paper.yaml   # about 2 h on an idle 2-core machine
+#   wmpc pipeline verify training/pipeline_paper.yaml --recheck 5
 # Then copy runs/pipeline_paper/certify/catalog.json -> src/wmpc_fmi/data/catalog_default.json,
 # export/policy.onnx -> data/policy.onnx, rule/rule.json -> data/rule_default.json (docs/pipeline.md).
+#
+# Why not adopt runs/mobo_paper_r2 (mobo: {run: ../runs/mobo_paper_r2, recheck: 10}): after the NMPC change
+# of branch i29, 10 of its feasible θ evaluated again keep their J (median change <= 0.1 %) but 3 of them
+# (trials 126, 476, 1987) are infeasible now (measured 2026-12-22 with this file's adopt variant).
 name: paper
 out: ../runs/pipeline_paper
 mobo:
-  file: mobo_paper.yaml          # the run's configuration (its evaluation settings key the stage)
-  run: ../runs/mobo_paper_r2     # adopt this run's trial file instead of running MOBO again
-  recheck: 10                    # θ of it evaluated again; the stage fails unless they hold today:
-  max_label_changes: 1           # measured 2026-12-22: J unchanged (median 0.0 %), 1 of 10 labels flipped (a θ at a limit)
+  file: mobo_paper.yaml          # the paper's MOBO (its evaluation settings key the stage); resumes if killed
   workers: 2
 reduce: {per_group: 15, seed: 0}
 certify:
