@@ -45,6 +45,8 @@ TRIPWIRES = [
     ("wmpc_fmi.rl.rule_fit", "fit_rule"),
     ("wmpc_fmi.bench.rl_env", "env_throughput"),
     ("wmpc_fmi.track.plot", "plot_reference"),
+    ("wmpc_fmi.export.policy_package", "generate_policy_c"),
+    ("wmpc_fmi.export.controller_fmu", "build_controller_fmu"),
 ]
 
 
@@ -180,6 +182,12 @@ def files(tmp_path_factory):
     for name, body in text.items():
         (d / name).write_text(body)
     (d / "random.onnx").write_bytes(b"\x08\x07garbage")
+    for name in ("bin.yaml", "bin.json", "bin.csv", "bin_vehicle.yaml", "bin_map.yaml", "bin_config.yaml",
+                 "bin_track.csv"):
+        (d / name).write_bytes(b"\xff\xfe\x00garbage\x80\x81")  # not UTF-8
+    (d / "deep.json").write_text("[" * 100000 + "]" * 100000)
+    (d / "deep_track.json").write_text("[" * 100000 + "]" * 100000)
+    (d / "deep.yaml").write_text("a: " + "[" * 10000 + "]" * 10000 + "\n")
     (d / "random2.blf").write_bytes(np.random.default_rng(0).bytes(4096))
     import onnx
 
@@ -220,11 +228,11 @@ _FIT = ["rl", "rule", "fit", "--track", "oval", "--w", "0.5", "-o", "{tmp}/r.jso
 
 CASES = [
     # --- wmpc lap: numbers
-    (_LAP + ["--duration", "-5"], "--duration -5: must be a finite number of seconds > 0"),
+    (_LAP + ["--duration", "-5"], "--duration -5: must be a finite number of seconds >= 0.02"),
     (_LAP + ["--duration", "0"], "--duration 0: must be"),
     (_LAP + ["--duration", "nan"], "--duration nan: must be"),
     (_LAP + ["--duration", "inf"], "--duration inf: must be"),
-    (_LAP + ["--duration", "1e9"], "--duration 1e9: must be a finite number of seconds > 0 and <= 36000"),
+    (_LAP + ["--duration", "1e9"], "--duration 1e9: must be a finite number of seconds >= 0.02 and <= 36000"),
     (_LAP + ["--duration", "ten"], "--duration ten: not a number"),
     (_LAP + ["--duration", ""], "--duration : not a number"),
     (_LAP + ["--start-index", "-1"], "--start-index -1: must be an integer >= 0"),
@@ -327,6 +335,25 @@ CASES = [
     (["export", "controller", "--catalog", CAT, "-o", NF], "is a file, not a folder"),
     (_EXP + ["--track", "no_such_track_xyz"], "--track 'no_such_track_xyz': cannot load it"),
     (["export", "controller", "-o", "{tmp}/p"], "the following arguments are required: --catalog"),
+    # --- wmpc export policy / policy-fmu / controller-fmu, wmpc verify
+    (["export", "policy", "--policy", "missing.onnx", "-o", "{tmp}/pp"], "--policy missing.onnx: no such policy"),
+    (["export", "policy", "--policy", "{random.zip}", "-o", "{tmp}/pp"], "not a policy: valid extensions .onnx"),
+    (["export", "policy", "--policy", "{random.onnx}", "-o", "{tmp}/pp"], "random.onnx"),
+    (["export", "policy", "--policy", "{unhashed.onnx}", "-o", "{tmp}/pp"], "catalog_hash"),
+    (["export", "policy", "-o", F], "is a file; give a folder"),
+    (["export", "policy", "-o", "{tmp}/pp", "--track", "no_such_track_xyz"], "cannot load it"),
+    (["export", "policy", "-o", "{tmp}/pp", "--catalog", "{cat_default_str.json}"], "default = 'abc'"),
+    (["export", "policy-fmu", "--policy", "missing.onnx", "-o", "{tmp}/pf"], "no such policy"),
+    (["export", "policy-fmu", "-o", NF], "is a file, not a folder"),
+    (["export", "policy-fmu", "-o", "{tmp}/pf", "--track", "no_such_track_xyz"], "cannot load it"),
+    (["export", "controller-fmu", "--catalog", "{cat_uncertified.json}", "-o", "{tmp}/cf"], "not certified"),
+    (["export", "controller-fmu", "--catalog", "missing.json", "-o", "{tmp}/cf"], "no such catalog"),
+    (["export", "controller-fmu", "-o", "{tmp}/cf", "--track", "no_such_track_xyz"], "cannot load it"),
+    (["verify", "--catalog", "missing.json"], "--catalog missing.json: no such catalog"),
+    (["verify", "--policy", "missing.onnx"], "--policy missing.onnx: no such policy"),
+    (["verify", "--recheck", "-1"], "--recheck -1: must be an integer >= 0"),
+    (["verify", "--recheck", "1000000"], "--recheck 1000000: too large"),
+    (_SIL + ["{scn_ok.yaml}", "--backend", "c"], "--backend invalid choice: 'c'"),
     # --- wmpc sil
     (_SIL + ["{scn_empty.yaml}"], "criteria: None: a scenario without pass criteria always passes"),
     (_SIL + ["{scn_nocrit.yaml}"], "say 'criteria: none'"),
@@ -407,6 +434,21 @@ CASES = [
     (_FMU + ["--variant", "{variant_name.yaml}"], "model_name=5 must be a C identifier"),
     (["catalog", "show", "{cat_prov_usage.json}"], "provenance.certification.track_options"),
     (["catalog", "show", "{cat_prov_certs.json}"], "provenance.certifications = x: must be a list"),
+    # --- files that are not text, or nested to exhaust the parser
+    (_SIL + ["{bin.yaml}"], "cannot read the scenario: 'utf-8' codec can't decode"),
+    (_SIL + ["{deep.yaml}"], "the scenario is nested too deeply"),
+    (_LAP + ["--catalog", "{bin.json}"], "cannot read catalog: 'utf-8' codec"),
+    (_LAP + ["--catalog", "{bin.csv}"], "cannot read catalog"),
+    (_LAP + ["--catalog", "{deep.json}"], "nested too deeply to be a catalog"),
+    (_FMU + ["--vehicle", "{bin_vehicle.yaml}"], "cannot read vehicle file"),
+    (["lap", "--track", "{bin_track.csv}"], "bin_track.csv"),
+    (["lap", "--track", "{deep_track.json}"], "nested too deeply to be a track file"),
+    (_LAP + ["--plant-fmu", "{random.fmu}", "--plant-map", "{bin_map.yaml}"], "bin_map.yaml"),
+    (["mobo", "run", "--config", "{bin_config.yaml}"], "cannot read the"),
+    (["rl", "train", "--config", "{bin_config.yaml}"], "cannot read the"),
+    (_LAP + ["--duration", "1e-300"], "--duration 1e-300: must be a finite number of seconds >= 0.02"),
+    (["track", "plot", "oval", "-o", "/proc/wmpc_x.png"], "cannot write into /proc"),
+    (_LAP[:3] + ["--out", "/proc/wmpc_lap"], "cannot write into /proc"),
     # --- wmpc catalog
     (["catalog", "show", "{cat_default_float.json}"], "default = 2.7: must be an integer"),
     (["catalog", "show", "{cat_default_str.json}"], "default = 'abc'"),
@@ -555,7 +597,8 @@ def test_the_table_is_large_and_covers_every_command():
                 ("export", "controller"), ("sil", "run"), ("sil", "test"), ("sil", "replay"), ("sil", "dbc"),
                 ("catalog", "show"), ("catalog", "reduce"), ("catalog", "certify"), ("catalog", "compare"),
                 ("mobo", "run"), ("mobo", "plot"), ("mobo", "versus"), ("mobo", "recheck"), ("rl", "train"),
-                ("rl", "fqi"), ("rl", "evaluate"), ("rl", "export-onnx"), ("rl", "rule"), ("rl", "bench")):
+                ("rl", "fqi"), ("rl", "evaluate"), ("rl", "export-onnx"), ("rl", "rule"), ("rl", "bench"),
+                ("export", "policy"), ("export", "policy-fmu"), ("export", "controller-fmu"), ("verify",)):
         assert any(c[:len(cmd)] == cmd for c in commands), cmd
 
 
