@@ -23,7 +23,15 @@ def _print_checks(checks) -> None:
         print(f"{mark} {c.name}: {c.detail}")
 
 
+def _extras(feature: str) -> None:
+    from ..common.extras import require_extra
+
+    for extra in ("mobo", "rl"):  # MOBO run files and configs; the policies (onnxruntime, torch)
+        require_extra(extra, feature)
+
+
 def _verify(args: argparse.Namespace) -> int:
+    _extras("wmpc verify")
     from ..pipeline.verify import VerifyError, verify
 
     catalog, policies = (args.catalog, args.policy) if args.catalog else shipped_artefacts()
@@ -52,6 +60,7 @@ def add_verify_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
+    _extras("wmpc pipeline run")
     import time
 
     from ..pipeline.runner import run_pipeline
@@ -67,6 +76,7 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def _pipeline_verify(args: argparse.Namespace) -> int:
+    _extras("wmpc pipeline verify")
     from ..pipeline.runner import read_lock
     from ..pipeline.stages import build_stages
     from ..pipeline.verify import VerifyError, verify
