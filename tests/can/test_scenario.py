@@ -129,3 +129,10 @@ def test_a_scenario_file_must_state_its_criteria(tmp_path):
         f.write_text(f"track: oval\ncriteria: {{max_abs_lat_m: {bad}}}\n")
         with pytest.raises(ConfigError, match=needle):
             load_scenario(f)
+
+
+def test_perturb_block():
+    s = scenario_from_dict({"perturb": {"mu_scale": 0.8, "delay_s": {"steer": 0.05}}})
+    assert s.config.perturb.mu_f_scale == 0.8 and s.config.perturb.delay_s == (0.0, 0.05)
+    with pytest.raises(ConfigError, match=r"perturb: perturbation: delay_s\.accel=-1"):
+        scenario_from_dict({"perturb": {"delay_s": -1}}, source="x.yaml")

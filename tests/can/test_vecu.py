@@ -268,3 +268,152 @@ def _msg(op):
 
     fr = lsbus.parse_transmit(op)
     return can.Message(arbitration_id=fr.id, data=fr.data, is_extended_id=False)
+
+
+@pytest.mark.slow
+def test_controller_fmu_cross_built_for_aarch64(sil_package, tmp_path):
+    """binaries/aarch64-linux as `wmpc export controller --target` builds the package (cross compiler, the
+    target's HPIPM/BLASFEO): an AArch64 shared object exporting the FMI 3.0 functions, next to its solver libraries."""
+    import shutil
+    import subprocess
+
+    from wmpc_fmi.export.controller_fmu import ControllerFmuOptions, build_controller_fmu
+    from wmpc_fmi.mpc.catalog import Catalog
+
+    if shutil.which("aarch64-linux-gnu-gcc") is None or shutil.which("aarch64-linux-gnu-nm") is None:
+        pytest.skip("no aarch64 cross toolchain (apt-get install gcc-aarch64-linux-gnu libc6-dev-arm64-cross)")
+    fmu = build_controller_fmu(Catalog.load(sil_package / "catalog.json"), tmp_path,
+                               ControllerFmuOptions(binary=False, targets=("aarch64-linux-gnu",)), package=sil_package)
+    with zipfile.ZipFile(fmu) as z:
+        names = set(z.namelist())
+        z.extractall(tmp_path / "x")
+    assert {"binaries/aarch64-linux/WmpcController.so", "binaries/aarch64-linux/libhpipm.so",
+            "binaries/aarch64-linux/libblasfeo.so.0"} <= names
+    so = tmp_path / "x" / "binaries" / "aarch64-linux" / "WmpcController.so"
+    assert so.read_bytes()[18:20] == (183).to_bytes(2, "little")  # ELF e_machine EM_AARCH64
+    syms = subprocess.run(["aarch64-linux-gnu-nm", "-D", "--defined-only", str(so)], capture_output=True,
+                          text=True, check=True).stdout
+    exported = {line.split()[-1] for line in syms.splitlines() if " T " in line}
+    assert {"fmi3InstantiateCoSimulation", "fmi3DoStep", "fmi3SetBinary", "fmi3GetClock"} <= exported
+    assert not any(s.startswith("wmpc_") for s in exported)  # the controller's own symbols stay hidden
+
+
+ALLOC_SCRIPT = r"""
+import ctypes, sys
+from wmpc_fmi.can.codec import Codec
+from wmpc_fmi.can.vecu import Fmu3Node, to_operations
+count = ctypes.CDLL(None).fmu_alloc_count
+count.restype = ctypes.c_long
+codec = Codec()
+ctrl = Fmu3Node(sys.argv[1], "c", {"reference_file": sys.argv[3]})
+plant = Fmu3Node(sys.argv[2], "p", {"v0": 10.0})
+at_setup = count()
+frames = plant.read_tx()
+from wmpc_fmi.can import lsbus
+import can
+msgs = lambda ops: [can.Message(arbitration_id=lsbus.parse_transmit(o).id, data=lsbus.parse_transmit(o).data)
+                    for o in ops if o.op_code == lsbus.OpCode.CAN_TRANSMIT]
+before = count()
+for k in range(150):
+    ctrl.deliver(to_operations(msgs(frames)))
+    out = ctrl.step(k * 0.02)
+    plant.deliver(to_operations(msgs(out)))
+    frames = plant.step(k * 0.02)
+import json
+print(json.dumps([at_setup, count() - before, ctrl.get(["qp_iter", "node_state"])]))
+"""
+
+
+def test_the_fmus_allocate_nothing_in_the_steps(ctrl_fmu, plant_fmu, reference_csv, tmp_path):
+    """Allocations from inside the FMU binaries and their solver libraries, counted by an LD_PRELOAD allocator:
+    some at instantiation (the check can count), none over 150 cycles of controller and plant."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from wmpc_fmi.common.build import compile_shared_library
+
+    hook = compile_shared_library([Path(__file__).parent / "data" / "fmu_alloc_count.c"], tmp_path / "count.so",
+                                  cflags=("-O2", "-fPIC", "-Wall"), libs=["dl"])
+    env = {**os.environ, "LD_PRELOAD": str(hook)}
+    res = subprocess.run([sys.executable, "-c", ALLOC_SCRIPT, str(ctrl_fmu), str(plant_fmu), str(reference_csv)],
+                         capture_output=True, text=True, env=env, timeout=300)
+    assert res.returncode == 0, res.stderr[-2000:]
+    import json
+
+    at_setup, in_steps, (qp_iter, node_state) = json.loads(res.stdout.strip().splitlines()[-1])
+    assert at_setup > 0 and node_state == 0 and qp_iter > 0
+    assert in_steps == 0
+
+
+def test_fmi2_signal_controller_closes_the_loop_with_the_fmi2_plant_in_an_ssp1(sil_package, sil_fmu, tmp_path):
+    """The same node at signal level (FMI 2.0, DBC signals as Reals) and the FMI 2.0 plant FMU in an SSP 1.0
+    run by fmpy.ssp (Jacobi steps: one cycle more delay than the bus loop): 20 s on the oval, on the path."""
+    from fmpy.ssp.simulation import simulate_ssp
+    from fmpy.ssp.ssd import read_ssd, read_ssv
+    from fmpy.validation import validate_fmu
+
+    from wmpc_fmi.can.loop import true_deviation
+    from wmpc_fmi.export.controller_fmu import ControllerFmuOptions, build_controller_fmu
+    from wmpc_fmi.export.ssp import write_signal_loop_ssp
+    from wmpc_fmi.mpc.catalog import Catalog
+    from wmpc_fmi.mpc.profile import get_profile
+    from wmpc_fmi.sim.lap import start_state
+    from wmpc_fmi.track import load_track
+    from wmpc_fmi.vehicle import load_vehicle_params
+
+    cat = Catalog.load(sil_package / "catalog.json")
+    ctrl = build_controller_fmu(cat, tmp_path, ControllerFmuOptions(fmi_version=2, model_name="WmpcControllerSignals"),
+                                package=sil_package)
+    assert validate_fmu(str(ctrl)) == []
+    ref = load_track("oval", **cat.track_options)
+    x = start_state(ref, 0, get_profile("paper").start, load_vehicle_params())[:7]
+    x0 = dict(zip(("x0", "y0", "psi0", "v0", "v_lat0", "r0", "delta0"), map(float, x)))
+    ssp = str(write_signal_loop_ssp(tmp_path / "loop.ssp", sil_fmu, ctrl, x0))
+    read_ssd(ssp, validate=True)  # SystemStructure.ssd against fmpy's SSP 1.0 schema
+    res = simulate_ssp(ssp, stop_time=20.0, step_size=0.02, parameter_set=read_ssv(ssp, resource="resources/start.ssv"))
+    assert len(res) >= 1000 and abs(res["plant.x"][0] - x[0]) < 1.0  # the start set by the parameter set
+    s, lat = float(ref.s[0]), []
+    for r in res:
+        s, d, _, _ = true_deviation(ref, r["plant.x"], r["plant.y"], r["plant.v_lon"], s)
+        lat.append(d)
+    assert np.max(np.abs(lat)) < 2.0
+    assert s > 400.0  # it drove (24 m/s for 20 s)
+    assert set(res["controller.NodeState"]) == {0.0} and set(res["controller.StepStatus"]) <= {0.0, 1.0}
+    # bad input at the signal FMU's boundary: a NaN signal is refused, the last value kept
+    from fmpy import extract, read_model_description
+    from fmpy.fmi1 import FMICallException
+    from fmpy.fmi2 import FMU2Slave
+
+    md = read_model_description(str(ctrl))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    s2 = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(ctrl)), modelIdentifier="WmpcControllerSignals",
+                   instanceName="c2")
+    from fmpy import calloc, free
+    from fmpy.fmi2 import (
+        fmi2CallbackAllocateMemoryTYPE,
+        fmi2CallbackFreeMemoryTYPE,
+        fmi2CallbackFunctions,
+        fmi2CallbackLoggerTYPE,
+    )
+
+    msgs = []
+    cb = fmi2CallbackFunctions()
+    cb.logger = fmi2CallbackLoggerTYPE(lambda env, name, st, cat, m: msgs.append(m.decode()))
+    cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+    cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+    s2.instantiate(callbacks=cb)
+    try:
+        s2.setupExperiment(startTime=0.0)
+        s2.enterInitializationMode()
+        s2.exitInitializationMode()
+        s2.setReal([vr["VLon"]], [12.0])
+        with pytest.raises(FMICallException):
+            s2.setReal([vr["VLon"]], [math.nan])
+        assert s2.getReal([vr["VLon"]]) == [12.0]
+        assert "is not finite; kept 12" in msgs[-1]
+        with pytest.raises(FMICallException):
+            s2.doStep(0.0, 0.05)  # the fixed 20 ms step only
+    finally:
+        s2.freeInstance()

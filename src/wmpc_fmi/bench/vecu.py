@@ -9,7 +9,8 @@ alternating ``--repeat`` times:
 
 - the actuator commands and plant states of the two runs, element by element (the same C on the same
   frames: they should agree to 1e-9), and the RMS lateral and velocity deviations;
-- cycles per second of the whole loop on each backend and their ratio (median over the repeats);
+- cycles per second of the whole loop on each backend and their ratio (median over the repeats), also with
+  the controller FMU alone (``fmu_controller``: the plant the FMI 2.0 FMU behind the Python node);
 - the controller's ``fmi3DoStep`` median (the node's whole cycle inside the FMU, through fmpy) against the
   NMPC step of the C package in the in-process run (``solve_ms``, the wall time of ``wmpc_step``), and the
   NMPC step inside the FMU (the same ``solve_ms``).
@@ -39,12 +40,12 @@ from ..track import shared_data_dir
 
 
 def _case(name, cfg, fmu, pkg, fmus: dict, out: Path, repeat: int) -> dict:
-    runs = {"python": [], "fmu": []}
+    kw = {"python": {}, "fmu": fmus, "fmu_controller": {"controller_fmu": fmus["controller_fmu"]}}
+    runs = {b: [] for b in kw}
     for i in range(repeat):
-        for backend in ("python", "fmu") if i % 2 == 0 else ("fmu", "python"):
+        for backend in list(kw) if i % 2 == 0 else list(kw)[::-1]:
             t0 = time.perf_counter()
-            res = run_sil(cfg, fmu=fmu, package=pkg, out=out / f"{name}_{backend}_{i}",
-                          **(fmus if backend == "fmu" else {}))
+            res = run_sil(cfg, fmu=fmu, package=pkg, out=out / f"{name}_{backend}_{i}", **kw[backend])
             res.summary["wall_total_s"] = time.perf_counter() - t0
             runs[backend].append(res)
     py, fm = runs["python"][0], runs["fmu"][0]
@@ -61,6 +62,7 @@ def _case(name, cfg, fmu, pkg, fmus: dict, out: Path, repeat: int) -> dict:
         "max_abs_lat_m": {"python": py.summary["max_abs_lat_m"], "fmu": fm.summary["max_abs_lat_m"]},
         "rejected": {"python": py.summary["rejected"], "fmu": fm.summary["rejected"]},
         "cycles_per_s": rate, "fmu_over_python_rate": rate["fmu"] / rate["python"],
+        "fmu_controller_over_python_rate": rate["fmu_controller"] / rate["python"],
         "repeat": repeat,
     }
     out_case["rms_lat_rel_diff"] = (fm.summary["rms_lat_m"] - py.summary["rms_lat_m"]) / py.summary["rms_lat_m"]
@@ -74,12 +76,39 @@ def _case(name, cfg, fmu, pkg, fmus: dict, out: Path, repeat: int) -> dict:
     return out_case
 
 
+def compare_folders(python_dir: Path, fmu_dir: Path) -> list[dict]:
+    """Per scenario of two ``wmpc sil test`` output folders (``--backend python`` and ``--backend fmu``): passed,
+    RMS and max lateral deviation, rejected frames, fallbacks and safe stop on each backend."""
+    rows = []
+    for sp in sorted(Path(python_dir).glob("*/summary.json")):
+        sf = Path(fmu_dir) / sp.parent.name / "summary.json"
+        if not sf.is_file():
+            continue
+        a, b = json.loads(sp.read_text()), json.loads(sf.read_text())
+        rows.append({"scenario": sp.parent.name, **{f"{k}_{tag}": s.get(k) for tag, s in (("python", a), ("fmu", b))
+                                                     for k in ("passed", "rms_lat_m", "max_abs_lat_m",
+                                                               "rejected_total", "fallbacks", "safe_stop")},
+                     "backend_fmu": (b.get("backend"), b.get("plant_backend")),
+                     "same_rms_lat": a.get("rms_lat_m") == b.get("rms_lat_m")})
+    return rows
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--compare", nargs=2, type=Path, metavar=("PYTHON_OUT", "FMU_OUT"),
+                    help="only compare two `wmpc sil test` output folders (python and fmu backends) and print a table")
     ap.add_argument("--out", type=Path, default=None, help="write vecu.json here (e.g. docs/bench)")
     ap.add_argument("--track", default=None, help="track of the nominal case (default monteblanco, else tech)")
     ap.add_argument("--repeat", type=int, default=2, help="runs per backend, alternating (default 2)")
     args = ap.parse_args(argv)
+    if args.compare:
+        rows = compare_folders(*args.compare)
+        for r in rows:
+            print(json.dumps(r))
+        if args.out is not None:
+            args.out.mkdir(parents=True, exist_ok=True)
+            (args.out / "vecu_scenarios.json").write_text(json.dumps(rows, indent=1))
+        return 0 if rows and all(r["passed_fmu"] for r in rows) else 1
     track = args.track or ("monteblanco" if shared_data_dir() is not None else "tech")
     work = Path(tempfile.mkdtemp(prefix="wmpc_bench_vecu_"))
     fmu, pkg = prepare(work)

@@ -22,7 +22,7 @@ def _command(args: argparse.Namespace) -> str:
         for flag, v in (("--duration", args.duration), ("--usage-lat", args.usage_lat),
                         ("--usage-lon", args.usage_lon), ("--starts", args.starts), ("--workers", args.workers),
                         ("--profile", args.profile), ("--start", args.start), ("--run-in", args.run_in or None),
-                        ("--report", args.report)):
+                        ("--perturb", getattr(args, "perturb", None)), ("--report", args.report)):
             if v is not None:
                 parts += [flag, str(v)]
     return "wmpc catalog " + " ".join(shlex.quote(p) for p in [*parts, "-o", str(args.output)])
@@ -55,13 +55,15 @@ def _certify(args: argparse.Namespace) -> int:
     from ..mobo.certify import CertificationError, CertifyOptions, certify_catalog
     from ..mpc.catalog import Catalog
     from ..mpc.profile import profile_for
+    from ..sim.perturb import load_perturbation
 
     cat = Catalog.load(args.catalog)
     _check_tracks(args)
     topt = {k: v for k, v in (("usage_lat", args.usage_lat), ("usage_lon", args.usage_lon)) if v is not None}
     opts = CertifyOptions(tracks=tuple(args.track), duration=args.duration, track_options=topt, workers=args.workers,
                           starts=args.starts, profile=profile_for(cat, args.profile).name, start=args.start,
-                          run_in_s=args.run_in, executor=args.executor, address=args.address)
+                          run_in_s=args.run_in, executor=args.executor, address=args.address,
+                          perturb=load_perturbation(args.perturb) if args.perturb else None)
     try:
         full, safe = certify_catalog(cat, opts, command=_command(args))
     except CertificationError as exc:
@@ -109,6 +111,76 @@ def _compare(args: argparse.Namespace) -> int:
         with open(args.json, "w") as fh:
             json.dump(doc, fh, indent=1)
         print(f"wrote {args.json}")
+    return 0
+
+
+def _envelope(args: argparse.Namespace) -> int:
+    require_extra("rl", "wmpc catalog envelope")
+    from pathlib import Path
+
+    from ..errors import ConfigError
+    from ..mpc.catalog import Catalog
+    from ..rl.envelope import EnvelopeOptions, EnvelopeRun, store_in_catalog
+    from ..sim.perturb import load_perturbation
+
+    check = load_perturbation(args.check) if args.check else None  # before anything is driven
+    cat = Catalog.load(args.catalog) if args.catalog else None
+    if cat is None:
+        from ..rl.switching import default_catalog
+
+        cat = default_catalog()
+    if args.policy is None:
+        from .. import data
+
+        args.policy = str(Path(data.__file__).parent / "policy.onnx")
+    policy = None if args.policy == "none" else args.policy
+    opts = EnvelopeOptions(tracks=tuple(args.track or ("monteblanco", "modena")), sets=tuple(args.sets), policy=policy,
+                           factors=tuple(args.factors) if args.factors else EnvelopeOptions.factors,
+                           duration=args.duration, starts=args.starts, run_in_s=args.run_in, usage=args.usage,
+                           model_delay_s=args.model_delay, model_mu_scale=args.model_mu_scale,
+                           estimate_friction=args.estimate_friction)
+    if args.combine:
+        from ..rl.envelope import combine
+
+        envs = {}
+        for d in args.combine:
+            f = Path(d) / "envelope.json"
+            if not f.is_file():
+                raise ConfigError(f"--combine {d}: no envelope.json (run the envelope there first)")
+            e = json.loads(f.read_text())
+            if e["catalog_hash"] != cat.content_hash:
+                raise ConfigError(f"--combine {d}: envelope of catalog {e['catalog_hash'][:12]}, not of "
+                                  f"{cat.content_hash[:12]}")
+            envs[Path(d).name] = e
+        env = combine(envs)
+        for n, b in env["summary"].items():
+            print(f"{n}: holds to {b['holds_to']:g}, fails at {b['fails_at']} ({', '.join(b['decided_by'])})")
+        if not args.output:
+            raise ConfigError("--combine needs -o/--output (the catalog to write)")
+        store_in_catalog(cat, env).save(args.output)
+        print(f"wrote {args.output}: the envelope in its certification record")
+        return 0
+    run = EnvelopeRun(cat, opts, args.out)
+    import sys
+
+    run.command = "wmpc " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+    if check is not None:
+        res = run.check(check)
+        for lap in res["laps"]:
+            print(f"{lap['track']:24s} {lap['controller']:8s} rms_lat {lap['rms_lat_m']:.3f} m (nominal "
+                  f"{lap['nominal_rms_lat_m']:.3f} m, x {lap['rms_ratio']:.2f})")
+        print(f"{res['describe']}, model delay {args.model_delay:g} s, model mu x {args.model_mu_scale:g}, friction "
+              f"estimate {'on' if args.estimate_friction else 'off'}: every lap in the corridor: {res['holds']} "
+              f"({len(res['departures'])} departures); worst lap rms ratio {res['max_rms_ratio_lap']:.2f} -> "
+              f"{args.out}/check.json")
+        return 0 if res["holds"] else 1
+    env = run.run()
+    for n, b in env["summary"].items():
+        print(f"{n}: holds to {b['holds_to']:g}, fails at {b['fails_at']}")
+    print(f"wrote {args.out}/envelope.json, envelope.md and figures")
+    if args.output:
+        store_in_catalog(cat, env).save(args.output)
+        print(f"wrote {args.output}: the envelope in its certification record")
     return 0
 
 
@@ -175,6 +247,9 @@ def register(subparsers) -> None:
                      help="a mid-lap start places the car S s of reference time earlier and checks the g-g limit "
                           "from its start point on (the corridor from the first step), like MOBO's run_in_s "
                           "(default 0)")
+    cer.add_argument("--perturb", type=checks.in_file(".yaml", ".yml", ".json", what="perturbation file"),
+                     metavar="FILE", help="plant perturbation file (friction, mass, actuator delay/lag, "
+                     "sensor noise) of every lap, recorded in the certification (docs/envelope.md)")
     cer.add_argument("--report", type=checks.out_file(".json", what="catalog"),
                      help="also write the full catalog with every set's flags and metrics")
     cer.add_argument("-o", "--output", required=True, type=checks.out_file(".json", what="catalog"),
@@ -196,6 +271,33 @@ def register(subparsers) -> None:
     cmp_.add_argument("--json", type=checks.out_file(".json", what="JSON file"),
                       help="write every lap's metrics and the hypervolumes to this file")
     cmp_.set_defaults(func=_compare)
+    env = sub.add_parser("envelope", help="how far the plant may differ from the model (friction, delay, lag, mass, "
+                         "noise): bisected boundaries, report and plots (docs/envelope.md)")
+    env.add_argument("catalog", nargs="?", type=checks.in_file(".json", ".csv", what="catalog"),
+                     help="catalog JSON (default: the shipped one)")
+    env.add_argument("--track", action="append", help="track (repeat; default monteblanco and modena)")
+    env.add_argument("--sets", type=int, nargs="+", default=[0, 9, 21], help="fixed sets to drive (default 0 9 21)")
+    env.add_argument("--policy",
+                     help="policy file that switches sets, or 'none' (default: the shipped policy.onnx)")
+    env.add_argument("--factors", nargs="+", help="factors to bisect (default: mu_scale delay_s lag_s mass_scale "
+                     "noise_scale)")
+    env.add_argument("--duration", type=checks.duration, default=110.0, help="seconds of a lap, split over the starts (110)")
+    env.add_argument("--starts", type=checks.count(lo=1, hi=64, what="starts"), default=4, help="spread starts per lap (default 4)")
+    env.add_argument("--run-in", type=checks.number(ge=0, lt=30, unit="seconds"), default=2.0, help="run-in before a mid-lap start [s] (default 2)")
+    env.add_argument("--usage", type=checks.usage, default=0.85, help="g-g usage of computed speed profiles (0.85)")
+    env.add_argument("--out", type=checks.out_dir, default="out/envelope", help="output folder (resumes from its cells.jsonl)")
+    env.add_argument("--model-delay", type=checks.number(ge=0, le=2.5, unit="seconds"), default=0.0, metavar="S",
+                     help="actuator delay the controller knows and compensates on the perturbed laps [s] (default 0)")
+    env.add_argument("--model-mu-scale", type=checks.number(gt=0, le=1.5), default=1.0, metavar="X",
+                     help="friction the controller is built for on the perturbed laps (model, g-g-v, reference) (1)")
+    env.add_argument("--estimate-friction", action="store_true",
+                     help="the controller estimates the friction online on the perturbed laps and slows its reference")
+    env.add_argument("--combine", nargs="+", metavar="DIR", help="combine finished envelope folders (one per "
+                     "track) into one envelope and store it in the catalog (-o); drives nothing")
+    env.add_argument("--check", metavar="FILE", type=checks.in_file(".yaml", ".yml", ".json", what="perturbation file"), help="drive only this perturbation file (and the nominal) and compare "
+                     "each lap's rms lateral deviation with the nominal's; exit 1 if a lap leaves the corridor")
+    env.add_argument("-o", "--output", type=checks.out_file(".json", what="catalog"), help="write the catalog with the envelope in its certification record")
+    env.set_defaults(func=_envelope)
     show = sub.add_parser("show", help="print a catalog")
     show.add_argument("catalog", type=checks.in_file(".json", ".csv", what="catalog"), help="catalog JSON or CSV")
     show.add_argument("--json", action="store_true", help="print the JSON")

@@ -47,6 +47,15 @@ def register(sub) -> None:
                    help="in-process plant or the project's plant FMU stepped by fmpy")
     p.add_argument("--plant-fmu", type=checks.in_file(".fmu", what="FMU"), help="your own FMI 2.0 co-simulation plant FMU (needs --plant-map)")
     p.add_argument("--plant-map", type=checks.in_file(".yaml", ".yml", what="mapping"), help="YAML mapping your FMU's variables to the controller's signals")
+    p.add_argument("--perturb", metavar="FILE", type=checks.in_file(".yaml", ".yml", ".json", what="perturbation file"),
+                   help="plant perturbation file (friction, mass, actuator delay/lag, sensor noise; docs/envelope.md)")
+    p.add_argument("--model-delay", type=checks.number(ge=0, le=2.5, unit="seconds"), default=0.0, metavar="S",
+                   help="actuator delay the controller knows and compensates (state predicted over it) [s] (default 0)")
+    p.add_argument("--model-mu-scale", type=checks.number(gt=0, le=1.5), default=1.0, metavar="X",
+                   help="friction the controller is built for: its model's tyres, its g-g-v constraint and the "
+                        "reference's speed profile scaled by X (a file's own speed recomputed) (default 1)")
+    p.add_argument("--estimate-friction", action="store_true",
+                   help="estimate the friction online from the measured states and slow the reference to it")
     p.add_argument("--usage-lat", type=checks.usage, default=None,
                    help="lateral g-g-v usage of computed speed profiles, (0, 1] (default: what --catalog was "
                         "certified with, else 0.9 under the paper loop - its lag needs the authors' margin below "
@@ -101,10 +110,16 @@ def _theta(args):
 
 
 def run(args) -> int:
-    from ..sim import make_plant, run_lap
+    from ..mpc.assumptions import ControllerAssumptions
+    from ..sim import ClosedLoop
     from ..sim.metrics import describe_where, lap_findings
+    from ..sim.perturb import load_perturbation, perturbed_plant
     from ..sim.plot import plot_lap
+    from ..vehicle import SIM_DT
 
+    perturbation = load_perturbation(args.perturb) if getattr(args, "perturb", None) else None
+    assume = ControllerAssumptions(model_delay_s=args.model_delay, model_mu_scale=args.model_mu_scale,
+                                   estimate_friction=args.estimate_friction)
     theta, origin, track_opts = _theta(args)
     if args.profile is None:
         args.profile = "paper"
@@ -115,7 +130,10 @@ def run(args) -> int:
     defaulted = not track_opts
     if defaulted:
         track_opts = dict.fromkeys(("usage_lat", "usage_lon"), DEFAULT_USAGE[args.profile])
-    ref = checks.track(args.track, **track_opts)
+    from ..vehicle import load_vehicle_params
+
+    ref = checks.track(args.track, **{**track_opts, **assume.reference_options(load_vehicle_params(),
+                                                                               track_opts.get("usage_lat", 0.9))})
     start_index(args.start_index, ref.n_points, ref.name)
     if (args.plant_fmu is None) != (args.plant_map is None):
         raise ConfigError("--plant-fmu and --plant-map go together")
@@ -130,23 +148,32 @@ def run(args) -> int:
     if args.plant_fmu or args.plant_map:
         if not (args.plant_fmu and args.plant_map):
             raise ConfigError("--plant-fmu and --plant-map go together")
-        plant = make_plant("fmu", fmu_path=args.plant_fmu, mapping=args.plant_map)
+        plant = perturbed_plant(perturbation, "fmu", fmu_path=args.plant_fmu, mapping=args.plant_map)
         plant_name = f"fmu:{args.plant_fmu}"
     else:
-        plant = make_plant(args.plant)
+        plant = perturbed_plant(perturbation, args.plant)
         plant_name = args.plant
+    if perturbation is not None:
+        plant_name += f" perturbed ({perturbation.describe()})"
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    with Ctrl(theta=theta, profile=args.profile) as ctrl:
-        log = run_lap(ref, ctrl, plant, duration=args.duration, start_index=args.start_index)
+    spec = None
+    if assume.model_mu_scale != 1.0:
+        from ..mpc.ocp import OcpSpec
+
+        spec = assume.spec(OcpSpec())
+    with Ctrl(spec, theta=theta, profile=args.profile) as ctrl:
+        loop = ClosedLoop(ref, ctrl, plant, args.profile, assume=assume)
+        loop.reset(args.start_index)
+        log = loop.run(loop.profile.n_steps(args.duration, SIM_DT))
     plant.close()
     summary = log.summary(max_lat_dev=args.max_lat_dev)
     findings = lap_findings(log, ref, max_lat_dev=args.max_lat_dev)
     summary["findings"] = findings
     summary["failed"] = any(f["fails"] for f in findings)
     summary.update({"track": ref.name, "solver": args.solver, "plant": plant_name, "theta": [float(v) for v in theta],
-                    "duration_s": args.duration, "track_options": track_opts, "total_wall_s": time.perf_counter() - t0, **origin})
+                    "duration_s": args.duration, "track_options": track_opts, "assumptions": assume.to_dict(), "total_wall_s": time.perf_counter() - t0, **origin})
     (out / "summary.json").write_text(json.dumps(summary, indent=1))
     log.to_npz(out / "log.npz")
     where = (f"set {origin['set']} of {Path(origin['catalog']).name}" if "catalog" in origin

@@ -95,6 +95,7 @@ def _evaluate(args: argparse.Namespace) -> int:
     from ..rl.config import load_config
     from ..rl.evaluate import evaluate, evaluate_tracks
     from ..rl.observation import PolicyError
+    from ..sim.perturb import load_perturbation
 
     opts = load_config(args.config, smoke=False).env if args.config else None
     if args.starts < 1:
@@ -133,7 +134,13 @@ def _evaluate(args: argparse.Namespace) -> int:
     for path in policies.values():
         load_policy(path, cat)  # a file that is no policy, or one for another catalog, before any lap
     kw = dict(catalog=args.catalog and str(args.catalog), duration=args.duration, start_index=args.start_index, seed=args.seed,
-              env_options=opts, figure_prefix=args.prefix, reported=reported)
+                            env_options=opts, figure_prefix=args.prefix, reported=reported,
+              perturb=load_perturbation(args.perturb) if args.perturb else None)
+    if args.starts > 1 and args.perturb:
+        from ..errors import ConfigError
+
+        raise ConfigError("--perturb with --starts > 1: the spread-start evaluation does not take a perturbation yet; "
+                          "use --starts 1 or wmpc catalog envelope --check")
     if args.starts > 1:
         import dataclasses
         import json
@@ -304,7 +311,7 @@ def register(subparsers) -> None:
     e.add_argument("--out", type=checks.out_dir, help="output folder (default out/rl/eval/<track>[+<track>...])")
     e.add_argument("--duration", type=checks.duration, default=110.0, help="lap duration [s] (default 110)")
     e.add_argument("--start-index", type=checks.point_index, default=0, help="reference point to start on (default 0)")
-    e.add_argument("--starts", type=int, default=1,
+    e.add_argument("--starts", type=checks.count(hi=1000), default=1,
                    help="laps from this many spread starts per track (as certification places them), with the mean "
                         "and bootstrap 95 %% interval of each policy's exclusive hypervolume and of the paired "
                         "differences to a policy named 'rule' and to the untrained net (default 1: --start-index)")
@@ -313,6 +320,8 @@ def register(subparsers) -> None:
                    "default: the run's config.yaml next to the first policy, else the defaults (speed profile "
                    "usage lat/lon 0.85)")
     e.add_argument("--prefix", default="rl_", help="figure file prefix (default rl_)")
+    e.add_argument("--perturb", metavar="FILE", type=checks.in_file(".yaml", ".yml", ".json", what="perturbation file"),
+                   help="plant perturbation file for every run (docs/envelope.md)")
     e.add_argument("--reported", action="append", metavar="NAME=RMS_LAT,RMS_VEL",
                    help="a published point not driven here (e.g. authors=0.155,0.641 for the paper's agent): its "
                         "exclusive hypervolume against this run's nominal front (repeatable)")

@@ -38,7 +38,11 @@ class StopRule:
 @dataclass
 class LapLog:
     """Per-step arrays of a run (``n`` steps). States ``x`` are the plant's before each step, ``x_seen`` the
-    NMPC states the controller was given (the estimate under a profile with state estimation)."""
+    NMPC states the controller was given (the estimate under a profile with state estimation). ``cmd`` is what the
+    controller commanded, ``u_applied`` what the plant got (after a perturbation's actuator delay and lag; else
+    the command), ``derived`` the plant's derived signals after each step (:data:`~wmpc_fmi.vehicle.DERIVED_NAMES`:
+    speed, lateral acceleration from the tyre forces, slip angles, lateral tyre forces; NaN where the plant gives
+    none), ``mu_scale`` the plant's friction factor (the smaller axle's)."""
 
     t: np.ndarray
     x: np.ndarray  # (n, 7)
@@ -54,6 +58,11 @@ class LapLog:
     status: np.ndarray
     group: np.ndarray
     stopped_early: bool = False
+    u_applied: np.ndarray | None = None  # (n, 2)
+    derived: np.ndarray | None = None  # (n, 6)
+    mu_scale: float = 1.0
+    gg_applied: np.ndarray | None = None  # (n,) applied_gg_ratio
+    tyre_usage: np.ndarray | None = None  # (n, 2) front, rear
     distance: float = 0.0
     wall_s: float = 0.0
     meta: dict = field(default_factory=dict)
@@ -119,6 +128,7 @@ class LoopSnapshot:
     estimator: object
     c: bytes | None
     counts: tuple
+    perturb: object = None
 
 
 class ClosedLoop:
@@ -140,7 +150,7 @@ class ClosedLoop:
     """
 
     def __init__(self, ref, controller: Controller, plant: Plant, profile: str | LoopProfile | None = None,
-                 backend: str | None = None):
+                 backend: str | None = None, assume=None):
         if abs(getattr(plant, "dt", SIM_DT) - SIM_DT) > 1e-12:
             raise ConfigError(f"plant step {plant.dt} s differs from the simulation step {SIM_DT} s")
         self.profile = get_profile(profile if profile is not None else getattr(controller, "profile", None))
@@ -155,6 +165,21 @@ class ClosedLoop:
         self.a = 0.0
         self.t = 0.0
         self._vehicle = getattr(plant, "vehicle", None) or controller.spec.vehicle
+        from .perturb import PerturbedPlant
+
+        self._perturbed = plant if isinstance(plant, PerturbedPlant) else None
+        from ..mpc.assumptions import ControllerAssumptions, DelayPredictor
+
+        #: what the controller assumes beyond its model (:class:`~wmpc_fmi.mpc.assumptions.ControllerAssumptions`;
+        #: the loop does the delay compensation; a friction assumption is the controller's and the reference's,
+        #: built by the caller with ``assume.spec`` and ``assume.reference_options``)
+        self.assume = assume if assume is not None else ControllerAssumptions()
+        self._predictor = (DelayPredictor(self.assume.delay_steps, controller.spec.vehicle)
+                           if self.assume.delay_steps > 0 else None)
+        from ..mpc.assumptions import FrictionEstimator
+
+        self._friction = FrictionEstimator(controller.spec.vehicle) if self.assume.estimate_friction else None
+        self._ref0, self._mu_assumed, self._mu_history = ref, 1.0, []
         self._estimator = self.profile.estimator()
         self._xc = None  # the state the controller sees next (estimator output)
         from . import cloop
@@ -166,7 +191,7 @@ class ClosedLoop:
         fast = backend != "python" and cloop.available(controller, plant)
         if backend == "c" and not fast:
             raise ConfigError("backend='c' needs an RtiController and the compiled CasadiPlant")
-        self._c = cloop.CLoop(ref, controller, plant, self.profile) if fast else None
+        self._c = cloop.CLoop(ref, controller, plant, self.profile, self._predictor) if fast else None
         self.backend = "c" if fast else "python"
 
     def reset(self, index: int = 0, x0: np.ndarray | None = None, start: str | None = None,
@@ -192,11 +217,24 @@ class ClosedLoop:
             x8 = x0 if x0.shape == (8,) else np.append(x0, 0.0)
         if cold_plan is None:
             cold_plan = "reference" if x0 is None and (start or self.profile.start) == "consistent" else "measured"
-        self.plant.reset(x8[:7])
+        if self._perturbed is not None:
+            self.plant.reset(x8[:7], a0=float(x8[7]))
+        else:
+            self.plant.reset(x8[:7])
         self.controller.reset(cold_plan=cold_plan, warm_up_iterations=warm_up_iterations)
         self.a = float(x8[7])
         self.t = 0.0
         self._xc = self._estimator.reset(x8) if self._estimator is not None else None
+        if self._predictor is not None:
+            self._predictor.reset(float(x8[7]))
+        if self._friction is not None:
+            self._friction.reset()
+            self._mu_assumed, self._mu_history = 1.0, []
+            if self.ref is not self._ref0:
+                self.controller.set_reference(self._ref0)
+                self.ref = self._ref0
+                if self._c is not None:
+                    self._c.set_ref_v(self._ref0.v)
         if self._c is not None:
             self._c.reset(x8)
         return x8[:7].copy()
@@ -209,9 +247,10 @@ class ClosedLoop:
             ConfigError: the controller or the plant cannot be snapshot (an :class:`RtiController` and a
                 :class:`~wmpc_fmi.sim.plant.CasadiPlant` can; an FMU's state is not copied here).
         """
+        from .cloop import _inner
         from .plant import CasadiPlant
 
-        if not hasattr(self.controller, "snapshot") or not isinstance(self.plant, CasadiPlant):
+        if not hasattr(self.controller, "snapshot") or not isinstance(_inner(self.plant), CasadiPlant):
             raise ConfigError(f"ClosedLoop.snapshot: needs an RtiController and a CasadiPlant, not "
                               f"{type(self.controller).__name__} and {type(self.plant).__name__}")
         import copy
@@ -219,7 +258,15 @@ class ClosedLoop:
         return LoopSnapshot(self.controller.snapshot(), self.plant.x.copy(), self.a, self.t,
                             copy.deepcopy(self._xc), copy.deepcopy(self._estimator),
                             self._c.snapshot() if self._c is not None else None,
-                            (self.controller.n_steps, self.controller.n_failed))
+                            (self.controller.n_steps, self.controller.n_failed), self._perturb_state())
+
+    def _perturb_state(self):
+        """The Python-side state of a perturbed plant (actuators, noise generator) and of the delay predictor."""
+        import copy
+
+        p, pred = self._perturbed, self._predictor
+        return {"plant": (copy.deepcopy(p.actuator), copy.deepcopy(p.noise), p.applied.copy()) if p is not None else None,
+                "predictor": (pred.buf.copy(), pred.head) if pred is not None else None}
 
     def restore(self, snap: LoopSnapshot) -> None:
         """Return to the state of :meth:`snapshot` (of this loop; a snapshot of another raises SolverError)."""
@@ -232,9 +279,51 @@ class ClosedLoop:
         if self._c is not None:
             self._c.restore(snap.c)
         self.controller.n_steps, self.controller.n_failed = snap.counts
+        saved = snap.perturb or {}
+        if self._perturbed is not None and saved.get("plant") is not None:
+            act, noise, applied = copy.deepcopy(saved["plant"])
+            self._perturbed.actuator, self._perturbed.noise, self._perturbed.applied = act, noise, applied
+            if self._c is not None:
+                self._c._noise = noise
+        if self._predictor is not None and saved.get("predictor") is not None:
+            self._predictor.buf, self._predictor.head = saved["predictor"][0].copy(), saved["predictor"][1]
 
     def run(self, n_steps: int, stop: StopRule | None = None, theta=None) -> LapLog:
-        """Advance ``n_steps`` simulation steps (optionally with a new weight set first)."""
+        """Advance ``n_steps`` simulation steps (optionally with a new weight set first).
+
+        With ``assume.estimate_friction`` the steps run in stretches of :data:`ADAPT_STEPS`; after each, the
+        friction estimate takes the stretch's measured states, and where it has dropped by 0.05 or more the
+        controller gets the reference slowed to it (:func:`~wmpc_fmi.mpc.assumptions.friction_reference`)."""
+        if self._friction is None:
+            return self._run_once(n_steps, stop, theta)
+        parts, left = [], int(n_steps)
+        while left > 0:
+            k = min(ADAPT_STEPS, left)
+            log = self._run_once(k, stop, theta if not parts else None)
+            parts.append(log)
+            left -= len(log.t)
+            self._adapt(log)
+            if log.stopped_early or len(log.t) < k:
+                break
+        out = concat_logs(parts)
+        out.meta["friction_estimates"] = list(self._mu_history)
+        return out
+
+    def _adapt(self, log) -> None:
+        from ..mpc.assumptions import friction_reference
+
+        self._friction.update(log.x_seen, log.cmd)
+        mu = self._friction.estimate()
+        if mu is not None and mu <= self._mu_assumed - 0.05 + 1e-9:
+            self._mu_assumed = mu
+            new = friction_reference(self._ref0, self.controller.spec.vehicle, mu, FRICTION_USAGE)
+            self.controller.set_reference(new)
+            self.ref = new
+            if self._c is not None:
+                self._c.set_ref_v(new.v)
+            self._mu_history.append((float(self.t), float(mu)))
+
+    def _run_once(self, n_steps: int, stop: StopRule | None = None, theta=None) -> LapLog:
         if theta is not None:
             self.controller.set_theta(theta)
         n = int(n_steps)
@@ -242,24 +331,28 @@ class ClosedLoop:
         lim_gg = self.profile.gg_limit(stop.max_gg_ratio) if stop else None
         t0 = time.perf_counter()
         if self._c is not None:
-            k, X, XS, U, rec, status, stopped, _ = self._c.run(n, lim_lat, lim_gg)
+            k, X, XS, U, UA, D, rec, status, stopped, _ = self._c.run(n, lim_lat, lim_gg)
             self.plant.x = self._c.x
             self.a = self._c.a
             self.controller.n_steps += k
             self.controller.n_failed += int(np.sum(status > 1))
         else:
-            X, XS, U, rec, status, stopped = self._run_python(n, lim_lat, lim_gg)
+            X, XS, U, UA, D, rec, status, stopped = self._run_python(n, lim_lat, lim_gg)
         wall = time.perf_counter() - t0
         t = self.t + SIM_DT * np.arange(len(X))
         self.t += SIM_DT * len(X)
+        p = self._perturbed
         return lap_log(self.ref, t, X, XS, U, rec, status.astype(np.int8), self._vehicle, self.profile,
-                       stopped=stopped, wall=wall)
+                       stopped=stopped, wall=wall, u_applied=UA, derived=D,
+                       perturbation=p.perturbation if p is not None else None)
 
     def _run_python(self, n: int, lim_lat, lim_gg):
         """The step loop in Python (any controller and plant); the C loop mirrors it operation by operation."""
         X = np.empty((n, 7))
         XS = np.empty((n, 8))
         U = np.empty((n, 2))
+        UA = np.empty((n, 2))
+        D = np.full((n, 6), np.nan)
         rec = np.empty((n, 6))  # s, lat, vel, v_ref, solve_ms, qp_iter
         status = np.empty(n, dtype=np.int8)
         x = self.plant.x if hasattr(self.plant, "x") else None
@@ -271,22 +364,33 @@ class ClosedLoop:
         nearest = self.profile.metric == "nearest"
         est = self._estimator
         ref = self.ref
+        pert = self._perturbed
+        pred = self._predictor
+        noise = pert.noise.draw(n) if pert is not None and pert.noise is not None else None
         k = 0
         x8 = np.empty(8)
         for k in range(n):
             x8[:7] = x
             x8[7] = self.a
-            xs = x8 if est is None else self._xc
+            xs = (x8 if noise is None else x8 + noise[k]) if est is None else self._xc
+            if pred is not None:
+                xs = pred.predict(xs)
             r = self.controller.step(xs)
+            if pred is not None:
+                pred.push(r.cmd)
             X[k] = x
             XS[k] = xs
             U[k] = r.cmd
-            self.a = float(r.cmd[0])
             x = self.plant.step(r.cmd)
+            UA[k] = pert.applied if pert is not None else r.cmd
+            self.a = float(UA[k, 0])
+            d = getattr(self.plant, "derived", None)
+            if d is not None:
+                D[k] = d
             if est is not None:
                 x8[:7] = x
                 x8[7] = self.a
-                self._xc = est.update(x8)
+                self._xc = est.update(x8 if noise is None else x8 + noise[k])
             if nearest:
                 lat, vel = nearest_point_deviation(ref, r.near_index, x)
             else:
@@ -302,20 +406,48 @@ class ClosedLoop:
                 break
         else:
             k = n
-        return X[:k], XS[:k], U[:k], rec[:k], status[:k], stopped
+        return X[:k], XS[:k], U[:k], UA[:k], D[:k], rec[:k], status[:k], stopped
 
 
-def lap_log(ref, t, X, XS, U, rec, status, vehicle, profile: LoopProfile, *, stopped: bool, wall: float) -> LapLog:
+#: steps between two friction estimates (one switching interval, 1.6 s)
+ADAPT_STEPS = 80
+#: g-g-v usage of a reference slowed to an estimated friction (the paper loop's margin)
+FRICTION_USAGE = 0.9
+
+
+def concat_logs(parts: list) -> LapLog:
+    """One :class:`LapLog` of consecutive runs of one loop (times continue; ``stopped_early`` if any was)."""
+    import dataclasses
+
+    arrays = {f.name: np.concatenate([getattr(p, f.name) for p in parts]) for f in dataclasses.fields(LapLog)
+              if isinstance(getattr(parts[0], f.name), np.ndarray)}
+    return LapLog(**arrays, stopped_early=any(p.stopped_early for p in parts), mu_scale=parts[0].mu_scale,
+                  distance=float(sum(p.distance for p in parts)), wall_s=float(sum(p.wall_s for p in parts)),
+                  meta=dict(parts[0].meta))
+
+
+def lap_log(ref, t, X, XS, U, rec, status, vehicle, profile: LoopProfile, *, stopped: bool, wall: float,
+            u_applied=None, derived=None, perturbation=None) -> LapLog:
     """A :class:`LapLog` from per-step arrays (``rec`` columns: s, lateral, velocity deviation, v_ref, solve_ms,
-    qp_iter), with the g-g ratio (the profile's braking limit), segment group and distance derived."""
+    qp_iter), with the g-g ratio (the profile's braking limit), segment group and distance derived.
+    ``perturbation`` (a :class:`~wmpc_fmi.sim.perturb.Perturbation`) goes into the log's ``meta``."""
     k = len(t)
+    from .metrics import applied_gg_ratio, tyre_usage
+
     gg = gg_ratio(vehicle, X[:, 3], X[:, 5], U[:, 0], profile.brake_limit) if k else np.zeros(0)
+    UA = U.copy() if u_applied is None else u_applied
+    D = np.full((k, 6), np.nan) if derived is None else derived
+    mu = perturbation.mu_scale if perturbation is not None else 1.0
     idx = np.clip(np.searchsorted(ref.s, rec[:, 0], side="right") - 1, 0, ref.n_points - 1)
     dist = float(np.sum(np.hypot(np.diff(X[:, 0]), np.diff(X[:, 1])))) if k > 1 else 0.0
     return LapLog(t=t, x=X, x_seen=XS, cmd=U, s=rec[:, 0], lat_dev=rec[:, 1], vel_dev=rec[:, 2], v_ref=rec[:, 3],
                   gg_ratio=np.asarray(gg, float), solve_ms=rec[:, 4], qp_iter=rec[:, 5].astype(int), status=status,
                   group=ref.group[idx], stopped_early=stopped, distance=dist, wall_s=wall,
-                  meta={"profile": profile.name, "profile_conditions": profile.to_dict()})
+                  u_applied=UA, derived=D, mu_scale=mu,
+                  gg_applied=applied_gg_ratio(vehicle, X, UA, D, mu, profile.brake_limit),
+                  tyre_usage=tyre_usage(vehicle, D),
+                  meta={"profile": profile.name, "profile_conditions": profile.to_dict(),
+                        **({"perturbation": perturbation.to_dict()} if perturbation is not None else {})})
 
 
 def nearest_point_deviation(ref, index: int, x) -> tuple[float, float]:
