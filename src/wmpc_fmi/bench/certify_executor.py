@@ -19,7 +19,7 @@ import numpy as np
 from ..mobo.certify import nominal_laps
 from ..mpc.ocp import THETA_EXPERT
 
-KW = dict(duration=15.0, start=(1, 2), start_mode="consistent", run_in_s=1.0,
+KW = dict(duration=60.0, start=(1, 2), start_mode="consistent", run_in_s=1.0,
           track_options={"usage_lat": 0.85, "usage_lon": 0.85})
 
 
