@@ -33,6 +33,7 @@ BENCHMARKS = {
     "vecu": ("wmpc_fmi.bench.vecu", []),  # controller vECU FMU backend vs the in-process SIL, doStep vs C step
     "mobo": ("wmpc_fmi.bench.mobo", []),
     "secoc": ("wmpc_fmi.bench.secoc", []),  # CMAC per frame (Python, C), bus load, step and SIL cycle with/without
+    "certify_executor": ("wmpc_fmi.bench.certify_executor", []),  # laps/s with 1 and 2 workers, local and Ray
     "perturb": ("wmpc_fmi.bench.perturb", []),  # a perturbed lap against the nominal one, both in the C loop
 }
 
