@@ -35,7 +35,7 @@ extern "C" {
 typedef struct {
     uint32_t id;
     uint16_t size;
-    uint8_t data[LSBUS_CAN_MAX_DATA];
+    uint8_t data[LSBUS_CANFD_MAX_DATA];
 } lsbus_rx_frame;
 
 typedef struct {

@@ -32,6 +32,7 @@
 #include "wmpc_csv.h"
 #include "wmpc_messages.h"
 #include "wmpc_node_util.h"
+#include "wmpc_secoc.h"
 
 #define PATH_MAX_LEN 4096
 
@@ -47,6 +48,8 @@ struct App {
     double select_timeout_s, select_overdue_s, stale_max_s, safe_stop_decel;
     int32_t start_set;
     char reference_file[PATH_MAX_LEN];
+    char secoc_key_cmd[2 * WMPC_SECOC_KEY_BYTES + 1], secoc_key_select[2 * WMPC_SECOC_KEY_BYTES + 1]; /* "" = off */
+    wmpc_secoc *sec_cmd, *sec_select; /* SecOC streams (keyed once at initialization; NULL: off) */
     int initialized;
     /* derived */
     long stale_max, timeout, overdue;
@@ -116,6 +119,12 @@ static void node_reset(App *app) {
     wmpc_e2e_rx_init(&app->rx_state[1], WMPC_MSG_VEH_MOTION, 1, 16);
     wmpc_e2e_rx_init(&app->rx_state[2], WMPC_MSG_VEH_DYNAMICS, 1, 16);
     wmpc_e2e_rx_init(&app->rx_select, WMPC_MSG_WEIGHT_SELECT, 0, 1000000000L);
+    if (app->sec_select) { /* SecOC between the CRC and the counter check, as the Python receiver */
+        wmpc_secoc_set_freshness(app->sec_select, 0);
+        app->rx_select.verify = wmpc_secoc_verify_hook;
+        app->rx_select.verify_ctx = app->sec_select;
+    }
+    if (app->sec_cmd) wmpc_secoc_set_freshness(app->sec_cmd, 0);
     memset(app->counter, 0, sizeof(app->counter));
     app->has_state = 0;
     memset(app->have_part, 0, sizeof(app->have_part));
@@ -149,7 +158,44 @@ static void set_defaults(App *app) {
     app->safe_stop_decel = APP_SAFE_STOP_DECEL;
     app->start_set = wmpc_catalog_default_set();
     snprintf(app->reference_file, sizeof(app->reference_file), "%s", APP_REFERENCE_FILE);
+    app->secoc_key_cmd[0] = app->secoc_key_select[0] = '\0';
     app->initialized = 0;
+}
+
+static void secoc_close(App *app) {
+    wmpc_secoc_free(app->sec_cmd);
+    wmpc_secoc_free(app->sec_select);
+    app->sec_cmd = app->sec_select = NULL;
+}
+
+/* the stream of message msg with the hex key (NULL for ""); *ok = 0 on a bad key */
+static wmpc_secoc *secoc_open_one(App *app, int msg, const char *hex, const char *name, int *ok) {
+    if (!hex[0]) return NULL;
+    uint8_t key[WMPC_SECOC_KEY_BYTES];
+    if (wmpc_secoc_key_from_hex(hex, key) != 0 || !wmpc_msg_secoc_mac_bits[msg]) {
+        fmi3_node_log(app->node, fmi3Error, "%s: not 32 hex digits, or the message is not secured in the DBC", name);
+        *ok = 0;
+        return NULL;
+    }
+    wmpc_secoc_spec s = {wmpc_msg_secoc_data_id[msg], wmpc_msg_secoc_mac_bits[msg], wmpc_msg_secoc_fv_tx_bits[msg],
+                         WMPC_FRAME_SIZE, 64, 1};
+    wmpc_secoc *st = wmpc_secoc_create(&s, key);
+    if (!st) {
+        fmi3_node_log(app->node, fmi3Error, "%s: libcrypto could not key the CMAC", name);
+        *ok = 0;
+    }
+    return st;
+}
+
+static int secoc_open(App *app) {
+    int ok = 1;
+    secoc_close(app);
+    app->sec_cmd = secoc_open_one(app, WMPC_MSG_ACTUATOR_CMD, app->secoc_key_cmd, "secoc_key_actuator_cmd", &ok);
+    app->sec_select = secoc_open_one(app, WMPC_MSG_WEIGHT_SELECT, app->secoc_key_select, "secoc_key_weight_select", &ok);
+    if (!app->sec_cmd || !app->sec_select)
+        fmi3_node_log(app->node, fmi3Warning, "SecOC off for %s%s (no key): unsafe", app->sec_cmd ? "" : "ActuatorCmd ",
+                      app->sec_select ? "" : "WeightSelect");
+    return ok;
 }
 
 App *App_Instantiate(fmi3_node *node) {
@@ -168,6 +214,7 @@ App *App_Instantiate(fmi3_node *node) {
 
 void App_Free(App *app) {
     if (!app) return;
+    secoc_close(app);
     wmpc_controller_free(app->ctrl);
     free(app);
 }
@@ -180,6 +227,7 @@ fmi3Status App_Reset(App *app) {
     }
     wmpc_controller_free(app->ctrl);
     app->ctrl = c;
+    secoc_close(app);
     set_defaults(app);
     node_reset(app);
     return fmi3OK;
@@ -242,6 +290,7 @@ fmi3Status App_ExitInitializationMode(App *app) {
     /* as ControllerNode.reset: forget the plan, the start set drives */
     wmpc_controller_reset(app->ctrl);
     if (wmpc_controller_select(app->ctrl, app->start_set) != WMPC_OK) return fmi3Error;
+    if (!secoc_open(app)) return fmi3Error;
     node_reset(app);
     app->initialized = 1;
     return fmi3OK;
@@ -375,12 +424,21 @@ static void send(App *app, int msg, int rc, const uint8_t *frame) {
         return;
     }
     app->counter[msg] = (app->counter[msg] + 1) & 0xFu;
-    lsbus_terminal_send(&app->term, wmpc_msg_frame_id[msg], frame, WMPC_FRAME_SIZE);  /* no room: counted */
+    uint8_t secured[WMPC_MAX_FRAME_SIZE];
+    if (msg == WMPC_MSG_ACTUATOR_CMD && app->sec_cmd) { /* authenticate with the next freshness value */
+        if (wmpc_secoc_protect(app->sec_cmd, frame, secured) != WMPC_SECOC_OK) {
+            app->tx_errors++;
+            fmi3_node_log(app->node, fmi3Error, "ActuatorCmd: SecOC freshness exhausted or libcrypto failed; not sent");
+            return;
+        }
+        frame = secured;
+    }
+    lsbus_terminal_send(&app->term, wmpc_msg_frame_id[msg], frame, wmpc_msg_size[msg]);  /* no room: counted */
 }
 
 /* step 4's outputs, lowest CAN ID first */
 static void send_outputs(App *app) {
-    uint8_t frame[WMPC_FRAME_SIZE];
+    uint8_t frame[WMPC_MAX_FRAME_SIZE];
     long stale = stale_cycles(app);
     int st = app->safe_stop ? WMPC_SAFE_STOP : app->has_record ? app->status : WMPC_NAN_STATE;
     long rejected = 0;
@@ -579,6 +637,8 @@ fmi3Status App_GetInt32(App *app, fmi3ValueReference vr, int32_t *v) {
     case VR_REJECTED_LENGTH: *v = i32(app->rejected[WMPC_REJECT_LENGTH]); break;
     case VR_REJECTED_HASH: *v = i32(app->rejected[WMPC_REJECT_HASH]); break;
     case VR_REJECTED_RANGE: *v = i32(app->rejected[WMPC_REJECT_RANGE]); break;
+    case VR_REJECTED_SECOC_MAC: *v = i32(app->rejected[WMPC_REJECT_SECOC_MAC]); break;
+    case VR_REJECTED_SECOC_FRESHNESS: *v = i32(app->rejected[WMPC_REJECT_SECOC_FRESHNESS]); break;
     case VR_FALLBACKS: *v = i32(app->fallbacks); break;
     case VR_SELECTIONS: *v = i32(app->selections); break;
     case VR_EXTRAPOLATED_CYCLES: *v = i32(app->extrapolated); break;
@@ -614,12 +674,25 @@ fmi3Status App_GetString(App *app, fmi3ValueReference vr, const char **v) {
     switch (vr) {
     case VR_REFERENCE_FILE: *v = app->reference_file; break;
     case VR_CATALOG_HASH: *v = wmpc_catalog_hash(); break;
+    case VR_SECOC_KEY_ACTUATOR_CMD: *v = app->secoc_key_cmd; break;
+    case VR_SECOC_KEY_WEIGHT_SELECT: *v = app->secoc_key_select; break;
     default: UNKNOWN_VR("fmi3GetString", vr);
     }
     return fmi3OK;
 }
 
 fmi3Status App_SetString(App *app, fmi3ValueReference vr, const char *value) {
+    if (vr == VR_SECOC_KEY_ACTUATOR_CMD || vr == VR_SECOC_KEY_WEIGHT_SELECT) {
+        char *dst = vr == VR_SECOC_KEY_ACTUATOR_CMD ? app->secoc_key_cmd : app->secoc_key_select;
+        uint8_t key[WMPC_SECOC_KEY_BYTES];
+        if (app->initialized || !value || (value[0] && wmpc_secoc_key_from_hex(value, key) != 0)) {
+            fmi3_node_log(app->node, fmi3Error, "fmi3SetString %s: 32 hex digits (or empty), before initialization",
+                          vr == VR_SECOC_KEY_ACTUATOR_CMD ? "secoc_key_actuator_cmd" : "secoc_key_weight_select");
+            return fmi3Error;
+        }
+        snprintf(dst, 2 * WMPC_SECOC_KEY_BYTES + 1, "%s", value);
+        return fmi3OK;
+    }
     if (vr != VR_REFERENCE_FILE) UNKNOWN_VR("fmi3SetString", vr);
     if (!value || !value[0] || strlen(value) >= sizeof(app->reference_file)) {
         fmi3_node_log(app->node, fmi3Error, "fmi3SetString reference_file: empty or longer than %zu characters; kept "

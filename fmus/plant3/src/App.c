@@ -27,6 +27,7 @@
 #include "config.h"
 #include "wmpc_messages.h"
 #include "wmpc_node_util.h"
+#include "wmpc_secoc.h"
 #include PLANT_STEP_HEADER
 
 #define EST_MAX 64
@@ -51,6 +52,8 @@ struct App {
     unsigned counter[WMPC_N_MSG];
     long cmd_missing, rejected[WMPC_REJECT_N], tx_errors, steps;
     unsigned saturated;
+    char secoc_key[2 * WMPC_SECOC_KEY_BYTES + 1]; /* ActuatorCmd's SecOC key, hex ("" = not verified) */
+    wmpc_secoc *sec_cmd;                          /* keyed once at initialization */
 };
 
 static const int est_window[FMU_NX] = APP_ESTIMATOR_WINDOWS;
@@ -90,6 +93,11 @@ static void estimate(App *app) { /* add the state after a step; xs = the average
 static void node_reset(App *app) {
     lsbus_terminal_reset(&app->term, app->node);
     wmpc_e2e_rx_init(&app->rx_cmd, WMPC_MSG_ACTUATOR_CMD, 1, 16);
+    if (app->sec_cmd) { /* SecOC between the CRC and the counter check, as the Python plant node */
+        wmpc_secoc_set_freshness(app->sec_cmd, 0);
+        app->rx_cmd.verify = wmpc_secoc_verify_hook;
+        app->rx_cmd.verify_ctx = app->sec_cmd;
+    }
     memset(app->counter, 0, sizeof(app->counter));
     app->cmd_missing = app->tx_errors = app->steps = 0;
     memset(app->rejected, 0, sizeof(app->rejected));
@@ -122,6 +130,7 @@ App *App_Instantiate(fmi3_node *node) {
 
 void App_Free(App *app) {
     if (!app) return;
+    wmpc_secoc_free(app->sec_cmd);
     free((void *)app->arg);
     free(app->res);
     free(app->iw);
@@ -132,6 +141,9 @@ void App_Free(App *app) {
 fmi3Status App_Reset(App *app) {
     memcpy(app->v, fmu_start, sizeof(app->v));
     app->initialized = 0;
+    wmpc_secoc_free(app->sec_cmd);
+    app->sec_cmd = NULL;
+    app->secoc_key[0] = '\0';
     node_reset(app);
     return fmi3OK;
 }
@@ -144,13 +156,13 @@ static void send(App *app, int msg, int rc, const uint8_t *frame) {
         return;
     }
     app->counter[msg] = (app->counter[msg] + 1) & 0xFu;
-    lsbus_terminal_send(&app->term, wmpc_msg_frame_id[msg], frame, WMPC_FRAME_SIZE);  /* no room: counted */
+    lsbus_terminal_send(&app->term, wmpc_msg_frame_id[msg], frame, wmpc_msg_size[msg]);  /* no room: counted */
 }
 
 static void send_state(App *app) { /* PlantNode.send_state: the estimate, a_lat from the plant */
     const double *x = app->xs;
     double a_lat = isfinite(app->v[FMU_VR_D + 1]) ? app->v[FMU_VR_D + 1] : x[3] * x[5];
-    uint8_t f[WMPC_FRAME_SIZE];
+    uint8_t f[WMPC_MAX_FRAME_SIZE];
     wmpc_veh_position p = {x[0], x[1]};
     send(app, WMPC_MSG_VEH_POSITION,
          wmpc_encode_veh_position(&p, app->counter[WMPC_MSG_VEH_POSITION], f, &app->saturated), f);
@@ -162,6 +174,21 @@ static void send_state(App *app) { /* PlantNode.send_state: the estimate, a_lat 
 }
 
 fmi3Status App_ExitInitializationMode(App *app) {
+    wmpc_secoc_free(app->sec_cmd);
+    app->sec_cmd = NULL;
+    if (app->secoc_key[0]) {
+        uint8_t key[WMPC_SECOC_KEY_BYTES];
+        int m = WMPC_MSG_ACTUATOR_CMD;
+        wmpc_secoc_spec s = {wmpc_msg_secoc_data_id[m], wmpc_msg_secoc_mac_bits[m], wmpc_msg_secoc_fv_tx_bits[m],
+                             WMPC_FRAME_SIZE, 64, 1};
+        if (!wmpc_msg_secoc_mac_bits[m] || wmpc_secoc_key_from_hex(app->secoc_key, key) != 0 ||
+            !(app->sec_cmd = wmpc_secoc_create(&s, key))) {
+            fmi3_node_log(app->node, fmi3Error, "secoc_key_actuator_cmd: not a key, or libcrypto failed");
+            return fmi3Error;
+        }
+    } else {
+        fmi3_node_log(app->node, fmi3Warning, "SecOC off: ActuatorCmd is not verified (unsafe)");
+    }
     node_reset(app);
     memcpy(app->v + FMU_VR_X, app->v + FMU_VR_X0, FMU_NX * sizeof(double));
     app->v[FMU_VR_U] = app->v[FMU_VR_U + 1] = 0.0;
@@ -279,6 +306,8 @@ fmi3Status App_GetInt32(App *app, fmi3ValueReference vr, int32_t *v) {
     case VR_FORMAT_ERRORS: x = app->term.format_errors; break;
     case VR_FRAMES_DROPPED: x = lsbus_terminal_dropped(&app->term); break;
     case VR_SATURATED_SIGNALS: x = (long)app->saturated; break;
+    case VR_REJECTED_SECOC_MAC: x = app->rejected[WMPC_REJECT_SECOC_MAC]; break;
+    case VR_REJECTED_SECOC_FRESHNESS: x = app->rejected[WMPC_REJECT_SECOC_FRESHNESS]; break;
     default: UNKNOWN_VR("fmi3GetInt32", vr);
     }
     *v = x > 2147483647L ? 2147483647 : (int32_t)x;
@@ -301,13 +330,21 @@ fmi3Status App_GetBoolean(App *app, fmi3ValueReference vr, bool *v) {
 }
 
 fmi3Status App_GetString(App *app, fmi3ValueReference vr, const char **v) {
-    (void)v;
-    UNKNOWN_VR("fmi3GetString", vr);
+    if (vr != VR_SECOC_KEY_ACTUATOR_CMD) UNKNOWN_VR("fmi3GetString", vr);
+    *v = app->secoc_key;
+    return fmi3OK;
 }
 
 fmi3Status App_SetString(App *app, fmi3ValueReference vr, const char *value) {
-    (void)value;
-    UNKNOWN_VR("fmi3SetString", vr);
+    if (vr != VR_SECOC_KEY_ACTUATOR_CMD) UNKNOWN_VR("fmi3SetString", vr);
+    uint8_t key[WMPC_SECOC_KEY_BYTES];
+    if (app->initialized || !value || (value[0] && wmpc_secoc_key_from_hex(value, key) != 0)) {
+        fmi3_node_log(app->node, fmi3Error, "fmi3SetString secoc_key_actuator_cmd: 32 hex digits (or empty), "
+                      "before initialization");
+        return fmi3Error;
+    }
+    snprintf(app->secoc_key, sizeof(app->secoc_key), "%s", value);
+    return fmi3OK;
 }
 
 fmi3Status App_SetBinary(App *app, fmi3ValueReference vr, const uint8_t *value, size_t size) {

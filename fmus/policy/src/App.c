@@ -24,6 +24,7 @@
 #include "config.h"
 #include "fmi3_node.h"
 #include "lsbus_terminal.h"
+#include "wmpc_secoc.h"
 #include "wmpc_csv.h"
 #include "wmpc_messages.h"
 #include "wmpc_policy_ecu.h"
@@ -38,6 +39,8 @@ static const int rx_msg[N_RX] = {WMPC_MSG_VEH_POSITION, WMPC_MSG_VEH_MOTION, WMP
 struct App {
     fmi3_node *node;
     char reference_file[PATH_MAX_LEN];
+    char secoc_key[2 * WMPC_SECOC_KEY_BYTES + 1]; /* WeightSelect's SecOC key, hex ("" = not authenticated) */
+    wmpc_secoc *sec_select;                       /* keyed once at initialization */
     int initialized;
     wmpc_obs_reference *ref;
     wmpc_policy_ecu ecu;
@@ -84,8 +87,11 @@ App *App_Instantiate(fmi3_node *node) {
     return app;
 }
 
+static void secoc_close(App *app); /* SecOC, below */
+
 void App_Free(App *app) {
     if (!app) return;
+    secoc_close(app);
     wmpc_obs_reference_free(app->ref);
     free(app);
 }
@@ -93,6 +99,8 @@ void App_Free(App *app) {
 fmi3Status App_Reset(App *app) {
     wmpc_obs_reference_free(app->ref);
     app->ref = NULL;
+    secoc_close(app);
+    app->secoc_key[0] = '\0';
     set_defaults(app);
     node_reset(app);
     return fmi3OK;
@@ -143,8 +151,65 @@ static fmi3Status load_reference(App *app) {
     return fmi3OK;
 }
 
+/* SecOC (wmpc_secoc.c on OpenSSL libcrypto) where the binary is built with WMPC_SECOC; a rebuild from the
+ * sources alone (fmpy's, which links no external library) has none and refuses a key */
+#ifdef WMPC_SECOC
+static void secoc_close(App *app) {
+    wmpc_secoc_free(app->sec_select);
+    app->sec_select = NULL;
+}
+
+static int secoc_open(App *app) {
+    secoc_close(app);
+    if (!app->secoc_key[0]) {
+        fmi3_node_log(app->node, fmi3Warning, "SecOC off: WeightSelect is not authenticated (unsafe)");
+        return 1;
+    }
+    uint8_t key[WMPC_SECOC_KEY_BYTES];
+    int m = WMPC_MSG_WEIGHT_SELECT;
+    wmpc_secoc_spec s = {wmpc_msg_secoc_data_id[m], wmpc_msg_secoc_mac_bits[m], wmpc_msg_secoc_fv_tx_bits[m],
+                         WMPC_FRAME_SIZE, 64, 1};
+    if (!wmpc_msg_secoc_mac_bits[m] || wmpc_secoc_key_from_hex(app->secoc_key, key) != 0 ||
+        !(app->sec_select = wmpc_secoc_create(&s, key))) {
+        fmi3_node_log(app->node, fmi3Error, "secoc_key_weight_select: not a key, or libcrypto failed");
+        return 0;
+    }
+    return 1;
+}
+
+static int secoc_protect(App *app, uint8_t *frame) {
+    return app->sec_select ? wmpc_secoc_protect(app->sec_select, frame, frame) : WMPC_SECOC_OK;
+}
+
+static int key_ok(const char *hex) {
+    uint8_t key[WMPC_SECOC_KEY_BYTES];
+    return wmpc_secoc_key_from_hex(hex, key) == 0;
+}
+#else
+static void secoc_close(App *app) { (void)app; }
+
+static int secoc_open(App *app) {
+    if (app->secoc_key[0]) {
+        fmi3_node_log(app->node, fmi3Error, "secoc_key_weight_select: this binary has no SecOC (build it with "
+                      "wmpc_secoc.c, -DWMPC_SECOC and libcrypto)");
+        return 0;
+    }
+    fmi3_node_log(app->node, fmi3Warning, "SecOC off: WeightSelect is not authenticated (unsafe)");
+    return 1;
+}
+
+static int secoc_protect(App *app, uint8_t *frame) {
+    (void)app;
+    (void)frame;
+    return WMPC_SECOC_OK;
+}
+
+static int key_ok(const char *hex) { return strlen(hex) == 2 * WMPC_SECOC_KEY_BYTES && strspn(hex, "0123456789abcdefABCDEF") == strlen(hex); }
+#endif
+
 fmi3Status App_ExitInitializationMode(App *app) {
     if (load_reference(app) != fmi3OK) return fmi3Error;
+    if (!secoc_open(app)) return fmi3Error;
     node_reset(app);
     app->initialized = 1;
     return fmi3OK;
@@ -198,7 +263,7 @@ static void receive(App *app, long k) {
 }
 
 static void send_select(App *app, int set) {
-    uint8_t frame[WMPC_FRAME_SIZE];
+    uint8_t frame[WMPC_MAX_FRAME_SIZE];
     wmpc_weight_select ws = {(double)APP_POLICY_STATE, (double)set, (double)WMPC_POLICY_CATALOG_HASH32};
     if (wmpc_encode_weight_select(&ws, app->counter, frame, &app->saturated) != 0) {
         app->tx_errors++;
@@ -206,7 +271,13 @@ static void send_select(App *app, int set) {
         return;
     }
     app->counter = (app->counter + 1) & 0xFu;
-    lsbus_terminal_send(&app->term, wmpc_msg_frame_id[WMPC_MSG_WEIGHT_SELECT], frame, WMPC_FRAME_SIZE);
+    if (secoc_protect(app, frame) != WMPC_SECOC_OK) {
+        app->tx_errors++;
+        fmi3_node_log(app->node, fmi3Error, "WeightSelect: SecOC freshness exhausted or libcrypto failed; not sent");
+        return;
+    }
+    lsbus_terminal_send(&app->term, wmpc_msg_frame_id[WMPC_MSG_WEIGHT_SELECT], frame,
+                        wmpc_msg_size[WMPC_MSG_WEIGHT_SELECT]);
 }
 
 fmi3Status App_DoStep(App *app, double t, double h, bool *tx_pending) {
@@ -314,12 +385,22 @@ fmi3Status App_GetString(App *app, fmi3ValueReference vr, const char **v) {
     case VR_REFERENCE_FILE: *v = app->reference_file; break;
     case VR_CATALOG_HASH: *v = wmpc_policy_catalog_hash(); break;
     case VR_ONNX_SHA256: *v = wmpc_policy_onnx_sha256(); break;
+    case VR_SECOC_KEY_WEIGHT_SELECT: *v = app->secoc_key; break;
     default: UNKNOWN_VR("fmi3GetString", vr);
     }
     return fmi3OK;
 }
 
 fmi3Status App_SetString(App *app, fmi3ValueReference vr, const char *value) {
+    if (vr == VR_SECOC_KEY_WEIGHT_SELECT) {
+        if (app->initialized || !value || (value[0] && !key_ok(value))) {
+            fmi3_node_log(app->node, fmi3Error, "fmi3SetString secoc_key_weight_select: 32 hex digits (or empty), "
+                          "before initialization");
+            return fmi3Error;
+        }
+        snprintf(app->secoc_key, sizeof(app->secoc_key), "%s", value);
+        return fmi3OK;
+    }
     if (vr != VR_REFERENCE_FILE) UNKNOWN_VR("fmi3SetString", vr);
     if (app->initialized) {
         fmi3_node_log(app->node, fmi3Error, "fmi3SetString reference_file: a fixed parameter, set before "

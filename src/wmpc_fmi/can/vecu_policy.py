@@ -22,7 +22,7 @@ from ..vehicle import SIM_DT
 from . import lsbus
 from .bus import drain
 from .nodes import Node
-from .vecu import Fmu3Node, arbitrate, to_operations
+from .vecu import Fmu3Node, arbitrate, secoc_parameters, to_operations
 
 #: the rejected-frame counters of the policy FMU (``rejected_<reason>``)
 REJECT_KEYS = ("crc", "counter", "length")
@@ -52,6 +52,8 @@ class FmuPolicyNode(Node):
         reference_file: the scenario's reference as the policy's ``s,x,y,v,yaw_rate`` CSV
             (:func:`wmpc_fmi.export.policy_obs.write_reference_csv`), the FMU's ``reference_file``.
         dt: cycle time [s].
+        secoc: the run's :class:`~wmpc_fmi.can.secoc.SecocSession`: with SecOC on, its WeightSelect key becomes the
+            FMU's ``secoc_key_weight_select`` (the FMU authenticates its selections); ``None`` or off: unauthenticated.
 
     Raises:
         FmuError: the FMU cannot be loaded, refuses the reference, or runs another step size.
@@ -59,10 +61,11 @@ class FmuPolicyNode(Node):
 
     name = "POLICY_ECU"
 
-    def __init__(self, bus, codec, fmu: str | Path, reference_file: str | Path, dt: float = SIM_DT):
+    def __init__(self, bus, codec, fmu: str | Path, reference_file: str | Path, dt: float = SIM_DT, secoc=None):
         super().__init__(bus, codec)
         self.dt = float(dt)
-        self.fmu = Fmu3Node(fmu, "POLICY_ECU", {"reference_file": str(Path(reference_file).resolve())})
+        self.fmu = Fmu3Node(fmu, "POLICY_ECU", {"reference_file": str(Path(reference_file).resolve()),
+                                                **secoc_parameters(secoc, ("WeightSelect",))})
         if abs(self.fmu.dt - self.dt) > 1e-12:
             raise FmuError(f"{fmu}: step size {self.fmu.dt} s, the loop runs {self.dt} s")
         self.hash32 = int(self.fmu.get(["catalog_hash32"])[0])
@@ -88,10 +91,11 @@ class FmuPolicyNode(Node):
         """One cycle: deliver what arrived, step the FMU, send what it transmitted, read its counters."""
         self.fmu.deliver(to_operations(arbitrate(drain(self.bus))))
         for op in self.fmu.step(k * self.dt):
-            if op.op_code != lsbus.OpCode.CAN_TRANSMIT:
+            if op.op_code not in (lsbus.OpCode.CAN_TRANSMIT, lsbus.OpCode.CANFD_TRANSMIT):
                 continue
-            fr = lsbus.parse_transmit(op)
-            self.transmit(can.Message(arbitration_id=fr.id, data=fr.data, is_extended_id=fr.ide, timestamp=self.t))
+            fr = lsbus.parse_frame(op)
+            self.transmit(can.Message(arbitration_id=fr.id, data=fr.data, is_extended_id=fr.ide, timestamp=self.t,
+                                      is_fd=fr.fd, bitrate_switch=fr.brs))
             name = self.codec.name_of(fr.id)
             if name:
                 self.tx[name] += 1

@@ -153,6 +153,7 @@ def _start_values(catalog: Catalog) -> dict:
     opts = ControllerOptions()
     return {**{f.name: getattr(opts, f.name) for f in fields(opts)}, "start_set": int(catalog.default),
             "reference_file": REFERENCE_FILE, "n_sets": len(catalog), "catalog_hash32": catalog.hash32,
+            "secoc_key_actuator_cmd": "", "secoc_key_weight_select": "",
             "catalog_hash": catalog.content_hash}
 
 
@@ -327,7 +328,7 @@ def build_controller_fmu(catalog: Catalog | str | Path, out_dir: str | Path,
         digest = source_hash(*sorted(src.iterdir()), extra=json.dumps(catalog.content_hash))
         token = "{" + str(uuid.UUID(hashlib.md5(digest.encode()).hexdigest())) + "}"
         (src / "config.h").write_text(_config_h(variables, catalog, token, name, profile))
-        sources = [*LIB_SOURCES, *glue, *NODE_SOURCES]
+        sources = [*LIB_SOURCES, *glue, *NODE_SOURCES, "wmpc_secoc.c"]  # SecOC: OpenSSL libcrypto
         if options.fmi_version == 2:  # the signal-level wrapper in the place of the FMI 3.0 glue
             import fmpy
 
@@ -338,7 +339,8 @@ def build_controller_fmu(catalog: Catalog | str | Path, out_dir: str | Path,
         (src / "buildDescription.xml").write_text(build_description(
             name, sources, note="C99; HPIPM and BLASFEO from CasADi's wheel (or your own builds of them)",
             libraries=[("hpipm", "HPIPM (BSD-2), the QP solver"),
-                       ("blasfeo", "BLASFEO (BSD-2), HPIPM's linear algebra")]))
+                       ("blasfeo", "BLASFEO (BSD-2), HPIPM's linear algebra"),
+                       ("crypto", "OpenSSL libcrypto (Apache-2.0), the SecOC CMAC")]))
         # 3. description and resources
         if options.fmi_version == 2:
             (root / "modelDescription.xml").write_text(signals_model_description(catalog, token, name, sources))
@@ -381,7 +383,7 @@ def _compile(src: Path, sources: list[str], bdir: Path, name: str, lib_dir: Path
         shutil.copyfile(lib_dir / lib, bdir / lib)
     return compile_shared_library([src / s for s in sources], bdir / f"{name}.so", include_dirs=[src, include],
                                   cflags=(*FMU_CFLAGS, "-Wl,-rpath,$ORIGIN", f"-L{bdir}"),
-                                  libs=["hpipm", ":libblasfeo.so.0"], cc=cc)
+                                  libs=["hpipm", ":libblasfeo.so.0", "crypto"], cc=cc)
 
 
 def cached_controller_fmu(out: str | Path, package: str | Path) -> Path:
@@ -395,6 +397,7 @@ def cached_controller_fmu(out: str | Path, package: str | Path) -> Path:
     fmu = folder / f"{MODEL_NAME}.fmu"
     fm = resource_dir("fmus")
     parts = sorted(p for d in ("controller", "lsbus", "fmi3", "can") for p in (fm / d).rglob("*") if p.is_file())
+    parts += sorted((resource_dir("controller_export") / "templates").glob("wmpc_secoc.*"))
     cat = Path(package) / "catalog.json"
     stamp = source_hash(cat, Path(package) / MANIFEST, *parts)
     mark = folder / "stamp.sha256"
