@@ -72,7 +72,7 @@ def test_the_bus_fmu_is_valid_with_a_terminal_per_node(bus_fmu):
 
 
 def test_the_bus_fmu_routes_frames_as_the_master_does(bus_fmu):
-    """Random rounds of frames from the three nodes: each port gets the frames of the other nodes in the order
+    """Random rounds of frames (classic and 12-byte CAN FD) from the three nodes: each port gets the frames of the other nodes in the order
     the master hands a node its frames (``to_operations(arbitrate(...))``), a confirm of each own frame in its
     arbitration slot; nothing for a round with no frames; the counters add up."""
     rng = random.Random(7)
@@ -81,10 +81,13 @@ def test_the_bus_fmu_routes_frames_as_the_master_does(bus_fmu):
     t = 0.0
     try:
         for rnd in range(40):
-            sent = {p: [can.Message(arbitration_id=rng.choice((0x100, 0x101, 0x102, 0x110, 0x111, 0x120, 0x7FF)),
-                                    data=bytes(rng.randrange(256) for _ in range(rng.randrange(9))),
-                                    is_extended_id=False)
-                        for _ in range(rng.randrange(4))] for p in PORTS}
+            def frame():
+                fd = rng.random() < 0.3  # the SecOC-secured messages are 12-byte CAN FD frames
+                return can.Message(arbitration_id=rng.choice((0x100, 0x101, 0x102, 0x110, 0x111, 0x120, 0x7FF)),
+                                   data=bytes(rng.randrange(256) for _ in range(12 if fd else rng.randrange(9))),
+                                   is_extended_id=False, is_fd=fd, bitrate_switch=fd)
+
+            sent = {p: [frame() for _ in range(rng.randrange(4))] for p in PORTS}
             if rnd % 2:
                 bus.s.enterStepMode()
                 event, *_ = bus.s.doStep(currentCommunicationPoint=t, communicationStepSize=0.02)
@@ -99,12 +102,12 @@ def test_the_bus_fmu_routes_frames_as_the_master_does(bus_fmu):
             for p in PORTS:
                 ops = bus.receive(p)
                 others = [m for q in PORTS if q != p for m in sent[q]]
-                got = b"".join(op.raw for op in ops if op.op_code == lsbus.OpCode.CAN_TRANSMIT)
+                got = b"".join(op.raw for op in ops if op.op_code in (lsbus.OpCode.CAN_TRANSMIT, lsbus.OpCode.CANFD_TRANSMIT))
                 assert got == to_operations(arbitrate(others)), (rnd, p)
                 own_ids = [lsbus.parse_id(op) for op in ops if op.op_code == lsbus.OpCode.CONFIRM]
                 assert own_ids == [m.arbitration_id for m in arbitrate(everything) if any(m is s for s in sent[p])]
                 # the confirms sit in their arbitration slots among the transmits
-                ids = [lsbus.parse_id(op) if op.op_code == lsbus.OpCode.CONFIRM else lsbus.parse_transmit(op).id
+                ids = [lsbus.parse_id(op) if op.op_code == lsbus.OpCode.CONFIRM else lsbus.parse_frame(op).id
                        for op in ops]
                 assert ids == sorted(ids)
                 routed += len(others)
