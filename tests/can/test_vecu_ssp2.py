@@ -70,7 +70,7 @@ def test_the_ssp2_check_finds_what_is_wrong(loop, tmp_path, edit, expected):
 def test_the_container_runs_the_loop_on_the_path(loop):
     """10 s of the nominal oval in fmu-manipulation-toolbox's container, run by fmpy.simulate_fmu."""
     setup, ssp, out = loop
-    fmu = build_container(ssp, out / "container", setup.x0)
+    fmu = build_container(ssp, out / "container", setup.x0, setup.secoc)
     res = run_container(fmu, 10.0, setup)
     assert res["cycles"] == 500 and res["sim_s"] == pytest.approx(10.0)
     assert res["max_abs_lat_m"] < 2.0 and res["rms_lat_m"] < 0.3
@@ -90,7 +90,7 @@ def test_the_container_matches_the_master_over_60_s(loop, sil_fmu, sil_package, 
 
     setup, _, out = loop
     ssp = write_scenario_ssp(setup, tmp_path / "loop60.ssp", stop_time=60.0)
-    res = run_container(build_container(ssp, tmp_path / "container", setup.x0), 60.0, setup)
+    res = run_container(build_container(ssp, tmp_path / "container", setup.x0, setup.secoc), 60.0, setup)
     scn = load_scenario(NOMINAL, duration=60.0)
     master = run_scenario(scn, fmu=sil_fmu, package=sil_package, out=tmp_path / "master", plot=False,
                           controller_fmu=cached_controller_fmu(out, sil_package),
@@ -98,3 +98,13 @@ def test_the_container_matches_the_master_over_60_s(loop, sil_fmu, sil_package, 
     assert res["cycles"] == 3000 and res["max_abs_lat_m"] < 2.0
     assert master["backend"] == "fmu"
     assert res["rms_lat_m"] == pytest.approx(master["rms_lat_m"], rel=0.02)
+
+
+def test_the_container_nodes_authenticate_with_the_scenarios_secoc_keys(loop, tmp_path):
+    """The keys reach the FMUs as start values: with the policy's WeightSelect key not the controller's, the
+    controller rejects every selection (SecOC MAC), where the run above rejected none."""
+    setup, ssp, _ = loop
+    assert set(setup.secoc) == {"controller", "plant", "policy"} and setup.secoc["policy"]
+    wrong = {**setup.secoc, "policy": {k: "00" * (len(v) // 2) for k, v in setup.secoc["policy"].items()}}
+    res = run_container(build_container(ssp, tmp_path / "container", setup.x0, wrong), 2.0, setup)
+    assert res["rejected_frames"] > 0 and res["max_abs_lat_m"] < 2.0

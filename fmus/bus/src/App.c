@@ -2,8 +2,9 @@
  * App.c - the CAN bus-simulation FMU (FMI-LS-BUS, isBusSimulationFMU="true"): one CAN terminal per node,
  * for FMI tools that connect node FMUs but do not route a bus themselves (an SSP, a container FMU).
  *
- * The bus is the co-simulation master's (src/wmpc_fmi/can/vecu.py) as an FMU: an ideal classic CAN bus with
- * no transmission delay. In Event Mode, the operations each node sent (the importer copies the node's
+ * The bus is the co-simulation master's (src/wmpc_fmi/can/vecu.py) as an FMU: an ideal CAN bus with no
+ * transmission delay; classic frames and CAN FD frames (the 12-byte SecOC-secured messages; sent on as CAN FD
+ * transmits with bit-rate switch by lsbus_terminal_send) alike. In Event Mode, the operations each node sent (the importer copies the node's
  * CAN.Tx_Data into the port's Rx_Data and ticks its Rx_Clock) are read by the port's lsbus_terminal (the walk,
  * the Format Error answer and the Rx queue of every node FMU); at fmi3UpdateDiscreteStates the frames of all
  * ports are arbitrated together (lower CAN ID first, a stable order within one ID: port order, then arrival)

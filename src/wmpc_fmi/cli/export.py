@@ -155,7 +155,7 @@ def _loop_ssp2(args: argparse.Namespace) -> int:
         import tempfile
 
         with tempfile.TemporaryDirectory(prefix="wmpc_container_") as tmp:
-            fmu = build_container(ssp, tmp, setup.x0)
+            fmu = build_container(ssp, tmp, setup.x0, setup.secoc)
             Path(args.container).parent.mkdir(parents=True, exist_ok=True)
             shutil.copyfile(fmu, args.container)
         report["container"] = str(args.container)

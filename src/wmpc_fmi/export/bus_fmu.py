@@ -144,7 +144,7 @@ def build_bus_fmu(out_dir: str | Path, ports=PORTS, *, model_name: str = MODEL_N
         structure += [f'    <InitialUnknown valueReference="{v["vr"]}"/>' for v in outputs if v["type"] != "Binary"]
         (root / "modelDescription.xml").write_text(model_description(
             model_name=model_name, token=token, dt=SIM_DT, variables=rows, structure=structure, units=units_xml({"s": UNITS["s"]}),
-            description=f"ideal classic CAN bus simulation (FMI-LS-BUS) with a port per node: {', '.join(ports)}"))
+            description=f"ideal CAN (classic and FD) bus simulation (FMI-LS-BUS) with a port per node: {', '.join(ports)}"))
         for rel, text in ((TERMINALS, terminals_xml(ports)), (LS_MANIFEST, manifest_xml())):
             (root / rel).parent.mkdir(parents=True, exist_ok=True)
             (root / rel).write_text(text)

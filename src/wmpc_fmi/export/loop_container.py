@@ -51,6 +51,7 @@ class LoopSetup:
     scenario: str
     ref: object  # the scenario's Reference (the metrics are computed on it as the master computes them)
     metric: str  # the loop profile's metric
+    secoc: dict  # component -> its secoc_key_* String parameters (the scenario's SecOC session; empty: off)
 
 
 def with_reference(fmu: Path, csv: Path, out: Path) -> Path:
@@ -72,8 +73,11 @@ def scenario_loop(scenario: str | Path, out: str | Path, *, package: str | Path 
         BuildError: an FMU does not build.
     """
     from ..can.artifacts import prepare
-    from ..can.loop import load_reference, track_options
+    from ..can.codec import Codec
+    from ..can.loop import load_reference, receivers_of, track_options
     from ..can.scenario import load_scenario
+    from ..can.secoc import SecocSession
+    from ..can.vecu import secoc_parameters
     from ..can.vecu_policy import write_policy_reference_csv
     from ..mpc.profile import get_profile
     from ..sim.lap import start_state
@@ -109,9 +113,13 @@ def scenario_loop(scenario: str | Path, out: str | Path, *, package: str | Path 
                          write_policy_reference_csv(refs / "policy_reference.csv", ref), refs / "WmpcPolicy.fmu")
     plant = cached_plant_fmu3(out, manifest.get("profile", "paper"))
     bus = build_bus_fmu(refs)
+    codec = Codec()
+    session = SecocSession(cfg.secoc, codec.secured, receivers_of(codec))  # ephemeral keys, as the master's run
+    keys = {"controller": secoc_parameters(session, ("ActuatorCmd", "WeightSelect")),
+            "plant": secoc_parameters(session, ("ActuatorCmd",)), "policy": secoc_parameters(session, ("WeightSelect",))}
     return LoopSetup({"Plant": plant, "Policy": pol, "Controller": ctrl}, bus,
                      dict(zip(PLANT_INITIAL, map(float, x))), scn.name, ref,
-                     get_profile(manifest.get("profile", "paper")).metric)
+                     get_profile(manifest.get("profile", "paper")).metric, keys)
 
 
 def write_scenario_ssp(setup: LoopSetup, ssp: str | Path, stop_time: float = 60.0) -> Path:
@@ -123,9 +131,11 @@ def write_scenario_ssp(setup: LoopSetup, ssp: str | Path, stop_time: float = 60.
                                        for comp in ("controller", "plant")})
 
 
-def build_container(ssp: str | Path, out: str | Path, x0: dict) -> Path:
+def build_container(ssp: str | Path, out: str | Path, x0: dict, secoc: dict | None = None) -> Path:
     """Assemble the SSP into ``<out>/<ssp stem>.fmu`` with fmu-manipulation-toolbox (an FMI 3.0 container: the
-    embedded FMUs are FMI 3.0 LS-BUS nodes), the plant's start state as start values, :data:`OUTPUTS` exposed.
+    embedded FMUs are FMI 3.0 LS-BUS nodes), the plant's start state and ``secoc`` (component -> its
+    ``secoc_key_*`` parameters; they sit in the container's ``container.txt``: ephemeral keys, for this run only)
+    as start values, :data:`OUTPUTS` exposed.
 
     Raises:
         FmuError: the toolbox refuses the SSP (its message).
@@ -147,6 +157,10 @@ def build_container(ssp: str | Path, out: str | Path, x0: dict) -> Path:
             asm.root.add_output(names[comp_file[comp]], var, name)
         for k, v in x0.items():
             asm.root.add_start_value(names["VehiclePlantCan.fmu"], k, repr(float(v)))
+        comp_file.update(policy="WmpcPolicy.fmu")
+        for comp, params in (secoc or {}).items():
+            for k, v in params.items():
+                asm.root.add_start_value(names[comp_file[comp]], k, v)
         asm.make_fmu(fmi_version=3)
     except AssemblyError as exc:
         raise FmuError(f"{ssp}: fmu-manipulation-toolbox cannot assemble it: {exc}") from exc
@@ -201,7 +215,7 @@ def run_scenario_container(scenario: str | Path, out: str | Path, stop_time: flo
         if problems:
             raise FmuError(f"{ssp}: " + "; ".join(problems))
         shutil.copyfile(ssp, out / "loop" / ssp.name)
-        fmu = build_container(ssp, Path(tmp) / "container", setup.x0)
+        fmu = build_container(ssp, Path(tmp) / "container", setup.x0, setup.secoc)
         final = out / "loop" / fmu.name
         shutil.copyfile(fmu, final)
     summary = {"scenario": setup.scenario, "container": str(final), "ssp": str(out / "loop" / ssp.name),

@@ -4,8 +4,10 @@ start values as a parameter set (``resources/start.ssv``), for FMI 2.0 tools tha
 :func:`write_signal_loop_ssp` wires the FMI 2.0 plant FMU (``wmpc fmu build``) and the signal-level controller
 FMU (``build_controller_fmu(..., ControllerFmuOptions(fmi_version=2))``): the plant's states to the state
 signals of the controller's inputs, its ``AccelReq``/``SteerRateReq`` to the plant's ``a_req``/``delta_dot``.
-SSP has no terminals and SSP 1.0 no Binary or Clock connectors, so this is the signal-level loop; the bus
-loop of LS-BUS FMUs needs SSP 2.0 (not written here).
+SSP has no terminals and SSP 1.0 no Clock connectors, so this is the signal-level loop.
+
+:func:`write_bus_loop_ssp` writes the bus loop of the FMI 3.0 LS-BUS nodes as an SSP 2.0 (each terminal as its
+four connections to its port of the bus-simulation FMU) and :func:`check_ssp2` checks one (docs/vecu.md).
 """
 
 from __future__ import annotations
@@ -175,7 +177,9 @@ def write_bus_loop_ssp(path: str | Path, nodes: dict[str, Path], bus_fmu: str | 
             conns.append((comp, f"CAN.{node_m}", "bus", f"{port}.{bus_m}"))
             conns.append(("bus", f"{port}.{node_m}", comp, f"CAN.{bus_m}"))
         bus_names += [f"{port}.{m}" for m in ("Rx_Data", "Rx_Clock", "Tx_Data", "Tx_Clock")]
-    comps.insert(0, ("bus", bus_fmu, bus_names))  # first: see write_bus_loop_ssp's note on the order
+    # the bus first: fmu-manipulation-toolbox's runtime sweeps the FMUs in this order in each event iteration and
+    # sets an FMU's clocked inputs only from the output clocks read before it (export/loop_container.py)
+    comps.insert(0, ("bus", bus_fmu, bus_names))
     elements = []
     for comp, fmu, names in comps:
         elements += [f'      <ssd:Component name="{comp}" type="application/x-fmu-sharedlibrary" '
