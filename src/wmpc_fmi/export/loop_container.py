@@ -178,7 +178,12 @@ def run_container(fmu: str | Path, stop_time: float, setup: LoopSetup) -> dict:
     from ..sim.lap import nearest_point_deviation
 
     t0 = time.perf_counter()
-    res = simulate_fmu(str(fmu), stop_time=stop_time, step_size=0.02, output_interval=0.02, output=list(OUTPUTS))
+    def on_log(_env, status, _category, message):  # fmi3LogMessageCallback
+        # the runtime logs its banner at Error ("Solver configure...."); a failed call still fails simulate_fmu
+        log.info("[container %s] %s", status, message.decode("utf-8", "replace") if message else "")
+
+    res = simulate_fmu(str(fmu), stop_time=stop_time, step_size=0.02, output_interval=0.02, output=list(OUTPUTS),
+                       logger=on_log)
     wall = time.perf_counter() - t0
     rows = res[1:]  # row 0: before the first step
     lat, vel, s_hint = np.empty(len(rows)), np.empty(len(rows)), 0.0
