@@ -400,6 +400,9 @@ CASES = [
     (["export", "loop-ssp", "--ssp-version", "2", "-o", "{tmp}/loop.ssp", "--scenario", "missing.yaml"],
      "no such scenario"),
     (["export", "loop-ssp", "-o", "{tmp}/loop.ssp", "--container", "{tmp}/c.fmu"], "options of --ssp-version 2"),
+    (["export", "bus-fmu", "-o", "{tmp}/bus", "--ports", "Plant,Plant"], "need >= 2 distinct identifiers"),
+    (["export", "bus-fmu", "-o", "{tmp}/bus", "--ports", "Plant"], "need >= 2 distinct identifiers"),
+    (["export", "bus-fmu", "-o", F], "is a file"),
     # --- wmpc sil
     (_SIL + ["{scn_empty.yaml}"], "criteria: None: a scenario without pass criteria always passes"),
     (_SIL + ["{scn_nocrit.yaml}"], "say 'criteria: none'"),

@@ -96,6 +96,13 @@ def register(subparsers) -> None:
     g.add_argument("--run", type=checks.number(gt=0, le=36000, unit="s"), default=None, metavar="SECONDS",
                    help="with --container: run it for SECONDS with fmpy.simulate_fmu and print the deviations")
     g.set_defaults(func=_loop_ssp)
+    bf = sub.add_parser("bus-fmu", help="the CAN bus as an FMI 3.0 bus-simulation FMU (FMI-LS-BUS), a terminal per node",
+                        description="Write WmpcCanBus.fmu: one CAN terminal per port; every frame a node sends goes "
+                                    "to every other port, arbitrated by CAN ID (docs/vecu.md).")
+    bf.add_argument("-o", "--out", type=checks.out_dir, required=True, help="folder for WmpcCanBus.fmu")
+    bf.add_argument("--ports", default="Plant,Policy,Controller",
+                    help="comma-separated port names, one per node (default Plant,Policy,Controller)")
+    bf.set_defaults(func=_bus_fmu)
     pf = sub.add_parser("policy-fmu", help="the policy as a virtual ECU: FMI 3.0 co-simulation FMU, one FMI-LS-BUS "
                                           "CAN terminal")
     pf.add_argument("--policy", type=checks.in_file(".onnx", what="policy"), default=None, help="policy ONNX (default: the shipped policy.onnx)")
@@ -131,6 +138,18 @@ def _controller_fmu(args: argparse.Namespace) -> int:
     problems = validate_fmu(str(fmu))
     print(json.dumps({"fmu": str(fmu), "sets": len(catalog), "catalog_hash": catalog.content_hash,
                       "track": args.track, "validate_fmu_problems": problems}, indent=2))
+    return 1 if problems else 0
+
+
+def _bus_fmu(args: argparse.Namespace) -> int:
+    from fmpy.validation import validate_fmu
+
+    from ..export.bus_fmu import build_bus_fmu, check_ports
+
+    ports = check_ports([p.strip() for p in args.ports.split(",")])  # before anything is compiled
+    fmu = build_bus_fmu(args.out, ports)
+    problems = validate_fmu(str(fmu))
+    print(json.dumps({"fmu": str(fmu), "ports": list(ports), "validate_fmu_problems": problems}, indent=2))
     return 1 if problems else 0
 
 
