@@ -226,8 +226,8 @@ def write_bus_loop_ssp(path: str | Path, nodes: dict[str, Path], bus_fmu: str | 
 def check_ssp2(path: str | Path) -> list[str]:
     """Problems of an SSP 2.0 bus loop (empty: none).
 
-    No package of the Python registry ships the SSP 2.0 schemas (fmpy ships SSP 1.0's, fmu-manipulation-toolbox
-    none), so the check is: ``SystemStructure.ssd`` at the root says ``version="2.0"``; with the version set to
+    No package reachable here ships the SSP 2.0 schemas (fmpy ships SSP 1.0's, fmu-manipulation-toolbox none;
+    docs/vecu.md), so the check is: ``SystemStructure.ssd`` at the root says ``version="2.0"``; with the version set to
     1.0 it is valid against fmpy's SSP 1.0 XSDs (xmlschema; SSP 2.0 keeps the SSD's namespaces, elements and
     attributes that this file uses); every component's source is in the archive; every connector names a
     variable of its FMU with the kind of its causality; every connection joins an output to an input of the
