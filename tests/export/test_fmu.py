@@ -350,3 +350,41 @@ def test_mapping_checks_causality(fmu):
          "initial": {"x": "x0", "y": "y0", "psi": "psi0", "v_lon": "v0"}}
     with pytest.raises(ConfigError, match="inputs.a: variable 'x' has causality 'output'"):
         FmuPlant(fmu, PlantMapping.from_dict(m))
+
+
+LOG_AFTER_COLLECTED_PLANT = r"""
+import gc, math, sys
+from fmpy import read_model_description, extract
+from fmpy.fmi1 import FMICallException
+from fmpy.fmi2 import FMU2Slave
+from wmpc_fmi.sim.fmu_plant import FmuPlant
+
+path = sys.argv[1]
+for _ in range(3):  # plants made and collected: each one used to re-point fmpy's logger proxy at its own callback
+    p = FmuPlant(path)
+    p.close()
+    del p
+    gc.collect()
+md = read_model_description(path)
+s = FMU2Slave(guid=md.guid, unzipDirectory=extract(path), modelIdentifier=md.coSimulation.modelIdentifier,
+              instanceName="other")
+s.instantiate()  # fmpy's default callbacks, through its logger proxy, as simulate_fmu and fmpy.ssp use them
+vr = {v.name: v.valueReference for v in md.modelVariables}
+try:
+    s.setReal([vr["m"]], [math.nan])  # the FMU logs why it refuses the value
+except FMICallException:
+    pass
+s.freeInstance()
+print("ok")
+"""
+
+
+def test_fmpy_default_logging_survives_collected_plants(fmu):
+    """fmpy's logger proxy has one process-wide target; a collected FmuPlant must not leave it dangling (it did:
+    the next FMU in the process that logged through fmpy's default callbacks crashed, e.g. in ``fmpy.ssp``)."""
+    import subprocess
+    import sys
+
+    res = subprocess.run([sys.executable, "-c", LOG_AFTER_COLLECTED_PLANT, str(fmu)], capture_output=True, text=True,
+                         timeout=120)
+    assert res.returncode == 0 and res.stdout.strip().endswith("ok"), res.stderr[-2000:]

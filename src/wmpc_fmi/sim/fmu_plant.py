@@ -28,9 +28,11 @@ defaults 1, 1, 0), in both directions.
 from __future__ import annotations
 
 import ctypes
+import itertools
 import logging
 import math
 import shutil
+import weakref
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -209,6 +211,36 @@ def own_fmu_mapping(spec=None) -> PlantMapping:
                         source=f"<{spec.model_name} variables>")
 
 
+# fmpy's logger proxy (``fmpy.logging.addLoggerProxy``) formats an FMU's printf-style message in C and then calls
+# ONE process-wide Python function: each call re-points it, for fmpy's own default callbacks too. A callback per
+# plant would leave the proxy pointing at freed memory once that plant is collected, and the next FMU that logs
+# through the proxy (any fmpy user in the process) crashes. So there is one module-level callback, made once and
+# never freed, and each plant registers under the componentEnvironment it passes to the FMU.
+_LOG_ROUTES: dict[int, weakref.ref] = {}
+_LOG_ENV = itertools.count(1)
+_LOG_CALLBACK = None
+
+
+def _route_fmu_log(env, instance_name, status, category, message):
+    ref = _LOG_ROUTES.get(int(env or 0))
+    plant = ref() if ref is not None else None
+    if plant is not None:
+        plant._on_log(env, instance_name, status, category, message)
+        return
+    level = logging.ERROR if status >= 3 else logging.WARNING if status >= 1 else logging.DEBUG
+    logger.log(level, "[%s] %s", instance_name.decode() if instance_name else "?",
+               message.decode("utf-8", "replace") if message else "")
+
+
+def _log_callback():
+    global _LOG_CALLBACK
+    if _LOG_CALLBACK is None:
+        from fmpy.fmi2 import fmi2CallbackLoggerTYPE
+
+        _LOG_CALLBACK = fmi2CallbackLoggerTYPE(_route_fmu_log)
+    return _LOG_CALLBACK
+
+
 class FmuPlant:
     """The plant as an FMI 2.0 co-simulation FMU (Plant protocol: ``reset`` / ``step`` / ``close``).
 
@@ -237,7 +269,7 @@ class FmuPlant:
     def __init__(self, fmu_path: str | Path | None = None, mapping: PlantMapping | str | Path | None = None,
                  vehicle: VehicleParams | None = None, dt: float = 0.02, *, instance_name: str = "plant"):
         from fmpy import extract, read_model_description
-        from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
+        from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions
 
         if not (math.isfinite(dt) and dt > 0):
             raise ConfigError(f"FmuPlant: dt must be finite and > 0, got {dt!r}")
@@ -292,7 +324,10 @@ class FmuPlant:
         self._unzip = extract(str(self.fmu_path))
         self.log: list[tuple[int, str]] = []
         self._callbacks = fmi2CallbackFunctions()
-        self._callbacks.logger = fmi2CallbackLoggerTYPE(self._on_log)
+        self._log_env = next(_LOG_ENV)
+        _LOG_ROUTES[self._log_env] = weakref.ref(self)
+        self._callbacks.componentEnvironment = self._log_env
+        self._callbacks.logger = _log_callback()  # one for the process (see _LOG_ROUTES)
         from fmpy import calloc, free
         from fmpy.fmi2 import fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE
 
@@ -443,6 +478,7 @@ class FmuPlant:
         finally:
             self._slave.freeInstance()
             self._slave = None
+            _LOG_ROUTES.pop(self._log_env, None)
             shutil.rmtree(self._unzip, ignore_errors=True)
 
     def __enter__(self):
