@@ -1,8 +1,10 @@
-# The shipped artefacts rebuilt (issue 25, item 5): a fresh MOBO run of the paper's budget under today's
-# evaluation (training/mobo_paper.yaml, 2050 evaluations), reduced, certified from 9 spread starts with
+# The shipped artefacts rebuilt (issue 25, item 5): the MOBO run of the paper's budget under today's
+# evaluation (training/mobo_paper.yaml, 2050 evaluations: runs/mobo_paper_r3, made after issue 29's NMPC
+# change and adopted here after a recheck of 10 of its θ), reduced, certified from 9 spread starts with
 # run-in, the group rule and a fitted-Q policy on that catalog, evaluated from 8 spread starts per training
 # track, exported (ONNX and the C package). Needs ../shared/data (Monteblanco, Modena).
-#   nice -n 10 wmpc pipeline run training/pipeline_paper.yaml   # about 2 h on an idle 2-core machine
+#   nice -n 10 wmpc pipeline run training/pipeline_paper.yaml   # about 1 h on an idle 2-core machine (2 h with
+#   the MOBO run made afresh: drop `run:` below)
 #   wmpc pipeline verify training/pipeline_paper.yaml --recheck 5
 # Then copy runs/pipeline_paper/certify/catalog.json -> src/wmpc_fmi/data/catalog_default.json,
 # export/policy.onnx -> data/policy.onnx, rule/rule.json -> data/rule_default.json (docs/pipeline.md).
@@ -14,6 +16,8 @@ name: paper
 out: ../runs/pipeline_paper
 mobo:
   file: mobo_paper.yaml          # the paper's MOBO (its evaluation settings key the stage); resumes if killed
+  run: ../runs/mobo_paper_r3     # adopt this run's trial file if 10 of its θ evaluated again hold
+  recheck: 10
   workers: 2
 reduce: {per_group: 15, seed: 0}
 certify:
