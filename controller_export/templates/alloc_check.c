@@ -1,11 +1,11 @@
 /*
  * alloc_check.c - the control period allocates nothing (`make check`, `ctest`; glibc targets).
  *
- *   alloc_check [STEPS]      (default 300)
+ *   alloc_check [STEPS [DELAY_S]]      (default 300 steps; the package's delay compensation, 0.1 s where it has none)
  *
  * Linked with alloc_hooks.c, which counts every allocation of the process (driver, HPIPM, BLASFEO).
  * It creates a controller, gives it a circular reference, and runs STEPS steps with a set switch
- * every 20 steps and one rejected index; it prints what set-up allocated (the controller's memory:
+ * every 20 steps and one rejected index, with the delay compensation on (wmpc_delay.c); it prints what set-up allocated (the controller's memory:
  * context, HPIPM workspaces, model work arrays, the reference copy) and fails if the steps or the
  * switches allocated or freed anything.
  */
@@ -37,6 +37,12 @@ int main(int argc, char **argv) {
     wmpc_alloc_stats t0 = wmpc_alloc_snapshot();
     wmpc_controller *c = wmpc_controller_create();
     if (!c) return 2;
+    double delay = argc > 2 ? atof(argv[2]) : wmpc_controller_model_delay(c);
+    if (argc <= 2 && delay == 0.0) delay = 0.1;
+    if (wmpc_controller_set_model_delay(c, delay) != WMPC_OK) {
+        fprintf(stderr, "alloc_check: delay %g s not valid\n", delay);
+        return 1;
+    }
     wmpc_alloc_stats t1 = wmpc_alloc_snapshot();
     if (wmpc_controller_set_reference(c, N_REF, s, x, y, psi, v, 6.283185307179586 * radius, 1) != WMPC_OK) return 1;
     wmpc_alloc_stats t2 = wmpc_alloc_snapshot();
@@ -53,8 +59,8 @@ int main(int argc, char **argv) {
     wmpc_alloc_stats t3 = wmpc_alloc_snapshot();
     wmpc_controller_free(c);
     wmpc_alloc_stats create = wmpc_alloc_diff(t0, t1), ref = wmpc_alloc_diff(t1, t2), loop = wmpc_alloc_diff(t2, t3);
-    printf("alloc_check: %ld allocations while setting up, %ld during %ld steps (worst status %d)\n",
-           create.n_alloc + ref.n_alloc, loop.n_alloc, n_steps, worst);
+    printf("alloc_check: %ld allocations while setting up, %ld during %ld steps (worst status %d, delay "
+           "compensation %g s)\n", create.n_alloc + ref.n_alloc, loop.n_alloc, n_steps, worst, delay);
     printf("alloc_check: controller %lu bytes in %ld allocations (context, HPIPM workspaces, model work), "
            "reference of %d points %lu bytes in %ld; steps: %ld allocations, %ld frees\n",
            (unsigned long)create.bytes, create.n_alloc, N_REF, (unsigned long)ref.bytes, ref.n_alloc, loop.n_alloc,

@@ -2,14 +2,18 @@
  * wmpc_controller.c - catalog selection and bookkeeping around the RTI driver (see wmpc_controller.h).
  *
  * The driver (wmpc_rti.c) is the same file the in-process Python controller runs; this layer only maps
- * a catalog index to wmpc_set_theta() and keeps the last step's info and timing statistics.
+ * a catalog index to wmpc_set_theta(), keeps the last step's info and timing statistics, and compensates a
+ * known actuator delay (wmpc_delay.c, the closed loop's own compensation) before each solve.
  */
 #include "wmpc_controller.h"
 
+#include <math.h>
 #include <stdlib.h>
 #include <string.h>
 
 #include "wmpc_catalog.h"
+#include "wmpc_delay.h"
+#include "wmpc_model.h"
 
 #if WMPC_CATALOG_N_SETS < 1
 #error "the catalog has no sets"
@@ -23,7 +27,20 @@ struct wmpc_controller {
     int active;
     wmpc_info info;
     wmpc_timing timing;
+    /* delay compensation: the sent commands, the delay in steps, the model's plant step */
+    wmpc_delay_ring sent;
+    int delay_steps;
+    int fresh; /* no step since create/reset: the ring starts from the first measured acceleration */
+    double model_P[WMPC_MODEL_NP];
+    wmpc_plant model;
 };
+
+static const double model_P_default[WMPC_MODEL_NP] = WMPC_MODEL_P;
+
+static int delay_steps_of(double seconds) {
+    if (!(seconds >= 0.0 && seconds <= WMPC_DELAY_MAX_STEPS * WMPC_SIM_DT)) return -1; /* also NaN */
+    return (int)(seconds / WMPC_SIM_DT + 0.5);
+}
 
 int wmpc_catalog_n_sets(void) { return WMPC_CATALOG_N_SETS; }
 
@@ -54,6 +71,22 @@ wmpc_controller *wmpc_controller_create(void) {
         free(c);
         return NULL;
     }
+    casadi_int sz_arg, sz_res, sz_iw, sz_w;
+    if (wmpc_pred_step_work(&sz_arg, &sz_res, &sz_iw, &sz_w) || sz_arg > 3 || sz_res > 2) {
+        wmpc_controller_free(c);
+        return NULL;
+    }
+    memcpy(c->model_P, model_P_default, sizeof(c->model_P));
+    c->model.step = (wmpc_casadi_fn)wmpc_pred_step;
+    c->model.P = c->model_P;
+    c->model.iw = (long long *)calloc(sz_iw > 0 ? (size_t)sz_iw : 1, sizeof(long long));
+    c->model.w = (double *)calloc(sz_w > 0 ? (size_t)sz_w : 1, sizeof(double));
+    c->delay_steps = delay_steps_of(WMPC_MODEL_DELAY_S);
+    c->fresh = 1;
+    if (!c->model.iw || !c->model.w || c->delay_steps < 0) {
+        wmpc_controller_free(c);
+        return NULL;
+    }
     c->active = -1;
     if (wmpc_controller_select(c, WMPC_CATALOG_DEFAULT_SET) != WMPC_OK) {
         wmpc_controller_free(c);
@@ -66,6 +99,8 @@ wmpc_controller *wmpc_controller_create(void) {
 void wmpc_controller_free(wmpc_controller *c) {
     if (!c) return;
     wmpc_free(c->rti);
+    free(c->model.iw);
+    free(c->model.w);
     free(c);
 }
 
@@ -73,7 +108,19 @@ void wmpc_controller_reset(wmpc_controller *c) {
     if (!c) return;
     wmpc_reset(c->rti);
     memset(&c->timing, 0, sizeof(c->timing));
+    c->fresh = 1;
 }
+
+int wmpc_controller_set_model_delay(wmpc_controller *c, double seconds) {
+    int steps = delay_steps_of(seconds);
+    if (!c || steps < 0) return WMPC_BAD_ARGUMENT;
+    c->delay_steps = steps;
+    return WMPC_OK;
+}
+
+double wmpc_controller_model_delay(const wmpc_controller *c) { return c ? c->delay_steps * WMPC_SIM_DT : -1.0; }
+
+double wmpc_model_mu_scale(void) { return WMPC_MODEL_MU_SCALE; }
 
 int wmpc_controller_set_reference(wmpc_controller *c, int n, const double *s, const double *x,
                                   const double *y, const double *psi, const double *v, double length,
@@ -96,8 +143,21 @@ int wmpc_controller_select(wmpc_controller *c, int index) {
 }
 
 int wmpc_controller_step(wmpc_controller *c, const double x0[WMPC_NX], double cmd[2]) {
-    if (!c || !cmd) return WMPC_BAD_ARGUMENT;
-    int status = wmpc_step(c->rti, x0, cmd, &c->info);
+    if (!c || !cmd || !x0) return WMPC_BAD_ARGUMENT;
+    if (c->fresh) {
+        wmpc_delay_reset(&c->sent, isfinite(x0[7]) ? x0[7] : 0.0);
+        c->fresh = 0;
+    }
+    double xp[WMPC_NX];
+    const double *xs = x0;
+    if (c->delay_steps > 0) {
+        /* a plant step error leaves xp to the NaN check of wmpc_step (fallback command) */
+        if (wmpc_delay_predict(&c->sent, c->delay_steps, &c->model, x0, xp))
+            for (int j = 0; j < WMPC_NX; j++) xp[j] = NAN;
+        xs = xp;
+    }
+    int status = wmpc_step(c->rti, xs, cmd, &c->info);
+    wmpc_delay_push(&c->sent, cmd);
     wmpc_timing *t = &c->timing;
     t->n_steps++;
     t->last_ms = c->info.solve_ms;

@@ -17,6 +17,12 @@
  *     wmpc_controller_free(c);
  *
  * State  x0  = [x, y, psi, v_lon, v_lat, r, delta, a]   (SI, ENU, psi unwrapped; a = last command)
+ *
+ * What the controller assumes beyond its model (wmpc_fmi.mpc.assumptions.ControllerAssumptions, recorded in the
+ * package's manifest.json "assumptions"): a known pure actuator delay, compensated in every step (the measured
+ * state predicted over it with the commands sent during it, wmpc_delay.h; default WMPC_MODEL_DELAY_S of
+ * wmpc_catalog.h, a runtime setting), and the friction the model and its g-g constraint were generated for
+ * (compile-time: wmpc_model_mu_scale()).
  * Command cmd = [a, delta_dot]                          (m/s^2, rad/s)
  * Return codes are the values of enum wmpc_status (wmpc_rti.h).
  */
@@ -69,9 +75,19 @@ int wmpc_controller_set_window(wmpc_controller *c, const double *yref);
  * WMPC_BAD_ARGUMENT and the active set stays as it was. */
 int wmpc_controller_select(wmpc_controller *c, int index);
 
+/* Compensate a pure actuator delay of `seconds` (rounded to whole WMPC_SIM_DT steps; 0: none) from the next
+ * step on. Not in [0, WMPC_DELAY_MAX_STEPS * WMPC_SIM_DT] or NaN: WMPC_BAD_ARGUMENT, the delay stays. */
+int wmpc_controller_set_model_delay(wmpc_controller *c, double seconds);
+/* The delay compensated [s] (whole steps; -1 without a controller). */
+double wmpc_controller_model_delay(const wmpc_controller *c);
+/* The friction factor the model and its g-g-v constraint were generated for (1: the vehicle's own). */
+double wmpc_model_mu_scale(void);
+
 /* ---- the control period */
 /* From the measured state to the command; returns the step status (enum wmpc_status). Never fails
- * hard: on a failed QP or non-finite data the command comes from the driver's fallback. */
+ * hard: on a failed QP or non-finite data the command comes from the driver's fallback. With a delay set, the
+ * NMPC solves from x0 predicted over it (the first step after create/reset fills the ring of sent commands
+ * with x0's acceleration and steering rate 0). */
 int wmpc_controller_step(wmpc_controller *c, const double x0[WMPC_NX], double cmd[2]);
 
 /* ---- outputs */

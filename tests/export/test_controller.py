@@ -243,3 +243,41 @@ def test_same_commands_as_in_process_full_monteblanco_lap(paper_catalog, tmp_pat
         assert progress >= ref.length  # a full lap, every set driven
         assert both.max_diff == 0.0, f"commands differ by {both.max_diff}"
         assert all(st <= 1 for st in both.status)  # no fallback steps either
+
+
+def test_package_compensates_the_delay_as_the_c_loop_does(tmp_path):
+    """A catalog that assumes 0.1 s of actuator delay: its package compensates it in wmpc_controller_step
+    (wmpc_delay.c, the C loop's own code), so the package driven by the Python loop on a plant with that delay
+    gives the C loop's lap (RtiController, the loop compensating), and its manifest records the assumption."""
+    import dataclasses
+
+    from wmpc_fmi.mpc.assumptions import ControllerAssumptions
+    from wmpc_fmi.sim.perturb import perturbed_plant
+
+    assume = ControllerAssumptions(model_delay_s=0.1)
+    cat = dataclasses.replace(Catalog.load(write_csv(tmp_path / "catalog.csv", SETS)), assumptions=assume)
+    cat = Catalog.load(cat.save(tmp_path / "catalog.json"))  # the field survives the file
+    assert cat.assumptions == assume
+    pkg = export_controller(cat, tmp_path / "pkg")
+    manifest = json.loads((pkg / "manifest.json").read_text())
+    assert manifest["assumptions"] == {"model_delay_s": 0.1, "model_mu_scale": 1.0}
+    ref = load_track("oval", usage_lat=0.85, usage_lon=0.85)
+    with RtiController(theta=cat[cat.default]) as a:
+        loop = ClosedLoop(ref, a, perturbed_plant({"delay_s": 0.1}), backend="c", assume=assume)
+        loop.reset(0)
+        want = loop.run(300)
+    with ExportedController.load(build_package(pkg)) as b:
+        assert b.model_delay == pytest.approx(0.1) and b.model_mu_scale == 1.0
+        loop = ClosedLoop(ref, b, perturbed_plant({"delay_s": 0.1}), backend="python")
+        loop.reset(0)
+        got = loop.run(300)
+        with pytest.raises(ParameterError, match="set_model_delay"):
+            b.set_model_delay(-0.02)
+        assert b.model_delay == pytest.approx(0.1)
+        b.set_model_delay(0.0)  # no compensation: another lap
+        loop.reset(0)
+        plain = loop.run(300)
+    assert len(got.cmd) == len(want.cmd) == 300
+    np.testing.assert_allclose(got.cmd, want.cmd, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(got.x, want.x, rtol=0, atol=1e-9)
+    assert np.max(np.abs(plain.cmd - want.cmd)) > 1e-3

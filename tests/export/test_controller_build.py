@@ -52,7 +52,8 @@ def test_makefile_builds_strict_and_replays_the_demo(package):
     out = read_commands_csv(pkg / "demo" / "commands.csv")
     assert np.array_equal(np.column_stack([out["a"], out["delta_dot"]]), expected)  # the in-process commands
     assert np.all(out["status"] <= 1) and np.all(out["active_set"] == 1)
-    assert "0 during" in run(["make", "-s", "check"], pkg).stdout  # no allocation in the control period
+    out = run(["make", "-s", "check"], pkg).stdout
+    assert "0 during" in out and "delay compensation 0.1 s" in out  # no allocation in the control period
 
 
 def test_replay_with_set_switches_matches_the_python_loader(package):

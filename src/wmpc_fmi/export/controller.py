@@ -39,6 +39,7 @@ from ..common.clib import bind_library
 from ..common.files import portable_path
 from ..common.resources import resource_dir
 from ..errors import BuildError, ConfigError, ParameterError, SolverError
+from ..mpc.assumptions import ControllerAssumptions
 from ..mpc.catalog import Catalog
 from ..mpc.codegen import RTI_CFLAGS, generate
 from ..mpc.controller import Controller, StepRecord, StepStatus
@@ -57,7 +58,7 @@ TOOLCHAIN_TEMPLATE = "toolchain.cmake.in"
 COPIED = ("wmpc_controller.h", "wmpc_controller.c", "main.c", "compare.c", "wmpc_csv.h", "wmpc_csv.c",
           "alloc_check.c", "alloc_hooks.h", "alloc_hooks.c", "libm_check.c")
 #: sources of the package library, in link order
-LIB_SOURCES = ("wmpc_model.c", "wmpc_rti.c", "wmpc_controller.c")
+LIB_SOURCES = ("wmpc_model.c", "wmpc_rti.c", "wmpc_delay.c", "wmpc_controller.c")
 LIB_NAME = "libwmpc_controller_py.so"
 """The library :func:`build_package` compiles for Python (the Makefile's ``libwmpc_controller.so`` is the
 same code; a separate name keeps ``make clean`` and the Python build out of each other's way)."""
@@ -132,11 +133,15 @@ def _target_values(target: Target | None, libs: Libraries, host: Libraries) -> d
 
 
 def template_values(catalog: Catalog, spec: OcpSpec, target: Target | None = None,
-                    libs: Libraries | None = None) -> dict[str, object]:
+                    libs: Libraries | None = None, assume: ControllerAssumptions | None = None) -> dict[str, object]:
     """Values of the template placeholders for ``catalog``, ``spec`` and the build ``target``
-    (``None``: this machine) with its HPIPM/BLASFEO ``libs`` (default: the casadi wheel's)."""
+    (``None``: this machine) with its HPIPM/BLASFEO ``libs`` (default: the casadi wheel's), and what the
+    controller ``assume``s (default: the catalog's, :attr:`~wmpc_fmi.mpc.catalog.Catalog.assumptions`)."""
     host = host_libraries()
+    assume = assume if assume is not None else catalog.assumptions
     return {
+        "model_delay_s": repr(float(assume.delay_steps * spec.sim_dt)),
+        "model_mu_scale": repr(float(assume.model_mu_scale)),
         "version": __version__,
         "catalog_source": (portable_path(catalog.source) or "an in-memory catalog").replace("*/", "*_/"),
         "n_sets": len(catalog),
@@ -159,7 +164,8 @@ def template_values(catalog: Catalog, spec: OcpSpec, target: Target | None = Non
 
 
 def export_controller(catalog: Catalog | str | Path, out_dir: str | Path, spec: OcpSpec | None = None, *,
-                      demo=None, profile=None, target: str | None = None) -> Path:
+                      demo=None, profile=None, target: str | None = None,
+                      assume: ControllerAssumptions | None = None) -> Path:
     """Write the C package of the NMPC with ``catalog`` compiled in, to be built for ``target``.
 
     Args:
@@ -178,6 +184,12 @@ def export_controller(catalog: Catalog | str | Path, out_dir: str | Path, spec: 
             Makefile and ``toolchain-<triple>.cmake`` cross-build for it against its HPIPM/BLASFEO
             (``$HPIPM_DIR``/``$BLASFEO_DIR``, else fetched once into the build cache, see
             :func:`~wmpc_fmi.export.controller_target.target_libraries`).
+        assume: what the controller assumes beyond its model (default: the catalog's ``assumptions``, else
+            nothing): ``model_delay_s`` becomes the package's default delay compensation (``WMPC_MODEL_DELAY_S``,
+            a runtime setting: ``wmpc_controller_set_model_delay``), ``model_mu_scale`` the friction the model and
+            its g-g-v constraint are generated for (compile-time: a spec of its own, another OCP digest).
+            Recorded in ``manifest.json`` (``assumptions``). ``estimate_friction`` is refused: the online
+            estimate runs in the Python loop only.
 
     Returns:
         ``out_dir``.
@@ -196,6 +208,11 @@ def export_controller(catalog: Catalog | str | Path, out_dir: str | Path, spec: 
     prof, spec = resolve(spec, profile if (profile is not None or spec is not None) else profile_for(catalog))
     if profile is not None:
         profile_for(catalog, profile)  # warns when the catalog was made under another profile
+    assume = assume if assume is not None else catalog.assumptions
+    if assume.estimate_friction:
+        raise ConfigError("export_controller: estimate_friction: the online friction estimate is not in the "
+                          "controller's C (it runs in the Python loop); valid: false")
+    spec = assume.spec(spec)
     tgt = resolve_target(target)
     if tgt is None:
         try:
@@ -210,7 +227,7 @@ def export_controller(catalog: Catalog | str | Path, out_dir: str | Path, spec: 
     # 1. the same sources as the in-process solver
     generate(spec, out)
     # 2. templates
-    values = template_values(catalog, spec, tgt, libs)
+    values = template_values(catalog, spec, tgt, libs, assume)
     rendered = dict(RENDERED)
     if tgt is not None:
         rendered[TOOLCHAIN_TEMPLATE] = f"toolchain-{tgt.triple}.cmake"
@@ -233,6 +250,7 @@ def export_controller(catalog: Catalog | str | Path, out_dir: str | Path, spec: 
         "default_set": int(catalog.default),
         "ocp": {k: v for k, v in asdict(spec).items() if k != "vehicle"},
         "ocp_digest": spec.digest(),
+        "assumptions": {"model_delay_s": float(values["model_delay_s"]), "model_mu_scale": assume.model_mu_scale},
         "profile": prof.name,
         "profile_conditions": prof.to_dict(),
         "hpipm_dir": str(libs.hpipm_dir),
@@ -387,6 +405,9 @@ class ControllerLibrary:
                                                     C.c_int]),
         "wmpc_controller_set_window": (C.c_int, [C.c_void_p, _dp]),
         "wmpc_controller_select": (C.c_int, [C.c_void_p, C.c_int]),
+        "wmpc_controller_set_model_delay": (C.c_int, [C.c_void_p, C.c_double]),
+        "wmpc_controller_model_delay": (C.c_double, [C.c_void_p]),
+        "wmpc_model_mu_scale": (C.c_double, []),
         "wmpc_controller_step": (C.c_int, [C.c_void_p, _dp, _dp]),
         "wmpc_controller_active_set": (C.c_int, [C.c_void_p]),
         "wmpc_controller_get_info": (None, [C.c_void_p, C.POINTER(WmpcInfo)]),
@@ -487,6 +508,29 @@ class ExportedController(Controller):
             raise ParameterError(f"set_theta({theta.tolist()}): not a set of the compiled-in catalog "
                                  f"({self.n_sets} sets); the exported controller runs catalog sets only, use select()")
         self.select(int(hits[0]))
+
+    # -- what the controller assumes
+    @property
+    def model_delay(self) -> float:
+        """The actuator delay the package compensates [s] (whole steps)."""
+        return float(self.lib.wmpc_controller_model_delay(self._ctx))
+
+    def set_model_delay(self, seconds: float) -> None:
+        """Compensate a pure actuator delay of ``seconds`` from the next step on (``wmpc_controller_set_model_delay``).
+
+        Raises:
+            ParameterError: not a delay the package buffers; the delay stays as it was.
+        """
+        if self.lib.wmpc_controller_set_model_delay(self._ctx, float(seconds)) != 0:
+            from ..mpc.assumptions import DELAY_CAP
+
+            raise ParameterError(f"set_model_delay({seconds!r}): valid: seconds in "
+                                 f"[0, {(DELAY_CAP - 3) * self.spec.sim_dt:g}]; {self.model_delay:g} s stays")
+
+    @property
+    def model_mu_scale(self) -> float:
+        """The friction factor the package's model was generated for."""
+        return float(self.lib.wmpc_model_mu_scale())
 
     # -- inputs
     def set_reference(self, ref) -> None:

@@ -17,7 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import ParameterError
+from ..errors import ConfigError, ParameterError
+from .assumptions import ControllerAssumptions
 from .ocp import THETA_BOUNDS, THETA_EXPERT, THETA_NAMES, theta_problems
 
 FORMAT = "wmpc-catalog/1"
@@ -62,6 +63,9 @@ class Catalog:
     certified: tuple = ()
     source: str = ""
     certified_hash: tuple | None = None
+    #: what a controller built from the catalog assumes beyond its model (the file's ``assumptions``, an additive
+    #: field; not part of the content hash): the exported package and the controller FMU follow it
+    assumptions: ControllerAssumptions = ControllerAssumptions()
     #: why a set's certification from the file does not hold (set by ``__post_init__``)
     integrity: tuple = field(default=(), init=False, compare=False, repr=False)
 
@@ -175,7 +179,7 @@ class Catalog:
         return Catalog(self.theta[keep], default, tuple(self.origin[i] for i in keep),
                        tuple(self.objectives[i] for i in keep), dict(self.provenance),
                        tuple(self.certified[i] for i in keep), self.source,
-                       tuple(self.certified_hash[i] for i in keep))
+                       tuple(self.certified_hash[i] for i in keep), self.assumptions)
 
     # -- files
     def to_dict(self) -> dict:
@@ -190,6 +194,7 @@ class Catalog:
                       **({"certified_hash": self.certified_hash[i]} if self.certified[i] is not None else {})}
                      for i, row in enumerate(self.theta)],
             "provenance": self.provenance,
+            **({"assumptions": self.assumptions.to_dict()} if not self.assumptions.is_nominal else {}),
         }
 
     def save(self, path: str | Path) -> Path:
@@ -230,7 +235,7 @@ class Catalog:
             cat = cls(theta, raw.get("default", 0), tuple(s.get("origin", "") for s in sets),
                       tuple(s.get("objectives") for s in sets), raw.get("provenance", {}),
                       tuple(s.get("certified") for s in sets), str(path),
-                      tuple(s.get("certified_hash") for s in sets))
+                      tuple(s.get("certified_hash") for s in sets), _assumptions(raw, path))
             if cat.integrity:
                 logger.warning("%s: %s", path, "; ".join(cat.integrity))
             stored = raw.get("content_hash")
@@ -251,6 +256,18 @@ class Catalog:
                 raise ParameterError(f"{path}:{lineno}: {exc}") from exc
         return cls(np.array(rows, dtype=float).reshape(-1, 7), 0, source=str(path),
                    provenance={"imported_from": str(path)})
+
+
+def _assumptions(raw: dict, path) -> ControllerAssumptions:
+    """The file's ``assumptions`` (absent: none)."""
+    a = raw.get("assumptions") or {}
+    known = ("model_delay_s", "model_mu_scale", "estimate_friction")
+    if not isinstance(a, dict) or set(a) - set(known):
+        raise ParameterError(f"{path}: assumptions = {str(a)[:80]}: must be a mapping of {list(known)}")
+    try:
+        return ControllerAssumptions(**a)
+    except (ConfigError, TypeError) as exc:
+        raise ParameterError(f"{path}: assumptions: {exc}") from exc
 
 
 def _file_problems(raw: dict) -> list[str]:

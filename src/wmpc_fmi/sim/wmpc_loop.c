@@ -25,25 +25,7 @@ void wmpc_loop_reset(wmpc_loop_state *st, const double x8[WMPC_NX]) {
     st->act_head = 0;
     st->act_y[0] = x8[7];
     st->act_y[1] = 0.0;
-    memcpy(st->comp_buf, st->act_buf, sizeof st->comp_buf);
-    st->comp_head = 0;
-}
-
-/* the state comp_steps steps ahead of xs under the commands sent during them (DelayPredictor.predict) */
-static int predict_delay(const wmpc_plant *plant, const wmpc_loop_options *opt, const wmpc_loop_state *st,
-                         const double xs[WMPC_NX], double out[WMPC_NX]) {
-    double x[7], xn[7], derived[6];
-    memcpy(x, xs, 7 * sizeof(double));
-    for (int i = 0; i < opt->comp_steps; i++) {
-        const double *u = st->comp_buf + 2 * ((st->comp_head - opt->comp_steps + i + 2 * WMPC_DELAY_CAP) % WMPC_DELAY_CAP);
-        const double *arg[3] = {x, u, opt->P_model};
-        double *res[2] = {xn, derived};
-        if (plant->step(arg, res, plant->iw, plant->w, 0)) return -1;
-        memcpy(x, xn, 7 * sizeof(double));
-    }
-    memcpy(out, x, 7 * sizeof(double));
-    out[7] = st->comp_buf[2 * ((st->comp_head - 1 + WMPC_DELAY_CAP) % WMPC_DELAY_CAP)];
-    return 0;
+    wmpc_delay_reset(&st->comp, x8[7]);
 }
 
 /* push cmd; out = what the plant gets now (the same operations as wmpc_fmi.sim.perturb.Actuator.apply) */
@@ -116,7 +98,8 @@ int wmpc_loop_run(wmpc_ctx *ctx, const wmpc_plant *plant, const wmpc_loop_option
             xs = xm;
         }
         if (opt->comp_steps > 0) {
-            if (predict_delay(plant, opt, st, xs, xp)) return -1;
+            wmpc_plant model = {plant->step, opt->P_model, plant->iw, plant->w};
+            if (wmpc_delay_predict(&st->comp, opt->comp_steps, &model, xs, xp)) return -1;
             xs = xp;
         }
         memcpy(XS + (long)k * WMPC_NX, xs, WMPC_NX * sizeof(double));
@@ -124,11 +107,7 @@ int wmpc_loop_run(wmpc_ctx *ctx, const wmpc_plant *plant, const wmpc_loop_option
         memcpy(X + (long)k * 7, st->x, 7 * sizeof(double));
         U[2L * k] = cmd[0];
         U[2L * k + 1] = cmd[1];
-        if (opt->comp_steps > 0) {
-            st->comp_buf[2 * st->comp_head] = cmd[0];
-            st->comp_buf[2 * st->comp_head + 1] = cmd[1];
-            st->comp_head = (st->comp_head + 1) % WMPC_DELAY_CAP;
-        }
+        if (opt->comp_steps > 0) wmpc_delay_push(&st->comp, cmd);
         if (opt->use_actuator) {
             actuate(opt, st, cmd, applied);
         } else {

@@ -13,6 +13,7 @@
 #ifndef WMPC_LOOP_H
 #define WMPC_LOOP_H
 
+#include "wmpc_delay.h"
 #include "wmpc_rti.h"
 
 #ifdef __cplusplus
@@ -20,17 +21,9 @@ extern "C" {
 #endif
 
 #define WMPC_EST_CAP 16    /* longest moving-average window */
-#define WMPC_DELAY_CAP 128 /* commands the actuator delay buffers (wmpc_fmi.sim.perturb.DELAY_CAP) */
 
-/* CasADi's generated C interface: f(arg, res, iw, w, mem) */
-typedef int (*wmpc_casadi_fn)(const double **arg, double **res, long long *iw, double *w, int mem);
-
-typedef struct {
-    wmpc_casadi_fn step; /* plant_step(x7, u2, P) -> (x_next7, derived6) */
-    const double *P;     /* its parameters */
-    long long *iw;       /* its work arrays, sized by plant_step_work */
-    double *w;
-} wmpc_plant;
+/* the plant (wmpc_plant, wmpc_delay.h): plant_step(x7, u2, P) -> (x_next7, derived6), work arrays sized by
+ * plant_step_work; WMPC_DELAY_CAP (wmpc_delay.h) also sizes the actuators' ring */
 
 typedef struct {
     int use_estimator;         /* 1: the controller sees the moving average of windows[] samples */
@@ -50,7 +43,7 @@ typedef struct {
     double act_alpha[2];
     /* the controller's delay compensation (wmpc_fmi.mpc.assumptions.DelayPredictor): before each solve the state it
      * sees is predicted comp_steps steps ahead with the commands it sent during them, through the plant step
-     * at the model's parameters P_model (0: none) */
+     * at the model's parameters P_model (0: none); wmpc_delay_predict, the exported controller's own */
     int comp_steps;
     const double *P_model;
 } wmpc_loop_options;
@@ -64,8 +57,7 @@ typedef struct {
     double act_buf[WMPC_DELAY_CAP * 2]; /* the last commands (ring) */
     int act_head;                       /* where the next command goes */
     double act_y[2];                    /* lag outputs */
-    double comp_buf[WMPC_DELAY_CAP * 2]; /* the controller's last commands (ring) */
-    int comp_head;
+    wmpc_delay_ring comp;               /* the controller's last commands */
 } wmpc_loop_state;
 
 /* Start: plant at x8[0..6], acceleration x8[7]; the estimator forgets its samples (the first step sees
