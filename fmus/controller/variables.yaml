@@ -3,7 +3,8 @@
 # type: Float64 | Int32 | UInt32 | Boolean | String | Binary | Clock
 # causality/variability as FMI 3.0; `start: options` takes the default of
 # wmpc_fmi.can.nodes.ControllerOptions (one source for the fault handling), `start: catalog_default` the
-# catalog's default set, `start: reference` the resource file name.
+# catalog's default set, `start: reference` the resource file name, `start: assumptions` what the package assumes
+# (its manifest's "assumptions").
 variables:
   - {key: can_rx_data, name: CAN.Rx_Data, type: Binary, causality: input, variability: discrete, clocks: can_rx_clock,
      description: "LS-BUS operations the bus delivers (CAN transmit of the other nodes, confirm)"}
@@ -71,3 +72,5 @@ variables:
   - {key: x_seen_5, name: x_seen.r, type: Float64, causality: output, variability: discrete, unit: rad/s, description: "yaw rate"}
   - {key: x_seen_6, name: x_seen.delta, type: Float64, causality: output, variability: discrete, unit: rad, description: "steering angle"}
   - {key: x_seen_7, name: x_seen.a, type: Float64, causality: output, variability: discrete, unit: m/s2, description: "acceleration state (the averaged command)"}
+  - {key: model_delay_s, type: Float64, causality: parameter, variability: fixed, unit: s, start: assumptions,
+     min: 0, max: 2.5, description: "actuator delay the controller compensates (wmpc_delay.c; the catalog's assumptions)"}

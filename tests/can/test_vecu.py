@@ -187,7 +187,11 @@ def test_bad_parameters_give_fmi3_error_with_a_message_and_keep_the_value(ctrl_f
     s.instantiate(eventModeUsed=True, logMessage=lambda env, st, cat, m: msgs.append(m.decode()))
     try:
         s.enterInitializationMode()
-        for name, value in (("stale_max_s", math.nan), ("stale_max_s", -1.0), ("safe_stop_decel", 1e9)):
+        assert s.getFloat64([vr["model_delay_s"]]) == [0.0]  # the catalog assumes no delay
+        s.setFloat64([vr["model_delay_s"]], [0.1])  # the package's wmpc_controller_set_model_delay at init
+        assert s.getFloat64([vr["model_delay_s"]]) == [0.1]
+        for name, value in (("stale_max_s", math.nan), ("stale_max_s", -1.0), ("safe_stop_decel", 1e9),
+                            ("model_delay_s", -0.02), ("model_delay_s", 3.0)):
             before = s.getFloat64([vr[name]])[0]
             with pytest.raises(FMICallException):
                 s.setFloat64([vr[name]], [value])

@@ -30,6 +30,7 @@
 #include "lsbus_terminal.h"
 #include "wmpc_controller.h"
 #include "wmpc_csv.h"
+#include "wmpc_delay.h"
 #include "wmpc_messages.h"
 #include "wmpc_node_util.h"
 
@@ -44,7 +45,7 @@ struct App {
     fmi3_node *node;
     wmpc_controller *ctrl;
     /* parameters */
-    double select_timeout_s, select_overdue_s, stale_max_s, safe_stop_decel;
+    double select_timeout_s, select_overdue_s, stale_max_s, safe_stop_decel, model_delay_s;
     int32_t start_set;
     char reference_file[PATH_MAX_LEN];
     int initialized;
@@ -147,6 +148,7 @@ static void set_defaults(App *app) {
     app->select_overdue_s = APP_SELECT_OVERDUE_S;
     app->stale_max_s = APP_STALE_MAX_S;
     app->safe_stop_decel = APP_SAFE_STOP_DECEL;
+    app->model_delay_s = wmpc_controller_model_delay(app->ctrl); /* the package's (the catalog's assumption) */
     app->start_set = wmpc_catalog_default_set();
     snprintf(app->reference_file, sizeof(app->reference_file), "%s", APP_REFERENCE_FILE);
     app->initialized = 0;
@@ -234,6 +236,7 @@ fmi3Status App_ExitInitializationMode(App *app) {
         return fmi3Error;
     }
     if (load_reference(app) != fmi3OK) return fmi3Error;
+    if (wmpc_controller_set_model_delay(app->ctrl, app->model_delay_s) != WMPC_OK) return fmi3Error;
     const double dt = NODE_STEP_SIZE;
     app->stale_max = rounded(app->stale_max_s / dt);
     if (app->stale_max < 1) app->stale_max = 1;
@@ -502,6 +505,8 @@ fmi3Status App_SetFloat64(App *app, fmi3ValueReference vr, double value) {
     case VR_SELECT_OVERDUE_S: return set_option(app, "select_overdue_s", &app->select_overdue_s, value, 0.02, 600.0);
     case VR_STALE_MAX_S: return set_option(app, "stale_max_s", &app->stale_max_s, value, 0.02, 60.0);
     case VR_SAFE_STOP_DECEL: return set_option(app, "safe_stop_decel", &app->safe_stop_decel, value, 0.1, 15.0);
+    case VR_MODEL_DELAY_S:
+        return set_option(app, "model_delay_s", &app->model_delay_s, value, 0.0, WMPC_DELAY_MAX_STEPS * WMPC_SIM_DT);
     default: UNKNOWN_VR("fmi3SetFloat64", vr);
     }
 }
@@ -514,6 +519,7 @@ fmi3Status App_GetFloat64(App *app, fmi3ValueReference vr, double *v) {
     case VR_SELECT_OVERDUE_S: *v = app->select_overdue_s; break;
     case VR_STALE_MAX_S: *v = app->stale_max_s; break;
     case VR_SAFE_STOP_DECEL: *v = app->safe_stop_decel; break;
+    case VR_MODEL_DELAY_S: *v = app->model_delay_s; break;
     case VR_ACCEL_CMD: *v = app->cmd[0]; break;
     case VR_STEER_RATE_CMD: *v = app->cmd[1]; break;
     case VR_SOLVE_TIME_MS: *v = app->has_record ? i->solve_ms : 0.0; break;

@@ -324,7 +324,8 @@ def run_sil(config: SilConfig, *, fmu, package, out: str | Path | None = None, k
             X[k] = pnode.x
             UA[k] = pnode.step(k)
             U[k] = pnode.cmd
-            D[k] = pnode.plant.derived if getattr(pnode.plant, "derived", None) is not None else np.nan
+            inner = getattr(pnode, "plant", None)  # an FMU plant node (FmuPlantNode) has no in-process plant
+            D[k] = inner.derived if getattr(inner, "derived", None) is not None else np.nan
             r = cnode.record
             if r is not None:
                 C[k] = (r.lat_dev, r.vel_dev)

@@ -147,11 +147,13 @@ def load_variables(path: Path | None = None) -> list[dict]:
     return out
 
 
-def _start_values(catalog: Catalog) -> dict:
+def _start_values(catalog: Catalog, model_delay_s: float | None = None) -> dict:
     from ..can.nodes import ControllerOptions
 
     opts = ControllerOptions()
+    delay = model_delay_s if model_delay_s is not None else catalog.assumptions.delay_steps * SIM_DT
     return {**{f.name: getattr(opts, f.name) for f in fields(opts)}, "start_set": int(catalog.default),
+            "model_delay_s": float(delay),
             "reference_file": REFERENCE_FILE, "n_sets": len(catalog), "catalog_hash32": catalog.hash32,
             "catalog_hash": catalog.content_hash}
 
@@ -190,9 +192,12 @@ def _variable_xml(v: dict, starts: dict, by_key: dict) -> str:
     return f"    <{t} {text}/>" if not child else f"    <{t} {text}>{child}</{t}>"
 
 
-def controller_model_description(variables: list[dict], catalog: Catalog, token: str, model_name: str) -> str:
+def controller_model_description(variables: list[dict], catalog: Catalog, token: str, model_name: str,
+                                 model_delay_s: float | None = None) -> str:
+    """``modelDescription.xml`` (FMI 3.0); ``model_delay_s``: the package's delay compensation (default: the
+    catalog's assumption)."""
     by_key = {v["key"]: v for v in variables}
-    starts = _start_values(catalog)
+    starts = _start_values(catalog, model_delay_s)
     rows = ['    <Float64 name="time" valueReference="0" causality="independent" variability="continuous" '
             'description="simulation time"/>']
     rows += [_variable_xml(v, starts, by_key) for v in variables]
@@ -343,7 +348,8 @@ def build_controller_fmu(catalog: Catalog | str | Path, out_dir: str | Path,
         if options.fmi_version == 2:
             (root / "modelDescription.xml").write_text(signals_model_description(catalog, token, name, sources))
         else:
-            (root / "modelDescription.xml").write_text(controller_model_description(variables, catalog, token, name))
+            (root / "modelDescription.xml").write_text(controller_model_description(
+                variables, catalog, token, name, (manifest.get("assumptions") or {}).get("model_delay_s", 0.0)))
             write_bus_descriptions(root)
         res = root / "resources"
         res.mkdir()
@@ -352,6 +358,7 @@ def build_controller_fmu(catalog: Catalog | str | Path, out_dir: str | Path,
         (res / "package_manifest.json").write_text(json.dumps(
             {k: manifest[k] for k in ("format", "wmpc_fmi_version", "casadi_version", "catalog_hash",
                                       "catalog_hash32", "n_sets", "default_set", "ocp_digest", "profile",
+                                      *(("assumptions",) if "assumptions" in manifest else ()),
                                       "profile_conditions", "sources")}, indent=1))
         # 4. binaries: this machine's, and each cross target's
         if options.binary:
