@@ -1,5 +1,6 @@
 """The exported package builds on its own (Makefile and CMake, strict C99) and its replay program works."""
 
+import json
 import shutil
 import subprocess
 
@@ -110,3 +111,29 @@ def test_demo_is_recorded_under_the_catalogs_profile(tmp_path):
     assert not np.array_equal(cmds, cmds_paper[: len(cmds)])
     pkg = export_controller(cat, tmp_path / "pkg", demo=(ref, states, cmds))
     assert '"profile": "ideal"' in (pkg / "manifest.json").read_text()
+
+
+def test_package_with_assumptions_replays_its_demo_and_allocates_nothing(tmp_path):
+    """`wmpc export controller --model-delay 0.1 --model-mu-scale 0.8 --track oval`: the manifest records both,
+    the model is the one for friction x 0.8 (another OCP digest), and `make check` replays the demo (recorded with
+    the compensation, from the measured states) and counts no allocation in the steps."""
+    from wmpc_fmi.cli import main
+    from wmpc_fmi.mpc.ocp import OcpSpec
+
+    cat = tmp_path / "catalog.csv"
+    cat.write_text(",".join(str(v) for v in THETA_EXPERT) + "\n")
+    pkg = tmp_path / "pkg"
+    assert main(["export", "controller", "--catalog", str(cat), "--allow-uncertified", "-o", str(pkg), "--track",
+                 "oval", "--demo-seconds", "2", "--model-delay", "0.1", "--model-mu-scale", "0.8"]) == 0
+    manifest = json.loads((pkg / "manifest.json").read_text())
+    assert manifest["assumptions"] == {"model_delay_s": 0.1, "model_mu_scale": 0.8}
+    assert manifest["ocp_digest"] != OcpSpec().digest()
+    assert "#define WMPC_MODEL_DELAY_S 0.1" in (pkg / "wmpc_catalog.h").read_text()
+    out = run(["make", "-s", "check"], pkg).stdout
+    assert "0 during" in out and "delay compensation 0.1 s" in out
+    try:
+        rc = main(["export", "controller", "--catalog", str(cat), "--allow-uncertified", "-o", str(tmp_path / "bad"),
+                   "--model-delay", "-1"])
+    except SystemExit as exc:
+        rc = exc.code
+    assert rc == 2 and not (tmp_path / "bad" / "manifest.json").exists()

@@ -1,8 +1,9 @@
 """``wmpc export``: export deployable artefacts.
 
     wmpc export controller --catalog FILE -o DIR [--target aarch64-linux-gnu] [--track TRACK]
-                           [--demo-seconds 10] [--build]
+                           [--demo-seconds 10] [--build] [--model-delay S] [--model-mu-scale X]
     wmpc export controller-fmu [--catalog FILE] -o DIR [--track TRACK] [--profile P] [--no-binary]
+                               [--model-delay S] [--model-mu-scale X]
     wmpc export policy [--policy FILE] [--catalog FILE] -o DIR [--track TRACK] [--no-demo] [--build]
     wmpc export policy-fmu [--policy FILE] [--catalog FILE] -o DIR [--track TRACK] [--sources-only]
 
@@ -45,6 +46,7 @@ def register(subparsers) -> None:
                         "cross --target monteblanco (shared data) or tech")
     c.add_argument("--demo-seconds", type=checks.number(gt=0, le=600, unit="seconds"), default=10.0, help="length of the demo run [s] (default 10)")
     c.add_argument("--build", action="store_true", help="also compile the shared library for Python")
+    _assumption_args(c)
     c.set_defaults(func=_controller)
     q = sub.add_parser("policy", help="the weight-selection policy (its ONNX compiled to C) as a C package")
     q.add_argument("--policy", type=checks.in_file(".onnx", what="policy"), default=None,
@@ -74,6 +76,7 @@ def register(subparsers) -> None:
                    help="also cross-build binaries/ for this target, e.g. aarch64-linux-gnu (repeatable)")
     f.add_argument("--fmi-version", type=int, choices=(2, 3), default=3,
                    help="3 (default): the FMI-LS-BUS CAN node; 2: the same node at signal level (DBC signals as Reals)")
+    _assumption_args(f)
     f.set_defaults(func=_controller_fmu)
     g = sub.add_parser("loop-ssp", help="the signal-level loop as an SSP 1.0: FMI 2.0 plant + FMI 2.0 NMPC vECU",
                        description="Write an SSP 1.0 package (SystemStructure.ssd, the FMUs under resources/, the "
@@ -95,12 +98,36 @@ def register(subparsers) -> None:
     pf.set_defaults(func=_policy_fmu)
 
 
+def _assumption_args(p) -> None:
+    p.add_argument("--model-delay", type=checks.number(ge=0, le=2.5, unit="seconds"), default=None, metavar="S",
+                   help="actuator delay the controller compensates (default: the catalog's assumptions, else 0; "
+                        "the package's runtime default, recorded in its manifest)")
+    p.add_argument("--model-mu-scale", type=checks.number(gt=0, le=1.5), default=None, metavar="X",
+                   help="friction the model and its g-g-v constraint are generated for (default: the catalog's, "
+                        "else 1)")
+
+
+def _assumed(catalog, args):
+    """``catalog`` with the command line's assumptions over its own (docs/envelope.md)."""
+    import dataclasses
+
+    from ..mpc.assumptions import ControllerAssumptions
+
+    a = catalog.assumptions
+    if args.model_delay is None and args.model_mu_scale is None:
+        return catalog
+    given = ControllerAssumptions(  # a value out of range: ConfigError, exit 2
+        model_delay_s=a.model_delay_s if args.model_delay is None else args.model_delay,
+        model_mu_scale=a.model_mu_scale if args.model_mu_scale is None else args.model_mu_scale)
+    return dataclasses.replace(catalog, assumptions=given)
+
+
 def _controller_fmu(args: argparse.Namespace) -> int:
     from ..export.controller_fmu import ControllerFmuOptions, build_controller_fmu
     from ..mpc.catalog import Catalog
     from ..rl.switching import default_catalog
 
-    catalog = Catalog.load(args.catalog) if args.catalog is not None else default_catalog()
+    catalog = _assumed(Catalog.load(args.catalog) if args.catalog is not None else default_catalog(), args)
     checks.certified_catalog(catalog, args.allow_uncertified, "the controller FMU")
     checks.track(args.track)
     from ..export.controller_target import find_compiler, resolve_target
@@ -158,7 +185,7 @@ def _controller(args: argparse.Namespace) -> int:
     target = resolve_target(args.target)
     if target is not None:
         find_compiler(target)  # before the demo run: a missing cross compiler fails at once
-    catalog = Catalog.load(args.catalog)
+    catalog = _assumed(Catalog.load(args.catalog), args)
     checks.certified_catalog(catalog, args.allow_uncertified, "the exported controller")
     track = args.track or (default_check_track() if target is not None else None)
     demo = None
@@ -166,7 +193,7 @@ def _controller(args: argparse.Namespace) -> int:
         demo = demo_run(checks.track(track), catalog, duration=args.demo_seconds)
     pkg = export_controller(catalog, args.out, demo=demo, target=args.target)
     result = {"package": str(pkg), "target": args.target, "sets": len(catalog),
-              "catalog_hash": catalog.content_hash, "demo": track}
+              "catalog_hash": catalog.content_hash, "demo": track, "assumptions": catalog.assumptions.to_dict()}
     if args.build:
         result["library"] = str(build_package(pkg))
     print(json.dumps(result, indent=2))

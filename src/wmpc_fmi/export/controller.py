@@ -336,23 +336,63 @@ def read_commands_csv(path: str | Path) -> dict[str, np.ndarray]:
     return {n: data[:, i] for i, n in enumerate(names)}
 
 
-def demo_run(ref, catalog: Catalog, spec: OcpSpec | None = None, *, duration: float = 10.0, profile=None):
+class _DelayCompensated(Controller):
+    """``inner`` behind the delay compensation as the package's ``wmpc_controller_step`` does it (the ring starts
+    from the first measured acceleration after a reset), so that a recorded run of a package with a delay holds
+    the states it measured and the commands it sent (:func:`demo_run`)."""
+
+    def __init__(self, inner, steps: int):
+        from ..mpc.assumptions import DelayPredictor
+
+        super().__init__(inner.theta)
+        self.inner, self.spec, self.profile = inner, inner.spec, getattr(inner, "profile", None)
+        self._pred, self._fresh = DelayPredictor(steps, inner.spec.vehicle, dt=inner.spec.sim_dt), True
+
+    def set_reference(self, ref) -> None:
+        self.inner.set_reference(ref)
+
+    def _set_theta(self, theta) -> None:
+        self.inner.set_theta(theta)
+
+    def _reset(self) -> None:
+        self.inner._reset()
+        self._fresh = True
+
+    def _cold_start(self, mode, iterations) -> None:
+        self.inner._cold_start(mode, iterations)
+
+    def _step(self, x):
+        if self._fresh:
+            self._pred.reset(float(x[7]))
+            self._fresh = False
+        rec = self.inner.step(self._pred.predict(x))
+        self._pred.push(rec.cmd)
+        return rec
+
+
+def demo_run(ref, catalog: Catalog, spec: OcpSpec | None = None, *, duration: float = 10.0, profile=None,
+             assume: ControllerAssumptions | None = None):
     """Drive ``duration`` seconds with the in-process controller and return ``(ref, states, commands)``.
 
     States are the ``(n, 8)`` NMPC inputs, commands the ``(n, 2)`` outputs; the default set drives. The
     profile defaults as in :func:`export_controller` (the catalog's), and the solver runs on the BLASFEO the
-    package links (the casadi wheel's), so the recording is what the package computes, bit for bit.
+    package links (the casadi wheel's), so the recording is what the package computes, bit for bit. With the
+    package's ``assume`` (default: the catalog's assumptions) the controller is built for its friction and
+    compensates its delay as the package does: the states are the measured ones, before the prediction.
     """
     from ..mpc.codegen import build
     from ..mpc.profile import profile_for, resolve
     from ..mpc.rti import RtiController
     from ..sim import CasadiPlant, ClosedLoop
 
+    assume = assume if assume is not None else catalog.assumptions
     if profile is None and spec is None:
         profile = profile_for(catalog)
     _, full = resolve(spec, profile)
+    full = assume.spec(full)
     with RtiController(full, theta=catalog[catalog.default], library=build(full, blasfeo="wheel")) as ctrl:
-        loop = ClosedLoop(ref, ctrl, CasadiPlant())
+        drive = _DelayCompensated(ctrl, assume.delay_steps) if assume.delay_steps > 0 else ctrl
+        loop = ClosedLoop(ref, drive, CasadiPlant())
         loop.reset(0)
         lap = loop.run(loop.profile.n_steps(duration, ctrl.spec.sim_dt))
     return ref, lap.x_seen, lap.cmd
