@@ -281,3 +281,21 @@ def test_package_compensates_the_delay_as_the_c_loop_does(tmp_path):
     np.testing.assert_allclose(got.cmd, want.cmd, rtol=0, atol=1e-9)
     np.testing.assert_allclose(got.x, want.x, rtol=0, atol=1e-9)
     assert np.max(np.abs(plain.cmd - want.cmd)) > 1e-3
+
+
+def test_catalog_assume_records_the_assumptions_and_keeps_the_hash(tmp_path, capsys):
+    from wmpc_fmi.mpc.assumptions import ControllerAssumptions
+
+    src = write_csv(tmp_path / "catalog.csv", SETS)
+    out = tmp_path / "assumed.json"
+    assert main(["catalog", "assume", str(src), "--model-delay", "0.2", "--model-mu-scale", "0.5", "-o", str(out)]) == 0
+    cat = Catalog.load(out)
+    assert cat.assumptions == ControllerAssumptions(model_delay_s=0.2, model_mu_scale=0.5)
+    assert cat.content_hash == Catalog.load(src).content_hash
+    assert main(["catalog", "show", str(out)]) == 0
+    assert "'model_delay_s': 0.2" in capsys.readouterr().out
+    raw = json.loads(out.read_text())
+    raw["assumptions"]["model_delay_s"] = -1
+    out.write_text(json.dumps(raw))
+    with pytest.raises(ParameterError, match="assumptions.*model-delay"):
+        Catalog.load(out)

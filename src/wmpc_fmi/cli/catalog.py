@@ -184,6 +184,19 @@ def _envelope(args: argparse.Namespace) -> int:
     return 0
 
 
+def _assume(args: argparse.Namespace) -> int:
+    import dataclasses
+
+    from ..mpc.assumptions import ControllerAssumptions
+    from ..mpc.catalog import Catalog
+
+    cat = Catalog.load(args.catalog)
+    a = ControllerAssumptions(model_delay_s=args.model_delay, model_mu_scale=args.model_mu_scale)
+    out = dataclasses.replace(cat, assumptions=a).save(args.output)
+    print(json.dumps({"catalog": str(out), "catalog_hash": cat.content_hash, "assumptions": a.to_dict()}, indent=1))
+    return 0
+
+
 def _show(args: argparse.Namespace) -> int:
     from ..mpc.catalog import Catalog
     from ..mpc.ocp import THETA_NAMES
@@ -192,7 +205,8 @@ def _show(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(cat.to_dict(), indent=1))
         return 0
-    print(f"{args.catalog}: {len(cat)} sets, default {cat.default}, hash {cat.content_hash[:16]}")
+    print(f"{args.catalog}: {len(cat)} sets, default {cat.default}, hash {cat.content_hash[:16]}"
+          + ("" if cat.assumptions.is_nominal else f", assumes {cat.assumptions.to_dict()}"))
     head = " ".join(f"{n:>7s}" for n in THETA_NAMES)
     print(f"  #  {head}  origin            certified  J curve (max lat, rms vel)  J straight")
     for i, row in enumerate(cat.theta):
@@ -298,6 +312,16 @@ def register(subparsers) -> None:
                      "each lap's rms lateral deviation with the nominal's; exit 1 if a lap leaves the corridor")
     env.add_argument("-o", "--output", type=checks.out_file(".json", what="catalog"), help="write the catalog with the envelope in its certification record")
     env.set_defaults(func=_envelope)
+    asm = sub.add_parser("assume", help="record what a controller built from the catalog assumes (the delay it "
+                         "compensates, the friction it is built for); exported packages and FMUs follow it")
+    asm.add_argument("catalog", type=checks.in_file(".json", ".csv", what="catalog"), help="catalog JSON or CSV")
+    asm.add_argument("--model-delay", type=checks.number(ge=0, le=2.5, unit="seconds"), default=0.0, metavar="S",
+                     help="actuator delay compensated [s] (default 0)")
+    asm.add_argument("--model-mu-scale", type=checks.number(gt=0, le=1.5), default=1.0, metavar="X",
+                     help="friction factor the model and its g-g-v constraint are built for (default 1)")
+    asm.add_argument("-o", "--output", type=checks.out_file(".json", what="catalog"), required=True,
+                     help="catalog to write (the sets, their certification and hash unchanged)")
+    asm.set_defaults(func=_assume)
     show = sub.add_parser("show", help="print a catalog")
     show.add_argument("catalog", type=checks.in_file(".json", ".csv", what="catalog"), help="catalog JSON or CSV")
     show.add_argument("--json", action="store_true", help="print the JSON")
