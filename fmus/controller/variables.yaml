@@ -26,6 +26,10 @@ variables:
      description: "catalog set that drives before the first valid selection and after a fallback"}
   - {key: reference_file, type: String, causality: parameter, variability: fixed, start: reference,
      description: "reference trajectory (s,x,y,psi,v CSV): a file in resources/ or an absolute path"}
+  - {key: secoc_key_actuator_cmd, type: String, causality: parameter, variability: fixed, start: secoc_off,
+     description: "SecOC AES-128 key of ActuatorCmd (32 hex digits; empty: SecOC off, unsafe): the node authenticates its commands"}
+  - {key: secoc_key_weight_select, type: String, causality: parameter, variability: fixed, start: secoc_off,
+     description: "SecOC AES-128 key of WeightSelect (32 hex digits; empty: not verified, unsafe)"}
   - {key: accel_cmd, type: Float64, causality: output, variability: discrete, unit: m/s2, description: "ActuatorCmd.AccelReq sent"}
   - {key: steer_rate_cmd, type: Float64, causality: output, variability: discrete, unit: rad/s, description: "ActuatorCmd.SteerRateReq sent"}
   - {key: solver_status, type: Int32, causality: output, variability: discrete, description: "NmpcStatus.StepStatus (enum wmpc_status)"}
@@ -53,6 +57,8 @@ variables:
   - {key: rejected_length, type: Int32, causality: output, variability: discrete, description: "rejected: frame length"}
   - {key: rejected_hash, type: Int32, causality: output, variability: discrete, description: "rejected: WeightSelect for another catalog"}
   - {key: rejected_range, type: Int32, causality: output, variability: discrete, description: "rejected: set index not in the catalog"}
+  - {key: rejected_secoc_mac, type: Int32, causality: output, variability: discrete, description: "rejected: SecOC MAC does not verify"}
+  - {key: rejected_secoc_freshness, type: Int32, causality: output, variability: discrete, description: "rejected: SecOC authentic but not fresh (replayed)"}
   - {key: fallbacks, type: Int32, causality: output, variability: discrete, description: "times the node fell back to the start set"}
   - {key: selections, type: Int32, causality: output, variability: discrete, description: "valid selections applied"}
   - {key: extrapolated_cycles, type: Int32, causality: output, variability: discrete, description: "cycles driven on a partly stale state"}

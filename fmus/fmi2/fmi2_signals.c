@@ -245,7 +245,7 @@ fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
 static void put(fmi3_node *n, lsbus_buffer *b, int msg, int rc, const uint8_t *frame) {
     if (rc != 0) return;
     n->counter[msg] = (n->counter[msg] + 1) & 0xFu;
-    lsbus_can_put_transmit(b, wmpc_msg_frame_id[msg], 0, 0, frame, WMPC_FRAME_SIZE);
+    lsbus_can_put_frame(b, wmpc_msg_frame_id[msg], frame, wmpc_msg_size[msg]); /* FD for the secured messages */
 }
 
 fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noPrior) {
@@ -260,7 +260,7 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noPri
     /* 1. the input signals as the frames of the bus */
     lsbus_buffer b;
     lsbus_buffer_init(&b, n->ops, sizeof(n->ops));
-    uint8_t f[WMPC_FRAME_SIZE];
+    uint8_t f[WMPC_MAX_FRAME_SIZE];
     unsigned sat = 0;
     const double *in = n->in;
     wmpc_veh_position p = {in[IN_POS_X], in[IN_POS_Y]};
@@ -292,7 +292,9 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noPri
         lsbus_op op;
         while (lsbus_next(data, size, &pos, &op) == LSBUS_READ_OK) {
             lsbus_can_frame fr;
-            if (op.op_code != LSBUS_CAN_OP_CAN_TRANSMIT || lsbus_can_parse_transmit(&op, &fr) != 0) continue;
+            if ((op.op_code != LSBUS_CAN_OP_CAN_TRANSMIT && op.op_code != LSBUS_CAN_OP_CANFD_TRANSMIT) ||
+                lsbus_can_parse_frame(&op, &fr) != 0) /* the secured ActuatorCmd is a CAN FD frame */
+                continue;
             int msg = wmpc_msg_index(fr.id);
             double *o = n->out;
             if (msg == WMPC_MSG_ACTUATOR_CMD) {

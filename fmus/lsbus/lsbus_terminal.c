@@ -33,10 +33,11 @@ static void process_rx(lsbus_terminal *t) {
             break;
         }
         switch (op.op_code) {
-        case LSBUS_CAN_OP_CAN_TRANSMIT: {
+        case LSBUS_CAN_OP_CAN_TRANSMIT:
+        case LSBUS_CAN_OP_CANFD_TRANSMIT: { /* the secured messages are 12-byte CAN FD frames */
             lsbus_can_frame fr;
-            if (lsbus_can_parse_transmit(&op, &fr) != 0) {
-                format_error(t, &op, "length is not 16 + dataLength, or dataLength > 8, or ide/rtr not 0/1");
+            if (lsbus_can_parse_frame(&op, &fr) != 0) {
+                format_error(t, &op, "length is not 16 (FD: 17) + dataLength, or dataLength too long (8; FD: 64), or a flag not 0/1");
                 break;
             }
             t->frames_received++;
@@ -62,14 +63,13 @@ static void process_rx(lsbus_terminal *t) {
         case LSBUS_OP_FORMAT_ERROR:
             fmi3_node_log(t->node, fmi3Warning, "Rx_Data: the bus reports a Format Error for an operation of ours");
             break;
-        case LSBUS_CAN_OP_CANFD_TRANSMIT:
         case LSBUS_CAN_OP_CANXL_TRANSMIT:
         case LSBUS_CAN_OP_ARBITRATION_LOST:
         case LSBUS_CAN_OP_BUS_ERROR:
         case LSBUS_CAN_OP_CONFIGURATION:
         case LSBUS_CAN_OP_STATUS:
         case LSBUS_CAN_OP_WAKEUP:
-            fmi3_node_log(t->node, fmi3OK, "Rx_Data: %s ignored (a classic CAN node without bus configuration)",
+            fmi3_node_log(t->node, fmi3OK, "Rx_Data: %s ignored (a CAN / CAN FD node without bus configuration)",
                           lsbus_op_name(op.op_code));
             break;
         default:
@@ -131,7 +131,7 @@ void lsbus_terminal_enter_step_mode(lsbus_terminal *t) {
 }
 
 int lsbus_terminal_send(lsbus_terminal *t, uint32_t id, const uint8_t *data, uint16_t n) {
-    return lsbus_can_put_transmit(&t->tx, id, 0, 0, data, n); /* no room: counted in tx.dropped */
+    return lsbus_can_put_frame(&t->tx, id, data, n); /* no room: counted in tx.dropped */
 }
 
 bool lsbus_terminal_end_step(lsbus_terminal *t) {

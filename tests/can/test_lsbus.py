@@ -11,6 +11,7 @@ import pytest
 from wmpc_fmi.can import lsbus
 from wmpc_fmi.common.build import compile_shared_library
 from wmpc_fmi.common.resources import resource_dir
+from wmpc_fmi.errors import CanError
 
 # FMI-LS-BUS 1.0.0, common part and CAN part: the operation codes as the standard lists them
 STANDARD_OPCODES = {"FORMAT_ERROR": 0x0001, "CAN_TRANSMIT": 0x0010, "CANFD_TRANSMIT": 0x0011,
@@ -86,8 +87,8 @@ class Op(C.Structure):
 
 
 class Frame(C.Structure):
-    _fields_ = [("id", C.c_uint32), ("ide", C.c_uint8), ("rtr", C.c_uint8), ("data_length", C.c_uint16),
-                ("data", C.c_uint8 * 8)]
+    _fields_ = [("id", C.c_uint32), ("ide", C.c_uint8), ("rtr", C.c_uint8), ("fd", C.c_uint8), ("brs", C.c_uint8),
+                ("esi", C.c_uint8), ("data_length", C.c_uint16), ("data", C.c_uint8 * 64)]
 
 
 @pytest.fixture(scope="module")
@@ -166,3 +167,31 @@ def test_c_names_every_opcode(clib):
     for name, code in STANDARD_OPCODES.items():
         assert clib.lsbus_op_name(C.c_uint32(code)).decode() == name
     assert clib.lsbus_op_name(C.c_uint32(0x77)).decode() == "UNKNOWN"
+
+
+def test_can_fd_transmit_both_ways(clib):
+    """The secured 12-byte frames travel as CAN FD transmit operations (17 + n bytes, bit-rate switch)."""
+    data = bytes(range(12))
+    op = lsbus.pack_fd_transmit(0x110, data)
+    assert len(op) == 29 and struct.unpack_from("<II", op) == (0x11, 29)
+    fr = lsbus.parse_frame(next(lsbus.read_operations(op)))
+    assert (fr.id, fr.data, fr.fd, fr.brs) == (0x110, data, True, True)
+    assert lsbus.pack_frame(0x101, bytes(8)) == lsbus.pack_transmit(0x101, bytes(8))
+    with pytest.raises(CanError, match="valid lengths"):
+        lsbus.pack_fd_transmit(0x110, bytes(13))
+    mem, b = _cbuf()
+    clib.lsbus_buffer_init(C.byref(b), mem, C.c_size_t(len(mem)))
+    arr = (C.c_uint8 * 12)(*data)
+    assert clib.lsbus_can_put_frame(C.byref(b), C.c_uint32(0x110), arr, C.c_uint16(12)) == 0
+    assert clib.lsbus_can_put_frame(C.byref(b), C.c_uint32(0x101), arr, C.c_uint16(8)) == 0
+    assert bytes(mem[:b.size]) == op + lsbus.pack_transmit(0x101, data[:8])
+    buf = (C.c_uint8 * len(op)).from_buffer_copy(op)
+    pos, o, f = C.c_size_t(0), Op(), Frame()
+    assert clib.lsbus_next(buf, C.c_size_t(len(op)), C.byref(pos), C.byref(o)) == 0
+    assert clib.lsbus_can_parse_frame(C.byref(o), C.byref(f)) == 0
+    assert (f.id, f.fd, f.brs, bytes(f.data[:f.data_length])) == (0x110, 1, 1, data)
+    bad = op[:15] + struct.pack("<H", 13) + op[17:]  # dataLength 13: no CAN FD length
+    buf = (C.c_uint8 * len(bad)).from_buffer_copy(bad)
+    pos = C.c_size_t(0)
+    clib.lsbus_next(buf, C.c_size_t(len(bad)), C.byref(pos), C.byref(o))
+    assert clib.lsbus_can_parse_frame(C.byref(o), C.byref(f)) == -1

@@ -129,7 +129,7 @@ def _state_frames(codec, counter, x=(0.0, 0.0, 0.0, 10.0, 0.0, 0.0, 0.0)):
 
 
 def _ops(frames):
-    return b"".join(lsbus.pack_transmit(m.arbitration_id, bytes(m.data)) for m in frames)
+    return b"".join(lsbus.pack_frame(m.arbitration_id, bytes(m.data), fd=m.is_fd) for m in frames)
 
 
 def test_malformed_operations_get_a_format_error_and_are_counted(ctrl_fmu, reference_csv):
@@ -144,7 +144,8 @@ def test_malformed_operations_get_a_format_error_and_are_counted(ctrl_fmu, refer
         errors = [lsbus.parse_format_error(o) for o in ops if o.op_code == lsbus.OpCode.FORMAT_ERROR]
         assert errors == [unknown, wrong_dlc, past_end]
         assert node.get(["format_errors"]) == [3]
-        assert [o.name for o in ops].count("CAN_TRANSMIT") == 3  # the node's own frames still go out
+        names = [o.name for o in ops]  # the node's own frames still go out (ActuatorCmd: CAN FD, for SecOC)
+        assert names.count("CAN_TRANSMIT") == 2 and names.count("CANFD_TRANSMIT") == 1
     finally:
         node.close()
 
@@ -274,6 +275,33 @@ def _msg(op):
     return can.Message(arbitration_id=fr.id, data=fr.data, is_extended_id=False)
 
 
+def test_plant_fmu_verifies_secoc_with_the_provisioned_key(plant_fmu, codec):
+    """With ``secoc_key_actuator_cmd`` set the plant FMU takes Python-authenticated commands and rejects a forged one
+    (valid CRC and counter, no key) and a replayed one, counted by reason."""
+    from wmpc_fmi.can.secoc import SecocSender
+
+    key = bytes(range(0x20, 0x30))
+    tx = SecocSender(codec.secured["ActuatorCmd"], key)
+    with pytest.raises(FmuError, match="secoc_key_actuator_cmd: 32 hex digits"):
+        Fmu3Node(plant_fmu, "bad", {"secoc_key_actuator_cmd": "abc"})
+    node = Fmu3Node(plant_fmu, "plant", {"v0": 10.0, "secoc_key_actuator_cmd": key.hex()})
+    try:
+        node.read_tx()
+        sig = {"CmdMode": 0, "AccelReq": 1.0, "SteerRateReq": 0.0}
+        good = codec.encode("ActuatorCmd", sig, 0, secoc=tx)
+        node.deliver(_ops([good]))
+        node.step(0.0)
+        forged = codec.encode("ActuatorCmd", {**sig, "AccelReq": 2.5}, 1)  # no key: the trailer is a guess
+        node.deliver(_ops([forged, good]))  # good again: a replay
+        node.step(0.02)
+        assert node.get(["a_req", "rejected_secoc_mac", "rejected_secoc_freshness", "cmd_missing"]) == [1.0, 1, 1, 1]
+        node.deliver(_ops([codec.encode("ActuatorCmd", {**sig, "AccelReq": 0.5}, 1, secoc=tx)]))
+        node.step(0.04)
+        assert node.get(["a_req", "rejected_secoc_mac"]) == [0.5, 1]
+    finally:
+        node.close()
+
+
 @pytest.mark.slow
 def test_controller_fmu_cross_built_for_aarch64(sil_package, tmp_path):
     """binaries/aarch64-linux as `wmpc export controller --target` builds the package (cross compiler, the
@@ -315,8 +343,9 @@ at_setup = count()
 frames = plant.read_tx()
 from wmpc_fmi.can import lsbus
 import can
-msgs = lambda ops: [can.Message(arbitration_id=lsbus.parse_transmit(o).id, data=lsbus.parse_transmit(o).data)
-                    for o in ops if o.op_code == lsbus.OpCode.CAN_TRANSMIT]
+TX = (lsbus.OpCode.CAN_TRANSMIT, lsbus.OpCode.CANFD_TRANSMIT)  # the secured commands are CAN FD frames
+msgs = lambda ops: [can.Message(arbitration_id=lsbus.parse_frame(o).id, data=lsbus.parse_frame(o).data,
+                                is_fd=o.op_code == lsbus.OpCode.CANFD_TRANSMIT) for o in ops if o.op_code in TX]
 before = count()
 for k in range(150):
     ctrl.deliver(to_operations(msgs(frames)))

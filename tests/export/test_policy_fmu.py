@@ -13,7 +13,7 @@ from fmpy import extract, read_model_description
 from fmpy.fmi3 import FMU3Slave
 
 from wmpc_fmi.can.codec import Codec
-from wmpc_fmi.can.lsbus import CAN_MIME_TYPE, OpCode, pack_transmit, read_operations
+from wmpc_fmi.can.lsbus import CAN_MIME_TYPE, OpCode, pack_frame, pack_transmit, parse_frame, read_operations
 from wmpc_fmi.export.policy_fmu import PolicyFmuOptions, build_policy_fmu
 from wmpc_fmi.export.policy_package import node_feed, python_node_decisions, shipped_policy
 from wmpc_fmi.track import load_track
@@ -85,7 +85,7 @@ def _faulty_feed(ref, n: int, codec: Codec) -> list[list]:
 
 
 def _ops(frames) -> bytes:
-    return b"".join(pack_transmit(m.arbitration_id, bytes(m.data)) for m in frames)
+    return b"".join(pack_frame(m.arbitration_id, bytes(m.data), fd=m.is_fd) for m in frames)
 
 
 def _fmu_frames(path: Path, feed) -> tuple[list[tuple[int, bytes]], FmuNode]:
@@ -93,8 +93,8 @@ def _fmu_frames(path: Path, feed) -> tuple[list[tuple[int, bytes]], FmuNode]:
     out = []
     for k, frames in enumerate(feed):
         for op in read_operations(node.cycle(k, _ops(frames))):
-            assert op.op_code == OpCode.CAN_TRANSMIT
-            out.append((k, op.raw[16:]))
+            assert op.op_code == OpCode.CANFD_TRANSMIT  # WeightSelect: 12 bytes with the SecOC trailer
+            out.append((k, parse_frame(op).data))
     return out, node
 
 
@@ -151,7 +151,7 @@ def test_malformed_operations_answer_format_error(fmu):
     wrong_len[4:8] = (20).to_bytes(4, "little")  # says 20 bytes; a transmit of 8 data bytes is 24
     tx = node.cycle(0, good + unknown + bytes(wrong_len[:20]))
     ops = list(read_operations(tx))  # the two answers, then the decision of cycle 0 (the good frames)
-    assert [op.op_code for op in ops] == [OpCode.FORMAT_ERROR, OpCode.FORMAT_ERROR, OpCode.CAN_TRANSMIT]
+    assert [op.op_code for op in ops] == [OpCode.FORMAT_ERROR, OpCode.FORMAT_ERROR, OpCode.CANFD_TRANSMIT]
     assert ops[0].raw[10:] == unknown and ops[1].raw[10:] == bytes(wrong_len[:20])  # the faulty operations
     assert node.int32("format_errors") == 2 and node.int32("frames_received") == len(frames)
     truncated = good[:-3]  # the last operation's length runs past the Binary

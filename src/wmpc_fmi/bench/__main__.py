@@ -32,6 +32,8 @@ BENCHMARKS = {
     "rl_env": ("wmpc_fmi.bench.rl_env", []),
     "vecu": ("wmpc_fmi.bench.vecu", []),  # controller vECU FMU backend vs the in-process SIL, doStep vs C step
     "mobo": ("wmpc_fmi.bench.mobo", []),
+    "secoc": ("wmpc_fmi.bench.secoc", []),  # CMAC per frame (Python, C), bus load, step and SIL cycle with/without
+    "certify_executor": ("wmpc_fmi.bench.certify_executor", []),  # laps/s with 1 and 2 workers, local and Ray
     "perturb": ("wmpc_fmi.bench.perturb", []),  # a perturbed lap against the nominal one, both in the C loop
 }
 
@@ -53,7 +55,7 @@ def main(argv=None) -> int:
             print(f"[bench] {name}: valgrind not installed, skipped")
             continue
         cmd = [sys.executable, "-m", module, *extra]
-        if name.startswith("nmpc") or name in ("loop", "vecu", "policy_c", "perturb"):
+        if name.startswith("nmpc") or name in ("loop", "vecu", "policy_c", "perturb", "secoc"):
             cmd += ["--out", str(args.out)]
         print(f"[bench] {name}: {' '.join(cmd)}", flush=True)
         t0 = time.perf_counter()

@@ -20,7 +20,7 @@ import logging
 import math
 import time
 import uuid
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -32,6 +32,7 @@ from .codec import REASON, Codec
 from .faults import Fault, FaultFilter
 from .nodes import ControllerNode, ControllerOptions, Planner, PlantNode, PolicyNode
 from .recorder import Recorder
+from .secoc import SecocConfig, SecocSession
 
 log = logging.getLogger(__name__)
 
@@ -56,6 +57,8 @@ class SilConfig:
         switching_time: policy period [s] (paper: 1.6 s).
         track_options: ``usage_lat``/``usage_lon`` of the track's speed profile, or ``"catalog"``: the track
             options the controller's catalog was certified with (its provenance), else the defaults.
+        secoc: SecOC of the secured messages (on by default; off is unsafe, see :class:`~wmpc_fmi.can.secoc.SecocConfig`).
+        attacks: attacker nodes on the bus (:mod:`wmpc_fmi.can.attacks`).
         perturb: the plant's perturbation (:mod:`wmpc_fmi.sim.perturb`: friction and mass into the FMU's parameters,
             actuator delay and lag and measurement noise in the plant node), or ``None``.
     """
@@ -74,6 +77,8 @@ class SilConfig:
     abort_lat_m: float = 10.0
     switching_time: float = 1.6
     track_options: object = "catalog"
+    secoc: SecocConfig = field(default_factory=SecocConfig)
+    attacks: tuple = ()
     perturb: object = None
 
     def __post_init__(self):
@@ -215,10 +220,13 @@ def run_sil(config: SilConfig, *, fmu, package, out: str | Path | None = None, k
     dt = SIM_DT
     duration = config.duration if config.duration is not None else config.laps * ref.lap_time
     codec = Codec()
+    secoc = SecocSession(config.secoc, codec.secured, receivers_of(codec))  # a bad key file fails here, first
+    if not secoc.enabled:
+        log.warning("%s: SecOC is off - any node on the bus can send ActuatorCmd and WeightSelect (unsafe)",
+                    config.name)
     bus_cfg = config.bus
     if bus_cfg.interface == "virtual":  # a channel of its own, so concurrent runs never share frames
-        bus_cfg = BusConfig(bus_cfg.interface, f"{bus_cfg.channel}-{uuid.uuid4().hex[:8]}", bus_cfg.bitrate,
-                            bus_cfg.settle_s, bus_cfg.options)
+        bus_cfg = replace(bus_cfg, channel=f"{bus_cfg.channel}-{uuid.uuid4().hex[:8]}")
     ctrl = ExportedController.load(package)
     prof = ctrl.profile  # the loop profile the package was built for decides the SIL's conditions too
     n = prof.n_steps(duration, dt)
@@ -234,15 +242,16 @@ def run_sil(config: SilConfig, *, fmu, package, out: str | Path | None = None, k
     try:
         pol = policy or resolve_policy(config.policy, ctrl, ref, out)
         planner = Planner(ref)
-        for _ in range(4):
+        for _ in range(5 if config.attacks else 4):
             opened.append(bus_cfg.open())
         w = prof.estimator_windows
         if plant_fmu is not None:
             from .vecu import FmuPlantNode
 
-            pnode = FmuPlantNode(opened[0], codec, plant_fmu)
+            pnode = FmuPlantNode(opened[0], codec, plant_fmu, secoc=secoc)
         else:
-            pnode = PlantNode(opened[0], codec, plant, estimator_windows=w[:7] if w is not None else None)
+            pnode = PlantNode(opened[0], codec, plant, estimator_windows=w[:7] if w is not None else None,
+                              secoc=secoc)
         if controller_fmu is not None:
             import tempfile
 
@@ -252,12 +261,12 @@ def run_sil(config: SilConfig, *, fmu, package, out: str | Path | None = None, k
             if out is None:
                 ref_tmp = Path(tempfile.mkdtemp(prefix="wmpc_ref_"))
             ref_csv = write_reference_csv((Path(out) if out is not None else ref_tmp) / "reference.csv", ref)
-            cnode = FmuControllerNode(opened[1], codec, controller_fmu, ref_csv, config.controller, dt)
+            cnode = FmuControllerNode(opened[1], codec, controller_fmu, ref_csv, config.controller, dt, secoc=secoc)
             if cnode.hash32 != ctrl.hash32:
                 raise ConfigError(f"{controller_fmu}: catalog hash 0x{cnode.hash32:08x}, the package {package} has "
                                   f"0x{ctrl.hash32:08x}: build the FMU from the package's catalog")
         else:
-            cnode = ControllerNode(opened[1], codec, ctrl, planner, config.controller, dt)
+            cnode = ControllerNode(opened[1], codec, ctrl, planner, config.controller, dt, secoc=secoc)
         switching = pol.env_options.switching_time if pol.env_options is not None else config.switching_time
         if abs(switching - config.switching_time) > 1e-9:
             log.warning("%s: the policy was trained for a switching time of %g s; the scenario says %g s, "
@@ -271,19 +280,25 @@ def run_sil(config: SilConfig, *, fmu, package, out: str | Path | None = None, k
 
             ref_dir = Path(out) if out is not None else Path(tempfile.mkdtemp(prefix="wmpc_ref_"))
             qnode = FmuPolicyNode(opened[2], codec, policy_fmu,
-                                  write_policy_reference_csv(ref_dir / "policy_reference.csv", ref), dt)
+                                  write_policy_reference_csv(ref_dir / "policy_reference.csv", ref), dt, secoc=secoc)
             qnode.check_policy(pol.path, pol.hash32)
         else:
             qnode = PolicyNode(opened[2], codec, pol.policy, planner, pol.hash32,
                                switch_cycles=int(round(switching / dt)), env_options=pol.env_options,
-                               default_only=pol.default_only)
+                               default_only=pol.default_only, secoc=secoc)
         paths = [out / f"{config.name}.{ext}" for ext in config.logs] if out is not None else []
         base = math.floor(time.time()) if not config.realtime else 0.0
         rec = Recorder(opened[3], paths, codec=codec, base_time=base, keep=keep_messages)
-        filt = FaultFilter(config.faults, codec)
+        filt = FaultFilter(config.faults, codec, secoc)
         clock = {"k": 0, "t": 0.0}
+        attacker = _attacker(config, codec, opened, bus_cfg, dt, ctrl, secoc, qnode, package)
         for node in (pnode, cnode, qnode):
-            node.transmit = (lambda m, b=node.bus: filt.process(m, b, clock["k"], clock["t"]))
+            if attacker is None:
+                node.transmit = (lambda m, b=node.bus: filt.process(m, b, clock["k"], clock["t"]))
+            else:  # the flood's arbitration decides first which frames get bus time
+                node.transmit = (lambda m, b=node.bus: attacker.transmit(
+                    m, lambda mm: filt.process(mm, b, clock["k"], clock["t"]), clock["k"]))
+                node.on_accept = attacker.on_accept
         veh = load_vehicle_params()
         x0 = start_state(ref, config.start_index, prof.start, veh)[:7]
         pnode.reset(x0)
@@ -316,16 +331,20 @@ def run_sil(config: SilConfig, *, fmu, package, out: str | Path | None = None, k
             if settle:
                 time.sleep(settle)
             qnode.step(k)
+            if attacker is not None:
+                attacker.inject(k, "policy")
             if settle:
                 time.sleep(settle)
             cnode.step(k)
+            if attacker is not None:
+                attacker.inject(k, "controller")
             if settle:
                 time.sleep(settle)
             X[k] = pnode.x
             UA[k] = pnode.step(k)
             U[k] = pnode.cmd
-            inner = getattr(pnode, "plant", None)  # an FMU plant node (FmuPlantNode) has no in-process plant
-            D[k] = inner.derived if getattr(inner, "derived", None) is not None else np.nan
+            derived = getattr(getattr(pnode, "plant", None), "derived", None)  # the CAN plant FMU has none
+            D[k] = derived if derived is not None else np.nan
             r = cnode.record
             if r is not None:
                 C[k] = (r.lat_dev, r.vel_dev)
@@ -380,7 +399,7 @@ def run_sil(config: SilConfig, *, fmu, package, out: str | Path | None = None, k
             shutil.rmtree(ref_tmp, ignore_errors=True)
         if policy_fmu is not None and qnode is not None:
             qnode.fmu.close()
-        for b in opened[:3]:
+        for b in opened[:3] + opened[4:]:
             b.shutdown()
         if rec is not None:
             rec.close()
@@ -394,7 +413,7 @@ def run_sil(config: SilConfig, *, fmu, package, out: str | Path | None = None, k
                           pnode=pnode, pol=pol, filt=filt, trace=trace, catalog_hash=ctrl_hash(package),
                           timing=timing, paths=paths,
                           backends=("fmu" if controller_fmu is not None else "python",
-                                    "fmu3" if plant_fmu is not None else "fmu2"))
+                                    "fmu3" if plant_fmu is not None else "fmu2"), secoc=secoc, attacker=attacker)
     if controller_fmu is not None:
         summary["controller_fmu"] = {"format_errors_sent": cnode.fmu.format_errors,
                                      "fmu": Path(controller_fmu).name}
@@ -409,6 +428,8 @@ def run_sil(config: SilConfig, *, fmu, package, out: str | Path | None = None, k
 #: E2E check's (:data:`~wmpc_fmi.can.codec.REASON`) and the nodes' own. The summary lists each of them (0 where
 #: none was rejected), so a SIL criterion may name any; a new reason goes into ``REASON`` or here.
 REJECT_REASONS = tuple(sorted({*REASON.values(), "hash", "range"}))
+#: the SecOC part of them (``secoc.rejected.<NODE>.<reason>``)
+SECOC_REASONS = tuple(r for r in REJECT_REASONS if r.startswith("secoc_"))
 
 
 def _reasons(counter) -> dict:
@@ -417,18 +438,27 @@ def _reasons(counter) -> dict:
 
 def sil_summary(lap, *, config, ref_name, topts, k, dt, wall, overruns, bus_cfg, rec, codec, cnode,
                 qnode, pnode, pol, filt, trace, catalog_hash, timing, paths,
-                backends: tuple[str, str] = ("python", "fmu2")) -> dict:
+                backends: tuple[str, str] = ("python", "fmu2"), secoc=None, attacker=None) -> dict:
     """The run's ``summary.json``: the lap's (:class:`~wmpc_fmi.sim.lap.LapLog`) metrics and the bus, node and fault statistics.
 
     The one place the SIL summary is assembled: :func:`summary_template` calls it for an empty run, and SIL
     criteria are checked against that template's leaves, so a metric added here can be named by a criterion.
     ``backends``: the controller's (``python``: the package in process; ``fmu``: the controller vECU FMU) and the
-    plant's (``fmu2``: the FMI 2.0 FMU behind the Python node; ``fmu3``: the CAN plant FMU).
+    plant's (``fmu2``: the FMI 2.0 FMU behind the Python node; ``fmu3``: the CAN plant FMU). ``secoc``: the run's
+    :class:`~wmpc_fmi.can.secoc.SecocSession`; ``attacker``: its :class:`~wmpc_fmi.can.attacks.Attacker` (``None``:
+    no attacks; the attack keys are there with zeros).
     """
     sim_s = k * dt
     nominal = {m.name: 1000.0 / m.cycle_time for m in codec.dbc.db.messages if m.cycle_time}
     frames = {**{m.name: 0 for m in codec.dbc.db.messages}, **dict(sorted(rec.frames.items()))}
     measured = {name: cnt / sim_s for name, cnt in frames.items()} if sim_s else dict.fromkeys(frames, 0.0)
+    sizes = {m.name: (m.length, bool(m.is_fd)) for m in codec.dbc.db.messages}
+
+    def load(rates):
+        return bus_load(rates, bus_cfg.bitrate, sizes=sizes, data_bitrate=bus_cfg.data_bitrate)
+
+    secoc = secoc if secoc is not None else SecocSession(SecocConfig(), codec.secured, receivers_of(codec))
+    timeout = getattr(pnode, "cmd_timeout_cycle", None)
     summary = lap.summary()
     summary.update({
         "scenario": config.name,
@@ -442,8 +472,7 @@ def sil_summary(lap, *, config, ref_name, topts, k, dt, wall, overruns, bus_cfg,
         "realtime": bool(config.realtime),
         "realtime_overruns": overruns,
         "bus": {**bus_cfg.to_dict(), "frames": frames, "frames_total": rec.n,
-                "load": bus_load(measured, bus_cfg.bitrate), "load_nominal": bus_load(nominal, bus_cfg.bitrate),
-                "load_by_sender": _by_sender(codec, bus_load(measured, bus_cfg.bitrate))},
+                "load": load(measured), "load_nominal": load(nominal), "load_by_sender": _by_sender(codec, load(measured))},
         "rejected": _reasons(cnode.rejected),
         "rejected_total": int(sum(cnode.rejected.values())),
         "fallbacks": int(cnode.fallbacks),
@@ -456,14 +485,101 @@ def sil_summary(lap, *, config, ref_name, topts, k, dt, wall, overruns, bus_cfg,
         "set_changes": int(np.count_nonzero(np.diff(trace["active_set"]))) if k > 1 else 0,
         "policy": {**pol.info(), "decisions": len(qnode.decisions), "rejected": _reasons(qnode.rejected),
                    "refused_observations": int(qnode.refused)},
-        "plant": {"cmd_missing": int(pnode.cmd_missing), "rejected": _reasons(pnode.rejected)},
+        "plant": {"cmd_missing": int(pnode.cmd_missing), "rejected": _reasons(pnode.rejected),
+                  "cmd_timeout_t": timeout * dt if timeout is not None else None,
+                  "cmd_fallback_cycles": int(getattr(pnode, "cmd_fallback_cycles", 0))},
+        "secoc": {**secoc.info(), "rejected": {
+            node: {r: int(counts.get(r, 0)) for r in SECOC_REASONS}
+            for node, counts in (("NMPC_ECU", cnode.rejected), ("PLANT", pnode.rejected), ("POLICY_ECU", qnode.rejected))}},
         "faults": filt.report(),
+        **_attack_summary(attacker, codec, ref_name),
         "catalog_hash": catalog_hash,
         "saturated_signals": int(codec.saturated),
         "controller_timing": timing,
         "logs": [str(p) for p in paths],
     })
     return summary
+
+
+def receivers_of(codec) -> dict:
+    """Message name -> the nodes that receive it (the receivers of its signals in the DBC)."""
+    return {m.name: sorted({r for s in m.signals for r in s.receivers}) for m in codec.dbc.db.messages}
+
+
+def package_catalog(package, ctrl):
+    """The catalog of a controller package with its certification records (``catalog.json`` of the package when
+    its content hash is the compiled-in one, else the compiled-in table alone)."""
+    from ..mpc.catalog import Catalog
+    from .policy import catalog_of
+
+    try:
+        cat = Catalog.load(Path(package) / "catalog.json")
+        if cat.content_hash == ctrl.catalog_hash:
+            return cat
+    except WmpcError:
+        pass
+    return catalog_of(ctrl)
+
+
+def _attacker(config, codec, opened, bus_cfg, dt, ctrl, secoc, qnode, package):
+    """The run's :class:`~wmpc_fmi.can.attacks.Attacker` (``None`` without attacks); a ``compromised_policy``
+    attack takes over the policy node inside its window."""
+    if not config.attacks:
+        return None
+    from .attacks import AdversarialPolicy, Attacker, AttackKind
+
+    cat = package_catalog(package, ctrl)
+    att = Attacker(config.attacks, codec, opened[4], bitrate=bus_cfg.bitrate, data_bitrate=bus_cfg.data_bitrate,
+                   dt=dt, catalog=cat, secoc=secoc)
+    att.catalog = cat
+    for i, a in enumerate(config.attacks):
+        if a.kind == AttackKind.COMPROMISED_POLICY:
+            qnode.policy = _Compromised(qnode.policy, AdversarialPolicy(att.worst, att.far), a, i, att)
+    return att
+
+
+class _Compromised:
+    """The policy ECU taken over inside the attack's window: the adversarial choice, sent with the ECU's key."""
+
+    def __init__(self, policy, adversary, attack, index, attacker):
+        self._policy, self._adv, self._attack, self._i, self._att = policy, adversary, attack, index, attacker
+
+    def __getattr__(self, name):
+        return getattr(self._policy, name)
+
+    def reset(self):
+        self._adv.reset()
+        if hasattr(self._policy, "reset"):
+            self._policy.reset()
+
+    def step(self, obs) -> int:
+        if not self._attack.active(self._att.t):
+            return self._policy.step(obs)
+        self._att.sent[self._i] += 1  # an authentic frame follows: accepted by design
+        self._att.accepted[self._i] += 1
+        return self._adv.step(obs)
+
+
+def _attack_summary(attacker, codec, track: str) -> dict:
+    """The attack keys of the summary (zeros and ``None`` without attacks, so every run has them)."""
+    from .attacks import AttackKind, catalog_bound
+
+    lost = dict.fromkeys((m.name for m in codec.dbc.db.messages), 0)
+    bound = {"certified_on_track": None, "certified_max_abs_lat_m": None, "feasibility_max_lat_m": None}
+    if attacker is None:
+        return {"attacks": [], "attack_frames_sent": 0, "attack_frames_accepted": 0,
+                "attack_forgery_probability": 0.0, "lost_arbitration": lost, "catalog_bound": bound}
+    rep = attacker.report()
+    if any(a.kind == AttackKind.COMPROMISED_POLICY for a in attacker.attacks):
+        bound = catalog_bound(attacker.catalog, track)
+    return {"attacks": rep,
+            "attack_frames_sent": int(sum(r["frames_sent"] for r in rep)),
+            "attack_frames_accepted": int(sum(r["frames_accepted"] for r in rep
+                                              if r["type"] != AttackKind.COMPROMISED_POLICY.value)),
+            # chance that a forged trailer was accepted at least once by luck (brute force and spoof tries)
+            "attack_forgery_probability": float(sum(r.get("forgery_probability") or 0.0 for r in rep)),
+            "lost_arbitration": {**lost, **dict(sorted(attacker.lost.items()))},
+            "catalog_bound": bound}
 
 
 def summary_template() -> dict:

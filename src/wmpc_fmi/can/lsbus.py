@@ -25,9 +25,11 @@ CAN_MIME_TYPE = 'application/org.fmi-standard.fmi-ls-bus.can; version="1.0.0"'
 LS_BUS_VERSION = "1.0.0"
 HEADER = struct.Struct("<II")  # opCode, length
 TRANSMIT = struct.Struct("<IIIBBH")  # header, id, ide, rtr, dataLength; then the data
+FD_TRANSMIT = struct.Struct("<IIIBBBH")  # header, id, ide, brs, esi, dataLength; then the data
 ID_OP = struct.Struct("<III")  # header, id (confirm, arbitration lost)
 FORMAT_ERROR = struct.Struct("<IIH")  # header, dataLength; then the faulty operation's bytes
 MAX_DATA = 8  # classic CAN
+FD_LENGTHS = (0, 1, 2, 3, 4, 5, 6, 7, 8, 12, 16, 20, 24, 32, 48, 64)  # the data lengths a CAN FD DLC can say
 
 
 class OpCode(IntEnum):
@@ -80,6 +82,8 @@ class CanFrame:
     data: bytes
     ide: bool = False
     rtr: bool = False
+    fd: bool = False
+    brs: bool = False
 
 
 def pack_transmit(can_id: int, data: bytes, *, ide: bool = False, rtr: bool = False) -> bytes:
@@ -94,6 +98,26 @@ def pack_transmit(can_id: int, data: bytes, *, ide: bool = False, rtr: bool = Fa
     if not 0 <= can_id < (1 << 29 if ide else 1 << 11):
         raise CanError(f"CAN transmit: id 0x{can_id:x} does not fit a {'29' if ide else '11'}-bit identifier")
     return TRANSMIT.pack(OpCode.CAN_TRANSMIT, TRANSMIT.size + len(data), can_id, int(ide), int(rtr), len(data)) + data
+
+
+def pack_fd_transmit(can_id: int, data: bytes, *, ide: bool = False, brs: bool = True, esi: bool = False) -> bytes:
+    """A CAN FD transmit operation (length 17 + len(data)).
+
+    Raises:
+        CanError: a data length no CAN FD DLC says (0..8, 12, 16, 20, 24, 32, 48, 64) or an ID that does not fit.
+    """
+    data = bytes(data)
+    if len(data) not in FD_LENGTHS:
+        raise CanError(f"CAN FD transmit: {len(data)} data bytes; valid lengths: {list(FD_LENGTHS)}")
+    if not 0 <= can_id < (1 << 29 if ide else 1 << 11):
+        raise CanError(f"CAN FD transmit: id 0x{can_id:x} does not fit a {'29' if ide else '11'}-bit identifier")
+    return FD_TRANSMIT.pack(OpCode.CANFD_TRANSMIT, FD_TRANSMIT.size + len(data), can_id, int(ide), int(brs), int(esi),
+                            len(data)) + data
+
+
+def pack_frame(can_id: int, data: bytes, *, fd: bool = False, ide: bool = False) -> bytes:
+    """A CAN FD transmit (with bit-rate switch) where ``fd``, else a CAN transmit."""
+    return pack_fd_transmit(can_id, data, ide=ide) if fd else pack_transmit(can_id, data, ide=ide)
 
 
 def pack_confirm(can_id: int) -> bytes:
@@ -140,6 +164,28 @@ def parse_transmit(op: Operation) -> CanFrame:
         raise LsBusFormatError(f"LS-BUS: CAN transmit with length {length}, dataLength {n}, ide {ide}, rtr {rtr} "
                                "(length must be 16 + dataLength, dataLength <= 8, no data with rtr)", 0)
     return CanFrame(can_id, raw[TRANSMIT.size:], bool(ide), bool(rtr))
+
+
+def parse_fd_transmit(op: Operation) -> CanFrame:
+    """The frame of a CAN FD transmit operation.
+
+    Raises:
+        LsBusFormatError: not an FD transmit, its length is not 17 + dataLength, a dataLength no DLC says, or
+            ide/brs/esi not 0/1.
+    """
+    raw = op.raw
+    if op.op_code != OpCode.CANFD_TRANSMIT or len(raw) < FD_TRANSMIT.size:
+        raise LsBusFormatError(f"LS-BUS: {op.name} of {len(raw)} bytes is not a CAN FD transmit (>= 17 bytes)", 0)
+    _, length, can_id, ide, brs, esi, n = FD_TRANSMIT.unpack_from(raw)
+    if length != FD_TRANSMIT.size + n or n not in FD_LENGTHS or max(ide, brs, esi) > 1:
+        raise LsBusFormatError(f"LS-BUS: CAN FD transmit with length {length}, dataLength {n}, ide {ide}, brs {brs}, "
+                               f"esi {esi} (length must be 17 + dataLength, dataLength one of {list(FD_LENGTHS)})", 0)
+    return CanFrame(can_id, raw[FD_TRANSMIT.size:], bool(ide), False, True, bool(brs))
+
+
+def parse_frame(op: Operation) -> CanFrame:
+    """The frame of a CAN or CAN FD transmit operation (:func:`parse_transmit`, :func:`parse_fd_transmit`)."""
+    return parse_fd_transmit(op) if op.op_code == OpCode.CANFD_TRANSMIT else parse_transmit(op)
 
 
 def parse_id(op: Operation) -> int:

@@ -11,6 +11,7 @@ A scenario file (see ``hil_sim/*.yaml``)::
     policy: auto                     # auto | shipped | untrained | default | constant:K | file.onnx | rule.json
     bus: {interface: virtual, channel: wmpc_sil, bitrate: 500000}
     controller: {select_timeout_s: 3.4, stale_max_s: 0.2}
+    secoc: {enabled: true, keys: null, attempts: 1}   # keys: a key file; null: random keys for this run
     compare_in_process: false        # also drive the in-process evaluation and report the differences
     perturb: {mu_scale: 0.8, delay_s: 0.05}   # the plant is not the model (sim.perturb's file format)
     faults:
@@ -20,6 +21,9 @@ A scenario file (see ``hil_sim/*.yaml``)::
       safe_stop: {equals: false}
       extrapolated_cycles: {min: 1}
       in_process.rms_lat_m.rel_diff: {abs_max: 0.05}
+    attacks:                         # an attacker node on the bus (wmpc_fmi.can.attacks)
+      - {type: spoof, messages: [ActuatorCmd, WeightSelect], start: 2.0}
+    compare_nominal: true            # also run it without attacks and faults: nominal.<metric>.rel_diff
 
 Every problem of a file is reported at once with the file and field (:class:`~wmpc_fmi.errors.ConfigError`).
 """
@@ -39,18 +43,20 @@ from pathlib import Path
 from ..common.files import read_yaml_mapping
 from ..errors import ConfigError
 from ..vehicle import SIM_DT
+from .attacks import Attack
 from .bus import BusConfig
 from .dbc import REQUIRED
 from .faults import Fault
 from .loop import SilConfig, SilResult, load_reference, run_sil, summary_template
 from .nodes import ControllerOptions
+from .secoc import SecocConfig
 
 log = logging.getLogger(__name__)
 
 #: top-level keys of a scenario file
 SCENARIO_KEYS = {"name", "description", "track", "duration", "laps", "start_index", "policy", "realtime", "bus",
                  "controller", "faults", "criteria", "logs", "compare_in_process", "abort_lat_m", "switching_time",
-                 "track_options", "perturb"}
+                 "track_options", "perturb", "secoc", "attacks", "compare_nominal"}
 OPS = ("max", "min", "equals", "abs_max")
 
 
@@ -72,6 +78,8 @@ def metric_template() -> dict:
     one = dict.fromkeys(COMPARED, 1.0)
     tpl["in_process"] = compare(one, one)
     tpl["in_process_completed"] = True
+    tpl["nominal"] = {**{m: {"value": 1.0, "nominal": 1.0, "rel_diff": 0.0} for m in NOMINAL_METRICS},
+                      "completed": True}
     return tpl
 
 
@@ -158,6 +166,7 @@ class Scenario:
     source: str = ""
     compare_in_process: bool = False
     raw: dict = field(default_factory=dict)
+    compare_nominal: bool = False
 
     @property
     def name(self) -> str:
@@ -178,6 +187,8 @@ def load_scenario(path: str | Path, **overrides) -> Scenario:
     over = {k: v for k, v in overrides.items() if v is not None}
     if isinstance(over.get("bus"), dict) and isinstance(raw.get("bus"), dict):
         over["bus"] = {**raw["bus"], **over["bus"]}
+    if isinstance(over.get("secoc"), dict) and isinstance(raw.get("secoc"), dict):
+        over["secoc"] = {**raw["secoc"], **over["secoc"]}
     raw = {**raw, **over}
     raw.setdefault("name", path.stem)
     return scenario_from_dict(raw, source=str(path), require_criteria=True)
@@ -206,6 +217,16 @@ def scenario_from_dict(raw: dict, source: str = "<scenario>", *, require_criteri
     for i, f in enumerate(fl):
         try:
             faults.append(Fault.from_dict(f, f"faults[{i}]", names))
+        except ConfigError as exc:
+            problems.append(str(exc))
+    attacks = []
+    al = raw.get("attacks") or []
+    if not isinstance(al, list):
+        problems.append(f"attacks: expected a list, got {al!r}")
+        al = []
+    for i, a in enumerate(al):
+        try:
+            attacks.append(Attack.from_dict(a, f"attacks[{i}]"))
         except ConfigError as exc:
             problems.append(str(exc))
     criteria = []
@@ -246,6 +267,9 @@ def scenario_from_dict(raw: dict, source: str = "<scenario>", *, require_criteri
     if root_in := [c.metric for c in criteria if c.metric.startswith("in_process")]:
         if not raw.get("compare_in_process"):
             problems.append(f"criteria {root_in} need compare_in_process: true")
+    if root_nom := [c.metric for c in criteria if c.metric.startswith("nominal")]:
+        if not raw.get("compare_nominal"):
+            problems.append(f"criteria {root_nom} need compare_nominal: true")
     kw = {}
     for key in ("name", "track", "policy"):
         if key in raw:
@@ -277,7 +301,7 @@ def scenario_from_dict(raw: dict, source: str = "<scenario>", *, require_criteri
             problems.append(f"start_index: {raw['start_index']!r} must be an integer >= 0")
         else:
             kw["start_index"] = raw["start_index"]
-    for key in ("realtime", "compare_in_process"):
+    for key in ("realtime", "compare_in_process", "compare_nominal"):
         if key in raw and not isinstance(raw[key], bool):
             problems.append(f"{key}: {raw[key]!r} must be true or false")
     if "realtime" in raw and isinstance(raw["realtime"], bool):
@@ -301,6 +325,10 @@ def scenario_from_dict(raw: dict, source: str = "<scenario>", *, require_criteri
         kw["bus"] = BusConfig.from_dict(raw.get("bus"))
     except ConfigError as exc:
         problems.append(str(exc))
+    try:
+        kw["secoc"] = SecocConfig.from_dict(raw.get("secoc"))
+    except ConfigError as exc:
+        problems.append(str(exc))
     ctl = raw.get("controller") or {}
     if not isinstance(ctl, dict):
         problems.append(f"controller: expected a mapping, got {ctl!r}")
@@ -316,13 +344,13 @@ def scenario_from_dict(raw: dict, source: str = "<scenario>", *, require_criteri
                 problems.append(str(exc))
     if not problems:
         try:
-            cfg = SilConfig(faults=tuple(faults), **kw)
+            cfg = SilConfig(faults=tuple(faults), attacks=tuple(attacks), **kw)
         except ConfigError as exc:
             problems.append(str(exc))
     if problems:
         raise ConfigError(f"{source}: invalid scenario:\n  " + "\n  ".join(problems))
     return Scenario(cfg, tuple(criteria), str(raw.get("description", "")), source,
-                    bool(raw.get("compare_in_process", False)), dict(raw))
+                    bool(raw.get("compare_in_process", False)), dict(raw), bool(raw.get("compare_nominal", False)))
 
 
 @dataclass
@@ -384,6 +412,8 @@ def run_scenario(scenario: Scenario, *, fmu, package, out: str | Path | None = N
                                perturb=cfg.perturb)
         summary["in_process"] = compare(summary, m)
         summary["in_process_completed"] = bool(m["completed"])
+    if scenario.compare_nominal:
+        summary["nominal"] = nominal_comparison(scenario, summary, fmu=fmu, package=package, policy=policy)
     checks = [c.check(summary) for c in scenario.criteria]
     summary["criteria"] = [{"metric": c.criterion.metric, "op": c.criterion.op, "limit": c.criterion.limit,
                             "value": c.value, "passed": c.passed, "text": c.text} for c in checks]
@@ -398,6 +428,23 @@ def run_scenario(scenario: Scenario, *, fmu, package, out: str | Path | None = N
             files["figures"] = [str(p) for p in plot_sil(res, out, title=f"SIL {cfg.name}: {summary['track']}",
                                                           faults=cfg.faults)]
     return ScenarioResult(scenario, res, summary, checks, files)
+
+
+#: the metrics ``compare_nominal`` reports
+NOMINAL_METRICS = ("rms_lat_m", "max_abs_lat_m", "rms_vel_mps", "max_abs_vel_mps")
+
+
+def nominal_comparison(scenario: Scenario, summary: dict, *, fmu, package, policy) -> dict:
+    """The scenario once more without its attacks and faults (same track, duration, policy, SecOC): per metric of
+    :data:`NOMINAL_METRICS` ``{"value", "nominal", "rel_diff"}``, and ``completed`` (the nominal run's lap)."""
+    cfg = replace(scenario.config, name=f"{scenario.name}_nominal", attacks=(), faults=(), logs=())
+    nom = run_sil(cfg, fmu=fmu, package=package, out=None, policy=policy).summary
+    out = {}
+    for m in NOMINAL_METRICS:
+        v, n = float(summary[m]), float(nom[m])
+        out[m] = {"value": v, "nominal": n, "rel_diff": (v - n) / n if n else (0.0 if v == n else math.inf)}
+    out["completed"] = not nom["stopped_early"] and not nom["safe_stop"]
+    return out
 
 
 def _json_default(o):

@@ -41,7 +41,16 @@ from .nodes import CmdMode, ControllerOptions, Node, NodeState, SelectState
 log = logging.getLogger(__name__)
 
 _STATUS = ("OK", "Warning", "Discard", "Error", "Fatal")
-REJECT_KEYS = ("crc", "counter", "length", "hash", "range")
+REJECT_KEYS = ("crc", "counter", "length", "hash", "range", "secoc_mac", "secoc_freshness")
+
+
+def secoc_parameters(secoc, messages) -> dict:
+    """The ``secoc_key_<message>`` String parameters of a node FMU: the session's keys (hex) where SecOC is on."""
+    from cantools.database.can.c_source import camel_to_snake_case  # the FMU variables' names, as frames_c's
+
+    if secoc is None or not secoc.enabled:
+        return {}
+    return {f"secoc_key_{camel_to_snake_case(m)}": secoc.keys.key(m).hex() for m in messages}
 
 
 def arbitrate(frames: list[can.Message]) -> list[can.Message]:
@@ -51,7 +60,8 @@ def arbitrate(frames: list[can.Message]) -> list[can.Message]:
 
 def to_operations(frames: list[can.Message]) -> bytes:
     """The frames as LS-BUS CAN transmit operations, back to back."""
-    return b"".join(lsbus.pack_transmit(m.arbitration_id, bytes(m.data), ide=m.is_extended_id) for m in frames)
+    return b"".join(lsbus.pack_frame(m.arbitration_id, bytes(m.data), fd=m.is_fd, ide=m.is_extended_id)
+                    for m in frames)
 
 
 class Fmu3Node:
@@ -242,7 +252,7 @@ class _ActiveSet:
 OUTPUTS = ("accel_cmd", "steer_rate_cmd", "step_status", "qp_iter", "solve_time_ms", "path_s", "lat_dev", "vel_dev",
            "v_ref", "ref_end", "near_index", "active_set", "node_state", "select_state", "cmd_mode", "safe_stop",
            "safe_stop_cycle", "rejected_crc", "rejected_counter", "rejected_length", "rejected_hash",
-           "rejected_range", "fallbacks", "selections", "extrapolated_cycles", "stale_cycles",
+           "rejected_range", "rejected_secoc_mac", "rejected_secoc_freshness", "fallbacks", "selections", "extrapolated_cycles", "stale_cycles",
            *(f"x_seen.{k}" for k in ("x", "y", "psi", "v_lon", "v_lat", "r", "delta", "a")))
 
 
@@ -256,6 +266,9 @@ class FmuControllerNode(Node):
         reference_file: the scenario's reference as ``s,x,y,psi,v`` CSV (the FMU's ``reference_file``).
         options: fault handling, set as the FMU's parameters.
         dt: cycle time [s].
+        secoc: the run's :class:`~wmpc_fmi.can.secoc.SecocSession`: with SecOC on, its keys of ActuatorCmd and
+            WeightSelect become the FMU's ``secoc_key_*`` parameters (the FMU authenticates and verifies itself);
+            ``None`` or off: the parameters stay empty (SecOC off in the FMU, unsafe).
 
     Attributes:
         as :class:`~wmpc_fmi.can.nodes.ControllerNode` (``record``, ``rejected``, ``fallbacks``, ...), read
@@ -265,7 +278,7 @@ class FmuControllerNode(Node):
     name = "NMPC_ECU"
 
     def __init__(self, bus, codec, fmu: str | Path, reference_file: str | Path,
-                 options: ControllerOptions | None = None, dt: float = SIM_DT):
+                 options: ControllerOptions | None = None, dt: float = SIM_DT, secoc=None):
         super().__init__(bus, codec)
         self.options = options or ControllerOptions()
         self.dt = float(dt)
@@ -273,7 +286,8 @@ class FmuControllerNode(Node):
         self.fmu = Fmu3Node(fmu, "NMPC_ECU", {
             "select_timeout_s": o.select_timeout_s, "select_overdue_s": o.select_overdue_s,
             "stale_max_s": o.stale_max_s, "safe_stop_decel": o.safe_stop_decel,
-            "reference_file": str(Path(reference_file).resolve())})
+            "reference_file": str(Path(reference_file).resolve()),
+            **secoc_parameters(secoc, ("ActuatorCmd", "WeightSelect"))})
         if abs(self.fmu.dt - self.dt) > 1e-12:
             raise FmuError(f"{fmu}: step size {self.fmu.dt} s, the loop runs {self.dt} s")
         self.hash32 = int(self.fmu.get(["catalog_hash32"])[0])
@@ -315,10 +329,11 @@ class FmuControllerNode(Node):
         """One cycle: deliver what arrived, step the FMU, send what it transmitted, read its diagnostics."""
         self.fmu.deliver(to_operations(arbitrate(drain(self.bus))))
         for op in self.fmu.step(k * self.dt):
-            if op.op_code != lsbus.OpCode.CAN_TRANSMIT:
+            if op.op_code not in (lsbus.OpCode.CAN_TRANSMIT, lsbus.OpCode.CANFD_TRANSMIT):
                 continue
-            fr = lsbus.parse_transmit(op)
-            self.transmit(can.Message(arbitration_id=fr.id, data=fr.data, is_extended_id=fr.ide, timestamp=self.t))
+            fr = lsbus.parse_frame(op)
+            self.transmit(can.Message(arbitration_id=fr.id, data=fr.data, is_extended_id=fr.ide, timestamp=self.t,
+                                      is_fd=fr.fd, bitrate_switch=fr.brs))
             name = self.codec.name_of(fr.id)
             if name:
                 self.tx[name] += 1
@@ -344,7 +359,8 @@ class FmuControllerNode(Node):
 PLANT_STATES = ("x", "y", "psi", "v_lon", "v_lat", "r", "delta")
 PLANT_INITIAL = ("x0", "y0", "psi0", "v0", "v_lat0", "r0", "delta0")
 PLANT_APPLIED = ("a_req", "delta_dot")
-PLANT_COUNTERS = ("cmd_missing", "rejected_crc", "rejected_counter", "rejected_length")
+PLANT_COUNTERS = ("cmd_missing", "rejected_crc", "rejected_counter", "rejected_length", "rejected_secoc_mac",
+                  "rejected_secoc_freshness")
 
 
 class FmuPlantNode(Node):
@@ -360,9 +376,10 @@ class FmuPlantNode(Node):
 
     name = "PLANT"
 
-    def __init__(self, bus, codec, fmu: str | Path):
+    def __init__(self, bus, codec, fmu: str | Path, secoc=None):
         super().__init__(bus, codec)
         self.path = Path(fmu)
+        self._secoc = secoc_parameters(secoc, ("ActuatorCmd",))
         self.fmu: Fmu3Node | None = None
         self.x = np.zeros(7)
         self.cmd = np.zeros(2)
@@ -375,17 +392,17 @@ class FmuPlantNode(Node):
         if self.fmu is not None:
             self.fmu.close()
         x0 = np.asarray(x0, float).reshape(7)
-        self.fmu = Fmu3Node(self.path, "PLANT", dict(zip(PLANT_INITIAL, map(float, x0))))
+        self.fmu = Fmu3Node(self.path, "PLANT", {**dict(zip(PLANT_INITIAL, map(float, x0))), **self._secoc})
         self._pending = self.fmu.read_tx()
         self.x = np.asarray(self.fmu.get(list(PLANT_STATES)), float)
 
     def send_state(self, k: int) -> None:
         """Put the frames the FMU sent at the end of its last step on the bus."""
         for op in self._pending:
-            if op.op_code == lsbus.OpCode.CAN_TRANSMIT:
-                fr = lsbus.parse_transmit(op)
+            if op.op_code in (lsbus.OpCode.CAN_TRANSMIT, lsbus.OpCode.CANFD_TRANSMIT):
+                fr = lsbus.parse_frame(op)
                 self.transmit(can.Message(arbitration_id=fr.id, data=fr.data, is_extended_id=fr.ide,
-                                          timestamp=self.t))
+                                          timestamp=self.t, is_fd=fr.fd, bitrate_switch=fr.brs))
                 name = self.codec.name_of(fr.id)
                 if name:
                     self.tx[name] += 1
@@ -399,7 +416,8 @@ class FmuPlantNode(Node):
         self.x = np.asarray(vals[:7], float)
         self.cmd = np.asarray(vals[7:9], float)
         self.cmd_missing = int(vals[9])
-        self.rejected = Counter({k: int(v) for k, v in zip(("crc", "counter", "length"), vals[10:]) if v})
+        self.rejected = Counter({k: int(v) for k, v in zip(("crc", "counter", "length", "secoc_mac", "secoc_freshness"),
+                                                           vals[10:]) if v})
         return self.cmd.copy()
 
     def close(self) -> None:

@@ -46,7 +46,9 @@ DIAGNOSTICS = (("cmd_missing", "cycles without a valid ActuatorCmd (the last com
                ("rejected_length", "ActuatorCmd rejected: frame length"),
                ("format_errors", "malformed LS-BUS operations received (each answered with a Format Error)"),
                ("frames_dropped", "frames that found no room in the node's fixed buffers"),
-               ("saturated_signals", "signals clipped to their DBC range when sent"))
+               ("saturated_signals", "signals clipped to their DBC range when sent"),
+               ("rejected_secoc_mac", "ActuatorCmd rejected: SecOC MAC does not verify"),
+               ("rejected_secoc_freshness", "ActuatorCmd rejected: SecOC authentic but not fresh (replayed)"))
 
 
 @dataclass(frozen=True)
@@ -102,6 +104,9 @@ def _variables(spec) -> tuple[list[str], list[str], list[dict]]:
         rows.append(f'    <Int32 name="{key}" valueReference="{n + 4 + i}" causality="output" variability="discrete" '
                     f'description={quoteattr(desc)}/>')
         outputs.append(n + 4 + i)
+    rows.append(f'    <String name="secoc_key_actuator_cmd" valueReference="{n + 4 + len(DIAGNOSTICS)}" causality="parameter" '
+                'variability="fixed" description="SecOC AES-128 key of ActuatorCmd (32 hex digits; empty: not '
+                'verified, unsafe)"><Start value=""/></String>')
     structure = [f'    <Output valueReference="{vr}"/>' for vr in sorted([*outputs, tx, txc])]
     structure += [f'    <InitialUnknown valueReference="{vr}"/>' for vr in sorted([*outputs, txc])]
     return rows, structure, [{"vr": rx}]
@@ -126,7 +131,7 @@ def build_plant_fmu3(out_dir: str | Path, options: PlantFmu3Options = PlantFmu3O
         for f in ("lsbus_terminal.c", "lsbus_terminal.h"):
             shutil.copyfile(resource_dir("fmus") / "lsbus" / f, src / f)
         shutil.copyfile(resource_dir("fmus") / "plant3" / "src" / "App.c", src / "App.c")
-        sources = [f"{STEP_NAME}.c", *glue, "lsbus_terminal.c", "App.c"]
+        sources = [f"{STEP_NAME}.c", *glue, "lsbus_terminal.c", "App.c", "wmpc_secoc.c"]  # SecOC: OpenSSL libcrypto
         digest = source_hash(*sorted(src.iterdir()), extra=repr((prof.name, name)))
         token = "{" + str(uuid.UUID(hashlib.md5(digest.encode()).hexdigest())) + "}"
         (src / "fmu_config.h").write_text(render_fmu_config(spec, token, SIM_DT))
@@ -148,7 +153,7 @@ def build_plant_fmu3(out_dir: str | Path, options: PlantFmu3Options = PlantFmu3O
         write_bus_descriptions(root)
         compile_shared_library([src / s for s in sources], root / "binaries" / platform_dir() / f"{name}.so",
                                include_dirs=[src], defines=["CASADI_SYMBOL_EXPORT=", 'FMI3_NODE_CONFIG="config.h"'],
-                               cflags=(*FMU_CFLAGS, "-Werror", "-Wno-unused-parameter"))
+                               cflags=(*FMU_CFLAGS, "-Werror", "-Wno-unused-parameter"), libs=["crypto"])
         fmu = zip_fmu(root, Path(out_dir) / f"{name}.fmu")
     log.info("built %s (loop profile %s)", fmu, prof.name)
     return fmu
@@ -166,6 +171,7 @@ def cached_plant_fmu3(out: str | Path, profile: str = "paper") -> Path:
     fm = resource_dir("fmus")
     parts = sorted(p for d in ("plant3", "lsbus", "fmi3", "can", "templates") for p in (fm / d).rglob("*")
                    if p.is_file())
+    parts += sorted((resource_dir("controller_export") / "templates").glob("wmpc_secoc.*"))
     stamp = source_hash(fm / "variables.yaml", *parts, extra=profile)
     mark = folder / "stamp.sha256"
     if fmu.is_file() and mark.is_file() and mark.read_text() == stamp:

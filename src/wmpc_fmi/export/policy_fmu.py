@@ -149,12 +149,15 @@ def build_policy_fmu(policy: str | Path | None, out_dir: str | Path,
         (src / "config.h").write_text(Template((fm / "policy" / "src" / "config.h.in").read_text()).substitute(
             model_name=name, token=token, dt=repr(SIM_DT), reference_file=REFERENCE, vr_defines=vr_defines))
         sources = [*LIB_SOURCES, *glue, *NODE_SOURCES]
+        # the sources alone build without SecOC (an importer's rebuild links no external library); the binary
+        # below adds wmpc_secoc.c with -DWMPC_SECOC and OpenSSL libcrypto
         (src / "buildDescription.xml").write_text(build_description(
-            name, sources, note="C99; the policy network, observation and node in plain C (no library but libm)"))
+            name, sources, note="C99; the policy network, observation and node in plain C (no library but libm); "
+                                "SecOC needs wmpc_secoc.c, -DWMPC_SECOC and libcrypto"))
         # 3. description and resources
         starts = {"reference_file": REFERENCE, "n_sets": manifest["n_actions"],
                   "catalog_hash32": manifest["catalog_hash32"], "catalog_hash": manifest["catalog_hash"],
-                  "onnx_sha256": manifest["onnx"]["sha256"]}
+                  "onnx_sha256": manifest["onnx"]["sha256"], "secoc_key_weight_select": ""}
         what = (f"weight-selection policy virtual ECU ({manifest['onnx']['learner']} {manifest['onnx']['name']}, "
                 f"catalog {manifest['catalog_hash'][:12]}, {manifest['n_actions']} sets) on an FMI-LS-BUS CAN terminal")
         (root / "modelDescription.xml").write_text(policy_model_description(variables, starts, token, name, what))
@@ -167,8 +170,8 @@ def build_policy_fmu(policy: str | Path | None, out_dir: str | Path,
         if options.binary:
             bdir = root / "binaries" / platform_dir()
             bdir.mkdir(parents=True)
-            compile_shared_library([src / s for s in sources], bdir / f"{name}.so", include_dirs=[src],
-                                   cflags=FMU_CFLAGS)
+            compile_shared_library([src / s for s in [*sources, "wmpc_secoc.c"]], bdir / f"{name}.so",
+                                   include_dirs=[src], defines=["WMPC_SECOC"], cflags=FMU_CFLAGS, libs=["crypto"])
         fmu = zip_fmu(root, out / f"{name}.fmu")
     log.info("built %s (%s, catalog %s, reference %s)", fmu, manifest["onnx"]["name"], manifest["catalog_hash"][:12],
              manifest["reference"]["name"])
@@ -188,7 +191,7 @@ def cached_policy_fmu(out: str | Path, policy: str | Path | None = None) -> Path
     onnx = Path(policy) if policy is not None else shipped_policy()
     fm = resource_dir("fmus")
     parts = sorted(p for d in ("policy", "lsbus", "fmi3", "can") for p in (fm / d).rglob("*") if p.is_file())
-    parts += sorted(p for p in template_dir().iterdir() if p.name.startswith(("wmpc_policy", "wmpc_csv")))
+    parts += sorted(p for p in template_dir().iterdir() if p.name.startswith(("wmpc_policy", "wmpc_csv", "wmpc_secoc")))
     stamp = source_hash(onnx, *parts)
     folder = Path(out) / "policy_fmu" / stamp[:12]
     fmu = folder / f"{MODEL_NAME}.fmu"
