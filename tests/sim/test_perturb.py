@@ -219,3 +219,23 @@ def test_friction_estimate_keeps_the_nominal_lap():
             logs.append(loop.run(800))
     assert logs[1].meta["friction_estimates"] == []
     np.testing.assert_array_equal(logs[0].x, logs[1].x)
+
+
+def test_friction_reference_leaves_the_resistance_within_the_scaled_constraint():
+    """The friction-given reference accelerates no harder than the scaled g-g constraint allows once the driving
+    resistance is paid: commanded a = v dv/ds + resistance(v) <= usage x mu a_x,max(v) wherever it accelerates above
+    20 m/s (without the correction, x 0.5 asked for more: the Norisring start-7 departure, docs/envelope.md)."""
+    from wmpc_fmi.mpc.assumptions import ControllerAssumptions, assumed_vehicle
+
+    v = load_vehicle_params()
+    usage = 0.85
+    ref = load_track("oval", **ControllerAssumptions(model_mu_scale=0.5).reference_options(v, usage))
+    scaled = assumed_vehicle(v, 0.5)
+    fast = (ref.a > 0.05) & (ref.v > 20)
+    assert fast.sum() > 50
+    need = ref.a[fast] + v.chassis.drag_per_mass * ref.v[fast] ** 2 + v.chassis.roll_decel
+    assert np.all(need <= usage * scaled.ggv.ax_max_at(ref.v[fast]) + 1e-3)
+    plain = load_track("oval", vehicle=scaled, regenerate_speed=True, usage_lat=usage, usage_lon=usage)
+    fast = (plain.a > 0.05) & (plain.v > 20)
+    over = plain.a[fast] + v.chassis.drag_per_mass * plain.v[fast] ** 2 + v.chassis.roll_decel
+    assert np.any(over > usage * scaled.ggv.ax_max_at(plain.v[fast]) + 0.1)  # what the correction removes

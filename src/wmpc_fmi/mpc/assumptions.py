@@ -84,7 +84,7 @@ class ControllerAssumptions:
         vehicle's g-g-v table at ``usage``, a file's own speed regenerated (nothing at friction 1)."""
         if self.model_mu_scale == 1.0:
             return {}
-        return {"vehicle": assumed_vehicle(vehicle, self.model_mu_scale), "regenerate_speed": True,
+        return {"vehicle": reference_vehicle(vehicle, self.model_mu_scale, usage), "regenerate_speed": True,
                 "usage_lat": usage, "usage_lon": usage}
 
 
@@ -99,6 +99,33 @@ def assumed_vehicle(vehicle: VehicleParams, mu_scale: float) -> VehicleParams:
               tuple(np.asarray(g.ay_max) * mu_scale))
     return dataclasses.replace(vehicle.replace(mu_f=vehicle.tyre.mu_f * mu_scale, mu_r=vehicle.tyre.mu_r * mu_scale),
                                ggv=ggv)
+
+
+def reference_vehicle(vehicle: VehicleParams, mu_scale: float, usage: float) -> VehicleParams:
+    """:func:`assumed_vehicle` for a reference's speed profile at ``usage``: its acceleration limit
+    ``a_x,max(v)`` lowered by the driving resistance over ``usage``.
+
+    The speed profile (:func:`wmpc_fmi.track.velocity.velocity_profile`) accelerates the car by ``usage a_x,max(v)``
+    net (``v dv/ds``), while the NMPC's g-g constraint bounds the *commanded* acceleration, which must also
+    overcome drag and rolling resistance (``WMPC_DRAG_PER_MASS v^2 + WMPC_ROLL_DECEL``, 0.2-0.45 m/s^2 at
+    20-37 m/s). At the vehicle's own friction the 15 % left by usage 0.85 (0.375 m/s^2 of 2.5) covers it; scaled
+    to friction x 0.5 it leaves 0.19 m/s^2, and a reference accelerating at the scaled limit asks for more than
+    the constraint allows: the car falls behind, the longitudinal term holds the constraint at 1 and the curve
+    after the straight finds no room for yaw rate (the friction-given check's departure from Norisring's
+    start 7, docs/envelope.md). Here the limit at each table speed becomes ``mu a_x,max(v) - resistance(v) /
+    usage`` (at least 10 % of ``mu a_x,max(v)``), so that the profile's acceleration plus the resistance stays
+    within ``usage`` of the scaled constraint, as at the vehicle's own friction; braking is left alone (the
+    resistance helps it)."""
+    import dataclasses
+
+    from ..vehicle.params import GGV
+
+    veh = assumed_vehicle(vehicle, mu_scale)
+    g, c = veh.ggv, veh.chassis
+    v = np.asarray(g.v, float)
+    ax = np.asarray(g.ax_max, float)
+    ax_ref = np.maximum(ax - (c.drag_per_mass * v ** 2 + c.roll_decel) / usage, 0.1 * ax)
+    return dataclasses.replace(veh, ggv=GGV(tuple(g.v), tuple(ax_ref), tuple(g.ax_min), tuple(g.ay_max)))
 
 
 class DelayPredictor:
