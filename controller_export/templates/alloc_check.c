@@ -5,7 +5,8 @@
  *
  * Linked with alloc_hooks.c, which counts every allocation of the process (driver, HPIPM, BLASFEO).
  * It creates a controller, gives it a circular reference, and runs STEPS steps with a set switch
- * every 20 steps and one rejected index, with the delay compensation on (wmpc_delay.c); it prints what set-up allocated (the controller's memory:
+ * every 20 steps and one rejected index, with the delay compensation (wmpc_delay.c) and the friction estimate
+ * (wmpc_friction.c) on; it prints what set-up allocated (the controller's memory:
  * context, HPIPM workspaces, model work arrays, the reference copy) and fails if the steps or the
  * switches allocated or freed anything.
  */
@@ -43,6 +44,7 @@ int main(int argc, char **argv) {
         fprintf(stderr, "alloc_check: delay %g s not valid\n", delay);
         return 1;
     }
+    wmpc_controller_set_friction_estimate(c, 1); /* the online friction estimate too (wmpc_friction.c) */
     wmpc_alloc_stats t1 = wmpc_alloc_snapshot();
     if (wmpc_controller_set_reference(c, N_REF, s, x, y, psi, v, 6.283185307179586 * radius, 1) != WMPC_OK) return 1;
     wmpc_alloc_stats t2 = wmpc_alloc_snapshot();
@@ -57,10 +59,12 @@ int main(int argc, char **argv) {
         if (st > worst) worst = st;
     }
     wmpc_alloc_stats t3 = wmpc_alloc_snapshot();
+    long mu_samples = wmpc_controller_friction_cost(c, NULL);
     wmpc_controller_free(c);
     wmpc_alloc_stats create = wmpc_alloc_diff(t0, t1), ref = wmpc_alloc_diff(t1, t2), loop = wmpc_alloc_diff(t2, t3);
     printf("alloc_check: %ld allocations while setting up, %ld during %ld steps (worst status %d, delay "
-           "compensation %g s)\n", create.n_alloc + ref.n_alloc, loop.n_alloc, n_steps, worst, delay);
+           "compensation %g s, friction estimate on: %ld samples)\n", create.n_alloc + ref.n_alloc, loop.n_alloc,
+           n_steps, worst, delay, mu_samples);
     printf("alloc_check: controller %lu bytes in %ld allocations (context, HPIPM workspaces, model work), "
            "reference of %d points %lu bytes in %ld; steps: %ld allocations, %ld frees\n",
            (unsigned long)create.bytes, create.n_alloc, N_REF, (unsigned long)ref.bytes, ref.n_alloc, loop.n_alloc,

@@ -13,6 +13,7 @@
 
 #include "wmpc_catalog.h"
 #include "wmpc_delay.h"
+#include "wmpc_friction.h"
 #include "wmpc_model.h"
 
 #if WMPC_CATALOG_N_SETS < 1
@@ -33,6 +34,10 @@ struct wmpc_controller {
     int fresh; /* no step since create/reset: the ring starts from the first measured acceleration */
     double model_P[WMPC_MODEL_NP];
     wmpc_plant model;
+    /* online friction estimate: the previous measured state and the steering rate sent at it */
+    wmpc_friction friction;
+    int estimate_friction, have_prev;
+    double prev_x[WMPC_NX], prev_steer;
 };
 
 static const double model_P_default[WMPC_MODEL_NP] = WMPC_MODEL_P;
@@ -83,7 +88,8 @@ wmpc_controller *wmpc_controller_create(void) {
     c->model.w = (double *)calloc(sz_w > 0 ? (size_t)sz_w : 1, sizeof(double));
     c->delay_steps = delay_steps_of(WMPC_MODEL_DELAY_S);
     c->fresh = 1;
-    if (!c->model.iw || !c->model.w || c->delay_steps < 0) {
+    int fr = wmpc_friction_init(&c->friction, c->model_P, WMPC_MODEL_NP, WMPC_MODEL_I_MU_F, WMPC_MODEL_I_MU_R, 2.0, 20);
+    if (!c->model.iw || !c->model.w || c->delay_steps < 0 || fr != 0) {
         wmpc_controller_free(c);
         return NULL;
     }
@@ -109,6 +115,25 @@ void wmpc_controller_reset(wmpc_controller *c) {
     wmpc_reset(c->rti);
     memset(&c->timing, 0, sizeof(c->timing));
     c->fresh = 1;
+    c->have_prev = 0;
+    wmpc_friction_reset(&c->friction);
+}
+
+int wmpc_controller_set_friction_estimate(wmpc_controller *c, int on) {
+    if (!c) return WMPC_BAD_ARGUMENT;
+    c->estimate_friction = on != 0;
+    wmpc_friction_reset(&c->friction);
+    return WMPC_OK;
+}
+
+double wmpc_controller_friction_estimate(const wmpc_controller *c) {
+    return c && c->estimate_friction ? wmpc_friction_estimate(&c->friction) : -1.0;
+}
+
+long wmpc_controller_friction_cost(const wmpc_controller *c, double *cost) {
+    if (!c) return -1;
+    if (cost) memcpy(cost, c->friction.cost, sizeof(c->friction.cost));
+    return c->friction.samples;
 }
 
 int wmpc_controller_set_model_delay(wmpc_controller *c, double seconds) {
@@ -156,8 +181,13 @@ int wmpc_controller_step(wmpc_controller *c, const double x0[WMPC_NX], double cm
             for (int j = 0; j < WMPC_NX; j++) xp[j] = NAN;
         xs = xp;
     }
+    if (c->estimate_friction && c->have_prev) /* a plant step error: the sample is left out */
+        (void)wmpc_friction_update(&c->friction, &c->model, c->prev_x, x0, c->prev_steer);
     int status = wmpc_step(c->rti, xs, cmd, &c->info);
     wmpc_delay_push(&c->sent, cmd);
+    memcpy(c->prev_x, x0, sizeof(c->prev_x));
+    c->prev_steer = cmd[1];
+    c->have_prev = 1;
     wmpc_timing *t = &c->timing;
     t->n_steps++;
     t->last_ms = c->info.solve_ms;

@@ -82,6 +82,15 @@ int wmpc_controller_set_model_delay(wmpc_controller *c, double seconds);
 double wmpc_controller_model_delay(const wmpc_controller *c);
 /* The friction factor the model and its g-g-v constraint were generated for (1: the vehicle's own). */
 double wmpc_model_mu_scale(void);
+/* Online friction estimate (wmpc_friction.h) from the measured states of consecutive steps, on (1) or off (0);
+ * either forgets the samples so far, as does wmpc_controller_reset. It is an output: the controller's model and
+ * reference stay as they are. */
+int wmpc_controller_set_friction_estimate(wmpc_controller *c, int on);
+/* The estimated friction factor (0.30..1.00), or -1 while off or before 20 cornering samples. */
+double wmpc_controller_friction_estimate(const wmpc_controller *c);
+/* The fit's cost per factor of wmpc_friction_grid into cost[WMPC_FRICTION_N] (if not NULL); returns the
+ * cornering samples so far (-1 without a controller). */
+long wmpc_controller_friction_cost(const wmpc_controller *c, double *cost);
 
 /* ---- the control period */
 /* From the measured state to the command; returns the step status (enum wmpc_status). Never fails

@@ -299,3 +299,28 @@ def test_catalog_assume_records_the_assumptions_and_keeps_the_hash(tmp_path, cap
     out.write_text(json.dumps(raw))
     with pytest.raises(ParameterError, match="assumptions.*model-delay"):
         Catalog.load(out)
+
+
+def test_package_estimates_the_friction_as_the_python_estimator_does(package):
+    """The package's online estimate (wmpc_friction.c in wmpc_controller_step) on a plant at friction x 0.6: the
+    fit's cost per factor equals FrictionEstimator's on the same measured states and commands (1e-9 relative), and
+    the estimate is the plant's 0.6; off, or after a reset, it has no samples."""
+    from wmpc_fmi.mpc.assumptions import FrictionEstimator
+    from wmpc_fmi.sim.perturb import perturbed_plant
+
+    pkg, cat = package
+    ref = load_track("oval", usage_lat=0.85, usage_lon=0.85)
+    with ExportedController.load(pkg) as b:
+        assert b.friction_estimate()[:2] == (None, 0)
+        b.set_friction_estimate(True)
+        loop = ClosedLoop(ref, b, perturbed_plant({"mu_scale": 0.6}), backend="python")
+        loop.reset(0)
+        log = loop.run(600)
+        mu, n, cost = b.friction_estimate()
+        py = FrictionEstimator(b.spec.vehicle)
+        py.update(log.x_seen, log.cmd)
+        assert n == py.samples and n >= 50
+        np.testing.assert_allclose(cost, py.cost, rtol=1e-9, atol=0)
+        assert mu == py.estimate() == pytest.approx(0.6)
+        b.reset()
+        assert b.friction_estimate()[:2] == (None, 0)

@@ -59,7 +59,7 @@ COPIED = ("wmpc_controller.h", "wmpc_controller.c", "main.c", "compare.c", "wmpc
           "alloc_check.c", "alloc_hooks.h", "alloc_hooks.c", "libm_check.c", "wmpc_secoc.h", "wmpc_secoc.c",
           "secoc_check.c")
 #: sources of the package library, in link order
-LIB_SOURCES = ("wmpc_model.c", "wmpc_rti.c", "wmpc_delay.c", "wmpc_controller.c")
+LIB_SOURCES = ("wmpc_model.c", "wmpc_rti.c", "wmpc_delay.c", "wmpc_friction.c", "wmpc_controller.c")
 LIB_NAME = "libwmpc_controller_py.so"
 """The library :func:`build_package` compiles for Python (the Makefile's ``libwmpc_controller.so`` is the
 same code; a separate name keeps ``make clean`` and the Python build out of each other's way)."""
@@ -449,6 +449,9 @@ class ControllerLibrary:
         "wmpc_controller_set_model_delay": (C.c_int, [C.c_void_p, C.c_double]),
         "wmpc_controller_model_delay": (C.c_double, [C.c_void_p]),
         "wmpc_model_mu_scale": (C.c_double, []),
+        "wmpc_controller_set_friction_estimate": (C.c_int, [C.c_void_p, C.c_int]),
+        "wmpc_controller_friction_estimate": (C.c_double, [C.c_void_p]),
+        "wmpc_controller_friction_cost": (C.c_long, [C.c_void_p, _dp]),
         "wmpc_controller_step": (C.c_int, [C.c_void_p, _dp, _dp]),
         "wmpc_controller_active_set": (C.c_int, [C.c_void_p]),
         "wmpc_controller_get_info": (None, [C.c_void_p, C.POINTER(WmpcInfo)]),
@@ -567,6 +570,18 @@ class ExportedController(Controller):
 
             raise ParameterError(f"set_model_delay({seconds!r}): valid: seconds in "
                                  f"[0, {(DELAY_CAP - 3) * self.spec.sim_dt:g}]; {self.model_delay:g} s stays")
+
+    def set_friction_estimate(self, on: bool) -> None:
+        """Estimate the friction online in the C step (``wmpc_controller_set_friction_estimate``; it forgets the
+        samples so far). The estimate is reported, the reference is not slowed to it (that is the Python loop's)."""
+        self.lib.wmpc_controller_set_friction_estimate(self._ctx, int(bool(on)))
+
+    def friction_estimate(self) -> tuple[float | None, int, np.ndarray]:
+        """``(estimate or None before enough cornering samples, samples, cost per factor of FRICTION_GRID)``."""
+        cost = np.zeros(15)
+        n = int(self.lib.wmpc_controller_friction_cost(self._ctx, _ptr(cost)))
+        mu = float(self.lib.wmpc_controller_friction_estimate(self._ctx))
+        return (mu if mu > 0 else None), n, cost
 
     @property
     def model_mu_scale(self) -> float:

@@ -33,7 +33,7 @@ from .ocp import NU, NX, OPTION_VALUES, THETA_EXPERT, OcpSpec, discrete_dynamics
 
 log = logging.getLogger(__name__)
 
-DRIVER_SOURCES = ("wmpc_rti.c", "wmpc_rti.h", "wmpc_delay.c", "wmpc_delay.h")
+DRIVER_SOURCES = ("wmpc_rti.c", "wmpc_rti.h", "wmpc_delay.c", "wmpc_delay.h", "wmpc_friction.c", "wmpc_friction.h")
 #: the closed loop in C (wmpc_fmi.sim.cloop), compiled into the in-process library only
 LOOP_DIR = Path(str(resources.files("wmpc_fmi").joinpath("sim")))
 LOOP_SOURCES = ("wmpc_loop.c", "wmpc_loop.h")
@@ -66,6 +66,7 @@ def max_fallback(spec: OcpSpec) -> int:
 
 def dims_header(spec: OcpSpec) -> str:
     from ..vehicle import param_vector
+    from ..vehicle.model import PLANT_PARAM_NAMES
 
     lim = spec.vehicle.limits
     model_p = ", ".join(f"{v:.17g}" for v in param_vector(spec.vehicle))
@@ -108,6 +109,8 @@ def dims_header(spec: OcpSpec) -> str:
 #define WMPC_THETA_DEFAULT {{{theta}}}
 /* the model's plant step wmpc_pred_step(x7, u, P) (the delay compensation, wmpc_delay.h) and its P */
 #define WMPC_MODEL_NP {len(param_vector(spec.vehicle))}
+#define WMPC_MODEL_I_MU_F {PLANT_PARAM_NAMES.index("mu_f")} /* where the tyres' peak factors are in WMPC_MODEL_P */
+#define WMPC_MODEL_I_MU_R {PLANT_PARAM_NAMES.index("mu_r")}
 #define WMPC_MODEL_P {{{model_p}}}
 /* closed-loop options of the loop profile (wmpc_options; see wmpc_fmi.mpc.profile) */
 #define WMPC_OPT_WINDOW {opt["window"]} /* {spec.window} */
@@ -133,7 +136,7 @@ def generate(spec: OcpSpec, out_dir: Path) -> list[Path]:
     driver = driver_dir()
     for name in DRIVER_SOURCES:
         shutil.copyfile(driver / name, out_dir / name)
-    return [out_dir / "wmpc_model.c", out_dir / "wmpc_rti.c", out_dir / "wmpc_delay.c"]
+    return [out_dir / "wmpc_model.c", out_dir / "wmpc_rti.c", out_dir / "wmpc_delay.c", out_dir / "wmpc_friction.c"]
 
 
 def build(spec: OcpSpec, *, force: bool = False, blasfeo: str | BlasfeoChoice | None = None) -> Path:
