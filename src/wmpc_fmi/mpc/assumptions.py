@@ -12,8 +12,10 @@ commands the controller itself sent during it (the ones still in the actuators' 
 model's own plant step at the model's parameters, and the NMPC solves from that predicted state. The state's
 acceleration becomes the last commanded one (the one in force when the new command arrives).
 
-:class:`DelayPredictor` is the Python side; ``wmpc_loop.c`` (``predict_delay``) does the same operations in the C
-loop with a fixed ring in the loop state (no allocation in the step).
+:class:`DelayPredictor` is the Python side; ``controller_export/driver/wmpc_delay.c`` does the same operations in C
+with a fixed ring (no allocation in the step), for the C loop (``wmpc_loop.c``) and the exported controller
+(``wmpc_controller_step``, its delay a runtime setting). :class:`FrictionEstimator`'s C counterpart is
+``wmpc_friction.c`` (the package's ``wmpc_controller_set_friction_estimate``).
 """
 
 from __future__ import annotations
@@ -176,7 +178,8 @@ class FrictionEstimator:
     best matches the measured change over all samples so far is the estimate. In this model friction scales the
     whole tyre curve (D = mu F_z), so the change shows at every slip angle, not only at the limit.
 
-    Python only, between chunks of the loop (:class:`~wmpc_fmi.sim.lap.ClosedLoop` with ``estimate_friction``).
+    In the closed loop between chunks (:class:`~wmpc_fmi.sim.lap.ClosedLoop` with ``estimate_friction``); the
+    exported controller runs the same fit in C (``wmpc_friction.c``), an output there.
     """
 
     def __init__(self, vehicle: VehicleParams, min_ay: float = 2.0, min_samples: int = 20):

@@ -53,6 +53,8 @@ class Catalog:
             code: a catalog certified here) binds each given flag to its set's current θ; a tuple (from a file)
             is checked, and a set whose hash is missing or differs loads as not certified, the reason in
             :attr:`integrity`.
+        assumptions: what a controller built from the catalog assumes beyond its model
+            (:class:`~wmpc_fmi.mpc.assumptions.ControllerAssumptions`; the file's additive ``assumptions``).
     """
 
     theta: np.ndarray
