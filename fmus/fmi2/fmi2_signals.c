@@ -11,7 +11,7 @@
  *
  * Value references: Real inputs 1..11 (the state and WeightSelect signals), Real outputs 20..33
  * (ActuatorCmd, NmpcStatus, NmpcDiag signals), Real parameters 50..53, Integer parameter 54 (start_set),
- * String parameter 55 (reference_file).
+ * String parameter 55 (reference_file), Real parameter 56 (model_delay_s, the delay the controller compensates).
  */
 #include <math.h>
 #include <stdarg.h>
@@ -33,6 +33,7 @@
 #define VR_P0 50
 #define VR_START_SET_2 54
 #define VR_REFERENCE_FILE_2 55
+#define VR_MODEL_DELAY_S_2 56
 
 enum { IN_POS_X, IN_POS_Y, IN_YAW, IN_V_LON, IN_V_LAT, IN_YAW_RATE, IN_STEER, IN_ACC_LAT, IN_POLICY_STATE,
        IN_SET_INDEX, IN_CATALOG_HASH };
@@ -73,6 +74,12 @@ static fmi2Status to2(fmi3Status s) { return s >= fmi3Error ? fmi2Error : s == f
 /* the App's value reference of a signal FMU parameter */
 static const fmi3ValueReference param_vr[4] = {VR_SELECT_TIMEOUT_S, VR_SELECT_OVERDUE_S, VR_STALE_MAX_S,
                                                VR_SAFE_STOP_DECEL};
+
+/* the App's value reference of a Real parameter of the signal FMU, or 0 (none: 0 is the App's time) */
+static fmi3ValueReference real_param(fmi2ValueReference vr) {
+    if (vr >= VR_P0 && vr < VR_P0 + 4) return param_vr[vr - VR_P0];
+    return vr == VR_MODEL_DELAY_S_2 ? VR_MODEL_DELAY_S : 0;
+}
 
 const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
 const char *fmi2GetVersion(void) { return fmi2Version; }
@@ -162,8 +169,8 @@ fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
     for (size_t i = 0; i < nvr; i++) {
         if (vr[i] >= VR_IN0 && vr[i] < VR_IN0 + N_IN) value[i] = n->in[vr[i] - VR_IN0];
         else if (vr[i] >= VR_OUT0 && vr[i] < VR_OUT0 + N_OUT) value[i] = n->out[vr[i] - VR_OUT0];
-        else if (vr[i] >= VR_P0 && vr[i] < VR_P0 + 4) {
-            if (App_GetFloat64(n->app, param_vr[vr[i] - VR_P0], &value[i]) != fmi3OK) return fmi2Error;
+        else if (real_param(vr[i])) {
+            if (App_GetFloat64(n->app, real_param(vr[i]), &value[i]) != fmi3OK) return fmi2Error;
         } else {
             fmi3_node_log(n, fmi3Error, "fmi2GetReal: no Real with valueReference %u", (unsigned)vr[i]);
             return fmi2Error;
@@ -183,8 +190,8 @@ fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
                 return fmi2Error;
             }
             n->in[vr[i] - VR_IN0] = value[i];
-        } else if (vr[i] >= VR_P0 && vr[i] < VR_P0 + 4) {
-            if (App_SetFloat64(n->app, param_vr[vr[i] - VR_P0], value[i]) != fmi3OK) return fmi2Error;
+        } else if (real_param(vr[i])) {
+            if (App_SetFloat64(n->app, real_param(vr[i]), value[i]) != fmi3OK) return fmi2Error;
         } else {
             fmi3_node_log(n, fmi3Error, "fmi2SetReal: valueReference %u is not an input or parameter", (unsigned)vr[i]);
             return fmi2Error;

@@ -400,6 +400,10 @@ def test_fmi2_signal_controller_closes_the_loop_with_the_fmi2_plant_in_an_ssp1(s
     ctrl = build_controller_fmu(cat, tmp_path, ControllerFmuOptions(fmi_version=2, model_name="WmpcControllerSignals"),
                                 package=sil_package)
     assert validate_fmu(str(ctrl)) == []
+    from fmpy import read_model_description
+
+    delay = {v.name: v for v in read_model_description(str(ctrl)).modelVariables}["model_delay_s"]
+    assert (delay.valueReference, delay.causality, float(delay.start)) == (56, "parameter", 0.0)
     ref = load_track("oval", **cat.track_options)
     x = start_state(ref, 0, get_profile("paper").start, load_vehicle_params())[:7]
     x0 = dict(zip(("x0", "y0", "psi0", "v0", "v_lat0", "r0", "delta0"), map(float, x)))

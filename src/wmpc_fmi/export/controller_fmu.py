@@ -216,11 +216,13 @@ def controller_model_description(variables: list[dict], catalog: Catalog, token:
                              units=units_xml({u: UNITS[u] for u in used}))
 
 
-def signals_model_description(catalog: Catalog, token: str, model_name: str, sources: list[str]) -> str:
-    """``modelDescription.xml`` (FMI 2.0 co-simulation) of the signal-level controller FMU."""
+def signals_model_description(catalog: Catalog, token: str, model_name: str, sources: list[str],
+                              model_delay_s: float | None = None) -> str:
+    """``modelDescription.xml`` (FMI 2.0 co-simulation) of the signal-level controller FMU; ``model_delay_s``: the
+    package's delay compensation (default: the catalog's assumption)."""
     from .. import __version__
 
-    starts = _start_values(catalog)
+    starts = _start_values(catalog, model_delay_s)
     rows, idx = [], {}
     input_start = {"PolicyState": 1.0, "SetIndex": float(catalog.default), "CatalogHash": float(catalog.hash32)}
     for vr, name, caus, desc in SIGNALS:
@@ -236,6 +238,9 @@ def signals_model_description(catalog: Catalog, token: str, model_name: str, sou
                 f'initial="exact"><Integer start="{int(catalog.default)}" min="0" max="{len(catalog) - 1}"/></ScalarVariable>')
     rows.append('    <ScalarVariable name="reference_file" valueReference="55" causality="parameter" variability="fixed" '
                 f'initial="exact"><String start="{REFERENCE_FILE}"/></ScalarVariable>')
+    rows.append('    <ScalarVariable name="model_delay_s" valueReference="56" causality="parameter" variability="fixed" '
+                'initial="exact" description="actuator delay the controller compensates [s]">'
+                f'<Real start="{float(starts["model_delay_s"])!r}" min="0" max="2.5"/></ScalarVariable>')
     outs = [idx[n] for _, n, c, _ in SIGNALS if c == "output"]
     return "\n".join([
         '<?xml version="1.0" encoding="UTF-8"?>',
@@ -348,7 +353,8 @@ def build_controller_fmu(catalog: Catalog | str | Path, out_dir: str | Path,
                        ("crypto", "OpenSSL libcrypto (Apache-2.0), the SecOC CMAC")]))
         # 3. description and resources
         if options.fmi_version == 2:
-            (root / "modelDescription.xml").write_text(signals_model_description(catalog, token, name, sources))
+            (root / "modelDescription.xml").write_text(signals_model_description(
+                catalog, token, name, sources, (manifest.get("assumptions") or {}).get("model_delay_s", 0.0)))
         else:
             (root / "modelDescription.xml").write_text(controller_model_description(
                 variables, catalog, token, name, (manifest.get("assumptions") or {}).get("model_delay_s", 0.0)))
