@@ -252,6 +252,9 @@ CASES = [
     (_ENV + ["--duration", "-1"], "--duration -1: must be"),
     (_ENV + ["--starts", "0"], "--starts 0: must be"),
     (_ENV + ["--model-delay", "nan"], "--model-delay nan: must be"),
+    (_EXP + ["--model-delay", "-0.1"], "--model-delay -0.1: must be"),
+    (_EXP + ["--model-mu-scale", "0"], "--model-mu-scale 0: must be"),
+    (["catalog", "assume", CAT, "--model-delay", "9", "-o", "{tmp}/a.json"], "--model-delay 9: must be"),
     # --- wmpc lap: numbers
     (_LAP + ["--duration", "-5"], "--duration -5: must be a finite number of seconds >= 0.02"),
     (_LAP + ["--duration", "0"], "--duration 0: must be"),
