@@ -42,9 +42,15 @@ struct wmpc_controller {
 
 static const double model_P_default[WMPC_MODEL_NP] = WMPC_MODEL_P;
 
+/* whole steps of `seconds`, rounded half to even as Python's round() (ControllerAssumptions.delay_steps); -1 out of
+ * range or NaN */
 static int delay_steps_of(double seconds) {
-    if (!(seconds >= 0.0 && seconds <= WMPC_DELAY_MAX_STEPS * WMPC_SIM_DT)) return -1; /* also NaN */
-    return (int)(seconds / WMPC_SIM_DT + 0.5);
+    if (!(seconds >= 0.0 && seconds <= WMPC_DELAY_MAX_STEPS * WMPC_SIM_DT)) return -1;
+    double q = seconds / WMPC_SIM_DT;
+    int n = (int)q;
+    double r = q - (double)n;
+    if (r > 0.5 || (r == 0.5 && (n & 1))) n++;
+    return n;
 }
 
 int wmpc_catalog_n_sets(void) { return WMPC_CATALOG_N_SETS; }

@@ -324,3 +324,15 @@ def test_package_estimates_the_friction_as_the_python_estimator_does(package):
         assert mu == py.estimate() == pytest.approx(0.6)
         b.reset()
         assert b.friction_estimate()[:2] == (None, 0)
+
+
+def test_package_rounds_the_delay_as_the_assumptions_do(controller):
+    from wmpc_fmi.mpc.assumptions import ControllerAssumptions
+
+    for s in (0.0, 0.01, 0.03, 0.05, 0.099, 0.1, 0.11, 2.5):
+        controller.set_model_delay(s)
+        assert controller.model_delay == pytest.approx(ControllerAssumptions(model_delay_s=s).delay_steps * 0.02), s
+    for bad in (-1e-9, 2.6, float("nan"), float("inf")):
+        with pytest.raises(ParameterError, match="set_model_delay"):
+            controller.set_model_delay(bad)
+    assert controller.model_delay == pytest.approx(2.5)
