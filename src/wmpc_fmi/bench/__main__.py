@@ -35,6 +35,7 @@ BENCHMARKS = {
     "secoc": ("wmpc_fmi.bench.secoc", []),  # CMAC per frame (Python, C), bus load, step and SIL cycle with/without
     "certify_executor": ("wmpc_fmi.bench.certify_executor", []),  # laps/s with 1 and 2 workers, local and Ray
     "perturb": ("wmpc_fmi.bench.perturb", []),  # a perturbed lap against the nominal one, both in the C loop
+    "assume": ("wmpc_fmi.bench.assume", []),  # the package step with the delay compensation and friction estimate
 }
 
 
@@ -55,7 +56,7 @@ def main(argv=None) -> int:
             print(f"[bench] {name}: valgrind not installed, skipped")
             continue
         cmd = [sys.executable, "-m", module, *extra]
-        if name.startswith("nmpc") or name in ("loop", "vecu", "policy_c", "perturb", "secoc"):
+        if name.startswith("nmpc") or name in ("loop", "vecu", "policy_c", "perturb", "secoc", "assume"):
             cmd += ["--out", str(args.out)]
         print(f"[bench] {name}: {' '.join(cmd)}", flush=True)
         t0 = time.perf_counter()
