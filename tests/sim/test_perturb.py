@@ -165,6 +165,18 @@ def test_lap_cli_perturb_and_assumptions(tmp_path):
     assert s["perturbation"]["delay_s"] == {"accel": 0.06, "steer": 0.06} and s["assumptions"]["model_delay_s"] == 0.06
     assert s["departure"] is None and s["max_gg_applied"] > 0
     assert main(["lap", "--track", "oval", "--model-delay", "-1", "--out", str(tmp_path / "c")]) == 2
+    # a catalog's assumptions are the lap's default, the command line's flags over them
+    from pathlib import Path
+
+    import wmpc_fmi
+
+    cat = tmp_path / "assumed.json"
+    shipped = Path(wmpc_fmi.__file__).parent / "data" / "catalog_default.json"
+    assert main(["catalog", "assume", str(shipped), "--model-delay", "0.06", "-o", str(cat)]) == 0
+    for extra, want in (([], 0.06), (["--model-delay", "0"], 0.0)):
+        assert main(["lap", "--track", "oval", "--duration", "1", "--catalog", str(cat), *extra,
+                     "--out", str(tmp_path / "d")]) == 0
+        assert json.loads((tmp_path / "d" / "summary.json").read_text())["assumptions"]["model_delay_s"] == want
 
 
 def test_plant_fmu_gives_the_same_perturbed_lap():

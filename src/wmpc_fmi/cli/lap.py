@@ -49,11 +49,13 @@ def register(sub) -> None:
     p.add_argument("--plant-map", type=checks.in_file(".yaml", ".yml", what="mapping"), help="YAML mapping your FMU's variables to the controller's signals")
     p.add_argument("--perturb", metavar="FILE", type=checks.in_file(".yaml", ".yml", ".json", what="perturbation file"),
                    help="plant perturbation file (friction, mass, actuator delay/lag, sensor noise; docs/envelope.md)")
-    p.add_argument("--model-delay", type=checks.number(ge=0, le=2.5, unit="seconds"), default=0.0, metavar="S",
-                   help="actuator delay the controller knows and compensates (state predicted over it) [s] (default 0)")
-    p.add_argument("--model-mu-scale", type=checks.number(gt=0, le=1.5), default=1.0, metavar="X",
+    p.add_argument("--model-delay", type=checks.number(ge=0, le=2.5, unit="seconds"), default=None, metavar="S",
+                   help="actuator delay the controller knows and compensates (state predicted over it) [s] (default: "
+                        "--catalog's assumptions, else 0)")
+    p.add_argument("--model-mu-scale", type=checks.number(gt=0, le=1.5), default=None, metavar="X",
                    help="friction the controller is built for: its model's tyres, its g-g-v constraint and the "
-                        "reference's speed profile scaled by X (a file's own speed recomputed) (default 1)")
+                        "reference's speed profile scaled by X (a file's own speed recomputed) (default: --catalog's "
+                        "assumptions, else 1)")
     p.add_argument("--estimate-friction", action="store_true",
                    help="estimate the friction online from the measured states and slow the reference to it")
     p.add_argument("--usage-lat", type=checks.usage, default=None,
@@ -118,8 +120,15 @@ def run(args) -> int:
     from ..vehicle import SIM_DT
 
     perturbation = load_perturbation(args.perturb) if getattr(args, "perturb", None) else None
-    assume = ControllerAssumptions(model_delay_s=args.model_delay, model_mu_scale=args.model_mu_scale,
-                                   estimate_friction=args.estimate_friction)
+    given = ControllerAssumptions()
+    if args.catalog and not args.theta:  # the catalog's assumptions, under what the command line gives
+        from ..mpc.catalog import Catalog
+
+        given = Catalog.load(args.catalog).assumptions
+    assume = ControllerAssumptions(
+        model_delay_s=given.model_delay_s if args.model_delay is None else args.model_delay,
+        model_mu_scale=given.model_mu_scale if args.model_mu_scale is None else args.model_mu_scale,
+        estimate_friction=args.estimate_friction or given.estimate_friction)
     theta, origin, track_opts = _theta(args)
     if args.profile is None:
         args.profile = "paper"
