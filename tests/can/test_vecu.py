@@ -188,7 +188,11 @@ def test_bad_parameters_give_fmi3_error_with_a_message_and_keep_the_value(ctrl_f
     s.instantiate(eventModeUsed=True, logMessage=lambda env, st, cat, m: msgs.append(m.decode()))
     try:
         s.enterInitializationMode()
-        for name, value in (("stale_max_s", math.nan), ("stale_max_s", -1.0), ("safe_stop_decel", 1e9)):
+        assert s.getFloat64([vr["model_delay_s"]]) == [0.0]  # the catalog assumes no delay
+        s.setFloat64([vr["model_delay_s"]], [0.1])  # the package's wmpc_controller_set_model_delay at init
+        assert s.getFloat64([vr["model_delay_s"]]) == [0.1]
+        for name, value in (("stale_max_s", math.nan), ("stale_max_s", -1.0), ("safe_stop_decel", 1e9),
+                            ("model_delay_s", -0.02), ("model_delay_s", 3.0)):
             before = s.getFloat64([vr[name]])[0]
             with pytest.raises(FMICallException):
                 s.setFloat64([vr[name]], [value])
@@ -396,6 +400,10 @@ def test_fmi2_signal_controller_closes_the_loop_with_the_fmi2_plant_in_an_ssp1(s
     ctrl = build_controller_fmu(cat, tmp_path, ControllerFmuOptions(fmi_version=2, model_name="WmpcControllerSignals"),
                                 package=sil_package)
     assert validate_fmu(str(ctrl)) == []
+    from fmpy import read_model_description
+
+    delay = {v.name: v for v in read_model_description(str(ctrl)).modelVariables}["model_delay_s"]
+    assert (delay.valueReference, delay.causality, float(delay.start)) == (56, "parameter", 0.0)
     ref = load_track("oval", **cat.track_options)
     x = start_state(ref, 0, get_profile("paper").start, load_vehicle_params())[:7]
     x0 = dict(zip(("x0", "y0", "psi0", "v0", "v_lat0", "r0", "delta0"), map(float, x)))

@@ -243,3 +243,96 @@ def test_same_commands_as_in_process_full_monteblanco_lap(paper_catalog, tmp_pat
         assert progress >= ref.length  # a full lap, every set driven
         assert both.max_diff == 0.0, f"commands differ by {both.max_diff}"
         assert all(st <= 1 for st in both.status)  # no fallback steps either
+
+
+def test_package_compensates_the_delay_as_the_c_loop_does(tmp_path):
+    """A catalog that assumes 0.1 s of actuator delay: its package compensates it in wmpc_controller_step
+    (wmpc_delay.c, the C loop's own code), so the package driven by the Python loop on a plant with that delay
+    gives the C loop's lap (RtiController, the loop compensating), and its manifest records the assumption."""
+    import dataclasses
+
+    from wmpc_fmi.mpc.assumptions import ControllerAssumptions
+    from wmpc_fmi.sim.perturb import perturbed_plant
+
+    assume = ControllerAssumptions(model_delay_s=0.1)
+    cat = dataclasses.replace(Catalog.load(write_csv(tmp_path / "catalog.csv", SETS)), assumptions=assume)
+    cat = Catalog.load(cat.save(tmp_path / "catalog.json"))  # the field survives the file
+    assert cat.assumptions == assume
+    pkg = export_controller(cat, tmp_path / "pkg")
+    manifest = json.loads((pkg / "manifest.json").read_text())
+    assert manifest["assumptions"] == {"model_delay_s": 0.1, "model_mu_scale": 1.0}
+    ref = load_track("oval", usage_lat=0.85, usage_lon=0.85)
+    with RtiController(theta=cat[cat.default]) as a:
+        loop = ClosedLoop(ref, a, perturbed_plant({"delay_s": 0.1}), backend="c", assume=assume)
+        loop.reset(0)
+        want = loop.run(300)
+    with ExportedController.load(build_package(pkg)) as b:
+        assert b.model_delay == pytest.approx(0.1) and b.model_mu_scale == 1.0
+        loop = ClosedLoop(ref, b, perturbed_plant({"delay_s": 0.1}), backend="python")
+        loop.reset(0)
+        got = loop.run(300)
+        with pytest.raises(ParameterError, match="set_model_delay"):
+            b.set_model_delay(-0.02)
+        assert b.model_delay == pytest.approx(0.1)
+        b.set_model_delay(0.0)  # no compensation: another lap
+        loop.reset(0)
+        plain = loop.run(300)
+    assert len(got.cmd) == len(want.cmd) == 300
+    np.testing.assert_allclose(got.cmd, want.cmd, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(got.x, want.x, rtol=0, atol=1e-9)
+    assert np.max(np.abs(plain.cmd - want.cmd)) > 1e-3
+
+
+def test_catalog_assume_records_the_assumptions_and_keeps_the_hash(tmp_path, capsys):
+    from wmpc_fmi.mpc.assumptions import ControllerAssumptions
+
+    src = write_csv(tmp_path / "catalog.csv", SETS)
+    out = tmp_path / "assumed.json"
+    assert main(["catalog", "assume", str(src), "--model-delay", "0.2", "--model-mu-scale", "0.5", "-o", str(out)]) == 0
+    cat = Catalog.load(out)
+    assert cat.assumptions == ControllerAssumptions(model_delay_s=0.2, model_mu_scale=0.5)
+    assert cat.content_hash == Catalog.load(src).content_hash
+    assert main(["catalog", "show", str(out)]) == 0
+    assert "'model_delay_s': 0.2" in capsys.readouterr().out
+    raw = json.loads(out.read_text())
+    raw["assumptions"]["model_delay_s"] = -1
+    out.write_text(json.dumps(raw))
+    with pytest.raises(ParameterError, match="assumptions.*model-delay"):
+        Catalog.load(out)
+
+
+def test_package_estimates_the_friction_as_the_python_estimator_does(package):
+    """The package's online estimate (wmpc_friction.c in wmpc_controller_step) on a plant at friction x 0.6: the
+    fit's cost per factor equals FrictionEstimator's on the same measured states and commands (1e-9 relative), and
+    the estimate is the plant's 0.6; off, or after a reset, it has no samples."""
+    from wmpc_fmi.mpc.assumptions import FrictionEstimator
+    from wmpc_fmi.sim.perturb import perturbed_plant
+
+    pkg, cat = package
+    ref = load_track("oval", usage_lat=0.85, usage_lon=0.85)
+    with ExportedController.load(pkg) as b:
+        assert b.friction_estimate()[:2] == (None, 0)
+        b.set_friction_estimate(True)
+        loop = ClosedLoop(ref, b, perturbed_plant({"mu_scale": 0.6}), backend="python")
+        loop.reset(0)
+        log = loop.run(600)
+        mu, n, cost = b.friction_estimate()
+        py = FrictionEstimator(b.spec.vehicle)
+        py.update(log.x_seen, log.cmd)
+        assert n == py.samples and n >= 50
+        np.testing.assert_allclose(cost, py.cost, rtol=1e-9, atol=0)
+        assert mu == py.estimate() == pytest.approx(0.6)
+        b.reset()
+        assert b.friction_estimate()[:2] == (None, 0)
+
+
+def test_package_rounds_the_delay_as_the_assumptions_do(controller):
+    from wmpc_fmi.mpc.assumptions import ControllerAssumptions
+
+    for s in (0.0, 0.01, 0.03, 0.05, 0.099, 0.1, 0.11, 2.5):
+        controller.set_model_delay(s)
+        assert controller.model_delay == pytest.approx(ControllerAssumptions(model_delay_s=s).delay_steps * 0.02), s
+    for bad in (-1e-9, 2.6, float("nan"), float("inf")):
+        with pytest.raises(ParameterError, match="set_model_delay"):
+            controller.set_model_delay(bad)
+    assert controller.model_delay == pytest.approx(2.5)
