@@ -236,7 +236,7 @@ def _adopt_run(make_cfg, src: Path, n_recheck: int, version: dict, max_label_cha
         import yaml
 
         from ..mobo.recheck import recheck
-        from ..mobo.run import CONFIG, SUMMARY, TRIALS, read_jsonl
+        from ..mobo.run import CONFIG, SUMMARY, TRIALS, hypervolumes, read_jsonl
 
         cfg = make_cfg()
         shutil.copyfile(src / TRIALS, ctx.out / TRIALS)
@@ -260,7 +260,9 @@ def _adopt_run(make_cfg, src: Path, n_recheck: int, version: dict, max_label_cha
         rows = read_jsonl(ctx.out / TRIALS)
         stamp = version["id"] if res is not None else None
         (ctx.out / TRIALS).write_text("".join(json.dumps({**r, "eval_version": stamp}) + "\n" for r in rows))
+        ref = {g: list(v) for g, v in cfg.optimizer.ref_point.items()}  # what the report's plots need (as run.py)
         _json(ctx.out / SUMMARY, {"name": cfg.name, "n_trials": len(rows), "adopted_from": src.name,
+                                  "ref_point": ref, "hypervolume": hypervolumes(rows, ref),
                                   "recheck": {k: res[k] for k in ("n", "drift", "labels_changed", "consistent")}
                                   if res else None, "evaluation_version": version if res is not None else None})
         return {"trials": TRIALS, "summary": SUMMARY, "config": CONFIG}
