@@ -387,7 +387,13 @@ class EnvelopeRun:
 
 
 def _plain(d):
-    return json.loads(json.dumps(d, default=str))
+    """JSON-plain, with every path as artefacts record it (:func:`~wmpc_fmi.common.files.portable_path`)."""
+    from ..common.files import portable_path
+
+    out = json.loads(json.dumps(d, default=lambda v: portable_path(v) if isinstance(v, Path) else str(v)))
+    if isinstance(out, dict) and isinstance(out.get("policy"), str):
+        out["policy"] = portable_path(out["policy"])  # the options' policy file (a str field)
+    return out
 
 
 def write_report(env: dict, rows: list[dict], out: Path) -> list[Path]:
