@@ -30,7 +30,7 @@ rule: {w: 0.35, duration: 110.0}
 learn:
   learner: fqi
   file: rl_paper.yaml            # the environment: Monteblanco and Modena, consistent mid-lap starts
-  fqi: {states: 2500, explore: 0.3, gamma: 0.8, iterations: 25, epochs: 20, batch_size: 512, net_arch: [128, 128]}
+  fqi: {states: 500, explore: 0.3, gamma: 0.8, iterations: 25, epochs: 20, batch_size: 512, net_arch: [128, 128]}
 export: {onnx: true, controller: true}
 evaluate:
   tracks: [monteblanco, modena]
