@@ -454,3 +454,44 @@ def test_fmi2_signal_controller_closes_the_loop_with_the_fmi2_plant_in_an_ssp1(s
             s2.doStep(0.0, 0.05)  # the fixed 20 ms step only
     finally:
         s2.freeInstance()
+
+
+def _aarch64_fmu_exports(fmu, tmp_path, name):
+    import shutil
+    import subprocess
+
+    with zipfile.ZipFile(fmu) as z:
+        names = set(z.namelist())
+        z.extractall(tmp_path / "x")
+    assert f"binaries/aarch64-linux/{name}.so" in names and f"binaries/x86_64-linux/{name}.so" in names
+    so = tmp_path / "x" / "binaries" / "aarch64-linux" / f"{name}.so"
+    assert so.read_bytes()[18:20] == (183).to_bytes(2, "little")  # ELF e_machine EM_AARCH64
+    nm = shutil.which("aarch64-linux-gnu-nm")
+    syms = subprocess.run([nm, "-D", "--defined-only", str(so)], capture_output=True, text=True, check=True).stdout
+    return {line.split()[-1] for line in syms.splitlines() if " T " in line}
+
+
+@pytest.mark.slow
+def test_plant_and_policy_fmus_cross_built_for_aarch64(tmp_path):
+    """The CAN plant and the policy vECU get binaries/aarch64-linux as the controller FMU does (the target's
+    cross compiler and libcrypto); an unknown target is refused by name before anything is built."""
+    import shutil
+    from pathlib import Path
+
+    from wmpc_fmi.errors import ConfigError
+    from wmpc_fmi.export.plant_fmu3 import PlantFmu3Options, build_plant_fmu3
+    from wmpc_fmi.export.policy_fmu import PolicyFmuOptions, build_policy_fmu
+
+    with pytest.raises(ConfigError, match="targets \\['riscv'\\] unknown"):
+        PlantFmu3Options(targets=("riscv",))
+    with pytest.raises(ConfigError, match="targets \\['riscv'\\] unknown"):
+        PolicyFmuOptions(targets=("riscv",))
+    if shutil.which("aarch64-linux-gnu-gcc") is None or shutil.which("aarch64-linux-gnu-nm") is None \
+            or not Path("/usr/lib/aarch64-linux-gnu/libcrypto.so").exists():
+        pytest.skip("no aarch64 cross toolchain or libcrypto (.ci/run installs them)")
+    plant = build_plant_fmu3(tmp_path / "plant", PlantFmu3Options(targets=("aarch64-linux-gnu",)))
+    exported = _aarch64_fmu_exports(plant, tmp_path / "p", plant.stem)
+    assert {"fmi3InstantiateCoSimulation", "fmi3DoStep", "fmi3SetBinary", "fmi3GetClock"} <= exported
+    policy = build_policy_fmu(None, tmp_path / "policy", PolicyFmuOptions(targets=("aarch64-linux-gnu",)))
+    exported = _aarch64_fmu_exports(policy, tmp_path / "q", policy.stem)
+    assert {"fmi3InstantiateCoSimulation", "fmi3DoStep", "fmi3SetBinary", "fmi3GetClock"} <= exported

@@ -6,6 +6,7 @@
                                [--model-delay S] [--model-mu-scale X]
     wmpc export policy [--policy FILE] [--catalog FILE] -o DIR [--track TRACK] [--no-demo] [--build]
     wmpc export policy-fmu [--policy FILE] [--catalog FILE] -o DIR [--track TRACK] [--sources-only]
+                           [--target aarch64-linux-gnu]
 
 ``controller`` writes the NMPC as a C package with the catalog compiled in (see
 ``docs/controller_export.md``); ``--target`` makes its Makefile and CMake toolchain file cross-build for
@@ -114,6 +115,8 @@ def register(subparsers) -> None:
     pf.add_argument("--track", default=None, help="the policy's reference, resources/reference.csv (default as "
                                                  "`wmpc export policy`)")
     pf.add_argument("--sources-only", action="store_true", help="no binary (sources/ and buildDescription.xml only)")
+    pf.add_argument("--target", action="append", default=[], metavar="TRIPLE",
+                    help="also cross-build binaries/ for this target, e.g. aarch64-linux-gnu (repeatable)")
     pf.set_defaults(func=_policy_fmu)
 
 
@@ -290,13 +293,17 @@ def _policy(args: argparse.Namespace) -> int:
 
 
 def _policy_fmu(args: argparse.Namespace) -> int:
+    from ..export.controller_target import find_compiler, resolve_target
     from ..export.policy_fmu import PolicyFmuOptions, build_policy_fmu
     from ..mpc.catalog import Catalog
 
+    for t in args.target:
+        find_compiler(resolve_target(t))  # an unknown target or a missing cross compiler fails before the build
     catalog = Catalog.load(args.catalog) if args.catalog is not None else None
     if args.track is not None:
         checks.track(args.track)
-    fmu = build_policy_fmu(args.policy, args.out, PolicyFmuOptions(track=args.track, binary=not args.sources_only),
+    fmu = build_policy_fmu(args.policy, args.out, PolicyFmuOptions(track=args.track, binary=not args.sources_only,
+                                                                   targets=tuple(args.target)),
                            catalog=catalog)
     print(json.dumps({"fmu": str(fmu)}, indent=2))
     return 0

@@ -103,3 +103,34 @@ def zip_fmu(root: Path, fmu: Path) -> Path:
             z.writestr(info, p.read_bytes())
     part.replace(fmu)
     return fmu
+
+
+def check_targets(targets, what: str) -> None:
+    """Refuse cross targets this toolkit cannot build for (``controller_target.TARGETS``), naming the valid ones.
+
+    Raises:
+        ConfigError: an unknown target.
+    """
+    from ..errors import ConfigError
+    from .controller_target import TARGETS
+
+    bad = [t for t in targets if t not in TARGETS]
+    if bad:
+        raise ConfigError(f"{what}: targets {bad} unknown; valid: {sorted(TARGETS)}")
+
+
+def cross_binary(triple: str, root: Path, name: str, compile_fn) -> Path:
+    """``binaries/<arch>-linux/<name>.so`` of a node FMU built with the cross compiler of ``triple``, as the
+    controller package is cross-built: ``compile_fn(output, cc)`` compiles it (the builder's own sources, flags and
+    libraries).
+
+    Raises:
+        BuildError: the cross compiler is missing (the message names the Debian packages) or fails.
+    """
+    from .controller_target import find_compiler, resolve_target
+
+    tgt = resolve_target(triple)
+    find_compiler(tgt)
+    bdir = root / "binaries" / f"{triple.split('-')[0]}-linux"
+    bdir.mkdir(parents=True, exist_ok=True)
+    return compile_fn(bdir / f"{name}.so", tgt.cc)

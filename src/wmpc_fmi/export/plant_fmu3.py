@@ -28,7 +28,9 @@ from ..vehicle import SIM_DT, SIM_SUBSTEPS
 from ..vehicle.codegen import generate_plant_c
 from .fmi3_node import (
     build_description,
+    check_targets,
     copy_glue,
+    cross_binary,
     model_description,
     platform_dir,
     units_xml,
@@ -59,14 +61,17 @@ class PlantFmu3Options:
         profile: loop profile whose state estimate the node sends (``paper``: the moving average of the
             authors' closed loop; ``ideal``: the state itself), as the SIL's plant node does.
         model_name: ``modelIdentifier`` and file name.
+        targets: cross targets to build binaries for as well (``"aarch64-linux-gnu"``: ``binaries/aarch64-linux``).
     """
 
     profile: str = "paper"
     model_name: str = MODEL_NAME
+    targets: tuple[str, ...] = ()
 
     def __post_init__(self):
         if not (self.model_name.isidentifier() and self.model_name.isascii()):
             raise ConfigError(f"plant FMU: model_name={self.model_name!r} must be a C identifier")
+        check_targets(self.targets, "plant FMU")
 
 
 def _variables(spec) -> tuple[list[str], list[str], list[dict]]:
@@ -151,9 +156,16 @@ def build_plant_fmu3(out_dir: str | Path, options: PlantFmu3Options = PlantFmu3O
                         f"of loop profile {prof.name}",
             units=units_xml({u: dict(spec.units[u] or {}) for u in used})))
         write_bus_descriptions(root)
-        compile_shared_library([src / s for s in sources], root / "binaries" / platform_dir() / f"{name}.so",
-                               include_dirs=[src], defines=["CASADI_SYMBOL_EXPORT=", 'FMI3_NODE_CONFIG="config.h"'],
-                               cflags=(*FMU_CFLAGS, "-Werror", "-Wno-unused-parameter"), libs=["crypto"])
+        def build(output: Path, cc: str | None = None) -> Path:
+            return compile_shared_library([src / s for s in sources], output, include_dirs=[src],
+                                          defines=["CASADI_SYMBOL_EXPORT=", 'FMI3_NODE_CONFIG="config.h"'],
+                                          cflags=(*FMU_CFLAGS, "-Werror", "-Wno-unused-parameter"), libs=["crypto"],
+                                          cc=cc)
+
+        (root / "binaries" / platform_dir()).mkdir(parents=True, exist_ok=True)
+        build(root / "binaries" / platform_dir() / f"{name}.so")
+        for triple in options.targets:
+            cross_binary(triple, root, name, build)
         fmu = zip_fmu(root, Path(out_dir) / f"{name}.fmu")
     log.info("built %s (loop profile %s)", fmu, prof.name)
     return fmu

@@ -39,7 +39,9 @@ from .controller_fmu import _variable_xml as variable_xml  # the same YAML rows 
 from .controller_fmu import load_variables as _load_variables
 from .fmi3_node import (
     build_description,
+    check_targets,
     copy_glue,
+    cross_binary,
     model_description,
     platform_dir,
     units_xml,
@@ -66,15 +68,18 @@ class PolicyFmuOptions:
             shared-data name; default as ``wmpc export policy``).
         model_name: ``modelIdentifier`` and file name.
         binary: compile the binary for this machine (``False``: a source-only FMU).
+        targets: cross targets to build binaries for as well (``"aarch64-linux-gnu"``: ``binaries/aarch64-linux``).
     """
 
     track: str | None = None
     model_name: str = MODEL_NAME
     binary: bool = True
+    targets: tuple[str, ...] = ()
 
     def __post_init__(self):
         if not (self.model_name.isidentifier() and self.model_name.isascii()):
             raise ConfigError(f"policy FMU: model_name={self.model_name!r} must be a C identifier")
+        check_targets(self.targets, "policy FMU")
 
 
 def load_variables(path: Path | None = None) -> list[dict]:
@@ -167,11 +172,16 @@ def build_policy_fmu(policy: str | Path | None, out_dir: str | Path,
         shutil.copyfile(pkg / REFERENCE, res / REFERENCE)
         (res / "package_manifest.json").write_text(json.dumps(manifest, indent=1))
         # 4. binary
+        def build(output: Path, cc: str | None = None) -> Path:
+            return compile_shared_library([src / s for s in [*sources, "wmpc_secoc.c"]], output, include_dirs=[src],
+                                          defines=["WMPC_SECOC"], cflags=FMU_CFLAGS, libs=["crypto"], cc=cc)
+
         if options.binary:
             bdir = root / "binaries" / platform_dir()
             bdir.mkdir(parents=True)
-            compile_shared_library([src / s for s in [*sources, "wmpc_secoc.c"]], bdir / f"{name}.so",
-                                   include_dirs=[src], defines=["WMPC_SECOC"], cflags=FMU_CFLAGS, libs=["crypto"])
+            build(bdir / f"{name}.so")
+        for triple in options.targets:
+            cross_binary(triple, root, name, build)
         fmu = zip_fmu(root, out / f"{name}.fmu")
     log.info("built %s (%s, catalog %s, reference %s)", fmu, manifest["onnx"]["name"], manifest["catalog_hash"][:12],
              manifest["reference"]["name"])
