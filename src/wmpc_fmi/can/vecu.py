@@ -64,6 +64,25 @@ def to_operations(frames: list[can.Message]) -> bytes:
                     for m in frames)
 
 
+def deliver_bus(node) -> None:
+    """Hand ``node``'s FMU the frames waiting on its bus, in CAN-ID order, as LS-BUS transmit operations."""
+    node.fmu.deliver(to_operations(arbitrate(drain(node.bus))))
+
+
+def send_operations(node, ops: list[lsbus.Operation]) -> None:
+    """Put the CAN and CAN FD frames among an FMU's transmitted operations on ``node``'s bus, counted per message
+    (other operations — confirms, format errors — stay between the FMU and the master)."""
+    for op in ops:
+        if op.op_code not in (lsbus.OpCode.CAN_TRANSMIT, lsbus.OpCode.CANFD_TRANSMIT):
+            continue
+        fr = lsbus.parse_frame(op)
+        node.transmit(can.Message(arbitration_id=fr.id, data=fr.data, is_extended_id=fr.ide, timestamp=node.t,
+                                  is_fd=fr.fd, bitrate_switch=fr.brs))
+        name = node.codec.name_of(fr.id)
+        if name:
+            node.tx[name] += 1
+
+
 class Fmu3Node:
     """One FMI 3.0 LS-BUS node FMU instance, every call through one checked choke point.
 
@@ -327,16 +346,8 @@ class FmuControllerNode(Node):
 
     def step(self, k: int) -> None:
         """One cycle: deliver what arrived, step the FMU, send what it transmitted, read its diagnostics."""
-        self.fmu.deliver(to_operations(arbitrate(drain(self.bus))))
-        for op in self.fmu.step(k * self.dt):
-            if op.op_code not in (lsbus.OpCode.CAN_TRANSMIT, lsbus.OpCode.CANFD_TRANSMIT):
-                continue
-            fr = lsbus.parse_frame(op)
-            self.transmit(can.Message(arbitration_id=fr.id, data=fr.data, is_extended_id=fr.ide, timestamp=self.t,
-                                      is_fd=fr.fd, bitrate_switch=fr.brs))
-            name = self.codec.name_of(fr.id)
-            if name:
-                self.tx[name] += 1
+        deliver_bus(self)
+        send_operations(self, self.fmu.step(k * self.dt))
         self._set_outputs(dict(zip(OUTPUTS, self.fmu.get(list(OUTPUTS)))))
         self.n_steps += self.record is not None
 
@@ -398,19 +409,12 @@ class FmuPlantNode(Node):
 
     def send_state(self, k: int) -> None:
         """Put the frames the FMU sent at the end of its last step on the bus."""
-        for op in self._pending:
-            if op.op_code in (lsbus.OpCode.CAN_TRANSMIT, lsbus.OpCode.CANFD_TRANSMIT):
-                fr = lsbus.parse_frame(op)
-                self.transmit(can.Message(arbitration_id=fr.id, data=fr.data, is_extended_id=fr.ide,
-                                          timestamp=self.t, is_fd=fr.fd, bitrate_switch=fr.brs))
-                name = self.codec.name_of(fr.id)
-                if name:
-                    self.tx[name] += 1
+        send_operations(self, self._pending)
         self._pending = []
 
     def step(self, k: int) -> np.ndarray:
         """Deliver the cycle's frames, step the FMU; returns the command it applied."""
-        self.fmu.deliver(to_operations(arbitrate(drain(self.bus))))
+        deliver_bus(self)
         self._pending = self.fmu.step(k * self.fmu.dt)
         vals = self.fmu.get([*PLANT_STATES, *PLANT_APPLIED, *PLANT_COUNTERS])
         self.x = np.asarray(vals[:7], float)

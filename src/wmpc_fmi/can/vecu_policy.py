@@ -15,14 +15,10 @@ from pathlib import Path
 
 import numpy as np
 
-import can
-
 from ..errors import ConfigError, FmuError
 from ..vehicle import SIM_DT
-from . import lsbus
-from .bus import drain
 from .nodes import Node
-from .vecu import Fmu3Node, arbitrate, secoc_parameters, to_operations
+from .vecu import Fmu3Node, deliver_bus, secoc_parameters, send_operations
 
 #: the rejected-frame counters of the policy FMU (``rejected_<reason>``)
 REJECT_KEYS = ("crc", "counter", "length")
@@ -89,16 +85,8 @@ class FmuPolicyNode(Node):
 
     def step(self, k: int) -> None:
         """One cycle: deliver what arrived, step the FMU, send what it transmitted, read its counters."""
-        self.fmu.deliver(to_operations(arbitrate(drain(self.bus))))
-        for op in self.fmu.step(k * self.dt):
-            if op.op_code not in (lsbus.OpCode.CAN_TRANSMIT, lsbus.OpCode.CANFD_TRANSMIT):
-                continue
-            fr = lsbus.parse_frame(op)
-            self.transmit(can.Message(arbitration_id=fr.id, data=fr.data, is_extended_id=fr.ide, timestamp=self.t,
-                                      is_fd=fr.fd, bitrate_switch=fr.brs))
-            name = self.codec.name_of(fr.id)
-            if name:
-                self.tx[name] += 1
+        deliver_bus(self)
+        send_operations(self, self.fmu.step(k * self.dt))
         n, refused, idx, *rej = self.fmu.get(["decisions", "refused", "set_index",
                                               *(f"rejected_{r}" for r in REJECT_KEYS)])
         if int(n) > len(self.decisions):
