@@ -44,6 +44,7 @@ from ..errors import ConfigError
 from .bus import drain, frame_time
 from .codec import Codec
 from .dbc import AUTHENTIC_BYTES
+from .faults import numeric_fields
 from .secoc import SecocSender, pack_trailer, unpack_trailer
 
 log = logging.getLogger(__name__)
@@ -115,15 +116,8 @@ class Attack:
         bad = [m for m in msgs if m not in allowed]
         if bad:
             problems.append(f"messages {bad}: type {kind.value} acts on {list(allowed) or 'no message (bus time)'}")
-        kw = {}
-        for key, typ in (("start", float), ("end", float), ("delay", float), ("load", float), ("frame_id", int),
-                         ("seed", int)):
-            if key in raw:
-                v = raw[key]
-                if isinstance(v, bool) or not isinstance(v, (int, float)) or (typ is int and v != int(v)):
-                    problems.append(f"{key}={v!r} must be {'an integer' if typ is int else 'a number'}")
-                else:
-                    kw[key] = typ(v)
+        kw = numeric_fields(raw, (("start", float), ("end", float), ("delay", float), ("load", float),
+                                  ("frame_id", int), ("seed", int)), problems)
         a = cls(kind, tuple(msgs), **kw)  # the checks below run on whatever parsed, so every problem is listed
         if not (a.start >= 0 and a.end > a.start):
             problems.append(f"window start={a.start}, end={a.end}: need 0 <= start < end")

@@ -34,6 +34,20 @@ from ..errors import ConfigError
 from .codec import Codec
 
 
+def numeric_fields(raw: dict, fields, problems: list[str]) -> dict:
+    """The numeric ``fields`` (``(key, float | int)``) present in a scenario entry, converted; each one that is
+    not a number (or not an integer where ``int`` is asked; booleans are neither) is appended to ``problems``."""
+    kw = {}
+    for key, typ in fields:
+        if key in raw:
+            v = raw[key]
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or (typ is int and v != int(v)):
+                problems.append(f"{key}={v!r} must be {'an integer' if typ is int else 'a number'}")
+            else:
+                kw[key] = typ(v)
+    return kw
+
+
 class FaultKind(Enum):
     LOSS = "loss"
     DELAY = "delay"
@@ -104,15 +118,8 @@ class Fault:
             problems.append(f"messages {bad} not in the DBC; valid: {sorted(message_names)}")
         if kind in (FaultKind.WRONG_HASH, FaultKind.BAD_INDEX) and msgs != ["WeightSelect"]:
             problems.append(f"type {kind.value} acts on WeightSelect only, got {msgs}")
-        kw = {}
-        for key, typ in (("start", float), ("end", float), ("rate", float), ("cycles", int), ("seed", int),
-                         ("value", int)):
-            if key in raw:
-                v = raw[key]
-                if isinstance(v, bool) or not isinstance(v, (int, float)) or (typ is int and v != int(v)):
-                    problems.append(f"{key}={v!r} must be {'an integer' if typ is int else 'a number'}")
-                else:
-                    kw[key] = typ(v)
+        kw = numeric_fields(raw, (("start", float), ("end", float), ("rate", float), ("cycles", int),
+                                  ("seed", int), ("value", int)), problems)
         if "target" in raw:
             if raw["target"] not in ("payload", "checksum"):
                 problems.append(f"target={raw['target']!r}; valid: ['checksum', 'payload']")
