@@ -13,7 +13,6 @@ from wmpc_fmi.can.scenario import scenario_from_dict
 from wmpc_fmi.errors import ConfigError
 
 ROOT = Path(__file__).resolve().parents[2]
-PPO_RUN = ROOT / "runs" / "rl_paper_default" / "policy.onnx"
 
 
 @pytest.fixture(scope="module")
@@ -39,9 +38,21 @@ def test_policy_fmu_node_runs_the_loop_like_the_python_node(sil_fmu, sil_package
     assert np.max(np.abs(py.log.cmd - fm.log.cmd)) <= 1e-9 and np.max(np.abs(py.log.x - fm.log.x)) <= 1e-9
 
 
-@pytest.mark.skipif(not PPO_RUN.is_file(), reason="runs/rl_paper_default/policy.onnx not in this tree")
 def test_a_policy_fmu_of_another_onnx_is_refused(sil_fmu, sil_package, policy_fmu, tmp_path):
-    scn = scenario_from_dict({"name": "other", "track": "oval", "policy": str(PPO_RUN), "duration": 0.1,
+    """The shipped policy with one weight changed: the same catalog and action count, another network."""
+    import onnx
+    from onnx import numpy_helper
+
+    from wmpc_fmi.export.policy_package import shipped_policy
+
+    model = onnx.load(str(shipped_policy()))
+    w = next(t for t in model.graph.initializer if numpy_helper.to_array(t).ndim == 2)
+    arr = numpy_helper.to_array(w).copy()
+    arr.flat[0] += 0.5
+    w.CopyFrom(numpy_helper.from_array(arr, w.name))
+    other = tmp_path / "other.onnx"
+    onnx.save(model, str(other))
+    scn = scenario_from_dict({"name": "other", "track": "oval", "policy": str(other), "duration": 0.1,
                               "logs": []}, source="<test>")
     with pytest.raises(ConfigError, match="built from another ONNX than"):
         run_sil(scn.config, fmu=sil_fmu, package=sil_package, out=tmp_path, policy_fmu=policy_fmu)

@@ -18,6 +18,9 @@ import pytest
 
 from wmpc_fmi.cli import main
 
+# sets of the shipped catalog (messages name its last index and the shipped policy's action count)
+N_SHIPPED = len(json.loads(resources.files("wmpc_fmi.data").joinpath("catalog_default.json").read_text())["sets"])
+
 #: what must not run before the inputs are checked: (module, attribute)
 TRIPWIRES = [
     ("wmpc_fmi.can.artifacts", "prepare"),
@@ -285,7 +288,7 @@ CASES = [
     (_LAP + ["--catalog", CAT, "--set", "-1"], "--set -1: must be an integer >= 0"),
     (_LAP + ["--catalog", "{cat_default_float.json}"], "default = 2.7: must be an integer set index"),
     (_LAP + ["--catalog", "{cat_default_str.json}"], "default = 'abc': must be an integer"),
-    (_LAP + ["--catalog", "{cat_default_big.json}"], "default set 99 must be an integer in [0, 21]"),
+    (_LAP + ["--catalog", "{cat_default_big.json}"], f"default set 99 must be an integer in [0, {N_SHIPPED - 1}]"),
     (_LAP + ["--catalog", "{cat_default_bool.json}"], "default = True: must be an integer"),
     (_LAP + ["--catalog", "{cat_sets_str.json}"], "sets = 'all of them': must be a non-empty list"),
     (_LAP + ["--catalog", "{cat_sets_empty.json}"], "sets = '[]': must be a non-empty list"),
@@ -449,7 +452,7 @@ CASES = [
     (["sil", "run", "--scenario", "{scn_policy_unhashed.yaml}", "--out", "{tmp}/s", "--catalog", "{cat_6col.csv}"],
      "expected 7 columns"),
     (["sil", "run", "--scenario", "{scn_policy_unhashed.yaml}", "--out", "{tmp}/s", "--catalog", "{cat_forged.json}"],
-     "OnnxPolicy(unhashed.onnx): the policy has 22 actions"),
+     f"OnnxPolicy(unhashed.onnx): the policy has {N_SHIPPED} actions"),
     (["sil", "run", "--scenario", "{scn_policy_const.yaml}".replace("const", "const"), "--out", "{tmp}/s",
       "--policy", "default", "--catalog", "{cat_6col.csv}"], "expected 7 columns"),
     (["sil", "run", "--scenario", "{scn_ok.yaml}", "--out", "{tmp}/s", "--policy", "default",
@@ -477,7 +480,7 @@ CASES = [
     (_SIL + ["{scn_socketcan.yaml}"], "cannot open bus socketcan:nonexist0"),
     (_SIL + ["{scn_equals.yaml}"], "equals: [1] must be a single value"),
     (_SIL + ["{scn_short.yaml}"], "duration: 0.001 is shorter than one 0.02 s cycle"),
-    (_SIL + ["{scn_const_big.yaml}"], "policy 'constant:999': K must be in 0..21"),
+    (_SIL + ["{scn_const_big.yaml}"], f"policy 'constant:999': K must be in 0..{N_SHIPPED - 1}"),
     (["rl", "train", "--config", "{rl_envs.yaml}"], "n_envs=100000 is too large; valid: 1..256"),
     (["rl", "train", "--config", "{rl_steps.yaml}"], "total_timesteps=1000000000000000 is too large"),
     (["rl", "train", "--config", "{rl_seed.yaml}"], "seed=-1 must be an integer in 0..2**32-1"),

@@ -28,6 +28,7 @@ from wmpc_fmi.rl.onnx_policy import OnnxPolicy
 ROOT = Path(__file__).resolve().parents[2]
 SHIPPED = ROOT / "src" / "wmpc_fmi" / "data" / "policy.onnx"
 PPO_RUN = ROOT / "runs" / "rl_paper_default" / "policy.onnx"
+N_SHIPPED = len(Catalog.load(ROOT / "src" / "wmpc_fmi" / "data" / "catalog_default.json"))  # the policy's actions
 LOGIT_TOL = 1e-5
 
 
@@ -116,7 +117,7 @@ def test_catalog_hash_and_size_are_compiled_in(tmp_path):
     policy = _compiled(SHIPPED, tmp_path)
     assert policy.catalog_hash == graph.metadata["wmpc.catalog_hash"]
     assert policy.hash32 == int(graph.metadata["wmpc.catalog_hash"][:8], 16)
-    assert policy.n_actions == int(graph.metadata["wmpc.n_actions"]) == 22
+    assert policy.n_actions == int(graph.metadata["wmpc.n_actions"]) == N_SHIPPED
     header = (tmp_path / "wmpc_policy_net.h").read_text()
     assert f'#define WMPC_POLICY_CATALOG_HASH "{graph.catalog_hash}"' in header
     assert graph.sha256 in header and str(tmp_path) not in header  # no machine path in the artefact
@@ -155,9 +156,9 @@ def test_unsupported_op_is_named(tmp_path):
 
 def test_metadata_contradicting_the_graph_is_refused(tmp_path):
     def bad_count(m):
-        next(p for p in m.metadata_props if p.key == "wmpc.n_actions").value = "21"
+        next(p for p in m.metadata_props if p.key == "wmpc.n_actions").value = str(N_SHIPPED - 1)
 
-    with pytest.raises(PolicyCompileError, match="wmpc.n_actions=21 but the graph has 22"):
+    with pytest.raises(PolicyCompileError, match=f"wmpc.n_actions={N_SHIPPED - 1} but the graph has {N_SHIPPED}"):
         read_policy_graph(_edited(tmp_path, bad_count))
 
 
@@ -171,10 +172,10 @@ def test_missing_catalog_hash_and_wrong_catalog_are_refused(tmp_path):
     with pytest.raises(PolicyCompileError, match="wmpc.catalog_hash=None"):
         read_policy_graph(path)
     shipped = Catalog.load(ROOT / "src" / "wmpc_fmi" / "data" / "catalog_default.json")
-    if len(shipped) == 22:  # the shipped catalog supplies the hash the file lacks
-        assert read_policy_graph(path, shipped).catalog_hash == shipped.content_hash
+    assert len(shipped) == N_SHIPPED  # the shipped catalog supplies the hash the file lacks
+    assert read_policy_graph(path, shipped).catalog_hash == shipped.content_hash
     four = Catalog(np.tile(THETA_EXPERT, (4, 1)), 0, ("t",) * 4)
-    with pytest.raises(PolicyCompileError, match="22 actions but the catalog"):
+    with pytest.raises(PolicyCompileError, match=f"{N_SHIPPED} actions but the catalog"):
         read_policy_graph(SHIPPED, four)
 
 

@@ -15,6 +15,7 @@ import pytest
 from wmpc_fmi.cli import main
 
 ROOT = Path(__file__).resolve().parents[2]
+N_SHIPPED = len(json.loads((ROOT / "src" / "wmpc_fmi" / "data" / "catalog_default.json").read_text())["sets"])
 pytestmark = pytest.mark.skipif(shutil.which("make") is None or shutil.which("cc") is None,
                                 reason="needs make and a C compiler")
 
@@ -44,7 +45,7 @@ def test_make_check_passes(package):
 def test_manifest_records_what_made_it(package):
     m = json.loads((package / "manifest.json").read_text())
     assert m["onnx"]["name"] == "policy.onnx" and m["onnx"]["learner"] == "fitted-q"
-    assert m["catalog_hash32"] == int(m["catalog_hash"][:8], 16) and m["n_actions"] == 22
+    assert m["catalog_hash32"] == int(m["catalog_hash"][:8], 16) and m["n_actions"] == N_SHIPPED
     assert m["observation"]["switch_cycles"] == 80 and m["reference"]["name"] == "tech"
     assert m["demo"]["decisions"] == 25 and m["demo"]["distinct_sets"] > 1
     text = "".join(p.read_text() for p in package.iterdir() if p.suffix in (".json", ".h", ".c", ".md"))
@@ -56,7 +57,7 @@ def test_make_check_fails_on_another_answer(package, tmp_path):
     shutil.copytree(package, pkg)  # with the build of test_make_check_passes (timestamps kept)
     decisions = pkg / "demo" / "expected_decisions.csv"
     rows = np.loadtxt(decisions, delimiter=",", skiprows=1)
-    rows[3, 1] = (rows[3, 1] + 1) % 22
+    rows[3, 1] = (rows[3, 1] + 1) % N_SHIPPED
     np.savetxt(decisions, rows, delimiter=",", fmt="%d", header="k,set", comments="")
     proc = _make(pkg, "check")
     assert proc.returncode != 0 and "1 different: FAILED" in proc.stdout
@@ -82,4 +83,4 @@ def test_cli_errors_exit_2(tmp_path, capsys):
 
     Catalog(np.tile(THETA_EXPERT, (4, 1)), 0, ("t",) * 4).save(four)
     assert main(["export", "policy", "--catalog", str(four), "-o", str(tmp_path / "y"), "--no-demo"]) == 2
-    assert "22 actions but the catalog" in capsys.readouterr().err
+    assert f"{N_SHIPPED} actions but the catalog" in capsys.readouterr().err

@@ -18,10 +18,12 @@ DATA = ROOT / "src" / "wmpc_fmi" / "data"
 
 
 def test_the_shipped_artefacts_belong_together(monkeypatch, capsys):
-    monkeypatch.chdir(ROOT)  # the shipped catalog's run folder (runs/mobo_paper) is relative to the repository
+    monkeypatch.chdir(ROOT)  # the shipped catalog's run folder is relative to the repository
+    run = Catalog.load(DATA / "catalog_default.json").provenance["run"]
     assert main(["verify"]) == 0
     out = capsys.readouterr().out
-    assert "ok   catalog run: runs/mobo_paper/trials.jsonl: sha256 as recorded" in out
+    assert f"ok   catalog run: {run}/trials.jsonl: sha256 as recorded" in out
+    assert "ok   catalog evaluation version" in out and "ok   certification evaluation version" in out
     assert "ok   policy" in out and "policy.onnx" in out and "rule_default.json" in out
 
 
@@ -30,7 +32,7 @@ def test_a_policy_of_another_catalog_fails(tmp_path, capsys):
     other = Catalog(shipped.theta[::-1].copy(), 0).save(tmp_path / "other.json")
     with pytest.raises(VerifyError) as err:
         verify(other, policies=[DATA / "policy.onnx"])
-    assert err.value.check == f"policy {DATA / 'policy.onnx'}" and "trained for catalog 2ef896fc462d" in str(err.value)
+    assert err.value.check == f"policy {DATA / 'policy.onnx'}" and f"trained for catalog {shipped.content_hash[:12]}" in str(err.value)
     assert main(["verify", "--catalog", str(other), "--policy", str(DATA / "rule_default.json")]) == 1
     assert "FAIL policy" in capsys.readouterr().out
 
