@@ -133,9 +133,14 @@ def _evaluate(args: argparse.Namespace) -> int:
     cat = resolve_catalog(args.catalog and str(args.catalog))
     for path in policies.values():
         load_policy(path, cat)  # a file that is no policy, or one for another catalog, before any lap
+    from ..rl.spread import DEFAULT_RUN_IN_S
+
+    run_in = args.run_in if args.run_in is not None else (DEFAULT_RUN_IN_S if args.starts > 1 else 0.0)
+    if args.start_set != "report" and args.starts == 1:
+        raise PolicyError(f"--start-set {args.start_set}: needs --starts > 1 (one start is --start-index)")
     kw = dict(catalog=args.catalog and str(args.catalog), duration=args.duration, start_index=args.start_index, seed=args.seed,
                             env_options=opts, figure_prefix=args.prefix, reported=reported,
-              perturb=load_perturbation(args.perturb) if args.perturb else None)
+              perturb=load_perturbation(args.perturb) if args.perturb else None, run_in_s=run_in)
     if args.starts > 1 and args.perturb:
         from ..errors import ConfigError
 
@@ -150,10 +155,11 @@ def _evaluate(args: argparse.Namespace) -> int:
 
         env = dataclasses.replace(opts or EnvOptions(), tracks=tuple(tracks))
         path = evaluate_starts(policies, cat, env, starts=args.starts, duration=args.duration, out_dir=out,
-                               seed=args.seed)
+                               seed=args.seed, run_in_s=run_in, start_set=args.start_set)
         res = json.loads(Path(path).read_text())
         for track, r in res["tracks"].items():
-            print(f"{track}: exclusive HV over {res['starts']} spread starts, mean [95 % bootstrap interval]")
+            print(f"{track}: exclusive HV over {res['starts']} {res['start_set']} starts ({res['run_in_s']:g} s "
+                  "run-in), mean [95 % bootstrap interval]")
             for name, m in {**r["exclusive_hv_pct"], **r["paired_differences"]}.items():
                 iv = "no interval (< 3 starts)" if m["low"] is None else f"[{m['low']:+.2f}, {m['high']:+.2f}]"
                 print(f"  {name:22s} {m['mean']:+.2f} % {iv}")
@@ -315,6 +321,12 @@ def register(subparsers) -> None:
                    help="laps from this many spread starts per track (as certification places them), with the mean "
                         "and bootstrap 95 %% interval of each policy's exclusive hypervolume and of the paired "
                         "differences to a policy named 'rule' and to the untrained net (default 1: --start-index)")
+    e.add_argument("--run-in", type=checks.number(ge=0, lt=60, unit="seconds"), metavar="S",
+                   help="place every run S s of reference time before its start point (off the start line) and "
+                        "score it from the point on, as certification does (default 2 with --starts > 1, else 0)")
+    e.add_argument("--start-set", choices=("report", "validation"), default="report",
+                   help="with --starts: 'report' = certification's spread points (default), 'validation' = the "
+                        "points half a spacing after them, never a reported one (to choose a policy on)")
     e.add_argument("--seed", type=checks.seed, default=0, help="seed of the untrained policy")
     e.add_argument("--config", type=yaml_file, help="training config whose env options to use (speed profile, limits); "
                    "default: the run's config.yaml next to the first policy, else the defaults (speed profile "

@@ -121,6 +121,7 @@ def _lap_worker(track: str, track_options: tuple, duration, limits: tuple, rows:
     from ..mpc.profile import get_profile
     from ..mpc.rti import RtiController
     from ..sim import StopRule, run_lap
+    from ..sim.lap import run_in_start
     from ..sim.perturb import perturbed_plant
     from ..track import load_track
     from ..vehicle import SIM_DT
@@ -134,8 +135,7 @@ def _lap_worker(track: str, track_options: tuple, duration, limits: tuple, rows:
         _PLANT[("library", prof.name)] = build(prof.ocp_spec())  # once per process, as in SegmentEvaluator
     T = float(duration) if duration is not None else 1.02 * ref.lap_time
     i0 = start_index(ref, *start)
-    k_run = int(round(run_in_s / SIM_DT)) if run_in_s > 0 and i0 > 0 else 0
-    i_drive = ref.index_before(i0, run_in_s) if k_run else i0
+    i_drive, k_run = run_in_start(ref, i0, run_in_s)
     out = []
     for theta in rows:
         ctrl = RtiController(theta=theta, library=_PLANT[("library", prof.name)], profile=prof)

@@ -60,7 +60,8 @@ def write_report(root: Path, out: Path, pipeline_file: Path) -> Path:
               "deviation."]
     # 3. the evaluation with intervals
     ev = json.loads((root / st["evaluate"]["outputs"]["evaluation"]["path"]).read_text())
-    lines += ["", f"## Policy evaluation ({ev['starts']} spread starts per track, {ev['duration_s']:.0f} s each)", "",
+    lines += ["", f"## Policy evaluation ({ev['starts']} {ev.get('start_set', 'report')} spread starts per track, "
+              f"{ev.get('run_in_s', 0.0):g} s run-in, {ev['duration_s']:.0f} s each)", "",
               "Exclusive hypervolume [% of each start's nominal front], mean over starts with a bootstrap 95 % "
               "interval; paired differences start by start.", "", "| track | run | mean [95 % interval] |",
               "|---|---|---|"]

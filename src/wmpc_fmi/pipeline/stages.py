@@ -169,13 +169,25 @@ def build_stages(pipeline_file: str | Path) -> tuple[list[Stage], Path, dict]:
     stages.append(Stage("export", _export(bool(sec.get("controller", False))), dict(sec), ("certify", "learn")))
 
     # 6. evaluate
-    sec = _section(raw, "evaluate", where, ("tracks", "starts", "duration", "run_in_s"))
+    from ..rl.spread import DEFAULT_RUN_IN_S, START_SETS
+
+    sec = _section(raw, "evaluate", where, ("tracks", "starts", "duration", "run_in_s", "start_set"))
     etracks = tuple(sec.get("tracks", env.tracks))
     eopts = dataclasses.replace(env, tracks=etracks)
     vversion = evaluation_version(profile_for(None, env.profile), etracks,
                                   track_options={"usage_lat": env.usage_lat, "usage_lon": env.usage_lon})
-    stages.append(Stage("evaluate", _evaluate(eopts, int(sec.get("starts", 1)), float(sec.get("duration", 110.0))),
-                        {**sec, "env": _plain_env(eopts)}, ("certify", "rule", "export"), vversion))
+    try:
+        estarts, eduration = int(sec.get("starts", 1)), float(sec.get("duration", 110.0))
+        erun_in = float(sec.get("run_in_s", DEFAULT_RUN_IN_S if estarts > 1 else 0.0))
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"{where}: evaluate: {exc}") from exc
+    estart_set = sec.get("start_set", "report")
+    if estart_set not in START_SETS or not 0 <= erun_in < 60:
+        raise ConfigError(f"{where}: evaluate: start_set {estart_set!r} (valid: {', '.join(START_SETS)}), "
+                          f"run_in_s {erun_in!r} (valid: seconds in [0, 60))")
+    eparams = {**sec, "starts": estarts, "duration": eduration, "run_in_s": erun_in, "start_set": estart_set}
+    stages.append(Stage("evaluate", _evaluate(eopts, estarts, eduration, erun_in, estart_set),
+                        {**eparams, "env": _plain_env(eopts)}, ("certify", "rule", "export"), vversion))
 
     # 7. report
     stages.append(Stage("report", _report(pipeline_file), {"format": 1},
@@ -363,13 +375,13 @@ def _export(controller: bool):
     return run
 
 
-def _evaluate(env, starts: int, duration: float):
+def _evaluate(env, starts: int, duration: float, run_in_s: float, start_set: str):
     def run(ctx: StageContext):
         from ..rl.spread import evaluate_starts
 
         res = evaluate_starts({"policy": ctx.inputs["export"]["onnx"], "rule": ctx.inputs["rule"]["rule"]},
                               ctx.inputs["certify"]["catalog"], env, starts=starts, duration=duration,
-                              out_dir=ctx.out)
+                              out_dir=ctx.out, run_in_s=run_in_s, start_set=start_set)
         return {"evaluation": res}
 
     return run

@@ -24,6 +24,7 @@ import numpy as np
 from ..common.files import file_sha256, portable_path
 from ..mpc.catalog import Catalog
 from ..mpc.ocp import THETA_EXPERT
+from ..sim.lap import run_in_start
 from ..sim.metrics import deviation_metrics
 from ..track import load_track
 from ..vehicle import SIM_DT
@@ -59,7 +60,8 @@ class RunTrace:
     distance: float
 
 
-def drive(env: SwitchingLoop, policy, *, name: str, kind: str, duration: float, start_index: int = 0) -> RunTrace:
+def drive(env: SwitchingLoop, policy, *, name: str, kind: str, duration: float, start_index: int = 0,
+          run_in_s: float = 0.0) -> RunTrace:
     """Run ``policy`` on ``env``'s first track for ``duration`` seconds from ``start_index``.
 
     ``env`` is a :class:`~wmpc_fmi.rl.switching.SwitchingLoop` (a :class:`~wmpc_fmi.rl.env.WmpcEnv` or
@@ -68,16 +70,26 @@ def drive(env: SwitchingLoop, policy, *, name: str, kind: str, duration: float, 
     A policy with ``raw_input = True`` (ONNX) gets the SI observation, the others the normalised one. A
     policy with ``needs_position = True`` (the group rule, :mod:`wmpc_fmi.rl.rule`) is told the reference and
     the car's arc length (``policy.locate(reference, s)``) before each decision.
+
+    With ``run_in_s > 0`` (and a start off the start line) the car is placed ``run_in_s`` of reference time
+    before ``start_index`` (:func:`~wmpc_fmi.sim.lap.run_in_start`, as certification places it) and the
+    policy drives from there as always: it decides every switching interval from the placement on, and its
+    observations (the last interval's deviations) carry through the start point. The run-in is not scored:
+    the trace holds the ``duration`` seconds from step ``round(run_in_s / SIM_DT)`` on, so the first scored
+    interval may begin mid-way through a decision. Leaving the corridor during the run-in ends the run
+    (``completed = False``), as certification checks the corridor from the first step.
     """
+    i_drive, k_run = run_in_start(env.references[0], start_index, run_in_s)
     n_target = int(round(duration / SIM_DT))
-    obs, info = env.reset(options={"track": 0, "start_index": start_index})
+    n_total = k_run + n_target
+    obs, info = env.reset(options={"track": 0, "start_index": i_drive})
     raw_input = bool(getattr(policy, "raw_input", False))
     needs_position = bool(getattr(policy, "needs_position", False))
     policy.reset()
-    parts, actions, rewards = [], [], []
+    parts, actions, rewards, ends = [], [], [], []
     n = 0
     terminated = False
-    while n < n_target:
+    while n < n_total:
         if needs_position:
             policy.locate(env.reference, env.position)
         a = int(policy.step(info["raw_observation"] if raw_input else obs))
@@ -87,15 +99,18 @@ def drive(env: SwitchingLoop, policy, *, name: str, kind: str, duration: float, 
         actions.append(np.full(len(log.s), a, dtype=np.int16))
         rewards.append(r)
         n += len(log.s)
+        ends.append(n)
         if terminated or truncated:
             break
-    cat = {k: np.concatenate([getattr(p, k) for p in parts])[:n_target] for k in
+    scored = slice(k_run, n_total)
+    cat = {k: np.concatenate([getattr(p, k) for p in parts])[scored] for k in
            ("s", "x", "cmd", "lat_dev", "vel_dev", "v_ref", "gg_ratio", "status")}
-    act = np.concatenate(actions)[:n_target]
+    act = np.concatenate(actions)[scored]
     xy = cat["x"][:, :2]
     dist = float(np.sum(np.hypot(*np.diff(xy, axis=0).T))) if len(xy) > 1 else 0.0
+    rew = np.asarray([r for r, end in zip(rewards, ends) if end > k_run])  # the intervals that reach the scoring
     return RunTrace(name, kind, cat["s"], cat["x"], cat["cmd"], cat["lat_dev"], cat["vel_dev"], cat["v_ref"],
-                    cat["gg_ratio"], cat["status"], act, np.asarray(rewards), (not terminated) and n >= n_target, dist)
+                    cat["gg_ratio"], cat["status"], act, rew, (not terminated) and n >= n_total, dist)
 
 
 def summarize_run(tr: RunTrace, reward_options=None) -> dict:
@@ -106,7 +121,8 @@ def summarize_run(tr: RunTrace, reward_options=None) -> dict:
     switches = int(np.sum(np.diff(tr.action) != 0)) if len(tr.action) > 1 else 0
     d.update({"completed": bool(tr.completed), "duration_s": len(tr.s) * SIM_DT, "distance_m": tr.distance,
               "solver_failures": int(np.sum(tr.status > 1)), "switches": switches,
-              "sets_used": int(len(np.unique(tr.action))), "mean_interval_reward": float(np.mean(tr.rewards)),
+              "sets_used": int(len(np.unique(tr.action))),
+              "mean_interval_reward": float(np.mean(tr.rewards)) if len(tr.rewards) else float("nan"),
               "lap_reward_mog": mog_reward(m["rms_lat_m"], m["rms_vel_mps"], reward_options)})
     return d
 
@@ -140,7 +156,7 @@ def _policy_paths(policy) -> dict[str, Path]:
 def evaluate(policy_path: str | Path | Mapping[str, str | Path], *, catalog: Catalog | str | Path | None = None,
              track: str = "tech", out_dir: str | Path, duration: float = 110.0, start_index: int = 0, seed: int = 0,
              env_options: EnvOptions | None = None, figures: bool = True, figure_prefix: str = "rl_",
-             reported: Mapping[str, tuple[float, float]] | None = None, perturb=None) -> dict:
+             reported: Mapping[str, tuple[float, float]] | None = None, perturb=None, run_in_s: float = 0.0) -> dict:
     """Run the paper's comparison on one track and write ``results.csv``, ``summary.json`` and figures.
 
     Args:
@@ -163,6 +179,8 @@ def evaluate(policy_path: str | Path | Mapping[str, str | Path], *, catalog: Cat
             ``reported``.
         perturb: the plant's perturbation for every run (:mod:`wmpc_fmi.sim.perturb`; a file, mapping or
             Perturbation; ``None``: the plant is the model).
+        run_in_s: every run (policies, untrained, nominal sets, expert) is placed this much reference time
+            before ``start_index`` and scored from the start point on (:func:`drive`; 0: no run-in).
 
     Returns:
         The summary dict (also in ``summary.json``).
@@ -193,7 +211,7 @@ def evaluate(policy_path: str | Path | Mapping[str, str | Path], *, catalog: Cat
             run_env = run_env or opts_k
     base = env_options or run_env or EnvOptions()
     opts = dataclasses.replace(base, tracks=(track,), random_start=False, start_index=start_index,
-                               episode_length=int(math.ceil(duration / base.switching_time)) + 1)
+                               episode_length=int(math.ceil((duration + run_in_s) / base.switching_time)) + 1)
     ref = load_track(track, usage_lat=opts.usage_lat, usage_lon=opts.usage_lon)
     # nominal runs use the catalog plus the expert set as one more (never chosen by a policy)
     ext = Catalog(np.vstack([cat.theta, THETA_EXPERT[None, :]]), cat.default)
@@ -204,23 +222,22 @@ def evaluate(policy_path: str | Path | Mapping[str, str | Path], *, catalog: Cat
             logger.warning("evaluate: %s was fitted under the %r profile, evaluated under %r", paths[name], fitted,
                            env.profile.name)
     runs: list[RunTrace] = []
+    lap = {"duration": duration, "start_index": start_index, "run_in_s": float(run_in_s)}
     try:
         for name, pol in pols.items():
             logger.info("evaluate %s on %s: policy %s", name, ref.name, paths[name])
-            runs.append(drive(env, pol, name=name, kind="trained", duration=duration, start_index=start_index))
+            runs.append(drive(env, pol, name=name, kind="trained", **lap))
         # always an untrained row: the first SB3 policy's architecture, else SB3's default (ONNX, rule)
         sb3 = [p for p in pols.values() if isinstance(p, SB3Policy)]
         spec_env = WmpcEnv(opts, cat, references=[ref])
         try:
             runs.append(drive(env, untrained_policy(sb3[0] if sb3 else None, spec_env, seed), name="untrained",
-                              kind="untrained", duration=duration, start_index=start_index))
+                              kind="untrained", **lap))
         finally:
             spec_env.close()
         for k in range(len(cat)):
-            runs.append(drive(env, ConstantPolicy(k), name=f"set_{k:02d}", kind="nominal", duration=duration,
-                              start_index=start_index))
-        runs.append(drive(env, ConstantPolicy(len(cat)), name="expert", kind="expert", duration=duration,
-                          start_index=start_index))
+            runs.append(drive(env, ConstantPolicy(k), name=f"set_{k:02d}", kind="nominal", **lap))
+        runs.append(drive(env, ConstantPolicy(len(cat)), name="expert", kind="expert", **lap))
     finally:
         env.close()
     rows = [summarize_run(r, opts.reward) for r in runs]
@@ -233,6 +250,7 @@ def evaluate(policy_path: str | Path | Mapping[str, str | Path], *, catalog: Cat
                      "completed": True})
     summary = front_analysis(rows)
     summary.update({"track": ref.name, "duration_s": duration, "start_index": start_index,
+                    "run_in_s": float(run_in_s), "run_in_from": run_in_start(ref, start_index, run_in_s)[0],
                     "policy": {k: portable_path(v) for k, v in paths.items()},
                     "policy_sha256": {k: file_sha256(v) for k, v in paths.items() if Path(str(v)).is_file()},
                     "evaluation_version": env_evaluation_version(opts, cat),

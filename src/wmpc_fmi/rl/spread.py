@@ -1,12 +1,18 @@
 """Evaluation with error bars: each policy from N spread starts per track, with intervals across starts
 (``wmpc rl evaluate --starts N`` and the pipeline's ``evaluate`` stage).
 
-Per track and start (``start_index(ref, k, N)`` of :mod:`wmpc_fmi.mobo.certify`, the points certification
-drives from), :func:`wmpc_fmi.rl.evaluate.evaluate` drives the policies, the untrained net and every catalog
-set as a nominal NMPC from that start; each policy's exclusive hypervolume is taken against *that start's*
-nominal front. Across the starts of a track: the mean of each policy's and of the paired differences
+Per track and start, :func:`wmpc_fmi.rl.evaluate.evaluate` drives the policies, the untrained net and every
+catalog set as a nominal NMPC from that start; each policy's exclusive hypervolume is taken against *that
+start's* nominal front. Across the starts of a track: the mean of each policy's and of the paired differences
 ``policy - rule`` and ``policy - untrained``, with a bootstrap 95 % interval (``scipy.stats.bootstrap``,
 BCa, 10 000 resamples; with fewer than 3 starts no interval is given).
+
+Starts (:func:`start_points`): the ``report`` set is certification's ``start_index(ref, k, N)``; the
+``validation`` set lies half a spacing after each of them, so a policy can be chosen on points the reported
+figures never use. Each run is placed as certification places a car (:func:`wmpc_fmi.sim.lap.run_in_start`):
+``run_in_s`` of reference time before the start point, on the path's own motion (``consistent``, unless the
+environment names another start mode), and driven there unscored; a switching policy decides as always
+during the run-in (every switching interval from the placement on), only the scoring starts at the point.
 """
 
 from __future__ import annotations
@@ -17,7 +23,37 @@ from pathlib import Path
 
 import numpy as np
 
+from ..errors import ConfigError
+
 logger = logging.getLogger(__name__)
+
+#: run-in before each spread start [s]: the certification run-in of the pipelines (training/pipeline_*.yaml)
+DEFAULT_RUN_IN_S = 2.0
+#: the start sets of :func:`start_points`
+START_SETS = ("report", "validation")
+
+
+def start_points(ref, starts: int, start_set: str = "report") -> list[int]:
+    """The reference points of ``starts`` spread starts on ``ref``.
+
+    ``report``: certification's points ``k n // N`` (:func:`wmpc_fmi.mobo.certify.start_index`);
+    ``validation``: ``(2k + 1) n // 2N``, half a spacing after each, never one of the reported points.
+
+    Raises:
+        ConfigError: an unknown set, or a track too short for ``starts`` validation points apart from the
+            reported ones (fewer than ``2 starts`` points).
+    """
+    from ..mobo.certify import start_index
+
+    n, starts = len(ref.s), int(starts)
+    if start_set == "report":
+        return [start_index(ref, k, starts) for k in range(starts)]
+    if start_set == "validation":
+        if n < 2 * starts:
+            raise ConfigError(f"--start-set validation: {starts} starts need at least {2 * starts} points apart from "
+                              f"the reported ones; track {ref.name!r} has {n}")
+        return [int((2 * k + 1) * n // (2 * starts)) for k in range(starts)]
+    raise ConfigError(f"--start-set {start_set!r}; valid: {', '.join(START_SETS)}")
 
 
 def mean_interval(x, *, seed: int = 0) -> dict:
@@ -38,36 +74,56 @@ def mean_interval(x, *, seed: int = 0) -> dict:
     return out
 
 
+def _start_row(policies: dict, catalog, env, track: str, i: int, duration: float, run_in_s: float, seed: int,
+               out_dir: str) -> dict:
+    """One start: :func:`~wmpc_fmi.rl.evaluate.evaluate` from point ``i`` of ``track`` (one task of
+    :func:`evaluate_starts`), reduced to what the intervals need."""
+    import dataclasses
+
+    from .evaluate import evaluate
+
+    s = evaluate(dict(policies), catalog=catalog, track=track, out_dir=out_dir, duration=duration, start_index=i,
+                 env_options=dataclasses.replace(env, tracks=(track,)), figures=False, seed=seed, run_in_s=run_in_s)
+    return {"start_index": i, "run_in_from": s["run_in_from"],
+            "exclusive_hv_pct": {n: p["exclusive_hv_pct"] for n, p in s["policies"].items()},
+            "completed": {n: p["completed"] for n, p in s["policies"].items()}}
+
+
 def evaluate_starts(policies: dict, catalog_path, env, *, starts: int, duration: float, out_dir,
-                    seed: int = 0) -> Path:
+                    seed: int = 0, run_in_s: float = DEFAULT_RUN_IN_S, start_set: str = "report") -> Path:
     """Evaluate ``policies`` (``{name: file}``; a ``"rule"`` entry is the group rule baseline) on every track
     of ``env.tracks`` from ``starts`` spread starts; write ``evaluation.json`` and a plot into ``out_dir``.
 
+    Args:
+        run_in_s: run-in before each start off the start line [s] (:func:`wmpc_fmi.sim.lap.run_in_start`),
+            unscored.
+        start_set: ``report`` or ``validation`` (:func:`start_points`).
+
     Returns:
         The path of ``evaluation.json``.
+
+    Raises:
+        ConfigError: a bad run-in or start set.
     """
     import dataclasses
 
-    from ..mobo.certify import start_index
     from ..mpc.catalog import Catalog
     from ..track import load_track
-    from .evaluate import evaluate
 
+    if not (isinstance(run_in_s, (int, float)) and 0 <= run_in_s < 60):
+        raise ConfigError(f"evaluate: --run-in {run_in_s!r}; valid: seconds in [0, 60)")
     out = Path(out_dir)
     cat = catalog_path if isinstance(catalog_path, Catalog) else Catalog.load(catalog_path)
-    result = {"starts": int(starts), "duration_s": float(duration), "catalog_hash": cat.content_hash,
-              "policies": list(policies), "tracks": {}}
+    env = dataclasses.replace(env, start=env.start or "consistent")
+    result = {"starts": int(starts), "start_set": start_set, "duration_s": float(duration), "run_in_s": float(run_in_s),
+              "start_mode": env.start, "catalog_hash": cat.content_hash, "policies": list(policies), "tracks": {}}
     for track in env.tracks:
         ref = load_track(track, usage_lat=env.usage_lat, usage_lon=env.usage_lon)
         rows = []
-        for k in range(int(starts)):
-            i = start_index(ref, k, int(starts))
-            s = evaluate(dict(policies), catalog=cat, track=track, out_dir=out / Path(str(track)).stem / f"start_{i}",
-                         duration=duration, start_index=i, env_options=dataclasses.replace(env, tracks=(track,)),
-                         figures=False, seed=seed)
-            pct = {n: p["exclusive_hv_pct"] for n, p in s["policies"].items()}
-            rows.append({"start_index": i, "exclusive_hv_pct": pct,
-                         "completed": {n: p["completed"] for n, p in s["policies"].items()}})
+        for i in start_points(ref, starts, start_set):
+            rows.append(_start_row(policies, cat, env, track, i, duration, run_in_s, seed,
+                                   str(out / Path(str(track)).stem / f"start_{i}")))
+            pct = rows[-1]["exclusive_hv_pct"]
             logger.info("evaluate %s from point %d: %s", track, i, ", ".join(f"{n} {v:+.2f} %" for n, v in pct.items()
                                                                             if not n.startswith("set_")))
         names = [n for n in (*policies, "untrained") if all(n in r["exclusive_hv_pct"] for r in rows)]
@@ -104,7 +160,8 @@ def plot_intervals(result: dict, path: Path) -> Path:
             ax.errorbar([j], [m["mean"]], yerr=[[m["mean"] - lo], [hi - m["mean"]]], fmt="o", capsize=4)
         ax.axhline(0.0, color="0.6", lw=0.8)
         ax.set_xticks(range(len(items)), list(items), rotation=30, ha="right", fontsize=8)
-        ax.set_title(f"{t}: {result['starts']} starts", fontsize=9)
+        ax.set_title(f"{t}: {result['starts']} {result.get('start_set', 'report')} starts, "
+                     f"{result.get('run_in_s', 0.0):g} s run-in", fontsize=9)
         ax.set_ylabel("exclusive hypervolume [% of front]")
     save_figure(fig, path)
     return path

@@ -116,6 +116,19 @@ def start_state(ref, index: int, mode: str = "paper", vehicle=None) -> np.ndarra
     raise ConfigError(f"unknown start mode {mode!r}; valid: paper, consistent, ideal")
 
 
+
+def run_in_start(ref, index: int, run_in_s: float) -> tuple[int, int]:
+    """Where a lap from point ``index`` with an unlabelled run-in of ``run_in_s`` seconds begins:
+    ``(point the car is placed on, closed-loop steps driven before the scoring starts)``.
+
+    The car is placed ``run_in_s`` of reference time before ``index`` (:meth:`Reference.index_before`) and
+    scored from step ``round(run_in_s / SIM_DT)`` on. The start line (``index`` 0) and ``run_in_s`` 0 have
+    no run-in: ``(index, 0)``. Certification (:mod:`wmpc_fmi.mobo.certify`) and the spread-start RL evaluation
+    (:mod:`wmpc_fmi.rl.spread`) place their cars with this.
+    """
+    k = int(round(float(run_in_s) / SIM_DT)) if run_in_s > 0 and int(index) > 0 else 0
+    return (int(ref.index_before(int(index), float(run_in_s))), k) if k else (int(index), 0)
+
 @dataclass(frozen=True)
 class LoopSnapshot:
     """What :meth:`ClosedLoop.snapshot` copies (opaque to callers; valid for the loop it came from)."""
