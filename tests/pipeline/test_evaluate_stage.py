@@ -38,3 +38,15 @@ def test_evaluate_stage_run_in_and_start_set_key_it(tmp_path):
         _evaluate_stage(tmp_path, start_set="train")
     with pytest.raises(ConfigError, match="run_in_s"):
         _evaluate_stage(tmp_path, run_in_s=-1.0)
+
+
+def test_evaluate_stage_executor_and_workers_do_not_key_it(tmp_path):
+    """Where the laps run does not change them (as for certify): executor, workers and address leave the key."""
+    default = _evaluate_stage(tmp_path)
+    elsewhere = _evaluate_stage(tmp_path, executor="ray", workers=4, address="auto")
+    assert stage_key(elsewhere, UPSTREAM) == stage_key(default, UPSTREAM)
+    assert "executor" not in elsewhere.params and "workers" not in elsewhere.params
+    with pytest.raises(ConfigError, match="executor 'dask'"):
+        _evaluate_stage(tmp_path, executor="dask")
+    with pytest.raises(ConfigError, match="workers 0"):
+        _evaluate_stage(tmp_path, workers=0)

@@ -138,14 +138,12 @@ def _evaluate(args: argparse.Namespace) -> int:
     run_in = args.run_in if args.run_in is not None else (DEFAULT_RUN_IN_S if args.starts > 1 else 0.0)
     if args.start_set != "report" and args.starts == 1:
         raise PolicyError(f"--start-set {args.start_set}: needs --starts > 1 (one start is --start-index)")
+    if args.starts == 1 and (args.executor != "local" or args.workers > 1 or args.address):
+        raise PolicyError("--executor/--workers/--address: they distribute the starts of --starts > 1; one start "
+                          "runs in this process")
     kw = dict(catalog=args.catalog and str(args.catalog), duration=args.duration, start_index=args.start_index, seed=args.seed,
                             env_options=opts, figure_prefix=args.prefix, reported=reported,
               perturb=load_perturbation(args.perturb) if args.perturb else None, run_in_s=run_in)
-    if args.starts > 1 and args.perturb:
-        from ..errors import ConfigError
-
-        raise ConfigError("--perturb with --starts > 1: the spread-start evaluation does not take a perturbation yet; "
-                          "use --starts 1 or wmpc catalog envelope --check")
     if args.starts > 1:
         import dataclasses
         import json
@@ -155,7 +153,8 @@ def _evaluate(args: argparse.Namespace) -> int:
 
         env = dataclasses.replace(opts or EnvOptions(), tracks=tuple(tracks))
         path = evaluate_starts(policies, cat, env, starts=args.starts, duration=args.duration, out_dir=out,
-                               seed=args.seed, run_in_s=run_in, start_set=args.start_set)
+                               seed=args.seed, run_in_s=run_in, start_set=args.start_set, executor=args.executor,
+                               workers=args.workers, address=args.address, perturb=kw["perturb"])
         res = json.loads(Path(path).read_text())
         for track, r in res["tracks"].items():
             print(f"{track}: exclusive HV over {res['starts']} {res['start_set']} starts ({res['run_in_s']:g} s "
@@ -163,6 +162,8 @@ def _evaluate(args: argparse.Namespace) -> int:
             for name, m in {**r["exclusive_hv_pct"], **r["paired_differences"]}.items():
                 iv = "no interval (< 3 starts)" if m["low"] is None else f"[{m['low']:+.2f}, {m['high']:+.2f}]"
                 print(f"  {name:22s} {m['mean']:+.2f} % {iv}")
+        for a in (res.get("across_tracks") or {}).values():
+            print(a["line"])
         print(f"wrote {path} and {Path(out) / 'evaluation_intervals.png'}")
         return 0
     if len(tracks) == 1:
@@ -327,6 +328,12 @@ def register(subparsers) -> None:
     e.add_argument("--start-set", choices=("report", "validation"), default="report",
                    help="with --starts: 'report' = certification's spread points (default), 'validation' = the "
                         "points half a spacing after them, never a reported one (to choose a policy on)")
+    e.add_argument("--executor", choices=("local", "ray"), default="local",
+                   help="with --starts: where the starts run, one task per track and start: local processes "
+                        "(default) or a Ray cluster (the same results)")
+    e.add_argument("--workers", type=checks.workers, default=1, help="with --starts: processes, or Ray CPUs of a "
+                   "Ray started here (default 1: in this process)")
+    e.add_argument("--address", help="Ray cluster address (with --executor ray; default: a Ray on this machine)")
     e.add_argument("--seed", type=checks.seed, default=0, help="seed of the untrained policy")
     e.add_argument("--config", type=yaml_file, help="training config whose env options to use (speed profile, limits); "
                    "default: the run's config.yaml next to the first policy, else the defaults (speed profile "

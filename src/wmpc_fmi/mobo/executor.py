@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import importlib
 import logging
+import multiprocessing
 import os
 from collections.abc import Iterator
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
@@ -199,7 +200,7 @@ def map_calls(fn, calls: list[tuple], *, executor: str = "local", workers: int =
     """``[fn(*args) for args in calls]``, run on ``executor``: lap work other than MOBO's θ evaluations
     (certification, evaluation matrices) goes through here, so ``--executor ray`` reaches it too.
 
-    ``local``: in this process (``workers`` 1) or a pool of ``workers`` processes; ``ray``: one Ray task per
+    ``local``: in this process (``workers`` 1) or a pool of ``workers`` spawned processes; ``ray``: one Ray task per
     call (one CPU each) on the cluster at ``address`` (``None``/``"local"``: a single-node instance on this
     machine with ``workers`` CPUs, shut down afterwards). ``fn`` must be a module-level function. The results
     are those of ``fn`` whatever runs it.
@@ -212,7 +213,10 @@ def map_calls(fn, calls: list[tuple], *, executor: str = "local", workers: int =
     if executor == "local":
         if int(workers) <= 1 or len(calls) <= 1:
             return [fn(*a) for a in calls]
-        with ProcessPoolExecutor(min(int(workers), len(calls))) as pool:
+        # spawned, not forked: a fork of a process whose torch (an untrained net, a fitted Q) has started its
+        # OpenMP threads hangs in the child's first torch call
+        ctx = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(min(int(workers), len(calls)), mp_context=ctx) as pool:
             futures = [pool.submit(fn, *a) for a in calls]
             return [f.result() for f in futures]
     try:

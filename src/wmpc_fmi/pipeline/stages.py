@@ -171,7 +171,8 @@ def build_stages(pipeline_file: str | Path) -> tuple[list[Stage], Path, dict]:
     # 6. evaluate
     from ..rl.spread import DEFAULT_RUN_IN_S, START_SETS
 
-    sec = _section(raw, "evaluate", where, ("tracks", "starts", "duration", "run_in_s", "start_set"))
+    sec = _section(raw, "evaluate", where, ("tracks", "starts", "duration", "run_in_s", "start_set", "executor",
+                                            "workers", "address"))
     etracks = tuple(sec.get("tracks", env.tracks))
     eopts = dataclasses.replace(env, tracks=etracks)
     vversion = evaluation_version(profile_for(None, env.profile), etracks,
@@ -185,8 +186,17 @@ def build_stages(pipeline_file: str | Path) -> tuple[list[Stage], Path, dict]:
     if estart_set not in START_SETS or not 0 <= erun_in < 60:
         raise ConfigError(f"{where}: evaluate: start_set {estart_set!r} (valid: {', '.join(START_SETS)}), "
                           f"run_in_s {erun_in!r} (valid: seconds in [0, 60))")
-    eparams = {**sec, "starts": estarts, "duration": eduration, "run_in_s": erun_in, "start_set": estart_set}
-    stages.append(Stage("evaluate", _evaluate(eopts, estarts, eduration, erun_in, estart_set),
+    from ..mobo.executor import EXECUTORS
+
+    eexec = {"executor": sec.get("executor", "local"), "workers": int(sec.get("workers", 1)),
+             "address": sec.get("address")}
+    if eexec["executor"] not in EXECUTORS or eexec["workers"] < 1:
+        raise ConfigError(f"{where}: evaluate: executor {eexec['executor']!r} (valid: {', '.join(sorted(EXECUTORS))}), "
+                          f"workers {eexec['workers']} (valid: >= 1)")
+    # where the laps run does not change them: executor, workers and address do not key the stage (as certify)
+    eparams = {**{k: v for k, v in sec.items() if k not in eexec}, "starts": estarts, "duration": eduration,
+               "run_in_s": erun_in, "start_set": estart_set}
+    stages.append(Stage("evaluate", _evaluate(eopts, estarts, eduration, erun_in, estart_set, eexec),
                         {**eparams, "env": _plain_env(eopts)}, ("certify", "rule", "export"), vversion))
 
     # 7. report
@@ -375,13 +385,13 @@ def _export(controller: bool):
     return run
 
 
-def _evaluate(env, starts: int, duration: float, run_in_s: float, start_set: str):
+def _evaluate(env, starts: int, duration: float, run_in_s: float, start_set: str, where: dict):
     def run(ctx: StageContext):
         from ..rl.spread import evaluate_starts
 
         res = evaluate_starts({"policy": ctx.inputs["export"]["onnx"], "rule": ctx.inputs["rule"]["rule"]},
                               ctx.inputs["certify"]["catalog"], env, starts=starts, duration=duration,
-                              out_dir=ctx.out, run_in_s=run_in_s, start_set=start_set)
+                              out_dir=ctx.out, run_in_s=run_in_s, start_set=start_set, **where)
         return {"evaluation": res}
 
     return run

@@ -75,7 +75,7 @@ def mean_interval(x, *, seed: int = 0) -> dict:
 
 
 def _start_row(policies: dict, catalog, env, track: str, i: int, duration: float, run_in_s: float, seed: int,
-               out_dir: str) -> dict:
+               out_dir: str, perturb=None) -> dict:
     """One start: :func:`~wmpc_fmi.rl.evaluate.evaluate` from point ``i`` of ``track`` (one task of
     :func:`evaluate_starts`), reduced to what the intervals need."""
     import dataclasses
@@ -83,14 +83,16 @@ def _start_row(policies: dict, catalog, env, track: str, i: int, duration: float
     from .evaluate import evaluate
 
     s = evaluate(dict(policies), catalog=catalog, track=track, out_dir=out_dir, duration=duration, start_index=i,
-                 env_options=dataclasses.replace(env, tracks=(track,)), figures=False, seed=seed, run_in_s=run_in_s)
+                 env_options=dataclasses.replace(env, tracks=(track,)), figures=False, seed=seed, run_in_s=run_in_s,
+                 perturb=perturb)
     return {"start_index": i, "run_in_from": s["run_in_from"],
             "exclusive_hv_pct": {n: p["exclusive_hv_pct"] for n, p in s["policies"].items()},
             "completed": {n: p["completed"] for n, p in s["policies"].items()}}
 
 
 def evaluate_starts(policies: dict, catalog_path, env, *, starts: int, duration: float, out_dir,
-                    seed: int = 0, run_in_s: float = DEFAULT_RUN_IN_S, start_set: str = "report") -> Path:
+                    seed: int = 0, run_in_s: float = DEFAULT_RUN_IN_S, start_set: str = "report",
+                    executor: str = "local", workers: int = 1, address: str | None = None, perturb=None) -> Path:
     """Evaluate ``policies`` (``{name: file}``; a ``"rule"`` entry is the group rule baseline) on every track
     of ``env.tracks`` from ``starts`` spread starts; write ``evaluation.json`` and a plot into ``out_dir``.
 
@@ -98,47 +100,101 @@ def evaluate_starts(policies: dict, catalog_path, env, *, starts: int, duration:
         run_in_s: run-in before each start off the start line [s] (:func:`wmpc_fmi.sim.lap.run_in_start`),
             unscored.
         start_set: ``report`` or ``validation`` (:func:`start_points`).
+        executor, workers, address: where the starts run, one task per (track, start)
+            (:func:`wmpc_fmi.mobo.executor.map_calls`: ``local`` processes, ``workers`` 1 in this process, or
+            ``ray`` at ``address``); the results are the same.
+        perturb: the plant's perturbation of every lap of every start (:mod:`wmpc_fmi.sim.perturb`: a
+            Perturbation, mapping or file; ``None``: the plant is the model): the policies, the untrained net
+            and the nominal sets all drive the perturbed plant, so each start's front is the perturbed one.
+
+    Tracks (built-in names, files, shared-data names such as the racetrack-database centre line ``Budapest``)
+    load with the usage factors the catalog was certified at (:attr:`Catalog.track_options`) where its
+    certification records them, else the environment's; ``evaluation.json`` records which. With several tracks
+    it also says on how many each policy lies above the rule and the untrained net (:func:`circuits_above`).
 
     Returns:
         The path of ``evaluation.json``.
 
     Raises:
-        ConfigError: a bad run-in or start set.
+        ConfigError: a bad run-in or start set, a track that does not load.
     """
     import dataclasses
 
+    from ..mobo.executor import map_calls
     from ..mpc.catalog import Catalog
-    from ..track import load_track
+    from ..sim.perturb import as_perturbation
+    from .switching import load_references
 
     if not (isinstance(run_in_s, (int, float)) and 0 <= run_in_s < 60):
         raise ConfigError(f"evaluate: --run-in {run_in_s!r}; valid: seconds in [0, 60)")
     out = Path(out_dir)
     cat = catalog_path if isinstance(catalog_path, Catalog) else Catalog.load(catalog_path)
-    env = dataclasses.replace(env, start=env.start or "consistent")
+    usage = {"usage_lat": env.usage_lat, "usage_lon": env.usage_lon}
+    certified = {k: cat.track_options[k] for k in usage if k in cat.track_options}
+    if certified and certified != {k: usage[k] for k in certified}:
+        logger.info("evaluate: speed profiles at the catalog's certified usage %s (the environment's: %s)",
+                    certified, usage)
+    env = dataclasses.replace(env, start=env.start or "consistent", **certified)
+    perturb = as_perturbation(perturb)
     result = {"starts": int(starts), "start_set": start_set, "duration_s": float(duration), "run_in_s": float(run_in_s),
-              "start_mode": env.start, "catalog_hash": cat.content_hash, "policies": list(policies), "tracks": {}}
-    for track in env.tracks:
-        ref = load_track(track, usage_lat=env.usage_lat, usage_lon=env.usage_lon)
-        rows = []
-        for i in start_points(ref, starts, start_set):
-            rows.append(_start_row(policies, cat, env, track, i, duration, run_in_s, seed,
-                                   str(out / Path(str(track)).stem / f"start_{i}")))
-            pct = rows[-1]["exclusive_hv_pct"]
-            logger.info("evaluate %s from point %d: %s", track, i, ", ".join(f"{n} {v:+.2f} %" for n, v in pct.items()
-                                                                            if not n.startswith("set_")))
-        names = [n for n in (*policies, "untrained") if all(n in r["exclusive_hv_pct"] for r in rows)]
-        summary = {n: mean_interval([r["exclusive_hv_pct"][n] for r in rows]) for n in names}
-        diffs = {}
-        for base in ("rule", "untrained"):
-            for n in policies:
-                if n != base and base in names and n in names:
-                    diffs[f"{n} - {base}"] = mean_interval([r["exclusive_hv_pct"][n] - r["exclusive_hv_pct"][base]
-                                                            for r in rows])
-        result["tracks"][str(track)] = {"per_start": rows, "exclusive_hv_pct": summary, "paired_differences": diffs}
+              "start_mode": env.start, "catalog_hash": cat.content_hash, "policies": list(policies),
+              "track_options": {"usage_lat": env.usage_lat, "usage_lon": env.usage_lon},
+              "track_options_from": "catalog certification" if certified else "environment",
+              "perturbation": None if perturb is None else {**perturb.to_dict(), "content_hash": perturb.content_hash},
+              "tracks": {}}
+    # every track loads and has its points before any lap is driven
+    points = {t: start_points(ref, starts, start_set) for t, ref in zip(env.tracks, load_references(env))}
+    calls = [(dict(policies), cat, env, track, i, float(duration), float(run_in_s), int(seed),
+              str(out / Path(str(track)).stem / f"start_{i}"), perturb) for track, pts in points.items() for i in pts]
+    logger.info("evaluate: %d starts x (%d policies, untrained, %d sets, expert) on %s (%d worker(s))", len(calls),
+                len(policies), len(cat), executor, int(workers))
+    done = iter(map_calls(_start_row, calls, executor=executor, workers=int(workers), address=address))
+    for track, pts in points.items():
+        rows = [next(done) for _ in pts]
+        for r in rows:
+            logger.info("evaluate %s from point %d: %s", track, r["start_index"], ", ".join(
+                f"{n} {v:+.2f} %" for n, v in r["exclusive_hv_pct"].items() if not n.startswith("set_")))
+        result["tracks"][str(track)] = track_summary(rows, policies)
+    if len(points) > 1:
+        result["across_tracks"] = circuits_above(result)
     path = out / "evaluation.json"
     path.write_text(json.dumps(result, indent=1) + "\n")
     plot_intervals(result, out / "evaluation_intervals.png")
     return path
+
+
+def track_summary(rows: list[dict], policies) -> dict:
+    """One track's starts: each run's mean exclusive hypervolume and the paired differences to ``rule`` and
+    ``untrained``, each with its interval (:func:`mean_interval`)."""
+    names = [n for n in (*policies, "untrained") if all(n in r["exclusive_hv_pct"] for r in rows)]
+    summary = {n: mean_interval([r["exclusive_hv_pct"][n] for r in rows]) for n in names}
+    diffs = {}
+    for base in ("rule", "untrained"):
+        for n in policies:
+            if n != base and base in names and n in names:
+                diffs[f"{n} - {base}"] = mean_interval([r["exclusive_hv_pct"][n] - r["exclusive_hv_pct"][base]
+                                                        for r in rows])
+    return {"per_start": rows, "exclusive_hv_pct": summary, "paired_differences": diffs}
+
+
+def circuits_above(result: dict) -> dict:
+    """Per policy (other than ``rule``): the tracks on which its paired differences to the rule (where there is
+    one) and to the untrained net both have a 95 % interval above 0, ``k`` of ``n``, and the sentence that
+    says so. A track with fewer than 3 starts has no interval and does not count."""
+    tracks = result["tracks"]
+    out = {}
+    for name in result["policies"]:
+        if name == "rule":
+            continue
+        bases = [b for b in ("rule", "untrained") if any(f"{name} - {b}" in r["paired_differences"]
+                                                         for r in tracks.values())]
+        above = [t for t, r in tracks.items()
+                 if bases and all((r["paired_differences"].get(f"{name} - {b}") or {}).get("low") is not None
+                                  and r["paired_differences"][f"{name} - {b}"]["low"] > 0 for b in bases)]
+        line = (f"{name} above {' and '.join(bases)} (interval > 0) on {len(above)} of {len(tracks)} circuits"
+                + (f": {', '.join(above)}" if above else ""))
+        out[name] = {"above": above, "k": len(above), "n": len(tracks), "versus": bases, "line": line}
+    return out
 
 
 def plot_intervals(result: dict, path: Path) -> Path:
