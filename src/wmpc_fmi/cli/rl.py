@@ -321,7 +321,8 @@ def register(subparsers) -> None:
     e.add_argument("--starts", type=checks.count(hi=1000), default=1,
                    help="laps from this many spread starts per track (as certification places them), with the mean "
                         "and bootstrap 95 %% interval of each policy's exclusive hypervolume and of the paired "
-                        "differences to a policy named 'rule' and to the untrained net (default 1: --start-index)")
+                        "differences to a policy named 'rule' and to the untrained net; tracks at the catalog's certified "
+                        "usage where its certification records one (default 1: --start-index)")
     e.add_argument("--run-in", type=checks.number(ge=0, lt=60, unit="seconds"), metavar="S",
                    help="place every run S s of reference time before its start point (off the start line) and "
                         "score it from the point on, as certification does (default 2 with --starts > 1, else 0)")
