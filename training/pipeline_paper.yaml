@@ -6,14 +6,14 @@
 #   nice -n 10 wmpc pipeline run training/pipeline_paper.yaml   # about 1 h on an idle 2-core machine (2 h with
 #   the MOBO run made afresh: drop `run:` below)
 #   wmpc pipeline verify training/pipeline_paper.yaml --recheck 5
-# Then copy runs/pipeline_paper/certify/catalog.json -> src/wmpc_fmi/data/catalog_default.json,
+# Then copy runs/pipeline_paper_r3/certify/catalog.json -> src/wmpc_fmi/data/catalog_default.json,
 # export/policy.onnx -> data/policy.onnx, rule/rule.json -> data/rule_default.json (docs/pipeline.md).
 #
 # Why not adopt runs/mobo_paper_r2 (mobo: {run: ../runs/mobo_paper_r2, recheck: 10}): after the NMPC change
 # of branch i29, 10 of its feasible θ evaluated again keep their J (median change <= 0.1 %) but 3 of them
 # (trials 126, 476, 1987) are infeasible now (measured 2026-12-22 with this file's adopt variant).
 name: paper
-out: ../runs/pipeline_paper
+out: ../runs/pipeline_paper_r3
 mobo:
   file: mobo_paper.yaml          # the paper's MOBO (its evaluation settings key the stage); resumes if killed
   run: ../runs/mobo_paper_r3     # adopt this run's trial file if 10 of its θ evaluated again hold
@@ -25,6 +25,11 @@ certify:
   starts: 9
   start: consistent
   run_in_s: 2.0
+  # the usage of computed speed profiles this catalog is certified for: Monteblanco and Modena keep their own
+  # speed (the laps are the same), but laps, RL and SIL on other tracks load their profiles with it
+  # (Catalog.track_options; the MOBO conditions, training/rl_paper.yaml). Without it the SIL on the oval
+  # drives the sets at the full g-g-v limits and leaves the corridor (tests/can/test_sil.py).
+  track_options: {usage_lat: 0.85, usage_lon: 0.85}
   workers: 2
 rule: {w: 0.35, duration: 110.0}
 learn:
