@@ -78,10 +78,11 @@ def _run(args: argparse.Namespace) -> int:
 def _pipeline_verify(args: argparse.Namespace) -> int:
     _extras("wmpc pipeline verify")
     from ..pipeline.runner import read_lock
-    from ..pipeline.stages import build_stages
+    from ..pipeline.stages import build_stages, pipeline_vehicle
     from ..pipeline.verify import VerifyError, verify
+    from ..vehicle import use_vehicle
 
-    _, out, _ = build_stages(args.file)
+    _, out, raw = build_stages(args.file)
     st = read_lock(out)["stages"]
     try:
         catalog = out / st["certify"]["outputs"]["catalog"]["path"]
@@ -90,7 +91,8 @@ def _pipeline_verify(args: argparse.Namespace) -> int:
         print(f"verify: {out}: stage output {exc} not recorded; run the pipeline first")
         return 1
     try:
-        checks = verify(catalog, policies=policies, root=out, recheck=args.recheck)
+        with use_vehicle(pipeline_vehicle(args.file, raw)):  # today's evaluation is that of the pipeline's vehicle
+            checks = verify(catalog, policies=policies, root=out, recheck=args.recheck)
     except VerifyError as exc:
         _print_checks(exc.checks)
         print(f"verify: the artefacts do not belong together: {exc}")

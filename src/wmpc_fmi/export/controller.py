@@ -203,6 +203,7 @@ def export_controller(catalog: Catalog | str | Path, out_dir: str | Path, spec: 
             is not installed, or its HPIPM/BLASFEO could not be fetched (the message says how to get them).
     """
     from ..mpc.profile import profile_for, resolve
+    from ..sim.version import vehicle_digest
 
     if not isinstance(catalog, Catalog):
         catalog = Catalog.load(catalog)
@@ -251,6 +252,7 @@ def export_controller(catalog: Catalog | str | Path, out_dir: str | Path, spec: 
         "default_set": int(catalog.default),
         "ocp": {k: v for k, v in asdict(spec).items() if k != "vehicle"},
         "ocp_digest": spec.digest(),
+        "vehicle": {"name": spec.vehicle.name, "digest": vehicle_digest(spec.vehicle)},
         "assumptions": {"model_delay_s": float(values["model_delay_s"]), "model_mu_scale": assume.model_mu_scale},
         "profile": prof.name,
         "profile_conditions": prof.to_dict(),

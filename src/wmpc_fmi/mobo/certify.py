@@ -122,23 +122,26 @@ def _lap_worker(track: str, track_options: tuple, duration, limits: tuple, rows:
     from ..mpc.rti import RtiController
     from ..sim import StopRule, run_lap
     from ..sim.perturb import perturbed_plant
+    from ..sim.version import vehicle_digest
     from ..track import load_track
     from ..vehicle import SIM_DT
 
     ref = load_track(track, **dict(track_options))
     prof = get_profile(profile)
-    key = ("plant", perturb.content_hash if perturb is not None else None)
+    veh = vehicle_digest()  # the vehicle in use ($WMPC_VEHICLE) keys what is cached per process
+    key = ("plant", perturb.content_hash if perturb is not None else None, veh)
     if key not in _PLANT:
         _PLANT[key] = perturbed_plant(perturb)
-    if ("library", prof.name) not in _PLANT:
-        _PLANT[("library", prof.name)] = build(prof.ocp_spec())  # once per process, as in SegmentEvaluator
+    lib_key = ("library", prof.name, veh)
+    if lib_key not in _PLANT:
+        _PLANT[lib_key] = build(prof.ocp_spec())  # once per process, as in SegmentEvaluator
     T = float(duration) if duration is not None else 1.02 * ref.lap_time
     i0 = start_index(ref, *start)
     k_run = int(round(run_in_s / SIM_DT)) if run_in_s > 0 and i0 > 0 else 0
     i_drive = ref.index_before(i0, run_in_s) if k_run else i0
     out = []
     for theta in rows:
-        ctrl = RtiController(theta=theta, library=_PLANT[("library", prof.name)], profile=prof)
+        ctrl = RtiController(theta=theta, library=_PLANT[lib_key], profile=prof)
         try:
             log = run_lap(ref, ctrl, _PLANT[key], duration=T + k_run * SIM_DT, start_index=i_drive,
                           stop=StopRule(max_lat_dev=limits[0], max_gg_ratio=None if k_run else limits[1]),

@@ -41,6 +41,15 @@ def load_refs(settings: EvalSettings, track_options: dict):
     return tuple(load_track(t, **track_options) for t in settings.tracks)
 
 
+def _vehicle_runtime_env() -> dict:
+    """``ray.init`` keywords that hand the vehicle in use (``$WMPC_VEHICLE``) to the cluster's workers (local
+    pools inherit it with the environment)."""
+    from ..vehicle import VEHICLE_ENV
+
+    path = os.environ.get(VEHICLE_ENV)
+    return {"runtime_env": {"env_vars": {VEHICLE_ENV: path}}} if path else {}
+
+
 # ------------------------------------------------------------------------------------------ local pool
 _EVALUATOR = None
 
@@ -138,7 +147,7 @@ class RayExecutor:
         self._ray = ray
         self._owned = False
         if not ray.is_initialized():
-            kw = {"include_dashboard": False, "log_to_driver": False}
+            kw = {"include_dashboard": False, "log_to_driver": False, **_vehicle_runtime_env()}
             try:
                 if address in (None, "local"):
                     ray.init(num_cpus=int(workers or os.cpu_count() or 1), **kw)
@@ -221,7 +230,7 @@ def map_calls(fn, calls: list[tuple], *, executor: str = "local", workers: int =
         raise ConfigError("--executor ray needs Ray, which is not installed: pip install 'wmpc-fmi[ray]'") from exc
     owned = False
     if not ray.is_initialized():
-        kw = {"include_dashboard": False, "log_to_driver": False}
+        kw = {"include_dashboard": False, "log_to_driver": False, **_vehicle_runtime_env()}
         try:
             if address in (None, "local"):
                 ray.init(num_cpus=int(workers or os.cpu_count() or 1), **kw)

@@ -6,6 +6,11 @@ Order: ``mobo`` (run, or adopt an existing run's trial file after a recheck) -> 
 untrained net and every set from N starts per track) -> ``report``. Each stage calls the library function the
 matching ``wmpc`` command calls; the file's sections are those functions' options. Paths in the file are
 relative to the file; every artefact records paths relative to the pipeline's output folder.
+
+``vehicle:`` (a vehicle file, default the packaged one) is read and checked before anything else; every
+stage runs with it as the vehicle in use (:func:`wmpc_fmi.vehicle.use_vehicle`: MOBO's workers, the
+certification, the rule, the learner's environments, the exports and the evaluation all build their plants,
+controllers and references from it), and its parameter digest enters every stage's key.
 """
 
 from __future__ import annotations
@@ -23,7 +28,7 @@ from .runner import Stage, StageContext
 
 logger = logging.getLogger(__name__)
 
-SECTIONS = ("name", "out", "mobo", "reduce", "certify", "rule", "learn", "export", "evaluate", "report")
+SECTIONS = ("name", "out", "vehicle", "mobo", "reduce", "certify", "rule", "learn", "export", "evaluate", "report")
 
 
 def deep_merge(base: dict, over: dict) -> dict:
@@ -61,15 +66,54 @@ def _json(path: Path, obj) -> Path:
     return path
 
 
+def pipeline_vehicle(pipeline_file: str | Path, raw: dict | None = None) -> Path | None:
+    """The vehicle file a pipeline file names (``vehicle:``, relative to it), checked; ``None``: the packaged one.
+
+    Raises:
+        ConfigError: ``vehicle`` is not a path, the file is missing, or it is malformed (the message names the
+            pipeline file, and the vehicle file with its field and value).
+    """
+    from ..vehicle import load_vehicle_params
+
+    pipeline_file = Path(pipeline_file)
+    raw = read_yaml_mapping(pipeline_file, "pipeline file") if raw is None else raw
+    given = raw.get("vehicle")
+    if given is None:
+        return None
+    if not isinstance(given, str) or not given.strip():
+        raise ConfigError(f"{pipeline_file}: vehicle = {given!r}: must be the path of a vehicle file (relative to "
+                          "the pipeline file), e.g. vehicle: ../my_car.yaml")
+    path = (pipeline_file.resolve().parent / given).resolve()
+    if not path.is_file():
+        raise ConfigError(f"{pipeline_file}: vehicle = {given!r}: no such vehicle file ({path})")
+    try:
+        load_vehicle_params(path)
+    except ConfigError as exc:
+        raise ConfigError(f"{pipeline_file}: vehicle: {exc}") from exc
+    return path
+
+
+def _with_vehicle(path: Path | None, fn):
+    """``fn(ctx)`` run with ``path`` as the vehicle in use (it and the processes it starts)."""
+    from ..vehicle import use_vehicle
+
+    def run(ctx: StageContext):
+        with use_vehicle(path):
+            return fn(ctx)
+
+    return run
+
+
 def build_stages(pipeline_file: str | Path) -> tuple[list[Stage], Path, dict]:
     """The stages of a pipeline file, its output folder and the raw file.
+
+    The vehicle (``vehicle:``) is checked first, so a malformed vehicle file fails before any stage runs.
 
     Raises:
         ConfigError: an unknown section or key, a missing file, a bad value (named with file and field).
     """
-    from ..mobo.evaluate import settings_version
-    from ..mpc.profile import profile_for
-    from ..sim.version import evaluation_version
+    from ..sim.version import vehicle_digest
+    from ..vehicle import use_vehicle
 
     pipeline_file = Path(pipeline_file)
     where = str(pipeline_file)
@@ -77,6 +121,24 @@ def build_stages(pipeline_file: str | Path) -> tuple[list[Stage], Path, dict]:
     unknown = sorted(set(raw) - set(SECTIONS))
     if unknown:
         raise ConfigError(f"{where}: unknown section(s) {unknown}; valid: {list(SECTIONS)}")
+    vehicle = pipeline_vehicle(pipeline_file, raw)
+    with use_vehicle(vehicle) as params:  # the evaluation versions below are those of this vehicle
+        stages, out = _build(pipeline_file, raw)
+    if vehicle is not None:
+        # the vehicle keys every stage (its plants, controllers, references); without ``vehicle:`` the keys
+        # are those of pipelines made before it was an input (the packaged vehicle's digest is in the
+        # evaluation version of every stage that scores laps, and so in the trials everything else reads)
+        vrec = {"digest": vehicle_digest(params), "name": params.name}
+        stages = [dataclasses.replace(s, params={**s.params, "vehicle": vrec}) for s in stages]
+    return [dataclasses.replace(s, run=_with_vehicle(vehicle, s.run)) for s in stages], out, raw
+
+
+def _build(pipeline_file: Path, raw: dict) -> tuple[list[Stage], Path]:
+    from ..mobo.evaluate import settings_version
+    from ..mpc.profile import profile_for
+    from ..sim.version import evaluation_version
+
+    where = str(pipeline_file)
     base = pipeline_file.resolve().parent
     out = (base / raw.get("out", f"../runs/pipeline_{raw.get('name', pipeline_file.stem)}")).resolve()
     stages: list[Stage] = []
@@ -180,7 +242,7 @@ def build_stages(pipeline_file: str | Path) -> tuple[list[Stage], Path, dict]:
     # 7. report
     stages.append(Stage("report", _report(pipeline_file), {"format": 1},
                         ("mobo", "reduce", "certify", "rule", "learn", "export", "evaluate")))
-    return stages, out, raw
+    return stages, out
 
 
 class _LightMobo:

@@ -72,19 +72,20 @@ def reference_digest(ref) -> str:
 
 
 @functools.lru_cache(maxsize=64)
-def _track_digest(spec: str, options: tuple) -> str:
+def _track_digest(spec: str, options: tuple, vehicle: str) -> str:  # vehicle: the digest of the one in use
     from ..track import load_track
 
     return reference_digest(load_track(spec, **dict(options)))
 
 
 def track_digest(spec: str, options: Mapping | None = None) -> str:
-    """:func:`reference_digest` of the track ``spec`` loaded with ``options`` (cached per process).
+    """:func:`reference_digest` of the track ``spec`` loaded with ``options`` for the vehicle in use (cached per
+    process and vehicle).
 
     Raises:
         TrackFormatError: the track cannot be found or read.
     """
-    return _track_digest(str(spec), tuple(sorted((options or {}).items())))
+    return _track_digest(str(spec), tuple(sorted((options or {}).items())), vehicle_digest())
 
 
 def vehicle_digest(params=None) -> str:

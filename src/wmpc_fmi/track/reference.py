@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import functools
 import logging
 import math
 from dataclasses import dataclass, field
@@ -23,9 +22,8 @@ DEFAULT_DS = 1.0
 DEFAULT_SMOOTHING = 0.0
 
 
-@functools.lru_cache(maxsize=1)
 def default_vehicle() -> VehicleParams:
-    """The packaged research car (cached)."""
+    """The vehicle in use (``$WMPC_VEHICLE``, else the packaged research car; cached by the loader)."""
     return load_vehicle_params()
 
 

@@ -2,12 +2,23 @@
 
 The default file ``wmpc_fmi/data/vehicle_edgar.yaml`` is the single source of vehicle facts; the NMPC
 prediction model, the plant, the plant C code and the FMU are all generated from the object built here.
+
+**The vehicle in use.** Everything that builds a controller, a plant or a reference without being handed a
+vehicle asks :func:`load_vehicle_params` with no path: that is the file named by ``$WMPC_VEHICLE``
+(:data:`VEHICLE_ENV`) when it is set, else the packaged one. :func:`use_vehicle` sets it for a block (the
+pipeline's ``vehicle:``); worker processes started inside the block inherit it with the environment (local
+pools, a Ray instance started there; a Ray cluster gets it through ``runtime_env``, so the file must be at
+the same path on its machines).
 """
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
+import functools
 import math
+import os
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -18,6 +29,8 @@ import yaml
 from ..errors import ConfigError
 
 DEFAULT_VEHICLE_FILE = "vehicle_edgar.yaml"
+#: environment variable naming the vehicle file used where no vehicle is passed (see the module docstring)
+VEHICLE_ENV = "WMPC_VEHICLE"
 
 
 def _check_positive(owner: str, **values: float) -> None:
@@ -242,11 +255,16 @@ def _ggv_rows(rows, path) -> list:
 
 
 def load_vehicle_params(path: str | Path | None = None) -> VehicleParams:
-    """Load vehicle parameters from YAML (default: the packaged research car).
+    """Load vehicle parameters from YAML (default: ``$WMPC_VEHICLE``, else the packaged research car).
+
+    Results are cached by the file's text, so the many callers that ask for the vehicle in use are cheap.
 
     Raises:
-        ConfigError: a section or key is missing, unknown, or out of range.
+        ConfigError: the file cannot be read, or a section or key is missing, unknown, or out of range (the
+            message names the file and the field).
     """
+    if path is None and os.environ.get(VEHICLE_ENV):
+        path = os.environ[VEHICLE_ENV]
     if path is None:
         text = resources.files("wmpc_fmi.data").joinpath(DEFAULT_VEHICLE_FILE).read_text()
         path = f"<package>/{DEFAULT_VEHICLE_FILE}"
@@ -255,6 +273,43 @@ def load_vehicle_params(path: str | Path | None = None) -> VehicleParams:
             text = Path(path).read_text()
         except (OSError, UnicodeDecodeError) as exc:
             raise ConfigError(f"{path}: cannot read vehicle file: {exc}") from exc
+    return _parse_vehicle(text, str(path))
+
+
+def vehicle_in_use() -> str | None:
+    """The vehicle file named by ``$WMPC_VEHICLE`` (``None``: the packaged vehicle)."""
+    return os.environ.get(VEHICLE_ENV) or None
+
+
+@contextlib.contextmanager
+def use_vehicle(path: str | Path | None) -> Iterator[VehicleParams]:
+    """Make ``path`` the vehicle in use for the block (``None``: the packaged vehicle), and its processes.
+
+    The file is loaded (and so checked) first; ``$WMPC_VEHICLE`` is set to its absolute path and restored
+    afterwards.
+
+    Yields:
+        The vehicle's parameters.
+
+    Raises:
+        ConfigError: the file is malformed (see :func:`load_vehicle_params`).
+    """
+    before = os.environ.get(VEHICLE_ENV)
+    if path is None:
+        os.environ.pop(VEHICLE_ENV, None)
+    else:
+        os.environ[VEHICLE_ENV] = str(Path(path).resolve())
+    try:
+        yield load_vehicle_params()
+    finally:
+        if before is None:
+            os.environ.pop(VEHICLE_ENV, None)
+        else:
+            os.environ[VEHICLE_ENV] = before
+
+
+@functools.lru_cache(maxsize=16)
+def _parse_vehicle(text: str, path: str) -> VehicleParams:
     try:
         raw = yaml.safe_load(text)
     except yaml.YAMLError as exc:
