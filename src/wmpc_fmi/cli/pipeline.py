@@ -38,8 +38,8 @@ def _verify(args: argparse.Namespace) -> int:
     if args.catalog is None and args.policy:
         policies = args.policy
     try:
-        checks = verify(catalog, policies=policies, packages=args.package or (), root=args.root,
-                        recheck=args.recheck)
+        checks = verify(catalog, policies=policies, packages=args.package or (), fmus=args.fmu or (),
+                        root=args.root, recheck=args.recheck)
     except VerifyError as exc:
         _print_checks(exc.checks)
         print(f"verify: the artefacts do not belong together: {exc}")
@@ -54,6 +54,9 @@ def add_verify_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--policy", action="append", type=checks.in_file(".onnx", ".json", ".zip", ".pt", what="policy"),
                    help="policy file that must index the catalog (repeatable)")
     p.add_argument("--package", action="append", help="exported controller package folder (repeatable)")
+    p.add_argument("--fmu", action="append", type=checks.in_file(".fmu", what="FMU"),
+                   help="exported FMU whose provenance record must carry the hashes of this catalog, of one of the "
+                        "policies and of the vehicle in use ($WMPC_VEHICLE) (repeatable)")
     p.add_argument("--root", default=".", help="folder the catalog's provenance paths are relative to")
     p.add_argument("--recheck", type=checks.count(lo=0, hi=10**4), default=0,
                    help="θ of the catalog's MOBO run to evaluate again under today's evaluation (0: no laps)")
@@ -79,20 +82,20 @@ def _pipeline_verify(args: argparse.Namespace) -> int:
     _extras("wmpc pipeline verify")
     from ..pipeline.runner import read_lock
     from ..pipeline.stages import build_stages, pipeline_vehicle
-    from ..pipeline.verify import VerifyError, verify
+    from ..pipeline.verify import VerifyError, pipeline_artefacts, verify
     from ..vehicle import use_vehicle
 
     _, out, raw = build_stages(args.file)
     st = read_lock(out)["stages"]
     try:
-        catalog = out / st["certify"]["outputs"]["catalog"]["path"]
-        policies = [out / st["export"]["outputs"]["onnx"]["path"], out / st["rule"]["outputs"]["rule"]["path"]]
+        arts = pipeline_artefacts(out, st)
     except KeyError as exc:
         print(f"verify: {out}: stage output {exc} not recorded; run the pipeline first")
         return 1
     try:
         with use_vehicle(pipeline_vehicle(args.file, raw)):  # today's evaluation is that of the pipeline's vehicle
-            checks = verify(catalog, policies=policies, root=out, recheck=args.recheck)
+            checks = verify(arts["catalog"], policies=arts["policies"], packages=arts["packages"], fmus=arts["fmus"],
+                            root=out, recheck=args.recheck)
     except VerifyError as exc:
         _print_checks(exc.checks)
         print(f"verify: the artefacts do not belong together: {exc}")

@@ -166,7 +166,7 @@ def template_values(catalog: Catalog, spec: OcpSpec, target: Target | None = Non
 
 def export_controller(catalog: Catalog | str | Path, out_dir: str | Path, spec: OcpSpec | None = None, *,
                       demo=None, profile=None, target: str | None = None,
-                      assume: ControllerAssumptions | None = None) -> Path:
+                      assume: ControllerAssumptions | None = None, provenance: dict | None = None) -> Path:
     """Write the C package of the NMPC with ``catalog`` compiled in, to be built for ``target``.
 
     Args:
@@ -191,6 +191,8 @@ def export_controller(catalog: Catalog | str | Path, out_dir: str | Path, spec: 
             its g-g-v constraint are generated for (compile-time: a spec of its own, another OCP digest).
             Recorded in ``manifest.json`` (``assumptions``). ``estimate_friction`` is refused: the online
             estimate runs in the Python loop only.
+        provenance: the catalog, policy and vehicle hashes of the set the package is exported in
+            (:func:`~wmpc_fmi.export.provenance.provenance_record`), the manifest's ``provenance``.
 
     Returns:
         ``out_dir``.
@@ -214,6 +216,7 @@ def export_controller(catalog: Catalog | str | Path, out_dir: str | Path, spec: 
     if assume.estimate_friction:
         raise ConfigError("export_controller: estimate_friction: the online friction estimate is not in the "
                           "controller's C (it runs in the Python loop); valid: false")
+    vehicle = spec.vehicle  # the car it is exported for (``assume`` may compile a model of other friction)
     spec = assume.spec(spec)
     tgt = resolve_target(target)
     if tgt is None:
@@ -252,7 +255,7 @@ def export_controller(catalog: Catalog | str | Path, out_dir: str | Path, spec: 
         "default_set": int(catalog.default),
         "ocp": {k: v for k, v in asdict(spec).items() if k != "vehicle"},
         "ocp_digest": spec.digest(),
-        "vehicle": {"name": spec.vehicle.name, "digest": vehicle_digest(spec.vehicle)},
+        "vehicle": {"name": vehicle.name, "digest": vehicle_digest(vehicle)},
         "assumptions": {"model_delay_s": float(values["model_delay_s"]), "model_mu_scale": assume.model_mu_scale},
         "profile": prof.name,
         "profile_conditions": prof.to_dict(),
@@ -265,6 +268,8 @@ def export_controller(catalog: Catalog | str | Path, out_dir: str | Path, spec: 
                             "blasfeo_target": values["host_blasfeo_target"]},
         "sources": {p.name: source_hash(p) for p in sorted(out.iterdir()) if p.suffix in (".c", ".h")},
     }
+    if provenance is not None:
+        manifest["provenance"] = dict(provenance)
     (out / MANIFEST).write_text(json.dumps(manifest, indent=1, default=float))
     log.info("exported the controller (%d sets, catalog %s) for %s to %s", len(catalog), catalog.content_hash[:12],
              tgt.triple if tgt else HOST, out)

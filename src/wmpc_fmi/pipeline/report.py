@@ -20,17 +20,55 @@ def _link(path: Path, out: Path) -> str:
     return Path(os.path.relpath(path, out)).as_posix()
 
 
+def _deployment(root: Path, st: dict) -> list[str]:
+    """The export stage's packages and FMUs with their sha256 and the catalog, policy and vehicle hashes they
+    carry (:mod:`wmpc_fmi.export.provenance`)."""
+    from ..export.provenance import read_fmu_provenance
+
+    exported = st.get("export", {}).get("outputs", {})
+    rows = []
+    for name, o in exported.items():
+        path = root / o["path"]
+        if name.startswith("fmu_"):
+            rec = read_fmu_provenance(path) or {}
+        elif name.endswith("_manifest"):
+            man = json.loads(path.read_text())
+            rec = {**(man.get("provenance") or {}), "vehicle": man.get("vehicle")}
+        else:
+            continue
+        short = {k: (v or "—")[:12] for k, v in (("catalog", rec.get("catalog_hash")),
+                                                ("policy", rec.get("policy_sha256")),
+                                                ("vehicle", (rec.get("vehicle") or {}).get("digest")))}
+        rows.append(f"| {name} | `{o['path']}` | `{o['sha256']}` | `{short['catalog']}` | `{short['policy']}` | "
+                    f"`{short['vehicle']}` |")
+    if "ssp" in exported:
+        rows.append(f"| ssp | `{exported['ssp']['path']}` | `{exported['ssp']['sha256']}` | (its FMUs') | | |")
+    if not rows:
+        return []
+    return ["", "## Deployment artefacts", "",
+            "Packages and FMUs with the sha256 of the file (a package: its manifest) and the hashes of what made "
+            "them (`wmpc pipeline verify` checks them against the catalog, the policy and the vehicle).", "",
+            "| output | path | sha256 | catalog | policy | vehicle |", "|---|---|---|---|---|---|", *rows]
+
+
 def write_report(root: Path, out: Path, pipeline_file: Path) -> Path:
     """Write ``out/report.md`` from the pipeline folder ``root`` (its lock file and stage outputs)."""
     from ..mpc.catalog import Catalog
-    from .verify import VerifyError, verify
+    from ..sim.version import vehicle_digest
+    from ..vehicle import load_vehicle_params
+    from ..vehicle.params import vehicle_in_use
+    from .verify import VerifyError, pipeline_artefacts, verify
 
     root, out = Path(root), Path(out)
+    veh = load_vehicle_params()  # the vehicle in use: the pipeline's (the stage runs under it)
     lock = read_lock(root)
     st = lock["stages"]
     lines = [f"# Pipeline report: {pipeline_file.name}", "",
              f"Pipeline file `{pipeline_file.name}`; output folder `{root.name}`. Every number below is read from "
-             "the stage outputs listed at the end with their sha256 (`pipeline.lock.json`).", ""]
+             "the stage outputs listed at the end with their sha256 (`pipeline.lock.json`).", "",
+             f"Vehicle `{veh.name}` (parameter digest `{vehicle_digest(veh)[:16]}`; "
+             f"{'file `' + Path(vehicle_in_use()).name + '`' if vehicle_in_use() else 'the packaged vehicle file'}).",
+             ""]
     # 1. fronts
     lines += ["## MOBO fronts", ""]
     for name in ("mobo_fronts", "mobo_hypervolume"):
@@ -72,14 +110,16 @@ def write_report(root: Path, out: Path, pipeline_file: Path) -> Path:
         lines += ["", f"![intervals]({_link(png, out)})"]
     # 4. verify
     lines += ["", "## Verify (`wmpc pipeline verify`)", ""]
+    arts = pipeline_artefacts(root, st)
     try:
-        checks = verify(root / st["certify"]["outputs"]["catalog"]["path"],
-                        policies=[root / st["export"]["outputs"]["onnx"]["path"],
-                                  root / st["rule"]["outputs"]["rule"]["path"]], root=root)
+        checks = verify(arts["catalog"], policies=arts["policies"], packages=arts["packages"], fmus=arts["fmus"],
+                        root=root)
         lines += [f"- ok: {c.name}: {c.detail}" if c.ok else f"- skipped: {c.name}: {c.detail}" for c in checks]
     except VerifyError as exc:
         lines += [f"- ok: {c.name}" for c in exc.checks if c.ok] + [f"- **FAILED** {exc}"]
-    # 5. artefacts
+    # 5. deployment artefacts and the hashes they carry
+    lines += _deployment(root, st)
+    # 6. artefacts
     lines += ["", "## Artefacts", "", "| stage | output | path | sha256 | evaluation version | wall [s] |",
               "|---|---|---|---|---|---|"]
     for name, rec in st.items():

@@ -227,8 +227,9 @@ def _build(pipeline_file: Path, raw: dict) -> tuple[list[Stage], Path]:
                             eversion, resumable=True))
 
     # 5. export
-    sec = _section(raw, "export", where, ("onnx", "controller"))
-    stages.append(Stage("export", _export(bool(sec.get("controller", False))), dict(sec), ("certify", "learn")))
+    sec = _section(raw, "export", where, ("onnx", "controller", "fmus", "aarch64", "ssp", "track"))
+    stages.append(Stage("export", _export(_export_options(sec, env.tracks[0], where)), dict(sec),
+                        ("certify", "learn")))
 
     # 6. evaluate
     sec = _section(raw, "evaluate", where, ("tracks", "starts", "duration", "run_in_s"))
@@ -407,22 +408,111 @@ def _ppo(raw: dict, where: str):
     return run
 
 
-def _export(controller: bool):
+#: the FMUs the export stage can build (``export.fmus``)
+FMU_KINDS = ("plant", "controller", "policy", "bus")
+#: the cross target of ``export.aarch64``
+AARCH64 = "aarch64-linux-gnu"
+
+
+def _export_options(sec: dict, default_track: str, where: str) -> dict:
+    """The export section checked: ``fmus`` a list of :data:`FMU_KINDS`, ``ssp`` with all four, the cross
+    compiler there for ``aarch64`` (before any stage runs)."""
+    fmus = sec.get("fmus") or []
+    if not isinstance(fmus, list) or any(f not in FMU_KINDS for f in fmus) or len(set(fmus)) != len(fmus):
+        raise ConfigError(f"{where}: export.fmus = {fmus!r}; valid: a list of distinct {', '.join(FMU_KINDS)}")
+    for key in ("onnx", "controller", "aarch64", "ssp"):
+        if not isinstance(sec.get(key, False), bool):
+            raise ConfigError(f"{where}: export.{key} = {sec[key]!r}; valid: true, false")
+    if sec.get("onnx") is False:
+        raise ConfigError(f"{where}: export.onnx = false: the policy is exported as ONNX (the evaluation and the "
+                          "policy FMU read it); valid: true")
+    if sec.get("ssp") and set(fmus) != set(FMU_KINDS):
+        raise ConfigError(f"{where}: export.ssp = true wires the plant, controller and policy FMUs to the bus FMU; "
+                          f"export.fmus is {fmus}, valid: all of {list(FMU_KINDS)}")
+    track = sec.get("track", default_track)
+    if not isinstance(track, str):
+        raise ConfigError(f"{where}: export.track = {track!r}: must be a track name or file")
+    if sec.get("aarch64"):
+        from ..export.controller_target import find_compiler, resolve_target
+
+        find_compiler(resolve_target(AARCH64))  # a missing cross compiler fails here, not after MOBO
+    return {"controller": bool(sec.get("controller", False)), "fmus": tuple(fmus),
+            "aarch64": bool(sec.get("aarch64", False)), "ssp": bool(sec.get("ssp", False)), "track": track}
+
+
+def _export(opts: dict):
+    """ONNX; the C package (host, and ``aarch64``); the FMUs of ``fmus`` (with aarch64 binaries too under
+    ``aarch64``) and the SSP of the bus loop; every package and FMU stamped with the catalog, policy and vehicle
+    hashes (:mod:`wmpc_fmi.export.provenance`)."""
+
     def run(ctx: StageContext):
+        from ..export.provenance import provenance_record, stamp_fmu
         from ..mpc.catalog import Catalog
         from ..rl.onnx_export import export_onnx
 
         cat = Catalog.load(ctx.inputs["certify"]["catalog"])
         export_onnx(ctx.inputs["learn"]["policy"], ctx.out / "policy.onnx", catalog=cat)
         outs = {"onnx": "policy.onnx"}
-        if controller:
+        record = provenance_record(cat, ctx.out / "policy.onnx")
+        fmus = opts["fmus"]
+        if opts["controller"] or "controller" in fmus:
             from ..export.controller import MANIFEST, export_controller
 
-            pkg = export_controller(cat, ctx.out / "controller")
-            outs["controller_manifest"] = Path(pkg) / MANIFEST
+            outs["controller_manifest"] = export_controller(cat, ctx.out / "controller", provenance=record) / MANIFEST
+        if opts["aarch64"]:
+            from ..export.controller import MANIFEST, export_controller
+
+            outs["controller_aarch64_manifest"] = export_controller(
+                cat, ctx.out / "controller_aarch64", target=AARCH64, provenance=record) / MANIFEST
+        targets = (AARCH64,) if opts["aarch64"] else ()
+        built = {}
+        fdir = ctx.out / "fmus"
+        if "plant" in fmus:
+            from ..export.plant_fmu3 import PlantFmu3Options, build_plant_fmu3
+            from ..mpc.profile import profile_for
+
+            built["plant"] = build_plant_fmu3(fdir, PlantFmu3Options(profile=profile_for(cat).name, targets=targets))
+        if "controller" in fmus:
+            from ..export.controller_fmu import ControllerFmuOptions, build_controller_fmu
+
+            built["controller"] = build_controller_fmu(cat, fdir, ControllerFmuOptions(track=opts["track"],
+                                                                                       targets=targets),
+                                                       package=ctx.out / "controller")
+        if "policy" in fmus:
+            from ..export.policy_fmu import PolicyFmuOptions, build_policy_fmu
+
+            built["policy"] = build_policy_fmu(ctx.out / "policy.onnx", fdir,
+                                               PolicyFmuOptions(track=opts["track"], targets=targets), catalog=cat)
+        if "bus" in fmus:
+            from ..export.bus_fmu import build_bus_fmu
+
+            built["bus"] = build_bus_fmu(fdir)
+        for kind, fmu in built.items():
+            outs[f"fmu_{kind}"] = stamp_fmu(fmu, record)
+        if opts["ssp"]:
+            outs["ssp"] = _loop_ssp(ctx.out / "loop.ssp", built, cat, opts["track"])
         return outs
 
     return run
+
+
+def _loop_ssp(path: Path, fmus: dict, cat, track: str) -> Path:
+    """The bus loop of the exported FMUs as an SSP 2.0, the plant starting on ``track``'s first point."""
+    from ..export.loop_container import OUTPUTS, PLANT_INITIAL
+    from ..export.ssp import check_ssp2, write_bus_loop_ssp
+    from ..mpc.profile import profile_for
+    from ..sim.lap import start_state
+    from ..track import load_track
+
+    ref = load_track(track, **cat.track_options)
+    x0 = dict(zip(PLANT_INITIAL, map(float, start_state(ref, 0, profile_for(cat).start)[:7])))
+    ssp = write_bus_loop_ssp(path, {"Plant": fmus["plant"], "Policy": fmus["policy"],
+                                    "Controller": fmus["controller"]}, fmus["bus"], parameters={"plant": x0},
+                             outputs={c: sorted({v for k, v in OUTPUTS.values() if k == c}) for c in ("controller", "bus", "plant")})
+    problems = check_ssp2(ssp)
+    if problems:
+        raise ConfigError(f"export.ssp: {ssp} fails its SSP 2.0 checks: {'; '.join(problems[:5])}")
+    return ssp
 
 
 def _evaluate(env, starts: int, duration: float):

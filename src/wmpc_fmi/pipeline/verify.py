@@ -14,7 +14,12 @@ made, and stops at the first mismatch:
    evaluation give the recorded J (:func:`wmpc_fmi.mobo.recheck.recheck`).
 6. ``policy <file>``: each policy (``.onnx``, rule ``.json``, fitted Q ``.pt``, PPO ``.zip``) indexes this
    catalog (its stored catalog hash, else its action count).
-7. ``package <dir>``: each exported controller package's manifest carries this catalog's hash.
+7. ``package <dir>``: each exported controller package's manifest carries this catalog's hash, and, where
+   it records them, the vehicle in use and its set's policy (one of the policies given).
+8. ``fmu <file>``: each FMU carries a provenance record (``extra/org.wmpc-fmi/provenance.json``,
+   :mod:`wmpc_fmi.export.provenance`) whose catalog hash is this catalog's, whose policy sha256 is one of the
+   policies given, and whose vehicle digest is the vehicle in use's (``$WMPC_VEHICLE``, else the packaged one;
+   ``wmpc pipeline verify`` uses the pipeline's ``vehicle:``).
 """
 
 from __future__ import annotations
@@ -157,7 +162,34 @@ def _check_policy(path: Path, catalog, checks: list) -> None:
     pol.close()
 
 
-def _check_package(path: Path, catalog, checks: list) -> None:
+def _check_provenance(name: str, where, rec: dict, catalog, policy_hashes: dict, checks: list) -> str:
+    """The hashes of an artefact's provenance record against the catalog, the policies and the vehicle in use
+    (the first that differs fails); what was compared, for the check's detail."""
+    from ..sim.version import vehicle_digest
+
+    done = []
+    if rec.get("catalog_hash") is not None:
+        if rec["catalog_hash"] != catalog.content_hash:
+            _fail(checks, name, f"{where}: catalog_hash {str(rec['catalog_hash'])[:12]}…, the catalog is "
+                  f"{catalog.content_hash[:12]}…")
+        done.append("catalog")
+    pol = rec.get("policy_sha256")
+    if pol is not None and policy_hashes:
+        if pol not in policy_hashes.values():
+            given = ", ".join(f"{Path(p).name} {h[:12]}…" for p, h in policy_hashes.items())
+            _fail(checks, name, f"{where}: policy_sha256 {pol[:12]}…, not one of the policies given ({given})")
+        done.append("policy")
+    veh = (rec.get("vehicle") or {}).get("digest")
+    if veh is not None:
+        now = vehicle_digest()
+        if veh != now:
+            _fail(checks, name, f"{where}: vehicle digest {veh[:12]}… ({(rec.get('vehicle') or {}).get('name')}), the "
+                  f"vehicle in use is {now[:12]}… (set $WMPC_VEHICLE to the vehicle file it was exported for)")
+        done.append("vehicle")
+    return ", ".join(done)
+
+
+def _check_package(path: Path, catalog, policy_hashes: dict, checks: list) -> None:
     from ..export.controller import MANIFEST
 
     name = f"package {path}"
@@ -168,19 +200,56 @@ def _check_package(path: Path, catalog, checks: list) -> None:
         d = json.loads(man.read_text())
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
         _fail(checks, name, f"{man}: not a JSON manifest ({exc})")
+    if not isinstance(d, dict):
+        _fail(checks, name, f"{man}: not a JSON manifest (a {type(d).__name__})")
     if d.get("catalog_hash") != catalog.content_hash:
         _fail(checks, name, f"{man}: catalog_hash {str(d.get('catalog_hash'))[:12]}…, the catalog is "
               f"{catalog.content_hash[:12]}…")
-    checks.append(Check(name, True, "manifest carries the catalog's hash"))
+    prov = d.get("provenance") or {}
+    rec = {**prov, "vehicle": d.get("vehicle") or prov.get("vehicle")}
+    done = _check_provenance(name, man, rec, catalog, policy_hashes, checks)
+    checks.append(Check(name, True, f"manifest carries the hashes of this {done or 'catalog'}"))
 
 
-def verify(catalog_path, *, policies=(), packages=(), root=".", recheck: int = 0) -> list[Check]:
+def _check_fmu(path: Path, catalog, policy_hashes: dict, checks: list) -> None:
+    from ..errors import FmuError
+    from ..export.provenance import FMU_RECORD, read_fmu_provenance
+
+    name = f"fmu {path}"
+    try:
+        rec = read_fmu_provenance(path)
+    except FmuError as exc:
+        _fail(checks, name, str(exc))
+    if rec is None:
+        _fail(checks, name, f"{path}: carries no provenance record ({FMU_RECORD}): not exported with these hashes")
+    done = _check_provenance(name, path, rec, catalog, policy_hashes, checks)
+    skipped = "" if "policy" in done or rec.get("policy_sha256") is None else " (policy not checked: none given)"
+    checks.append(Check(name, True, f"carries the hashes of this {done or 'nothing'}{skipped}"))
+
+
+def pipeline_artefacts(root: Path, stages: dict) -> dict:
+    """What ``wmpc pipeline verify`` checks, from a pipeline folder's lock (``stages``): ``catalog`` (the
+    certified one), ``policies`` (the ONNX and the rule), ``packages`` (the controller packages) and ``fmus``.
+
+    Raises:
+        KeyError: a stage output that is not recorded (the pipeline has not run).
+    """
+    root = Path(root)
+    exported = stages["export"]["outputs"]
+    return {"catalog": root / stages["certify"]["outputs"]["catalog"]["path"],
+            "policies": [root / exported["onnx"]["path"], root / stages["rule"]["outputs"]["rule"]["path"]],
+            "packages": [(root / o["path"]).parent for n, o in exported.items() if n.endswith("_manifest")],
+            "fmus": [root / o["path"] for n, o in exported.items() if n.startswith("fmu_")]}
+
+
+def verify(catalog_path, *, policies=(), packages=(), fmus=(), root=".", recheck: int = 0) -> list[Check]:
     """Run the checks of the module docstring in order.
 
     Args:
         catalog_path: the catalog file.
         policies: policy files that must index it.
         packages: exported controller package folders (or their ``manifest.json``).
+        fmus: exported FMU files (their provenance records).
         root: the folder the catalog's provenance paths are relative to (where the run folder is).
         recheck: θ of the catalog's run to evaluate again (0: no laps).
 
@@ -203,8 +272,13 @@ def verify(catalog_path, *, policies=(), packages=(), root=".", recheck: int = 0
         _check_run(cat, Path(root), int(recheck), checks)
         for p in policies:
             _check_policy(Path(p), cat, checks)
+        from ..common.files import file_sha256
+
+        hashes = {str(p): file_sha256(p) for p in policies}
         for p in packages:
-            _check_package(Path(p), cat, checks)
+            _check_package(Path(p), cat, hashes, checks)
+        for p in fmus:
+            _check_fmu(Path(p), cat, hashes, checks)
     except VerifyError as exc:
         exc.checks = checks
         raise
