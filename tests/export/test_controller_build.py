@@ -57,6 +57,23 @@ def test_makefile_builds_strict_and_replays_the_demo(package):
     assert "0 during" in out and "delay compensation 0.1 s" in out  # no allocation in the control period
 
 
+def test_a_moved_package_builds_and_names_no_path_of_the_export_machine(tmp_path, machine_paths):
+    """The build files and the manifest name the solver libraries by the package's copies (deps/), so the
+    package builds wherever it is moved; no file of it holds the exporting machine's absolute paths."""
+    cat = Catalog(SETS, default=1, source="two sets")
+    pkg = export_controller(cat, tmp_path / "a" / "pkg")
+    assert machine_paths(pkg) == []
+    man = json.loads((pkg / "manifest.json").read_text())
+    assert man["target"]["hpipm_dir"] == "deps/target" and (pkg / "deps" / "target" / "lib" / "libhpipm.so").is_file()
+    moved = shutil.move(str(pkg), str(tmp_path / "elsewhere"))
+    shutil.rmtree(tmp_path / "a")
+    run(["make", "-s", "libwmpc_controller.so", "wmpc_replay"], moved)
+    if shutil.which("ldd") is not None:  # the program loads the moved package's copies
+        assert f"{moved}/deps/target/lib/libhpipm.so" in run(["ldd", "wmpc_replay"], moved).stdout
+    if shutil.which("cmake") is not None:  # configured against the package's copies: the libraries are found
+        run(["cmake", "-S", moved, "-B", str(tmp_path / "build-cmake")], tmp_path)
+
+
 def test_replay_with_set_switches_matches_the_python_loader(package):
     pkg, (ref, states, _) = package
     run(["make", "-s", "wmpc_replay"], pkg)

@@ -10,6 +10,7 @@ import re
 import shutil
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -108,6 +109,21 @@ def test_cross_manifest_records_target_compiler_and_blasfeo(cross_package):
     assert "set(CMAKE_C_COMPILER aarch64-linux-gnu-gcc)" in toolchain
     assert "set(CMAKE_CROSSCOMPILING_EMULATOR qemu-aarch64;-L;/usr/aarch64-linux-gnu)" in toolchain
     assert "TRIPLE ?= aarch64-linux-gnu" in (pkg / "Makefile").read_text()
+
+
+def test_a_moved_cross_package_builds_and_names_no_path_of_the_export_machine(cross_package, tmp_path, machine_paths):
+    """The aarch64 package carries the target's HPIPM/BLASFEO and the host's (for `make check`) in deps/: moved
+    elsewhere it cross-builds, and none of its files names the exporting machine's cache or venv."""
+    pkg = cross_package[0]
+    moved = tmp_path / "moved"
+    built = shutil.ignore_patterns("build", "*.o", "*.a", "*.so", "wmpc_replay", "*_check")  # what `make check` made
+
+    shutil.copytree(pkg, moved, symlinks=True, ignore=lambda d, names: built(d, names) if Path(d) == pkg else set())
+    assert machine_paths(moved) == []
+    assert (moved / "deps" / "host" / "lib" / "libhpipm.so").is_file()
+    proc = subprocess.run(["make", "-s", "libwmpc_controller.so"], cwd=moved, capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert elf_machine(moved / "libwmpc_controller.so") == EM_AARCH64
 
 
 @pytest.mark.skipif(shutil.which("cmake") is None, reason="needs cmake")

@@ -74,9 +74,18 @@ def test_run_resumes_exports_and_evaluates(small_catalog, tmp_path):
     s = run(cfg, small_catalog, opts, tmp_path, progress=False)
     assert s["states"] == 3 and (tmp_path / DATA_FILE).is_file() and (tmp_path / POLICY_FILE).is_file()
     s2 = run(cfg, small_catalog, dataclasses.replace(opts, states=5), tmp_path, resume=True, progress=False)
-    s3 = run(cfg, small_catalog, dataclasses.replace(opts, states=2), tmp_path / "head", progress=False,
-             data_from=tmp_path / DATA_FILE)
+    cat_file = small_catalog.save(tmp_path / "cat.json")  # a catalog file given by its absolute path
+    s3 = run(dataclasses.replace(cfg, catalog=str(cat_file)), Catalog.load(cat_file),
+             dataclasses.replace(opts, states=2), tmp_path / "head", progress=False, data_from=tmp_path / DATA_FILE)
     assert s3["states"] == 2 and s3["collect_wall_s"] < s2["collect_wall_s"]
+    # the run's records name their files relative to the run folder, never by this machine's absolute path
+    import yaml
+
+    head = (tmp_path / "head" / "config.yaml").read_text()
+    assert str(tmp_path) not in head and str(tmp_path) not in (tmp_path / "head" / "fqi.json").read_text()
+    rec = yaml.safe_load(head)
+    assert rec["catalog"] == rec["catalog_source"] == "../cat.json"
+    assert s3["data_from"] == f"../{DATA_FILE}" and s3["policy"] == POLICY_FILE
     # data of a larger catalog reused for some of its sets (found by their weights)
     sub = small_catalog.subset([2, 0])
     s4 = run(cfg, sub, dataclasses.replace(opts, states=5), tmp_path / "sub", progress=False,

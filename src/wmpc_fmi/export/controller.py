@@ -133,6 +133,41 @@ def _target_values(target: Target | None, libs: Libraries, host: Libraries) -> d
     }
 
 
+#: where a package keeps the HPIPM/BLASFEO it is built against, relative to the package (``deps/host``: the
+#: exporting machine's, for the reference build of a cross package's ``make check``)
+DEPS_TARGET, DEPS_HOST = "deps/target", "deps/host"
+
+
+def vendor_libraries(libs: Libraries, dest: Path) -> Path:
+    """Copy HPIPM's and BLASFEO's headers and shared libraries of ``libs`` into ``dest/include`` and ``dest/lib``,
+    so that a package builds wherever it is moved, without the exporting machine's paths.
+
+    The library under its link name (``libhpipm.so``, ``libblasfeo.so``) and, where the prefix has it, its soname
+    (``libblasfeo.so.0``) as a link to it: one copy of each (the casadi wheel holds three of BLASFEO).
+
+    Raises:
+        BuildError: a header or library is missing in the prefix.
+    """
+    if dest.exists():
+        shutil.rmtree(dest)
+    (dest / "include").mkdir(parents=True)
+    (dest / "lib").mkdir()
+    for prefix, name, header in ((Path(libs.hpipm_dir), "hpipm", "hpipm_d_ocp_qp.h"),
+                                 (Path(libs.blasfeo_dir), "blasfeo", "blasfeo_common.h")):
+        headers = sorted((prefix / "include").glob(f"{name}*.h"))
+        libdir = prefix / "lib" if (prefix / "lib").is_dir() else prefix
+        lib = libdir / f"lib{name}.so"
+        if not (prefix / "include" / header).is_file() or not lib.is_file():
+            raise BuildError(f"{prefix}: no {name} headers (include/{header}) or library (lib{name}.so) to copy into "
+                             "the package")
+        for h in headers:
+            shutil.copyfile(h, dest / "include" / h.name)
+        shutil.copyfile(lib.resolve(), dest / "lib" / lib.name)
+        for so in sorted(libdir.glob(f"lib{name}.so.[0-9]")):
+            (dest / "lib" / so.name).symlink_to(lib.name)
+    return dest
+
+
 def template_values(catalog: Catalog, spec: OcpSpec, target: Target | None = None,
                     libs: Libraries | None = None, assume: ControllerAssumptions | None = None) -> dict[str, object]:
     """Values of the template placeholders for ``catalog``, ``spec`` and the build ``target``
@@ -231,8 +266,16 @@ def export_controller(catalog: Catalog | str | Path, out_dir: str | Path, spec: 
     out.mkdir(parents=True, exist_ok=True)
     # 1. the same sources as the in-process solver
     generate(spec, out)
-    # 2. templates
-    values = template_values(catalog, spec, tgt, libs, assume)
+    # 2. the solver libraries, copied in (the build files name them relative to the package), and the templates
+    host = host_libraries()
+    vendor_libraries(libs, out / DEPS_TARGET)
+    if tgt is not None:
+        vendor_libraries(host, out / DEPS_HOST)
+    elif (out / DEPS_HOST).exists():
+        shutil.rmtree(out / DEPS_HOST)
+    deps_host = DEPS_HOST if tgt is not None else DEPS_TARGET
+    values = {**template_values(catalog, spec, tgt, libs, assume), "hpipm_dir": DEPS_TARGET,
+              "blasfeo_dir": DEPS_TARGET, "host_hpipm_dir": deps_host, "host_blasfeo_dir": deps_host}
     rendered = dict(RENDERED)
     if tgt is not None:
         rendered[TOOLCHAIN_TEMPLATE] = f"toolchain-{tgt.triple}.cmake"
@@ -259,9 +302,9 @@ def export_controller(catalog: Catalog | str | Path, out_dir: str | Path, spec: 
         "assumptions": {"model_delay_s": float(values["model_delay_s"]), "model_mu_scale": assume.model_mu_scale},
         "profile": prof.name,
         "profile_conditions": prof.to_dict(),
-        "hpipm_dir": str(libs.hpipm_dir),
+        "hpipm_dir": DEPS_TARGET,
         "target": {"name": tgt.triple if tgt else HOST, "machine": values["processor"], "compiler": compiler,
-                   "hpipm_dir": str(libs.hpipm_dir), "blasfeo_dir": str(libs.blasfeo_dir),
+                   "hpipm_dir": DEPS_TARGET, "blasfeo_dir": DEPS_TARGET,
                    "libraries": libs.source, "blasfeo_target": libs.blasfeo_target,
                    "emulator": values["emulator"] or None, "cflags": "-O2 -ffp-contract=off"},
         "check_reference": {"machine": platform.machine(), "hpipm_dir": str(values["host_hpipm_dir"]),

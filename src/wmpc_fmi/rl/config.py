@@ -428,6 +428,19 @@ def load_config(path: str | Path, *, smoke: bool | None = None, **overrides: Any
 FQI_SECTION = "fqi"
 
 
+def run_record_head(cfg: TrainConfig, catalog, out: str | Path) -> dict:
+    """The head of a run's ``config.yaml``: ``cfg`` with its catalog and its provenance (``catalog_hash``,
+    ``catalog_source``), every path relative to the run folder ``out`` (a packaged file as ``wmpc_fmi/data/...``),
+    so the record names no machine's absolute path."""
+    from ..common.files import portable_path
+
+    d = cfg.to_dict()
+    for k in ("catalog", "out_dir"):
+        if d.get(k) is not None:
+            d[k] = portable_path(d[k], base=out)
+    return {**d, "catalog_hash": catalog.content_hash, "catalog_source": portable_path(catalog.source, base=out)}
+
+
 def run_record(policy_path: str | Path) -> dict:
     """The raw ``config.yaml`` of the training run a policy file belongs to (next to it or one folder up),
     with its provenance (``catalog_hash``, ``catalog_source``, ``evaluation_version``); ``{}`` if none.

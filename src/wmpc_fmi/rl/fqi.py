@@ -35,7 +35,7 @@ import numpy as np
 from ..common.files import portable_path
 from ..errors import ConfigError
 from ..mpc.catalog import Catalog
-from .config import FQI_SECTION, TrainConfig, _plain, check_net_arch
+from .config import FQI_SECTION, TrainConfig, _plain, check_net_arch, run_record_head
 from .q_policy import QPolicy, q_net
 from .switching import env_evaluation_version
 
@@ -300,8 +300,7 @@ def run(cfg: TrainConfig, catalog: Catalog, opts: FqiOptions, out_dir: str | Pat
         if data.reward.shape[1] != len(catalog):
             raise ConfigError(f"{f}: {data.reward.shape[1]} actions, the catalog has {len(catalog)} sets")
         logger.info("resuming from %d states (%.0f s of collection)", data.n_states, data.wall_s)
-    (out / "config.yaml").write_text(yaml.safe_dump({**cfg.to_dict(), "catalog_hash": catalog.content_hash,
-                                                     "catalog_source": portable_path(catalog.source),
+    (out / "config.yaml").write_text(yaml.safe_dump({**run_record_head(cfg, catalog, out),
                                                      "evaluation_version": env_evaluation_version(cfg.env, catalog),
                                                      FQI_SECTION: _plain(dataclasses.asdict(opts))}, sort_keys=False))
     if data_from is None and (data is None or data.n_states < opts.states):
@@ -324,7 +323,7 @@ def run(cfg: TrainConfig, catalog: Catalog, opts: FqiOptions, out_dir: str | Pat
                "collect_wall_s": data.wall_s, "fit_wall_s": fit_s, "wall_s": data.wall_s + fit_s,
                "terminated_share": float(data.terminated.mean()), "history": history,
                "catalog_hash": catalog.content_hash, "data_digest": digest,
-               "data_from": portable_path(data_from) if data_from is not None else None,
-               "policy": portable_path(out / POLICY_FILE)}
+               "data_from": portable_path(data_from, base=out) if data_from is not None else None,
+               "policy": POLICY_FILE}  # paths relative to the run folder
     (out / "fqi.json").write_text(json.dumps(summary, indent=1))
     return summary

@@ -25,10 +25,9 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from ..common.files import portable_path
 from ..errors import ConfigError
 from ..mpc.catalog import Catalog
-from .config import TrainConfig
+from .config import TrainConfig, run_record_head
 from .env import WmpcEnv, resolve_catalog
 from .policy import check_action_count
 from .schedule import AdaptiveSchedule
@@ -313,8 +312,7 @@ def train(cfg: TrainConfig, out_dir: str | Path | None = None, *, resume: bool =
     ckpt = latest_checkpoint(out) if resume else None
     if resume and ckpt is None:
         raise ConfigError(f"--resume: no checkpoint {CHECKPOINT_PREFIX}_*_steps.zip in {out / 'checkpoints'}")
-    (out / "config.yaml").write_text(yaml.safe_dump({**cfg.to_dict(), "catalog_hash": catalog.content_hash,
-                                                     "catalog_source": portable_path(catalog.source),
+    (out / "config.yaml").write_text(yaml.safe_dump({**run_record_head(cfg, catalog, out),
                                                      "evaluation_version": env_evaluation_version(cfg.env, catalog)}, sort_keys=False))
     venv = make_vec_env(cfg, catalog)
     eval_env = make_vec_env(cfg, catalog, n_envs=1, seed=cfg.seed + 10_000) if cfg.eval_every else None
