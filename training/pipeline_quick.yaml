@@ -1,7 +1,7 @@
 # The quick pipeline: built-in tracks, small budgets, end to end on 2 cores (docs/pipeline.md has its timing).
 #   wmpc pipeline run training/pipeline_quick.yaml      # again: every stage is current and skipped
 #   wmpc pipeline verify training/pipeline_quick.yaml
-# Paths are relative to this file.
+# Paths are relative to this file. `vehicle: my_car.yaml` would make every stage use that vehicle file.
 name: quick
 out: ../runs/pipeline_quick
 mobo:
@@ -25,7 +25,12 @@ learn:
   learner: fqi
   file: rl_quick.yaml            # the environment (tracks, observation, reward) of the learner
   fqi: {states: 300, iterations: 15, epochs: 10, batch_size: 128, net_arch: [64, 64], checkpoint_every: 40}
-export: {onnx: true, controller: false}
+export:                          # ONNX, the C package (host and aarch64), the four vECU FMUs and their SSP
+  onnx: true
+  controller: true
+  aarch64: true                  # the package cross-built for aarch64, and aarch64 binaries in the FMUs
+  fmus: [plant, controller, policy, bus]
+  ssp: true                      # the bus loop of those FMUs as an SSP 2.0
 evaluate:
   tracks: [tech, flow]
   starts: 3

@@ -29,10 +29,17 @@ def test_quick_pipeline_end_to_end_rerun_and_invalidation(tmp_path, capsys):
     f = _pipeline_file(tmp_path)
     assert main(["pipeline", "run", str(f)]) == 0
     report = (tmp_path / "out" / "report" / "report.md").read_text()
-    for part in ("## MOBO fronts", "## Catalog", "## Policy evaluation", "## Verify", "## Artefacts"):
+    for part in ("## MOBO fronts", "## Catalog", "## Policy evaluation", "## Verify", "## Deployment artefacts",
+                 "## Artefacts"):
         assert part in report
     assert "FAILED" not in report and "/work/" not in report
+    exported = read_lock(tmp_path / "out")["stages"]["export"]["outputs"]
+    assert {"fmu_plant", "fmu_controller", "fmu_policy", "fmu_bus", "ssp", "controller_aarch64_manifest"} <= set(exported)
+    for name in ("fmu_plant", "fmu_controller", "fmu_policy", "fmu_bus"):
+        assert f"fmu {exported[name]['path']}: carries the hashes of this catalog, policy, vehicle" in report
+    capsys.readouterr()
     assert main(["pipeline", "verify", str(f)]) == 0
+    assert capsys.readouterr().out.count("ok   fmu ") == 4
     keys = {n: s["key"] for n, s in read_lock(tmp_path / "out")["stages"].items()}
     capsys.readouterr()
     assert main(["pipeline", "run", str(f)]) == 0
