@@ -6,6 +6,11 @@ Order: ``mobo`` (run, or adopt an existing run's trial file after a recheck) -> 
 untrained net and every set from N starts per track) -> ``report``. Each stage calls the library function the
 matching ``wmpc`` command calls; the file's sections are those functions' options. Paths in the file are
 relative to the file; every artefact records paths relative to the pipeline's output folder.
+
+``vehicle:`` (a vehicle file, default the packaged one) is read and checked before anything else; every
+stage runs with it as the vehicle in use (:func:`wmpc_fmi.vehicle.use_vehicle`: MOBO's workers, the
+certification, the rule, the learner's environments, the exports and the evaluation all build their plants,
+controllers and references from it), and its parameter digest enters every stage's key.
 """
 
 from __future__ import annotations
@@ -23,7 +28,7 @@ from .runner import Stage, StageContext
 
 logger = logging.getLogger(__name__)
 
-SECTIONS = ("name", "out", "mobo", "reduce", "certify", "rule", "learn", "export", "evaluate", "report")
+SECTIONS = ("name", "out", "vehicle", "mobo", "reduce", "certify", "rule", "learn", "export", "evaluate", "report")
 
 
 def deep_merge(base: dict, over: dict) -> dict:
@@ -61,15 +66,54 @@ def _json(path: Path, obj) -> Path:
     return path
 
 
+def pipeline_vehicle(pipeline_file: str | Path, raw: dict | None = None) -> Path | None:
+    """The vehicle file a pipeline file names (``vehicle:``, relative to it), checked; ``None``: the packaged one.
+
+    Raises:
+        ConfigError: ``vehicle`` is not a path, the file is missing, or it is malformed (the message names the
+            pipeline file, and the vehicle file with its field and value).
+    """
+    from ..vehicle import load_vehicle_params
+
+    pipeline_file = Path(pipeline_file)
+    raw = read_yaml_mapping(pipeline_file, "pipeline file") if raw is None else raw
+    given = raw.get("vehicle")
+    if given is None:
+        return None
+    if not isinstance(given, str) or not given.strip():
+        raise ConfigError(f"{pipeline_file}: vehicle = {given!r}: must be the path of a vehicle file (relative to "
+                          "the pipeline file), e.g. vehicle: ../my_car.yaml")
+    path = (pipeline_file.resolve().parent / given).resolve()
+    if not path.is_file():
+        raise ConfigError(f"{pipeline_file}: vehicle = {given!r}: no such vehicle file ({path})")
+    try:
+        load_vehicle_params(path)
+    except ConfigError as exc:
+        raise ConfigError(f"{pipeline_file}: vehicle: {exc}") from exc
+    return path
+
+
+def _with_vehicle(path: Path | None, fn):
+    """``fn(ctx)`` run with ``path`` as the vehicle in use (it and the processes it starts)."""
+    from ..vehicle import use_vehicle
+
+    def run(ctx: StageContext):
+        with use_vehicle(path):
+            return fn(ctx)
+
+    return run
+
+
 def build_stages(pipeline_file: str | Path) -> tuple[list[Stage], Path, dict]:
     """The stages of a pipeline file, its output folder and the raw file.
+
+    The vehicle (``vehicle:``) is checked first, so a malformed vehicle file fails before any stage runs.
 
     Raises:
         ConfigError: an unknown section or key, a missing file, a bad value (named with file and field).
     """
-    from ..mobo.evaluate import settings_version
-    from ..mpc.profile import profile_for
-    from ..sim.version import evaluation_version
+    from ..sim.version import vehicle_digest
+    from ..vehicle import use_vehicle
 
     pipeline_file = Path(pipeline_file)
     where = str(pipeline_file)
@@ -77,6 +121,24 @@ def build_stages(pipeline_file: str | Path) -> tuple[list[Stage], Path, dict]:
     unknown = sorted(set(raw) - set(SECTIONS))
     if unknown:
         raise ConfigError(f"{where}: unknown section(s) {unknown}; valid: {list(SECTIONS)}")
+    vehicle = pipeline_vehicle(pipeline_file, raw)
+    with use_vehicle(vehicle) as params:  # the evaluation versions below are those of this vehicle
+        stages, out = _build(pipeline_file, raw)
+    if vehicle is not None:
+        # the vehicle keys every stage (its plants, controllers, references); without ``vehicle:`` the keys
+        # are those of pipelines made before it was an input (the packaged vehicle's digest is in the
+        # evaluation version of every stage that scores laps, and so in the trials everything else reads)
+        vrec = {"digest": vehicle_digest(params), "name": params.name}
+        stages = [dataclasses.replace(s, params={**s.params, "vehicle": vrec}) for s in stages]
+    return [dataclasses.replace(s, run=_with_vehicle(vehicle, s.run)) for s in stages], out, raw
+
+
+def _build(pipeline_file: Path, raw: dict) -> tuple[list[Stage], Path]:
+    from ..mobo.evaluate import settings_version
+    from ..mpc.profile import profile_for
+    from ..sim.version import evaluation_version
+
+    where = str(pipeline_file)
     base = pipeline_file.resolve().parent
     out = (base / raw.get("out", f"../runs/pipeline_{raw.get('name', pipeline_file.stem)}")).resolve()
     stages: list[Stage] = []
@@ -165,8 +227,9 @@ def build_stages(pipeline_file: str | Path) -> tuple[list[Stage], Path, dict]:
                             eversion, resumable=True))
 
     # 5. export
-    sec = _section(raw, "export", where, ("onnx", "controller"))
-    stages.append(Stage("export", _export(bool(sec.get("controller", False))), dict(sec), ("certify", "learn")))
+    sec = _section(raw, "export", where, ("onnx", "controller", "fmus", "aarch64", "ssp", "track"))
+    stages.append(Stage("export", _export(_export_options(sec, env.tracks[0], where)), dict(sec),
+                        ("certify", "learn")))
 
     # 6. evaluate
     from ..rl.spread import DEFAULT_RUN_IN_S, START_SETS
@@ -202,7 +265,7 @@ def build_stages(pipeline_file: str | Path) -> tuple[list[Stage], Path, dict]:
     # 7. report
     stages.append(Stage("report", _report(pipeline_file), {"format": 1},
                         ("mobo", "reduce", "certify", "rule", "learn", "export", "evaluate")))
-    return stages, out, raw
+    return stages, out
 
 
 class _LightMobo:
@@ -367,22 +430,112 @@ def _ppo(raw: dict, where: str):
     return run
 
 
-def _export(controller: bool):
+#: the FMUs the export stage can build (``export.fmus``)
+FMU_KINDS = ("plant", "controller", "policy", "bus")
+#: the cross target of ``export.aarch64``
+AARCH64 = "aarch64-linux-gnu"
+
+
+def _export_options(sec: dict, default_track: str, where: str) -> dict:
+    """The export section checked: ``fmus`` a list of :data:`FMU_KINDS`, ``ssp`` with all four, the cross
+    compiler there for ``aarch64`` (before any stage runs)."""
+    fmus = sec.get("fmus") or []
+    if not isinstance(fmus, list) or any(f not in FMU_KINDS for f in fmus) or len(set(fmus)) != len(fmus):
+        raise ConfigError(f"{where}: export.fmus = {fmus!r}; valid: a list of distinct {', '.join(FMU_KINDS)}")
+    for key in ("onnx", "controller", "aarch64", "ssp"):
+        if not isinstance(sec.get(key, False), bool):
+            raise ConfigError(f"{where}: export.{key} = {sec[key]!r}; valid: true, false")
+    if sec.get("onnx") is False:
+        raise ConfigError(f"{where}: export.onnx = false: the policy is exported as ONNX (the evaluation and the "
+                          "policy FMU read it); valid: true")
+    if sec.get("ssp") and set(fmus) != set(FMU_KINDS):
+        raise ConfigError(f"{where}: export.ssp = true wires the plant, controller and policy FMUs to the bus FMU; "
+                          f"export.fmus is {fmus}, valid: all of {list(FMU_KINDS)}")
+    track = sec.get("track", default_track)
+    if not isinstance(track, str):
+        raise ConfigError(f"{where}: export.track = {track!r}: must be a track name or file")
+    if sec.get("aarch64"):
+        from ..export.controller_target import find_compiler, resolve_target
+
+        find_compiler(resolve_target(AARCH64))  # a missing cross compiler fails here, not after MOBO
+    return {"controller": bool(sec.get("controller", False)), "fmus": tuple(fmus),
+            "aarch64": bool(sec.get("aarch64", False)), "ssp": bool(sec.get("ssp", False)), "track": track}
+
+
+def _export(opts: dict):
+    """ONNX; the C package (host, and ``aarch64``); the FMUs of ``fmus`` (with aarch64 binaries too under
+    ``aarch64``) and the SSP of the bus loop; every package and FMU stamped with the catalog, policy and vehicle
+    hashes (:mod:`wmpc_fmi.export.provenance`)."""
+
     def run(ctx: StageContext):
+        from ..export.provenance import provenance_record, stamp_fmu
         from ..mpc.catalog import Catalog
         from ..rl.onnx_export import export_onnx
 
         cat = Catalog.load(ctx.inputs["certify"]["catalog"])
         export_onnx(ctx.inputs["learn"]["policy"], ctx.out / "policy.onnx", catalog=cat)
         outs = {"onnx": "policy.onnx"}
-        if controller:
+        record = provenance_record(cat, ctx.out / "policy.onnx")
+        fmus = opts["fmus"]
+        if opts["controller"] or "controller" in fmus:
             from ..export.controller import MANIFEST, export_controller
 
-            pkg = export_controller(cat, ctx.out / "controller")
-            outs["controller_manifest"] = Path(pkg) / MANIFEST
+            outs["controller_manifest"] = export_controller(cat, ctx.out / "controller", provenance=record) / MANIFEST
+        if opts["aarch64"]:
+            from ..export.controller import MANIFEST, export_controller
+
+            outs["controller_aarch64_manifest"] = export_controller(
+                cat, ctx.out / "controller_aarch64", target=AARCH64, provenance=record) / MANIFEST
+        targets = (AARCH64,) if opts["aarch64"] else ()
+        built = {}
+        fdir = ctx.out / "fmus"
+        if "plant" in fmus:
+            from ..export.plant_fmu3 import PlantFmu3Options, build_plant_fmu3
+            from ..mpc.profile import profile_for
+
+            built["plant"] = build_plant_fmu3(fdir, PlantFmu3Options(profile=profile_for(cat).name, targets=targets))
+        if "controller" in fmus:
+            from ..export.controller_fmu import ControllerFmuOptions, build_controller_fmu
+
+            built["controller"] = build_controller_fmu(cat, fdir, ControllerFmuOptions(track=opts["track"],
+                                                                                       targets=targets),
+                                                       package=ctx.out / "controller")
+        if "policy" in fmus:
+            from ..export.policy_fmu import PolicyFmuOptions, build_policy_fmu
+
+            built["policy"] = build_policy_fmu(ctx.out / "policy.onnx", fdir,
+                                               PolicyFmuOptions(track=opts["track"], targets=targets), catalog=cat)
+        if "bus" in fmus:
+            from ..export.bus_fmu import build_bus_fmu
+
+            built["bus"] = build_bus_fmu(fdir)
+        for kind, fmu in built.items():
+            outs[f"fmu_{kind}"] = stamp_fmu(fmu, record)
+        if opts["ssp"]:
+            outs["ssp"] = _loop_ssp(ctx.out / "loop.ssp", built, cat, opts["track"])
         return outs
 
     return run
+
+
+def _loop_ssp(path: Path, fmus: dict, cat, track: str) -> Path:
+    """The bus loop of the exported FMUs as an SSP 2.0, the plant starting on ``track``'s first point."""
+    from ..export.loop_container import OUTPUTS, PLANT_INITIAL
+    from ..export.ssp import check_ssp2, write_bus_loop_ssp
+    from ..mpc.profile import profile_for
+    from ..sim.lap import start_state
+    from ..track import load_track
+
+    ref = load_track(track, **cat.track_options)
+    x0 = dict(zip(PLANT_INITIAL, map(float, start_state(ref, 0, profile_for(cat).start)[:7])))
+    ssp = write_bus_loop_ssp(path, {"Plant": fmus["plant"], "Policy": fmus["policy"],
+                                    "Controller": fmus["controller"]}, fmus["bus"], parameters={"plant": x0},
+                             outputs={c: sorted({v for k, v in OUTPUTS.values() if k == c})
+                                      for c in ("controller", "plant")})
+    problems = check_ssp2(ssp)
+    if problems:
+        raise ConfigError(f"export.ssp: {ssp} fails its SSP 2.0 checks: {'; '.join(problems[:5])}")
+    return ssp
 
 
 def _evaluate(env, starts: int, duration: float, run_in_s: float, start_set: str, where: dict):
