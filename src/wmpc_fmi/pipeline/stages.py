@@ -251,7 +251,7 @@ def _build(pipeline_file: Path, raw: dict) -> tuple[list[Stage], Path]:
                           f"run_in_s {erun_in!r} (valid: seconds in [0, 60))")
     from ..mobo.executor import EXECUTORS
 
-    eexec = {"executor": sec.get("executor", "local"), "workers": int(sec.get("workers", 1)),
+    eexec = {"executor": sec.get("executor", "local"), "workers": int(sec.get("workers", workers)),
              "address": sec.get("address")}
     if eexec["executor"] not in EXECUTORS or eexec["workers"] < 1:
         raise ConfigError(f"{where}: evaluate: executor {eexec['executor']!r} (valid: {', '.join(sorted(EXECUTORS))}), "
