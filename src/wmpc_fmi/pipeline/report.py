@@ -106,6 +106,7 @@ def write_report(root: Path, out: Path, pipeline_file: Path) -> Path:
     for t, r in ev["tracks"].items():
         for n, m in {**r["exclusive_hv_pct"], **r["paired_differences"]}.items():
             lines.append(f"| {t} | {n} | {_fmt(m)} |")
+    lines += [""] + [f"- {a['line']}" for a in (ev.get("across_tracks") or {}).values()]
     png = root / "evaluate" / "evaluation_intervals.png"
     if png.is_file():
         lines += ["", f"![intervals]({_link(png, out)})"]
