@@ -16,7 +16,6 @@ from wmpc_fmi.pipeline.runner import run_pipeline
 from wmpc_fmi.sim.version import vehicle_digest
 from wmpc_fmi.vehicle import VEHICLE_ENV, load_vehicle_params, use_vehicle
 
-TRAINING = Path(__file__).resolve().parents[2] / "training"
 STAGE_FACTORIES = ("_run_mobo", "_adopt_run", "_reduce", "_certify", "_rule", "_fqi", "_ppo", "_export",
                    "_evaluate", "_report")
 
@@ -32,19 +31,6 @@ def _vehicle_text(mass: float = 2600.0, v_max: float = 30.0) -> str:
             line = f"  v_max: {v_max}"
         lines.append(line)
     return "\n".join(lines) + "\n"
-
-
-def _pipeline(tmp_path: Path, vehicle: str | None = "car.yaml") -> Path:
-    """The quick pipeline file in ``tmp_path`` (its config files by absolute path), naming ``vehicle``."""
-    text = (TRAINING / "pipeline_quick.yaml").read_text()
-    text = text.replace("file: mobo_quick.yaml", f"file: {TRAINING / 'mobo_quick.yaml'}")
-    text = text.replace("file: rl_quick.yaml", f"file: {TRAINING / 'rl_quick.yaml'}")
-    text = text.replace("out: ../runs/pipeline_quick", "out: out")
-    if vehicle is not None:
-        text += f"vehicle: {vehicle}\n"
-    path = tmp_path / "pipe.yaml"
-    path.write_text(text)
-    return path
 
 
 @pytest.fixture
@@ -67,11 +53,12 @@ def _outputs(out: Path) -> dict:
     return {p.parent.name: json.loads(p.read_text()) for p in out.glob("*/out.json")}
 
 
-def test_a_changed_vehicle_reruns_every_stage_and_an_unchanged_one_none(tmp_path, stub_stages, monkeypatch):
+def test_a_changed_vehicle_reruns_every_stage_and_an_unchanged_one_none(tmp_path, stub_stages, monkeypatch,
+                                                                       pipeline_file):
     monkeypatch.delenv(VEHICLE_ENV, raising=False)
     car = tmp_path / "car.yaml"
     car.write_text(_vehicle_text(mass=2600.0))
-    pipe = _pipeline(tmp_path)
+    pipe = pipeline_file(tmp_path)
     stages, out, _ = stages_mod.build_stages(pipe)
     assert [s.name for s in stages] == ["mobo", "reduce", "certify", "rule", "learn", "export", "evaluate", "report"]
     first = run_pipeline(stages, out, progress=lambda _: None)
@@ -100,9 +87,10 @@ def test_a_changed_vehicle_reruns_every_stage_and_an_unchanged_one_none(tmp_path
             assert s.evaluation["id"] != versions[s.name], s.name
 
 
-def test_no_vehicle_keeps_the_keys_of_pipelines_made_before_it_was_an_input(tmp_path, stub_stages, monkeypatch):
+def test_no_vehicle_keeps_the_keys_of_pipelines_made_before_it_was_an_input(tmp_path, stub_stages, monkeypatch,
+                                                                           pipeline_file):
     monkeypatch.delenv(VEHICLE_ENV, raising=False)
-    stages, out, _ = stages_mod.build_stages(_pipeline(tmp_path, vehicle=None))
+    stages, out, _ = stages_mod.build_stages(pipeline_file(tmp_path, vehicle=None))
     assert not any("vehicle" in s.params for s in stages)
     run_pipeline(stages, out, progress=lambda _: None)
     assert {o["vehicle"] for o in _outputs(out).values()} == {vehicle_digest(load_vehicle_params())}
@@ -112,17 +100,17 @@ def test_no_vehicle_keeps_the_keys_of_pipelines_made_before_it_was_an_input(tmp_
     ("missing.yaml", "vehicle = 'missing.yaml': no such vehicle file"),
     ("[1, 2]", "vehicle = [1, 2]: must be the path of a vehicle file"),
 ])
-def test_a_bad_vehicle_entry_is_refused_before_any_stage(tmp_path, value, needle, monkeypatch):
+def test_a_bad_vehicle_entry_is_refused_before_any_stage(tmp_path, value, needle, monkeypatch, pipeline_file):
     monkeypatch.setattr(stages_mod, "_build", lambda *a: pytest.fail("stages built despite a bad vehicle"))
     with pytest.raises(ConfigError, match=needle.replace("[", r"\[").replace("]", r"\]")):
-        stages_mod.build_stages(_pipeline(tmp_path, vehicle=value))
+        stages_mod.build_stages(pipeline_file(tmp_path, vehicle=value))
 
 
-def test_a_malformed_vehicle_file_names_the_field(tmp_path, monkeypatch):
+def test_a_malformed_vehicle_file_names_the_field(tmp_path, monkeypatch, pipeline_file):
     monkeypatch.setattr(stages_mod, "_build", lambda *a: pytest.fail("stages built despite a bad vehicle"))
     (tmp_path / "car.yaml").write_text(_vehicle_text().replace("  m: 2600.0", "  m: heavy"))
     with pytest.raises(ConfigError, match=r"pipe.yaml: vehicle: .*car.yaml: chassis.m = 'heavy': must be a number"):
-        stages_mod.build_stages(_pipeline(tmp_path))
+        stages_mod.build_stages(pipeline_file(tmp_path))
 
 
 def _digest_here() -> str:

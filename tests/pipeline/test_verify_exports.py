@@ -151,3 +151,35 @@ def test_bad_export_options_are_refused(sec, needle):
     with pytest.raises(ConfigError) as err:
         _export_options(sec, "oval", "p.yaml")
     assert needle in str(err.value)
+
+
+def test_pipeline_verify_checks_the_export_stages_fmus_both_ways(bus_fmu, tmp_path, capsys, monkeypatch,
+                                                                pipeline_file):
+    """`wmpc pipeline verify` on a pipeline folder whose lock records the shipped catalog, policy and rule and a
+    stamped FMU: it passes, names an FMU the folder lacks, and exits 1 naming an FMU of another policy."""
+    from wmpc_fmi.common.files import file_sha256
+    from wmpc_fmi.pipeline.runner import LOCK, LOCK_FORMAT
+
+    monkeypatch.delenv(VEHICLE_ENV, raising=False)
+    out = tmp_path / "out"
+    files = {("certify", "catalog"): ("certify/catalog.json", CATALOG), ("export", "onnx"): ("export/policy.onnx", POLICY),
+             ("rule", "rule"): ("rule/rule.json", DATA / "rule_default.json"),
+             ("export", "fmu_bus"): ("export/fmus/Bus.fmu", bus_fmu), ("export", "fmu_plant"): ("export/fmus/P.fmu", None)}
+    stages: dict = {}
+    for (stage, name), (rel, src) in files.items():
+        if src is not None:
+            (out / rel).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(src, out / rel)
+        stages.setdefault(stage, {"state": "done", "outputs": {}})["outputs"][name] = {
+            "path": rel, "sha256": file_sha256(out / rel) if src is not None else "0" * 64}
+    (out / LOCK).write_text(json.dumps({"format": LOCK_FORMAT, "stages": stages}))
+    fmu = out / "export" / "fmus" / "Bus.fmu"
+    stamp_fmu(fmu, provenance_record(Catalog.load(CATALOG), POLICY))
+    pipe = pipeline_file(tmp_path, vehicle=None)
+    assert main(["pipeline", "verify", str(pipe)]) == 0
+    text = capsys.readouterr().out
+    assert f"ok   fmu {fmu}: carries the hashes of this catalog, policy, vehicle" in text
+    assert f"skip {out / 'export' / 'fmus' / 'P.fmu'}: recorded in" in text
+    stamp_fmu(fmu, {**provenance_record(Catalog.load(CATALOG), POLICY), "policy_sha256": "9" * 64})
+    assert main(["pipeline", "verify", str(pipe)]) == 1
+    assert f"FAIL fmu {fmu}: {fmu}: policy_sha256 999999999999…, not one of the policies given" in capsys.readouterr().out

@@ -92,6 +92,8 @@ def _pipeline_verify(args: argparse.Namespace) -> int:
     except KeyError as exc:
         print(f"verify: {out}: stage output {exc} not recorded; run the pipeline first")
         return 1
+    for p in arts["absent"]:
+        print(f"skip {p}: recorded in {out / 'pipeline.lock.json'} but not in the folder")
     try:
         with use_vehicle(pipeline_vehicle(args.file, raw)):  # today's evaluation is that of the pipeline's vehicle
             checks = verify(arts["catalog"], policies=arts["policies"], packages=arts["packages"], fmus=arts["fmus"],

@@ -229,17 +229,22 @@ def _check_fmu(path: Path, catalog, policy_hashes: dict, checks: list) -> None:
 
 def pipeline_artefacts(root: Path, stages: dict) -> dict:
     """What ``wmpc pipeline verify`` checks, from a pipeline folder's lock (``stages``): ``catalog`` (the
-    certified one), ``policies`` (the ONNX and the rule), ``packages`` (the controller packages) and ``fmus``.
+    certified one), ``policies`` (the ONNX and the rule), ``packages`` (the controller packages), ``fmus`` and
+    ``absent`` (packages and FMUs the lock records that are not in the folder).
 
     Raises:
         KeyError: a stage output that is not recorded (the pipeline has not run).
     """
     root = Path(root)
     exported = stages["export"]["outputs"]
+    packages = [(root / o["path"]).parent for n, o in exported.items() if n.endswith("_manifest")]
+    fmus = [root / o["path"] for n, o in exported.items() if n.startswith("fmu_")]
     return {"catalog": root / stages["certify"]["outputs"]["catalog"]["path"],
             "policies": [root / exported["onnx"]["path"], root / stages["rule"]["outputs"]["rule"]["path"]],
-            "packages": [(root / o["path"]).parent for n, o in exported.items() if n.endswith("_manifest")],
-            "fmus": [root / o["path"] for n, o in exported.items() if n.startswith("fmu_")]}
+            "packages": [p for p in packages if (p / "manifest.json").is_file()],
+            "fmus": [p for p in fmus if p.is_file()],
+            # recorded in the lock but not in the folder (a committed subset of a run): named, not checked
+            "absent": [p for p in packages if not (p / "manifest.json").is_file()] + [p for p in fmus if not p.is_file()]}
 
 
 def verify(catalog_path, *, policies=(), packages=(), fmus=(), root=".", recheck: int = 0) -> list[Check]:
