@@ -143,6 +143,14 @@ def test_the_paths_that_build_plants_controllers_and_references_get_the_vehicle_
             assert ev.controller.spec.vehicle == veh and ev.plant.vehicle == veh
         finally:
             ev.close()
+        # certification's laps: the plant and the controller library it caches per process are this car's
+        from wmpc_fmi.mobo import certify
+        from wmpc_fmi.mpc.ocp import THETA_EXPERT
+
+        rows = certify._lap_worker("oval", (), 0.2, (2.0, 1.02), [THETA_EXPERT])
+        assert len(rows) == 1 and rows[0]["driven_s"] > 0
+        plants = [v for k, v in certify._PLANT.items() if k[0] == "plant" and k[-1] == vehicle_digest(veh)]
+        assert plants and plants[0].vehicle == veh
         # worker processes of the executor (MOBO, certification, evaluation matrices)
         assert map_calls(_digest_here, [(), ()], workers=2) == [vehicle_digest(veh)] * 2
         # the RL environment
