@@ -217,8 +217,9 @@ def test_friction_estimator_finds_the_plants_friction():
     assert est.samples >= 20 and est.estimate() == pytest.approx(0.6)
 
 
-def test_friction_estimate_keeps_the_nominal_lap():
-    """On the model itself the estimate stays at 1: the lap is the one without the estimate, bit for bit."""
+def test_friction_estimate_without_prior_keeps_the_nominal_lap():
+    """Without a prior (friction_prior 1) the estimate stays at 1 on the model itself: the lap is the one without
+    the estimate, bit for bit."""
     from wmpc_fmi.mpc.assumptions import ControllerAssumptions
     from wmpc_fmi.sim import CasadiPlant
 
@@ -226,11 +227,78 @@ def test_friction_estimate_keeps_the_nominal_lap():
     logs = []
     for est in (False, True):
         with RtiController(theta=THETA_EXPERT, profile="paper") as c:
-            loop = ClosedLoop(ref, c, CasadiPlant(), assume=ControllerAssumptions(estimate_friction=est))
+            loop = ClosedLoop(ref, c, CasadiPlant(),
+                              assume=ControllerAssumptions(estimate_friction=est, friction_prior=1.0))
             loop.reset(0)
             logs.append(loop.run(800))
     assert logs[1].meta["friction_estimates"] == []
     np.testing.assert_array_equal(logs[0].x, logs[1].x)
+
+
+def test_friction_prior_slows_from_the_start_and_rises_on_the_model():
+    """With the default prior (0.6) the loop starts on a reference slowed to it, joined from the car's speed (no
+    step at the car), and on the model the assumed friction rises to 1 once the fit has its cornering samples; on
+    a plant at 0.6 it stays at 0.6 or lower."""
+    from wmpc_fmi.mpc.assumptions import FRICTION_PRIOR, ControllerAssumptions
+    from wmpc_fmi.sim import CasadiPlant
+
+    ref = load_track("oval", usage_lat=0.85, usage_lon=0.85)
+    i0 = ref.n_points // 3
+    out = {}
+    for mu in (1.0, 0.6):
+        with RtiController(theta=THETA_EXPERT, profile="paper") as c:
+            plant = CasadiPlant(vehicle=Perturbation(mu_f_scale=mu, mu_r_scale=mu).vehicle(load_vehicle_params()))
+            loop = ClosedLoop(ref, c, plant, assume=ControllerAssumptions(estimate_friction=True))
+            x0 = loop.reset(i0, start="consistent")
+            assert loop.ref is not ref and loop.ref.v[i0] == pytest.approx(x0[3])  # joined at the car's speed
+            assert np.all(loop.ref.v <= ref.v + 1e-12) and loop.ref.v.min() < ref.v.min() - 1.0
+            log = loop.run(600)
+            out[mu] = log.meta["friction_estimates"]
+    assert out[1.0][0] == (0.0, FRICTION_PRIOR) and out[1.0][-1][1] == 1.0
+    assert out[0.6][0] == (0.0, FRICTION_PRIOR) and all(m <= 0.6 for _, m in out[0.6])
+
+
+def test_assumed_friction_falls_at_once_and_rises_at_its_rate():
+    from wmpc_fmi.mpc.assumptions import assumed_friction
+
+    assert assumed_friction(0.6, None, 0.6, 0.25, 0.2) == 0.6  # no estimate yet: the prior stays
+    assert assumed_friction(0.8, 0.55, 0.6, 0.25, 0.2) == 0.55  # lower: at once
+    assert assumed_friction(0.6, 1.0, 0.6, 0.25, 0.1) == 0.6  # 0.05 up needs 0.2 s at 0.25/s
+    assert assumed_friction(0.6, 1.0, 0.6, 0.25, 0.2) == 0.65
+    assert assumed_friction(0.6, 1.0, 0.6, 0.25, 1.6) == 1.0
+    assert assumed_friction(0.6, 0.7, 0.6, 0.25, 1.6) == 0.7  # never above the estimate
+
+
+def test_friction_prior_is_validated():
+    from wmpc_fmi.mpc.assumptions import ControllerAssumptions
+
+    for bad in ({"friction_prior": 0.1}, {"friction_prior": float("nan")}, {"friction_rise_per_s": 0.0},
+                {"friction_prior": True}):
+        with pytest.raises(ConfigError, match=next(iter(bad))):
+            ControllerAssumptions(estimate_friction=True, **bad)
+    a = ControllerAssumptions(estimate_friction=True, friction_prior=0.7)
+    assert a.to_dict()["friction_prior"] == 0.7 and "friction_prior" not in ControllerAssumptions().to_dict()
+
+
+def test_friction_reference_joins_the_cars_speed_within_the_braking_usage():
+    """A reference slowed below the car's speed brakes from it at no more than the usage of the controller's
+    braking limit, then follows the slowed profile."""
+    from wmpc_fmi.mpc.assumptions import friction_reference
+
+    v = load_vehicle_params()
+    ref = load_track("oval", usage_lat=0.85, usage_lon=0.85)
+    plain = friction_reference(ref, v, 0.6, 0.9)
+    i0 = int(np.argmax(ref.v - plain.v))
+    joined = friction_reference(ref, v, 0.6, 0.9, start=(i0, float(ref.v[i0])))
+    assert joined.v[i0] == pytest.approx(ref.v[i0]) and plain.v[i0] < ref.v[i0] - 1.0
+    k = i0 + np.arange(0, 400)
+    k = k[k < ref.n_points - 1]
+    dv2 = (joined.v[k + 1] ** 2 - joined.v[k] ** 2) / (2 * ref.ds[k])
+    ramp = joined.v[k] > plain.v[k] + 1e-9
+    assert ramp.sum() > 5 and np.all(dv2[ramp] >= -0.9 * np.abs(v.ggv.ax_min_at(joined.v[k][ramp])) - 1e-9)
+    after = np.argmin(ramp)
+    np.testing.assert_array_equal(joined.v[k[after:]], plain.v[k[after:]])
+    np.testing.assert_array_equal(joined.v[:i0], plain.v[:i0])
 
 
 def test_friction_reference_leaves_the_resistance_within_the_scaled_constraint():

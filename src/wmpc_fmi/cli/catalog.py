@@ -138,7 +138,7 @@ def _envelope(args: argparse.Namespace) -> int:
                            factors=tuple(args.factors) if args.factors else EnvelopeOptions.factors,
                            duration=args.duration, starts=args.starts, run_in_s=args.run_in, usage=args.usage,
                            model_delay_s=args.model_delay, model_mu_scale=args.model_mu_scale,
-                           estimate_friction=args.estimate_friction)
+                           estimate_friction=args.estimate_friction, friction_prior=args.friction_prior)
     if args.combine:
         from ..rl.envelope import combine
 
@@ -306,6 +306,9 @@ def register(subparsers) -> None:
                      help="friction the controller is built for on the perturbed laps (model, g-g-v, reference) (1)")
     env.add_argument("--estimate-friction", action="store_true",
                      help="the controller estimates the friction online on the perturbed laps and slows its reference")
+    env.add_argument("--friction-prior", type=checks.number(ge=0.3, le=1.0), default=None, metavar="X",
+                     help="with --estimate-friction: the friction assumed until the measured states show more grip "
+                          "(default 0.6; 1: none)")
     env.add_argument("--combine", nargs="+", metavar="DIR", help="combine finished envelope folders (one per "
                      "track) into one envelope and store it in the catalog (-o); drives nothing")
     env.add_argument("--check", metavar="FILE", type=checks.in_file(".yaml", ".yml", ".json", what="perturbation file"), help="drive only this perturbation file (and the nominal) and compare "

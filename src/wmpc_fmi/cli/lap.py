@@ -58,6 +58,9 @@ def register(sub) -> None:
                         "assumptions, else 1)")
     p.add_argument("--estimate-friction", action="store_true",
                    help="estimate the friction online from the measured states and slow the reference to it")
+    p.add_argument("--friction-prior", type=checks.number(ge=0.3, le=1.0), default=None, metavar="X",
+                   help="with --estimate-friction: the friction assumed until the measured states show more grip "
+                        "(default 0.6; 1: none)")
     p.add_argument("--usage-lat", type=checks.usage, default=None,
                    help="lateral g-g-v usage of computed speed profiles, (0, 1] (default: what --catalog was "
                         "certified with, else 0.9 under the paper loop - its lag needs the authors' margin below "
@@ -128,7 +131,8 @@ def run(args) -> int:
     assume = ControllerAssumptions(
         model_delay_s=given.model_delay_s if args.model_delay is None else args.model_delay,
         model_mu_scale=given.model_mu_scale if args.model_mu_scale is None else args.model_mu_scale,
-        estimate_friction=args.estimate_friction or given.estimate_friction)
+        estimate_friction=args.estimate_friction or given.estimate_friction,
+        friction_prior=given.friction_prior if args.friction_prior is None else args.friction_prior)
     theta, origin, track_opts = _theta(args)
     if args.profile is None:
         args.profile = "paper"

@@ -41,7 +41,11 @@ class ControllerAssumptions:
             steps (0: none).
         model_mu_scale: the friction factor the controller is built for (1: the model's own).
         estimate_friction: estimate the friction online from the measured states (:class:`FrictionEstimator`) and
-            slow the reference down to it (:func:`friction_reference`), every 1.6 s of the loop.
+            slow the reference down to it (:func:`friction_reference`), every 0.2 s of the loop (``lap.ADAPT_STEPS``).
+        friction_prior: with ``estimate_friction``, the friction factor assumed while the measured states have not
+            shown more grip (from the loop's start; 1: no prior, the nominal reference until the estimate drops).
+        friction_rise_per_s: how fast the assumed friction may rise towards a higher estimate [1/s] (a drop
+            follows the estimate at once); see :func:`assumed_friction`.
 
     Raises:
         ConfigError: a value that is negative, not finite or beyond the buffer.
@@ -50,10 +54,19 @@ class ControllerAssumptions:
     model_delay_s: float = 0.0
     model_mu_scale: float = 1.0
     estimate_friction: bool = False
+    friction_prior: float = None
+    friction_rise_per_s: float = None
 
     def __post_init__(self):
         if not isinstance(self.estimate_friction, bool):
             raise ConfigError(f"estimate_friction={self.estimate_friction!r}: valid: true, false")
+        for name, default, lo, hi in (("friction_prior", FRICTION_PRIOR, FRICTION_GRID[0], 1.0),
+                                      ("friction_rise_per_s", FRICTION_RISE_PER_S, 1e-3, 100.0)):
+            v = getattr(self, name)
+            if v is None:
+                object.__setattr__(self, name, default)
+            elif not (isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and lo <= v <= hi):
+                raise ConfigError(f"{name}={v!r}: valid: a number in [{lo:g}, {hi:g}]")
         m = self.model_mu_scale
         if not (isinstance(m, (int, float)) and not isinstance(m, bool) and math.isfinite(m) and 0 < m <= 1.5):
             raise ConfigError(f"--model-mu-scale {m!r}: valid: a factor in (0, 1.5]")
@@ -71,8 +84,11 @@ class ControllerAssumptions:
         return self.delay_steps == 0 and self.model_mu_scale == 1.0 and not self.estimate_friction
 
     def to_dict(self) -> dict:
-        return {"model_delay_s": float(self.model_delay_s), "model_mu_scale": float(self.model_mu_scale),
-                "estimate_friction": self.estimate_friction}
+        out = {"model_delay_s": float(self.model_delay_s), "model_mu_scale": float(self.model_mu_scale),
+               "estimate_friction": self.estimate_friction}
+        if self.estimate_friction:  # the prior and its rate mean something only with the estimate
+            out.update(friction_prior=float(self.friction_prior), friction_rise_per_s=float(self.friction_rise_per_s))
+        return out
 
     def spec(self, base):
         """The :class:`~wmpc_fmi.mpc.ocp.OcpSpec` ``base`` with :func:`assumed_vehicle` (``base`` at friction 1)."""
@@ -165,8 +181,28 @@ class DelayPredictor:
         self.head = (self.head + 1) % DELAY_CAP
 
 
+def assumed_friction(assumed: float, estimate: float | None, prior: float, rise_per_s: float, dt: float) -> float:
+    """The friction the controller assumes after a stretch of ``dt`` seconds (the online estimate's policy).
+
+    Unknown friction is assumed low: before the estimate has its samples the controller keeps the ``prior``
+    (where it starts, :meth:`ControllerAssumptions.friction_prior`). A lower estimate is taken at once; a higher
+    one is approached at ``rise_per_s`` at most (a fit of a few samples may overrate the grip; the car has not
+    yet used it), so from the prior 0.6 at the default 0.25/s the nominal reference is back 1.6 s after the
+    first estimate of 1. The result is a multiple of 0.05 (the estimate's grid), rounded down."""
+    if estimate is None:
+        return assumed
+    if estimate <= assumed:
+        return float(estimate)
+    up = round(math.floor((assumed + rise_per_s * dt) / 0.05 + 1e-9) * 0.05, 2)
+    return float(min(estimate, max(assumed, up)))
+
+
 #: friction factors the online estimate chooses from
 FRICTION_GRID = tuple(round(0.3 + 0.05 * i, 2) for i in range(15))
+#: the friction assumed before the estimate shows more grip (docs/envelope.md, "Online friction estimate")
+FRICTION_PRIOR = 0.6
+#: the fastest rise of the assumed friction towards a higher estimate [1/s]
+FRICTION_RISE_PER_S = 0.25
 
 
 class FrictionEstimator:
@@ -220,9 +256,17 @@ class FrictionEstimator:
         return float(FRICTION_GRID[int(np.argmin(self.cost))])
 
 
-def friction_reference(ref, vehicle: VehicleParams, mu_scale: float, usage: float = 0.9):
+def friction_reference(ref, vehicle: VehicleParams, mu_scale: float, usage: float = 0.9, start=None):
     """``ref`` with its speeds no faster than the g-g-v profile of ``vehicle`` at friction ``mu_scale`` (``usage``
-    of it): the path stays, the speed, acceleration and yaw-rate references are recomputed."""
+    of it): the path stays, the speed, acceleration and yaw-rate references are recomputed.
+
+    ``start = (index, v)``: the car is at point ``index`` at speed ``v``. Where that differs from the new speed
+    there, the new reference joins it from the car's speed instead of stepping: from ``index`` on, it brakes
+    (or accelerates) at ``usage`` of ``vehicle``'s own longitudinal limits (the controller's constraint, shrunk on
+    its friction circle by the reference's yaw rate, as :func:`~wmpc_fmi.track.velocity.velocity_profile` does)
+    until it meets the new profile. A step of several m/s would make the NMPC brake (or accelerate) at its whole
+    g-g limit and leave no lateral acceleration to follow the path: a nominal car, placed at the nominal speed
+    with the reference slowed to the prior, leaves Norisring's corridor 1.7 s after its start 5."""
     import dataclasses
 
     from ..track.velocity import velocity_profile
@@ -231,7 +275,35 @@ def friction_reference(ref, vehicle: VehicleParams, mu_scale: float, usage: floa
                                 usage_lat=usage, usage_lon=usage, length=ref.length if ref.closed else None)
     v = np.minimum(ref.v, v_lim)
     ds = np.diff(np.append(ref.s, ref.length)) if ref.closed else np.diff(ref.s)
+    if start is not None:
+        v = _join(v, ref, ds, vehicle, usage, int(start[0]) % ref.n_points, float(start[1]))
     vn = np.roll(v, -1) if ref.closed else v[1:]
     a = (vn ** 2 - v[:len(vn)] ** 2) / (2 * np.maximum(ds[:len(vn)], 1e-9))
     a = a if ref.closed else np.append(a, a[-1] if len(a) else 0.0)
     return dataclasses.replace(ref, v=v, a=a, yaw_rate=ref.kappa * v)
+
+
+#: fraction of the braking usage a join accelerates at (back to a faster reference costs time only)
+JOIN_ACCEL_USAGE = 0.5
+
+
+def _join(v, ref, ds, vehicle: VehicleParams, usage: float, i0: int, v0: float):
+    """``v`` from point ``i0`` on replaced by a ramp from ``v0`` (see :func:`friction_reference`), no faster than
+    ``ref.v``; once round at most on a closed path."""
+    g = vehicle.ggv
+    out = v.copy()
+    n = ref.n_points
+    down = v0 > v[i0]
+    vt, i = v0, i0
+    for _ in range(n if ref.closed else n - i0):
+        if (vt <= v[i]) if down else (vt >= v[i]):
+            break
+        out[i] = min(vt, ref.v[i])
+        if i >= len(ds):
+            break
+        ay = vt * vt * abs(float(ref.kappa[i])) / (usage * float(g.ay_max_at(vt)))
+        room = max(math.sqrt(max(0.0, 1.0 - ay * ay)), 0.1)
+        lim = float(abs(g.ax_min_at(vt))) if down else JOIN_ACCEL_USAGE * float(g.ax_max_at(vt))
+        vt = math.sqrt(max(vt * vt + (-2.0 if down else 2.0) * usage * lim * room * float(ds[i]), 0.0))
+        i = (i + 1) % n
+    return out

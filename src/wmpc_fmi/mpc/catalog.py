@@ -263,7 +263,7 @@ class Catalog:
 def _assumptions(raw: dict, path) -> ControllerAssumptions:
     """The file's ``assumptions`` (absent: none)."""
     a = raw.get("assumptions") or {}
-    known = ("model_delay_s", "model_mu_scale", "estimate_friction")
+    known = ("model_delay_s", "model_mu_scale", "estimate_friction", "friction_prior", "friction_rise_per_s")
     if not isinstance(a, dict) or set(a) - set(known):
         raise ParameterError(f"{path}: assumptions = {str(a)[:80]}: must be a mapping of {list(known)}")
     try:

@@ -87,6 +87,8 @@ class EnvelopeOptions:
             constraint and the reference's speed profile; :func:`~wmpc_fmi.mpc.assumptions.assumed_vehicle`).
         estimate_friction: the controller estimates the friction online on every perturbed level
             (:class:`~wmpc_fmi.mpc.assumptions.FrictionEstimator`).
+        friction_prior: the friction the estimate starts from (``None``: the default,
+            :data:`~wmpc_fmi.mpc.assumptions.FRICTION_PRIOR`; 1: no prior).
     """
 
     tracks: tuple = ("monteblanco", "modena")
@@ -103,6 +105,7 @@ class EnvelopeOptions:
     model_delay_s: float = 0.0
     model_mu_scale: float = 1.0
     estimate_friction: bool = False
+    friction_prior: float | None = None
 
     def __post_init__(self):
         problems = []
@@ -248,7 +251,7 @@ class EnvelopeRun:
         o = self.opts
         from ..mpc.assumptions import ControllerAssumptions
 
-        assume = ControllerAssumptions(o.model_delay_s, o.model_mu_scale, o.estimate_friction)
+        assume = ControllerAssumptions(o.model_delay_s, o.model_mu_scale, o.estimate_friction, o.friction_prior)
         assume = None if assume.is_nominal or p.is_nominal else assume
         refs = self.refs
         if assume is not None and assume.model_mu_scale != 1.0:

@@ -209,7 +209,8 @@ class ClosedLoop:
             The plant state ``(7,)``.
         """
         if x0 is None:
-            x8 = start_state(self.ref, index, start or self.profile.start, self._vehicle)
+            x8 = start_state(self._ref0 if self._friction is not None else self.ref, index, start or self.profile.start,
+                             self._vehicle)
         else:
             x0 = np.asarray(x0, float).reshape(-1)
             if x0.shape not in ((7,), (8,)):
@@ -221,20 +222,18 @@ class ClosedLoop:
             self.plant.reset(x8[:7], a0=float(x8[7]))
         else:
             self.plant.reset(x8[:7])
+        self.t = 0.0
+        if self._friction is not None:  # the start is the scenario's (the nominal reference), the prior the controller's
+            self._friction.reset()
+            self._mu_assumed, self._mu_history = 1.0, []
+            if self.ref is not self._ref0 or self.assume.friction_prior < 1.0:
+                i_car = int(index) if x0 is None else int(np.argmin(np.hypot(self._ref0.x - x8[0], self._ref0.y - x8[1])))
+                self._set_friction(self.assume.friction_prior, (i_car, float(x8[3])))
         self.controller.reset(cold_plan=cold_plan, warm_up_iterations=warm_up_iterations)
         self.a = float(x8[7])
-        self.t = 0.0
         self._xc = self._estimator.reset(x8) if self._estimator is not None else None
         if self._predictor is not None:
             self._predictor.reset(float(x8[7]))
-        if self._friction is not None:
-            self._friction.reset()
-            self._mu_assumed, self._mu_history = 1.0, []
-            if self.ref is not self._ref0:
-                self.controller.set_reference(self._ref0)
-                self.ref = self._ref0
-                if self._c is not None:
-                    self._c.set_ref_v(self._ref0.v)
         if self._c is not None:
             self._c.reset(x8)
         return x8[:7].copy()
@@ -292,8 +291,10 @@ class ClosedLoop:
         """Advance ``n_steps`` simulation steps (optionally with a new weight set first).
 
         With ``assume.estimate_friction`` the steps run in stretches of :data:`ADAPT_STEPS`; after each, the
-        friction estimate takes the stretch's measured states, and where it has dropped by 0.05 or more the
-        controller gets the reference slowed to it (:func:`~wmpc_fmi.mpc.assumptions.friction_reference`)."""
+        friction estimate takes the stretch's measured states and the assumed friction follows it
+        (:func:`~wmpc_fmi.mpc.assumptions.assumed_friction`: from ``assume.friction_prior``, down at once, up at
+        ``assume.friction_rise_per_s``); where it has moved by 0.05 or more the controller gets the reference
+        for it (:func:`~wmpc_fmi.mpc.assumptions.friction_reference`; the nominal one at 1)."""
         if self._friction is None:
             return self._run_once(n_steps, stop, theta)
         parts, left = [], int(n_steps)
@@ -310,18 +311,28 @@ class ClosedLoop:
         return out
 
     def _adapt(self, log) -> None:
-        from ..mpc.assumptions import friction_reference
+        from ..mpc.assumptions import assumed_friction
 
         self._friction.update(log.x_seen, log.cmd)
-        mu = self._friction.estimate()
-        if mu is not None and mu <= self._mu_assumed - 0.05 + 1e-9:
-            self._mu_assumed = mu
-            new = friction_reference(self._ref0, self.controller.spec.vehicle, mu, FRICTION_USAGE)
-            self.controller.set_reference(new)
-            self.ref = new
-            if self._c is not None:
-                self._c.set_ref_v(new.v)
-            self._mu_history.append((float(self.t), float(mu)))
+        a = self.assume
+        mu = assumed_friction(self._mu_assumed, self._friction.estimate(), a.friction_prior, a.friction_rise_per_s,
+                              SIM_DT * len(log.t))
+        if abs(mu - self._mu_assumed) >= 0.05 - 1e-9 and len(log.s):
+            i_car = int(np.searchsorted(self._ref0.s, float(log.s[-1]), side="right") - 1) % self._ref0.n_points
+            self._set_friction(mu, (i_car, float(self.plant.x[3])))
+
+    def _set_friction(self, mu: float, car) -> None:
+        """Give the controller the reference for assumed friction ``mu`` joined to the car's ``(index, speed)``
+        (:func:`~wmpc_fmi.mpc.assumptions.friction_reference`; at 1 the nominal one, joined where the car is slower)."""
+        from ..mpc.assumptions import friction_reference
+
+        self._mu_assumed = float(mu)
+        new = friction_reference(self._ref0, self.controller.spec.vehicle, mu, FRICTION_USAGE, start=car)
+        self.controller.set_reference(new)
+        self.ref = new
+        if self._c is not None:
+            self._c.set_ref_v(new.v)
+        self._mu_history.append((float(self.t), float(mu)))
 
     def _run_once(self, n_steps: int, stop: StopRule | None = None, theta=None) -> LapLog:
         if theta is not None:
@@ -409,8 +420,8 @@ class ClosedLoop:
         return X[:k], XS[:k], U[:k], UA[:k], D[:k], rec[:k], status[:k], stopped
 
 
-#: steps between two friction estimates (one switching interval, 1.6 s)
-ADAPT_STEPS = 80
+#: steps between two friction estimates (0.2 s: a car placed at speed before a curve needs the first one early)
+ADAPT_STEPS = 10
 #: g-g-v usage of a reference slowed to an estimated friction (the paper loop's margin)
 FRICTION_USAGE = 0.9
 
