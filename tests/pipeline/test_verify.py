@@ -88,3 +88,49 @@ def test_another_evaluation_version_or_a_changed_trial_file_fails(smoke_catalog,
     with pytest.raises(VerifyError, match="the trial file changed since") as err:
         verify(tmp_path / "t.json", root="/")
     assert err.value.check == "catalog run"
+
+
+R3 = ROOT / "runs" / "pipeline_paper_r3" / "certify" / "catalog_envelope.json"
+
+
+def _edited(tmp_path, edit, name="cat.json"):
+    raw = json.loads(R3.read_text())
+    edit(raw)
+    out = tmp_path / name
+    out.write_text(json.dumps(raw))
+    return out
+
+
+def test_the_envelope_is_checked_against_the_catalog_it_was_measured_on(tmp_path, capsys):
+    """The rebuilt catalog's envelope (runs/envelope_r3) passes; a changed set it names, another method version,
+    another evaluation and a missing envelope are each named (the last only when it is required)."""
+    checks = verify(R3, require_envelope=True)
+    env = next(c for c in checks if c.name == "certification envelope")
+    assert env.ok is True and "sets [0, 8, 16] and the policy" in env.detail
+
+    def other_set(raw):  # set 8's weights changed after the envelope was measured
+        raw["sets"][8]["theta"][0] += 0.5
+        raw.pop("content_hash", None)
+
+    def version(raw):
+        raw["provenance"]["certification"]["envelope"]["envelope_version"] = 0
+
+    def evaluation(raw):
+        raw["provenance"]["certification"]["envelope"]["evaluation_version"]["tracks"]["modena"] = "0" * 64
+
+    def absent(raw):
+        raw["provenance"]["certification"].pop("envelope")
+
+    for edit, message in ((other_set, "set 8 was measured with θ hash"), (version, "envelope version 0"),
+                          (evaluation, "track modena: recorded reference 000000000000")):
+        with pytest.raises(VerifyError) as err:
+            verify(_edited(tmp_path, edit))
+        assert err.value.check == "certification envelope" and message in str(err.value)
+    bare = _edited(tmp_path, absent, "bare.json")
+    skipped = next(c for c in verify(bare) if c.name == "certification envelope")
+    assert skipped.ok is None and "no envelope" in skipped.detail
+    with pytest.raises(VerifyError, match="certification envelope: the certification record has no envelope"):
+        verify(bare, require_envelope=True)
+    assert main(["verify", "--catalog", str(bare), "--require-envelope"]) == 1
+    assert "FAIL certification envelope" in capsys.readouterr().out
+    assert main(["verify", "--catalog", str(R3), "--require-envelope"]) == 0

@@ -33,6 +33,14 @@ def test_envelope_bisects_resumes_and_stores(tmp_path, small_catalog, tiny_facto
     cat = store_in_catalog(small_catalog, env)
     assert cat.provenance["certification"]["envelope"]["summary"]["delay_s"]["holds_to"] == 0.1
     assert np.array_equal(cat.theta, small_catalog.theta) and cat.content_hash == small_catalog.content_hash
+    rec = cat.provenance["certification"]["envelope"]
+    assert set(rec["set_hashes"]) == {"0"} and rec["envelope_version"] == envmod.ENVELOPE_VERSION
+    assert set(rec["evaluation_version"]["tracks"]) == {"oval"} and rec["policy_sha256"] is None
+    from wmpc_fmi.pipeline.verify import verify
+
+    cat.save(tmp_path / "cat.json")
+    checks = verify(tmp_path / "cat.json", require_envelope=True)  # what wmpc verify checks of it
+    assert next(c for c in checks if c.name == "certification envelope").ok is True
 
 
 def test_envelope_options_refuse_bad_values(small_catalog, tmp_path):

@@ -38,8 +38,8 @@ def _verify(args: argparse.Namespace) -> int:
     if args.catalog is None and args.policy:
         policies = args.policy
     try:
-        checks = verify(catalog, policies=policies, packages=args.package or (), root=args.root,
-                        recheck=args.recheck)
+        checks = verify(catalog, policies=policies or (), packages=args.package or (), root=args.root,
+                        recheck=args.recheck, require_envelope=args.require_envelope)
     except VerifyError as exc:
         _print_checks(exc.checks)
         print(f"verify: the artefacts do not belong together: {exc}")
@@ -57,6 +57,8 @@ def add_verify_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--root", default=".", help="folder the catalog's provenance paths are relative to")
     p.add_argument("--recheck", type=checks.count(lo=0, hi=10**4), default=0,
                    help="θ of the catalog's MOBO run to evaluate again under today's evaluation (0: no laps)")
+    p.add_argument("--require-envelope", action="store_true",
+                   help="fail unless the catalog's certification record holds an envelope that can be checked")
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -90,7 +92,8 @@ def _pipeline_verify(args: argparse.Namespace) -> int:
         print(f"verify: {out}: stage output {exc} not recorded; run the pipeline first")
         return 1
     try:
-        checks = verify(catalog, policies=policies, root=out, recheck=args.recheck)
+        checks = verify(catalog, policies=policies, root=out, recheck=args.recheck,
+                        require_envelope=args.require_envelope)
     except VerifyError as exc:
         _print_checks(exc.checks)
         print(f"verify: the artefacts do not belong together: {exc}")
@@ -113,6 +116,8 @@ def register(subparsers) -> None:
     v = sub.add_parser("verify", help="check that the pipeline's artefacts belong together")
     v.add_argument("file", type=checks.in_file(".yaml", ".yml", what="pipeline file"), help="pipeline file")
     v.add_argument("--recheck", type=checks.count(lo=0, hi=10**4), default=0, help="θ of the MOBO run to evaluate again (0: no laps)")
+    v.add_argument("--require-envelope", action="store_true",
+                   help="fail unless the certified catalog's record holds an envelope that can be checked")
     v.set_defaults(func=_pipeline_verify)
     p = subparsers.add_parser("verify", help="check that a catalog, its policies and packages belong together",
                               description=__doc__.splitlines()[0])

@@ -8,6 +8,11 @@ made, and stops at the first mismatch:
 2. ``catalog evaluation version``: the version the catalog's run recorded equals today's for the run's
    evaluation settings (no laps driven; skipped for a catalog made before versions were recorded).
 3. ``certification evaluation version``: the same for the catalog's last certification.
+3b. ``certification envelope``: the envelope stored in the certification record (``wmpc catalog envelope -o``)
+   was measured on this catalog: the hash of every set it names equals that set's hash here, the catalog's
+   content hash too where a policy (which switches over all sets) was driven, its method's version
+   (``rl.envelope.ENVELOPE_VERSION``) and its laps' evaluation version are today's. Skipped where there is no
+   envelope or it was recorded before these fields were (``require_envelope``: then it fails).
 4. ``catalog run``: where the run folder is at hand (``root / provenance.run``), its trial file has the
    sha256 the catalog recorded and holds every catalog set as one of its trials (same θ).
 5. ``catalog run rechecks`` (``recheck > 0``): that many of the run's θ evaluated again under today's
@@ -96,6 +101,52 @@ def _check_versions(catalog, checks: list) -> None:
     checks.append(Check("certification evaluation version", True, f"{now['id']} (today's)"))
 
 
+def _check_envelope(catalog, checks: list, require: bool = False) -> None:
+    from ..mpc.catalog import set_hash
+    from ..rl.envelope import ENVELOPE_VERSION
+    from ..sim.version import compare_versions, evaluation_version
+
+    name = "certification envelope"
+    cert = catalog.provenance.get("certification") or {}
+    env = cert.get("envelope")
+    if not isinstance(env, dict) or not env:
+        why = "the certification record has no envelope" if cert else "the catalog is not certified"
+        if require:
+            _fail(checks, name, why + " (wmpc catalog envelope ... -o CATALOG stores one)")
+        checks.append(Check(name, None, why))
+        return
+    if not isinstance(env.get("set_hashes"), dict) or not isinstance(env.get("evaluation_version"), dict):
+        why = "recorded without its set hashes and evaluation version (an envelope made before they were recorded)"
+        if require:
+            _fail(checks, name, why + ": measure it again")
+        checks.append(Check(name, None, why))
+        return
+    opts = env.get("options") or {}
+    sets = list(opts.get("sets") or [])
+    for k in sets:
+        if not (isinstance(k, int) and 0 <= k < len(catalog)):
+            _fail(checks, name, f"names set {k!r}, the catalog has sets 0..{len(catalog) - 1}")
+        want, have = env["set_hashes"].get(str(k)), set_hash(catalog.theta[k])
+        if want != have:
+            _fail(checks, name, f"set {k} was measured with θ hash {str(want)[:12]}…, the catalog's set {k} has "
+                  f"{have[:12]}…")
+    if opts.get("policy") and env.get("catalog_hash") != catalog.content_hash:
+        _fail(checks, name, f"measured with a policy over catalog {str(env.get('catalog_hash'))[:12]}…, this "
+              f"catalog is {catalog.content_hash[:12]}…")
+    if env.get("envelope_version") != ENVELOPE_VERSION:
+        _fail(checks, name, f"envelope version {env.get('envelope_version')!r}, today's is {ENVELOPE_VERSION}")
+    ev = env["evaluation_version"]
+    usage = opts.get("usage", 0.85)
+    now = evaluation_version(ev.get("profile"), tuple(ev.get("tracks") or ()),
+                             track_options={"usage_lat": usage, "usage_lon": usage})
+    diff = compare_versions(ev, now)
+    if diff:
+        _fail(checks, name, "measured under another evaluation than today's: " + "; ".join(diff))
+    checks.append(Check(name, True, f"sets {sets}{' and the policy' if opts.get('policy') else ''} as measured, "
+                        f"evaluation on {', '.join(ev.get('tracks') or ())} today's, envelope version "
+                        f"{ENVELOPE_VERSION}"))
+
+
 def _check_run(catalog, root: Path, recheck_n: int, checks: list) -> None:
     from ..common.files import file_sha256
     from ..mobo.run import TRIALS, load_trials
@@ -174,7 +225,8 @@ def _check_package(path: Path, catalog, checks: list) -> None:
     checks.append(Check(name, True, "manifest carries the catalog's hash"))
 
 
-def verify(catalog_path, *, policies=(), packages=(), root=".", recheck: int = 0) -> list[Check]:
+def verify(catalog_path, *, policies=(), packages=(), root=".", recheck: int = 0,
+           require_envelope: bool = False) -> list[Check]:
     """Run the checks of the module docstring in order.
 
     Args:
@@ -183,6 +235,7 @@ def verify(catalog_path, *, policies=(), packages=(), root=".", recheck: int = 0
         packages: exported controller package folders (or their ``manifest.json``).
         root: the folder the catalog's provenance paths are relative to (where the run folder is).
         recheck: θ of the catalog's run to evaluate again (0: no laps).
+        require_envelope: fail where the certification record holds no checkable envelope (else skipped).
 
     Returns:
         The checks, every one passed or skipped.
@@ -200,6 +253,7 @@ def verify(catalog_path, *, policies=(), packages=(), root=".", recheck: int = 0
             _fail(checks, "catalog", str(exc))
         checks.append(Check("catalog", True, f"{catalog_path}: {len(cat)} sets, content hash {cat.content_hash[:12]}…"))
         _check_versions(cat, checks)
+        _check_envelope(cat, checks, require_envelope)
         _check_run(cat, Path(root), int(recheck), checks)
         for p in policies:
             _check_policy(Path(p), cat, checks)

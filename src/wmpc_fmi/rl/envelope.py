@@ -30,6 +30,10 @@ from ..vehicle import SIM_DT
 
 logger = logging.getLogger(__name__)
 
+#: version of the envelope's method (factor grids and tolerances, the start scheme, the holding rule); stored with
+#: every envelope and compared by ``wmpc verify`` (raise it when any of them changes)
+ENVELOPE_VERSION = 1
+
 #: the noise one unit of ``noise_scale`` means (the issue's example file: 2 cm, 0.2 deg, 0.05 m/s, 0.2 deg/s)
 BASE_NOISE = SensorNoise(pos_m=0.02, yaw_rad=0.0035, vel_mps=0.05, yaw_rate_rps=0.0035, seed=1)
 
@@ -379,7 +383,7 @@ class EnvelopeRun:
                 r = self.evaluate(p, f"corner {'+'.join(combo)} at {frac:g} of their boundaries")
                 corners.append({"factors": list(combo), "fraction": frac, "perturbation": p.to_dict(),
                                 "describe": p.describe(), "holds": r["holds"], "departures": r["departures"]})
-        env = {"options": _plain(dataclasses.asdict(o)), "catalog_hash": self.catalog.content_hash,
+        env = {"options": _plain(dataclasses.asdict(o)), **record_identity(self.catalog, o),
                "nominal_failures": sorted(map(list, self._nominal_failures())), "nominal_holds": nominal["holds"],
                "boundaries": boundaries, "corners": corners,
                "summary": {n: {"holds_to": b["holds_to"], "fails_at": b["fails_at"]} for n, b in boundaries.items()},
@@ -397,6 +401,23 @@ def _plain(d):
     if isinstance(out, dict) and isinstance(out.get("policy"), str):
         out["policy"] = portable_path(out["policy"])  # the options' policy file (a str field)
     return out
+
+
+def record_identity(catalog: Catalog, o: EnvelopeOptions) -> dict:
+    """What an envelope was measured on, as ``wmpc verify`` checks it: the catalog's content hash, the hash of each
+    set it drove (:func:`~wmpc_fmi.mpc.catalog.set_hash`), the policy file's sha256, the evaluation version of its
+    laps (:func:`~wmpc_fmi.sim.version.evaluation_version`: the paper loop on its tracks at its usage) and
+    :data:`ENVELOPE_VERSION`."""
+    from ..common.files import file_sha256
+    from ..mpc.catalog import set_hash
+    from ..sim.version import evaluation_version
+
+    return {"catalog_hash": catalog.content_hash,
+            "set_hashes": {str(k): set_hash(catalog.theta[int(k)]) for k in o.sets},
+            "policy_sha256": file_sha256(o.policy) if o.policy else None,
+            "evaluation_version": evaluation_version("paper", o.tracks, track_options={
+                "usage_lat": o.usage, "usage_lon": o.usage}),
+            "envelope_version": ENVELOPE_VERSION}
 
 
 def write_report(env: dict, rows: list[dict], out: Path) -> list[Path]:
@@ -471,13 +492,24 @@ def combine(envelopes: dict) -> dict:
         summary[n] = {"holds_to": holds, "fails_at": min(fails, key=lambda v: abs(v - nom)) if fails else None,
                       "decided_by": sorted(k for k, b in own.items() if b["holds_to"] == holds)}
     first = next(iter(envelopes.values()))
+    ident = {}
+    if all("evaluation_version" in e for e in envelopes.values()):
+        ev = {k: v for k, v in first["evaluation_version"].items() if k != "id"}  # one id per run, not one of all
+        ev["tracks"] = {t: d for e in envelopes.values() for t, d in e["evaluation_version"]["tracks"].items()}
+        ev["ids"] = {k: e["evaluation_version"].get("id") for k, e in envelopes.items()}
+        ident = {"set_hashes": first.get("set_hashes"), "policy_sha256": first.get("policy_sha256"),
+                 "evaluation_version": ev, "envelope_version": first.get("envelope_version")}
     return {"summary": summary, "options": {**first["options"], "tracks": sorted(
         {t for e in envelopes.values() for t in e["options"]["tracks"]})},
-            "catalog_hash": first["catalog_hash"],
+            "catalog_hash": first["catalog_hash"], **ident,
             "corners": [c for e in envelopes.values() for c in e["corners"]],
             "nominal_failures": [f for e in envelopes.values() for f in e["nominal_failures"]],
             "runs": {k: {"summary": e["summary"], "command": e.get("command", "")} for k, e in envelopes.items()},
             "command": "; ".join(e.get("command", "") for e in envelopes.values())}
+
+
+#: the fields of :func:`record_identity` besides the catalog hash
+IDENTITY = ("set_hashes", "policy_sha256", "evaluation_version", "envelope_version")
 
 
 def store_in_catalog(catalog: Catalog, env: dict) -> Catalog:
@@ -488,6 +520,7 @@ def store_in_catalog(catalog: Catalog, env: dict) -> Catalog:
     rec["envelope"] = {"summary": env["summary"], "options": env["options"], "corners": [
         {k: c[k] for k in ("factors", "fraction", "describe", "holds")} for c in env["corners"]],
         "nominal_failures": env["nominal_failures"], "command": env.get("command", ""),
+        **{k: env[k] for k in ("catalog_hash", *IDENTITY) if k in env},
         **({"runs": env["runs"]} if "runs" in env else {})}
     prov["certification"] = rec
     return dataclasses.replace(catalog, provenance=prov)
