@@ -151,6 +151,14 @@ def test_a_scenario_file_must_state_its_criteria(tmp_path):
             load_scenario(f)
 
 
+def test_the_shipped_perturbed_scenario_perturbs_its_plant():
+    s = load_scenario(HIL_SIM / "perturbed_plant.yaml")
+    p = s.config.perturb
+    assert (p.mu_f_scale, p.mass_scale, p.delay_s, p.lag_s) == (0.8, 1.15, (0.04, 0.04), (0.05, 0.05))
+    assert p.noise.active and s.compare_in_process
+    assert {"plant_mu_scale", "max_abs_lat_m", "in_process.rms_lat_m.ok"} <= {c.metric for c in s.criteria}
+
+
 def test_perturb_block():
     s = scenario_from_dict({"perturb": {"mu_scale": 0.8, "delay_s": {"steer": 0.05}}})
     assert s.config.perturb.mu_f_scale == 0.8 and s.config.perturb.delay_s == (0.0, 0.05)
