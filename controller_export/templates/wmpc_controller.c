@@ -94,7 +94,7 @@ wmpc_controller *wmpc_controller_create(void) {
     c->model.w = (double *)calloc(sz_w > 0 ? (size_t)sz_w : 1, sizeof(double));
     c->delay_steps = delay_steps_of(WMPC_MODEL_DELAY_S);
     c->fresh = 1;
-    int fr = wmpc_friction_init(&c->friction, c->model_P, WMPC_MODEL_NP, WMPC_MODEL_I_MU_F, WMPC_MODEL_I_MU_R, 2.0, 20);
+    int fr = wmpc_friction_init(&c->friction, c->model_P, WMPC_MODEL_NP, WMPC_MODEL_I_MU_F, WMPC_MODEL_I_MU_R, 1.0, 10);
     if (!c->model.iw || !c->model.w || c->delay_steps < 0 || fr != 0) {
         wmpc_controller_free(c);
         return NULL;

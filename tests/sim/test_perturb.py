@@ -319,3 +319,13 @@ def test_friction_reference_leaves_the_resistance_within_the_scaled_constraint()
     fast = (plain.a > 0.05) & (plain.v > 20)
     over = plain.a[fast] + v.chassis.drag_per_mass * plain.v[fast] ** 2 + v.chassis.roll_decel
     assert np.any(over > usage * scaled.ggv.ax_max_at(plain.v[fast]) + 0.1)  # what the correction removes
+
+
+def test_the_packages_estimator_takes_the_python_thresholds():
+    """The package's friction estimate is initialised with the loop's thresholds (wmpc_controller.c)."""
+    from pathlib import Path
+
+    from wmpc_fmi.mpc.assumptions import FRICTION_MIN_AY, FRICTION_MIN_SAMPLES
+
+    src = (Path(__file__).resolve().parents[2] / "controller_export" / "templates" / "wmpc_controller.c").read_text()
+    assert f"WMPC_MODEL_I_MU_R, {FRICTION_MIN_AY!r}, {FRICTION_MIN_SAMPLES});" in src

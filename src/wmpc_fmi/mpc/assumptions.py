@@ -187,7 +187,7 @@ def assumed_friction(assumed: float, estimate: float | None, prior: float, rise_
     Unknown friction is assumed low: before the estimate has its samples the controller keeps the ``prior``
     (where it starts, :meth:`ControllerAssumptions.friction_prior`). A lower estimate is taken at once; a higher
     one is approached at ``rise_per_s`` at most (a fit of a few samples may overrate the grip; the car has not
-    yet used it), so from the prior 0.6 at the default 0.25/s the nominal reference is back 1.6 s after the
+    yet used it), so from the prior 0.6 at the default 0.5/s the nominal reference is back 0.8 s after the
     first estimate of 1. The result is a multiple of 0.05 (the estimate's grid), rounded down."""
     if estimate is None:
         return assumed
@@ -202,7 +202,11 @@ FRICTION_GRID = tuple(round(0.3 + 0.05 * i, 2) for i in range(15))
 #: the friction assumed before the estimate shows more grip (docs/envelope.md, "Online friction estimate")
 FRICTION_PRIOR = 0.6
 #: the fastest rise of the assumed friction towards a higher estimate [1/s]
-FRICTION_RISE_PER_S = 0.25
+FRICTION_RISE_PER_S = 0.5
+#: a cornering sample of the estimate: |v_lon r| at least this [m/s^2] (C: wmpc_controller.c, the same)
+FRICTION_MIN_AY = 1.0
+#: cornering samples before the first estimate (C: wmpc_controller.c, the same)
+FRICTION_MIN_SAMPLES = 10
 
 
 class FrictionEstimator:
@@ -218,7 +222,9 @@ class FrictionEstimator:
     exported controller runs the same fit in C (``wmpc_friction.c``), an output there.
     """
 
-    def __init__(self, vehicle: VehicleParams, min_ay: float = 2.0, min_samples: int = 20):
+    def __init__(self, vehicle: VehicleParams, min_ay: float = None, min_samples: int = None):
+        min_ay = FRICTION_MIN_AY if min_ay is None else min_ay
+        min_samples = FRICTION_MIN_SAMPLES if min_samples is None else min_samples
         from ..vehicle.codegen import CompiledPlantStep, build_plant_library
 
         self._f = CompiledPlantStep.load(build_plant_library())
