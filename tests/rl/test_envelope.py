@@ -30,6 +30,11 @@ def test_envelope_bisects_resumes_and_stores(tmp_path, small_catalog, tiny_facto
     assert (tmp_path / "env" / "envelope.md").is_file() and (tmp_path / "env" / "envelope_boundaries.png").is_file()
     again = EnvelopeRun(small_catalog, opts, tmp_path / "env", progress=False)
     assert again.run()["summary"] == env["summary"] and again._driven == 0  # all from cells.jsonl
+    import dataclasses
+
+    for change, field in (({"run_in_s": 0.5}, "run_in_s"), ({"estimate_friction": True}, "estimate_friction")):
+        with pytest.raises(ConfigError, match=f"driven under other settings.*{field}"):
+            EnvelopeRun(small_catalog, dataclasses.replace(opts, **change), tmp_path / "env", progress=False)
     cat = store_in_catalog(small_catalog, env)
     assert cat.provenance["certification"]["envelope"]["summary"]["delay_s"]["holds_to"] == 0.1
     assert np.array_equal(cat.theta, small_catalog.theta) and cat.content_hash == small_catalog.content_hash

@@ -169,12 +169,39 @@ class EnvelopeRun:
                 self.refs.append(load_track(t, usage_lat=opts.usage, usage_lon=opts.usage))
             except (ValueError, OSError) as exc:
                 raise ConfigError(f"envelope: cannot load track {t!r}: {exc}") from exc
+        self._check_cells_identity()
         self.cache = _Cache(self.out / "cells.jsonl").load()
         self.progress = progress
         self._policy = None
         self._nominal_logs: dict = {}
         self._t0 = time.perf_counter()
         self._driven = 0
+
+    def cells_identity(self) -> dict:
+        """What a cell's result depends on besides its key (perturbation, track, controller, start): the catalog,
+        the policy file, the options that shape a lap, what the controller assumes, the method and the evaluation
+        version. A folder's ``cells.jsonl`` is resumed only under the same (``cells_identity.json``)."""
+        o = self.opts
+        ident = record_identity(self.catalog, o)
+        keep = ("duration", "starts", "run_in_s", "max_lat_dev", "usage", "model_delay_s", "model_mu_scale",
+                "estimate_friction", "friction_prior")
+        return {"catalog_hash": ident["catalog_hash"], "policy_sha256": ident["policy_sha256"],
+                "envelope_version": ident["envelope_version"], "evaluation_id": ident["evaluation_version"]["id"],
+                **{k: getattr(o, k) for k in keep}}
+
+    def _check_cells_identity(self) -> None:
+        f = self.out / "cells_identity.json"
+        now = self.cells_identity()
+        if f.is_file():
+            was = json.loads(f.read_text())
+            diff = [f"{k} {was.get(k)!r} -> {now[k]!r}" for k in now if was.get(k) != now[k]]
+            if diff:
+                raise ConfigError(f"{self.out}: its cells.jsonl was driven under other settings ({'; '.join(diff)}); "
+                                  "resume it with the same ones, or use another --out")
+        elif (self.out / "cells.jsonl").is_file():
+            logger.warning("%s: cells.jsonl without cells_identity.json (made before it was recorded): resumed as it "
+                           "is", self.out)
+        f.write_text(json.dumps(now, indent=1) + "\n")
 
     # -- one lap's pieces
     def _policy_for(self, name: str):
