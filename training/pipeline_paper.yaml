@@ -36,8 +36,15 @@ learn:
   learner: fqi
   file: rl_paper.yaml            # the environment: Monteblanco and Modena, consistent mid-lap starts
   fqi: {states: 500, explore: 0.3, gamma: 0.8, iterations: 25, epochs: 20, batch_size: 512, net_arch: [128, 128]}
-export: {onnx: true, controller: true}
+export:                          # ONNX, the C package (host and aarch64), the four vECU FMUs and their SSP
+  onnx: true
+  controller: true
+  aarch64: true
+  fmus: [plant, controller, policy, bus]
+  ssp: true
 evaluate:
   tracks: [monteblanco, modena]
   starts: 8
   duration: 110.0
+  run_in_s: 2.0                  # as certification places a car (the default with starts > 1, written out)
+  start_set: report
