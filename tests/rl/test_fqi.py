@@ -27,7 +27,7 @@ def test_collect_tries_every_set_from_each_state(small_catalog):
     assert data.reward.shape == (4, len(small_catalog)) and data.next_obs.shape == (4, 4, opts.observation.size)
     assert np.all(np.ptp(data.reward, axis=1) > 0)  # the sets differ from one state
     # first state: the episode's start, reproduced with the same seed sequence
-    rng = np.random.default_rng(5)
+    rng = np.random.default_rng([5, 0])  # episode 0's own generator
     obs0, info = env.reset(seed=int(rng.integers(2**31)))
     assert np.array_equal(obs0, data.obs[0])
     for a in range(len(small_catalog)):
@@ -37,6 +37,35 @@ def test_collect_tries_every_set_from_each_state(small_catalog):
     # explore = 0: the episode carries on along the one-step best branch
     assert np.array_equal(data.obs[1], data.next_obs[0, int(np.argmax(data.reward[0]))])
     env.close()
+
+
+def _same_data(a: Transitions, b: Transitions) -> None:
+    for k in ("obs", "reward", "next_obs", "terminated", "episode"):
+        np.testing.assert_array_equal(getattr(a, k), getattr(b, k), err_msg=k)
+    assert a.episodes_done == b.episodes_done
+
+
+def test_collection_on_workers_gives_the_serial_data_and_resumes(small_catalog, tmp_path):
+    """Episodes split over 2 local worker processes (mobo.executor.map_calls) give the data of one process
+    with the same seed, bit for bit; a collection cut short and resumed gives the data collected at once."""
+    opts = EnvOptions(tracks=("oval",), episode_length=3, start="consistent")
+    env = WmpcEnv(opts, small_catalog)
+    fo = FqiOptions(states=8, explore=0.5, seed=3, checkpoint_every=2)
+    serial = collect(env, fo, progress=False)
+    assert serial.n_states == 8 and list(serial.episode) == [0, 0, 0, 1, 1, 1, 2, 2]
+    assert serial.episodes_done == 2  # episode 2 was cut at the 8th state
+    parallel = collect(env, fo, progress=False, workers=2, out_dir=tmp_path)
+    _same_data(serial, parallel)
+    _same_data(parallel, Transitions.load(tmp_path / DATA_FILE))
+    # resume: the first 4 states (episode 1 cut after one state), then on to 8
+    first = collect(env, dataclasses.replace(fo, states=4), progress=False)
+    assert first.episodes_done == 1 and first.n_states == 4
+    _same_data(serial, collect(env, fo, data=first, progress=False))
+    assert serial.head(4).episodes_done == 1 and serial.head(6).episodes_done == 2
+    env.close()
+    legacy = Transitions(serial.obs, serial.reward, serial.next_obs, serial.terminated)
+    with pytest.raises(ConfigError, match="per-episode seeds"):
+        collect(env, fo, data=legacy, progress=False)
 
 
 def test_fit_regresses_the_bellman_targets():

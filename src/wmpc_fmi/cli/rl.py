@@ -82,7 +82,8 @@ def _fqi(args: argparse.Namespace) -> int:
     out = args.out or str(Path("out") / "rl" / "fqi")
     data_cat = resolve_catalog(args.data_catalog) if args.data_catalog else None
     s = run(cfg, resolve_catalog(cfg.catalog), opts, out, resume=args.resume, progress=not args.no_progress,
-            data_from=args.data, data_catalog=data_cat)
+            data_from=args.data, data_catalog=data_cat, executor=args.executor, workers=args.workers,
+            address=args.address)
     print(f"fitted Q on {s['states']} states x {s['actions']} sets ({s['intervals_driven']} intervals): collection "
           f"{s['collect_wall_s']:.0f} s, fit {s['fit_wall_s']:.0f} s; greedy = one-step best on "
           f"{100 * s['history'][-1]['greedy_matches_one_step_best']:.0f}% of the states")
@@ -294,6 +295,11 @@ def register(subparsers) -> None:
     f.add_argument("--data", type=checks.in_file(".npz", what="transitions file"), help="fit on the first --states states of this transitions.npz (no collection)")
     f.add_argument("--data-catalog", type=catalog_file, help="the catalog --data was collected with, where it is a superset of --catalog "
                    "(each set found by its weights)")
+    f.add_argument("--workers", type=checks.workers, default=1,
+                   help="processes collecting episodes (default 1; the same data as one)")
+    f.add_argument("--executor", choices=("local", "ray"), default="local",
+                   help="where the collection's episodes run: local processes (default) or Ray")
+    f.add_argument("--address", help="Ray cluster address (with --executor ray; default: a Ray on this machine)")
     f.add_argument("--no-progress", action="store_true", help="no progress bar")
     f.set_defaults(func=_fqi)
 

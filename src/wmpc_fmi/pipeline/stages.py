@@ -132,7 +132,7 @@ def build_stages(pipeline_file: str | Path) -> tuple[list[Stage], Path, dict]:
     # 4. learn (the RL environment's settings come from the learner's file)
     from ..rl.config import config_from_dict as rl_config
 
-    sec = _section(raw, "learn", where, ("learner", "file", "override", "fqi"))
+    sec = _section(raw, "learn", where, ("learner", "file", "override", "fqi", "workers", "executor", "address"))
     learner = sec.get("learner", "fqi")
     if learner not in ("fqi", "ppo"):
         raise ConfigError(f"{where}: learn.learner = {learner!r}; valid: fqi, ppo")
@@ -159,7 +159,11 @@ def build_stages(pipeline_file: str | Path) -> tuple[list[Stage], Path, dict]:
         except TypeError as exc:
             raise ConfigError(f"{where}: learn.fqi: {exc}") from exc
         lparams = {"learner": "fqi", "config": rl_raw, "fqi": dataclasses.asdict(fopts)}
-        stages.append(Stage("learn", _fqi(rl_raw, fopts, where), lparams, ("certify",), eversion, resumable=True))
+        # where the collection runs is not in the key: workers give the data of one process (rl.fqi.collect)
+        where_run = {"executor": sec.get("executor", "local"), "workers": int(sec.get("workers", 1)),
+                     "address": sec.get("address")}
+        stages.append(Stage("learn", _fqi(rl_raw, fopts, where, where_run), lparams, ("certify",), eversion,
+                            resumable=True))
     else:
         stages.append(Stage("learn", _ppo(rl_raw, where), {"learner": "ppo", "config": rl_raw}, ("certify",),
                             eversion, resumable=True))
@@ -321,14 +325,15 @@ def _rl_config(raw: dict, catalog: Path, where: str):
     return config_from_dict({**raw, "catalog": str(catalog)}, source=f"{where}: learn", smoke=False)
 
 
-def _fqi(raw: dict, opts, where: str):
+def _fqi(raw: dict, opts, where: str, where_run: dict | None = None):
     def run(ctx: StageContext):
         from ..mpc.catalog import Catalog
         from ..rl.fqi import DATA_FILE, POLICY_FILE
         from ..rl.fqi import run as fqi_run
 
         path = ctx.inputs["certify"]["catalog"]
-        fqi_run(_rl_config(raw, path, where), Catalog.load(path), opts, ctx.out, resume=ctx.resume, progress=False)
+        fqi_run(_rl_config(raw, path, where), Catalog.load(path), opts, ctx.out, resume=ctx.resume, progress=False,
+                **(where_run or {}))
         return {"policy": POLICY_FILE, "config": "config.yaml", "summary": "fqi.json", "data": DATA_FILE}
 
     return run

@@ -18,7 +18,10 @@ The result is a :class:`~wmpc_fmi.rl.q_policy.QPolicy` (greedy in Q) saved as ``
 run's, so that :func:`~wmpc_fmi.rl.onnx_export.export_onnx` writes it as the same ONNX policy format (the
 Q-values in place of the logits) and ``wmpc rl evaluate`` takes it.
 
-Data is written to ``transitions.npz`` every ``checkpoint_every`` states; ``resume`` continues from it.
+Each episode has its own seed (``FqiOptions.seed`` and its index), so the episodes can be split over worker
+processes or a Ray cluster (:func:`wmpc_fmi.mobo.executor.map_calls`) with the same data as one process.
+Data is written to ``transitions.npz`` after the episodes that bring ``checkpoint_every`` new states;
+``resume`` continues from it.
 """
 
 from __future__ import annotations
@@ -102,13 +105,17 @@ class FqiOptions:
 @dataclass
 class Transitions:
     """Every action's outcome from each visited state: ``obs (S, d)``, ``reward (S, A)``,
-    ``next_obs (S, A, d)``, ``terminated (S, A)``, plus the wall time spent collecting [s]."""
+    ``next_obs (S, A, d)``, ``terminated (S, A)``, plus the wall time spent collecting [s], the episode of each
+    state ``episode (S,)`` and ``episodes_done``, the number of episodes (0, 1, ...) whose states are all in
+    (``None`` for data collected before per-episode seeds)."""
 
     obs: np.ndarray
     reward: np.ndarray
     next_obs: np.ndarray
     terminated: np.ndarray
     wall_s: float = 0.0
+    episode: np.ndarray | None = None
+    episodes_done: int | None = None
 
     @property
     def n_states(self) -> int:
@@ -117,15 +124,19 @@ class Transitions:
     def head(self, n: int) -> Transitions:
         """The first ``n`` states (the collection time prorated: states cost about the same)."""
         n = min(int(n), self.n_states)
+        ep, done = self.episode, self.episodes_done
+        if ep is not None:
+            done = done if n >= self.n_states else min(int(done), int(ep[n]))
+            ep = ep[:n]
         return Transitions(self.obs[:n], self.reward[:n], self.next_obs[:n], self.terminated[:n],
-                           self.wall_s * n / max(self.n_states, 1))
+                           self.wall_s * n / max(self.n_states, 1), ep, done)
 
     def select_actions(self, cols) -> Transitions:
         """The outcomes of actions ``cols`` only, in that order (data collected with a larger catalog reused for a
         catalog of some of its sets: the states visited stay those of the larger one's episodes)."""
         cols = np.asarray(cols, dtype=int)
         return Transitions(self.obs, self.reward[:, cols], self.next_obs[:, cols], self.terminated[:, cols],
-                           self.wall_s)
+                           self.wall_s, self.episode, self.episodes_done)
 
     def digest(self) -> str:
         """sha256 of the data a fit reads (observations, rewards, next observations, terminations)."""
@@ -140,54 +151,47 @@ class Transitions:
 
     def save(self, path: Path) -> None:
         tmp = path.with_suffix(".tmp.npz")
+        extra = {} if self.episode is None else {"episode": self.episode, "episodes_done": int(self.episodes_done)}
         np.savez_compressed(tmp, obs=self.obs, reward=self.reward, next_obs=self.next_obs,
-                            terminated=self.terminated, wall_s=self.wall_s)
+                            terminated=self.terminated, wall_s=self.wall_s, **extra)
         tmp.replace(path)
 
     @classmethod
     def load(cls, path: Path) -> Transitions:
         try:
             with np.load(path) as z:
-                return cls(z["obs"], z["reward"], z["next_obs"], z["terminated"], float(z["wall_s"]))
+                ep = (z["episode"].astype(np.int32), int(z["episodes_done"])) if "episode" in z else (None, None)
+                return cls(z["obs"], z["reward"], z["next_obs"], z["terminated"], float(z["wall_s"]), *ep)
         except (OSError, KeyError, ValueError) as exc:
             raise ConfigError(f"{path}: not a transitions file of wmpc_fmi.rl.fqi ({exc})") from exc
 
 
-def collect(env, opts: FqiOptions, *, data: Transitions | None = None, out_dir: Path | None = None,
-            progress: bool = True) -> Transitions:
-    """Visit ``opts.states`` states of ``env`` (a :class:`~wmpc_fmi.rl.env.WmpcEnv`) and try every action
-    from each (see the module docstring); continues ``data`` when given."""
+def _episode_rng(opts: FqiOptions, episode: int) -> np.random.Generator:
+    """The random generator of episode ``episode`` (its start and its branch choices): one per episode, so an
+    episode's data do not depend on which process collects it or on what it collected before."""
+    return np.random.default_rng([int(opts.seed), int(episode)])
+
+
+def collect_episode(env, opts: FqiOptions, episode: int, max_states: int) -> tuple[dict, bool]:
+    """Episode ``episode`` of the collection, at most ``max_states`` visited states: ``(rows, ended)``, the rows
+    ``obs (n, d)``, ``reward (n, A)``, ``next_obs (n, A, d)``, ``terminated (n, A)``, and whether the episode
+    ended (every branch terminated or truncated) rather than stopped at ``max_states``. Its first ``n`` states
+    are the same whatever ``max_states`` is."""
     n_a = env.n_actions
-    rng = np.random.default_rng(opts.seed + (data.n_states if data is not None else 0))
-    rows = {"obs": [], "reward": [], "next_obs": [], "terminated": []}
-    if data is not None:
-        rows = {"obs": list(data.obs), "reward": list(data.reward), "next_obs": list(data.next_obs),
-                "terminated": list(data.terminated)}
-    wall0 = data.wall_s if data is not None else 0.0
-    t0 = time.perf_counter()
-
-    def snapshot_data() -> Transitions:
-        return Transitions(np.asarray(rows["obs"], np.float32), np.asarray(rows["reward"], np.float64),
-                           np.asarray(rows["next_obs"], np.float32), np.asarray(rows["terminated"], bool),
-                           wall0 + time.perf_counter() - t0)
-
-    bar = None
-    if progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=opts.states, initial=len(rows["obs"]), desc="FQI states", unit="state")
+    rng = _episode_rng(opts, episode)
     obs, _ = env.reset(seed=int(rng.integers(2**31)))
-    while len(rows["obs"]) < opts.states:
+    rows = {"obs": [], "reward": [], "next_obs": [], "terminated": []}
+    ended = False
+    while len(rows["obs"]) < max_states:
         snap = env.snapshot()
         R = np.empty(n_a)
         O2 = np.empty((n_a, obs.shape[0]), np.float32)
         D = np.zeros(n_a, bool)
-        T = np.zeros(n_a, bool)
         posts = []
         for a in range(n_a):
             env.restore(snap)
             o2, r, term, trunc, _ = env.step(a)
-            R[a], O2[a], D[a], T[a] = r, o2, term, trunc
+            R[a], O2[a], D[a] = r, o2, term
             posts.append(None if term or trunc else env.snapshot())
         rows["obs"].append(obs.copy())
         rows["reward"].append(R)
@@ -195,18 +199,108 @@ def collect(env, opts: FqiOptions, *, data: Transitions | None = None, out_dir: 
         rows["terminated"].append(D)
         alive = np.flatnonzero([p is not None for p in posts])
         if alive.size == 0:
-            obs, _ = env.reset(seed=int(rng.integers(2**31)))
+            ended = True
+            break
+        a = int(rng.choice(alive)) if rng.random() < opts.explore else int(alive[np.argmax(R[alive])])
+        env.restore(posts[a])
+        obs = O2[a]
+    d = obs.shape[0]
+    out = {"obs": np.asarray(rows["obs"], np.float32).reshape(-1, d),
+           "reward": np.asarray(rows["reward"], np.float64).reshape(-1, n_a),
+           "next_obs": np.asarray(rows["next_obs"], np.float32).reshape(-1, n_a, d),
+           "terminated": np.asarray(rows["terminated"], bool).reshape(-1, n_a)}
+    return out, ended
+
+
+_WORKER_ENV: dict = {}
+
+
+def _episode_task(env_options, catalog, perturbation, opts: FqiOptions, episode: int, max_states: int):
+    """One episode in a worker process (:func:`wmpc_fmi.mobo.executor.map_calls`); the worker keeps its
+    environment for the episodes that follow."""
+    from .env import WmpcEnv
+
+    key = (repr(env_options), catalog.content_hash, repr(perturbation))
+    if key not in _WORKER_ENV:
+        for old in _WORKER_ENV.values():
+            old.close()
+        _WORKER_ENV.clear()
+        _WORKER_ENV[key] = WmpcEnv(env_options, catalog, perturb=perturbation)
+    return collect_episode(_WORKER_ENV[key], opts, episode, max_states)
+
+
+def collect(env, opts: FqiOptions, *, data: Transitions | None = None, out_dir: Path | None = None,
+            progress: bool = True, executor: str = "local", workers: int = 1, address: str | None = None) -> Transitions:
+    """Visit ``opts.states`` states of ``env`` (a :class:`~wmpc_fmi.rl.env.WmpcEnv`) and try every action
+    from each (see the module docstring); continues ``data`` when given.
+
+    Episode ``e`` has its own random generator (seeded by ``opts.seed`` and ``e``), so the episodes can be
+    collected anywhere: with ``workers`` > 1 or ``executor="ray"`` they go, ``workers`` at a time (at least
+    ``checkpoint_every`` states' worth), through :func:`wmpc_fmi.mobo.executor.map_calls`, each worker with its
+    own environment built from ``env``'s options, catalog and perturbation; else they run here on ``env``. The
+    data are the same either way. Written after every round of episodes once ``checkpoint_every`` new states
+    are in; a resumed collection drops the last episode if it was cut short and collects it again (the same
+    states)."""
+    from ..mobo.executor import map_calls
+
+    if data is not None and data.episode is None:
+        raise ConfigError("the transitions file was collected before per-episode seeds (no 'episode' array); "
+                          "collect afresh, or fit on it with --data")
+    parts: list[dict] = []
+    episode = 0
+    if data is not None:
+        done = data.episodes_done
+        keep = data.episode < done
+        parts.append({k: getattr(data, k)[keep] for k in ("obs", "reward", "next_obs", "terminated", "episode")})
+        episode = done
+    wall0 = data.wall_s if data is not None else 0.0
+    t0 = time.perf_counter()
+    parallel = executor != "local" or int(workers) > 1
+    ep_len = int(env.options.episode_length)
+    per_round = max(int(workers), -(-opts.checkpoint_every // ep_len)) if parallel else 1
+
+    def n_have() -> int:
+        return sum(len(p["obs"]) for p in parts)
+
+    def snapshot_data(done: int) -> Transitions:
+        cat = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+        return Transitions(cat["obs"], cat["reward"], cat["next_obs"], cat["terminated"],
+                           wall0 + time.perf_counter() - t0, episode=cat["episode"].astype(np.int32),
+                           episodes_done=done)
+
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=opts.states, initial=n_have(), desc="FQI states", unit="state")
+    last_saved = n_have()
+    done = episode
+    while n_have() < opts.states:
+        need = opts.states - n_have()
+        eps = list(range(episode, episode + per_round))
+        if parallel:
+            results = map_calls(_episode_task, [(env.options, env.catalog, env.perturbation, opts, e, need) for e in eps],
+                                executor=executor, workers=workers, address=address)
         else:
-            a = int(rng.choice(alive)) if rng.random() < opts.explore else int(alive[np.argmax(R[alive])])
-            env.restore(posts[a])
-            obs = O2[a]
-        if bar is not None:
-            bar.update(1)
-        if out_dir is not None and len(rows["obs"]) % opts.checkpoint_every == 0:
-            snapshot_data().save(out_dir / DATA_FILE)
+            results = [collect_episode(env, opts, e, need) for e in eps]
+        for e, (rows, ended) in zip(eps, results):
+            if n_have() >= opts.states:
+                break
+            n_rows = len(rows["obs"])
+            rows = {k: v[:opts.states - n_have()] for k, v in rows.items()}
+            rows["episode"] = np.full(len(rows["obs"]), e, np.int32)
+            parts.append(rows)
+            if ended and done == e and len(rows["obs"]) == n_rows:
+                done = e + 1
+            if bar is not None:
+                bar.update(len(rows["obs"]))
+        episode += per_round
+        if out_dir is not None and n_have() - last_saved >= opts.checkpoint_every:
+            snapshot_data(done).save(out_dir / DATA_FILE)
+            last_saved = n_have()
     if bar is not None:
         bar.close()
-    out = snapshot_data()
+    out = snapshot_data(done)
     if out_dir is not None:
         out.save(out_dir / DATA_FILE)
     return out
@@ -260,13 +354,15 @@ def fit(data: Transitions, opts: FqiOptions, *, progress: bool = True):
 
 
 def run(cfg: TrainConfig, catalog: Catalog, opts: FqiOptions, out_dir: str | Path, *, resume: bool = False,
-        progress: bool = True, data_from: str | Path | None = None, data_catalog: Catalog | None = None) -> dict:
+        progress: bool = True, data_from: str | Path | None = None, data_catalog: Catalog | None = None,
+        executor: str = "local", workers: int = 1, address: str | None = None) -> dict:
     """Collect (or continue collecting) in the environment of ``cfg`` (a PPO training config: both learners
     then see the same episodes), fit, and save ``q_policy.pt``, ``config.yaml`` and ``fqi.json``.
 
     ``data_from``: fit on the first ``opts.states`` states of another run's ``transitions.npz`` instead of
     collecting (a learning curve against the states collected). ``data_catalog``: the catalog that data was
     collected with, when it is not ``catalog``: each set of ``catalog`` is found in it by its weights.
+    ``executor``, ``workers``, ``address``: where the collection's episodes run (:func:`collect`; the same data).
 
     Raises:
         ConfigError: ``resume`` without a data file, or a data file of another catalog size.
@@ -307,7 +403,8 @@ def run(cfg: TrainConfig, catalog: Catalog, opts: FqiOptions, out_dir: str | Pat
     if data_from is None and (data is None or data.n_states < opts.states):
         env = WmpcEnv(cfg.env, catalog)
         try:
-            data = collect(env, opts, data=data, out_dir=out, progress=progress)
+            data = collect(env, opts, data=data, out_dir=out, progress=progress, executor=executor,
+                           workers=workers, address=address)
         finally:
             env.close()
     data = data.head(opts.states)
