@@ -132,3 +132,38 @@ def test_run_resumes_exports_and_evaluates(small_catalog, tmp_path):
         FqiOptions(explore=2)
     with pytest.raises(ConfigError, match="no transitions.npz"):
         run(cfg, small_catalog, opts, tmp_path / "empty", resume=True, progress=False)
+
+
+@pytest.mark.parametrize("kw", [dict(members=3, target="double"), dict(head="advantage"),
+                                dict(members=2, head="advantage", steps=40)])
+def test_ensemble_and_advantage_fits_learn_the_toy_mdp_and_export(kw, tmp_path):
+    """The fit options (an ensemble with double-Q targets, the advantage apart from the state value, fixed
+    steps per iteration) learn the toy MDP's far-sighted action; the policy saves, loads and exports to ONNX
+    with the same actions."""
+    from wmpc_fmi.rl.onnx_export import export_onnx
+    from wmpc_fmi.rl.onnx_policy import OnnxPolicy
+
+    rng = np.random.default_rng(0)
+    S, A, d = 300, 2, ObservationOptions().size
+    obs = rng.uniform(-1, 1, (S, d)).astype(np.float32)
+    reward = np.where(obs[:, 2:3] > 0, [[0.5, 1.0]], [[0.5, 0.3]])
+    nxt = np.repeat(obs[:, None, :], A, axis=1).copy()
+    nxt[:, 0, 2], nxt[:, 1, 2] = -1.0, 1.0
+    opts = FqiOptions(gamma=0.8, iterations=15, epochs=20, seed=1, net_arch=(32, 32), **kw)
+    net, hist = fit(Transitions(obs, reward, nxt, np.zeros((S, A), bool)), opts, progress=False)
+    pol = QPolicy(net, d, A)
+    assert np.mean(pol.actions(obs[obs[:, 2] < -0.2]) == 1) > 0.9 and len(hist) == 15
+    pol.save(tmp_path / POLICY_FILE, {"net_arch": list(opts.net_arch), "members": opts.members, "head": opts.head})
+    back = QPolicy.load(tmp_path / POLICY_FILE)
+    np.testing.assert_allclose(back.scores(obs), pol.scores(obs), rtol=1e-6)
+    ort = OnnxPolicy(export_onnx(back, tmp_path / "q.onnx"))
+    raw = rng.uniform(0, 30, (200, d)).astype(np.float32)
+    norm = Normalisation.from_options(ObservationOptions(), RewardOptions())
+    np.testing.assert_array_equal(ort.run(raw)[0], back.actions(norm(raw)))
+
+
+def test_fit_options_are_checked():
+    with pytest.raises(ConfigError, match="target=double needs members >= 2"):
+        FqiOptions(target="double")
+    with pytest.raises(ConfigError, match="head='v'"):
+        FqiOptions(head="v")

@@ -78,7 +78,8 @@ def _fqi(args: argparse.Namespace) -> int:
     _check_env_tracks(cfg.env)
     opts = FqiOptions(states=args.states, explore=args.explore, gamma=args.gamma if args.gamma is not None else
                       cfg.ppo.gamma, iterations=args.iterations, seed=args.seed if args.seed is not None else cfg.seed,
-                      loss=args.loss)
+                      loss=args.loss, **{k: getattr(args, k) for k in ("epochs", "steps", "members", "head", "target")
+                                         if getattr(args, k) is not None})
     out = args.out or str(Path("out") / "rl" / "fqi")
     data_cat = resolve_catalog(args.data_catalog) if args.data_catalog else None
     s = run(cfg, resolve_catalog(cfg.catalog), opts, out, resume=args.resume, progress=not args.no_progress,
@@ -291,6 +292,15 @@ def register(subparsers) -> None:
     f.add_argument("--loss", choices=("mse", "balanced"), default="mse",
                    help="regression loss: 'mse' plain (default), 'balanced' weighs the differences between sets as "
                         "much as the state's value")
+    f.add_argument("--epochs", type=checks.count(hi=10000), help="passes over the data per iteration (default: FqiOptions')")
+    f.add_argument("--steps", type=checks.count(lo=0, hi=10**6),
+                   help="minibatch steps per iteration instead of --epochs passes (0: the passes; default: FqiOptions')")
+    f.add_argument("--members", type=checks.count(hi=64),
+                   help="networks of the ensemble, each on a bootstrap resample of the states (default: FqiOptions')")
+    f.add_argument("--head", choices=("q", "advantage"),
+                   help="'q': one network Q(s, .); 'advantage': V(s) and A(s, .) apart (default: FqiOptions')")
+    f.add_argument("--target", choices=("max", "double"),
+                   help="bootstrap target: 'max' of the ensemble mean, 'double' (default: FqiOptions')")
     f.add_argument("--resume", action="store_true", help="continue collecting from --out's transitions.npz")
     f.add_argument("--data", type=checks.in_file(".npz", what="transitions file"), help="fit on the first --states states of this transitions.npz (no collection)")
     f.add_argument("--data-catalog", type=catalog_file, help="the catalog --data was collected with, where it is a superset of --catalog "

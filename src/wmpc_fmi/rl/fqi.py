@@ -39,7 +39,7 @@ from ..common.files import portable_path
 from ..errors import ConfigError
 from ..mpc.catalog import Catalog
 from .config import FQI_SECTION, TrainConfig, _plain, check_net_arch
-from .q_policy import QPolicy, q_net
+from .q_policy import HEADS, QPolicy
 from .switching import env_evaluation_version
 
 logger = logging.getLogger(__name__)
@@ -67,6 +67,13 @@ class FqiOptions:
             mean over the sets and the rest, each scaled by the targets' own variance of that part, so that the
             differences between sets, which decide the policy, weigh as much as the state's value, which is
             10-100 times larger. Measured on Monteblanco and Modena, ``balanced`` did worse (docs/rl.md).
+        members: networks of the ensemble (each on its own bootstrap resample of the states when > 1); the
+            policy is greedy in their mean Q.
+        head: ``q``: one MLP ``Q(s, .)``; ``advantage``: a value MLP ``V(s)`` and an advantage MLP ``A(s, .)``
+            (centred over the sets), each regressed on its own scale (``rl.q_policy.q_module``).
+        target: ``max``: the targets' ``max_a' Q(s', a')`` of the ensemble's mean; ``double``: each member's
+            argmax valued by the mean of the others (needs ``members`` >= 2).
+        steps: minibatch steps per iteration (0: ``epochs`` passes over the data, so the steps grow with it).
     """
 
     states: int = 2000
@@ -80,11 +87,25 @@ class FqiOptions:
     seed: int = 0
     checkpoint_every: int = 50
     loss: str = "mse"
+    members: int = 1
+    head: str = "q"
+    target: str = "max"
+    steps: int = 0
 
     def __post_init__(self):
         problems = []
         if self.loss not in ("balanced", "mse"):
             problems.append(f"loss={self.loss!r} (valid: balanced, mse)")
+        if self.head not in HEADS:
+            problems.append(f"head={self.head!r} (valid: {', '.join(HEADS)})")
+        if self.target not in ("max", "double"):
+            problems.append(f"target={self.target!r} (valid: max, double)")
+        if not (isinstance(self.members, int) and self.members >= 1):
+            problems.append(f"members={self.members!r} must be an integer >= 1")
+        elif self.target == "double" and self.members < 2:
+            problems.append(f"target=double needs members >= 2 (members={self.members})")
+        if not (isinstance(self.steps, int) and self.steps >= 0):
+            problems.append(f"steps={self.steps!r} must be an integer >= 0")
         if not (isinstance(self.states, int) and self.states >= 1):
             problems.append(f"states={self.states!r} must be an integer >= 1")
         if not 0 <= self.explore <= 1:
@@ -308,8 +329,30 @@ def collect(env, opts: FqiOptions, *, data: Transitions | None = None, out_dir: 
 
 def fit(data: Transitions, opts: FqiOptions, *, progress: bool = True):
     """Fitted Q-iteration on ``data``; returns ``(network, history)`` (per iteration: the regression's final
-    loss and the mean greedy Q of the visited states)."""
+    loss, the mean greedy Q of the visited states and how often the greedy action is the one-step best).
+
+    Per iteration the targets ``y(s, a) = r + gamma (1 - terminated) max_a' Q(s'_a, a')`` come from the
+    network of the previous iteration (``opts.target``: ``max`` of the ensemble's mean; ``double``: member k's
+    own argmax valued by the other members' mean). Each of the ``opts.members`` networks then regresses them
+    (members > 1: each on its own bootstrap resample of the states) for ``opts.epochs`` passes, or
+    ``opts.steps`` minibatch steps when set. Head ``advantage``: ``V(s)`` regresses the per-state mean of
+    ``y`` and ``A(s, a)`` the rest, each error divided by that part's own variance."""
     import torch
+
+    threads = torch.get_num_threads()
+    # one thread: these small networks gain nothing from more, and on a loaded machine torch's threads wait
+    # for each other (8x slower measured at load 8 on 2 cores)
+    torch.set_num_threads(1)
+    try:
+        return _fit(data, opts, progress)
+    finally:
+        torch.set_num_threads(threads)
+
+
+def _fit(data: Transitions, opts: FqiOptions, progress: bool):
+    import torch
+
+    from .q_policy import q_module
 
     torch.manual_seed(opts.seed)
     S, A = data.reward.shape
@@ -317,9 +360,12 @@ def fit(data: Transitions, opts: FqiOptions, *, progress: bool = True):
     nxt = torch.as_tensor(data.next_obs.reshape(S * A, -1), dtype=torch.float32)
     r = torch.as_tensor(data.reward, dtype=torch.float32)
     cont = torch.as_tensor(~data.terminated, dtype=torch.float32)
-    net = q_net(obs.shape[1], A, opts.net_arch)
-    optim = torch.optim.Adam(net.parameters(), lr=opts.lr)
+    net = q_module(obs.shape[1], A, opts.net_arch, members=opts.members, head=opts.head)
+    members = list(net.members) if hasattr(net, "members") else [net]
+    optims = [torch.optim.Adam(m.parameters(), lr=opts.lr) for m in members]
     gen = torch.Generator().manual_seed(opts.seed)
+    rows = [torch.arange(S)] if len(members) == 1 else \
+        [torch.randint(S, (S,), generator=gen) for _ in members]  # bootstrap resamples of the states
     history = []
     it = range(opts.iterations)
     if progress:
@@ -328,24 +374,51 @@ def fit(data: Transitions, opts: FqiOptions, *, progress: bool = True):
         it = tqdm(it, desc="FQI iterations", unit="it")
     for k in it:
         with torch.no_grad():
-            target = r if k == 0 else r + opts.gamma * cont * net(nxt).max(dim=1).values.reshape(S, A)
-            t_mean = target.mean(dim=1, keepdim=True)
-            w_mean = 1.0 / max(float(t_mean.var()), 1e-12)
-            w_rest = 1.0 / max(float(((target - t_mean) ** 2).mean()), 1e-12)
+            if k == 0:
+                targets = [r] * len(members)
+            elif opts.target == "double":
+                qs = torch.stack([m(nxt) for m in members])  # (K, S*A, A)
+                total = qs.sum(dim=0)
+                targets = []
+                for j in range(len(members)):
+                    pick = qs[j].argmax(dim=1, keepdim=True)
+                    others = (total - qs[j]) / (len(members) - 1)
+                    targets.append(r + opts.gamma * cont * others.gather(1, pick).reshape(S, A))
+            else:
+                targets = [r + opts.gamma * cont * net(nxt).max(dim=1).values.reshape(S, A)] * len(members)
         loss = torch.tensor(0.0)
-        for _ in range(opts.epochs):
-            perm = torch.randperm(S, generator=gen)
-            for i in range(0, S, opts.batch_size):
-                idx = perm[i:i + opts.batch_size]
-                err = net(obs[idx]) - target[idx]
-                if opts.loss == "mse":
-                    loss = torch.mean(err ** 2)
-                else:  # mean squared error = (mean over sets)^2 + the rest: each part on its own scale
-                    e_mean = err.mean(dim=1, keepdim=True)
-                    loss = w_mean * torch.mean(e_mean ** 2) + w_rest * torch.mean((err - e_mean) ** 2)
-                optim.zero_grad()
-                loss.backward()
-                optim.step()
+        for m, optim, idx_m, target in zip(members, optims, rows, targets):
+            with torch.no_grad():
+                t_mean = target.mean(dim=1, keepdim=True)
+                t_rest = target - t_mean
+                w_mean = 1.0 / max(float(t_mean.var()), 1e-12)
+                w_rest = 1.0 / max(float((t_rest ** 2).mean()), 1e-12)
+                if opts.head == "advantage":
+                    m.scale.fill_(max(float(t_rest.std()), 1e-6))
+            n_batches = -(-len(idx_m) // opts.batch_size)
+            steps = opts.steps if opts.steps else opts.epochs * n_batches
+            done = 0
+            while done < steps:
+                perm = idx_m[torch.randperm(len(idx_m), generator=gen)]
+                for i in range(0, len(perm), opts.batch_size):
+                    if done >= steps:
+                        break
+                    idx = perm[i:i + opts.batch_size]
+                    if opts.head == "advantage":
+                        e_v = m.value(obs[idx]) - t_mean[idx]
+                        e_a = m.advantage(obs[idx]) - t_rest[idx] / m.scale
+                        loss = w_mean * torch.mean(e_v ** 2) + torch.mean(e_a ** 2) * float(m.scale) ** 2 * w_rest
+                    else:
+                        err = m(obs[idx]) - target[idx]
+                        if opts.loss == "mse":
+                            loss = torch.mean(err ** 2)
+                        else:  # mean squared error = (mean over sets)^2 + the rest: each part on its own scale
+                            e_mean = err.mean(dim=1, keepdim=True)
+                            loss = w_mean * torch.mean(e_mean ** 2) + w_rest * torch.mean((err - e_mean) ** 2)
+                    optim.zero_grad()
+                    loss.backward()
+                    optim.step()
+                    done += 1
         with torch.no_grad():
             q = net(obs)
             history.append({"iteration": k + 1, "loss": float(loss), "mean_greedy_q": float(q.max(dim=1).values.mean()),
@@ -413,8 +486,8 @@ def run(cfg: TrainConfig, catalog: Catalog, opts: FqiOptions, out_dir: str | Pat
     fit_s = time.perf_counter() - t0
     pol = QPolicy(net, data.obs.shape[1], data.reward.shape[1], catalog)
     digest = data.digest()
-    meta = {"net_arch": list(opts.net_arch), "catalog_hash": catalog.content_hash, "states": data.n_states,
-            "data_digest": digest}
+    meta = {"net_arch": list(opts.net_arch), "members": opts.members, "head": opts.head,
+            "catalog_hash": catalog.content_hash, "states": data.n_states, "data_digest": digest}
     pol.save(out / POLICY_FILE, meta)
     summary = {"states": data.n_states, "actions": int(data.reward.shape[1]),
                "intervals_driven": int(data.n_states * data.reward.shape[1]),

@@ -24,6 +24,55 @@ def q_net(obs_dim: int, n_actions: int, arch: tuple):
     return torch.nn.Sequential(*layers)
 
 
+HEADS = ("q", "advantage")
+
+
+def q_module(obs_dim: int, n_actions: int, arch: tuple, *, members: int = 1, head: str = "q"):
+    """The Q function of a fitted-Q policy: with ``members`` 1 and ``head`` ``"q"`` the plain :func:`q_net`;
+    else a :class:`torch.nn.Module` whose ``forward`` is the mean over ``members`` networks of
+    ``Q(s, a)``. Head ``"advantage"``: each member is two MLPs, ``V(s)`` (one output) and ``A(s, a)``,
+    ``Q = V + scale * (A - mean_a A)``, the advantage regressed on its own scale ``scale`` (a buffer, saved
+    with the weights)."""
+    import torch
+
+    if head not in HEADS:
+        raise PolicyError(f"Q head {head!r} unknown; valid: {', '.join(HEADS)}")
+    if members == 1 and head == "q":
+        return q_net(obs_dim, n_actions, arch)
+
+    class Member(torch.nn.Module):
+        def __init__(self):
+            super().__init__()
+            if head == "q":
+                self.q = q_net(obs_dim, n_actions, arch)
+            else:
+                self.v = q_net(obs_dim, 1, arch)
+                self.a = q_net(obs_dim, n_actions, arch)
+                self.register_buffer("scale", torch.ones(()))
+
+        def value(self, x):
+            return self.v(x)
+
+        def advantage(self, x):
+            a = self.a(x)
+            return a - a.mean(dim=-1, keepdim=True)
+
+        def forward(self, x):
+            if head == "q":
+                return self.q(x)
+            return self.value(x) + self.scale * self.advantage(x)
+
+    class Ensemble(torch.nn.Module):
+        def __init__(self):
+            super().__init__()
+            self.members = torch.nn.ModuleList(Member() for _ in range(int(members)))
+
+        def forward(self, x):
+            return torch.stack([m(x) for m in self.members]).mean(dim=0)
+
+    return Ensemble()
+
+
 class QPolicy:
     """Greedy policy of a fitted Q network (takes the normalised observation, like :class:`SB3Policy`).
 
@@ -41,7 +90,8 @@ class QPolicy:
         import torch
 
         torch.save({"state_dict": self.net.state_dict(), "obs_dim": self.obs_dim, "n_actions": self.n_actions,
-                    "net_arch": list(meta["net_arch"]), "meta": meta}, path)
+                    "net_arch": list(meta["net_arch"]), "members": int(meta.get("members", 1)),
+                    "head": str(meta.get("head", "q")), "meta": meta}, path)
 
     @classmethod
     def load(cls, path: str | Path, catalog: Catalog | None = None) -> QPolicy:
@@ -52,7 +102,8 @@ class QPolicy:
             raise PolicyError(f"{path}: no such policy file")
         try:
             d = torch.load(path, map_location="cpu", weights_only=True)
-            net = q_net(int(d["obs_dim"]), int(d["n_actions"]), tuple(d["net_arch"]))
+            net = q_module(int(d["obs_dim"]), int(d["n_actions"]), tuple(d["net_arch"]),
+                           members=int(d.get("members", 1)), head=str(d.get("head", "q")))
             net.load_state_dict(d["state_dict"])
         except Exception as exc:  # noqa: BLE001 - torch.load raises pickle, zip, EOF and bare errors for a bad file
             raise PolicyError(f"{path}: not a Q policy of wmpc_fmi.rl.fqi (wmpc rl fqi) "
