@@ -1,0 +1,48 @@
+"""The fitted-Q learning curve: policies grouped by variant, states and seed; intervals over seeds and starts."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+
+from wmpc_fmi.rl.fqi_curve import curve_points, plot_curve, two_level_interval
+
+
+def _result(values: dict) -> dict:
+    """A curve_evaluation.json dict: ``values[name]`` = per-start exclusive hypervolume on one track."""
+    n = len(next(iter(values.values())))
+    rows = [{"start_index": 10 * k, "exclusive_hv_pct": {name: v[k] for name, v in values.items()}} for k in range(n)]
+    return {"catalog_hash": "ab", "run_in_s": 2.0, "duration_s": 110.0,
+            "policies": {k: f"{k}.pt" for k in values if k != "untrained"}, "tracks": {"oval": rows}}
+
+
+def test_two_level_interval_covers_the_spread_of_seeds_and_starts():
+    same = two_level_interval(np.full((3, 4), 2.0))
+    assert same["mean"] == same["low"] == same["high"] == 2.0
+    v = np.array([[1.0, 1.2, 0.8, 1.0], [3.0, 3.2, 2.8, 3.0], [2.0, 2.2, 1.8, 2.0]])
+    iv = two_level_interval(v)
+    assert iv["low"] < 2.0 < iv["high"] and iv["per_seed"] == [1.0, 3.0, 2.0]
+    # the seeds differ by far more than the starts: the interval is wider than the starts' alone
+    assert iv["high"] - iv["low"] > 0.8
+    tight = two_level_interval(v - v.mean(axis=1, keepdims=True) + 2.0)
+    assert tight["high"] - tight["low"] < 0.4
+
+
+def test_curve_groups_variants_states_and_seeds_and_plots(tmp_path):
+    vals = {"rule": [1.0, 2.0, 1.5], "untrained": [0.5, 0.5, 0.5]}
+    for s in range(3):
+        vals[f"base_n500_s{s}"] = [3.0 + s, 2.0, 2.5]
+        vals[f"base_n2000_s{s}"] = [1.0, 1.0, 1.0 + s]
+        vals[f"ens_n500_s{s}"] = [4.0, 4.0, 4.0]
+    res = _result(vals)
+    pts = curve_points(res)["oval"]
+    assert pts["rule"] == 1.5 and pts["untrained"] == 0.5 and pts["starts"] == [0, 10, 20]
+    base = pts["variants"]["base"]
+    assert [p["states"] for p in base] == [500, 2000]
+    assert base[0]["names"] == ["base_n500_s0", "base_n500_s1", "base_n500_s2"]
+    np.testing.assert_allclose(base[0]["exclusive_hv_pct"]["mean"], np.mean([3, 2, 2.5, 4, 2, 2.5, 5, 2, 2.5]))
+    np.testing.assert_allclose(pts["variants"]["ens"][0]["minus_rule"]["mean"], 2.5)
+    out = plot_curve(res, tmp_path / "curve.png")
+    assert (tmp_path / "curve.png").stat().st_size > 1000
+    assert json.loads((tmp_path / "curve.json").read_text())["tracks"]["oval"]["variants"].keys() == out["oval"]["variants"].keys()
