@@ -78,7 +78,7 @@ def _fqi(args: argparse.Namespace) -> int:
     _check_env_tracks(cfg.env)
     opts = FqiOptions(states=args.states, explore=args.explore, gamma=args.gamma if args.gamma is not None else
                       cfg.ppo.gamma, iterations=args.iterations, seed=args.seed if args.seed is not None else cfg.seed,
-                      loss=args.loss, **{k: getattr(args, k) for k in ("epochs", "steps", "members", "head", "target")
+                      loss=args.loss, **{k: getattr(args, k) for k in ("epochs", "steps", "members", "head", "target", "reward", "reward_w")
                                          if getattr(args, k) is not None})
     out = args.out or str(Path("out") / "rl" / "fqi")
     data_cat = resolve_catalog(args.data_catalog) if args.data_catalog else None
@@ -305,6 +305,10 @@ def register(subparsers) -> None:
                    help="networks of the ensemble, each on a bootstrap resample of the states (default: FqiOptions')")
     f.add_argument("--head", choices=("q", "advantage"),
                    help="'q': one network Q(s, .); 'advantage': V(s) and A(s, .) apart (default: FqiOptions')")
+    f.add_argument("--reward", choices=("env", "quadratic"),
+                   help="what the fit regresses: 'env' the collected reward, 'quadratic' the group rule's cost of each "
+                        "interval's RMS deviations (default: FqiOptions')")
+    f.add_argument("--reward-w", type=checks.number(ge=0, le=1), help="w of --reward quadratic (default 0.35)")
     f.add_argument("--target", choices=("max", "double"),
                    help="bootstrap target: 'max' of the ensemble mean, 'double' (default: FqiOptions')")
     f.add_argument("--resume", action="store_true", help="continue collecting from --out's transitions.npz")

@@ -74,6 +74,12 @@ class FqiOptions:
         target: ``max``: the targets' ``max_a' Q(s', a')`` of the ensemble's mean; ``double``: each member's
             argmax valued by the mean of the others (needs ``members`` >= 2).
         steps: minibatch steps per iteration (0: ``epochs`` passes over the data, so the steps grow with it).
+        reward: what the fit regresses: ``env``: the environment's reward as collected (the paper's Gaussian,
+            about 0 for every set in half the visited states, docs/rl.md); ``quadratic``: ``1 - c / c_max``
+            with the group rule's cost ``c = w lat^2 / 0.2^2 + (1 - w) vel^2 / 0.6^2`` of the interval's RMS
+            deviations (read from the next observation), ``c_max`` its value at the observation's bounds
+            (:func:`fit_reward`).
+        reward_w: ``w`` of the ``quadratic`` reward (the group rule's default, 0.35).
     """
 
     states: int = 2000
@@ -91,6 +97,8 @@ class FqiOptions:
     head: str = "q"
     target: str = "max"
     steps: int = 0
+    reward: str = "env"
+    reward_w: float = 0.35
 
     def __post_init__(self):
         problems = []
@@ -104,6 +112,10 @@ class FqiOptions:
             problems.append(f"members={self.members!r} must be an integer >= 1")
         elif self.target == "double" and self.members < 2:
             problems.append(f"target=double needs members >= 2 (members={self.members})")
+        if self.reward not in ("env", "quadratic"):
+            problems.append(f"reward={self.reward!r} (valid: env, quadratic)")
+        if not 0 <= self.reward_w <= 1:
+            problems.append(f"reward_w={self.reward_w} must be in [0, 1]")
         if not (isinstance(self.steps, int) and self.steps >= 0):
             problems.append(f"steps={self.steps!r} must be an integer >= 0")
         if not (isinstance(self.states, int) and self.states >= 1):
@@ -327,7 +339,35 @@ def collect(env, opts: FqiOptions, *, data: Transitions | None = None, out_dir: 
     return out
 
 
-def fit(data: Transitions, opts: FqiOptions, *, progress: bool = True):
+def fit_reward(data: Transitions, opts: FqiOptions, normalisation=None) -> np.ndarray:
+    """The reward ``(S, A)`` the fit regresses (``opts.reward``): the collected one, or the ``quadratic`` one
+    from each interval's RMS lateral and velocity deviation, the next observation's entries 1 and 2 mapped back
+    to SI with ``normalisation`` (:class:`~wmpc_fmi.rl.observation.Normalisation` of the run's options).
+
+    Raises:
+        ConfigError: ``quadratic`` without a normalisation.
+    """
+    if opts.reward == "env":
+        return data.reward
+    if normalisation is None:
+        raise ConfigError("fqi: reward=quadratic needs the observation's normalisation (fit(..., normalisation=))")
+    from .rule import LAT_SCALE, VEL_SCALE
+
+    sc = normalisation.scale.astype(float)
+    off = normalisation.offset.astype(float)
+
+    def raw(k, z):
+        return (z - off[k]) / sc[k]
+
+    def cost(lat, vel):
+        return opts.reward_w * lat ** 2 / LAT_SCALE ** 2 + (1.0 - opts.reward_w) * vel ** 2 / VEL_SCALE ** 2
+
+    lat, vel = raw(1, data.next_obs[..., 1].astype(float)), raw(2, data.next_obs[..., 2].astype(float))
+    c_max = cost(raw(1, float(normalisation.high[1])), raw(2, float(normalisation.high[2])))
+    return 1.0 - cost(lat, vel) / c_max
+
+
+def fit(data: Transitions, opts: FqiOptions, *, progress: bool = True, normalisation=None):
     """Fitted Q-iteration on ``data``; returns ``(network, history)`` (per iteration: the regression's final
     loss, the mean greedy Q of the visited states and how often the greedy action is the one-step best).
 
@@ -344,12 +384,12 @@ def fit(data: Transitions, opts: FqiOptions, *, progress: bool = True):
     # for each other (8x slower measured at load 8 on 2 cores)
     torch.set_num_threads(1)
     try:
-        return _fit(data, opts, progress)
+        return _fit(data, opts, progress, fit_reward(data, opts, normalisation))
     finally:
         torch.set_num_threads(threads)
 
 
-def _fit(data: Transitions, opts: FqiOptions, progress: bool):
+def _fit(data: Transitions, opts: FqiOptions, progress: bool, reward: np.ndarray):
     import torch
 
     from .q_policy import q_module
@@ -358,7 +398,7 @@ def _fit(data: Transitions, opts: FqiOptions, progress: bool):
     S, A = data.reward.shape
     obs = torch.as_tensor(data.obs, dtype=torch.float32)
     nxt = torch.as_tensor(data.next_obs.reshape(S * A, -1), dtype=torch.float32)
-    r = torch.as_tensor(data.reward, dtype=torch.float32)
+    r = torch.as_tensor(reward, dtype=torch.float32)
     cont = torch.as_tensor(~data.terminated, dtype=torch.float32)
     net = q_module(obs.shape[1], A, opts.net_arch, members=opts.members, head=opts.head)
     members = list(net.members) if hasattr(net, "members") else [net]
@@ -481,7 +521,10 @@ def run(cfg: TrainConfig, catalog: Catalog, opts: FqiOptions, out_dir: str | Pat
             env.close()
     data = data.head(opts.states)
     t0 = time.perf_counter()
-    net, history = fit(data, opts, progress=progress)
+    from .observation import Normalisation
+
+    net, history = fit(data, opts, progress=progress,
+                       normalisation=Normalisation.from_options(cfg.env.observation, cfg.env.reward))
     fit_s = time.perf_counter() - t0
     pol = QPolicy(net, data.obs.shape[1], data.reward.shape[1], catalog)
     digest = data.digest()
