@@ -176,3 +176,26 @@ def test_fit_options_are_checked():
         FqiOptions(target="double")
     with pytest.raises(ConfigError, match="head='v'"):
         FqiOptions(head="v")
+
+
+def test_quadratic_reward_is_the_rule_cost_of_the_interval_deviations():
+    """reward=quadratic: 1 - c/c_max with c the group rule's cost of the interval's RMS deviations, read back
+    from the next observation in SI; 1 on the reference, 0 at the observation's bounds; 'env' keeps the data's."""
+    from wmpc_fmi.rl.fqi import fit_reward
+    from wmpc_fmi.rl.rule import LAT_SCALE, VEL_SCALE
+
+    norm = Normalisation.from_options(ObservationOptions(), RewardOptions())
+    d = ObservationOptions().size
+    lat = np.array([[0.0, 0.1, 0.4]])  # [m]; the bound of RewardOptions().lat_bounds is 0.4
+    vel = np.array([[0.0, 0.3, 1.0]])  # [m/s]
+    raw = np.zeros((1, 3, d), np.float32)
+    raw[..., 1], raw[..., 2] = lat, vel
+    nxt = norm(raw.reshape(3, d)).reshape(1, 3, d)
+    data = Transitions(np.zeros((1, d), np.float32), np.full((1, 3), 0.5), nxt, np.zeros((1, 3), bool))
+    r = fit_reward(data, FqiOptions(reward="quadratic", reward_w=0.35), norm)
+    c = 0.35 * lat ** 2 / LAT_SCALE ** 2 + 0.65 * vel ** 2 / VEL_SCALE ** 2
+    np.testing.assert_allclose(r, 1 - c / c[0, 2], atol=1e-6)
+    assert r[0, 0] == pytest.approx(1.0) and r[0, 2] == pytest.approx(0.0, abs=1e-6)
+    np.testing.assert_array_equal(fit_reward(data, FqiOptions(), None), data.reward)
+    with pytest.raises(ConfigError, match="needs the observation's normalisation"):
+        fit_reward(data, FqiOptions(reward="quadratic"), None)
