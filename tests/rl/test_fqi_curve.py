@@ -46,3 +46,28 @@ def test_curve_groups_variants_states_and_seeds_and_plots(tmp_path):
     out = plot_curve(res, tmp_path / "curve.png")
     assert (tmp_path / "curve.png").stat().st_size > 1000
     assert json.loads((tmp_path / "curve.json").read_text())["tracks"]["oval"]["variants"].keys() == out["oval"]["variants"].keys()
+
+
+def test_merge_pools_policies_of_evaluations_at_the_same_starts():
+    import pytest
+
+    from wmpc_fmi.errors import ConfigError
+    from wmpc_fmi.rl.fqi_curve import merge_evaluations
+
+    a = _result({"rule": [1.0, 2.0], "x_n500_s0": [3.0, 4.0]})
+    for r in a["tracks"]["oval"]:
+        r["completed"] = {n: True for n in r["exclusive_hv_pct"]}
+    b = json.loads(json.dumps(a))
+    for r in b["tracks"]["oval"]:
+        r["exclusive_hv_pct"] = {"rule": r["exclusive_hv_pct"]["rule"], "y_n500_s0": 5.0}
+        r["completed"] = {"rule": True, "y_n500_s0": False}
+    b["policies"] = {"rule": "r.json", "y_n500_s0": "y.pt"}
+    m = merge_evaluations([a, b], alias={"y_n500_s0": "z_n500_s0"})
+    assert set(m["policies"]) == {"rule", "x_n500_s0", "z_n500_s0"}
+    assert m["tracks"]["oval"][1]["exclusive_hv_pct"]["z_n500_s0"] == 5.0
+    b["tracks"]["oval"][0]["exclusive_hv_pct"]["rule"] = 9.0
+    with pytest.raises(ConfigError, match="rule on oval from point 0"):
+        merge_evaluations([a, b])
+    b["tracks"]["oval"] = b["tracks"]["oval"][:1]
+    with pytest.raises(ConfigError, match="other tracks or starts"):
+        merge_evaluations([a, b])

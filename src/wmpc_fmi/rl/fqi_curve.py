@@ -70,6 +70,44 @@ def evaluate_curve(policies: dict, catalog, env, *, starts: int, take=None, dura
     return path
 
 
+def merge_evaluations(results: list[dict], alias: dict | None = None) -> dict:
+    """One ``curve_evaluation.json`` dict from several made at the same starts with the same settings (each
+    start's policies pooled); ``alias`` renames policies (``{old: new}``, e.g. the same weights fitted under
+    another variant's name).
+
+    Raises:
+        ConfigError: the files differ in catalog, run-in, duration or starts, or give one policy two values.
+    """
+    alias = alias or {}
+    out = None
+    for res in results:
+        res = json.loads(json.dumps(res))
+        for rows in res["tracks"].values():
+            for r in rows:
+                for key in ("exclusive_hv_pct", "completed"):
+                    r[key] = {alias.get(n, n): v for n, v in r[key].items()}
+        res["policies"] = {alias.get(n, n): v for n, v in res["policies"].items()}
+        if out is None:
+            out = res
+            continue
+        for key in ("catalog_hash", "run_in_s", "duration_s"):
+            if res[key] != out[key]:
+                raise ConfigError(f"merge: {key} {res[key]!r} differs from {out[key]!r}")
+        if {t: [r["start_index"] for r in rows] for t, rows in res["tracks"].items()} != \
+                {t: [r["start_index"] for r in rows] for t, rows in out["tracks"].items()}:
+            raise ConfigError("merge: the evaluations have other tracks or starts")
+        for t, rows in res["tracks"].items():
+            for mine, theirs in zip(out["tracks"][t], rows):
+                for n, v in theirs["exclusive_hv_pct"].items():
+                    if n in mine["exclusive_hv_pct"] and abs(mine["exclusive_hv_pct"][n] - v) > 1e-9:
+                        raise ConfigError(f"merge: {n} on {t} from point {mine['start_index']}: "
+                                          f"{mine['exclusive_hv_pct'][n]} and {v}")
+                    mine["exclusive_hv_pct"][n] = v
+                    mine["completed"][n] = theirs["completed"][n]
+        out["policies"].update(res["policies"])
+    return out
+
+
 def two_level_interval(values: np.ndarray, *, n_resamples: int = 10_000, seed: int = 0) -> dict:
     """Mean of ``values (seeds, starts)`` and a 95 % percentile interval from resampling the seeds and then,
     for each, its starts (both with replacement)."""
@@ -169,7 +207,9 @@ def main(argv=None) -> int:
     e.add_argument("--address")
     e.add_argument("--out", required=True)
     p = sub.add_parser("plot", help="the curve with intervals over seeds and starts")
-    p.add_argument("evaluation", help="curve_evaluation.json")
+    p.add_argument("evaluation", nargs="+", help="curve_evaluation.json (several: made at the same starts, pooled)")
+    p.add_argument("--alias", nargs="*", default=[], metavar="OLD=NEW", help="rename policies")
+    p.add_argument("--json", help="write the pooled evaluation here")
     p.add_argument("-o", "--output", required=True, help="figure (.png); the points go beside it as .json")
     a = ap.parse_args(argv)
     if a.cmd == "evaluate":
@@ -186,7 +226,11 @@ def main(argv=None) -> int:
                               workers=a.workers, address=a.address)
         print(path)
         return 0
-    pts = plot_curve(json.loads(Path(a.evaluation).read_text()), a.output)
+    alias = dict(x.split("=", 1) for x in a.alias)
+    res = merge_evaluations([json.loads(Path(f).read_text()) for f in a.evaluation], alias)
+    if a.json:
+        Path(a.json).write_text(json.dumps(res, indent=1) + "\n")
+    pts = plot_curve(res, a.output)
     for track, d in pts.items():
         print(f"{track}: rule {d.get('rule', float('nan')):+.2f} %, untrained {d.get('untrained', float('nan')):+.2f} %")
         for variant, ps in d["variants"].items():
