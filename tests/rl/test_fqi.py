@@ -107,6 +107,12 @@ def test_run_resumes_exports_and_evaluates(small_catalog, tmp_path):
     s3 = run(dataclasses.replace(cfg, catalog=str(cat_file)), Catalog.load(cat_file),
              dataclasses.replace(opts, states=2), tmp_path / "head", progress=False, data_from=tmp_path / DATA_FILE)
     assert s3["states"] == 2 and s3["collect_wall_s"] < s2["collect_wall_s"]
+    # several pools one after the other
+    s5 = run(cfg, small_catalog, dataclasses.replace(opts, states=8), tmp_path / "two", progress=False,
+             data_from=[tmp_path / DATA_FILE, tmp_path / DATA_FILE])
+    assert s5["states"] == 8 and len(s5["data_from"]) == 2
+    both = Transitions.concatenate([Transitions.load(tmp_path / DATA_FILE)] * 2)
+    assert both.n_states == 10 and both.episode[5] > both.episode[4]
     # the run's records name their files relative to the run folder, never by this machine's absolute path
     import yaml
 

@@ -312,7 +312,9 @@ def register(subparsers) -> None:
     f.add_argument("--target", choices=("max", "double"),
                    help="bootstrap target: 'max' of the ensemble mean, 'double' (default: FqiOptions')")
     f.add_argument("--resume", action="store_true", help="continue collecting from --out's transitions.npz")
-    f.add_argument("--data", type=checks.in_file(".npz", what="transitions file"), help="fit on the first --states states of this transitions.npz (no collection)")
+    f.add_argument("--data", nargs="+", type=checks.in_file(".npz", what="transitions file"),
+                   help="fit on the first --states states of this transitions.npz, or of several one after the other "
+                        "(no collection)")
     f.add_argument("--data-catalog", type=catalog_file, help="the catalog --data was collected with, where it is a superset of --catalog "
                    "(each set found by its weights)")
     f.add_argument("--workers", type=checks.workers, default=1,

@@ -164,6 +164,28 @@ class Transitions:
         return Transitions(self.obs[:n], self.reward[:n], self.next_obs[:n], self.terminated[:n],
                            self.wall_s * n / max(self.n_states, 1), ep, done)
 
+    @classmethod
+    def concatenate(cls, parts: list[Transitions]) -> Transitions:
+        """The states of ``parts`` one after the other (pools of several seeds); the episodes are numbered on
+        (so the result is for fitting: a collection does not resume from it).
+
+        Raises:
+            ConfigError: the parts have other observation sizes or action counts.
+        """
+        if len(parts) == 1:
+            return parts[0]
+        shapes = {(p.obs.shape[1], p.reward.shape[1]) for p in parts}
+        if len(shapes) > 1:
+            raise ConfigError(f"transitions: parts with (observation size, actions) {sorted(shapes)}")
+        eps, base = [], 0
+        for p in parts:
+            ep = p.episode if p.episode is not None else np.zeros(p.n_states, np.int32)
+            eps.append(ep + base)
+            base += int(ep.max()) + 1 if len(ep) else 0
+        cat = {k: np.concatenate([getattr(p, k) for p in parts]) for k in ("obs", "reward", "next_obs", "terminated")}
+        return cls(**cat, wall_s=sum(p.wall_s for p in parts), episode=np.concatenate(eps).astype(np.int32),
+                   episodes_done=0)
+
     def select_actions(self, cols) -> Transitions:
         """The outcomes of actions ``cols`` only, in that order (data collected with a larger catalog reused for a
         catalog of some of its sets: the states visited stay those of the larger one's episodes)."""
@@ -472,7 +494,8 @@ def run(cfg: TrainConfig, catalog: Catalog, opts: FqiOptions, out_dir: str | Pat
     """Collect (or continue collecting) in the environment of ``cfg`` (a PPO training config: both learners
     then see the same episodes), fit, and save ``q_policy.pt``, ``config.yaml`` and ``fqi.json``.
 
-    ``data_from``: fit on the first ``opts.states`` states of another run's ``transitions.npz`` instead of
+    ``data_from``: fit on the first ``opts.states`` states of another run's ``transitions.npz`` (or of several,
+    one after the other: :meth:`Transitions.concatenate`) instead of
     collecting (a learning curve against the states collected). ``data_catalog``: the catalog that data was
     collected with, when it is not ``catalog``: each set of ``catalog`` is found in it by its weights.
     ``executor``, ``workers``, ``address``: where the collection's episodes run (:func:`collect`; the same data).
@@ -488,7 +511,9 @@ def run(cfg: TrainConfig, catalog: Catalog, opts: FqiOptions, out_dir: str | Pat
     out.mkdir(parents=True, exist_ok=True)
     data = None
     if data_from is not None:
-        data = Transitions.load(Path(data_from)).head(opts.states)
+        files = [data_from] if isinstance(data_from, (str, Path)) else list(data_from)
+        data = Transitions.concatenate([Transitions.load(Path(f)) for f in files]).head(opts.states)
+        data_from = files[0] if len(files) == 1 else files
         if data_catalog is not None:
             if data.reward.shape[1] != len(data_catalog):
                 raise ConfigError(f"{data_from}: {data.reward.shape[1]} actions, --data-catalog has {len(data_catalog)}")
@@ -536,7 +561,8 @@ def run(cfg: TrainConfig, catalog: Catalog, opts: FqiOptions, out_dir: str | Pat
                "collect_wall_s": data.wall_s, "fit_wall_s": fit_s, "wall_s": data.wall_s + fit_s,
                "terminated_share": float(data.terminated.mean()), "history": history,
                "catalog_hash": catalog.content_hash, "data_digest": digest,
-               "data_from": portable_path(data_from, base=out) if data_from is not None else None,
+               "data_from": None if data_from is None else portable_path(data_from, base=out)
+               if isinstance(data_from, (str, Path)) else [portable_path(f, base=out) for f in data_from],
                "policy": POLICY_FILE}  # paths relative to the run folder
     (out / "fqi.json").write_text(json.dumps(summary, indent=1))
     return summary
