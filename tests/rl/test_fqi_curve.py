@@ -71,3 +71,27 @@ def test_merge_pools_policies_of_evaluations_at_the_same_starts():
     b["tracks"]["oval"] = b["tracks"]["oval"][:1]
     with pytest.raises(ConfigError, match="other tracks or starts"):
         merge_evaluations([a, b])
+
+
+def test_evaluate_curve_drives_the_chosen_validation_starts(tiny_onnx, small_catalog, tmp_path):
+    """`evaluate_curve` drives the named policies from the chosen validation starts (never a reported point,
+    with the run-in) and `plot` groups them; a start index outside the set is refused."""
+    import pytest
+
+    from wmpc_fmi.errors import ConfigError
+    from wmpc_fmi.rl import EnvOptions
+    from wmpc_fmi.rl.fqi_curve import evaluate_curve
+    from wmpc_fmi.rl.rule import GroupRulePolicy
+
+    rule = GroupRulePolicy({"curve": 0, "straight": 3}, n_actions=4, catalog_hash=small_catalog.content_hash)
+    pols = {"rule": rule.save(tmp_path / "rule.json"), "net_n10_s0": tiny_onnx}
+    env = EnvOptions(tracks=("oval",), episode_length=4)
+    path = evaluate_curve(pols, small_catalog, env, starts=2, take=[1], duration=1.6, run_in_s=0.5,
+                          out_dir=tmp_path / "ev")
+    res = json.loads(path.read_text())
+    rows = res["tracks"]["oval"]
+    assert [r["start_index"] for r in rows] == [902] and res["take"] == [1]  # (2k + 1) n // 4 of 1203 points
+    assert set(rows[0]["exclusive_hv_pct"]) >= {"rule", "net_n10_s0", "untrained"}
+    assert curve_points(res)["oval"]["variants"]["net"][0]["states"] == 10
+    with pytest.raises(ConfigError, match="--take"):
+        evaluate_curve(pols, small_catalog, env, starts=2, take=[2], duration=1.6, out_dir=tmp_path / "x")
