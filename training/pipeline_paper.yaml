@@ -35,7 +35,11 @@ rule: {w: 0.35, duration: 110.0}
 learn:
   learner: fqi
   file: rl_paper.yaml            # the environment: Monteblanco and Modena, consistent mid-lap starts
-  fqi: {states: 500, explore: 0.3, gamma: 0.8, iterations: 25, epochs: 20, batch_size: 512, net_arch: [128, 128]}
+  # the fit of docs/rl.md "More data, over seeds": an ensemble of 5, 20 steps per iteration, 1000 states
+  # (the policy chosen on validation starts, runs/fqi_r3/ens5st20_n1000_s0); workers do not change the data
+  fqi: {states: 1000, explore: 0.3, gamma: 0.8, iterations: 25, epochs: 20, batch_size: 512, net_arch: [128, 128],
+        members: 5, steps: 20, seed: 0}
+  workers: 2
 export: {onnx: true, controller: true}
 evaluate:
   tracks: [monteblanco, modena]

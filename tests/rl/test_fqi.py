@@ -80,8 +80,9 @@ def test_fit_regresses_the_bellman_targets():
     nxt = np.repeat(obs[:, None, :], A, axis=1).copy()
     nxt[:, 0, 2], nxt[:, 1, 2] = -1.0, 1.0
     data = Transitions(obs, reward, nxt, np.zeros((S, A), bool))
-    myopic, _ = fit(data, FqiOptions(gamma=0.0, iterations=2, epochs=60, seed=1), progress=False)
-    far, hist = fit(data, FqiOptions(gamma=0.8, iterations=25, epochs=30, seed=1), progress=False)
+    plain = dict(members=1, steps=0)  # one network, `epochs` passes per iteration (the fit before the ensemble)
+    myopic, _ = fit(data, FqiOptions(gamma=0.0, iterations=2, epochs=60, seed=1, **plain), progress=False)
+    far, hist = fit(data, FqiOptions(gamma=0.8, iterations=25, epochs=30, seed=1, **plain), progress=False)
     low = QPolicy(myopic, d, A).actions(obs[obs[:, 2] < -0.2])
     assert np.mean(low == 0) > 0.95  # one step: 0.5 > 0.3
     q = QPolicy(far, d, A).scores(obs[obs[:, 2] < -0.2])
@@ -149,7 +150,7 @@ def test_run_resumes_exports_and_evaluates(small_catalog, tmp_path):
         run(cfg, small_catalog, opts, tmp_path / "empty", resume=True, progress=False)
 
 
-@pytest.mark.parametrize("kw", [dict(members=3, target="double"), dict(head="advantage"),
+@pytest.mark.parametrize("kw", [dict(members=3, target="double"), dict(head="advantage", members=1, steps=0),
                                 dict(members=2, head="advantage", steps=40)])
 def test_ensemble_and_advantage_fits_learn_the_toy_mdp_and_export(kw, tmp_path):
     """The fit options (an ensemble with double-Q targets, the advantage apart from the state value, fixed
@@ -179,7 +180,7 @@ def test_ensemble_and_advantage_fits_learn_the_toy_mdp_and_export(kw, tmp_path):
 
 def test_fit_options_are_checked():
     with pytest.raises(ConfigError, match="target=double needs members >= 2"):
-        FqiOptions(target="double")
+        FqiOptions(target="double", members=1)
     with pytest.raises(ConfigError, match="head='v'"):
         FqiOptions(head="v")
 

@@ -68,12 +68,15 @@ class FqiOptions:
             differences between sets, which decide the policy, weigh as much as the state's value, which is
             10-100 times larger. Measured on Monteblanco and Modena, ``balanced`` did worse (docs/rl.md).
         members: networks of the ensemble (each on its own bootstrap resample of the states when > 1); the
-            policy is greedy in their mean Q.
+            policy is greedy in their mean Q. Default 5 (1 before: with ``steps`` 0 the old fit, docs/rl.md
+            "More data, over seeds").
         head: ``q``: one MLP ``Q(s, .)``; ``advantage``: a value MLP ``V(s)`` and an advantage MLP ``A(s, .)``
             (centred over the sets), each regressed on its own scale (``rl.q_policy.q_module``).
         target: ``max``: the targets' ``max_a' Q(s', a')`` of the ensemble's mean; ``double``: each member's
             argmax valued by the mean of the others (needs ``members`` >= 2).
-        steps: minibatch steps per iteration (0: ``epochs`` passes over the data, so the steps grow with it).
+        steps: minibatch steps per iteration, whatever the data size (0: ``epochs`` passes over the data, so
+            the steps grow with it, which made more data worse). Default 20, the steps 20 epochs of up to 512
+            states make.
         reward: what the fit regresses: ``env``: the environment's reward as collected (the paper's Gaussian,
             about 0 for every set in half the visited states, docs/rl.md); ``quadratic``: ``1 - c / c_max``
             with the group rule's cost ``c = w lat^2 / 0.2^2 + (1 - w) vel^2 / 0.6^2`` of the interval's RMS
@@ -93,10 +96,10 @@ class FqiOptions:
     seed: int = 0
     checkpoint_every: int = 50
     loss: str = "mse"
-    members: int = 1
+    members: int = 5
     head: str = "q"
     target: str = "max"
-    steps: int = 0
+    steps: int = 20
     reward: str = "env"
     reward_w: float = 0.35
 
