@@ -122,7 +122,7 @@ def two_level_interval(values: np.ndarray, *, n_resamples: int = 10_000, seed: i
             "per_seed": [float(x) for x in v.mean(axis=1)]}
 
 
-def curve_points(result: dict) -> dict:
+def curve_points(result: dict, variants=None) -> dict:
     """``{track: {variant: [{states, exclusive_hv_pct, minus_rule}, ...]}}`` from a ``curve_evaluation.json``
     dict, plus each track's ``rule`` and ``untrained`` means over the starts.
 
@@ -134,7 +134,7 @@ def curve_points(result: dict) -> dict:
         groups: dict = {}
         for name in result["policies"]:
             m = NAME.match(name)
-            if m:
+            if m and (variants is None or m["variant"] in variants):
                 groups.setdefault(m["variant"], {}).setdefault(int(m["states"]), []).append(name)
 
         def pct(n, rows=rows):
@@ -155,11 +155,11 @@ def curve_points(result: dict) -> dict:
     return out
 
 
-def plot_curve(result: dict, path: str | Path) -> dict:
+def plot_curve(result: dict, path: str | Path, variants=None) -> dict:
     """Plot :func:`curve_points` (one panel per track) to ``path`` and write the points beside it (.json)."""
     from .plots import _plt
 
-    pts = curve_points(result)
+    pts = curve_points(result, variants)
     plt = _plt()
     fig, axes = plt.subplots(1, len(pts), figsize=(5.2 * len(pts), 4.0), squeeze=False)
     for ax, (track, d) in zip(axes[0], pts.items()):
@@ -210,6 +210,7 @@ def main(argv=None) -> int:
     p.add_argument("evaluation", nargs="+", help="curve_evaluation.json (several: made at the same starts, pooled)")
     p.add_argument("--alias", nargs="*", default=[], metavar="OLD=NEW", help="rename policies")
     p.add_argument("--json", help="write the pooled evaluation here")
+    p.add_argument("--variants", nargs="+", help="plot only these variants (default: every one)")
     p.add_argument("-o", "--output", required=True, help="figure (.png); the points go beside it as .json")
     a = ap.parse_args(argv)
     if a.cmd == "evaluate":
@@ -230,7 +231,7 @@ def main(argv=None) -> int:
     res = merge_evaluations([json.loads(Path(f).read_text()) for f in a.evaluation], alias)
     if a.json:
         Path(a.json).write_text(json.dumps(res, indent=1) + "\n")
-    pts = plot_curve(res, a.output)
+    pts = plot_curve(res, a.output, a.variants)
     for track, d in pts.items():
         print(f"{track}: rule {d.get('rule', float('nan')):+.2f} %, untrained {d.get('untrained', float('nan')):+.2f} %")
         for variant, ps in d["variants"].items():
