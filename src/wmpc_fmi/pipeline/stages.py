@@ -238,7 +238,8 @@ def _build(pipeline_file: Path, raw: dict) -> tuple[list[Stage], Path]:
     # 6. evaluate
     from ..rl.spread import DEFAULT_RUN_IN_S, START_SETS
 
-    sec = _section(raw, "evaluate", where, ("tracks", "starts", "duration", "run_in_s", "start_set"))
+    sec = _section(raw, "evaluate", where, ("tracks", "starts", "duration", "run_in_s", "start_set", "executor",
+                                            "workers", "address"))
     etracks = tuple(sec.get("tracks", env.tracks))
     eopts = dataclasses.replace(env, tracks=etracks)
     vversion = evaluation_version(profile_for(None, env.profile), etracks,
@@ -252,8 +253,17 @@ def _build(pipeline_file: Path, raw: dict) -> tuple[list[Stage], Path]:
     if estart_set not in START_SETS or not 0 <= erun_in < 60:
         raise ConfigError(f"{where}: evaluate: start_set {estart_set!r} (valid: {', '.join(START_SETS)}), "
                           f"run_in_s {erun_in!r} (valid: seconds in [0, 60))")
-    eparams = {**sec, "starts": estarts, "duration": eduration, "run_in_s": erun_in, "start_set": estart_set}
-    stages.append(Stage("evaluate", _evaluate(eopts, estarts, eduration, erun_in, estart_set),
+    from ..mobo.executor import EXECUTORS
+
+    eexec = {"executor": sec.get("executor", "local"), "workers": int(sec.get("workers", workers)),
+             "address": sec.get("address")}
+    if eexec["executor"] not in EXECUTORS or eexec["workers"] < 1:
+        raise ConfigError(f"{where}: evaluate: executor {eexec['executor']!r} (valid: {', '.join(sorted(EXECUTORS))}), "
+                          f"workers {eexec['workers']} (valid: >= 1)")
+    # where the laps run does not change them: executor, workers and address do not key the stage (as certify)
+    eparams = {**{k: v for k, v in sec.items() if k not in eexec}, "starts": estarts, "duration": eduration,
+               "run_in_s": erun_in, "start_set": estart_set}
+    stages.append(Stage("evaluate", _evaluate(eopts, estarts, eduration, erun_in, estart_set, eexec),
                         {**eparams, "env": _plain_env(eopts)}, ("certify", "rule", "export"), vversion))
 
     # 7. report
@@ -533,13 +543,13 @@ def _loop_ssp(path: Path, fmus: dict, cat, track: str) -> Path:
     return ssp
 
 
-def _evaluate(env, starts: int, duration: float, run_in_s: float, start_set: str):
+def _evaluate(env, starts: int, duration: float, run_in_s: float, start_set: str, where: dict):
     def run(ctx: StageContext):
         from ..rl.spread import evaluate_starts
 
         res = evaluate_starts({"policy": ctx.inputs["export"]["onnx"], "rule": ctx.inputs["rule"]["rule"]},
                               ctx.inputs["certify"]["catalog"], env, starts=starts, duration=duration,
-                              out_dir=ctx.out, run_in_s=run_in_s, start_set=start_set)
+                              out_dir=ctx.out, run_in_s=run_in_s, start_set=start_set, **where)
         return {"evaluation": res}
 
     return run

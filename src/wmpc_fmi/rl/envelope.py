@@ -30,6 +30,10 @@ from ..vehicle import SIM_DT
 
 logger = logging.getLogger(__name__)
 
+#: version of the envelope's method (factor grids and tolerances, the start scheme, the holding rule); stored with
+#: every envelope and compared by ``wmpc verify`` (raise it when any of them changes)
+ENVELOPE_VERSION = 1
+
 #: the noise one unit of ``noise_scale`` means (the issue's example file: 2 cm, 0.2 deg, 0.05 m/s, 0.2 deg/s)
 BASE_NOISE = SensorNoise(pos_m=0.02, yaw_rad=0.0035, vel_mps=0.05, yaw_rate_rps=0.0035, seed=1)
 
@@ -87,6 +91,8 @@ class EnvelopeOptions:
             constraint and the reference's speed profile; :func:`~wmpc_fmi.mpc.assumptions.assumed_vehicle`).
         estimate_friction: the controller estimates the friction online on every perturbed level
             (:class:`~wmpc_fmi.mpc.assumptions.FrictionEstimator`).
+        friction_prior: the friction the estimate starts from (``None``: the default,
+            :data:`~wmpc_fmi.mpc.assumptions.FRICTION_PRIOR`; 1: no prior).
     """
 
     tracks: tuple = ("monteblanco", "modena")
@@ -103,6 +109,7 @@ class EnvelopeOptions:
     model_delay_s: float = 0.0
     model_mu_scale: float = 1.0
     estimate_friction: bool = False
+    friction_prior: float | None = None
 
     def __post_init__(self):
         problems = []
@@ -162,12 +169,39 @@ class EnvelopeRun:
                 self.refs.append(load_track(t, usage_lat=opts.usage, usage_lon=opts.usage))
             except (ValueError, OSError) as exc:
                 raise ConfigError(f"envelope: cannot load track {t!r}: {exc}") from exc
+        self._check_cells_identity()
         self.cache = _Cache(self.out / "cells.jsonl").load()
         self.progress = progress
         self._policy = None
         self._nominal_logs: dict = {}
         self._t0 = time.perf_counter()
         self._driven = 0
+
+    def cells_identity(self) -> dict:
+        """What a cell's result depends on besides its key (perturbation, track, controller, start): the catalog,
+        the policy file, the options that shape a lap, what the controller assumes, the method and the evaluation
+        version. A folder's ``cells.jsonl`` is resumed only under the same (``cells_identity.json``)."""
+        o = self.opts
+        ident = record_identity(self.catalog, o)
+        keep = ("duration", "starts", "run_in_s", "max_lat_dev", "usage", "model_delay_s", "model_mu_scale",
+                "estimate_friction", "friction_prior")
+        return {"catalog_hash": ident["catalog_hash"], "policy_sha256": ident["policy_sha256"],
+                "envelope_version": ident["envelope_version"], "evaluation_id": ident["evaluation_version"]["id"],
+                **{k: getattr(o, k) for k in keep}}
+
+    def _check_cells_identity(self) -> None:
+        f = self.out / "cells_identity.json"
+        now = self.cells_identity()
+        if f.is_file():
+            was = json.loads(f.read_text())
+            diff = [f"{k} {was.get(k)!r} -> {now[k]!r}" for k in now if was.get(k) != now[k]]
+            if diff:
+                raise ConfigError(f"{self.out}: its cells.jsonl was driven under other settings ({'; '.join(diff)}); "
+                                  "resume it with the same ones, or use another --out")
+        elif (self.out / "cells.jsonl").is_file():
+            logger.warning("%s: cells.jsonl without cells_identity.json (made before it was recorded): resumed as it "
+                           "is", self.out)
+        f.write_text(json.dumps(now, indent=1) + "\n")
 
     # -- one lap's pieces
     def _policy_for(self, name: str):
@@ -248,7 +282,7 @@ class EnvelopeRun:
         o = self.opts
         from ..mpc.assumptions import ControllerAssumptions
 
-        assume = ControllerAssumptions(o.model_delay_s, o.model_mu_scale, o.estimate_friction)
+        assume = ControllerAssumptions(o.model_delay_s, o.model_mu_scale, o.estimate_friction, o.friction_prior)
         assume = None if assume.is_nominal or p.is_nominal else assume
         refs = self.refs
         if assume is not None and assume.model_mu_scale != 1.0:
@@ -376,7 +410,7 @@ class EnvelopeRun:
                 r = self.evaluate(p, f"corner {'+'.join(combo)} at {frac:g} of their boundaries")
                 corners.append({"factors": list(combo), "fraction": frac, "perturbation": p.to_dict(),
                                 "describe": p.describe(), "holds": r["holds"], "departures": r["departures"]})
-        env = {"options": _plain(dataclasses.asdict(o)), "catalog_hash": self.catalog.content_hash,
+        env = {"options": _plain(dataclasses.asdict(o)), **record_identity(self.catalog, o),
                "nominal_failures": sorted(map(list, self._nominal_failures())), "nominal_holds": nominal["holds"],
                "boundaries": boundaries, "corners": corners,
                "summary": {n: {"holds_to": b["holds_to"], "fails_at": b["fails_at"]} for n, b in boundaries.items()},
@@ -394,6 +428,23 @@ def _plain(d):
     if isinstance(out, dict) and isinstance(out.get("policy"), str):
         out["policy"] = portable_path(out["policy"])  # the options' policy file (a str field)
     return out
+
+
+def record_identity(catalog: Catalog, o: EnvelopeOptions) -> dict:
+    """What an envelope was measured on, as ``wmpc verify`` checks it: the catalog's content hash, the hash of each
+    set it drove (:func:`~wmpc_fmi.mpc.catalog.set_hash`), the policy file's sha256, the evaluation version of its
+    laps (:func:`~wmpc_fmi.sim.version.evaluation_version`: the paper loop on its tracks at its usage) and
+    :data:`ENVELOPE_VERSION`."""
+    from ..common.files import file_sha256
+    from ..mpc.catalog import set_hash
+    from ..sim.version import evaluation_version
+
+    return {"catalog_hash": catalog.content_hash,
+            "set_hashes": {str(k): set_hash(catalog.theta[int(k)]) for k in o.sets},
+            "policy_sha256": file_sha256(o.policy) if o.policy else None,
+            "evaluation_version": evaluation_version("paper", o.tracks, track_options={
+                "usage_lat": o.usage, "usage_lon": o.usage}),
+            "envelope_version": ENVELOPE_VERSION}
 
 
 def write_report(env: dict, rows: list[dict], out: Path) -> list[Path]:
@@ -468,13 +519,24 @@ def combine(envelopes: dict) -> dict:
         summary[n] = {"holds_to": holds, "fails_at": min(fails, key=lambda v: abs(v - nom)) if fails else None,
                       "decided_by": sorted(k for k, b in own.items() if b["holds_to"] == holds)}
     first = next(iter(envelopes.values()))
+    ident = {}
+    if all("evaluation_version" in e for e in envelopes.values()):
+        ev = {k: v for k, v in first["evaluation_version"].items() if k != "id"}  # one id per run, not one of all
+        ev["tracks"] = {t: d for e in envelopes.values() for t, d in e["evaluation_version"]["tracks"].items()}
+        ev["ids"] = {k: e["evaluation_version"].get("id") for k, e in envelopes.items()}
+        ident = {"set_hashes": first.get("set_hashes"), "policy_sha256": first.get("policy_sha256"),
+                 "evaluation_version": ev, "envelope_version": first.get("envelope_version")}
     return {"summary": summary, "options": {**first["options"], "tracks": sorted(
         {t for e in envelopes.values() for t in e["options"]["tracks"]})},
-            "catalog_hash": first["catalog_hash"],
+            "catalog_hash": first["catalog_hash"], **ident,
             "corners": [c for e in envelopes.values() for c in e["corners"]],
             "nominal_failures": [f for e in envelopes.values() for f in e["nominal_failures"]],
             "runs": {k: {"summary": e["summary"], "command": e.get("command", "")} for k, e in envelopes.items()},
             "command": "; ".join(e.get("command", "") for e in envelopes.values())}
+
+
+#: the fields of :func:`record_identity` besides the catalog hash
+IDENTITY = ("set_hashes", "policy_sha256", "evaluation_version", "envelope_version")
 
 
 def store_in_catalog(catalog: Catalog, env: dict) -> Catalog:
@@ -485,6 +547,7 @@ def store_in_catalog(catalog: Catalog, env: dict) -> Catalog:
     rec["envelope"] = {"summary": env["summary"], "options": env["options"], "corners": [
         {k: c[k] for k in ("factors", "fraction", "describe", "holds")} for c in env["corners"]],
         "nominal_failures": env["nominal_failures"], "command": env.get("command", ""),
+        **{k: env[k] for k in ("catalog_hash", *IDENTITY) if k in env},
         **({"runs": env["runs"]} if "runs" in env else {})}
     prov["certification"] = rec
     return dataclasses.replace(catalog, provenance=prov)
