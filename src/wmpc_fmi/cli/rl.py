@@ -78,11 +78,13 @@ def _fqi(args: argparse.Namespace) -> int:
     _check_env_tracks(cfg.env)
     opts = FqiOptions(states=args.states, explore=args.explore, gamma=args.gamma if args.gamma is not None else
                       cfg.ppo.gamma, iterations=args.iterations, seed=args.seed if args.seed is not None else cfg.seed,
-                      loss=args.loss)
+                      loss=args.loss, **{k: getattr(args, k) for k in ("epochs", "steps", "members", "head", "target", "reward", "reward_w")
+                                         if getattr(args, k) is not None})
     out = args.out or str(Path("out") / "rl" / "fqi")
     data_cat = resolve_catalog(args.data_catalog) if args.data_catalog else None
     s = run(cfg, resolve_catalog(cfg.catalog), opts, out, resume=args.resume, progress=not args.no_progress,
-            data_from=args.data, data_catalog=data_cat)
+            data_from=args.data, data_catalog=data_cat, executor=args.executor, workers=args.workers,
+            address=args.address)
     print(f"fitted Q on {s['states']} states x {s['actions']} sets ({s['intervals_driven']} intervals): collection "
           f"{s['collect_wall_s']:.0f} s, fit {s['fit_wall_s']:.0f} s; greedy = one-step best on "
           f"{100 * s['history'][-1]['greedy_matches_one_step_best']:.0f}% of the states")
@@ -297,10 +299,30 @@ def register(subparsers) -> None:
     f.add_argument("--loss", choices=("mse", "balanced"), default="mse",
                    help="regression loss: 'mse' plain (default), 'balanced' weighs the differences between sets as "
                         "much as the state's value")
+    f.add_argument("--epochs", type=checks.count(hi=10000), help="passes over the data per iteration (default: FqiOptions')")
+    f.add_argument("--steps", type=checks.count(lo=0, hi=10**6),
+                   help="minibatch steps per iteration instead of --epochs passes (0: the passes; default: FqiOptions')")
+    f.add_argument("--members", type=checks.count(hi=64),
+                   help="networks of the ensemble, each on a bootstrap resample of the states (default: FqiOptions')")
+    f.add_argument("--head", choices=("q", "advantage"),
+                   help="'q': one network Q(s, .); 'advantage': V(s) and A(s, .) apart (default: FqiOptions')")
+    f.add_argument("--reward", choices=("env", "quadratic"),
+                   help="what the fit regresses: 'env' the collected reward, 'quadratic' the group rule's cost of each "
+                        "interval's RMS deviations (default: FqiOptions')")
+    f.add_argument("--reward-w", type=checks.number(ge=0, le=1), help="w of --reward quadratic (default 0.35)")
+    f.add_argument("--target", choices=("max", "double"),
+                   help="bootstrap target: 'max' of the ensemble mean, 'double' (default: FqiOptions')")
     f.add_argument("--resume", action="store_true", help="continue collecting from --out's transitions.npz")
-    f.add_argument("--data", type=checks.in_file(".npz", what="transitions file"), help="fit on the first --states states of this transitions.npz (no collection)")
+    f.add_argument("--data", nargs="+", type=checks.in_file(".npz", what="transitions file"),
+                   help="fit on the first --states states of this transitions.npz, or of several one after the other "
+                        "(no collection)")
     f.add_argument("--data-catalog", type=catalog_file, help="the catalog --data was collected with, where it is a superset of --catalog "
                    "(each set found by its weights)")
+    f.add_argument("--workers", type=checks.workers, default=1,
+                   help="processes collecting episodes (default 1; the same data as one)")
+    f.add_argument("--executor", choices=("local", "ray"), default="local",
+                   help="where the collection's episodes run: local processes (default) or Ray")
+    f.add_argument("--address", help="Ray cluster address (with --executor ray; default: a Ray on this machine)")
     f.add_argument("--no-progress", action="store_true", help="no progress bar")
     f.set_defaults(func=_fqi)
 
