@@ -80,3 +80,37 @@ initial:
   - {key: v_lat, name: v_lat0, unit: m/s, min: -50, max: 50, description: "Initial lateral velocity", start: 0.0}
   - {key: r, name: r0, unit: rad/s, min: -10, max: 10, description: "Initial yaw rate", start: 0.0}
   - {key: delta, name: delta0, unit: rad, min: -1.5, max: 1.5, description: "Initial steering angle", start: 0.0}
+
+# The plant that is not the model (wmpc_fmi.sim.perturb, docs/envelope.md): actuators in front of the plant
+# step and sensors behind it, the same arithmetic as the Python and the C loop (docs/fmu.md). All zero: the
+# plain plant, bit for bit. Ranges are those a perturbation file may give (sim.perturb: MAX_DELAY_S, MAX_LAG_S).
+perturbation:
+  - {key: delay_accel, name: delay_accel, unit: s, min: 0, max: 2.5, start: 0.0,
+     description: "Pure delay of the acceleration request (a delay that is not a whole number of steps applies the step's mean of the delayed held requests)"}
+  - {key: delay_steer, name: delay_steer, unit: s, min: 0, max: 2.5, start: 0.0, description: "Pure delay of the steering rate request"}
+  - {key: lag_accel, name: lag_accel, unit: s, min: 0, max: 10, start: 0.0,
+     description: "First-order lag time constant of the acceleration actuator, after the delay (0: none)"}
+  - {key: lag_steer, name: lag_steer, unit: s, min: 0, max: 10, start: 0.0, description: "First-order lag time constant of the steering actuator (0: none)"}
+  - {key: noise_pos, name: noise_pos, unit: m, min: 0, max: 100, start: 0.0, description: "Measurement noise std on x_meas and y_meas"}
+  - {key: noise_yaw, name: noise_yaw, unit: rad, min: 0, max: 100, start: 0.0, description: "Measurement noise std on psi_meas"}
+  - {key: noise_vel, name: noise_vel, unit: m/s, min: 0, max: 100, start: 0.0, description: "Measurement noise std on v_lon_meas and v_lat_meas"}
+  - {key: noise_yaw_rate, name: noise_yaw_rate, unit: rad/s, min: 0, max: 100, start: 0.0, description: "Measurement noise std on r_meas"}
+  - {key: noise_seed, name: noise_seed, unit: "1", min: 0, max: 9007199254740992, start: 0.0,
+     description: "Seed of the measurement noise (a whole number; the noise of step n depends only on seed and n)"}
+  - {key: a0, name: a_applied0, unit: m/s2, min: -50, max: 50, start: 0.0,
+     description: "Acceleration the actuators hold before the first request (the delay buffer and the lag start there)"}
+
+applied:
+  # what the plant got in the last step, after delay and lag (one per input)
+  - {key: a, name: a_applied, unit: m/s2, description: "Acceleration the plant got (the request after delay and lag)"}
+  - {key: delta_dot, name: delta_dot_applied, unit: rad/s, description: "Steering rate the plant got (after delay and lag)"}
+
+measured:
+  # the states with the measurement noise (one per state; none on delta)
+  - {key: x, name: x_meas, unit: m, description: "Measured x (x plus noise)"}
+  - {key: y, name: y_meas, unit: m, description: "Measured y"}
+  - {key: psi, name: psi_meas, unit: rad, description: "Measured yaw angle"}
+  - {key: v_lon, name: v_lon_meas, unit: m/s, description: "Measured longitudinal velocity"}
+  - {key: v_lat, name: v_lat_meas, unit: m/s, description: "Measured lateral velocity"}
+  - {key: r, name: r_meas, unit: rad/s, description: "Measured yaw rate"}
+  - {key: delta, name: delta_meas, unit: rad, description: "Measured steering angle (no noise: delta)"}

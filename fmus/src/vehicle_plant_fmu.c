@@ -20,6 +20,7 @@
 #include <float.h>
 #include <math.h>
 #include <stdarg.h>
+#include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -29,6 +30,8 @@
 #include PLANT_STEP_HEADER
 
 #define LOG_BUF 1024
+/* delay ring of the actuators, in steps (wmpc_fmi.sim.perturb.DELAY_CAP, wmpc_loop.h WMPC_DELAY_CAP) */
+#define ACT_CAP 128
 
 typedef enum {
     MODE_INSTANTIATED = 0,
@@ -45,6 +48,12 @@ typedef struct {
     long long n_steps;   /* steps since t_start; time = t_start + n_steps * FMU_DT (no drift) */
     double t_start;
     double v[FMU_NV];
+    /* the actuators (FMU_HAS_PERTURB): constants fixed at initialisation, the delay ring and the lag outputs */
+    int act_steps[2];
+    double act_frac[2], act_alpha[2];
+    double act_buf[2 * ACT_CAP];
+    int act_head;
+    double act_y[2];
 } PlantData;
 
 typedef struct {
@@ -140,11 +149,101 @@ static int eval_derived(Instance *inst) {
     return PLANT_DERIVED(inst->arg, inst->res, inst->iw, inst->w, 0);
 }
 
+#if FMU_HAS_PERTURB
+/* ---- the plant that is not the model (docs/fmu.md): the same arithmetic as wmpc_fmi.sim.perturb.Actuator and
+ * wmpc_loop.c actuate; the noise is this file's own generator (numpy's is not available in C). */
+
+/* the actuator constants of the delay and lag parameters (perturb.Perturbation.actuator_constants) and the
+ * actuators' start: every buffered request and the lag output at (a_applied0, 0) */
+static void actuator_init(PlantData *d) {
+    int j, i;
+    for (j = 0; j < 2; j++) {
+        double delay = d->v[FMU_VR_PT + j], tau = d->v[FMU_VR_PT + 2 + j], q = delay / FMU_DT, f;
+        int n = (int)floor(q + 1e-9);
+        f = q - n;
+        d->act_steps[j] = n;
+        d->act_frac[j] = f < 1e-9 ? 0.0 : f;
+        d->act_alpha[j] = tau > 0 ? -expm1(-FMU_DT / tau) : 0.0;
+    }
+    for (i = 0; i < ACT_CAP; i++) {
+        d->act_buf[2 * i] = d->v[FMU_VR_PT + 9];
+        d->act_buf[2 * i + 1] = 0.0;
+    }
+    d->act_head = 0;
+    d->act_y[0] = d->v[FMU_VR_PT + 9];
+    d->act_y[1] = 0.0;
+    d->v[FMU_VR_UA] = d->v[FMU_VR_PT + 9];
+    d->v[FMU_VR_UA + 1] = 0.0;
+}
+
+/* push the request cmd; out = what the plant gets in this step (perturb.Actuator.apply, operation by operation) */
+static void actuate(PlantData *d, const double cmd[2], double out[2]) {
+    int j;
+    d->act_buf[2 * d->act_head] = cmd[0];
+    d->act_buf[2 * d->act_head + 1] = cmd[1];
+    d->act_head = (d->act_head + 1) % ACT_CAP;
+    for (j = 0; j < 2; j++) {
+        int n = d->act_steps[j];
+        double f = d->act_frac[j], u;
+        if (n == 0 && f == 0.0) {
+            u = cmd[j];
+        } else {
+            u = d->act_buf[2 * ((d->act_head - 1 - n + 2 * ACT_CAP) % ACT_CAP) + j];
+            if (f > 0.0) u = (1.0 - f) * u + f * d->act_buf[2 * ((d->act_head - 2 - n + 2 * ACT_CAP) % ACT_CAP) + j];
+        }
+        if (d->act_alpha[j] > 0.0) {
+            d->act_y[j] = d->act_y[j] + d->act_alpha[j] * (u - d->act_y[j]);
+            u = d->act_y[j];
+        }
+        out[j] = u;
+    }
+}
+
+/* SplitMix64's output function (Steele, Lea, Flood 2014): a bijective 64-bit mixer. Hand-written: the noise of
+ * step n must be a function of (seed, n) alone, so that an FMU state restores it and any importer gets it, and no
+ * C library of a portable counter-based generator is at hand in an FMU's sources. */
+static uint64_t mix64(uint64_t z) {
+    z += 0x9E3779B97F4A7C15ULL;
+    z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ULL;
+    z = (z ^ (z >> 27)) * 0x94D049BB133111EBULL;
+    return z ^ (z >> 31);
+}
+
+/* a standard normal number of (seed, step n, state component j): Box-Muller on two uniforms from the counter */
+static double gauss(uint64_t seed, uint64_t n, int j) {
+    uint64_t key = mix64(seed), c = 2 * (8 * n + (uint64_t)j);
+    double u1 = ((double)(mix64(key + c) >> 11) + 1.0) * 0x1.0p-53; /* (0, 1] */
+    double u2 = (double)(mix64(key + c + 1) >> 11) * 0x1.0p-53;     /* [0, 1) */
+    return sqrt(-2.0 * log(u1)) * cos(6.283185307179586 * u2);
+}
+
+/* the measured states of step n: state plus std * N(0, 1) where the std is > 0 (none on delta) */
+static void measure(PlantData *d) {
+    double *v = d->v;
+    double sd[FMU_NX] = {v[FMU_VR_PT + 4], v[FMU_VR_PT + 4], v[FMU_VR_PT + 5], v[FMU_VR_PT + 6], v[FMU_VR_PT + 6],
+                         v[FMU_VR_PT + 7], 0.0};
+    uint64_t seed = (uint64_t)v[FMU_VR_SEED];
+    int j;
+    for (j = 0; j < FMU_NX; j++) {
+        if (sd[j] > 0.0) {
+            double e = gauss(seed, (uint64_t)d->n_steps, j) * sd[j];
+            v[FMU_VR_XM + j] = v[FMU_VR_X + j] + e;
+        } else {
+            v[FMU_VR_XM + j] = v[FMU_VR_X + j];
+        }
+    }
+}
+#endif
+
 /* before stepMode the states are the initial states */
 static void update_initial(Instance *inst) {
     memcpy(inst->d.v + FMU_VR_X, inst->d.v + FMU_VR_X0, FMU_NX * sizeof(double));
     inst->d.v[0] = inst->d.t_start;
     eval_derived(inst);
+#if FMU_HAS_PERTURB
+    actuator_init(&inst->d);
+    measure(&inst->d);
+#endif
 }
 
 static int all_finite(const double *x, int n) {
@@ -324,6 +423,10 @@ fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
         if (!(value[i] >= fmu_min[k] && value[i] <= fmu_max[k]))
             return fail(inst, "fmi2SetReal", "%s = %.10g is outside its range [%.10g, %.10g]; value not set",
                         fmu_name[k], value[i], fmu_min[k], fmu_max[k]);
+#if FMU_HAS_PERTURB
+        if ((int)k == FMU_VR_SEED && si != floor(si))
+            return fail(inst, "fmi2SetReal", "%s = %.17g is not a whole number; value not set", fmu_name[k], value[i]);
+#endif
     }
     /* 2. store in SI */
     for (i = 0; i < nvr; i++) inst->d.v[vr[i]] = fmu_factor[vr[i]] * value[i] + fmu_offset[vr[i]];
@@ -453,7 +556,10 @@ fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReferenc
 
 fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2Real communicationStepSize,
                       fmi2Boolean noSetFMUStatePriorToCurrentPoint) {
-    double *v, x_save[FMU_NX], d_save[FMU_ND];
+    double *v, x_save[FMU_NX], d_save[FMU_ND], u_in[FMU_NU];
+#if FMU_HAS_PERTURB
+    PlantData d_before;
+#endif
     double now, h = communicationStepSize, tol;
     long long n, k;
     int i;
@@ -479,10 +585,20 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2R
     if (!all_finite(v + FMU_VR_U, FMU_NU)) return fail(inst, "fmi2DoStep", "inputs are not finite");
     memcpy(x_save, v + FMU_VR_X, sizeof x_save);
     memcpy(d_save, v + FMU_VR_D, sizeof d_save);
-    /* 2. n plant steps; on failure restore the state so the importer may retry or reset */
+    memcpy(u_in, v + FMU_VR_U, sizeof u_in);
+#if FMU_HAS_PERTURB
+    memcpy(&d_before, &inst->d, sizeof d_before); /* the actuators' state too, for a failed step */
+#endif
+    /* 2. n plant steps (each behind the actuators, with the request held); on failure restore the state so the
+     *    importer may retry or reset */
     for (k = 0; k < n; k++) {
+        const double *u = u_in;
+#if FMU_HAS_PERTURB
+        actuate(&inst->d, u_in, v + FMU_VR_UA);
+        u = v + FMU_VR_UA;
+#endif
         inst->arg[0] = v + FMU_VR_X;
-        inst->arg[1] = v + FMU_VR_U;
+        inst->arg[1] = u;
         inst->arg[2] = v + FMU_VR_P;
         inst->res[0] = inst->x_next;
         inst->res[1] = inst->derived;
@@ -490,6 +606,9 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2R
             !all_finite(inst->derived, FMU_ND)) {
             memcpy(v + FMU_VR_X, x_save, sizeof x_save);
             memcpy(v + FMU_VR_D, d_save, sizeof d_save);
+#if FMU_HAS_PERTURB
+            memcpy(&inst->d, &d_before, sizeof d_before);
+#endif
             return fail(inst, "fmi2DoStep", "plant step at t = %.6g s gave a non-finite state; state not advanced",
                         now + (double)k * FMU_DT);
         }
@@ -498,6 +617,9 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2R
     }
     inst->d.n_steps += n;
     v[0] = inst->d.t_start + (double)inst->d.n_steps * FMU_DT;
+#if FMU_HAS_PERTURB
+    measure(&inst->d);
+#endif
     return fmi2OK;
 }
 

@@ -259,7 +259,7 @@ def test_whole_multiples_advance_that_many_steps(plant, lap):
 def test_declared_ranges_are_what_the_fmu_accepts(fmu, plant):
     md = read_model_description(str(fmu))
     ranged = [v for v in md.modelVariables if v.causality in ("input", "parameter")]
-    assert len(ranged) == 2 + 18 + 7
+    assert len(ranged) == 2 + 18 + 7 + 10  # inputs, vehicle, initial states, perturbation (delay, lag, noise, a0)
     for v in ranged:
         assert v.min is not None and v.max is not None, v.name
         lo, hi, start = float(v.min), float(v.max), float(v.start)

@@ -180,15 +180,17 @@ def test_lap_cli_perturb_and_assumptions(tmp_path):
 
 
 def test_plant_fmu_gives_the_same_perturbed_lap():
-    """Friction and mass go into the FMU's parameters, delay, lag and noise sit in front of it: the FMU plant in the
-    Python loop drives the same lap as the compiled plant in the C loop."""
+    """Friction and mass go into the FMU's parameters, delay, lag and noise sit in front of it (``in_fmu=False``; by
+    default they go into the FMU, tests/sim/test_fmu_perturb.py): the FMU plant in the Python loop drives the same
+    lap as the compiled plant in the C loop."""
     pytest.importorskip("fmpy")
     ref = load_track("oval", usage_lat=0.9, usage_lon=0.9)
     p = Perturbation.from_dict(FULL)
     logs = {}
     for name in ("fmu", "casadi"):
         with RtiController(theta=THETA_EXPERT, profile="paper") as c:
-            plant = perturbed_plant(p, name)
+            plant = perturbed_plant(p, name, **({"in_fmu": False} if name == "fmu" else {}))
+            assert not plant.in_plant
             loop = ClosedLoop(ref, c, plant)
             assert loop.backend == ("python" if name == "fmu" else "c")
             loop.reset(40)

@@ -59,8 +59,9 @@ class SilConfig:
             options the controller's catalog was certified with (its provenance), else the defaults.
         secoc: SecOC of the secured messages (on by default; off is unsafe, see :class:`~wmpc_fmi.can.secoc.SecocConfig`).
         attacks: attacker nodes on the bus (:mod:`wmpc_fmi.can.attacks`).
-        perturb: the plant's perturbation (:mod:`wmpc_fmi.sim.perturb`: friction and mass into the FMU's parameters,
-            actuator delay and lag and measurement noise in the plant node), or ``None``.
+        perturb: the plant's perturbation (:mod:`wmpc_fmi.sim.perturb`: friction and mass into the FMU's vehicle
+            parameters, actuator delay and lag and the seeded measurement noise into its perturbation parameters;
+            the plant node sends the FMU's measured states), or ``None``.
     """
 
     name: str = "sil"
@@ -230,10 +231,10 @@ def run_sil(config: SilConfig, *, fmu, package, out: str | Path | None = None, k
     ctrl = ExportedController.load(package)
     prof = ctrl.profile  # the loop profile the package was built for decides the SIL's conditions too
     n = prof.n_steps(duration, dt)
-    if config.perturb is not None:
-        from ..sim.perturb import PerturbedPlant
+    if config.perturb is not None:  # friction and mass, delay, lag and noise: the plant FMU's parameters
+        from ..sim.perturb import perturbed_plant
 
-        plant = PerturbedPlant(config.perturb, FmuPlant(fmu, vehicle=config.perturb.vehicle(load_vehicle_params())))
+        plant = perturbed_plant(config.perturb, "fmu", vehicle=load_vehicle_params(), fmu_path=fmu)
     else:
         plant = FmuPlant(fmu)
     opened = []

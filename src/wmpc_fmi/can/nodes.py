@@ -194,8 +194,9 @@ class PlantNode(Node):
     The state it sends is the vehicle's state estimate: under a loop profile with state estimation (the
     paper's), the moving average of the plant states after each step, as a car's estimator lags; else
     the plant state itself. A :class:`~wmpc_fmi.sim.perturb.PerturbedPlant` adds its measurement noise to each
-    state before the estimate (the same rows, in the same order, as the closed loop's), and its actuators
-    decide the command the plant gets (what :meth:`step` returns).
+    state before the estimate (the same rows, in the same order, as the closed loop's; where the plant FMU applies
+    the perturbation itself, its measured states, with its own noise), and its actuators decide the command the
+    plant gets (what :meth:`step` returns).
 
     Args:
         bus: this node's bus.
@@ -234,9 +235,12 @@ class PlantNode(Node):
         self.x = np.asarray(self.plant.x, float).copy()
         self.xs = self.estimator.reset(self.x) if self.estimator is not None else self.x
         self._noise = getattr(self.plant, "noise", None)
+        self._measures = bool(getattr(self.plant, "measures", False))  # the plant FMU's own noise
         self._pending = self._noise.draw(1)[0, :7] if self._noise is not None and self.estimator is None else None
         if self._pending is not None:  # without an estimator the first state sent is measured too
             self.xs = self.x + self._pending
+        elif self._measures and self.estimator is None:
+            self.xs = self.plant.seen(0.0)[:7]
         self.cmd[:] = 0.0
         self.rx.reset()
         self.cmd_age = 0
@@ -284,6 +288,8 @@ class PlantNode(Node):
         seen = self.x
         if self._noise is not None:
             seen = self.x + self._noise.draw(1)[0, :7]
+        elif self._measures:
+            seen = self.plant.seen(0.0)[:7]
         self.xs = self.estimator.update(seen) if self.estimator is not None else seen
         return applied
 

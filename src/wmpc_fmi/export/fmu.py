@@ -37,6 +37,7 @@ from ..common.build import cache_dir, compile_shared_library, source_hash
 from ..common.files import read_yaml_mapping
 from ..common.resources import RESOURCE_ENV, resource_dir
 from ..errors import ConfigError, FmuError
+from ..sim.perturb import FMU_PERTURB_KEYS
 from ..vehicle import (
     DERIVED_NAMES,
     PLANT_INPUT_NAMES,
@@ -58,10 +59,17 @@ STEP_NAME = "plant_step"
 WRAPPER_SOURCE = "vehicle_plant_fmu.c"
 FMI2_HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
 FMU_CFLAGS = ("-O2", "-fPIC", "-ffp-contract=off", "-std=c99", "-fvisibility=hidden", "-Wall")
-GROUPS = ("inputs", "states", "derived", "parameters", "initial")
+BASE_GROUPS = ("inputs", "states", "derived", "parameters", "initial")
+#: the plant that is not the model (sim.perturb): actuator and noise parameters, the applied commands, the measured
+#: states; after the base groups, so the base value references stay where they were
+PERTURB_GROUPS = ("perturbation", "applied", "measured")
+GROUPS = BASE_GROUPS + PERTURB_GROUPS
 _GROUP_KEYS = {"inputs": PLANT_INPUT_NAMES, "states": PLANT_STATE_NAMES, "derived": DERIVED_NAMES,
-               "parameters": PLANT_PARAM_NAMES, "initial": PLANT_STATE_NAMES}
-_GROUP_KIND = {"inputs": "i", "states": "o", "derived": "o", "parameters": "p", "initial": "p"}
+               "parameters": PLANT_PARAM_NAMES, "initial": PLANT_STATE_NAMES, "perturbation": FMU_PERTURB_KEYS,
+               "applied": PLANT_INPUT_NAMES, "measured": PLANT_STATE_NAMES}
+_GROUP_KIND = {"inputs": "i", "states": "o", "derived": "o", "parameters": "p", "initial": "p", "perturbation": "p",
+               "applied": "o", "measured": "o"}
+_OUTPUT_GROUPS = ("states", "derived", "applied", "measured")
 _BASE_UNITS = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
 
 
@@ -87,6 +95,8 @@ class FmuBuildOptions:
         variant: ``None`` for the SI FMU, a name under ``fmus/variants/`` (e.g. ``"kmh_deg"``) or a path
             to a variant YAML.
         cc: C compiler (default ``$CC`` or ``cc``).
+        perturbation: with the perturbation variables (:data:`PERTURB_GROUPS`: actuator delay and lag, seeded
+            measurement noise; docs/fmu.md); ``False`` for a plant without them (the FMI 3.0 CAN plant).
     """
 
     dt: float = SIM_DT
@@ -94,6 +104,7 @@ class FmuBuildOptions:
     model_name: str | None = None
     variant: str | Path | None = None
     cc: str | None = None
+    perturbation: bool = True
 
     def __post_init__(self):
         if not (isinstance(self.dt, (int, float)) and math.isfinite(self.dt) and self.dt > 0):
@@ -137,8 +148,9 @@ class FmuVariable:
 
     @property
     def causality(self) -> str:
-        return {"time": "independent", "inputs": "input", "states": "output", "derived": "output"}.get(
-            self.group, "parameter")
+        if self.group in _OUTPUT_GROUPS:
+            return "output"
+        return {"time": "independent", "inputs": "input"}.get(self.group, "parameter")
 
     @property
     def variability(self) -> str:
@@ -203,7 +215,8 @@ def fmu_spec(vehicle: VehicleParams | None = None, options: FmuBuildOptions = Fm
             problems.append(f"{vpath}: unknown key '{k}'; valid: model_name, description, {', '.join(GROUPS)}")
     P = dict(zip(PLANT_PARAM_NAMES, param_vector(vehicle)))
     variables = [FmuVariable(0, "time", "time", "time", "s", "Simulation time")]
-    for group in GROUPS:
+    groups = GROUPS if options.perturbation else BASE_GROUPS
+    for group in groups:
         rows = table.get(group) or []
         keys = tuple(r.get("key") for r in rows)
         if keys != _GROUP_KEYS[group]:
@@ -233,7 +246,7 @@ def fmu_spec(vehicle: VehicleParams | None = None, options: FmuBuildOptions = Fm
             start = lo = hi = None
             if group == "parameters":
                 start = float(P[row["key"]])
-            elif group in ("initial", "inputs"):
+            elif group in ("initial", "inputs", "perturbation"):
                 start = float(row.get("start", 0.0))
             if start is not None:
                 lo, hi = row.get("min"), row.get("max")
@@ -279,9 +292,11 @@ def _template(name: str) -> Template:
 def render_fmu_config(spec: FmuSpec, guid: str, dt: float) -> str:
     """Text of ``fmu_config.h`` for the wrapper."""
     vs = spec.variables
-    first = {g: next(v.vr for v in vs if v.group == g) for g in GROUPS}
+    first = {g: next((v.vr for v in vs if v.group == g), -1) for g in GROUPS}
     ranges = [v.fmu_range() for v in vs]
     return _template("fmu_config.h.in").substitute(
+        has_perturb=int(first["perturbation"] >= 0), vr_pt=first["perturbation"], vr_ua=first["applied"],
+        vr_xm=first["measured"], vr_seed=next((v.vr for v in vs if v.group == "perturbation" and v.key == "noise_seed"), -1),
         variant=spec.variant, model_name=spec.model_name, guid=guid, dt=_num(dt), step_name=STEP_NAME,
         nv=len(vs), nu=len(PLANT_INPUT_NAMES), nx=len(PLANT_STATE_NAMES), nd=len(DERIVED_NAMES),
         np=len(PLANT_PARAM_NAMES), vr_u=first["inputs"], vr_x=first["states"], vr_d=first["derived"],
@@ -430,7 +445,7 @@ def cached_fmu(options: FmuBuildOptions = FmuBuildOptions(), vehicle: VehiclePar
         h.update(f.relative_to(d).as_posix().encode() + b"\0" + f.read_bytes())
     if options.variant is not None:
         h.update(_variant_path(options.variant).read_bytes())
-    h.update(repr((options.dt, options.substeps, options.model_name, str(options.variant), options.cc,
+    h.update(repr((options.dt, options.substeps, options.model_name, str(options.variant), options.cc, options.perturbation,
                    vehicle.to_dict(), ca.__version__, __version__)).encode())
     folder = cache_dir(cache) / "fmu" / h.hexdigest()[:16]
     spec = fmu_spec(vehicle, options)

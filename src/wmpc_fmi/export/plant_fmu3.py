@@ -126,7 +126,7 @@ def build_plant_fmu3(out_dir: str | Path, options: PlantFmu3Options = PlantFmu3O
     from ..mpc.profile import get_profile
 
     prof = get_profile(options.profile)
-    spec = fmu_spec(None, FmuBuildOptions(model_name=options.model_name))
+    spec = fmu_spec(None, FmuBuildOptions(model_name=options.model_name, perturbation=False))
     name = options.model_name
     with tempfile.TemporaryDirectory(prefix="wmpc_plant3_") as tmp:
         root = Path(tmp)

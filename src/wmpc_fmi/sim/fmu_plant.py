@@ -211,6 +211,22 @@ def own_fmu_mapping(spec=None) -> PlantMapping:
                         source=f"<{spec.model_name} variables>")
 
 
+def _perturbation_variables(md):
+    """``{group: {key: SignalMap}}`` of the own FMU's perturbation groups (``perturbation``, ``applied``,
+    ``measured``), or ``None`` where the FMU lacks any of them (an FMU built before them, or another plant)."""
+    from ..export.fmu import PERTURB_GROUPS, fmu_spec
+
+    spec = fmu_spec()
+    by_name = {v.name: v for v in md.modelVariables}
+    out = {}
+    for grp in PERTURB_GROUPS:
+        vs = [v for v in spec.variables if v.group == grp]
+        if not vs or any(v.name not in by_name for v in vs):
+            return None
+        out[grp] = {v.key: SignalMap(v.name, abs(v.factor), v.offset, 1 if v.factor > 0 else -1) for v in vs}
+    return out
+
+
 # fmpy's logger proxy (``fmpy.logging.addLoggerProxy``) formats an FMU's printf-style message in C and then calls
 # ONE process-wide Python function: each call re-points it, for fmpy's own default callbacks too. A callback per
 # plant would leave the proxy pointing at freed memory once that plant is collected, and the next FMU that logs
@@ -255,10 +271,17 @@ class FmuPlant:
             ``None`` keeps the FMU's start values.
         dt: communication step [s].
         instance_name: FMI instance name.
+        perturbation: a :class:`~wmpc_fmi.sim.perturb.Perturbation` whose delay, lag and noise the FMU applies
+            itself, set into its perturbation parameters at every reset (only the project's own FMU has them:
+            :attr:`supports_perturbation`); friction and mass come with ``vehicle``. Usually made by
+            :func:`~wmpc_fmi.sim.perturb.perturbed_plant`.
 
     Attributes:
         x: ``(7,)`` last state [SI].
         derived: ``(6,)`` last :data:`DERIVED_NAMES` [SI], NaN where unmapped.
+        applied: ``(2,)`` the command the plant got in the last step (after the FMU's delay and lag; the input
+            itself where the FMU has no perturbation parameters).
+        measured: ``(7,)`` the measured state (the FMU's ``*_meas``: state plus its seeded noise; ``x`` without).
         time: FMU time [s].
 
     Raises:
@@ -267,7 +290,8 @@ class FmuPlant:
     """
 
     def __init__(self, fmu_path: str | Path | None = None, mapping: PlantMapping | str | Path | None = None,
-                 vehicle: VehicleParams | None = None, dt: float = 0.02, *, instance_name: str = "plant"):
+                 vehicle: VehicleParams | None = None, dt: float = 0.02, *, instance_name: str = "plant",
+                 perturbation=None):
         from fmpy import extract, read_model_description
         from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions
 
@@ -292,11 +316,14 @@ class FmuPlant:
         except Exception as exc:  # fmpy raises bare Exception for a broken archive or XML
             raise FmuError(f"{self.fmu_path}: cannot read modelDescription.xml: {exc}") from exc
         self.model_description = md
+        own = mapping is None
         if mapping is None:
             mapping = own_fmu_mapping()
         mapping.validate(md, fmu_name=self.fmu_path.name)
         self.mapping = mapping
         self.vehicle = vehicle
+        pert = _perturbation_variables(md) if own else None
+        self.supports_perturbation = pert is not None
         step = md.defaultExperiment.stepSize if md.defaultExperiment else None
         if step and abs(float(step) - self.dt) > 1e-12 and abs(self.dt / float(step) - round(self.dt / float(step))) > 1e-9:
             logger.warning("%s: dt=%g is not a multiple of the FMU's default step %s", self.fmu_path.name, self.dt, step)
@@ -305,6 +332,10 @@ class FmuPlant:
         vr_of = {v.name: v.valueReference for v in md.modelVariables}
         ins = [mapping.inputs[k] for k in PLANT_INPUT_NAMES]
         outs = list(mapping.outputs.items())
+        if pert is not None:  # the applied commands and the measured states, read with the outputs
+            outs += [(f"applied.{k}", m) for k, m in pert["applied"].items()]
+            outs += [(f"measured.{k}", m) for k, m in pert["measured"].items()]
+            self._pt_params = pert["perturbation"]
         self._out_keys = [k for k, _ in outs]
         self._in_vr = (ctypes.c_uint * 2)(*(vr_of[m.name] for m in ins))
         self._in_gain = np.array([m.gain for m in ins])
@@ -318,7 +349,17 @@ class FmuPlant:
         self._out_np = np.frombuffer(self._out_buf, dtype=np.float64)
         self._state_idx = np.array([self._out_keys.index(k) for k in PLANT_STATE_NAMES])
         self._derived_idx = [(i, self._out_keys.index(k)) for i, k in enumerate(DERIVED_NAMES) if k in self._out_keys]
+        self._applied_idx = (np.array([self._out_keys.index(f"applied.{k}") for k in PLANT_INPUT_NAMES])
+                             if pert is not None else None)
+        self._measured_idx = (np.array([self._out_keys.index(f"measured.{k}") for k in PLANT_STATE_NAMES])
+                              if pert is not None else None)
         self._vr_of = vr_of
+        if perturbation is not None and pert is None:
+            raise ConfigError(f"{self.fmu_path.name}: perturbation= needs the project's plant FMU without a mapping "
+                              "(this one has no perturbation parameters delay_accel, ..., noise_seed)")
+        self.perturbation = perturbation
+        self.applied = np.zeros(len(PLANT_INPUT_NAMES))
+        self.measured = np.zeros(len(PLANT_STATE_NAMES))
 
         # 2. load and instantiate, with the FMU's log going to Python logging
         self._unzip = extract(str(self.fmu_path))
@@ -392,13 +433,19 @@ class FmuPlant:
         self.x = y[self._state_idx]
         for i, j in self._derived_idx:
             self.derived[i] = y[j]
+        if self._applied_idx is not None:
+            self.applied = y[self._applied_idx]
+            self.measured = y[self._measured_idx]
+        else:
+            self.measured = self.x
         return self.x
 
-    def reset(self, x0) -> None:
+    def reset(self, x0, a0: float = 0.0) -> None:
         """Restart at state ``x0`` and time 0 (``fmi2Reset``, parameters, initial states, initialisation).
 
         Args:
             x0: ``(7,)`` state [SI] = [x, y, psi, v_lon, v_lat, r, delta].
+            a0: the acceleration the FMU's actuators hold before the first command (with :attr:`perturbation`).
 
         Raises:
             ConfigError: ``x0`` has a non-zero entry whose initial value the mapping cannot set.
@@ -422,6 +469,11 @@ class FmuPlant:
         values.update({m.name: m.to_fmu(v) for k, v in zip(PLANT_STATE_NAMES, x0)
                        if (m := self.mapping.initial.get(k)) is not None})
         values.update({m.name: m.to_fmu(0.0) for m in self.mapping.inputs.values()})
+        if self.supports_perturbation:  # always set: a plant reused without a perturbation is the plain one again
+            from .perturb import Perturbation
+
+            pv = (self.perturbation or Perturbation()).fmu_parameters(a0 if self.perturbation is not None else 0.0)
+            values.update({m.name: m.to_fmu(pv[k]) for k, m in self._pt_params.items()})
         self._set_named(values)
         self._call(s.fmi2EnterInitializationMode, self._c)
         self._call(s.fmi2ExitInitializationMode, self._c)
@@ -449,7 +501,10 @@ class FmuPlant:
         self._call(self._do_step, self._c, self._k * self.dt, self.dt, 1)
         self._k += 1
         self.time = self._k * self.dt
-        return self._read().copy()
+        x = self._read().copy()
+        if self._applied_idx is None:
+            self.applied = np.array(u, float)
+        return x
 
     def get_state(self):
         """An opaque FMU state (``fmi2GetFMUstate``) to return to with :meth:`set_state`."""

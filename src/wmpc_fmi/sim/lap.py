@@ -391,12 +391,18 @@ class ClosedLoop:
         pert = self._perturbed
         pred = self._predictor
         noise = pert.noise.draw(n) if pert is not None and pert.noise is not None else None
+        measures = pert is not None and pert.measures  # the plant FMU measures with its own noise
         k = 0
         x8 = np.empty(8)
         for k in range(n):
             x8[:7] = x
             x8[7] = self.a
-            xs = (x8 if noise is None else x8 + noise[k]) if est is None else self._xc
+            if est is not None:
+                xs = self._xc
+            elif measures:
+                xs = pert.seen(self.a)
+            else:
+                xs = x8 if noise is None else x8 + noise[k]
             if pred is not None:
                 xs = pred.predict(xs)
             r = self.controller.step(xs)
@@ -414,7 +420,7 @@ class ClosedLoop:
             if est is not None:
                 x8[:7] = x
                 x8[7] = self.a
-                self._xc = est.update(x8 if noise is None else x8 + noise[k])
+                self._xc = est.update(pert.seen(self.a) if measures else x8 if noise is None else x8 + noise[k])
             if nearest:
                 lat, vel = nearest_point_deviation(ref, r.near_index, x)
             else:

@@ -52,6 +52,9 @@ MAX_LAG_S = 10.0
 CHANNELS = ("accel", "steer")
 #: noise fields and the NMPC state components each one acts on (x, y, psi, v_lon, v_lat, r, delta, a)
 NOISE_COLUMNS = {"pos_m": (0, 1), "yaw_rad": (2,), "vel_mps": (3, 4), "yaw_rate_rps": (5,)}
+#: the plant FMU's perturbation parameters (fmus/variables.yaml ``perturbation``), in value-reference order
+FMU_PERTURB_KEYS = ("delay_accel", "delay_steer", "lag_accel", "lag_steer", "noise_pos", "noise_yaw", "noise_vel",
+                    "noise_yaw_rate", "noise_seed", "a0")
 #: the keys a file may have
 KEYS = ("mu_scale", "mu_f_scale", "mu_r_scale", "mass_scale", "delay_s", "lag_s", "noise")
 
@@ -214,6 +217,13 @@ class Perturbation:
             alpha.append(-math.expm1(-dt / tau) if tau > 0 else 0.0)
         return tuple(steps), tuple(frac), tuple(alpha)
 
+    def fmu_parameters(self, a0: float = 0.0) -> dict:
+        """``{FMU_PERTURB_KEYS entry: SI value}``: what the plant FMU's perturbation parameters are set to (friction
+        and mass go into its vehicle parameters, :meth:`vehicle`); ``a0`` the acceleration the actuators hold."""
+        n = self.noise
+        return dict(zip(FMU_PERTURB_KEYS, (*self.delay_s, *self.lag_s, n.pos_m, n.yaw_rad, n.vel_mps,
+                                           n.yaw_rate_rps, float(n.seed), float(a0))))
+
     def replace(self, **changes) -> Perturbation:
         """A copy with fields changed; ``mu_scale`` sets both axles, ``delay_s``/``lag_s`` take one number for
         both channels, ``noise_scale`` multiplies every noise deviation."""
@@ -370,6 +380,11 @@ class PerturbedPlant:
     gives the plant state (true, without noise); the loop reads :attr:`applied` (the command the plant got) and
     adds :attr:`noise` to what the controller measures.
 
+    Where the inner plant applies the perturbation itself (the plant FMU with its perturbation parameters,
+    :class:`~wmpc_fmi.sim.fmu_plant.FmuPlant` ``perturbation=``), :attr:`in_plant` is true: the actuators are the
+    plant's, :attr:`applied` is what it reports, :attr:`noise` is ``None`` and the loop reads the measured state
+    from :meth:`seen` (the plant's own seeded noise, docs/fmu.md) instead of adding a drawn one.
+
     Args:
         perturbation: the :class:`Perturbation` (or a mapping or file path).
         inner: the plant to perturb, built with :meth:`Perturbation.vehicle` of its vehicle by
@@ -380,8 +395,12 @@ class PerturbedPlant:
         self.perturbation = as_perturbation(perturbation) or Perturbation()
         self.inner = inner
         self.dt = inner.dt
-        self.actuator = Actuator(self.perturbation, self.dt)
-        self.noise = NoiseStream(self.perturbation.noise) if self.perturbation.noise.active else None
+        self.in_plant = getattr(inner, "perturbation", None) == self.perturbation
+        self.actuator = None if self.in_plant else Actuator(self.perturbation, self.dt)
+        self.noise = (NoiseStream(self.perturbation.noise) if self.perturbation.noise.active and not self.in_plant
+                      else None)
+        #: the loop takes the measured state from the plant (:meth:`seen`)
+        self.measures = self.in_plant and self.perturbation.noise.active
         self.applied = np.zeros(2)
 
     @property
@@ -401,6 +420,10 @@ class PerturbedPlant:
         return getattr(self.inner, "derived", None)
 
     def reset(self, x0, a0: float = 0.0) -> None:
+        if self.in_plant:
+            self.inner.reset(x0, a0=a0)
+            self.applied = np.asarray(self.inner.applied, float).copy()
+            return
         self.inner.reset(x0)
         self.actuator.reset(a0)
         self.applied = np.array([a0, 0.0])
@@ -408,17 +431,33 @@ class PerturbedPlant:
             self.noise.reset()
 
     def step(self, u) -> np.ndarray:
+        if self.in_plant:
+            x = self.inner.step(u)
+            self.applied = np.asarray(self.inner.applied, float).copy()
+            return x
         self.applied = self.actuator.apply(u)
         return self.inner.step(self.applied)
+
+    def seen(self, a: float) -> np.ndarray:
+        """``(8,)`` the plant's measured state (its own noise) and acceleration ``a``; only where :attr:`measures`."""
+        out = np.empty(8)
+        out[:7] = self.inner.measured
+        out[7] = a
+        return out
 
     def close(self) -> None:
         self.inner.close()
 
 
-def perturbed_plant(perturbation, name: str = "casadi", vehicle: VehicleParams | None = None, **kwargs):
+def perturbed_plant(perturbation, name: str = "casadi", vehicle: VehicleParams | None = None,
+                    in_fmu: bool | None = None, **kwargs):
     """The plant backend ``name`` (:func:`~wmpc_fmi.sim.plant.make_plant`) with ``perturbation`` applied: its
     vehicle scaled and, where the perturbation acts on commands or measurements, behind a :class:`PerturbedPlant`
-    (``None`` or a nominal perturbation: the plain backend)."""
+    (``None`` or a nominal perturbation: the plain backend).
+
+    For ``name="fmu"`` the delay, lag and noise go into the FMU's own perturbation parameters where it has them (the
+    project's plant FMU, no ``mapping``; ``in_fmu=None``, the default, or ``True``, which raises ConfigError where it
+    cannot); ``in_fmu=False`` keeps them in Python in front of the FMU, as for any other plant."""
     from ..vehicle import load_vehicle_params
     from .plant import make_plant
 
@@ -426,4 +465,14 @@ def perturbed_plant(perturbation, name: str = "casadi", vehicle: VehicleParams |
     if p is None or p.is_nominal:
         return make_plant(name, **({"vehicle": vehicle} if vehicle is not None else {}), **kwargs)
     base = vehicle or load_vehicle_params()
+    if name == "fmu" and in_fmu is not False and (p.acts_on_commands or p.noise.active):
+        inner = make_plant(name, vehicle=p.vehicle(base), **kwargs)
+        if inner.supports_perturbation:
+            inner.perturbation = p
+            return PerturbedPlant(p, inner)
+        if in_fmu:
+            inner.close()
+            raise ConfigError(f"{inner.fmu_path.name}: has no perturbation parameters (delay_accel, ..., noise_seed); "
+                              "only the project's plant FMU without a mapping has them")
+        return PerturbedPlant(p, inner)
     return PerturbedPlant(p, make_plant(name, vehicle=p.vehicle(base), **kwargs))
