@@ -186,3 +186,24 @@ def test_a_mapped_fmu_keeps_the_perturbation_in_python():
         perturbed_plant(p, "fmu", fmu_path=cached_fmu(), mapping=own_fmu_mapping(), in_fmu=True)
     with pytest.raises(ConfigError, match="perturbation= needs"):
         FmuPlant(cached_fmu(), mapping=own_fmu_mapping(), perturbation=p)
+
+
+def test_lap_cli_sets_the_fmus_perturbation_parameters(tmp_path):
+    """``wmpc lap --plant fmu --perturb FILE`` puts delay and lag into the FMU: the in-process plant's lap."""
+    import json
+
+    from wmpc_fmi.cli import main
+
+    f = tmp_path / "p.yaml"
+    f.write_text("mu_scale: 0.9\ndelay_s: {accel: 0.05, steer: 0.03}\nlag_s: 0.08\n")
+    for plant in ("fmu", "casadi"):
+        assert main(["lap", "--track", "oval", "--duration", "2", "--plant", plant, "--perturb", str(f),
+                     "--out", str(tmp_path / plant)]) == 0
+    s = json.loads((tmp_path / "fmu" / "summary.json").read_text())
+    assert s["plant"].startswith("fmu perturbed in the FMU (mu x 0.9")
+    a, b = (np.load(tmp_path / p / "log.npz") for p in ("fmu", "casadi"))
+    for k in ("x", "cmd", "u_applied"):
+        np.testing.assert_allclose(a[k], b[k], rtol=0, atol=1e-9, err_msg=k)
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("delay_s: -0.02\nnoise: {pos_m: .nan}\n")
+    assert main(["lap", "--track", "oval", "--plant", "fmu", "--perturb", str(bad), "--out", str(tmp_path / "c")]) == 2

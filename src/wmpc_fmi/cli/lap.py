@@ -167,7 +167,8 @@ def run(args) -> int:
         plant = perturbed_plant(perturbation, args.plant)
         plant_name = args.plant
     if perturbation is not None:
-        plant_name += f" perturbed ({perturbation.describe()})"
+        where = " in the FMU" if getattr(plant, "in_plant", False) else ""  # its delay, lag, noise parameters
+        plant_name += f" perturbed{where} ({perturbation.describe()})"
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
