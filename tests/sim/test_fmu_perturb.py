@@ -207,3 +207,31 @@ def test_lap_cli_sets_the_fmus_perturbation_parameters(tmp_path):
     bad = tmp_path / "bad.yaml"
     bad.write_text("delay_s: -0.02\nnoise: {pos_m: .nan}\n")
     assert main(["lap", "--track", "oval", "--plant", "fmu", "--perturb", str(bad), "--out", str(tmp_path / "c")]) == 2
+
+
+@pytest.mark.parametrize("windows", [None, (3,) * 7])
+def test_sil_plant_node_sends_the_fmus_measured_states(windows):
+    """The SIL plant node on the FMU with its own noise: what it sends is the FMU's measured state (averaged under a
+    state estimator), and the command the plant got is the FMU's applied one."""
+    from wmpc_fmi.can.bus import BusConfig
+    from wmpc_fmi.can.codec import Codec
+    from wmpc_fmi.can.nodes import PlantNode
+
+    p = Perturbation.from_dict({"delay_s": 0.04, "noise": {"pos_m": 0.05, "vel_mps": 0.1, "seed": 2}})
+    plant = perturbed_plant(p, "fmu")
+    bus = BusConfig(interface="virtual", channel=f"fmu-perturb-{windows is None}").open()
+    try:
+        node = PlantNode(bus, Codec(), plant, estimator_windows=windows)
+        node.reset(np.array([0, 0, 0, 10.0, 0, 0, 0.0]))
+        seen = [plant.inner.measured.copy()]
+        assert windows is not None or np.array_equal(node.xs, seen[0])
+        for k in range(4):
+            applied = node.step(k)
+            seen.append(plant.inner.measured.copy())
+            np.testing.assert_array_equal(applied, plant.inner.applied)
+        assert not np.array_equal(seen[-1], plant.x)  # the noise acts
+        want = seen[-1] if windows is None else np.mean(seen[-3:], axis=0)
+        np.testing.assert_allclose(node.xs, want, rtol=0, atol=1e-12)
+    finally:
+        bus.shutdown()
+        plant.close()
