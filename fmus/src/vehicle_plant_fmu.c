@@ -28,10 +28,11 @@
 #include "fmi2Functions.h"
 #include "fmu_config.h"
 #include PLANT_STEP_HEADER
+#if FMU_HAS_PERTURB
+#include "plant_perturb.h"
+#endif
 
 #define LOG_BUF 1024
-/* delay ring of the actuators, in steps (wmpc_fmi.sim.perturb.DELAY_CAP, wmpc_loop.h WMPC_DELAY_CAP) */
-#define ACT_CAP 128
 
 typedef enum {
     MODE_INSTANTIATED = 0,
@@ -48,12 +49,9 @@ typedef struct {
     long long n_steps;   /* steps since t_start; time = t_start + n_steps * FMU_DT (no drift) */
     double t_start;
     double v[FMU_NV];
-    /* the actuators (FMU_HAS_PERTURB): constants fixed at initialisation, the delay ring and the lag outputs */
-    int act_steps[2];
-    double act_frac[2], act_alpha[2];
-    double act_buf[2 * ACT_CAP];
-    int act_head;
-    double act_y[2];
+#if FMU_HAS_PERTURB
+    pp_actuators act; /* the actuators (plant_perturb.h): constants fixed at initialisation, delay ring, lag */
+#endif
 } PlantData;
 
 typedef struct {
@@ -149,91 +147,6 @@ static int eval_derived(Instance *inst) {
     return PLANT_DERIVED(inst->arg, inst->res, inst->iw, inst->w, 0);
 }
 
-#if FMU_HAS_PERTURB
-/* ---- the plant that is not the model (docs/fmu.md): the same arithmetic as wmpc_fmi.sim.perturb.Actuator and
- * wmpc_loop.c actuate; the noise is this file's own generator (numpy's is not available in C). */
-
-/* the actuator constants of the delay and lag parameters (perturb.Perturbation.actuator_constants) and the
- * actuators' start: every buffered request and the lag output at (a_applied0, 0) */
-static void actuator_init(PlantData *d) {
-    int j, i;
-    for (j = 0; j < 2; j++) {
-        double delay = d->v[FMU_VR_PT + j], tau = d->v[FMU_VR_PT + 2 + j], q = delay / FMU_DT, f;
-        int n = (int)floor(q + 1e-9);
-        f = q - n;
-        d->act_steps[j] = n;
-        d->act_frac[j] = f < 1e-9 ? 0.0 : f;
-        d->act_alpha[j] = tau > 0 ? -expm1(-FMU_DT / tau) : 0.0;
-    }
-    for (i = 0; i < ACT_CAP; i++) {
-        d->act_buf[2 * i] = d->v[FMU_VR_PT + 9];
-        d->act_buf[2 * i + 1] = 0.0;
-    }
-    d->act_head = 0;
-    d->act_y[0] = d->v[FMU_VR_PT + 9];
-    d->act_y[1] = 0.0;
-    d->v[FMU_VR_UA] = d->v[FMU_VR_PT + 9];
-    d->v[FMU_VR_UA + 1] = 0.0;
-}
-
-/* push the request cmd; out = what the plant gets in this step (perturb.Actuator.apply, operation by operation) */
-static void actuate(PlantData *d, const double cmd[2], double out[2]) {
-    int j;
-    d->act_buf[2 * d->act_head] = cmd[0];
-    d->act_buf[2 * d->act_head + 1] = cmd[1];
-    d->act_head = (d->act_head + 1) % ACT_CAP;
-    for (j = 0; j < 2; j++) {
-        int n = d->act_steps[j];
-        double f = d->act_frac[j], u;
-        if (n == 0 && f == 0.0) {
-            u = cmd[j];
-        } else {
-            u = d->act_buf[2 * ((d->act_head - 1 - n + 2 * ACT_CAP) % ACT_CAP) + j];
-            if (f > 0.0) u = (1.0 - f) * u + f * d->act_buf[2 * ((d->act_head - 2 - n + 2 * ACT_CAP) % ACT_CAP) + j];
-        }
-        if (d->act_alpha[j] > 0.0) {
-            d->act_y[j] = d->act_y[j] + d->act_alpha[j] * (u - d->act_y[j]);
-            u = d->act_y[j];
-        }
-        out[j] = u;
-    }
-}
-
-/* SplitMix64's output function (Steele, Lea, Flood 2014): a bijective 64-bit mixer. Hand-written: the noise of
- * step n must be a function of (seed, n) alone, so that an FMU state restores it and any importer gets it, and no
- * C library of a portable counter-based generator is at hand in an FMU's sources. */
-static uint64_t mix64(uint64_t z) {
-    z += 0x9E3779B97F4A7C15ULL;
-    z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ULL;
-    z = (z ^ (z >> 27)) * 0x94D049BB133111EBULL;
-    return z ^ (z >> 31);
-}
-
-/* a standard normal number of (seed, step n, state component j): Box-Muller on two uniforms from the counter */
-static double gauss(uint64_t seed, uint64_t n, int j) {
-    uint64_t key = mix64(seed), c = 2 * (8 * n + (uint64_t)j);
-    double u1 = ((double)(mix64(key + c) >> 11) + 1.0) * 0x1.0p-53; /* (0, 1] */
-    double u2 = (double)(mix64(key + c + 1) >> 11) * 0x1.0p-53;     /* [0, 1) */
-    return sqrt(-2.0 * log(u1)) * cos(6.283185307179586 * u2);
-}
-
-/* the measured states of step n: state plus std * N(0, 1) where the std is > 0 (none on delta) */
-static void measure(PlantData *d) {
-    double *v = d->v;
-    double sd[FMU_NX] = {v[FMU_VR_PT + 4], v[FMU_VR_PT + 4], v[FMU_VR_PT + 5], v[FMU_VR_PT + 6], v[FMU_VR_PT + 6],
-                         v[FMU_VR_PT + 7], 0.0};
-    uint64_t seed = (uint64_t)v[FMU_VR_SEED];
-    int j;
-    for (j = 0; j < FMU_NX; j++) {
-        if (sd[j] > 0.0) {
-            double e = gauss(seed, (uint64_t)d->n_steps, j) * sd[j];
-            v[FMU_VR_XM + j] = v[FMU_VR_X + j] + e;
-        } else {
-            v[FMU_VR_XM + j] = v[FMU_VR_X + j];
-        }
-    }
-}
-#endif
 
 /* before stepMode the states are the initial states */
 static void update_initial(Instance *inst) {
@@ -241,8 +154,8 @@ static void update_initial(Instance *inst) {
     inst->d.v[0] = inst->d.t_start;
     eval_derived(inst);
 #if FMU_HAS_PERTURB
-    actuator_init(&inst->d);
-    measure(&inst->d);
+    pp_init(&inst->d.act, inst->d.v + FMU_VR_PT, inst->d.v + FMU_VR_UA);
+    pp_measure(inst->d.v + FMU_VR_PT, 0, inst->d.v + FMU_VR_X, inst->d.v + FMU_VR_XM);
 #endif
 }
 
@@ -594,7 +507,7 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2R
     for (k = 0; k < n; k++) {
         const double *u = u_in;
 #if FMU_HAS_PERTURB
-        actuate(&inst->d, u_in, v + FMU_VR_UA);
+        pp_actuate(&inst->d.act, u_in, v + FMU_VR_UA);
         u = v + FMU_VR_UA;
 #endif
         inst->arg[0] = v + FMU_VR_X;
@@ -618,7 +531,7 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2R
     inst->d.n_steps += n;
     v[0] = inst->d.t_start + (double)inst->d.n_steps * FMU_DT;
 #if FMU_HAS_PERTURB
-    measure(&inst->d);
+    pp_measure(v + FMU_VR_PT, (uint64_t)inst->d.n_steps, v + FMU_VR_X, v + FMU_VR_XM);
 #endif
     return fmi2OK;
 }

@@ -57,6 +57,8 @@ FMUS_ENV = RESOURCE_ENV["fmus"]
 DEFAULT_MODEL_NAME = "VehiclePlant"
 STEP_NAME = "plant_step"
 WRAPPER_SOURCE = "vehicle_plant_fmu.c"
+#: delay, lag and noise inside the plant FMUs (the FMI 2.0 plant and the FMI 3.0 CAN plant)
+PERTURB_HEADER = "plant_perturb.h"
 FMI2_HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
 FMU_CFLAGS = ("-O2", "-fPIC", "-ffp-contract=off", "-std=c99", "-fvisibility=hidden", "-Wall")
 BASE_GROUPS = ("inputs", "states", "derived", "parameters", "initial")
@@ -400,12 +402,13 @@ def build_fmu(out_dir: str | Path, options: FmuBuildOptions = FmuBuildOptions(),
         # 1. generated step + hand-written wrapper + FMI headers
         generate_plant_c(src, dt=options.dt, substeps=options.substeps, name=STEP_NAME)
         shutil.copy(fmus_dir() / "src" / WRAPPER_SOURCE, src / WRAPPER_SOURCE)
+        shutil.copy(fmus_dir() / "src" / PERTURB_HEADER, src / PERTURB_HEADER)
         for h in FMI2_HEADERS:
             shutil.copy(fmi_headers_dir() / h, src / h)
         c_files = [WRAPPER_SOURCE, f"{STEP_NAME}.c"]
         # 2. GUID from the inputs of the build, then config and model description
         probe = render_model_description(spec, "", options.dt, c_files) + render_fmu_config(spec, "", options.dt)
-        digest = source_hash(*(src / f for f in (*c_files, f"{STEP_NAME}.h")), extra=probe)
+        digest = source_hash(*(src / f for f in (*c_files, f"{STEP_NAME}.h", PERTURB_HEADER)), extra=probe)
         guid = "{" + str(uuid.UUID(digest[:32])) + "}"
         (src / "fmu_config.h").write_text(render_fmu_config(spec, guid, options.dt))
         (src / "buildDescription.xml").write_text(render_build_description(spec.model_name, c_files))
