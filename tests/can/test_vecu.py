@@ -106,6 +106,22 @@ def test_fmu_backend_gives_the_same_commands_as_the_in_process_sil(sil_fmu, sil_
         np.testing.assert_array_equal(py.trace[key], fm.trace[key])
 
 
+def test_plant_fmu_applies_the_perturbation_as_the_python_plant_node(sil_fmu, sil_package, plant_fmu, tmp_path):
+    """A ``perturb:`` block reaches the CAN plant FMU's parameters: friction, mass, delay, lag and its seeded noise
+    (the same C as the FMI 2.0 plant's, fmus/src/plant_perturb.h) give the Python plant node's run to 1e-9."""
+    perturb = {"mu_scale": 0.85, "mass_scale": 1.1, "delay_s": {"accel": 0.05, "steer": 0.03}, "lag_s": 0.06,
+               "noise": {"pos_m": 0.02, "yaw_rad": 0.0035, "vel_mps": 0.05, "yaw_rate_rps": 0.0035, "seed": 5}}
+    py, fm = _run_both(sil_fmu, sil_package, tmp_path, {"name": "perturbed", "duration": 3.0, "perturb": perturb},
+                       plant_fmu=plant_fmu)
+    assert fm.summary["plant_backend"] == "fmu3"
+    for f in ("x", "cmd", "u_applied", "x_seen"):
+        assert np.max(np.abs(getattr(py.log, f) - getattr(fm.log, f))) <= 1e-9, f
+    assert not np.allclose(fm.log.u_applied, fm.log.cmd)  # the delay and lag acted
+    nominal = run_sil(scenario_from_dict({**BASE, "name": "nominal", "duration": 3.0}, source="<test>").config,
+                      fmu=sil_fmu, package=sil_package, plant_fmu=plant_fmu)
+    assert np.max(np.abs(nominal.log.x - fm.log.x)) > 1e-3  # and the plant differed
+
+
 def test_fmu_backend_blind_safe_stop_matches(sil_fmu, sil_package, ctrl_fmu, tmp_path):
     """The controller FMU alone (plant: the FMI 2.0 FMU behind the Python node) through the blind safe stop."""
     py, fm = _run_both(sil_fmu, sil_package, tmp_path, {

@@ -16,6 +16,7 @@
  */
 #include <float.h>
 #include <math.h>
+#include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -29,18 +30,20 @@
 #include "wmpc_node_util.h"
 #include "wmpc_secoc.h"
 #include PLANT_STEP_HEADER
+#include "plant_perturb.h"
 
 #define EST_MAX 64
 
 struct App {
     fmi3_node *node;
-    double v[FMU_NV];  /* fmu_config.h layout: time | inputs (the applied command) | states | derived | parameters
-                          | initial states */
+    double v[FMU_NV];  /* fmu_config.h layout: time | inputs (the received command) | states | derived | parameters
+                          | initial states | perturbation parameters | applied command | measured states */
     const casadi_real **arg;
     casadi_real **res;
     casadi_int *iw;
     casadi_real *w;
     double x_next[FMU_NX], derived[FMU_ND];
+    pp_actuators act; /* delay and lag of the applied command, noise of the sent state (plant_perturb.h) */
     int initialized;
     /* state estimate (wmpc_fmi.mpc.profile.MovingAverageEstimator over the 7 states) */
     double est[EST_MAX][FMU_NX];
@@ -72,15 +75,16 @@ static int eval_derived(App *app) {
     return PLANT_DERIVED(app->arg, app->res, app->iw, app->w, 0);
 }
 
-static void estimate(App *app) { /* add the state after a step; xs = the average of the last w (fewer at first) */
+static void estimate(App *app) { /* add the measured state after a step; xs = the average of the last w (fewer at
+                                   first) */
     if (!APP_ESTIMATOR) {
-        memcpy(app->xs, app->v + FMU_VR_X, sizeof(app->xs));
+        memcpy(app->xs, app->v + FMU_VR_XM, sizeof(app->xs));
         return;
     }
     long cap = 1;
     for (int j = 0; j < FMU_NX; j++)
         if (est_window[j] > cap) cap = est_window[j];
-    memcpy(app->est[app->est_n % cap], app->v + FMU_VR_X, sizeof(app->est[0]));
+    memcpy(app->est[app->est_n % cap], app->v + FMU_VR_XM, sizeof(app->est[0]));
     app->est_n++;
     for (int j = 0; j < FMU_NX; j++) {
         long k = app->est_n < est_window[j] ? app->est_n : est_window[j];
@@ -194,7 +198,10 @@ fmi3Status App_ExitInitializationMode(App *app) {
     app->v[FMU_VR_U] = app->v[FMU_VR_U + 1] = 0.0;
     app->v[0] = 0.0;
     if (eval_derived(app) != 0) return fmi3Error;
-    memcpy(app->xs, app->v + FMU_VR_X, sizeof(app->xs));  /* the estimator's reset: the state itself */
+    pp_init(&app->act, app->v + FMU_VR_PT, app->v + FMU_VR_UA);
+    pp_measure(app->v + FMU_VR_PT, 0, app->v + FMU_VR_X, app->v + FMU_VR_XM);
+    /* the estimator's reset: the state itself (PlantNode.reset); without an estimator the measured state */
+    memcpy(app->xs, app->v + (APP_ESTIMATOR ? FMU_VR_X : FMU_VR_XM), sizeof(app->xs));
     app->initialized = 1;
     send_state(app);  /* the initial event: the first state frames (Tx_Clock ticks in this Event Mode) */
     lsbus_terminal_end_step(&app->term);
@@ -227,15 +234,18 @@ fmi3Status App_DoStep(App *app, double t, double h, bool *tx_pending) {
     }
     app->term.n_queue = 0;
     if (!got) app->cmd_missing++;
-    /* 2. one plant step */
+    /* 2. one plant step, behind the actuators' delay and lag */
     double *v = app->v;
+    pp_actuators act_before = app->act;
+    pp_actuate(&app->act, v + FMU_VR_U, v + FMU_VR_UA);
     app->arg[0] = v + FMU_VR_X;
-    app->arg[1] = v + FMU_VR_U;
+    app->arg[1] = v + FMU_VR_UA;
     app->arg[2] = v + FMU_VR_P;
     app->res[0] = app->x_next;
     app->res[1] = app->derived;
     if (PLANT_STEP(app->arg, app->res, app->iw, app->w, 0) != 0 || !all_finite(app->x_next, FMU_NX) ||
         !all_finite(app->derived, FMU_ND)) {
+        app->act = act_before;
         fmi3_node_log(app->node, fmi3Error, "fmi3DoStep: plant step at t = %.6g s gave a non-finite state; state "
                       "not advanced", t);
         return fmi3Error;
@@ -243,6 +253,7 @@ fmi3Status App_DoStep(App *app, double t, double h, bool *tx_pending) {
     memcpy(v + FMU_VR_X, app->x_next, sizeof(app->x_next));
     memcpy(v + FMU_VR_D, app->derived, sizeof(app->derived));
     app->steps++;
+    pp_measure(v + FMU_VR_PT, (uint64_t)app->steps, v + FMU_VR_X, v + FMU_VR_XM);
     v[0] = t + h;
     /* 3. the estimate goes out */
     estimate(app);
@@ -290,6 +301,11 @@ fmi3Status App_SetFloat64(App *app, fmi3ValueReference vr, double value) {
     if (!isfinite(value) || value < fmu_min[vr] || value > fmu_max[vr]) {
         fmi3_node_log(app->node, fmi3Error, "fmi3SetFloat64 %s = %g: must be finite and in [%g, %g]; kept %g",
                       fmu_name[vr], value, fmu_min[vr], fmu_max[vr], app->v[vr]);
+        return fmi3Error;
+    }
+    if ((int)vr == FMU_VR_SEED && value != floor(value)) {
+        fmi3_node_log(app->node, fmi3Error, "fmi3SetFloat64 %s = %.17g: must be a whole number; kept %g", fmu_name[vr],
+                      value, app->v[vr]);
         return fmi3Error;
     }
     app->v[vr] = value;

@@ -249,7 +249,7 @@ def run_sil(config: SilConfig, *, fmu, package, out: str | Path | None = None, k
         if plant_fmu is not None:
             from .vecu import FmuPlantNode
 
-            pnode = FmuPlantNode(opened[0], codec, plant_fmu, secoc=secoc)
+            pnode = FmuPlantNode(opened[0], codec, plant_fmu, secoc=secoc, perturb=config.perturb)
         else:
             pnode = PlantNode(opened[0], codec, plant, estimator_windows=w[:7] if w is not None else None,
                               secoc=secoc)

@@ -369,9 +369,25 @@ class FmuControllerNode(Node):
 #: the CAN plant FMU's variables (``fmus/variables.yaml`` names, as the FMI 2.0 plant)
 PLANT_STATES = ("x", "y", "psi", "v_lon", "v_lat", "r", "delta")
 PLANT_INITIAL = ("x0", "y0", "psi0", "v0", "v_lat0", "r0", "delta0")
-PLANT_APPLIED = ("a_req", "delta_dot")
+PLANT_RECEIVED = ("a_req", "delta_dot")  # the newest valid ActuatorCmd
+PLANT_APPLIED = ("a_applied", "delta_dot_applied")  # the command the plant got, after the FMU's delay and lag
 PLANT_COUNTERS = ("cmd_missing", "rejected_crc", "rejected_counter", "rejected_length", "rejected_secoc_mac",
                   "rejected_secoc_freshness")
+
+
+def perturbation_parameters(p) -> dict:
+    """``{FMU parameter name: value}`` of a perturbation for the plant FMUs (SI names of ``fmus/variables.yaml``):
+    the perturbed vehicle's ``mu_f, mu_r, m, I_z`` and the delay, lag and noise parameters (``a_applied0`` 0)."""
+    from ..export.fmu import fmu_spec
+    from ..vehicle import PLANT_PARAM_NAMES, load_vehicle_params, param_vector
+
+    spec = fmu_spec()
+    P = dict(zip(PLANT_PARAM_NAMES, param_vector(p.vehicle(load_vehicle_params()))))
+    out = {v.name: float(P[v.key]) for v in spec.variables
+           if v.group == "parameters" and v.key in ("mu_f", "mu_r", "m", "I_z")}
+    pv = p.fmu_parameters(0.0)
+    out.update({v.name: float(pv[v.key]) for v in spec.variables if v.group == "perturbation"})
+    return out
 
 
 class FmuPlantNode(Node):
@@ -383,14 +399,18 @@ class FmuPlantNode(Node):
 
     Args:
         bus: this node's bus. codec: the DBC codec. fmu: the CAN plant FMU.
+        perturb: a :class:`~wmpc_fmi.sim.perturb.Perturbation` set into the FMU's parameters at every reset
+            (friction and mass into ``mu_f, mu_r, m, I_z``; delay, lag and noise into its perturbation parameters),
+            or ``None``.
     """
 
     name = "PLANT"
 
-    def __init__(self, bus, codec, fmu: str | Path, secoc=None):
+    def __init__(self, bus, codec, fmu: str | Path, secoc=None, perturb=None):
         super().__init__(bus, codec)
         self.path = Path(fmu)
         self._secoc = secoc_parameters(secoc, ("ActuatorCmd",))
+        self._perturb = perturbation_parameters(perturb) if perturb is not None else {}
         self.fmu: Fmu3Node | None = None
         self.x = np.zeros(7)
         self.cmd = np.zeros(2)
@@ -403,7 +423,8 @@ class FmuPlantNode(Node):
         if self.fmu is not None:
             self.fmu.close()
         x0 = np.asarray(x0, float).reshape(7)
-        self.fmu = Fmu3Node(self.path, "PLANT", {**dict(zip(PLANT_INITIAL, map(float, x0))), **self._secoc})
+        self.fmu = Fmu3Node(self.path, "PLANT", {**self._perturb, **dict(zip(PLANT_INITIAL, map(float, x0))),
+                                                  **self._secoc})
         self._pending = self.fmu.read_tx()
         self.x = np.asarray(self.fmu.get(list(PLANT_STATES)), float)
 
@@ -416,13 +437,14 @@ class FmuPlantNode(Node):
         """Deliver the cycle's frames, step the FMU; returns the command it applied."""
         deliver_bus(self)
         self._pending = self.fmu.step(k * self.fmu.dt)
-        vals = self.fmu.get([*PLANT_STATES, *PLANT_APPLIED, *PLANT_COUNTERS])
+        vals = self.fmu.get([*PLANT_STATES, *PLANT_RECEIVED, *PLANT_APPLIED, *PLANT_COUNTERS])
         self.x = np.asarray(vals[:7], float)
         self.cmd = np.asarray(vals[7:9], float)
-        self.cmd_missing = int(vals[9])
+        applied = np.asarray(vals[9:11], float)
+        self.cmd_missing = int(vals[11])
         self.rejected = Counter({k: int(v) for k, v in zip(("crc", "counter", "length", "secoc_mac", "secoc_freshness"),
-                                                           vals[10:]) if v})
-        return self.cmd.copy()
+                                                           vals[12:]) if v})
+        return applied
 
     def close(self) -> None:
         if self.fmu is not None:

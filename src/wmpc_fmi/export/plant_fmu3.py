@@ -5,7 +5,10 @@ CasADi-generated plant step and the ``fmu_config.h`` variable table rendered fro
 behind ``fmus/plant3/src/App.c`` (the plant node of :mod:`wmpc_fmi.can.nodes` in C: it sends the state
 frames and applies the newest valid actuator command) and the shared FMI 3.0 / LS-BUS glue
 (:mod:`wmpc_fmi.export.fmi3_node`). The FMI 2.0 inputs ``a``/``delta_dot`` become outputs here (the
-command applied, taken from the bus); parameters and initial states are parameters as in the FMI 2.0 FMU.
+command received, taken from the bus); parameters and initial states are parameters as in the FMI 2.0 FMU, and so
+are the perturbation parameters (actuator delay and lag, seeded measurement noise: the same C,
+``fmus/src/plant_perturb.h``, docs/fmu.md): the plant gets ``a_applied``/``delta_dot_applied`` and the node sends
+the measured states ``*_meas`` (through its state estimate).
 """
 
 from __future__ import annotations
@@ -37,7 +40,7 @@ from .fmi3_node import (
     write_bus_descriptions,
     zip_fmu,
 )
-from .fmu import FMU_CFLAGS, STEP_NAME, FmuBuildOptions, fmu_spec, render_fmu_config
+from .fmu import FMU_CFLAGS, PERTURB_HEADER, STEP_NAME, FmuBuildOptions, fmu_spec, render_fmu_config
 
 log = logging.getLogger(__name__)
 
@@ -81,10 +84,11 @@ def _variables(spec) -> tuple[list[str], list[str], list[dict]]:
     for v in spec.variables:
         if v.group == "time":
             continue
-        out = v.group in ("inputs", "states", "derived")
+        out = v.group in ("inputs", "states", "derived", "applied", "measured")
         attrs = {"name": v.name, "valueReference": v.vr, "causality": "output" if out else "parameter",
                  "variability": "discrete" if out else "fixed", "unit": v.unit,
-                 "description": ("applied command (the newest valid ActuatorCmd): " if v.group == "inputs" else "")
+                 "description": ("received command (the newest valid ActuatorCmd; the plant gets a_applied, "
+                                 "delta_dot_applied): " if v.group == "inputs" else "")
                  + v.description}
         if not out:
             attrs["start"] = repr(float(v.start_si))
@@ -126,7 +130,7 @@ def build_plant_fmu3(out_dir: str | Path, options: PlantFmu3Options = PlantFmu3O
     from ..mpc.profile import get_profile
 
     prof = get_profile(options.profile)
-    spec = fmu_spec(None, FmuBuildOptions(model_name=options.model_name, perturbation=False))
+    spec = fmu_spec(None, FmuBuildOptions(model_name=options.model_name))
     name = options.model_name
     with tempfile.TemporaryDirectory(prefix="wmpc_plant3_") as tmp:
         root = Path(tmp)
@@ -136,6 +140,7 @@ def build_plant_fmu3(out_dir: str | Path, options: PlantFmu3Options = PlantFmu3O
         for f in ("lsbus_terminal.c", "lsbus_terminal.h"):
             shutil.copyfile(resource_dir("fmus") / "lsbus" / f, src / f)
         shutil.copyfile(resource_dir("fmus") / "plant3" / "src" / "App.c", src / "App.c")
+        shutil.copyfile(resource_dir("fmus") / "src" / PERTURB_HEADER, src / PERTURB_HEADER)
         sources = [f"{STEP_NAME}.c", *glue, "lsbus_terminal.c", "App.c", "wmpc_secoc.c"]  # SecOC: OpenSSL libcrypto
         digest = source_hash(*sorted(src.iterdir()), extra=repr((prof.name, name)))
         token = "{" + str(uuid.UUID(hashlib.md5(digest.encode()).hexdigest())) + "}"
@@ -182,7 +187,7 @@ def cached_plant_fmu3(out: str | Path, profile: str = "paper") -> Path:
     fmu = folder / f"{MODEL_NAME}.fmu"
     fm = resource_dir("fmus")
     parts = sorted(p for d in ("plant3", "lsbus", "fmi3", "can", "templates") for p in (fm / d).rglob("*")
-                   if p.is_file())
+                   if p.is_file()) + [fm / "src" / PERTURB_HEADER]
     parts += sorted((resource_dir("controller_export") / "templates").glob("wmpc_secoc.*"))
     stamp = source_hash(fm / "variables.yaml", *parts, extra=profile)
     mark = folder / "stamp.sha256"
