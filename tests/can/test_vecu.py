@@ -264,6 +264,11 @@ def test_plant_fmu_validates_and_refuses_bad_parameters_and_frames(plant_fmu, co
         Fmu3Node(plant_fmu, "bad", {"v0": math.nan})
     with pytest.raises(FmuError, match=r"m \[kg\] = -5: must be finite and in"):
         Fmu3Node(plant_fmu, "bad", {"m": -5.0})
+    for name, value, says in (("delay_accel", -0.1, r"delay_accel \[s\] = -0.1: must be finite and in \[0, 2.5\]"),
+                              ("noise_vel", math.nan, r"noise_vel \[m/s\] = nan: must be finite"),
+                              ("noise_seed", 2.5, r"noise_seed \[1\] = 2.5: must be a whole number")):
+        with pytest.raises(FmuError, match=says):
+            Fmu3Node(plant_fmu, "bad", {name: value})
     node = Fmu3Node(plant_fmu, "plant", {"v0": 10.0})
     try:
         first = node.read_tx()  # the initial event: the state frames of the initial state
