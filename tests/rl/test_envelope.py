@@ -67,3 +67,21 @@ def test_combine_takes_the_boundary_nearest_the_model():
     c = combine({"a": env((0.7, 0.65), (0.1, 0.11)), "b": env((0.8, 0.75), (0.15, None))})
     assert c["summary"]["mu_scale"] == {"holds_to": 0.8, "fails_at": 0.75, "decided_by": ["b"]}
     assert c["summary"]["delay_s"] == {"holds_to": 0.1, "fails_at": 0.11, "decided_by": ["a"]}
+
+
+def test_cells_of_an_older_friction_estimator_are_not_resumed(tmp_path, small_catalog):
+    """With the estimate on, the estimator's version is part of a folder's identity (``friction_estimator``)."""
+    from wmpc_fmi.mpc.assumptions import FRICTION_ESTIMATOR_VERSION
+
+    opts = EnvelopeOptions(tracks=("oval",), sets=(0,), duration=8.0, starts=2, estimate_friction=True)
+    run = EnvelopeRun(small_catalog, opts, tmp_path / "env", progress=False)
+    assert run.cells_identity()["friction_estimator"] == FRICTION_ESTIMATOR_VERSION
+    f = tmp_path / "env" / "cells_identity.json"
+    old = json.loads(f.read_text())
+    del old["friction_estimator"]  # a folder driven before the version was recorded
+    f.write_text(json.dumps(old))
+    with pytest.raises(ConfigError, match=f"friction_estimator None -> {FRICTION_ESTIMATOR_VERSION}"):
+        EnvelopeRun(small_catalog, opts, tmp_path / "env", progress=False)
+    plain = EnvelopeRun(small_catalog, EnvelopeOptions(tracks=("oval",), sets=(0,), duration=8.0, starts=2),
+                        tmp_path / "plain", progress=False)
+    assert "friction_estimator" not in plain.cells_identity()  # without the estimate older folders still resume

@@ -209,6 +209,12 @@ FRICTION_MIN_AY = 1.0
 FRICTION_MIN_SAMPLES = 10
 
 
+#: version of the closed loop's friction estimate, bumped when the same run gives another estimate (an envelope
+#: folder's cells driven with it on are resumed only under the same; rl.envelope). History: 1 - the stretches'
+#: samples only; 2 - the pair across two stretches counts too (as the package's C estimator counts every step).
+FRICTION_ESTIMATOR_VERSION = 2
+
+
 class FrictionEstimator:
     """An online friction estimate from the measured states, for when the friction is not given.
 
@@ -234,15 +240,26 @@ class FrictionEstimator:
         self.min_ay, self.min_samples = float(min_ay), int(min_samples)
         self.cost = np.zeros(len(FRICTION_GRID))
         self.samples = 0
+        self._last = None  # the previous stretch's last measured state and command
 
     def reset(self) -> None:
         self.cost[:] = 0.0
         self.samples = 0
+        self._last = None
 
     def update(self, x_seen, cmd) -> None:
         """Add the samples of a stretch: ``x_seen`` ``(n, 8)`` the states the controller measured, ``cmd`` ``(n, 2)``
-        its commands (the steering rate; the acceleration is the measured state's)."""
+        its commands (the steering rate; the acceleration is the measured state's). Consecutive stretches are one
+        sequence: the pair from the last state of one to the first of the next counts too, so that stretches give
+        the samples of the whole run at once, as the package's C estimator counts every step."""
         xs = np.asarray(x_seen, float)
+        cmd = np.asarray(cmd, float)
+        if not len(xs):
+            return
+        if self._last is not None:
+            xs = np.vstack([self._last[0], xs])
+            cmd = np.vstack([self._last[1], cmd])
+        self._last = (xs[-1].copy(), cmd[-1].copy())
         for k in range(len(xs) - 1):
             x0, x1 = xs[k], xs[k + 1]
             if not (np.all(np.isfinite(x0)) and np.all(np.isfinite(x1))) or abs(x0[3] * x0[5]) < self.min_ay:

@@ -185,9 +185,14 @@ class EnvelopeRun:
         ident = record_identity(self.catalog, o)
         keep = ("duration", "starts", "run_in_s", "max_lat_dev", "usage", "model_delay_s", "model_mu_scale",
                 "estimate_friction", "friction_prior")
-        return {"catalog_hash": ident["catalog_hash"], "policy_sha256": ident["policy_sha256"],
-                "envelope_version": ident["envelope_version"], "evaluation_id": ident["evaluation_version"]["id"],
-                **{k: getattr(o, k) for k in keep}}
+        out = {"catalog_hash": ident["catalog_hash"], "policy_sha256": ident["policy_sha256"],
+               "envelope_version": ident["envelope_version"], "evaluation_id": ident["evaluation_version"]["id"],
+               **{k: getattr(o, k) for k in keep}}
+        if o.estimate_friction:  # cells driven by an older estimator are not resumed (only where it is on)
+            from ..mpc.assumptions import FRICTION_ESTIMATOR_VERSION
+
+            out["friction_estimator"] = FRICTION_ESTIMATOR_VERSION
+        return out
 
     def _check_cells_identity(self) -> None:
         f = self.out / "cells_identity.json"
