@@ -20,6 +20,7 @@
 #include <float.h>
 #include <math.h>
 #include <stdarg.h>
+#include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -27,6 +28,9 @@
 #include "fmi2Functions.h"
 #include "fmu_config.h"
 #include PLANT_STEP_HEADER
+#if FMU_HAS_PERTURB
+#include "plant_perturb.h"
+#endif
 
 #define LOG_BUF 1024
 
@@ -45,6 +49,9 @@ typedef struct {
     long long n_steps;   /* steps since t_start; time = t_start + n_steps * FMU_DT (no drift) */
     double t_start;
     double v[FMU_NV];
+#if FMU_HAS_PERTURB
+    pp_actuators act; /* the actuators (plant_perturb.h): constants fixed at initialisation, delay ring, lag */
+#endif
 } PlantData;
 
 typedef struct {
@@ -140,11 +147,16 @@ static int eval_derived(Instance *inst) {
     return PLANT_DERIVED(inst->arg, inst->res, inst->iw, inst->w, 0);
 }
 
+
 /* before stepMode the states are the initial states */
 static void update_initial(Instance *inst) {
     memcpy(inst->d.v + FMU_VR_X, inst->d.v + FMU_VR_X0, FMU_NX * sizeof(double));
     inst->d.v[0] = inst->d.t_start;
     eval_derived(inst);
+#if FMU_HAS_PERTURB
+    pp_init(&inst->d.act, inst->d.v + FMU_VR_PT, inst->d.v + FMU_VR_UA);
+    pp_measure(inst->d.v + FMU_VR_PT, 0, inst->d.v + FMU_VR_X, inst->d.v + FMU_VR_XM);
+#endif
 }
 
 static int all_finite(const double *x, int n) {
@@ -324,6 +336,10 @@ fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
         if (!(value[i] >= fmu_min[k] && value[i] <= fmu_max[k]))
             return fail(inst, "fmi2SetReal", "%s = %.10g is outside its range [%.10g, %.10g]; value not set",
                         fmu_name[k], value[i], fmu_min[k], fmu_max[k]);
+#if FMU_HAS_PERTURB
+        if ((int)k == FMU_VR_SEED && si != floor(si))
+            return fail(inst, "fmi2SetReal", "%s = %.17g is not a whole number; value not set", fmu_name[k], value[i]);
+#endif
     }
     /* 2. store in SI */
     for (i = 0; i < nvr; i++) inst->d.v[vr[i]] = fmu_factor[vr[i]] * value[i] + fmu_offset[vr[i]];
@@ -453,7 +469,10 @@ fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReferenc
 
 fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2Real communicationStepSize,
                       fmi2Boolean noSetFMUStatePriorToCurrentPoint) {
-    double *v, x_save[FMU_NX], d_save[FMU_ND];
+    double *v, x_save[FMU_NX], d_save[FMU_ND], u_in[FMU_NU];
+#if FMU_HAS_PERTURB
+    PlantData d_before;
+#endif
     double now, h = communicationStepSize, tol;
     long long n, k;
     int i;
@@ -479,10 +498,20 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2R
     if (!all_finite(v + FMU_VR_U, FMU_NU)) return fail(inst, "fmi2DoStep", "inputs are not finite");
     memcpy(x_save, v + FMU_VR_X, sizeof x_save);
     memcpy(d_save, v + FMU_VR_D, sizeof d_save);
-    /* 2. n plant steps; on failure restore the state so the importer may retry or reset */
+    memcpy(u_in, v + FMU_VR_U, sizeof u_in);
+#if FMU_HAS_PERTURB
+    memcpy(&d_before, &inst->d, sizeof d_before); /* the actuators' state too, for a failed step */
+#endif
+    /* 2. n plant steps (each behind the actuators, with the request held); on failure restore the state so the
+     *    importer may retry or reset */
     for (k = 0; k < n; k++) {
+        const double *u = u_in;
+#if FMU_HAS_PERTURB
+        pp_actuate(&inst->d.act, u_in, v + FMU_VR_UA);
+        u = v + FMU_VR_UA;
+#endif
         inst->arg[0] = v + FMU_VR_X;
-        inst->arg[1] = v + FMU_VR_U;
+        inst->arg[1] = u;
         inst->arg[2] = v + FMU_VR_P;
         inst->res[0] = inst->x_next;
         inst->res[1] = inst->derived;
@@ -490,6 +519,9 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2R
             !all_finite(inst->derived, FMU_ND)) {
             memcpy(v + FMU_VR_X, x_save, sizeof x_save);
             memcpy(v + FMU_VR_D, d_save, sizeof d_save);
+#if FMU_HAS_PERTURB
+            memcpy(&inst->d, &d_before, sizeof d_before);
+#endif
             return fail(inst, "fmi2DoStep", "plant step at t = %.6g s gave a non-finite state; state not advanced",
                         now + (double)k * FMU_DT);
         }
@@ -498,6 +530,9 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2R
     }
     inst->d.n_steps += n;
     v[0] = inst->d.t_start + (double)inst->d.n_steps * FMU_DT;
+#if FMU_HAS_PERTURB
+    pp_measure(v + FMU_VR_PT, (uint64_t)inst->d.n_steps, v + FMU_VR_X, v + FMU_VR_XM);
+#endif
     return fmi2OK;
 }
 
