@@ -85,3 +85,13 @@ def test_cells_of_an_older_friction_estimator_are_not_resumed(tmp_path, small_ca
     plain = EnvelopeRun(small_catalog, EnvelopeOptions(tracks=("oval",), sets=(0,), duration=8.0, starts=2),
                         tmp_path / "plain", progress=False)
     assert "friction_estimator" not in plain.cells_identity()  # without the estimate older folders still resume
+
+
+def test_default_sets_are_the_catalogs_first_middle_and_last():
+    from wmpc_fmi.errors import ConfigError
+    from wmpc_fmi.rl.envelope import default_sets
+
+    assert default_sets(17) == (0, 8, 16) and default_sets(22) == (0, 11, 21)
+    assert default_sets(2) == (0, 1) and default_sets(1) == (0,)
+    with pytest.raises(ConfigError, match="no sets"):
+        default_sets(0)

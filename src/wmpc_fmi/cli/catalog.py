@@ -134,7 +134,10 @@ def _envelope(args: argparse.Namespace) -> int:
 
         args.policy = str(Path(data.__file__).parent / "policy.onnx")
     policy = None if args.policy == "none" else args.policy
-    opts = EnvelopeOptions(tracks=tuple(args.track or ("monteblanco", "modena")), sets=tuple(args.sets), policy=policy,
+    from ..rl.envelope import default_sets
+
+    sets = default_sets(len(cat)) if args.sets is None else tuple(args.sets)
+    opts = EnvelopeOptions(tracks=tuple(args.track or ("monteblanco", "modena")), sets=sets, policy=policy,
                            factors=tuple(args.factors) if args.factors else EnvelopeOptions.factors,
                            duration=args.duration, starts=args.starts, run_in_s=args.run_in, usage=args.usage,
                            model_delay_s=args.model_delay, model_mu_scale=args.model_mu_scale,
@@ -290,7 +293,9 @@ def register(subparsers) -> None:
     env.add_argument("catalog", nargs="?", type=checks.in_file(".json", ".csv", what="catalog"),
                      help="catalog JSON (default: the shipped one)")
     env.add_argument("--track", action="append", help="track (repeat; default monteblanco and modena)")
-    env.add_argument("--sets", type=int, nargs="+", default=[0, 9, 21], help="fixed sets to drive (default 0 9 21)")
+    env.add_argument("--sets", type=int, nargs="*", default=None,
+                     help="fixed sets to drive (default: the catalog's first, middle and last; none given: the "
+                          "policy only)")
     env.add_argument("--policy",
                      help="policy file that switches sets, or 'none' (default: the shipped policy.onnx)")
     env.add_argument("--factors", nargs="+", help="factors to bisect (default: mu_scale delay_s lag_s mass_scale "

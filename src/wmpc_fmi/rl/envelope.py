@@ -96,7 +96,7 @@ class EnvelopeOptions:
     """
 
     tracks: tuple = ("monteblanco", "modena")
-    sets: tuple = (0, 9, 21)
+    sets: tuple = (0, 8, 16)  # the shipped 17-set catalog's first, middle and last (default_sets)
     policy: str | None = None
     factors: tuple = tuple(FACTORS)
     duration: float = 110.0
@@ -129,6 +129,14 @@ class EnvelopeOptions:
 
     def controllers(self) -> list[str]:
         return [f"set_{k}" for k in self.sets] + (["policy"] if self.policy else [])
+
+
+def default_sets(n_sets: int) -> tuple:
+    """The fixed sets an envelope drives by default: a catalog's first, middle and last (its extremes of the
+    fronts' order and one between)."""
+    if n_sets < 1:
+        raise ConfigError("envelope: the catalog has no sets")
+    return tuple(sorted({0, n_sets // 2, n_sets - 1}))
 
 
 @dataclass
