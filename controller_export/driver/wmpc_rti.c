@@ -50,6 +50,13 @@
 #define WMPC_QP_DROP_FREE_BOUNDS 1 /* 1: a disabled hard bound is not in the QP; 0: it is moved to +-NO_BOUND */
 #endif
 #define NX0 (WMPC_QP_X0_ELIM ? 0 : NX) /* states of QP stage 0 */
+#ifndef WMPC_REINIT_AFTER
+/* failed QPs in a row after which the next step starts again from the measurement (cold_plan, the cold start's
+ * iterations): a failed QP leaves the plan it was linearised at, and a plan two QPs in a row fail at is not one
+ * to go on from - kept, it was shifted on and failed for good (measured: the SSP 1.0 loop of docs/vecu.md,
+ * whose first step sees the master's zero inputs, failed every step to the safe stop) */
+#define WMPC_REINIT_AFTER 2
+#endif
 
 #define N WMPC_N
 #define NX WMPC_NX
@@ -86,6 +93,7 @@ struct wmpc_ctx {
     double mu[N + 1];
     int have_plan;  /* xbar/ubar hold an iterate to linearise at */
     int fallback_steps;
+    int failed_qps; /* steps in a row whose QP failed (WMPC_REINIT_AFTER) */
     double a_prev;
     /* the last converged plan: the only source of commands (a MAX_ITER iterate is linearised at, never driven) */
     double cp_x[(N + 1) * NX];
@@ -464,6 +472,7 @@ static void hpipm_setup(wmpc_ctx *c) {
 void wmpc_reset(wmpc_ctx *c) {
     c->have_plan = 0;
     c->fallback_steps = 0;
+    c->failed_qps = 0;
     c->last_idx = -1;
     c->a_prev = 0.0;
     c->use_ext_window = 0;
@@ -898,7 +907,13 @@ static int sqp_iteration(wmpc_ctx *c, const double x0[NX], wmpc_info *info) {
     info->qp_status = st;
     info->qp_iter += it;
     c->dual_ok = st == 0;
-    if (st != 0 && st != 1) return WMPC_QP_FAILED; /* 0 converged, 1 iteration limit */
+    if (st != 0 && st != 1) { /* 0 converged, 1 iteration limit */
+        /* a failed solve leaves HPIPM's memory such that the QPs after it fail at their first iteration, with any
+         * warm start and on any plan (measured: status 3, NaN, every step after a re-initialised plan); re-created
+         * in its memory as after wmpc_reset (no allocation) */
+        hpipm_setup(c);
+        return WMPC_QP_FAILED;
+    }
     double xs[(N + 1) * NX], us[N * NU], mus[N + 1];
     memcpy(xs, x0, NX * sizeof(double)); /* stage 0's state: x0 (not in the QP when eliminated) */
     for (int k = 0; k <= N; k++) {
@@ -909,6 +924,7 @@ static int sqp_iteration(wmpc_ctx *c, const double x0[NX], wmpc_info *info) {
     }
     if (!all_finite(xs, (N + 1) * NX) || !all_finite(us, N * NU) || !all_finite(mus, N + 1)) {
         c->dual_ok = 0;
+        hpipm_setup(c);
         return WMPC_NAN_SOLUTION;
     }
     /* a MAX_ITER iterate is where the next step linearises (the RTI keeps converging), but it never drives
@@ -1096,8 +1112,23 @@ int wmpc_step(wmpc_ctx *c, const double x0[WMPC_NX], double cmd[2], wmpc_info *i
             status = inject ? injected_failure(c, x0, &info) : sqp_iteration(c, x0, &info);
             if (status > WMPC_MAX_ITER) break;
             c->have_plan = 1;
+            /* the cold start's iterations go no further than a QP that did not converge: from its iterate they
+             * diverge (measured: a first solve from a car at rest against the oval's 24 m/s reference, 6 of the
+             * 17 shipped sets, the plan's speeds to +-1e3..1e6 m/s and the QP failing within 10 iterations) */
+            if (status == WMPC_MAX_ITER) break;
         }
         solved = status == WMPC_OK;
+        /* re-initialise the linearisation point from the next step's measurement where this step's is not one
+         * to iterate from: a cold start that did not converge (no plan has since the reset: a MAX_ITER iterate
+         * of a first solve from a far-off state is no seed - measured: speeds of 600 m/s in the plan after the
+         * SSP loop's zero first inputs), or WMPC_REINIT_AFTER failed QPs in a row. A step whose QP converges
+         * changes nothing here; the command still comes from the fallback, and the safe stop still latches after
+         * WMPC_MAX_FALLBACK steps without a converged plan */
+        c->failed_qps = status > WMPC_MAX_ITER ? c->failed_qps + 1 : 0;
+        if (!solved && (!c->have_cp || c->failed_qps >= WMPC_REINIT_AFTER)) {
+            c->have_plan = 0;
+            c->failed_qps = 0;
+        }
     }
     /* no iterate this step: the linearisation point moves on with time */
     if (status > WMPC_MAX_ITER && c->have_plan && !shifted) shift_plan(c, WMPC_SIM_DT / WMPC_TS);

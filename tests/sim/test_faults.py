@@ -105,3 +105,38 @@ def test_burst_stays_in_the_corridor(ref, ctrl, site, k):
         assert np.all(np.diff(a) <= 1e-12)  # from the plan's acceleration down at the jerk limit, never easing
         assert np.all(np.diff(v[np.flatnonzero(a <= 0)[0]:]) <= 1e-9)  # then braking all the way
         assert r.stop_fast_steps <= 10, f"safe stop steering above {CALM_RATE} rad/s on {r.stop_fast_steps} steps"
+
+
+#: set 8 of the shipped 17-set catalog (its default), on the oval at the catalog's track usage 0.85: with it a first
+#: solve from a car at rest against the 24 m/s reference diverges (docs/vecu.md, "FMI 2.0 at signal level")
+THETA_SSP = (1.0, 0.0, 30.0, 0.33960740750530316, 85.17928872668206, 834.137927067492, 500.0)
+OK, MAX_ITER, FAILED = StepStatus.OK, StepStatus.MAX_ITER, StepStatus.QP_FAILED
+
+
+@pytest.mark.parametrize("warm_up,start", [(None, [MAX_ITER, OK, OK, OK, OK]),
+                                           (3, [OK, MAX_ITER, FAILED, FAILED, OK])])
+def test_a_plan_the_qp_keeps_failing_at_is_replaced_from_the_measurement(warm_up, start):
+    """The SSP 1.0 loop's first step (fmpy's Jacobi master hands the controller zeros: a car at rest), then the real
+    car at 24 m/s, each command one step late. Before, every QP failed to the safe stop: from the first step with the
+    cold start's five iterations (they diverged, the plan's speeds to 1e3 m/s, the fifth QP failed), from the third
+    with three (the second step's QP stopped at its iteration limit, and the QPs after it failed at that iterate for
+    good). Now the cold start stops at a QP that did not converge and starts again from the next measurement while
+    no plan has converged, WMPC_REINIT_AFTER = 2 failed QPs in a row do the same, and a failed QP leaves nothing
+    in HPIPM's memory for the next one: the NMPC drives on."""
+    from wmpc_fmi.sim.lap import start_state
+
+    ref = load_track("oval", usage_lat=0.85, usage_lon=0.85)
+    x8 = start_state(ref, 0, "paper")
+    plant = CasadiPlant()
+    plant.reset(x8[:7])
+    with RtiController(theta=THETA_SSP, profile="paper") as c:
+        c.set_reference(ref)
+        c.reset(warm_up_iterations=warm_up)
+        st, late = [], np.zeros(2)
+        for k in range(150):
+            rec = c.step(np.zeros(8) if k == 0 else np.append(plant.x, late[0]))
+            st.append(rec.status)
+            plant.step(late)  # the command of step k reaches the plant at step k + 1
+            late = rec.cmd
+    assert st[:5] == start and all(s == OK for s in st[5:]), st[:10]
+    assert plant.x[3] > 20.0  # driving on, not braking to the safe stop
