@@ -60,7 +60,30 @@ int main(int argc, char **argv) {
     }
     wmpc_alloc_stats t3 = wmpc_alloc_snapshot();
     long mu_samples = wmpc_controller_friction_cost(c, NULL);
+    /* the failure paths allocate nothing either: QPs that fail (hard bounds on, no delay compensation, a measured
+     * acceleration of 30 m/s^2 that the jerk bound cannot bring inside the limit: HPIPM's memory re-created after
+     * each, the plan re-initialised after two in a row), then a reset and a cold start from a car at rest */
+    wmpc_options opt;
+    wmpc_get_options(wmpc_controller_rti(c), &opt);
+    opt.hard_bounds = 1;
+    if (wmpc_set_options(wmpc_controller_rti(c), &opt) != WMPC_OK || wmpc_controller_set_model_delay(c, 0.0) != WMPC_OK)
+        return 1;
+    wmpc_alloc_stats t4 = wmpc_alloc_snapshot();
+    int failed = 0;
+    for (long k = n_steps; k < n_steps + 20; k++) {
+        double th = speed * dt * (double)k / radius, cmd[2];
+        double x0[WMPC_NX] = {radius * cos(th), radius * sin(th), th + 1.5707963267948966, speed, 0.0,
+                              speed / radius, 0.0, k < n_steps + 6 ? 30.0 : 0.0};
+        if (k == n_steps + 10) wmpc_controller_reset(c);
+        if (k == n_steps + 10) for (int j = 0; j < WMPC_NX; j++) x0[j] = 0.0; /* at rest, off the path */
+        failed += wmpc_controller_step(c, x0, cmd) == WMPC_QP_FAILED;
+    }
+    wmpc_alloc_stats t5 = wmpc_alloc_snapshot();
     wmpc_controller_free(c);
+    wmpc_alloc_stats fail = wmpc_alloc_diff(t4, t5);
+    printf("alloc_check: failure paths: %ld allocations, %ld frees in 20 steps (%d failed QPs)\n", fail.n_alloc,
+           fail.n_free, failed);
+    if (failed < 2 || fail.n_alloc || fail.n_free) return 1;
     wmpc_alloc_stats create = wmpc_alloc_diff(t0, t1), ref = wmpc_alloc_diff(t1, t2), loop = wmpc_alloc_diff(t2, t3);
     printf("alloc_check: %ld allocations while setting up, %ld during %ld steps (worst status %d, delay "
            "compensation %g s, friction estimate on: %ld samples)\n", create.n_alloc + ref.n_alloc, loop.n_alloc,
