@@ -120,7 +120,10 @@ enum wmpc_cold_start { WMPC_COLD_MEASURED = 0, WMPC_COLD_REFERENCE = 1 };
 int wmpc_set_cold_start(wmpc_ctx *ctx, int mode, int iterations);
 
 /* One controller period: from measured state x0 to command [a, delta_dot]. Never fails hard: on a
- * failed QP or non-finite data the command comes from the fallback (see enum wmpc_status). */
+ * failed QP or non-finite data the command comes from the fallback (see enum wmpc_status). The solver
+ * starts again from the measurement (the cold start of wmpc_set_cold_start; fallback and safe-stop state
+ * kept) at the step after a cold start that did not converge while no plan has, and after WMPC_REINIT_AFTER
+ * (2) failed QPs in a row; the cold start's iterations stop at a QP that hits its iteration limit. */
 int wmpc_step(wmpc_ctx *ctx, const double x0[WMPC_NX], double cmd[2], wmpc_info *info);
 
 /* Latch the safe stop (wmpc_step latches it itself after WMPC_MAX_FALLBACK steps without a converged plan,
