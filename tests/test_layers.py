@@ -33,6 +33,9 @@ KNOWN_UPWARD = {
     ("wmpc_fmi.can.pytest_plugin", "wmpc_fmi.export.controller"),
     ("wmpc_fmi.can.pytest_plugin", "wmpc_fmi.export.fmu"),
     ("wmpc_fmi.can.scenario", "wmpc_fmi.export.controller"),
+    # the vECU master sets a perturbation into the plant FMU's parameters, named by the FMU's variable table
+    # (fmus/variables.yaml, read by the FMU export)
+    ("wmpc_fmi.can.vecu", "wmpc_fmi.export.fmu"),
 }
 
 #: the policies a controller runs (ONNX, group rule, constant, fitted Q, PPO) and what they may use of ``rl``

@@ -156,7 +156,7 @@ def test_the_shipped_perturbed_scenario_perturbs_its_plant():
     p = s.config.perturb
     assert (p.mu_f_scale, p.mass_scale, p.delay_s, p.lag_s) == (0.8, 1.15, (0.04, 0.04), (0.05, 0.05))
     assert p.noise.active and s.compare_in_process
-    assert {"plant_mu_scale", "max_abs_lat_m", "in_process.rms_lat_m.ok"} <= {c.metric for c in s.criteria}
+    assert {"plant_mu_scale", "max_abs_lat_m", "in_process.rms_lat_m.rel_diff"} <= {c.metric for c in s.criteria}
 
 
 def test_perturb_block():

@@ -57,7 +57,7 @@ def test_a_stamped_fmu_verifies_with_its_catalog_policy_and_vehicle(bus_fmu, tmp
 
 
 @pytest.mark.parametrize("record, needle", [
-    ({"catalog_hash": "ab" * 32}, "catalog_hash abababababab…, the catalog is 2ef896fc462d"),
+    ({"catalog_hash": "ab" * 32}, f"catalog_hash abababababab…, the catalog is {Catalog.load(CATALOG).content_hash[:12]}"),
     ({"policy_sha256": "cd" * 32}, "policy_sha256 cdcdcdcdcdcd…, not one of the policies given (policy.onnx"),
     ({"vehicle": {"name": "other", "digest": "ef" * 32}}, "vehicle digest efefefefefef… (other), the vehicle in use"),
 ])
@@ -75,8 +75,16 @@ def test_an_fmu_checked_under_another_vehicle_or_without_a_record_fails(bus_fmu,
     car = tmp_path / "car.yaml"
     car.write_text((DATA / "vehicle_edgar.yaml").read_text().replace("m: 2520.0", "m: 2600.0", 1))
     monkeypatch.setenv(VEHICLE_ENV, str(car))
-    with pytest.raises(VerifyError, match="vehicle digest .* the vehicle in use is"):
+    # the shipped catalog records the vehicle it was scored with: under another one its evaluation version fails
+    with pytest.raises(VerifyError, match="vehicle_digest: recorded"):
         verify(CATALOG, fmus=[fmu])
+    unversioned = json.loads(CATALOG.read_text())  # a catalog that records no evaluation: the FMU check decides
+    unversioned["provenance"] = {k: v for k, v in unversioned["provenance"].items() if k != "evaluation_version"}
+    unversioned["provenance"]["certification"] = {k: v for k, v in unversioned["provenance"]["certification"].items()
+                                                  if k not in ("evaluation_version", "envelope")}
+    (tmp_path / "unversioned.json").write_text(json.dumps(unversioned))
+    with pytest.raises(VerifyError, match="vehicle digest .* the vehicle in use is"):
+        verify(tmp_path / "unversioned.json", fmus=[fmu])
     monkeypatch.delenv(VEHICLE_ENV)
     with pytest.raises(VerifyError, match="carries no provenance record"):
         verify(CATALOG, fmus=[bus_fmu])
