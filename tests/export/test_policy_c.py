@@ -232,3 +232,27 @@ def test_other_supported_ops_match_onnxruntime(tmp_path):
     a_c, l_c = policy.run(obs)
     np.testing.assert_array_equal(a_c, a_ort)
     assert np.max(np.abs(l_c - l_ort)) <= LOGIT_TOL and len(np.unique(a_ort)) > 1
+
+
+ENSEMBLE = ROOT / "runs" / "fqi_r3_ens5st20_n1000" / "policy.onnx"
+
+
+def test_fitted_q_ensemble_mean_matches_onnxruntime(tmp_path):
+    """An ensemble of fitted Q (5 members, their mean as Unsqueeze/Concat/ReduceMean) lowers to C."""
+    graph = read_policy_graph(ENSEMBLE)
+    assert {"Unsqueeze", "Concat", "ReduceMean"} <= set(graph.ops)
+    n_distinct, err = _compare(ENSEMBLE, _compiled(ENSEMBLE, tmp_path), random_observations(5_000, seed=3))
+    assert n_distinct > 1 and err <= LOGIT_TOL
+
+
+def test_other_uses_of_the_ensemble_ops_are_refused(tmp_path):
+    def concat_axis_1(m):
+        node = next(n for n in m.graph.node if n.op_type == "Concat")
+        next(a for a in node.attribute if a.name == "axis").i = 1
+
+    model = onnx.load(str(ENSEMBLE))
+    concat_axis_1(model)
+    path = tmp_path / "axis1.onnx"
+    onnx.save(model, str(path))
+    with pytest.raises(PolicyCompileError, match=r"only Concat\(axis=0\) of Unsqueeze"):
+        read_policy_graph(path)

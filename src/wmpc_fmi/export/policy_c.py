@@ -41,7 +41,7 @@ log = logging.getLogger(__name__)
 #: ONNX ops the compiler lowers (everything the project's PPO and fitted-Q exports contain, and the few
 #: equivalent forms another exporter writes for the same layers)
 SUPPORTED_OPS = ("Mul", "Add", "Sub", "Div", "Min", "Max", "Gemm", "MatMul", "Relu", "Tanh", "Sigmoid", "Cast",
-                 "Flatten", "Identity", "Constant", "ArgMax")
+                 "Flatten", "Identity", "Constant", "ArgMax", "Unsqueeze", "Concat", "ReduceMean")
 NET_HEADER, NET_SOURCE = "wmpc_policy_net.h", "wmpc_policy_net.c"
 LIB_NAME = "libwmpc_policy_py.so"
 #: flags of the Python build (also what the package Makefile uses, with -std=c99 -Wall -Wextra -Werror)
@@ -120,6 +120,10 @@ class _Lowering:
         self.slot_size = 1
         self.remaining: dict[str, int] = {}
         self.canon: dict[str, str] = {}  # alias (Identity, Cast, Flatten output) -> the tensor it shares a buffer with
+        self.iconst: dict[str, np.ndarray] = {}  # integer constants (axes of Unsqueeze / ReduceMean)
+        self.unsqueezed: set[str] = set()  # (1, 1, n) views of (1, n) tensors, only to be stacked by Concat
+        # a Concat over axis 0 of unsqueezed tensors: (members, their buffers' tensors); only ReduceMean reads it
+        self.stacks: dict[str, tuple[list, list]] = {}
         self.protected: set[str] = set()  # tensors whose buffer lives to the end (the logits)
         self.action_name: str | None = None
         self.action_of: str | None = None
@@ -141,6 +145,9 @@ class _Lowering:
 
     def release(self, names):
         for raw in names:
+            if raw in self.stacks:  # a stack holds the buffers of its members
+                self.release(self.stacks[raw][1])
+                continue
             name = self.canon.get(raw, raw)
             if name in self.remaining:
                 self.remaining[name] -= 1
@@ -197,6 +204,11 @@ class _Lowering:
         if op == "Constant":
             if "value" not in attrs:
                 self.fail(node, f"Constant without a tensor 'value' (attributes {sorted(attrs)})")
+            if attrs["value"].data_type == _INT64:
+                from onnx import numpy_helper
+
+                self.iconst[node.output[0]] = numpy_helper.to_array(attrs["value"]).astype(np.int64)
+                return
             self.const[node.output[0]] = _float_array(self, node, attrs["value"])
             return
         if all(i in self.const for i in ins) and op != "ArgMax":
@@ -280,6 +292,46 @@ class _Lowering:
         self.produced(node.output[0], y)
         self.emit(node, f"for (int i = 0; i < {n}; i++) {y.ref}[i] = {expr};")
 
+    def axes(self, node, ins, attrs) -> list[int]:
+        """The ``axes`` of an Unsqueeze / ReduceMean: an attribute (opset < 13 / 18) or an integer constant."""
+        if "axes" in attrs:
+            return [int(a) for a in attrs["axes"]]
+        if len(ins) > 1 and ins[1] in self.iconst:
+            return [int(a) for a in self.iconst[ins[1]].ravel()]
+        self.fail(node, "needs its axes as an attribute or an integer constant")
+
+    # The ensemble of fitted Q (rl.q_policy, members > 1) exports its mean as Unsqueeze(axis 0) of each member's
+    # (1, n) scores, Concat(axis 0) and ReduceMean(axis 0, keepdims 0): lowered here as that pattern only (an
+    # element-wise mean of the members), not as general tensors of rank 3.
+    def _unsqueeze(self, node, op, ins, attrs):
+        x = self.arg(node, ins[0])
+        if not isinstance(x, _Run) or self.axes(node, ins, attrs) != [0]:
+            self.fail(node, "only Unsqueeze(axes=[0]) of a (1, n) runtime tensor, stacked by a Concat, is supported")
+        self.alias(node, x, ins[0])
+        self.unsqueezed.add(node.output[0])
+
+    def _concat(self, node, op, ins, attrs):
+        if attrs.get("axis") != 0 or not ins or any(i not in self.unsqueezed for i in ins):
+            self.fail(node, "only Concat(axis=0) of Unsqueeze(axes=[0]) outputs (an ensemble's scores) is supported")
+        members = [self.run[i] for i in ins]
+        if len({m.n for m in members}) != 1:
+            self.fail(node, f"members of lengths {[m.n for m in members]}")
+        roots = [self.canon.get(i, i) for i in ins]
+        uses = self.remaining.pop(node.output[0], 0)
+        for r in roots:  # every member's buffer lives as long as the stack is read
+            self.remaining[r] = self.remaining.get(r, 0) + uses
+        self.stacks[node.output[0]] = (members, roots)
+
+    def _reducemean(self, node, op, ins, attrs):
+        if ins[0] not in self.stacks or self.axes(node, ins, attrs) != [0] or attrs.get("keepdims", 1) != 0:
+            self.fail(node, "only ReduceMean(axes=[0], keepdims=0) of a Concat of members is supported")
+        members, _ = self.stacks[ins[0]]
+        n, m = members[0].n, len(members)
+        y = self.alloc(n)
+        self.produced(node.output[0], y)
+        total = " + ".join(f"(double){r.ref}[i]" for r in members)
+        self.emit(node, f"for (int i = 0; i < {n}; i++) {y.ref}[i] = (float)(({total}) / {float(m)!r});")
+
     def _matmul(self, node, op, ins, attrs):
         self._dense(node, ins[0], ins[1], None, trans_b=0, alpha=1.0, beta=1.0)
 
@@ -347,6 +399,9 @@ class _Lowering:
     def emit(self, node, code: str):
         outs = ", ".join(node.output)
         self.blocks.append(f"    /* {node.name or node.op_type}: {node.op_type} -> {outs} */\n    {code}")
+
+
+_INT64 = 7  # onnx.TensorProto.INT64
 
 
 def _attr(a):
