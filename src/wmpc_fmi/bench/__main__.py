@@ -34,6 +34,7 @@ BENCHMARKS = {
     "mobo": ("wmpc_fmi.bench.mobo", []),
     "secoc": ("wmpc_fmi.bench.secoc", []),  # CMAC per frame (Python, C), bus load, step and SIL cycle with/without
     "certify_executor": ("wmpc_fmi.bench.certify_executor", []),  # laps/s with 1 and 2 workers, local and Ray
+    "fqi_collect": ("wmpc_fmi.bench.fqi_collect", ["--episodes", "8"]),  # fitted-Q collection, 1 and 2 workers
     "perturb": ("wmpc_fmi.bench.perturb", []),  # a perturbed lap against the nominal one, both in the C loop
     "assume": ("wmpc_fmi.bench.assume", []),  # the package step with the delay compensation and friction estimate
 }
